@@ -1,0 +1,14 @@
+//! `thalweg valleys`.
+
+use std::process::ExitCode;
+
+use super::Ctx;
+
+/// Arguments of `thalweg valleys`.
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+/// Runs the command.
+pub fn run(_args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("'thalweg valleys' is being built in this change")
+}

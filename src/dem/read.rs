@@ -1,0 +1,86 @@
+//! Format detection and dispatch to the per-format readers.
+
+use std::path::Path;
+
+use super::{Dem, DemError, DemFormat, OpenOptions};
+
+/// Detects the format from the first bytes, then from the extension.
+pub(crate) fn detect(path: &Path, head: &[u8]) -> Option<DemFormat> {
+    if head.len() >= 4
+        && (&head[..4] == b"II*\0"
+            || &head[..4] == b"MM\0*"
+            || &head[..4] == b"II+\0"
+            || &head[..4] == b"MM\0+")
+    {
+        return Some(DemFormat::GeoTiff);
+    }
+    if head.len() >= 4 && &head[..4] == b"PK\x03\x04" {
+        return Some(DemFormat::Npz);
+    }
+    let text = String::from_utf8_lossy(&head[..head.len().min(64)]).to_ascii_lowercase();
+    if [
+        "ncols",
+        "nrows",
+        "xllcorner",
+        "xllcenter",
+        "yllcorner",
+        "yllcenter",
+        "cellsize",
+    ]
+    .iter()
+    .any(|k| text.trim_start().starts_with(k))
+    {
+        return Some(DemFormat::EsriAscii);
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("hgt") => Some(DemFormat::Hgt),
+        Some("tif" | "tiff" | "gtiff") => Some(DemFormat::GeoTiff),
+        Some("asc" | "grd") => Some(DemFormat::EsriAscii),
+        Some("npz") => Some(DemFormat::Npz),
+        _ => None,
+    }
+}
+
+pub(crate) fn open_with(path: &Path, options: &OpenOptions) -> Result<Dem, DemError> {
+    let bytes = std::fs::read(path).map_err(|source| DemError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if bytes.is_empty() {
+        return Err(DemError::Empty {
+            path: path.to_path_buf(),
+        });
+    }
+    let format =
+        detect(path, &bytes[..bytes.len().min(512)]).ok_or_else(|| DemError::UnknownFormat {
+            path: path.to_path_buf(),
+            detail: format!("first bytes {:02x?}", &bytes[..bytes.len().min(8)]),
+        })?;
+    let mut dem = match format {
+        DemFormat::Hgt => super::hgt::read(path, &bytes)?,
+        other => {
+            return Err(DemError::UnknownFormat {
+                path: path.to_path_buf(),
+                detail: format!("{other:?} reader not available"),
+            });
+        }
+    };
+    if let Some(crs) = &options.crs {
+        dem.crs = Some(crs.clone());
+    }
+    if dem.crs.is_none() {
+        return Err(DemError::MissingCrs {
+            path: path.to_path_buf(),
+        });
+    }
+    if dem.elevation.data().iter().all(|v| v.is_nan()) {
+        return Err(DemError::AllNodata {
+            path: path.to_path_buf(),
+        });
+    }
+    Ok(dem)
+}

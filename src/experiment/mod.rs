@@ -1,0 +1,1 @@
+//! Scenario files, the run matrix of `thalweg compare`, and comparison tables.

@@ -1,0 +1,1 @@
+//! Route writers: GeoJSON, KML, GPX, CSV and QGroundControl `.plan`.

@@ -1,0 +1,7 @@
+//! The `thalweg` command line. See `thalweg --help`.
+
+mod cli;
+
+fn main() -> std::process::ExitCode {
+    cli::main()
+}

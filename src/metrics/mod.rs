@@ -1,0 +1,360 @@
+//! The paper's route metrics (Eq. 12–17) and an independent flyability checker.
+//!
+//! Both work from a [`Route`]'s dense samples alone (plus terrain, valleys and aircraft), never
+//! from planner internals, so every planner is measured and checked the same way.
+//!
+//! - Average elevation is the mean flight altitude over the route **resampled every 10 m** of
+//!   horizontal distance (not per waypoint, which would favour planners with dense waypoints).
+//! - Valley deviation (Eq. 12–14) is the mean, over the same resampled points, of the exact
+//!   distance to the nearest valley point.
+//! - Turn radius is the circumradius of consecutive horizontal sample triples; clearance is
+//!   checked along every segment at ≤ a quarter cell.
+
+use serde::Serialize;
+
+use crate::plan::{Aircraft, Route};
+use crate::terrain::Terrain;
+use crate::valley::ValleyMap;
+
+/// Spacing (m) at which routes are resampled for averaged metrics.
+pub const RESAMPLE_M: f64 = 10.0;
+/// Relative tolerance on the turn radius (numerical noise of sampled arcs).
+pub const TURN_RADIUS_TOLERANCE: f64 = 0.01;
+/// Tolerance (m) on clearance: chords between samples against bilinear terrain.
+pub const CLEARANCE_TOLERANCE_M: f64 = 0.5;
+/// Tolerance (degrees) on climb and dive angles.
+pub const ANGLE_TOLERANCE_DEG: f64 = 0.05;
+
+/// Route metrics, as reported in the comparison tables and GeoJSON properties.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Mean flight altitude MSL over the route resampled every 10 m (m).
+    pub avg_elevation_m: f64,
+    /// Mean terrain elevation under the resampled route (m).
+    pub mean_terrain_m: f64,
+    /// Mean height above ground (m).
+    pub mean_agl_m: f64,
+    /// 3D path length (m).
+    pub length_m: f64,
+    /// Mean valley-point deviation (m), Eq. 12–14.
+    pub valley_deviation_m: f64,
+    /// Planning time (s), preprocessing excluded.
+    pub plan_time_s: f64,
+    /// Preprocessing time (s).
+    pub preprocess_time_s: f64,
+    /// Nodes expanded (iterations for sampling planners).
+    pub expanded_nodes: usize,
+    /// Flyability report.
+    pub flyability: Flyability,
+}
+
+/// The flyability checker's verdict.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Flyability {
+    /// True when every limit holds within the stated tolerances.
+    pub flyable: bool,
+    /// Smallest clearance above terrain along the route (m); can be negative.
+    pub min_clearance_m: f64,
+    /// Smallest turn radius between consecutive samples (m); `f64::INFINITY` for straight routes.
+    pub min_turn_radius_m: f64,
+    /// Steepest climb (degrees).
+    pub max_climb_deg: f64,
+    /// Steepest dive (degrees, positive).
+    pub max_dive_deg: f64,
+    /// Largest altitude change between consecutive waypoints (m).
+    pub max_altitude_step_m: f64,
+    /// True when some part of the route is off the map or over no-fly cells.
+    pub leaves_map: bool,
+    /// The worst violation in words, if any.
+    pub worst_violation: Option<&'static str>,
+}
+
+fn horiz(a: &crate::plan::RouteSample, b: &crate::plan::RouteSample) -> f64 {
+    ((b.x - a.x).powi(2) + (b.y - a.y).powi(2)).sqrt()
+}
+
+/// Points `(x, y, z)` every `step` metres of horizontal distance along the samples (both ends
+/// included).
+pub fn resample(route: &Route, step: f64) -> Vec<[f64; 3]> {
+    let s = &route.samples;
+    let mut out = Vec::new();
+    if s.is_empty() {
+        return out;
+    }
+    out.push([s[0].x, s[0].y, s[0].z]);
+    let mut next = step;
+    let mut acc = 0.0;
+    for w in s.windows(2) {
+        let d = horiz(&w[0], &w[1]);
+        while d > 0.0 && acc + d >= next {
+            let t = (next - acc) / d;
+            out.push([
+                w[0].x + t * (w[1].x - w[0].x),
+                w[0].y + t * (w[1].y - w[0].y),
+                w[0].z + t * (w[1].z - w[0].z),
+            ]);
+            next += step;
+        }
+        acc += d;
+    }
+    let last = s[s.len() - 1];
+    if out
+        .last()
+        .is_some_and(|p| (p[0] - last.x).hypot(p[1] - last.y) > 1e-9)
+    {
+        out.push([last.x, last.y, last.z]);
+    }
+    out
+}
+
+/// Circumradius of three points in the plane; infinite when collinear.
+fn circumradius(a: (f64, f64), b: (f64, f64), c: (f64, f64)) -> f64 {
+    let ab = (b.0 - a.0).hypot(b.1 - a.1);
+    let bc = (c.0 - b.0).hypot(c.1 - b.1);
+    let ca = (a.0 - c.0).hypot(a.1 - c.1);
+    let cross = ((b.0 - a.0) * (c.1 - a.1) - (b.1 - a.1) * (c.0 - a.0)).abs();
+    if cross < 1e-9 * ab.max(bc).max(ca).powi(2) {
+        f64::INFINITY
+    } else {
+        ab * bc * ca / (2.0 * cross)
+    }
+}
+
+/// Checks a route against the aircraft's limits, independently of the planner that made it.
+pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -> Flyability {
+    let s = &route.samples;
+    let mut f = Flyability {
+        flyable: true,
+        min_clearance_m: f64::INFINITY,
+        min_turn_radius_m: f64::INFINITY,
+        max_climb_deg: 0.0,
+        max_dive_deg: 0.0,
+        max_altitude_step_m: 0.0,
+        leaves_map: false,
+        worst_violation: None,
+    };
+    if s.is_empty() {
+        f.flyable = false;
+        f.worst_violation = Some("empty route");
+        return f;
+    }
+    let step = terrain.cell_size() / 4.0;
+    // Clearance along every chord, and climb angles.
+    for w in s.windows(2) {
+        let d = horiz(&w[0], &w[1]);
+        let n = ((d / step).ceil() as usize).max(1);
+        for k in 0..=n {
+            let t = k as f64 / n as f64;
+            let x = w[0].x + t * (w[1].x - w[0].x);
+            let y = w[0].y + t * (w[1].y - w[0].y);
+            let z = w[0].z + t * (w[1].z - w[0].z);
+            match terrain.elevation_at(x, y) {
+                Some(g) => f.min_clearance_m = f.min_clearance_m.min(z - g),
+                None => f.leaves_map = true,
+            }
+        }
+        if d > 1e-6 {
+            let ang = (w[1].z - w[0].z).atan2(d).to_degrees();
+            f.max_climb_deg = f.max_climb_deg.max(ang);
+            f.max_dive_deg = f.max_dive_deg.max(-ang);
+        }
+    }
+    // Turn radius from consecutive triples, skipping near-duplicate samples. Routes promise
+    // samples at most half a cell apart; longer segments are split so that a sharp corner
+    // between two long straight legs is seen as the corner it is.
+    let max_gap = terrain.cell_size() / 2.0;
+    let mut pts: Vec<(f64, f64)> = Vec::with_capacity(s.len());
+    for p in s {
+        if let Some(&q) = pts.last() {
+            let d = (p.x - q.0).hypot(p.y - q.1);
+            if d <= 0.5 {
+                continue;
+            }
+            let n = (d / max_gap).ceil() as usize;
+            for k in 1..n {
+                let t = k as f64 / n as f64;
+                pts.push((q.0 + t * (p.x - q.0), q.1 + t * (p.y - q.1)));
+            }
+        }
+        pts.push((p.x, p.y));
+    }
+    for w in pts.windows(3) {
+        f.min_turn_radius_m = f.min_turn_radius_m.min(circumradius(w[0], w[1], w[2]));
+    }
+    for w in route.waypoints.windows(2) {
+        f.max_altitude_step_m = f.max_altitude_step_m.max((w[1][2] - w[0][2]).abs());
+    }
+    let r = aircraft.turn_radius_m();
+    let checks: [(bool, &'static str); 6] = [
+        (f.leaves_map, "leaves the map or crosses no-fly cells"),
+        (
+            f.min_clearance_m < aircraft.safety_margin_m - CLEARANCE_TOLERANCE_M,
+            "clearance below the safety margin",
+        ),
+        (
+            f.min_turn_radius_m < r * (1.0 - TURN_RADIUS_TOLERANCE),
+            "turns tighter than the minimum turning radius",
+        ),
+        (
+            f.max_climb_deg > aircraft.max_climb_deg + ANGLE_TOLERANCE_DEG,
+            "climbs steeper than the maximum climb angle",
+        ),
+        (
+            f.max_dive_deg > aircraft.max_dive_deg + ANGLE_TOLERANCE_DEG,
+            "dives steeper than the maximum dive angle",
+        ),
+        (
+            f.max_altitude_step_m > aircraft.max_altitude_step_m + 1e-6,
+            "altitude change between waypoints exceeds h_max",
+        ),
+    ];
+    for (bad, what) in checks {
+        if bad {
+            f.flyable = false;
+            f.worst_violation.get_or_insert(what);
+        }
+    }
+    f
+}
+
+/// Computes all metrics of a route.
+pub fn evaluate(
+    route: &Route,
+    terrain: &Terrain,
+    valleys: &ValleyMap,
+    aircraft: &Aircraft,
+) -> Metrics {
+    let pts = resample(route, RESAMPLE_M);
+    let n = pts.len().max(1) as f64;
+    let mut z_sum = 0.0;
+    let mut g_sum = 0.0;
+    let mut g_n = 0usize;
+    for p in &pts {
+        z_sum += p[2];
+        if let Some(g) = terrain.elevation_at(p[0], p[1]) {
+            g_sum += g;
+            g_n += 1;
+        }
+    }
+    let length_m = route
+        .samples
+        .windows(2)
+        .map(|w| {
+            ((w[1].x - w[0].x).powi(2) + (w[1].y - w[0].y).powi(2) + (w[1].z - w[0].z).powi(2))
+                .sqrt()
+        })
+        .sum();
+    let mean_terrain = if g_n > 0 {
+        g_sum / g_n as f64
+    } else {
+        f64::NAN
+    };
+    Metrics {
+        avg_elevation_m: z_sum / n,
+        mean_terrain_m: mean_terrain,
+        mean_agl_m: z_sum / n - mean_terrain,
+        length_m,
+        valley_deviation_m: valleys.mean_deviation(pts.iter().map(|p| (p[0], p[1]))),
+        plan_time_s: route.stats.plan_time_s,
+        preprocess_time_s: route.stats.preprocess_time_s,
+        expanded_nodes: route.stats.expanded,
+        flyability: check_flyability(route, terrain, aircraft),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use crate::plan::{RouteSample, SearchStats};
+
+    fn route_from(points: &[(f64, f64, f64)], terrain: &Terrain) -> Route {
+        let mut s = 0.0;
+        let mut samples: Vec<RouteSample> = Vec::new();
+        for (i, &(x, y, z)) in points.iter().enumerate() {
+            if i > 0 {
+                let p = points[i - 1];
+                s += (x - p.0).hypot(y - p.1);
+            }
+            let g = terrain.elevation_at(x, y).unwrap_or(f64::NAN);
+            samples.push(RouteSample {
+                x,
+                y,
+                z,
+                heading: 0.0,
+                pitch: 0.0,
+                terrain: g,
+                agl: z - g,
+                s,
+            });
+        }
+        Route {
+            planner: "test".into(),
+            waypoints: points.iter().map(|p| [p.0, p.1, p.2]).collect(),
+            samples,
+            stats: SearchStats::default(),
+        }
+    }
+
+    #[test]
+    fn straight_level_route_metrics() {
+        let t = Terrain::from_fn(100, 10, 10.0, "flat", |_, _| 100.0).unwrap();
+        let vm = ValleyMap::from_mask(
+            &t,
+            Grid::from_fn(100, 10, |_, r| r == 5),
+            Grid::new(100, 10, 0.0),
+            "t",
+        );
+        let r = route_from(
+            &[
+                (5.0, 45.0, 200.0),
+                (505.0, 45.0, 200.0),
+                (995.0, 45.0, 200.0),
+            ],
+            &t,
+        );
+        let m = evaluate(&r, &t, &vm, &Aircraft::default());
+        assert!((m.length_m - 990.0).abs() < 1e-9);
+        assert!((m.avg_elevation_m - 200.0).abs() < 1e-9);
+        assert!((m.mean_agl_m - 100.0).abs() < 1e-9);
+        assert!(m.valley_deviation_m < 1e-9, "{}", m.valley_deviation_m);
+        assert!(m.flyability.flyable, "{:?}", m.flyability);
+    }
+
+    #[test]
+    fn checker_flags_each_violation() {
+        let t = Terrain::from_fn(100, 100, 10.0, "flat", |_, _| 100.0).unwrap();
+        let a = Aircraft::default();
+        // Right-angle corner: turn radius violation.
+        let r = route_from(
+            &[
+                (100.0, 100.0, 200.0),
+                (300.0, 100.0, 200.0),
+                (300.0, 300.0, 200.0),
+            ],
+            &t,
+        );
+        let f = check_flyability(&r, &t, &a);
+        assert!(!f.flyable && f.min_turn_radius_m < 120.0);
+        // Too low.
+        let r = route_from(&[(100.0, 100.0, 120.0), (300.0, 100.0, 120.0)], &t);
+        assert_eq!(
+            check_flyability(&r, &t, &a).worst_violation,
+            Some("clearance below the safety margin")
+        );
+        // Too steep.
+        let r = route_from(&[(100.0, 100.0, 200.0), (200.0, 100.0, 250.0)], &t);
+        assert!(!check_flyability(&r, &t, &a).flyable);
+        // Off the map.
+        let r = route_from(&[(100.0, 100.0, 200.0), (1200.0, 100.0, 200.0)], &t);
+        assert!(check_flyability(&r, &t, &a).leaves_map);
+    }
+
+    #[test]
+    fn circumradius_of_a_circle() {
+        let r = 120.0;
+        let p = |a: f64| (r * a.cos(), r * a.sin());
+        assert!((circumradius(p(0.0), p(0.1), p(0.2)) - r).abs() < 1e-6);
+        assert!(circumradius((0.0, 0.0), (1.0, 0.0), (2.0, 0.0)).is_infinite());
+    }
+}

@@ -1,0 +1,1 @@
+//! Pictures: 2D map, 3D perspective view and elevation profile (PNG).

@@ -1,0 +1,291 @@
+//! The metric workspace: a north-up grid in metres with bilinear sampling, lat/lon conversions
+//! and a no-fly mask for nodata.
+//!
+//! # Frame
+//! Workspace coordinates `(x, y)` are metres east and north of the **south-west outer corner**
+//! of the grid. Cell `(col, row)` (row 0 = north) has its centre at
+//! `x = (col + 0.5) * cell_size`, `y = (height - row - 0.5) * cell_size`. The CRS coordinates of a
+//! workspace point are `(origin_e + x, origin_n + y)` in [`Terrain::crs`] (projected, metres).
+//! Headings are compass bearings in radians: 0 = north, π/2 = east; direction `(sin ψ, cos ψ)`.
+
+use serde::Serialize;
+
+use crate::grid::{Crs, CrsError, Grid};
+
+/// Counts from the nodata policy, reported to the user.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct NodataReport {
+    /// Nodata cells in the source DEM (inside the workspace).
+    pub source_nodata_cells: usize,
+    /// Void regions (4-connected components) found.
+    pub void_regions: usize,
+    /// Cells filled by interpolation (small voids).
+    pub filled_cells: usize,
+    /// Cells left as no-fly (large voids, or outside the source raster).
+    pub no_fly_cells: usize,
+}
+
+/// The metric terrain workspace. Elevation `NaN` marks no-fly cells.
+#[derive(Debug, Clone)]
+pub struct Terrain {
+    elevation: Grid<f32>,
+    cell_size: f64,
+    origin_e: f64,
+    origin_n: f64,
+    crs: Crs,
+    /// What the nodata policy did.
+    pub nodata: NodataReport,
+    /// A short name for reports (usually the DEM file stem).
+    pub name: String,
+}
+
+/// Errors from building or querying a workspace.
+#[derive(Debug, thiserror::Error)]
+pub enum TerrainError {
+    /// A parameter is out of range.
+    #[error("invalid terrain parameter: {0}")]
+    InvalidParameter(String),
+    /// The workspace CRS must be projected in metres.
+    #[error("workspace CRS {0} is geographic; a workspace needs a projected CRS in metres")]
+    GeographicCrs(String),
+    /// Coordinate transformation failed.
+    #[error(transparent)]
+    Crs(#[from] CrsError),
+    /// The requested crop does not overlap the data.
+    #[error("crop {0} does not overlap the DEM")]
+    EmptyCrop(String),
+    /// Every cell of the workspace is nodata.
+    #[error("the workspace has no valid elevation (all nodata)")]
+    AllNodata,
+}
+
+impl Terrain {
+    /// Wraps a metric grid. `origin_e`, `origin_n` are the CRS coordinates of the SW outer corner.
+    pub fn from_grid(
+        elevation: Grid<f32>,
+        cell_size: f64,
+        origin_e: f64,
+        origin_n: f64,
+        crs: Crs,
+        name: impl Into<String>,
+    ) -> Result<Self, TerrainError> {
+        if !(cell_size.is_finite() && cell_size > 0.0) {
+            return Err(TerrainError::InvalidParameter(format!(
+                "cell size must be a positive number of metres, got {cell_size}"
+            )));
+        }
+        if elevation.width() < 2 || elevation.height() < 2 {
+            return Err(TerrainError::InvalidParameter(format!(
+                "workspace must be at least 2x2 cells, got {}x{}",
+                elevation.width(),
+                elevation.height()
+            )));
+        }
+        if crs.is_geographic() {
+            return Err(TerrainError::GeographicCrs(crs.to_string()));
+        }
+        if elevation.data().iter().all(|v| v.is_nan()) {
+            return Err(TerrainError::AllNodata);
+        }
+        let source_nodata_cells = elevation.data().iter().filter(|v| v.is_nan()).count();
+        Ok(Self {
+            elevation,
+            cell_size,
+            origin_e,
+            origin_n,
+            crs,
+            nodata: NodataReport {
+                source_nodata_cells,
+                no_fly_cells: source_nodata_cells,
+                ..NodataReport::default()
+            },
+            name: name.into(),
+        })
+    }
+
+    /// A workspace from an analytic surface `z = f(x, y)` in a local frame (UTM zone 31N at
+    /// 500 km E, 0 N, i.e. 3°E on the equator), for tests and examples.
+    pub fn from_fn(
+        width: usize,
+        height: usize,
+        cell_size: f64,
+        name: &str,
+        f: impl Fn(f64, f64) -> f64,
+    ) -> Result<Self, TerrainError> {
+        let grid = Grid::from_fn(width, height, |c, r| {
+            let x = (c as f64 + 0.5) * cell_size;
+            let y = (height as f64 - r as f64 - 0.5) * cell_size;
+            f(x, y) as f32
+        });
+        Self::from_grid(grid, cell_size, 500_000.0, 0.0, Crs::utm(31, true)?, name)
+    }
+
+    /// The elevation grid (metres; `NaN` = no-fly), row 0 north.
+    #[inline]
+    pub fn elevation(&self) -> &Grid<f32> {
+        &self.elevation
+    }
+
+    /// Replaces the elevation grid (same size), e.g. after filling voids.
+    #[allow(dead_code)] // used by the nodata filler
+    pub(crate) fn elevation_mut(&mut self) -> &mut Grid<f32> {
+        &mut self.elevation
+    }
+
+    /// Cell size in metres (square cells).
+    #[inline]
+    pub fn cell_size(&self) -> f64 {
+        self.cell_size
+    }
+
+    /// Columns.
+    #[inline]
+    pub fn width(&self) -> usize {
+        self.elevation.width()
+    }
+
+    /// Rows.
+    #[inline]
+    pub fn height(&self) -> usize {
+        self.elevation.height()
+    }
+
+    /// Extent in metres `(width_m, height_m)`.
+    pub fn extent(&self) -> (f64, f64) {
+        (
+            self.width() as f64 * self.cell_size,
+            self.height() as f64 * self.cell_size,
+        )
+    }
+
+    /// The workspace CRS (projected, metres).
+    pub fn crs(&self) -> &Crs {
+        &self.crs
+    }
+
+    /// CRS coordinates of the SW outer corner.
+    pub fn origin(&self) -> (f64, f64) {
+        (self.origin_e, self.origin_n)
+    }
+
+    /// True when `(x, y)` lies inside the outer extent.
+    #[inline]
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        let (w, h) = self.extent();
+        x >= 0.0 && y >= 0.0 && x <= w && y <= h
+    }
+
+    /// Fractional cell coordinates `(col, row)` of the cell-centre lattice for `(x, y)`:
+    /// integer values are cell centres.
+    #[inline]
+    pub fn to_cell(&self, x: f64, y: f64) -> (f64, f64) {
+        (
+            x / self.cell_size - 0.5,
+            self.height() as f64 - 0.5 - y / self.cell_size,
+        )
+    }
+
+    /// Workspace `(x, y)` of the centre of cell `(col, row)`.
+    #[inline]
+    pub fn cell_center(&self, col: usize, row: usize) -> (f64, f64) {
+        (
+            (col as f64 + 0.5) * self.cell_size,
+            (self.height() as f64 - row as f64 - 0.5) * self.cell_size,
+        )
+    }
+
+    /// The cell containing `(x, y)`, or `None` outside.
+    #[inline]
+    pub fn cell_of(&self, x: f64, y: f64) -> Option<(usize, usize)> {
+        if !self.contains(x, y) {
+            return None;
+        }
+        let c = ((x / self.cell_size) as usize).min(self.width() - 1);
+        let r = ((self.height() as f64 - y / self.cell_size) as usize).min(self.height() - 1);
+        Some((c, r))
+    }
+
+    /// Bilinear elevation at `(x, y)` in metres; `None` outside the extent or next to a no-fly
+    /// cell. Within half a cell of the border the edge cells are extended (clamped).
+    #[inline]
+    pub fn elevation_at(&self, x: f64, y: f64) -> Option<f64> {
+        if !self.contains(x, y) {
+            return None;
+        }
+        let (fc, fr) = self.to_cell(x, y);
+        let w = self.width();
+        let h = self.height();
+        let fc = fc.clamp(0.0, (w - 1) as f64);
+        let fr = fr.clamp(0.0, (h - 1) as f64);
+        let c0 = (fc as usize).min(w - 2);
+        let r0 = (fr as usize).min(h - 2);
+        let tx = fc - c0 as f64;
+        let ty = fr - r0 as f64;
+        let d = self.elevation.data();
+        let i = r0 * w + c0;
+        let (a, b, c, e) = (d[i], d[i + 1], d[i + w], d[i + w + 1]);
+        let v = (1.0 - ty) * ((1.0 - tx) * f64::from(a) + tx * f64::from(b))
+            + ty * ((1.0 - tx) * f64::from(c) + tx * f64::from(e));
+        v.is_finite().then_some(v)
+    }
+
+    /// True when `(x, y)` is inside and over valid (not no-fly) terrain.
+    #[inline]
+    pub fn is_flyable(&self, x: f64, y: f64) -> bool {
+        self.elevation_at(x, y).is_some()
+    }
+
+    /// Workspace `(x, y)` to WGS 84 `(lat, lon)` degrees.
+    pub fn to_latlon(&self, x: f64, y: f64) -> Result<(f64, f64), CrsError> {
+        let (lon, lat) = self.crs.to_lonlat(self.origin_e + x, self.origin_n + y)?;
+        Ok((lat, lon))
+    }
+
+    /// WGS 84 `(lat, lon)` degrees to workspace `(x, y)` metres (may lie outside the extent).
+    pub fn from_latlon(&self, lat: f64, lon: f64) -> Result<(f64, f64), CrsError> {
+        let (e, n) = self.crs.from_lonlat(lon, lat)?;
+        Ok((e - self.origin_e, n - self.origin_n))
+    }
+
+    /// Minimum and maximum valid elevation.
+    pub fn elevation_range(&self) -> (f64, f64) {
+        let mut lo = f64::INFINITY;
+        let mut hi = f64::NEG_INFINITY;
+        for &v in self.elevation.data() {
+            if v.is_finite() {
+                lo = lo.min(f64::from(v));
+                hi = hi.max(f64::from(v));
+            }
+        }
+        (lo, hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bilinear_is_exact_on_planes_and_none_outside() {
+        let t = Terrain::from_fn(20, 10, 30.0, "plane", |x, y| 100.0 + 0.1 * x - 0.2 * y).unwrap();
+        for &(x, y) in &[(15.0, 15.0), (123.4, 200.1), (585.0, 285.0)] {
+            let z = t.elevation_at(x, y).unwrap();
+            assert!(
+                (z - (100.0 + 0.1 * x - 0.2 * y)).abs() < 1e-3,
+                "{x} {y} {z}"
+            );
+        }
+        assert!(t.elevation_at(-1.0, 5.0).is_none());
+        assert!(t.elevation_at(5.0, 301.0).is_none());
+        assert_eq!(t.cell_of(0.0, 299.0), Some((0, 0)));
+        assert_eq!(t.cell_of(599.9, 0.1), Some((19, 9)));
+    }
+
+    #[test]
+    fn latlon_round_trip() {
+        let t = Terrain::from_fn(10, 10, 100.0, "p", |_, _| 0.0).unwrap();
+        let (lat, lon) = t.to_latlon(500.0, 500.0).unwrap();
+        let (x, y) = t.from_latlon(lat, lon).unwrap();
+        assert!((x - 500.0).abs() < 1e-6 && (y - 500.0).abs() < 1e-6);
+    }
+}

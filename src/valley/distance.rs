@@ -1,0 +1,156 @@
+//! Exact Euclidean distance transform (Felzenszwalb & Huttenlocher 2012, "Distance Transforms of
+//! Sampled Functions") with the feature transform (index of the nearest feature cell).
+//!
+//! Two separable passes of the 1D lower-envelope-of-parabolas algorithm: columns, then rows.
+//! O(n) in the number of cells; distances in metres for square cells of `cell_size`.
+
+use rayon::prelude::*;
+
+use crate::grid::Grid;
+
+const FAR: f64 = 1e20;
+
+/// 1D squared-distance transform of `f` (sampled at unit spacing) into `d`, with the index of the
+/// minimising sample in `arg`. `v`, `z` are scratch of length n and n+1.
+fn dt1d(f: &[f64], d: &mut [f64], arg: &mut [usize], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    let inter = |q: usize, p: usize| {
+        ((f[q] + (q * q) as f64) - (f[p] + (p * p) as f64)) / (2.0 * (q as f64 - p as f64))
+    };
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for q in 1..n {
+        let mut s = inter(q, v[k]);
+        // z[0] is -inf, so this stops at k = 0 at the latest.
+        while s <= z[k] {
+            k -= 1;
+            s = inter(q, v[k]);
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for q in 0..n {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let p = v[k];
+        let dq = q as f64 - p as f64;
+        d[q] = dq * dq + f[p];
+        arg[q] = p;
+    }
+}
+
+/// Distance (metres) from every cell to the nearest `true` cell, and the linear index of that cell
+/// (`u32::MAX` and `f32::INFINITY` when the mask is empty).
+pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
+    let w = mask.width();
+    let h = mask.height();
+    if !mask.data().iter().any(|&m| m) {
+        return (Grid::new(w, h, f32::INFINITY), Grid::new(w, h, u32::MAX));
+    }
+    // Pass 1: along each column (in squared cells), remembering the row of the nearest feature.
+    let mut col_d = vec![0.0f64; w * h]; // column-major: [c * h + r]
+    let mut col_arg = vec![0usize; w * h];
+    col_d
+        .par_chunks_mut(h)
+        .zip(col_arg.par_chunks_mut(h))
+        .enumerate()
+        .for_each_init(
+            || (vec![0.0; h], vec![0usize; h], vec![0.0; h + 1]),
+            |(f, v, z), (c, (d, arg))| {
+                for (r, fr) in f.iter_mut().enumerate() {
+                    *fr = if *mask.at(c, r) { 0.0 } else { FAR };
+                }
+                dt1d(f, d, arg, v, z);
+            },
+        );
+    // Pass 2: along each row over the column results.
+    let mut dist = vec![0.0f32; w * h];
+    let mut near = vec![u32::MAX; w * h];
+    dist.par_chunks_mut(w)
+        .zip(near.par_chunks_mut(w))
+        .enumerate()
+        .for_each_init(
+            || {
+                (
+                    vec![0.0; w],
+                    vec![0.0; w],
+                    vec![0usize; w],
+                    vec![0usize; w],
+                    vec![0.0; w + 1],
+                )
+            },
+            |(f, d, arg, v, z), (r, (out_d, out_n))| {
+                for (c, fc) in f.iter_mut().enumerate() {
+                    *fc = col_d[c * h + r];
+                }
+                dt1d(f, d, arg, v, z);
+                for c in 0..w {
+                    let fc = arg[c];
+                    let fr = col_arg[fc * h + r];
+                    if d[c] >= FAR {
+                        out_d[c] = f32::INFINITY;
+                    } else {
+                        out_d[c] = (d[c].sqrt() * cell_size) as f32;
+                        out_n[c] = (fr * w + fc) as u32;
+                    }
+                }
+            },
+        );
+    (
+        Grid::from_vec(w, h, dist).expect("size"),
+        Grid::from_vec(w, h, near).expect("size"),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_brute_force() {
+        let w = 37;
+        let h = 23;
+        let mut state = 12345u64;
+        let mask = Grid::from_fn(w, h, |_, _| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) % 29 == 0
+        });
+        let feats: Vec<(usize, usize)> = (0..w * h)
+            .filter(|&i| mask.data()[i])
+            .map(|i| mask.col_row(i))
+            .collect();
+        let (d, n) = edt(&mask, 2.0);
+        for r in 0..h {
+            for c in 0..w {
+                let best = feats
+                    .iter()
+                    .map(|&(fc, fr)| {
+                        (((fc as f64 - c as f64).powi(2) + (fr as f64 - r as f64).powi(2)).sqrt())
+                            * 2.0
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                assert!((f64::from(*d.at(c, r)) - best).abs() < 1e-3, "({c},{r})");
+                let (fc, fr) = mask.col_row(*n.at(c, r) as usize);
+                assert!(*mask.at(fc, fr));
+                let dn =
+                    ((fc as f64 - c as f64).powi(2) + (fr as f64 - r as f64).powi(2)).sqrt() * 2.0;
+                assert!((dn - best).abs() < 1e-3);
+            }
+        }
+    }
+
+    #[test]
+    fn empty_mask_is_infinite() {
+        let (d, n) = edt(&Grid::new(4, 3, false), 1.0);
+        assert!(d.data().iter().all(|v| v.is_infinite()));
+        assert!(n.data().iter().all(|&v| v == u32::MAX));
+    }
+}

@@ -1,0 +1,3 @@
+//! Integration test modules.
+
+pub mod common;
