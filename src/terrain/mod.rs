@@ -8,6 +8,10 @@
 //! workspace point are `(origin_e + x, origin_n + y)` in [`Terrain::crs`] (projected, metres).
 //! Headings are compass bearings in radians: 0 = north, π/2 = east; direction `(sin ψ, cos ψ)`.
 
+pub mod hillshade;
+
+pub use hillshade::hillshade;
+
 use serde::Serialize;
 
 use crate::grid::{Crs, CrsError, Grid};

@@ -1,0 +1,102 @@
+//! A plain RGB8 canvas with PNG output.
+
+use std::io::BufWriter;
+use std::path::Path;
+
+/// An sRGB colour.
+pub type Rgb = [u8; 3];
+
+/// An RGB8 image, row 0 at the top.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Image {
+    width: usize,
+    height: usize,
+    pixels: Vec<Rgb>,
+}
+
+impl Image {
+    /// A `width` x `height` image filled with `background`.
+    pub fn new(width: usize, height: usize, background: Rgb) -> Self {
+        Self {
+            width,
+            height,
+            pixels: vec![background; width * height],
+        }
+    }
+
+    /// Width in pixels.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Height in pixels.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// The pixel at `(x, y)`, or `None` outside.
+    pub fn get(&self, x: usize, y: usize) -> Option<Rgb> {
+        (x < self.width && y < self.height).then(|| self.pixels[y * self.width + x])
+    }
+
+    /// Sets a pixel; coordinates outside the image are ignored.
+    #[inline]
+    pub fn put(&mut self, x: i64, y: i64, c: Rgb) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            self.pixels[y as usize * self.width + x as usize] = c;
+        }
+    }
+
+    /// Blends `c` over the pixel with opacity `alpha` in [0, 1].
+    #[inline]
+    pub fn blend(&mut self, x: i64, y: i64, c: Rgb, alpha: f64) {
+        if x >= 0 && y >= 0 && (x as usize) < self.width && (y as usize) < self.height {
+            let p = &mut self.pixels[y as usize * self.width + x as usize];
+            let a = alpha.clamp(0.0, 1.0);
+            for k in 0..3 {
+                p[k] = (f64::from(p[k]) * (1.0 - a) + f64::from(c[k]) * a).round() as u8;
+            }
+        }
+    }
+
+    /// All pixels, row-major.
+    pub fn pixels(&self) -> &[Rgb] {
+        &self.pixels
+    }
+
+    /// Writes the image as an 8-bit RGB PNG.
+    pub fn save_png(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
+        let file = std::fs::File::create(path.as_ref())?;
+        let mut enc =
+            png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
+        enc.set_color(png::ColorType::Rgb);
+        enc.set_depth(png::BitDepth::Eight);
+        let mut w = enc.write_header().map_err(std::io::Error::other)?;
+        let flat: Vec<u8> = self.pixels.iter().flatten().copied().collect();
+        w.write_image_data(&flat).map_err(std::io::Error::other)?;
+        w.finish().map_err(std::io::Error::other)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn png_round_trip() {
+        let mut img = Image::new(7, 5, [10, 20, 30]);
+        img.put(3, 2, [255, 0, 0]);
+        img.put(-1, 99, [1, 1, 1]);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("a.png");
+        img.save_png(&p).unwrap();
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&p).unwrap()));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        let info = r.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (7, 5));
+        let i = (2 * 7 + 3) * 3;
+        assert_eq!(&buf[i..i + 3], &[255, 0, 0]);
+        assert_eq!(&buf[0..3], &[10, 20, 30]);
+    }
+}
