@@ -8,7 +8,10 @@
 //! workspace point are `(origin_e + x, origin_n + y)` in [`Terrain::crs`] (projected, metres).
 //! Headings are compass bearings in radians: 0 = north, π/2 = east; direction `(sin ψ, cos ψ)`.
 
+pub mod build;
 pub mod hillshade;
+
+pub use build::{Crop, NodataPolicy, TerrainParams};
 
 pub use hillshade::hillshade;
 
