@@ -1,14 +1,200 @@
-//! `thalweg compare`.
+//! `thalweg compare SCENARIO [--repeat N] [--out DIR] [--planners a,b,c]`: runs every planner
+//! on every start–goal pair of a scenario and writes, into DIR, per pair a table
+//! (`<pair>.md`, `.csv`, `.json`), each route (`routes/<pair>-<planner>.kml` and `.csv`) and a
+//! combined summary (`summary.md`, `summary.csv`, `summary.json`).
+//!
+//! Two functions connect the command to the planners and the valley detector:
+//! [`planners_by_name`] and [`build_valleys`].
 
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Instant;
 
-use super::Ctx;
+use anyhow::{Context, bail};
+use thalweg::dem::{self, OpenOptions};
+use thalweg::experiment::{NamedProblem, PairTable, Scenario, Summary, run_matrix};
+use thalweg::export::{self, GeoRoute};
+use thalweg::plan::Planner;
+use thalweg::progress::Progress;
+use thalweg::terrain::Terrain;
+use thalweg::valley::ValleyMap;
+
+use super::progress::Bar;
+use super::{Ctx, EXIT_NO_ROUTE};
 
 /// Arguments of `thalweg compare`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Scenario file (TOML), e.g. scenarios/ws1-sangabriel.toml.
+    pub scenario: PathBuf,
+    /// Runs per planner and pair (overrides the scenario's `repeats`); times are medians.
+    #[arg(long, value_name = "N")]
+    pub repeat: Option<usize>,
+    /// Output folder (default: compare-<scenario name>).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Planners to run, comma-separated (default: the scenario's list).
+    #[arg(long, value_delimiter = ',', value_name = "a,b,c")]
+    pub planners: Option<Vec<String>>,
+    /// Folder with the DEM tiles (default: $THALWEG_DATA, else ../shared/dem).
+    #[arg(long, value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
+}
+
+/// The planners to run, by CLI name, with their scenario parameter tables.
+///
+/// INTEGRATOR: connect the planners here. Map each name (`hybrid-astar`, `dijkstra`,
+/// `dijkstra-valley`, `apf`, `trrt`) to its parameter struct, parsed from `params[name]` when
+/// present (e.g. `HybridAStarParams::deserialize(table.clone())`), and box it. Unknown names
+/// must stay an error naming the known ones.
+pub fn planners_by_name(
+    names: &[String],
+    params: &BTreeMap<String, toml::Table>,
+) -> anyhow::Result<Vec<Box<dyn Planner>>> {
+    let _ = params;
+    let planners: Vec<Box<dyn Planner>> = Vec::new();
+    if let Some(name) = names.first() {
+        bail!(
+            "planner '{name}' is not available in this build: no planners are connected to \
+             'thalweg compare' yet (see planners_by_name in src/cli/compare.rs)"
+        );
+    }
+    Ok(planners)
+}
+
+/// Builds the valley map of the workspace from the scenario's `[valley]` table.
+///
+/// INTEGRATOR: connect `valley::detect` here (parse `params` into the detector's parameter
+/// struct, run it with `progress`).
+pub fn build_valleys(
+    terrain: &Terrain,
+    params: &toml::Table,
+    progress: &mut dyn Progress,
+) -> anyhow::Result<ValleyMap> {
+    let _ = (terrain, params, progress);
+    bail!(
+        "valley detection is not available in this build: valley::detect is not connected to \
+         'thalweg compare' yet (see build_valleys in src/cli/compare.rs)"
+    )
+}
+
+/// File-name-safe version of a planner name.
+fn slug(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+    std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
+}
 
 /// Runs the command.
-pub fn run(_args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("'thalweg compare' is being built in this change")
+pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
+    let mut scenario = Scenario::load(&args.scenario)?;
+    if let Some(n) = args.repeat {
+        scenario.repeats = n;
+    }
+    if let Some(p) = &args.planners {
+        scenario.planners = p.iter().map(|s| s.trim().to_string()).collect();
+        scenario
+            .planner_params
+            .retain(|k, _| p.iter().any(|n| n.trim() == k));
+    }
+    scenario
+        .validate()
+        .context("after applying the command-line options")?;
+    // Planners first: a typo should not cost a DEM load.
+    let planners = planners_by_name(&scenario.planners, &scenario.planner_params)?;
+    let data_dir = args.data_dir.clone().unwrap_or_else(thalweg::data_dir);
+    let dem_path = scenario.dem_path(&data_dir);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("compare-{}", scenario.name)));
+    let mut bar = Bar::new(ctx.progress);
+
+    let t0 = Instant::now();
+    let dem = dem::open_with(
+        &dem_path,
+        &OpenOptions {
+            crs: scenario.crs()?,
+        },
+    )?;
+    let terrain = Terrain::from_dem(&dem, &scenario.terrain_params(), &mut bar)
+        .with_context(|| format!("{}: building the workspace", dem_path.display()))?;
+    drop(dem);
+    let terrain_time_s = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let valleys = build_valleys(&terrain, &scenario.valley, &mut bar)?;
+    let valley_time_s = t1.elapsed().as_secs_f64();
+
+    let problems = scenario
+        .pairs
+        .iter()
+        .map(|pair| {
+            Ok(NamedProblem {
+                name: pair.name.clone(),
+                distance_m: pair.distance_m(),
+                problem: scenario.problem(pair, &terrain, &valleys)?,
+            })
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?;
+
+    let t2 = Instant::now();
+    let results = run_matrix(&problems, &planners, scenario.repeats, &mut bar)?;
+    let matrix_time_s = t2.elapsed().as_secs_f64();
+
+    let routes_dir = out.join("routes");
+    std::fs::create_dir_all(&routes_dir)
+        .with_context(|| format!("{}: cannot create", routes_dir.display()))?;
+    let mut tables = Vec::with_capacity(results.len());
+    let mut every_pair_has_a_route = true;
+    for r in &results {
+        let table = PairTable::from_result(&scenario.name, scenario.repeats, r);
+        write(&out.join(format!("{}.md", r.pair)), &table.to_markdown())?;
+        write(&out.join(format!("{}.csv", r.pair)), &table.to_csv())?;
+        write(&out.join(format!("{}.json", r.pair)), &table.to_json())?;
+        every_pair_has_a_route &= r.runs.iter().any(|p| p.route().is_some());
+        for run in &r.runs {
+            if let (Some(route), Some(m)) = (run.route(), run.metrics()) {
+                let mut geo = GeoRoute::new(route, &terrain, &valleys, m)?;
+                geo.cruise_speed_mps = scenario.aircraft.airspeed_mps;
+                for ext in ["kml", "csv"] {
+                    let p = routes_dir.join(format!("{}-{}.{ext}", r.pair, slug(&run.planner)));
+                    export::write_route(&p, &geo)?;
+                }
+            }
+        }
+        tables.push(table);
+    }
+    let summary = Summary {
+        scenario: scenario.name.clone(),
+        dem: scenario.workspace.dem.clone(),
+        workspace_cells: (terrain.width(), terrain.height()),
+        cell_size_m: terrain.cell_size(),
+        terrain_time_s,
+        valley_time_s,
+        matrix_time_s,
+        tables,
+    };
+    let md = summary.to_markdown();
+    write(&out.join("summary.md"), &md)?;
+    write(&out.join("summary.csv"), &summary.to_csv())?;
+    write(&out.join("summary.json"), &summary.to_json())?;
+    print!("{md}");
+    println!("Wrote tables and routes to {}", out.display());
+    Ok(if every_pair_has_a_route {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_NO_ROUTE)
+    })
 }

@@ -1,3 +1,5 @@
 //! Integration test modules.
 
 pub mod common;
+pub mod experiment;
+pub mod export;

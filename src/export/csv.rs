@@ -1,0 +1,51 @@
+//! CSV writer: one row per dense route sample, with a header row:
+//!
+//! `distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m`
+//!
+//! Distances and altitudes in metres (2 decimals), angles in degrees (heading: compass,
+//! 0 = north, clockwise), lat/lon in WGS 84 degrees (7 decimals). A valley distance that is not
+//! finite (no valleys in the map) is written as an empty field.
+
+use std::io::{self, Write};
+
+use super::GeoRoute;
+
+/// The header row.
+pub const HEADER: &str =
+    "distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m";
+
+fn num(v: f64, decimals: usize) -> String {
+    if v.is_finite() {
+        format!("{v:.decimals$}")
+    } else {
+        String::new()
+    }
+}
+
+/// Writes `route` as CSV.
+pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
+    writeln!(w, "{HEADER}")?;
+    for p in &route.samples {
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{}",
+            num(p.s_m, 2),
+            num(p.lat_deg, 7),
+            num(p.lon_deg, 7),
+            num(p.alt_msl_m, 2),
+            num(p.terrain_m, 2),
+            num(p.agl_m, 2),
+            num(p.heading_deg, 2),
+            num(p.pitch_deg, 3),
+            num(p.valley_distance_m, 2)
+        )?;
+    }
+    Ok(())
+}
+
+/// The CSV text.
+pub fn to_string(route: &GeoRoute) -> String {
+    let mut buf = Vec::new();
+    write(&mut buf, route).expect("writing to memory cannot fail");
+    String::from_utf8(buf).expect("the writer emits UTF-8")
+}

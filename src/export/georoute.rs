@@ -1,0 +1,193 @@
+//! The geo-referenced route every writer feeds from: the planner's workspace-frame [`Route`]
+//! converted to WGS 84 latitude/longitude with altitudes above mean sea level, plus the
+//! per-sample quantities the exports report (height above ground, compass heading, pitch,
+//! distance along the route, distance to the nearest valley point).
+//!
+//! Units: degrees for latitude, longitude, heading (compass, 0 = north, clockwise, in [0, 360))
+//! and pitch (flight-path angle, positive climbing); metres for everything else. Altitudes are
+//! those of the route (MSL as given by the DEM's vertical datum; SRTM is EGM96 geoid heights).
+
+use serde::Serialize;
+
+use crate::grid::CrsError;
+use crate::metrics::Metrics;
+use crate::plan::Route;
+use crate::terrain::Terrain;
+use crate::valley::ValleyMap;
+
+/// One dense route sample in geographic coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GeoSample {
+    /// Horizontal distance from the start along the route (m).
+    pub s_m: f64,
+    /// WGS 84 latitude (degrees).
+    pub lat_deg: f64,
+    /// WGS 84 longitude (degrees).
+    pub lon_deg: f64,
+    /// Flight altitude above mean sea level (m).
+    pub alt_msl_m: f64,
+    /// Terrain elevation under the sample (m).
+    pub terrain_m: f64,
+    /// Height above ground (m).
+    pub agl_m: f64,
+    /// Compass heading of travel (degrees in [0, 360), 0 = north, clockwise).
+    pub heading_deg: f64,
+    /// Flight-path angle (degrees, positive climbing).
+    pub pitch_deg: f64,
+    /// Distance to the nearest valley point (m); `f64::INFINITY` when the map has no valleys.
+    pub valley_distance_m: f64,
+}
+
+/// One waypoint in geographic coordinates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct GeoWaypoint {
+    /// WGS 84 latitude (degrees).
+    pub lat_deg: f64,
+    /// WGS 84 longitude (degrees).
+    pub lon_deg: f64,
+    /// Altitude above mean sea level (m).
+    pub alt_msl_m: f64,
+    /// Terrain elevation under the waypoint (m); `NaN` when unknown (off the map / no-fly).
+    pub terrain_m: f64,
+}
+
+/// A route in WGS 84 with everything the writers need.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GeoRoute {
+    /// The planner that made it (its CLI name).
+    pub planner: String,
+    /// The workspace name (usually the DEM file stem).
+    pub workspace: String,
+    /// Dense samples, start to goal.
+    pub samples: Vec<GeoSample>,
+    /// The planner's waypoints (at least start and goal).
+    pub waypoints: Vec<GeoWaypoint>,
+    /// Metrics of the route.
+    pub metrics: Metrics,
+    /// Cruise speed written into autopilot missions (m/s); defaults to the default aircraft's.
+    pub cruise_speed_mps: f64,
+}
+
+/// Why a [`GeoRoute`] could not be built.
+#[derive(Debug, thiserror::Error)]
+pub enum GeoRouteError {
+    /// The route has no samples.
+    #[error("route from planner '{0}' has no samples")]
+    Empty(String),
+    /// A sample is not a finite number.
+    #[error("route from planner '{planner}' has a non-finite value at sample {index}")]
+    NonFinite {
+        /// The planner.
+        planner: String,
+        /// The sample index.
+        index: usize,
+    },
+    /// A workspace point could not be converted to latitude/longitude.
+    #[error("cannot convert the route to latitude/longitude: {0}")]
+    Crs(#[from] CrsError),
+}
+
+/// Compass heading (rad) to degrees in [0, 360).
+fn heading_deg(h: f64) -> f64 {
+    let d = h.to_degrees().rem_euclid(360.0);
+    // rem_euclid can return 360.0 for tiny negative inputs.
+    if d >= 360.0 { 0.0 } else { d }
+}
+
+impl GeoRoute {
+    /// Converts a route to geographic coordinates. Valley distances are exact distances to the
+    /// nearest valley point (as in the valley-deviation metric). When the route carries no
+    /// waypoints its first and last samples are used.
+    pub fn new(
+        route: &Route,
+        terrain: &Terrain,
+        valleys: &ValleyMap,
+        metrics: &Metrics,
+    ) -> Result<Self, GeoRouteError> {
+        if route.samples.is_empty() {
+            return Err(GeoRouteError::Empty(route.planner.clone()));
+        }
+        let mut samples = Vec::with_capacity(route.samples.len());
+        for (index, p) in route.samples.iter().enumerate() {
+            if ![p.x, p.y, p.z, p.heading, p.pitch, p.s]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                return Err(GeoRouteError::NonFinite {
+                    planner: route.planner.clone(),
+                    index,
+                });
+            }
+            let (lat, lon) = terrain.to_latlon(p.x, p.y)?;
+            let ground = terrain.elevation_at(p.x, p.y).unwrap_or(p.terrain);
+            samples.push(GeoSample {
+                s_m: p.s,
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_msl_m: p.z,
+                terrain_m: ground,
+                agl_m: p.z - ground,
+                heading_deg: heading_deg(p.heading),
+                pitch_deg: p.pitch.to_degrees(),
+                valley_distance_m: valleys.nearest(p.x, p.y).map_or(f64::INFINITY, |(_, d)| d),
+            });
+        }
+        let mut wps: Vec<[f64; 3]> = route.waypoints.clone();
+        if wps.is_empty() {
+            let (a, b) = (route.samples[0], route.samples[route.samples.len() - 1]);
+            wps = vec![[a.x, a.y, a.z], [b.x, b.y, b.z]];
+        }
+        let mut waypoints = Vec::with_capacity(wps.len());
+        for (index, w) in wps.iter().enumerate() {
+            if !w.iter().all(|v| v.is_finite()) {
+                return Err(GeoRouteError::NonFinite {
+                    planner: route.planner.clone(),
+                    index,
+                });
+            }
+            let (lat, lon) = terrain.to_latlon(w[0], w[1])?;
+            waypoints.push(GeoWaypoint {
+                lat_deg: lat,
+                lon_deg: lon,
+                alt_msl_m: w[2],
+                terrain_m: terrain.elevation_at(w[0], w[1]).unwrap_or(f64::NAN),
+            });
+        }
+        Ok(Self {
+            planner: route.planner.clone(),
+            workspace: terrain.name.clone(),
+            samples,
+            waypoints,
+            metrics: *metrics,
+            cruise_speed_mps: crate::plan::Aircraft::default().airspeed_mps,
+        })
+    }
+
+    /// The first sample (the start); `None` for a route with no samples.
+    pub fn start(&self) -> Option<&GeoSample> {
+        self.samples.first()
+    }
+
+    /// The last sample (the goal); `None` for a route with no samples.
+    pub fn goal(&self) -> Option<&GeoSample> {
+        self.samples.last()
+    }
+
+    /// Horizontal length of the route (m): the last sample's distance along the route.
+    pub fn horizontal_length_m(&self) -> f64 {
+        self.goal().map_or(0.0, |g| g.s_m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn headings_wrap_into_0_360() {
+        assert_eq!(heading_deg(0.0), 0.0);
+        assert!((heading_deg(-std::f64::consts::FRAC_PI_2) - 270.0).abs() < 1e-9);
+        assert!((heading_deg(5.0 * std::f64::consts::PI) - 180.0).abs() < 1e-9);
+        assert!(heading_deg(-1e-18) < 360.0);
+    }
+}
