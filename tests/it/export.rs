@@ -290,8 +290,9 @@ fn csv_parses_back_with_all_columns() {
     let (x0, y0) = t
         .from_latlon(rows[0][idx("lat_deg")], rows[0][idx("lon_deg")])
         .unwrap();
+    let want_y0 = 2000.0 + 150.0 * (300.0f64 / 1500.0).sin();
     assert!(
-        (x0 - 300.0).abs() < 0.05 && (y0 - 2000.0).abs() < 0.05,
+        (x0 - 300.0).abs() < 0.05 && (y0 - want_y0).abs() < 0.05,
         "{x0} {y0}"
     );
 }
