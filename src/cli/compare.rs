@@ -7,7 +7,7 @@
 //! [`planners_by_name`] and [`build_valleys`].
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -92,10 +92,6 @@ fn slug(s: &str) -> String {
         .collect()
 }
 
-fn write(path: &Path, text: &str) -> anyhow::Result<()> {
-    std::fs::write(path, text).with_context(|| format!("{}: cannot write", path.display()))
-}
-
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let mut scenario = Scenario::load(&args.scenario)?;
@@ -153,16 +149,13 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let results = run_matrix(&problems, &planners, scenario.repeats, &mut bar)?;
     let matrix_time_s = t2.elapsed().as_secs_f64();
 
+    let mut tables = Vec::with_capacity(results.len());
+    let mut every_pair_has_a_route = true;
     let routes_dir = out.join("routes");
     std::fs::create_dir_all(&routes_dir)
         .with_context(|| format!("{}: cannot create", routes_dir.display()))?;
-    let mut tables = Vec::with_capacity(results.len());
-    let mut every_pair_has_a_route = true;
     for r in &results {
-        let table = PairTable::from_result(&scenario.name, scenario.repeats, r);
-        write(&out.join(format!("{}.md", r.pair)), &table.to_markdown())?;
-        write(&out.join(format!("{}.csv", r.pair)), &table.to_csv())?;
-        write(&out.join(format!("{}.json", r.pair)), &table.to_json())?;
+        tables.push(PairTable::from_result(&scenario.name, scenario.repeats, r));
         every_pair_has_a_route &= r.runs.iter().any(|p| p.route().is_some());
         for run in &r.runs {
             if let (Some(route), Some(m)) = (run.route(), run.metrics()) {
@@ -174,7 +167,6 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 }
             }
         }
-        tables.push(table);
     }
     let summary = Summary {
         scenario: scenario.name.clone(),
@@ -186,10 +178,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         matrix_time_s,
         tables,
     };
+    summary
+        .write_dir(&out)
+        .with_context(|| format!("{}: cannot write the tables", out.display()))?;
     let md = summary.to_markdown();
-    write(&out.join("summary.md"), &md)?;
-    write(&out.join("summary.csv"), &summary.to_csv())?;
-    write(&out.join("summary.json"), &summary.to_json())?;
     print!("{md}");
     println!("Wrote tables and routes to {}", out.display());
     Ok(if every_pair_has_a_route {

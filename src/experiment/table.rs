@@ -4,6 +4,8 @@
 //! and JSON. A planner that found no route appears as a row whose outcome (e.g.
 //! `no route: …`, `stuck in a local minimum: …`) stands in for the numbers.
 
+use std::path::{Path, PathBuf};
+
 use serde::Serialize;
 
 use super::runner::{Outcome, PairResult};
@@ -256,6 +258,29 @@ impl Summary {
     /// Pretty JSON.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("summaries serialise")
+    }
+
+    /// Writes every table into `dir` (created if needed): `<pair>.md`, `<pair>.csv`,
+    /// `<pair>.json` per pair and `summary.md`, `summary.csv`, `summary.json`. Returns the
+    /// files written.
+    pub fn write_dir(&self, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
+        std::fs::create_dir_all(dir)?;
+        let mut files = Vec::with_capacity(3 * self.tables.len() + 3);
+        let mut put = |name: String, text: String| -> std::io::Result<()> {
+            let p = dir.join(name);
+            std::fs::write(&p, text)?;
+            files.push(p);
+            Ok(())
+        };
+        for t in &self.tables {
+            put(format!("{}.md", t.pair), t.to_markdown())?;
+            put(format!("{}.csv", t.pair), t.to_csv())?;
+            put(format!("{}.json", t.pair), t.to_json())?;
+        }
+        put("summary.md".into(), self.to_markdown())?;
+        put("summary.csv".into(), self.to_csv())?;
+        put("summary.json".into(), self.to_json())?;
+        Ok(files)
     }
 }
 

@@ -33,6 +33,36 @@ fn tile_bounds(dem: &str) -> Option<(f64, f64, f64, f64)> {
 /// Checks every point of a scenario lies inside its tile with a margin of two 3" cells (or
 /// two 30 m cells for the projected San Gabriel tile).
 fn check_points_in_tile(s: &Scenario) {
+    if let Some(thalweg::experiment::CropSpec::BBox {
+        south,
+        west,
+        north,
+        east,
+    }) = s.workspace.crop
+    {
+        // The crop box must lie inside the tile too: check its corners like pair points.
+        let corners = Scenario {
+            pairs: [
+                ((south, west), (north, east)),
+                ((north, west), (south, east)),
+            ]
+            .into_iter()
+            .map(|(a, b)| thalweg::experiment::PairSpec {
+                name: "crop".into(),
+                start: thalweg::experiment::LatLon { lat: a.0, lon: a.1 },
+                goal: thalweg::experiment::LatLon { lat: b.0, lon: b.1 },
+                start_alt_m: None,
+                goal_alt_m: None,
+            })
+            .collect(),
+            workspace: thalweg::experiment::WorkspaceSpec {
+                crop: None,
+                ..s.workspace.clone()
+            },
+            ..s.clone()
+        };
+        check_points_in_tile(&corners);
+    }
     for p in &s.pairs {
         for q in [&p.start, &p.goal] {
             if let Some((south, west, north, east)) = tile_bounds(&s.workspace.dem) {
@@ -376,6 +406,23 @@ fn runner_runs_the_matrix_and_tables_show_failures() {
     assert!(md.contains("synthetic / east") && md.contains("synthetic / diagonal"));
     let v: serde_json::Value = serde_json::from_str(&summary.to_json()).unwrap();
     assert_eq!(v["tables"].as_array().unwrap().len(), 2);
+
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("nested/out");
+    let files = summary.write_dir(&out).unwrap();
+    assert_eq!(files.len(), 3 * 2 + 3);
+    for name in [
+        "east.md",
+        "east.csv",
+        "diagonal.json",
+        "summary.md",
+        "summary.csv",
+    ] {
+        assert!(out.join(name).is_file(), "{name} missing");
+    }
+    let back: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("east.json")).unwrap()).unwrap();
+    assert_eq!(back["rows"][1]["method"], "hopeless");
 }
 
 #[test]
