@@ -196,6 +196,8 @@ impl Planner for StraightLine {
         "straight"
     }
     fn plan(&self, p: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
+        // A planner's own phases must not reach the runner's sink (one bar for the matrix).
+        progress.start("straight line", 1);
         progress.note("flying straight");
         let t = p.terrain;
         let (ax, ay, _) =
@@ -233,6 +235,7 @@ impl Planner for StraightLine {
                 }
             })
             .collect();
+        progress.finish();
         Ok(Route {
             planner: self.name().into(),
             samples,
