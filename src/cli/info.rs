@@ -1,14 +1,166 @@
-//! `thalweg info`.
+//! `thalweg info`: describe a DEM file (format, size, sample type, CRS and where it came from,
+//! pixel convention, bounds native and lon/lat, cell size in metres, elevation statistics,
+//! nodata) as text or JSON.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
+
+use anyhow::Context;
+use serde::Serialize;
+use thalweg::dem::{self, CrsSource, DemFormat, OpenOptions, Summary};
+use thalweg::grid::{Crs, PixelIs};
 
 use super::Ctx;
 
 /// Arguments of `thalweg info`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// DEM file: GeoTIFF, SRTM .hgt, ESRI ASCII grid (.asc) or .npz.
+    pub file: PathBuf,
+    /// CRS for a raster that carries none (or to override a wrong one), e.g. EPSG:21781.
+    #[arg(long, value_name = "EPSG:N")]
+    pub crs: Option<String>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The JSON document printed by `thalweg info --json`.
+#[derive(Debug, Serialize)]
+struct Report {
+    file: String,
+    format: DemFormat,
+    sample_type: String,
+    width: usize,
+    height: usize,
+    crs: Option<String>,
+    crs_geographic: Option<bool>,
+    crs_source: CrsSource,
+    pixel_is: PixelIs,
+    geotransform: [f64; 6],
+    nodata_value: Option<f64>,
+    #[serde(flatten)]
+    summary: Summary,
+}
+
+fn fmt_bounds(b: (f64, f64, f64, f64), geographic: bool) -> String {
+    let p = if geographic { 6 } else { 3 };
+    format!(
+        "x {:.p$} .. {:.p$}, y {:.p$} .. {:.p$}",
+        b.0,
+        b.2,
+        b.1,
+        b.3,
+        p = p
+    )
+}
 
 /// Runs the command.
-pub fn run(_args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("'thalweg info' is being built in this change")
+pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
+    let crs = args
+        .crs
+        .as_deref()
+        .map(Crs::parse)
+        .transpose()
+        .with_context(|| format!("{}: --crs", args.file.display()))?;
+    let (dem, source) = dem::open_detailed(&args.file, &OpenOptions { crs })?;
+    let summary = dem.summary()?;
+    let geographic = dem.crs.as_ref().map(Crs::is_geographic);
+    let report = Report {
+        file: args.file.display().to_string(),
+        format: dem.format,
+        sample_type: dem.sample_type.clone(),
+        width: summary.width,
+        height: summary.height,
+        crs: dem.crs.as_ref().map(|c| c.to_string()),
+        crs_geographic: geographic,
+        crs_source: source,
+        pixel_is: dem.pixel_is,
+        geotransform: dem.transform.0,
+        nodata_value: dem.nodata.filter(|v| v.is_finite()),
+        summary,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let s = &report.summary;
+    let mut out = String::new();
+    let mut line = |k: &str, v: String| out.push_str(&format!("{k:<14}{v}\n"));
+    line("file", report.file.clone());
+    line("format", format!("{:?}", report.format));
+    line("sample type", report.sample_type.clone());
+    line(
+        "size",
+        format!(
+            "{} x {} cells ({} cols x {} rows)",
+            s.width, s.height, s.width, s.height
+        ),
+    );
+    let crs_text = match (&report.crs, &report.crs_source) {
+        (Some(c), CrsSource::File) => format!("{c} (from the file)"),
+        (Some(c), CrsSource::User) => format!("{c} (given with --crs)"),
+        (Some(c), CrsSource::Assumed { reason }) => format!("{c} (ASSUMED: {reason})"),
+        (None, _) => "none".into(),
+    };
+    line("crs", crs_text);
+    line(
+        "pixel is",
+        match report.pixel_is {
+            PixelIs::Area => "area (values are cell means; bounds are cell edges)".into(),
+            PixelIs::Point => {
+                "point (values are samples; bounds are half a cell beyond the outer samples)".into()
+            }
+        },
+    );
+    let geo = geographic.unwrap_or(false);
+    line("bounds", fmt_bounds(s.bounds, geo));
+    if let Some(b) = s.bounds_lonlat_deg {
+        line(
+            "bounds lonlat",
+            format!("lon {:.6} .. {:.6}, lat {:.6} .. {:.6}", b.0, b.2, b.1, b.3),
+        );
+    }
+    line(
+        "pixel size",
+        format!(
+            "{} x {} {}",
+            s.pixel_size.0,
+            s.pixel_size.1,
+            if geo { "deg" } else { "CRS units" }
+        ),
+    );
+    if let Some((ew, ns)) = s.cell_size_m {
+        line(
+            "cell size",
+            format!(
+                "{ew:.2} m E-W x {ns:.2} m N-S{}",
+                if geo { " (at the centre)" } else { "" }
+            ),
+        );
+    }
+    if let (Some(lo), Some(hi), Some(mean)) = (s.min_m, s.max_m, s.mean_m) {
+        line(
+            "elevation",
+            format!("min {lo} m, max {hi} m, mean {mean:.2} m"),
+        );
+    }
+    line(
+        "nodata value",
+        match dem.nodata {
+            Some(v) => format!("{v}"),
+            None => "none declared".into(),
+        },
+    );
+    let total = (s.width * s.height) as f64;
+    line(
+        "nodata cells",
+        format!(
+            "{} ({:.3} %)",
+            s.nodata_cells,
+            100.0 * s.nodata_cells as f64 / total.max(1.0)
+        ),
+    );
+    print!("{out}");
+    Ok(ExitCode::SUCCESS)
 }

@@ -4,6 +4,7 @@
 
 use std::path::Path;
 
+use super::read::{FileCrs, ReadResult};
 use super::{Dem, DemError, DemFormat};
 use crate::grid::{Crs, GeoTransform, Grid, PixelIs};
 
@@ -34,7 +35,7 @@ pub fn parse_name(stem: &str) -> Option<(i32, i32)> {
     Some((ns * lat, ew * lon))
 }
 
-pub(crate) fn read(path: &Path, bytes: &[u8]) -> Result<Dem, DemError> {
+pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
     let corrupt = |reason: String| DemError::Corrupt {
         path: path.to_path_buf(),
         reason,
@@ -70,16 +71,19 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> Result<Dem, DemError> {
         step,
         step,
     );
-    Ok(Dem {
-        elevation: Grid::from_vec(n, n, data).expect("size checked"),
+    let elevation =
+        Grid::from_vec(n, n, data).ok_or_else(|| corrupt("internal size mismatch".into()))?;
+    let dem = Dem {
+        elevation,
         transform,
-        crs: Some(Crs::wgs84()),
+        crs: None,
         nodata: Some(f64::from(VOID)),
         pixel_is: PixelIs::Point,
         format: DemFormat::Hgt,
         sample_type: "int16".into(),
         path: path.to_path_buf(),
-    })
+    };
+    Ok((dem, FileCrs::Known(Crs::wgs84())))
 }
 
 #[cfg(test)]

@@ -118,6 +118,38 @@ pub enum DemError {
         /// The CRS problem.
         source: CrsError,
     },
+    /// The file describes its CRS in a way thalweg cannot resolve to a known system (a
+    /// user-defined GeoTIFF CRS, a `.prj` without an EPSG authority).
+    #[error("{path}: cannot determine the CRS ({detail}); name it with --crs EPSG:<code>")]
+    UnreadableCrs {
+        /// The file.
+        path: PathBuf,
+        /// What the file says and why it is not enough.
+        detail: String,
+    },
+    /// Writing a raster failed.
+    #[error("{path}: cannot write: {reason}")]
+    Write {
+        /// The file being written.
+        path: PathBuf,
+        /// What went wrong.
+        reason: String,
+    },
+}
+
+/// Where the CRS of an opened [`Dem`] came from (see [`open_detailed`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum CrsSource {
+    /// Stated by the file (GeoKeys, `.prj`, or implied by the format as for SRTM `.hgt`).
+    File,
+    /// Named by the user ([`OpenOptions::crs`]).
+    User,
+    /// Not stated by the file; inferred by a documented heuristic.
+    Assumed {
+        /// Why the CRS was assumed, for the user.
+        reason: String,
+    },
 }
 
 /// The largest raster a reader will allocate, in cells (about 1.6 GB as `f32`).
@@ -138,8 +170,25 @@ pub fn open(path: impl AsRef<Path>) -> Result<Dem, DemError> {
 
 /// Opens a DEM with options (e.g. a CRS for a raster that carries none).
 pub fn open_with(path: impl AsRef<Path>, options: &OpenOptions) -> Result<Dem, DemError> {
+    read::open_with(path.as_ref(), options).map(|(dem, _)| dem)
+}
+
+/// Like [`open_with`], also telling where the CRS came from (file, user, or a heuristic such as
+/// the lon/lat guess for an ESRI ASCII grid without `.prj`).
+pub fn open_detailed(
+    path: impl AsRef<Path>,
+    options: &OpenOptions,
+) -> Result<(Dem, CrsSource), DemError> {
     read::open_with(path.as_ref(), options)
 }
 
-mod hgt;
+pub mod asc;
+pub mod geotiff;
+pub mod hgt;
+pub mod npz;
 mod read;
+mod summary;
+pub mod write;
+
+pub use summary::Summary;
+pub use write::{write_asc, write_geotiff};

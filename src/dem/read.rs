@@ -2,7 +2,8 @@
 
 use std::path::Path;
 
-use super::{Dem, DemError, DemFormat, OpenOptions};
+use super::{CrsSource, Dem, DemError, DemFormat, OpenOptions};
+use crate::grid::Crs;
 
 /// Detects the format from the first bytes, then from the extension.
 pub(crate) fn detect(path: &Path, head: &[u8]) -> Option<DemFormat> {
@@ -45,7 +46,23 @@ pub(crate) fn detect(path: &Path, head: &[u8]) -> Option<DemFormat> {
     }
 }
 
-pub(crate) fn open_with(path: &Path, options: &OpenOptions) -> Result<Dem, DemError> {
+/// What a reader learnt about the CRS (the [`Dem`] it returns has `crs: None`; the decision is
+/// taken here, after the user's override is known).
+pub(crate) enum FileCrs {
+    /// The file states (or its format implies) this CRS.
+    Known(Crs),
+    /// The file says nothing; a heuristic suggests this CRS for the given reason.
+    Assumed(Crs, String),
+    /// The file says nothing.
+    Absent,
+    /// The file states a CRS that cannot be used; the error to report without an override.
+    Unresolved(DemError),
+}
+
+/// What every reader returns.
+pub(crate) type ReadResult = Result<(Dem, FileCrs), DemError>;
+
+pub(crate) fn open_with(path: &Path, options: &OpenOptions) -> Result<(Dem, CrsSource), DemError> {
     let bytes = std::fs::read(path).map_err(|source| DemError::Io {
         path: path.to_path_buf(),
         source,
@@ -60,27 +77,44 @@ pub(crate) fn open_with(path: &Path, options: &OpenOptions) -> Result<Dem, DemEr
             path: path.to_path_buf(),
             detail: format!("first bytes {:02x?}", &bytes[..bytes.len().min(8)]),
         })?;
-    let mut dem = match format {
+    let (mut dem, file_crs) = match format {
         DemFormat::Hgt => super::hgt::read(path, &bytes)?,
-        other => {
+        DemFormat::GeoTiff => super::geotiff::read(path, &bytes)?,
+        DemFormat::EsriAscii => super::asc::read(path, &bytes)?,
+        DemFormat::Npz => super::npz::read(path, &bytes)?,
+        DemFormat::Memory => {
             return Err(DemError::UnknownFormat {
                 path: path.to_path_buf(),
-                detail: format!("{other:?} reader not available"),
+                detail: "in-memory DEMs have no file format".into(),
             });
         }
     };
-    if let Some(crs) = &options.crs {
+    drop(bytes);
+    let source = if let Some(crs) = &options.crs {
         dem.crs = Some(crs.clone());
-    }
-    if dem.crs.is_none() {
-        return Err(DemError::MissingCrs {
-            path: path.to_path_buf(),
-        });
-    }
-    if dem.elevation.data().iter().all(|v| v.is_nan()) {
+        CrsSource::User
+    } else {
+        match file_crs {
+            FileCrs::Known(crs) => {
+                dem.crs = Some(crs);
+                CrsSource::File
+            }
+            FileCrs::Assumed(crs, reason) => {
+                dem.crs = Some(crs);
+                CrsSource::Assumed { reason }
+            }
+            FileCrs::Absent => {
+                return Err(DemError::MissingCrs {
+                    path: path.to_path_buf(),
+                });
+            }
+            FileCrs::Unresolved(e) => return Err(e),
+        }
+    };
+    if !dem.elevation.data().iter().any(|v| !v.is_nan()) {
         return Err(DemError::AllNodata {
             path: path.to_path_buf(),
         });
     }
-    Ok(dem)
+    Ok((dem, source))
 }
