@@ -91,23 +91,18 @@ pub fn write_geotiff(
     if let Some(t) = &nd_text {
         dir.write_tag(Tag::GdalNodata, t.as_str()).map_err(e)?;
     }
-    let fill = nodata.map(|v| v as f32);
-    let mut strip: Vec<f32> = Vec::new();
-    let mut next = 0usize;
-    loop {
-        let n = img.next_strip_sample_count() as usize;
-        if n == 0 {
-            break;
+    // `write_data` is the encoder's only path that applies the compression.
+    match nodata.map(|v| v as f32) {
+        Some(f) if has_nan && !f.is_nan() => {
+            let filled: Vec<f32> = grid
+                .data()
+                .iter()
+                .map(|&v| if v.is_nan() { f } else { v })
+                .collect();
+            img.write_data(&filled).map_err(e)?;
         }
-        strip.clear();
-        strip.extend(grid.data()[next..next + n].iter().map(|&v| match fill {
-            Some(f) if v.is_nan() => f,
-            _ => v,
-        }));
-        img.write_strip(&strip).map_err(e)?;
-        next += n;
+        _ => img.write_data(grid.data()).map_err(e)?,
     }
-    img.finish().map_err(e)?;
     drop(enc);
     out.flush().map_err(|x| werr(path, x))?;
     Ok(())
