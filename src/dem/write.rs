@@ -103,7 +103,6 @@ pub fn write_geotiff(
         }
         _ => img.write_data(grid.data()).map_err(e)?,
     }
-    drop(enc);
     out.flush().map_err(|x| werr(path, x))?;
     Ok(())
 }

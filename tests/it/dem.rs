@@ -546,9 +546,7 @@ fn tiff_bytes<C>(
     w: u32,
     h: u32,
     data: &[C::Inner],
-    comp: Compression,
-    pred: Predictor,
-    big: bool,
+    (comp, pred, big): (Compression, Predictor, bool),
     keys: Option<&[u16]>,
     nodata: Option<&str>,
 ) -> Vec<u8>
@@ -603,9 +601,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as u8).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("7"),
                         ),
@@ -616,9 +612,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as i8 - 60).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("-53"),
                         ),
@@ -629,9 +623,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as u16 * 500).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("3500"),
                         ),
@@ -645,9 +637,7 @@ fn sample_types_codecs_and_bigtiff() {
                                 .iter()
                                 .map(|&v| v as i16 * 70 - 400)
                                 .collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("90"),
                         ),
@@ -658,9 +648,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as u32 * 9).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("63"),
                         ),
@@ -671,9 +659,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as i32 * 9 - 100).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("-37"),
                         ),
@@ -686,9 +672,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as f32 * 0.5).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("3.5"),
                         ),
@@ -699,9 +683,7 @@ fn sample_types_codecs_and_bigtiff() {
                             w,
                             h,
                             &vals.iter().map(|&v| v as f64 * 0.5).collect::<Vec<_>>(),
-                            comp,
-                            pred,
-                            big,
+                            (comp, pred, big),
                             keys,
                             Some("3.5"),
                         ),
@@ -747,9 +729,7 @@ fn pixel_is_point_and_multiband() {
         4,
         3,
         &data,
-        Compression::Uncompressed,
-        Predictor::None,
-        false,
+        (Compression::Uncompressed, Predictor::None, false),
         Some(&KEYS_21781_POINT),
         None,
     );
@@ -766,9 +746,7 @@ fn pixel_is_point_and_multiband() {
         4,
         3,
         &rgb,
-        Compression::Lzw,
-        Predictor::Horizontal,
-        false,
+        (Compression::Lzw, Predictor::Horizontal, false),
         Some(&KEYS_21781_AREA),
         None,
     );
@@ -819,9 +797,7 @@ fn no_crs_tiff() -> Vec<u8> {
         20,
         20,
         &data,
-        Compression::Uncompressed,
-        Predictor::None,
-        false,
+        (Compression::Uncompressed, Predictor::None, false),
         None,
         Some("-9999"),
     )
@@ -831,7 +807,9 @@ const ASC_HEADER: &str =
     "ncols 3\nnrows 2\nxllcorner 600000\nyllcorner 200000\ncellsize 25\nNODATA_value -9999\n";
 
 /// Every bad input: (file name, bytes, extra CLI args, words the message must contain).
-fn bad_inputs() -> Vec<(&'static str, Vec<u8>, Vec<&'static str>, Vec<&'static str>)> {
+type BadInput = (&'static str, Vec<u8>, Vec<&'static str>, Vec<&'static str>);
+
+fn bad_inputs() -> Vec<BadInput> {
     let good = no_crs_tiff();
     let mut truncated = good.clone();
     truncated.truncate(good.len() / 2);
@@ -1003,9 +981,7 @@ fn corrupted_bytes_never_panic() {
         20,
         20,
         &(0..400).map(|i| i as i16).collect::<Vec<_>>(),
-        Compression::Lzw,
-        Predictor::Horizontal,
-        false,
+        (Compression::Lzw, Predictor::Horizontal, false),
         Some(&KEYS_21781_AREA),
         None,
     );
@@ -1032,4 +1008,78 @@ fn corrupted_bytes_never_panic() {
             let _ = dem::open_with(save(tmp.path(), name, &b), &options(Some("EPSG:21781")));
         }
     }
+}
+
+#[test]
+fn info_runs_on_every_real_tile() {
+    let Some(dir) = crate::it::common::data_dir() else {
+        return;
+    };
+    for f in facts() {
+        let path = dir.join(f.file);
+        let mut text = thalweg();
+        text.arg("info").arg(&path);
+        let mut json = thalweg();
+        json.arg("info").arg(&path).arg("--json");
+        if let Some(crs) = f.crs {
+            text.args(["--crs", crs]);
+            json.args(["--crs", crs]);
+        }
+        let out = text.output().unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            f.file,
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            stdout.contains(&format!("EPSG:{}", f.epsg)),
+            "{}: {stdout}",
+            f.file
+        );
+        assert!(
+            stdout.contains(&format!("nodata cells  {}", f.voids)),
+            "{}: {stdout}",
+            f.file
+        );
+        let out = json.output().unwrap();
+        assert!(out.status.success(), "{}", f.file);
+        let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(j["width"].as_u64(), Some(f.size.0 as u64), "{}", f.file);
+        assert_eq!(j["height"].as_u64(), Some(f.size.1 as u64), "{}", f.file);
+        assert_eq!(
+            j["nodata_cells"].as_u64(),
+            Some(f.voids as u64),
+            "{}",
+            f.file
+        );
+        assert_eq!(j["min_m"].as_f64(), Some(f64::from(f.min)), "{}", f.file);
+        assert_eq!(j["max_m"].as_f64(), Some(f64::from(f.max)), "{}", f.file);
+        let ll = &j["bounds_lonlat_deg"];
+        assert!(
+            ll[0].as_f64().unwrap() < ll[2].as_f64().unwrap(),
+            "{}",
+            f.file
+        );
+        let cell = j["cell_size_m"][0].as_f64().unwrap();
+        assert!((20.0..100.0).contains(&cell), "{}: cell {cell} m", f.file);
+    }
+}
+
+/// Reading S33W070.hgt is part of a 150 ms budget with terrain building: keep it well under.
+#[test]
+fn hgt_read_is_fast() {
+    let Some(p) = crate::it::common::dem("S33W070.hgt") else {
+        return;
+    };
+    let _ = dem::open(&p).unwrap();
+    let start = std::time::Instant::now();
+    for _ in 0..5 {
+        let d = dem::open(&p).unwrap();
+        assert_eq!(d.elevation.len(), 1201 * 1201);
+    }
+    let per = start.elapsed() / 5;
+    eprintln!("S33W070.hgt read: {per:?} per open (debug profile, opt-level 1)");
+    assert!(per.as_millis() < 200, "reading S33W070.hgt took {per:?}");
 }
