@@ -280,6 +280,7 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
         )));
     }
     let n = cells as usize;
+    let nodata32 = nodata.map(|v| v as f32);
     let mut data = Vec::with_capacity(n);
     while data.len() < n {
         let Some((tok, line)) = t.next_token() else {
@@ -297,11 +298,15 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
                 data.len() + 1
             ))
         })?;
-        data.push(if Some(v) == nodata || v.is_nan() {
-            f32::NAN
-        } else {
-            v as f32
-        });
+        // Nodata matches in f64 or after rounding to f32 (e.g. -3.4028234663852886e+38 written
+        // as -3.4028235e+38).
+        data.push(
+            if Some(v) == nodata || Some(v as f32) == nodata32 || v.is_nan() {
+                f32::NAN
+            } else {
+                v as f32
+            },
+        );
     }
     if let Some((tok, line)) = t.next_token() {
         return Err(corrupt(format!(

@@ -184,6 +184,19 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
                 f.size()
             )));
         }
+        // Deflate expands at most about 1032:1; a member declaring more is corrupt, and the
+        // declared size is not trusted for the allocation beyond that bound.
+        if f.size()
+            > f.compressed_size()
+                .saturating_mul(1100)
+                .saturating_add(4096)
+        {
+            return Err(corrupt(format!(
+                "array '{name}' declares {} bytes from {} compressed bytes: corrupt archive",
+                f.size(),
+                f.compressed_size()
+            )));
+        }
         let mut out = Vec::with_capacity(f.size() as usize);
         (&mut f)
             .take(max_len)
