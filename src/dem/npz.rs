@@ -83,7 +83,7 @@ pub fn parse_npy_header(b: &[u8]) -> Result<NpyHeader, String> {
         .and_then(|d| d.split('\'').next())
         .ok_or("descr is not a simple type string")?;
     let db = descr.as_bytes();
-    if db.len() < 3 {
+    if db.len() < 3 || !matches!(db[1], b'i' | b'u' | b'f') {
         return Err(format!("unsupported dtype '{descr}'"));
     }
     let little = match db[0] {
@@ -313,6 +313,7 @@ mod tests {
         assert!(h.shape.is_empty());
         assert!(parse_npy_header(&npy("<c16", "()", &[])).is_err());
         assert!(parse_npy_header(b"PK\x03\x04").is_err());
+        assert!(parse_npy_header(&npy("<\u{e9}2", "()", &[])).is_err());
         let b = npy(">f4", "(1,)", &2.5f32.to_be_bytes());
         let h = parse_npy_header(&b).unwrap();
         assert_eq!(element(h.dtype, &b[h.data_offset..], 0), 2.5);
