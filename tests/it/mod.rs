@@ -1,5 +1,6 @@
 //! Integration test modules.
 
 pub mod common;
+pub mod dem;
 pub mod experiment;
 pub mod export;
