@@ -1,0 +1,400 @@
+//! The 2D route map: shaded relief under a hypsometric tint, valley points, each planner's route
+//! in its own colour, start and goal, legend, elevation colour bar, scale bar and north arrow.
+//!
+//! # Method
+//! The terrain raster is resampled to fit [`MapStyle::max_map_width_px`] x
+//! [`MapStyle::max_map_height_px`] (uniform scale, up or down) by bilinear interpolation of the
+//! elevation and of the Horn hillshade ([`crate::terrain::hillshade`]); cells next to no-fly
+//! cells fall back to nearest-neighbour so voids keep crisp edges. Each pixel takes the ramp
+//! colour of its elevation, stretched over the workspace's range, modulated by the hillshade
+//! relative to level ground ([`super::colormap::shade`]). Geometry is drawn in image space:
+//! workspace `(x, y)` maps to cell `(x / cell - 0.5, H - 0.5 - y / cell)` and then to pixels
+//! through the [`MapFrame`]. Routes are antialiased polylines over a thin white halo; the first
+//! route is drawn last, i.e. on top.
+//!
+//! Units: workspace metres in, pixels out. North is up.
+
+use rayon::prelude::*;
+
+use super::colormap::shade;
+use super::draw::{self, MarkerShape, Stroke};
+use super::image::{Image, Rgb};
+use super::legend::{self, LegendItem, Symbol};
+use super::style::{RenderError, Theme, check_size};
+use crate::plan::Route;
+use crate::terrain::{Terrain, hillshade};
+use crate::valley::ValleyMap;
+
+/// Options of the 2D map.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapStyle {
+    /// The shared look.
+    pub theme: Theme,
+    /// Title; `None` gives "Routes over <terrain name>".
+    pub title: Option<String>,
+    /// Subtitle; `None` gives the grid size and extent.
+    pub subtitle: Option<String>,
+    /// Largest width of the map raster in pixels (the legend panel comes on top).
+    pub max_map_width_px: usize,
+    /// Largest height of the map raster in pixels.
+    pub max_map_height_px: usize,
+    /// Draw valley points (when a valley map is given).
+    pub show_valleys: bool,
+}
+
+impl Default for MapStyle {
+    fn default() -> Self {
+        Self {
+            theme: Theme::default(),
+            title: None,
+            subtitle: None,
+            max_map_width_px: 900,
+            max_map_height_px: 900,
+            show_valleys: true,
+        }
+    }
+}
+
+impl MapStyle {
+    /// Checks sizes and the theme.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        self.theme.validate()?;
+        check_size(
+            "the map raster",
+            self.max_map_width_px,
+            self.max_map_height_px,
+        )
+    }
+}
+
+/// Where the terrain raster sits in the picture.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapFrame {
+    /// Left edge of the map raster (pixels).
+    pub x0: f64,
+    /// Top edge of the map raster (pixels).
+    pub y0: f64,
+    /// Pixels per terrain cell.
+    pub px_per_cell: f64,
+    /// Map raster width (pixels).
+    pub width_px: usize,
+    /// Map raster height (pixels).
+    pub height_px: usize,
+    /// Terrain cell size (m).
+    pub cell_size_m: f64,
+    /// Terrain height in cells.
+    pub rows: usize,
+}
+
+impl MapFrame {
+    /// Pixel coordinates of workspace point `(x, y)` (metres).
+    #[inline]
+    pub fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
+        let c = x / self.cell_size_m;
+        let r = self.rows as f64 - y / self.cell_size_m;
+        (self.x0 + c * self.px_per_cell, self.y0 + r * self.px_per_cell)
+    }
+}
+
+fn legend_items(
+    routes: &[(&str, &Route)],
+    valleys: bool,
+    no_fly: bool,
+    theme: &Theme,
+) -> Vec<LegendItem> {
+    let mut items: Vec<LegendItem> = routes
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| {
+            LegendItem::new(
+                *name,
+                Symbol::Line {
+                    color: theme.route_color(i),
+                    width_px: theme.route_width_px,
+                    dash: None,
+                },
+            )
+        })
+        .collect();
+    items.push(LegendItem::new(
+        "Start",
+        Symbol::Marker {
+            shape: MarkerShape::Circle,
+            fill: theme.start,
+            outline: theme.text,
+        },
+    ));
+    items.push(LegendItem::new(
+        "Goal",
+        Symbol::Marker {
+            shape: MarkerShape::Star,
+            fill: theme.goal,
+            outline: theme.text,
+        },
+    ));
+    if valleys {
+        items.push(LegendItem::new("Valley points", Symbol::Dots(theme.valley)));
+    }
+    if no_fly {
+        items.push(LegendItem::new(
+            "No data (no-fly)",
+            Symbol::Patch {
+                color: theme.no_fly,
+                alpha: 1.0,
+            },
+        ));
+    }
+    items
+}
+
+const BAR_W: usize = 18;
+const GAP: f64 = 24.0;
+
+/// The layout of the map for `terrain` under `style`: where the raster goes.
+pub fn map_frame(terrain: &Terrain, style: &MapStyle) -> MapFrame {
+    let theme = &style.theme;
+    let (w, h) = (terrain.width() as f64, terrain.height() as f64);
+    let s = (style.max_map_width_px as f64 / w).min(style.max_map_height_px as f64 / h);
+    let width_px = (w * s).round().max(1.0) as usize;
+    let height_px = (h * s).round().max(1.0) as usize;
+    let header = legend::title_height(theme, true) as f64;
+    MapFrame {
+        x0: theme.margin_px as f64,
+        y0: header,
+        px_per_cell: s,
+        width_px,
+        height_px,
+        cell_size_m: terrain.cell_size(),
+        rows: terrain.height(),
+    }
+}
+
+/// Shaded, tinted terrain pixels for a `frame.width_px` x `frame.height_px` raster.
+pub(crate) fn relief_raster(
+    terrain: &Terrain,
+    theme: &Theme,
+    out_w: usize,
+    out_h: usize,
+    px_per_cell: f64,
+) -> Vec<Rgb> {
+    let shadeg = hillshade(terrain, theme.sun_azimuth_deg, theme.sun_altitude_deg, 1.0);
+    let flat = (90.0 - theme.sun_altitude_deg).to_radians().cos();
+    let (lo, hi) = terrain.elevation_range();
+    let span = (hi - lo).max(1e-9);
+    let lut = theme.ramp.table(1024);
+    let elev = terrain.elevation();
+    let (gw, gh) = (elev.width(), elev.height());
+    let (ed, sd) = (elev.data(), shadeg.data());
+    let mut out = vec![theme.no_fly; out_w * out_h];
+    out.par_chunks_mut(out_w).enumerate().for_each(|(py, row)| {
+        let fr = ((py as f64 + 0.5) / px_per_cell - 0.5).clamp(0.0, (gh - 1) as f64);
+        let r0 = (fr as usize).min(gh.saturating_sub(2));
+        let ty = fr - r0 as f64;
+        let r1 = (r0 + 1).min(gh - 1);
+        for (px, pix) in row.iter_mut().enumerate() {
+            let fc = ((px as f64 + 0.5) / px_per_cell - 0.5).clamp(0.0, (gw - 1) as f64);
+            let c0 = (fc as usize).min(gw.saturating_sub(2));
+            let tx = fc - c0 as f64;
+            let c1 = (c0 + 1).min(gw - 1);
+            let idx = [r0 * gw + c0, r0 * gw + c1, r1 * gw + c0, r1 * gw + c1];
+            let wts = [
+                (1.0 - tx) * (1.0 - ty),
+                tx * (1.0 - ty),
+                (1.0 - tx) * ty,
+                tx * ty,
+            ];
+            let (z, h) = if idx.iter().all(|&i| ed[i].is_finite()) {
+                let mut z = 0.0;
+                let mut h = 0.0;
+                for k in 0..4 {
+                    z += wts[k] * f64::from(ed[idx[k]]);
+                    h += wts[k] * f64::from(sd[idx[k]]);
+                }
+                (z, h)
+            } else {
+                let k = (0..4)
+                    .max_by(|&a, &b| wts[a].total_cmp(&wts[b]))
+                    .unwrap_or(0);
+                (f64::from(ed[idx[k]]), f64::from(sd[idx[k]]))
+            };
+            if z.is_finite() {
+                let t = ((z - lo) / span).clamp(0.0, 1.0);
+                let c = lut[(t * 1023.0).round() as usize];
+                *pix = shade(c, h, flat, theme.relief_strength);
+            }
+        }
+    });
+    out
+}
+
+/// Draws the 2D map of `routes` (label, route) over `terrain`, with `valleys` points when
+/// given, and `start` / `goal` (workspace metres) marked.
+pub fn render_map(
+    terrain: &Terrain,
+    valleys: Option<&ValleyMap>,
+    routes: &[(&str, &Route)],
+    start: (f64, f64),
+    goal: (f64, f64),
+    style: &MapStyle,
+) -> Result<Image, RenderError> {
+    style.validate()?;
+    if let Some(v) = valleys
+        && (v.mask().width() != terrain.width() || v.mask().height() != terrain.height())
+    {
+        return Err(RenderError::InvalidParameter(format!(
+            "valley map is {}x{} cells but the terrain is {}x{}",
+            v.mask().width(),
+            v.mask().height(),
+            terrain.width(),
+            terrain.height()
+        )));
+    }
+    for (p, what) in [(start, "start"), (goal, "goal")] {
+        if !(p.0.is_finite() && p.1.is_finite()) {
+            return Err(RenderError::InvalidParameter(format!(
+                "{what} position must be finite, got {p:?}"
+            )));
+        }
+    }
+    let theme = &style.theme;
+    let frame = map_frame(terrain, style);
+    let show_valleys = style.show_valleys && valleys.is_some();
+    let items = legend_items(routes, show_valleys, terrain.nodata.no_fly_cells > 0, theme);
+    let (lo, hi) = terrain.elevation_range();
+    let (leg_w, leg_h) = legend::legend_size(&items, None, theme);
+    let cb_w = legend::colorbar_width(lo, hi, BAR_W, "Elevation", theme);
+    let panel_w = leg_w.max(cb_w) as f64;
+    let bar_h = (frame.height_px as f64 * 0.45).clamp(120.0, 320.0);
+    let cb_h = bar_h + crate::render::text::text_height(theme.label_scale) + 16.0;
+    let panel_h = cb_h + GAP + leg_h as f64;
+    let m = theme.margin_px as f64;
+    let width = (frame.x0 + frame.width_px as f64 + GAP + panel_w + m).ceil() as usize;
+    let height = (frame.y0 + (frame.height_px as f64).max(panel_h) + m).ceil() as usize;
+    let mut img = Image::new(width, height, theme.background);
+
+    // Title.
+    let title = style
+        .title
+        .clone()
+        .unwrap_or_else(|| format!("Routes over {}", terrain.name));
+    let (ew, eh) = terrain.extent();
+    let subtitle = style.subtitle.clone().unwrap_or_else(|| {
+        format!(
+            "{} x {} cells at {:.0} m, {:.1} x {:.1} km, elevation {:.0}-{:.0} m",
+            terrain.width(),
+            terrain.height(),
+            terrain.cell_size(),
+            ew / 1000.0,
+            eh / 1000.0,
+            lo,
+            hi
+        )
+    });
+    legend::draw_title(&mut img, &title, Some(&subtitle), theme);
+
+    // Relief raster.
+    let raster = relief_raster(
+        terrain,
+        theme,
+        frame.width_px,
+        frame.height_px,
+        frame.px_per_cell,
+    );
+    let (x0, y0) = (frame.x0.round() as i64, frame.y0.round() as i64);
+    for (i, c) in raster.iter().enumerate() {
+        let (px, py) = (i % frame.width_px, i / frame.width_px);
+        img.put(x0 + px as i64, y0 + py as i64, *c);
+    }
+
+    // Valley points.
+    if let (true, Some(v)) = (show_valleys, valleys) {
+        let s = frame.px_per_cell;
+        let mask = v.mask();
+        let mw = mask.width();
+        for (i, _) in mask.data().iter().enumerate().filter(|(_, b)| **b) {
+            let (c, r) = (i % mw, i / mw);
+            let cx = frame.x0 + (c as f64 + 0.5) * s;
+            let cy = frame.y0 + (r as f64 + 0.5) * s;
+            if s >= 2.0 {
+                draw::fill_circle(&mut img, cx, cy, (0.32 * s).min(3.0), theme.valley, 0.95);
+            } else {
+                img.blend(cx.floor() as i64, cy.floor() as i64, theme.valley, 0.9);
+            }
+        }
+    }
+
+    // Routes: the first one on top.
+    for (i, (_, route)) in routes.iter().enumerate().rev() {
+        let pts: Vec<(f64, f64)> = route.samples.iter().map(|p| frame.to_px(p.x, p.y)).collect();
+        draw::polyline(
+            &mut img,
+            &pts,
+            &Stroke::solid(theme.route_halo, theme.route_width_px + 2.5).with_alpha(0.85),
+        );
+        draw::polyline(
+            &mut img,
+            &pts,
+            &Stroke::solid(theme.route_color(i), theme.route_width_px),
+        );
+    }
+
+    // Start and goal.
+    let (sx, sy) = frame.to_px(start.0, start.1);
+    draw::marker(
+        &mut img,
+        MarkerShape::Circle,
+        sx,
+        sy,
+        7.0,
+        theme.start,
+        theme.text,
+    );
+    let (gx, gy) = frame.to_px(goal.0, goal.1);
+    draw::marker(
+        &mut img,
+        MarkerShape::Star,
+        gx,
+        gy,
+        9.0,
+        theme.goal,
+        theme.text,
+    );
+
+    // Map furniture.
+    let (fw, fh) = (frame.width_px as f64, frame.height_px as f64);
+    legend::draw_scale_bar(
+        &mut img,
+        frame.x0 + 10.0,
+        frame.y0 + fh - 10.0,
+        frame.px_per_cell / terrain.cell_size(),
+        (fw * 0.3).max(40.0),
+        theme,
+    );
+    if fw >= 120.0 && fh >= 120.0 {
+        legend::draw_north_arrow(&mut img, frame.x0 + fw - 30.0, frame.y0 + 40.0, 36.0, theme);
+    }
+    draw::rect_outline(
+        &mut img,
+        x0 - 1,
+        y0 - 1,
+        frame.width_px as i64 + 2,
+        frame.height_px as i64 + 2,
+        theme.frame,
+    );
+
+    // Side panel: colour bar then legend.
+    let px = frame.x0 + fw + GAP;
+    legend::draw_colorbar(
+        &mut img,
+        px,
+        frame.y0,
+        BAR_W,
+        bar_h.round() as usize,
+        lo,
+        hi,
+        "Elevation",
+        theme,
+    );
+    legend::draw_legend(&mut img, px, frame.y0 + cb_h + GAP, &items, None, theme);
+    Ok(img)
+}

@@ -1,0 +1,169 @@
+//! The shared look of every picture: [`Theme`] (colours, font sizes, margins, line widths, sun)
+//! and the render error type.
+
+use super::colormap::{ColorRamp, PLANNER_PALETTE};
+use super::image::Rgb;
+
+/// Colours, text sizes, margins and line widths shared by the map, the 3D view and the
+/// profile, so all pictures of a run look alike.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Theme {
+    /// Page background.
+    pub background: Rgb,
+    /// Main text colour.
+    pub text: Rgb,
+    /// Secondary text colour (subtitles, tick labels).
+    pub muted_text: Rgb,
+    /// Frames, axes and ticks.
+    pub frame: Rgb,
+    /// Light grid lines.
+    pub grid: Rgb,
+    /// Fill of legend boxes.
+    pub panel: Rgb,
+    /// Opacity of legend boxes over a picture.
+    pub panel_alpha: f64,
+    /// Title text scale (image pixels per font pixel; lines are `8 * scale` px).
+    pub title_scale: f64,
+    /// Label text scale (legend entries, axis titles).
+    pub label_scale: f64,
+    /// Tick-label text scale.
+    pub tick_scale: f64,
+    /// Outer margin in pixels.
+    pub margin_px: usize,
+    /// Route line width in pixels.
+    pub route_width_px: f64,
+    /// Colour of the thin halo under route lines (contrast on any terrain).
+    pub route_halo: Rgb,
+    /// Valley points.
+    pub valley: Rgb,
+    /// Start marker fill.
+    pub start: Rgb,
+    /// Goal marker fill.
+    pub goal: Rgb,
+    /// No-fly (nodata) areas.
+    pub no_fly: Rgb,
+    /// Elevation colour ramp, stretched over the workspace's elevation range.
+    pub ramp: ColorRamp,
+    /// Route colours, one per planner, in order.
+    pub palette: Vec<Rgb>,
+    /// Sun azimuth for hillshading (compass degrees).
+    pub sun_azimuth_deg: f64,
+    /// Sun altitude for hillshading (degrees above the horizon).
+    pub sun_altitude_deg: f64,
+    /// How strongly relief shading modulates the ramp, in [0, 1].
+    pub relief_strength: f64,
+}
+
+impl Default for Theme {
+    fn default() -> Self {
+        Self {
+            background: [255, 255, 255],
+            text: [28, 28, 32],
+            muted_text: [85, 85, 92],
+            frame: [70, 70, 78],
+            grid: [226, 226, 230],
+            panel: [255, 255, 255],
+            panel_alpha: 0.9,
+            title_scale: 2.5,
+            label_scale: 1.75,
+            tick_scale: 1.5,
+            margin_px: 24,
+            route_width_px: 3.0,
+            route_halo: [255, 255, 255],
+            valley: [215, 25, 28],
+            start: [40, 200, 80],
+            goal: [255, 205, 0],
+            no_fly: [205, 205, 212],
+            ramp: ColorRamp::terrain(),
+            palette: PLANNER_PALETTE.to_vec(),
+            sun_azimuth_deg: 315.0,
+            sun_altitude_deg: 45.0,
+            relief_strength: 0.9,
+        }
+    }
+}
+
+impl Theme {
+    /// The colour of the `i`-th route (cycles through the palette).
+    pub fn route_color(&self, i: usize) -> Rgb {
+        if self.palette.is_empty() {
+            self.text
+        } else {
+            self.palette[i % self.palette.len()]
+        }
+    }
+
+    /// Checks sizes and ranges.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        for (name, v) in [
+            ("title_scale", self.title_scale),
+            ("label_scale", self.label_scale),
+            ("tick_scale", self.tick_scale),
+            ("route_width_px", self.route_width_px),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 16.0) {
+                return Err(RenderError::InvalidParameter(format!(
+                    "theme.{name} must be in (0, 16], got {v}"
+                )));
+            }
+        }
+        if !(self.sun_altitude_deg.is_finite()
+            && self.sun_altitude_deg > 0.0
+            && self.sun_altitude_deg <= 90.0)
+        {
+            return Err(RenderError::InvalidParameter(format!(
+                "theme.sun_altitude_deg must be in (0, 90], got {}",
+                self.sun_altitude_deg
+            )));
+        }
+        if !self.sun_azimuth_deg.is_finite() {
+            return Err(RenderError::InvalidParameter(format!(
+                "theme.sun_azimuth_deg must be finite, got {}",
+                self.sun_azimuth_deg
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.relief_strength) {
+            return Err(RenderError::InvalidParameter(format!(
+                "theme.relief_strength must be in [0, 1], got {}",
+                self.relief_strength
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.panel_alpha) {
+            return Err(RenderError::InvalidParameter(format!(
+                "theme.panel_alpha must be in [0, 1], got {}",
+                self.panel_alpha
+            )));
+        }
+        if self.margin_px > 500 {
+            return Err(RenderError::InvalidParameter(format!(
+                "theme.margin_px must be at most 500, got {}",
+                self.margin_px
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Why a picture could not be drawn.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RenderError {
+    /// A style parameter is out of range.
+    #[error("invalid render parameter: {0}")]
+    InvalidParameter(String),
+    /// A picture that needs routes got none.
+    #[error("no routes to draw: {0}")]
+    NoRoutes(String),
+    /// A route has no samples.
+    #[error("route '{0}' has no samples")]
+    EmptyRoute(String),
+}
+
+/// Checks a requested picture size.
+pub(crate) fn check_size(what: &str, w: usize, h: usize) -> Result<(), RenderError> {
+    if !(64..=8192).contains(&w) || !(64..=8192).contains(&h) {
+        return Err(RenderError::InvalidParameter(format!(
+            "{what} must be between 64 and 8192 pixels on each side, got {w} x {h}"
+        )));
+    }
+    Ok(())
+}
