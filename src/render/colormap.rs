@@ -95,22 +95,20 @@ impl ColorRamp {
     /// A lookup table of `n` colours evenly spaced over [0, 1] (fast repeated queries).
     pub fn table(&self, n: usize) -> Vec<Rgb> {
         let n = n.max(2);
-        (0..n)
-            .map(|i| self.at(i as f64 / (n - 1) as f64))
-            .collect()
+        (0..n).map(|i| self.at(i as f64 / (n - 1) as f64)).collect()
     }
 }
 
 /// Qualitative colours for planners' routes, in order of use.
 pub const PLANNER_PALETTE: [Rgb; 8] = [
-    [24, 72, 230],   // blue
-    [245, 130, 0],   // orange
-    [150, 40, 190],  // purple
-    [0, 190, 225],   // cyan
-    [25, 25, 25],    // near-black
-    [250, 220, 0],   // yellow
-    [236, 64, 170],  // pink
-    [120, 80, 30],   // dark brown
+    [24, 72, 230],  // blue
+    [245, 130, 0],  // orange
+    [150, 40, 190], // purple
+    [0, 190, 225],  // cyan
+    [25, 25, 25],   // near-black
+    [250, 220, 0],  // yellow
+    [236, 64, 170], // pink
+    [120, 80, 30],  // dark brown
 ];
 
 /// The palette colour for the `i`-th route (cycles).
@@ -148,7 +146,7 @@ pub fn shade(c: Rgb, h: f64, flat: f64, strength: f64) -> Rgb {
     if d >= 0.0 {
         mix(c, [255, 255, 255], (d * 0.9).min(0.6))
     } else {
-        scale(c, (1.0 + 1.25 * d).max(0.2))
+        scale(c, (1.0 + 1.1 * d).max(0.38))
     }
 }
 

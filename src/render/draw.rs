@@ -78,7 +78,12 @@ pub fn polyline_where(
     stroke: &Stroke,
     mut visible: impl FnMut(i64, i64, usize, f64) -> bool,
 ) {
-    if pts.len() < 2 || !(stroke.width_px > 0.0) || !(stroke.alpha > 0.0) {
+    if pts.len() < 2
+        || stroke.width_px.is_nan()
+        || stroke.width_px <= 0.0
+        || stroke.alpha.is_nan()
+        || stroke.alpha <= 0.0
+    {
         return;
     }
     let hw = stroke.width_px / 2.0;

@@ -128,7 +128,10 @@ pub fn legend_size(items: &[LegendItem], heading: Option<&str>, theme: &Theme) -
         w = w.max(text::text_width(t, theme.label_scale));
         h += row_height(theme);
     }
-    ((w + 2.0 * PAD).ceil() as usize, (h + 2.0 * PAD - 4.0).ceil() as usize)
+    (
+        (w + 2.0 * PAD).ceil() as usize,
+        (h + 2.0 * PAD - 4.0).ceil() as usize,
+    )
 }
 
 /// Draws a legend box with its top-left corner at `(x, y)`; returns its size.
@@ -194,13 +197,25 @@ pub fn draw_legend(
                 draw::rect_outline(img, px, py, (SYMBOL_W - 6.0) as i64, 12, theme.frame);
             }
             Symbol::Dots(color) => {
-                for (dx, dy) in [(3.0, -3.0), (9.0, 3.0), (15.0, -1.0), (21.0, 4.0), (25.0, -4.0)]
-                {
+                for (dx, dy) in [
+                    (3.0, -3.0),
+                    (9.0, 3.0),
+                    (15.0, -1.0),
+                    (21.0, 4.0),
+                    (25.0, -4.0),
+                ] {
                     draw::fill_circle(img, sx + dx, cy + dy, 1.8, color, 1.0);
                 }
             }
         }
-        text::draw_text(img, sx + SYMBOL_W, cy, &item.label, &label, Anchor::MiddleLeft);
+        text::draw_text(
+            img,
+            sx + SYMBOL_W,
+            cy,
+            &item.label,
+            &label,
+            Anchor::MiddleLeft,
+        );
         cy += rh;
     }
     (w, h)
@@ -283,7 +298,7 @@ pub fn draw_colorbar(
         draw::fill_rect(img, xi, top + j, bar_w as i64, 1, theme.ramp.at(t), 1.0);
     }
     draw::rect_outline(img, xi - 1, top - 1, bar_w as i64 + 2, hh + 2, theme.frame);
-    if !(hi > lo) {
+    if hi.is_nan() || lo.is_nan() || hi <= lo {
         return;
     }
     let step = nice_step(hi - lo, 6);
@@ -414,7 +429,14 @@ pub fn draw_north_arrow(img: &mut Image, cx: f64, cy: f64, size: f64, theme: &Th
     let w = size * 0.28;
     let tip = (cx, cy - h + 10.0);
     let base = cy + h;
-    draw::fill_circle(img, cx, cy + 4.0, size * 0.62, theme.panel, theme.panel_alpha);
+    draw::fill_circle(
+        img,
+        cx,
+        cy + 4.0,
+        size * 0.62,
+        theme.panel,
+        theme.panel_alpha,
+    );
     draw::fill_polygon(
         img,
         &[tip, (cx - w, base), (cx, base - size * 0.22)],
@@ -445,7 +467,10 @@ mod tests {
     fn ticks_are_nice() {
         assert_eq!(nice_step(1000.0, 5), 200.0);
         assert_eq!(nice_step(7.0, 5), 2.0);
-        assert_eq!(nice_ticks(312.0, 1478.0, 6), vec![400.0, 600.0, 800.0, 1000.0, 1200.0, 1400.0]);
+        assert_eq!(
+            nice_ticks(312.0, 1478.0, 6),
+            vec![400.0, 600.0, 800.0, 1000.0, 1200.0, 1400.0]
+        );
         assert_eq!(nice_ticks(0.0, 1.0, 4), vec![0.0, 0.25, 0.5, 0.75, 1.0]);
         assert!(nice_ticks(2.0, 1.0, 4).is_empty());
         assert_eq!(format_number(1200.0, 200.0), "1200");
@@ -483,6 +508,6 @@ mod tests {
         assert_eq!((w, h), legend_size(&items, Some("Routes"), &theme));
         assert!(img.get(12, 12).unwrap()[0] > 200);
         assert_eq!(img.get(10 + w + 5, 10 + h / 2), Some([0, 0, 0]));
-        assert!(img.pixels().iter().any(|p| *p == [0, 0, 255]));
+        assert!(img.pixels().contains(&[0, 0, 255]));
     }
 }

@@ -92,7 +92,10 @@ impl MapFrame {
     pub fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
         let c = x / self.cell_size_m;
         let r = self.rows as f64 - y / self.cell_size_m;
-        (self.x0 + c * self.px_per_cell, self.y0 + r * self.px_per_cell)
+        (
+            self.x0 + c * self.px_per_cell,
+            self.y0 + r * self.px_per_cell,
+        )
     }
 }
 
@@ -325,7 +328,11 @@ pub fn render_map(
 
     // Routes: the first one on top.
     for (i, (_, route)) in routes.iter().enumerate().rev() {
-        let pts: Vec<(f64, f64)> = route.samples.iter().map(|p| frame.to_px(p.x, p.y)).collect();
+        let pts: Vec<(f64, f64)> = route
+            .samples
+            .iter()
+            .map(|p| frame.to_px(p.x, p.y))
+            .collect();
         draw::polyline(
             &mut img,
             &pts,

@@ -22,7 +22,6 @@ pub mod style;
 pub mod text;
 pub mod view3d;
 
-
 pub use colormap::{ColorRamp, PLANNER_PALETTE};
 pub use image::{Image, Rgb};
 pub use map2d::{MapFrame, MapStyle, map_frame, render_map};

@@ -35,6 +35,10 @@ pub struct ProfileStyle {
     pub panel_height_px: usize,
     /// Safety margin above the terrain (m): the top of the clearance band.
     pub safety_margin_m: f64,
+    /// Elevation range `(low, high)` in metres the terrain colours are stretched over; pass the
+    /// workspace's [`crate::terrain::Terrain::elevation_range`] so the colours match the map.
+    /// `None` uses the range of the terrain under the routes.
+    pub elevation_range: Option<(f64, f64)>,
 }
 
 impl Default for ProfileStyle {
@@ -46,6 +50,7 @@ impl Default for ProfileStyle {
             width_px: 1200,
             panel_height_px: 230,
             safety_margin_m: 50.0,
+            elevation_range: None,
         }
     }
 }
@@ -65,6 +70,13 @@ impl ProfileStyle {
             return Err(RenderError::InvalidParameter(format!(
                 "safety_margin_m must be a non-negative number of metres, got {}",
                 self.safety_margin_m
+            )));
+        }
+        if let Some((lo, hi)) = self.elevation_range
+            && !(lo.is_finite() && hi.is_finite() && hi > lo)
+        {
+            return Err(RenderError::InvalidParameter(format!(
+                "elevation_range must be finite with high > low, got ({lo}, {hi})"
             )));
         }
         Ok(())
@@ -132,8 +144,13 @@ pub fn render_profile(
             smax = smax.max(p.s);
         }
     }
+    // Headroom above the data for the panel label.
     let span = (zhi - zlo).max(10.0);
-    let (ylo, yhi) = (zlo - 0.08 * span, zhi + 0.12 * span);
+    let ph = style.panel_height_px as f64;
+    let label_px = text::text_height(theme.label_scale) + 20.0;
+    let ylo = zlo - 0.06 * span;
+    let data_top = zhi + 0.04 * span;
+    let yhi = data_top + (data_top - ylo) * label_px / (ph - label_px).max(1.0);
     let smax_km = (smax / 1000.0).max(1e-3);
     let ystep = nice_step(yhi - ylo, 5);
     let yticks = nice_ticks(ylo, yhi, 5);
@@ -189,7 +206,6 @@ pub fn render_profile(
     let axis_title_h = text::text_height(theme.label_scale);
     let px0 = m + axis_title_h + 10.0 + tick_w + 8.0;
     let pw = (style.width_px as f64 - px0 - 24.0 - leg_w as f64 - m).max(100.0);
-    let ph = style.panel_height_px as f64;
     let gap = 14.0;
     let n = routes.len() as f64;
     let xaxis_h = text::text_height(theme.tick_scale) + axis_title_h + 26.0;
@@ -211,7 +227,9 @@ pub fn render_profile(
 
     let tick = TextStyle::new(theme.tick_scale, theme.muted_text);
     let lut = theme.ramp.table(1024);
-    let (tlo, thi) = {
+    let (tlo, thi) = if let Some(r) = style.elevation_range {
+        r
+    } else {
         let mut lo = f64::MAX;
         let mut hi = f64::MIN;
         for (_, r) in routes {
@@ -283,12 +301,12 @@ pub fn render_profile(
             msa_line.push((to_x(p.s), to_y(p.terrain + margin)));
             air_line.push((to_x(p.s), to_y(p.z)));
         }
+        draw::polyline(&mut img, &terrain_line, &Stroke::solid([92, 70, 50], 1.5));
         draw::polyline(
             &mut img,
-            &terrain_line,
-            &Stroke::solid([92, 70, 50], 1.5),
+            &msa_line,
+            &Stroke::solid(MSA, 1.5).dashed(6.0, 4.0),
         );
-        draw::polyline(&mut img, &msa_line, &Stroke::solid(MSA, 1.5).dashed(6.0, 4.0));
         let color = theme.route_color(ri);
         draw::polyline(
             &mut img,
@@ -307,8 +325,7 @@ pub fn render_profile(
             .iter()
             .map(|p| p.z - p.terrain)
             .fold(f64::MAX, f64::min);
-        let agl_mean =
-            samples.iter().map(|p| p.z - p.terrain).sum::<f64>() / samples.len() as f64;
+        let agl_mean = samples.iter().map(|p| p.z - p.terrain).sum::<f64>() / samples.len() as f64;
         let label = format!(
             "{name}: {}, height above ground min {:.0} m, mean {:.0} m",
             legend::distance_label((s_end / 100.0).round() * 100.0),
@@ -320,8 +337,7 @@ pub fn render_profile(
             px0 + 10.0,
             py0 + 8.0,
             &label,
-            &TextStyle::new(theme.label_scale, scale(color, 0.8))
-                .with_halo(theme.background, 2),
+            &TextStyle::new(theme.label_scale, scale(color, 0.8)).with_halo(theme.background, 2),
             Anchor::TopLeft,
         );
     }

@@ -5,7 +5,8 @@
 //! A small software rasteriser. The terrain is subsampled to at most
 //! [`View3dStyle::max_quads`] quads per side (every k-th cell, so a 1201² tile becomes about
 //! 300² quads) and lifted by a vertical exaggeration (automatic by default: relief shown as about
-//! a quarter of the horizontal extent, clamped to 1–10). Vertices are lit by Lambert's law on the
+//! a seventh of the horizontal extent, clamped to 1–8; no-fly vertices are filled from
+//! their neighbours and drawn grey). Vertices are lit by Lambert's law on the
 //! exaggerated mesh normals with the theme's sun and coloured by the hypsometric ramp
 //! (valley vertices tinted red), then triangles are filled with Gouraud colours and a z-buffer.
 //! Skirts down to a base plane close the block. The camera sits at
@@ -118,8 +119,8 @@ impl View3dStyle {
 /// The 16-point compass name of a bearing in degrees.
 fn compass_name(deg: f64) -> &'static str {
     const N: [&str; 16] = [
-        "N", "NNE", "NE", "ENE", "E", "ESE", "SE", "SSE", "S", "SSW", "SW", "WSW", "W", "WNW", "NW",
-        "NNW",
+        "N", "NNE", "NE", "ENE", "E", "ESE", "SE", "SSE", "S", "SSW", "SW", "WSW", "W", "WNW",
+        "NW", "NNW",
     ];
     N[((deg.rem_euclid(360.0) / 22.5).round() as usize) % 16]
 }
@@ -129,10 +130,10 @@ pub fn auto_exaggeration(terrain: &Terrain) -> f64 {
     let (lo, hi) = terrain.elevation_range();
     let (ew, eh) = terrain.extent();
     let relief = hi - lo;
-    if !(relief > 1.0) {
+    if relief.is_nan() || relief <= 1.0 {
         return 1.0;
     }
-    (0.22 * ew.max(eh) / relief).clamp(1.0, 10.0)
+    (0.15 * ew.max(eh) / relief).clamp(1.0, 8.0)
 }
 
 type V3 = [f64; 3];
@@ -318,6 +319,46 @@ pub fn render_view3d(
         }
     }
 
+    // No-fly vertices: fill their height from valid neighbours (a few diffusion passes, then the
+    // lowest elevation) so the block has no holes; they keep the no-fly colour.
+    let void: Vec<bool> = pos.iter().map(|p| !p[2].is_finite()).collect();
+    if void.iter().any(|&v| v) {
+        for _ in 0..64 {
+            let mut changed = false;
+            let snapshot: Vec<f64> = pos.iter().map(|p| p[2]).collect();
+            for j in 0..nr {
+                for i in 0..nc {
+                    let q = j * nc + i;
+                    if snapshot[q].is_finite() {
+                        continue;
+                    }
+                    let mut sum = 0.0;
+                    let mut n = 0.0;
+                    for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                        let (ii, jj) = (i as i64 + di, j as i64 + dj);
+                        if ii >= 0 && jj >= 0 && (ii as usize) < nc && (jj as usize) < nr {
+                            let z = snapshot[jj as usize * nc + ii as usize];
+                            if z.is_finite() {
+                                sum += z;
+                                n += 1.0;
+                            }
+                        }
+                    }
+                    if n > 0.0 {
+                        pos[q][2] = sum / n;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        for p in pos.iter_mut().filter(|p| !p[2].is_finite()) {
+            p[2] = 0.0;
+        }
+    }
+
     // Camera.
     let az = style.view_azimuth_deg.to_radians();
     let el = style.view_elevation_deg.to_radians();
@@ -477,7 +518,7 @@ pub fn render_view3d(
     for j in 0..nr {
         for i in 0..nc {
             let p = pos[j * nc + i];
-            if !p[2].is_finite() {
+            if void[j * nc + i] {
                 continue;
             }
             let at = |ii: usize, jj: usize| {
@@ -521,14 +562,15 @@ pub fn render_view3d(
         }
     }
     // Skirts around the block, lit by their outward normals.
-    let skirt = [135, 112, 88];
-    let mut sides: Vec<(Vec<usize>, V3)> = Vec::new();
-    sides.push(((0..nc).collect(), [0.0, 1.0, 0.0])); // north edge
-    sides.push((((nr - 1) * nc..nr * nc).collect(), [0.0, -1.0, 0.0])); // south
-    sides.push(((0..nr).map(|j| j * nc).collect(), [-1.0, 0.0, 0.0])); // west
-    sides.push(((0..nr).map(|j| j * nc + nc - 1).collect(), [1.0, 0.0, 0.0])); // east
+    let skirt = [172, 150, 124];
+    let sides: [(Vec<usize>, V3); 4] = [
+        ((0..nc).collect(), [0.0, 1.0, 0.0]), // north edge
+        (((nr - 1) * nc..nr * nc).collect(), [0.0, -1.0, 0.0]), // south
+        ((0..nr).map(|j| j * nc).collect(), [-1.0, 0.0, 0.0]), // west
+        ((0..nr).map(|j| j * nc + nc - 1).collect(), [1.0, 0.0, 0.0]), // east
+    ];
     for (idx, n) in sides {
-        let c = scale(skirt, 0.55 + 0.45 * dot(n, sun).max(0.0));
+        let c = scale(skirt, 0.7 + 0.3 * dot(n, sun).max(0.0));
         for w2 in idx.windows(2) {
             let (p, q) = (pos[w2[0]], pos[w2[1]]);
             if !(p[2].is_finite() && q[2].is_finite()) {
@@ -562,7 +604,8 @@ pub fn render_view3d(
                 cam.project(world(s.x, s.y, z))
             })
             .collect();
-        let xy = |v: &[(f64, f64, f64)]| -> Vec<(f64, f64)> { v.iter().map(|p| (p.0, p.1)).collect() };
+        let xy =
+            |v: &[(f64, f64, f64)]| -> Vec<(f64, f64)> { v.iter().map(|p| (p.0, p.1)).collect() };
         let depth_at = |v: &[(f64, f64, f64)], seg: usize, t: f64| -> f32 {
             let b = (seg + 1).min(v.len() - 1);
             (v[seg].2 * (1.0 - t) + v[b].2 * t) as f32
@@ -598,7 +641,8 @@ pub fn render_view3d(
                 );
             }
         }
-        let visible = |x: i64, y: i64, seg: usize, t: f64| depth_at(&air, seg, t) <= zb.at(x, y) + tol;
+        let visible =
+            |x: i64, y: i64, seg: usize, t: f64| depth_at(&air, seg, t) <= zb.at(x, y) + tol;
         draw::polyline_where(
             &mut img,
             &air_xy,
@@ -622,10 +666,21 @@ pub fn render_view3d(
         let (gx, gy, _) = cam.project(world(p.0, p.1, gz));
         let top_z = routes
             .first()
-            .and_then(|(_, r)| if end { r.samples.last() } else { r.samples.first() })
+            .and_then(|(_, r)| {
+                if end {
+                    r.samples.last()
+                } else {
+                    r.samples.first()
+                }
+            })
             .map_or(gz, |s| s.z.max(gz));
         let (tx, ty, _) = cam.project(world(p.0, p.1, top_z));
-        draw::line(&mut img, (gx, gy), (tx, ty), &Stroke::solid(theme.text, 1.5));
+        draw::line(
+            &mut img,
+            (gx, gy),
+            (tx, ty),
+            &Stroke::solid(theme.text, 1.5),
+        );
         let r = if shape == MarkerShape::Star { 9.0 } else { 7.0 };
         draw::marker(&mut img, shape, tx, ty, r, fill, theme.text);
     }
@@ -646,7 +701,17 @@ pub fn render_view3d(
     legend::draw_title(&mut img, &title, Some(&subtitle), theme);
     let px = vp.0 + vp.2 + 24.0;
     let bar_h = (vp.3 * 0.4).clamp(100.0, 280.0);
-    legend::draw_colorbar(&mut img, px, vp.1, 18, bar_h as usize, lo, hi, "Elevation", theme);
+    legend::draw_colorbar(
+        &mut img,
+        px,
+        vp.1,
+        18,
+        bar_h as usize,
+        lo,
+        hi,
+        "Elevation",
+        theme,
+    );
     let cb_h = bar_h + super::text::text_height(theme.label_scale) + 16.0;
     if vp.1 + cb_h + 24.0 + leg_h as f64 <= h as f64 {
         legend::draw_legend(&mut img, px, vp.1 + cb_h + 24.0, &items, None, theme);

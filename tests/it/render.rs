@@ -103,7 +103,12 @@ fn two_routes(t: &Terrain) -> (Route, Route, (f64, f64), (f64, f64)) {
         })
         .collect();
     let a = route(t, "hybrid-astar", &valley, 60.0);
-    let b = route(t, "dijkstra", &[start, (size * 0.5, size * 0.85), goal], 120.0);
+    let b = route(
+        t,
+        "dijkstra",
+        &[start, (size * 0.5, size * 0.85), goal],
+        120.0,
+    );
     (a, b, start, goal)
 }
 
@@ -157,8 +162,16 @@ fn map_shows_relief_routes_valleys_markers_and_legend() {
     // Size: the map raster fits the limit and the picture adds the side panel and margins.
     assert_eq!(frame.width_px, 900);
     assert_eq!(frame.height_px, 900);
-    assert!(img.width() > 900 + 150 && img.width() <= 1300, "{}", img.width());
-    assert!(img.height() > 900 && img.height() <= 1050, "{}", img.height());
+    assert!(
+        img.width() > 900 + 150 && img.width() <= 1300,
+        "{}",
+        img.width()
+    );
+    assert!(
+        img.height() > 900 && img.height() <= 1050,
+        "{}",
+        img.height()
+    );
     assert!(distinct_colours(&img) > 2000, "{}", distinct_colours(&img));
     let theme = Theme::default();
     // Route pixels sit at the projected route positions (the first route is drawn on top).
@@ -171,7 +184,10 @@ fn map_shows_relief_routes_valleys_markers_and_legend() {
             hits += 1;
         }
     }
-    assert!(hits * 10 >= checked * 8, "{hits}/{checked} route samples coloured");
+    assert!(
+        hits * 10 >= checked * 8,
+        "{hits}/{checked} route samples coloured"
+    );
     assert!(count(&img, theme.route_color(1)) > 500);
     // Valley points, start and goal markers.
     let red = img
@@ -269,22 +285,45 @@ fn view3d_hides_a_route_behind_a_ridge() {
         drop_lines: 0,
         ..View3dStyle::default()
     };
-    let seen = render_view3d(&t, None, &[("behind", &behind)], (600.0, 2400.0), (2400.0, 2400.0), &style).unwrap();
+    let seen = render_view3d(
+        &t,
+        None,
+        &[("behind", &behind)],
+        (600.0, 2400.0),
+        (2400.0, 2400.0),
+        &style,
+    )
+    .unwrap();
     let open_style = View3dStyle {
         view_elevation_deg: 60.0,
         ..style.clone()
     };
-    let open = render_view3d(&t, None, &[("behind", &behind)], (600.0, 2400.0), (2400.0, 2400.0), &open_style)
-        .unwrap();
+    let open = render_view3d(
+        &t,
+        None,
+        &[("behind", &behind)],
+        (600.0, 2400.0),
+        (2400.0, 2400.0),
+        &open_style,
+    )
+    .unwrap();
     let blue = Theme::default().route_color(0);
-    assert!(count(&open, blue) > 5 * count(&seen, blue).max(1), "{} vs {}", count(&open, blue), count(&seen, blue));
+    assert!(
+        count(&open, blue) > 5 * count(&seen, blue).max(1),
+        "{} vs {}",
+        count(&open, blue),
+        count(&seen, blue)
+    );
 }
 
 #[test]
 fn profile_stacks_one_panel_per_route_with_axes_and_legend() {
     let t = landscape(160, 30.0);
     let (a, b, _, _) = two_routes(&t);
-    let style = ProfileStyle::default();
+    let style = ProfileStyle {
+        elevation_range: Some(t.elevation_range()),
+        ..ProfileStyle::default()
+    };
     let one = render_profile(&[("hybrid-astar", &a)], &style).unwrap();
     let img = render_profile(&[("hybrid-astar", &a), ("dijkstra", &b)], &style).unwrap();
     keep(&img, "profile.png");
@@ -348,4 +387,45 @@ fn full_tile_sized_terrain_renders_with_bounded_work() {
     keep(&v3, "view3d_tile.png");
     let pr = render_profile(&routes, &ProfileStyle::default()).unwrap();
     assert_eq!(pr.width(), 1200);
+}
+
+#[test]
+fn real_tile_pictures_are_not_blank() {
+    // The Andes SRTM3 tile (1201 x 1201, geographic). For pictures only, its grid is wrapped as a
+    // metric workspace of ~90 m cells (close to the real 92 m x 78 m spacing at 33°S).
+    let Some(path) = crate::it::common::dem("S33W070.hgt") else {
+        return;
+    };
+    let dem = thalweg::dem::open(&path).unwrap();
+    let t = Terrain::from_grid(
+        dem.elevation.clone(),
+        90.0,
+        500_000.0,
+        6_300_000.0,
+        thalweg::grid::Crs::utm(19, false).unwrap(),
+        "Andes S33W070",
+    )
+    .unwrap();
+    let (w, h) = t.extent();
+    let pts = [
+        (0.15 * w, 0.3 * h),
+        (0.45 * w, 0.55 * h),
+        (0.85 * w, 0.7 * h),
+    ];
+    let r = route(&t, "straight", &pts, 150.0);
+    let routes = [("straight", &r)];
+    let map = render_map(&t, None, &routes, pts[0], pts[2], &MapStyle::default()).unwrap();
+    keep(&map, "real_map.png");
+    assert!(distinct_colours(&map) > 5000);
+    let v3 = render_view3d(&t, None, &routes, pts[0], pts[2], &View3dStyle::default()).unwrap();
+    keep(&v3, "real_view3d.png");
+    assert!(distinct_colours(&v3) > 5000);
+    assert!(count(&v3, Theme::default().route_color(0)) > 200);
+    let pstyle = ProfileStyle {
+        elevation_range: Some(t.elevation_range()),
+        ..ProfileStyle::default()
+    };
+    let pr = render_profile(&routes, &pstyle).unwrap();
+    keep(&pr, "real_profile.png");
+    assert!(count(&pr, Theme::default().route_color(0)) > 500);
 }
