@@ -4,7 +4,7 @@
 //! # Method
 //! The terrain raster is resampled to fit [`MapStyle::max_map_width_px`] x
 //! [`MapStyle::max_map_height_px`] (uniform scale, up or down) by bilinear interpolation of the
-//! elevation and of the Horn hillshade ([`crate::terrain::hillshade`]); cells next to no-fly
+//! elevation and of the Horn hillshade ([`crate::terrain::hillshade()`]); cells next to no-fly
 //! cells fall back to nearest-neighbour so voids keep crisp edges. Each pixel takes the ramp
 //! colour of its elevation, stretched over the workspace's range, modulated by the hillshade
 //! relative to level ground ([`super::colormap::shade`]). Geometry is drawn in image space:
@@ -30,7 +30,7 @@ use crate::valley::ValleyMap;
 pub struct MapStyle {
     /// The shared look.
     pub theme: Theme,
-    /// Title; `None` gives "Routes over <terrain name>".
+    /// Title; `None` gives "Routes over `name`" (the terrain's name).
     pub title: Option<String>,
     /// Subtitle; `None` gives the grid size and extent.
     pub subtitle: Option<String>,

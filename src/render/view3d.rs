@@ -33,7 +33,7 @@ use crate::valley::ValleyMap;
 pub struct View3dStyle {
     /// The shared look.
     pub theme: Theme,
-    /// Title; `None` gives "3D view of <terrain name>".
+    /// Title; `None` gives "3D view of `name`" (the terrain's name).
     pub title: Option<String>,
     /// Subtitle; `None` describes the camera and exaggeration.
     pub subtitle: Option<String>,
