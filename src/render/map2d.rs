@@ -4,7 +4,9 @@
 //! # Method
 //! The terrain raster is resampled to fit [`MapStyle::max_map_width_px`] x
 //! [`MapStyle::max_map_height_px`] (uniform scale, up or down) by bilinear interpolation of the
-//! elevation and of the Horn hillshade ([`crate::terrain::hillshade()`]); cells next to no-fly
+//! elevation and of a Horn (1981) hillshade ([`lambert_hillshade`], the same illumination as
+//! [`crate::terrain::hillshade()`] written as a normal-vector dot product, without trigonometry
+//! per cell, which makes it several times faster on full tiles); cells next to no-fly
 //! cells fall back to nearest-neighbour so voids keep crisp edges. Each pixel takes the ramp
 //! colour of its elevation, stretched over the workspace's range, modulated by the hillshade
 //! relative to level ground ([`super::colormap::shade`]). Geometry is drawn in image space:
@@ -21,8 +23,9 @@ use super::draw::{self, MarkerShape, Stroke};
 use super::image::{Image, Rgb};
 use super::legend::{self, LegendItem, Symbol};
 use super::style::{RenderError, Theme, check_size};
+use crate::grid::Grid;
 use crate::plan::Route;
-use crate::terrain::{Terrain, hillshade};
+use crate::terrain::Terrain;
 use crate::valley::ValleyMap;
 
 /// Options of the 2D map.
@@ -172,6 +175,46 @@ pub fn map_frame(terrain: &Terrain, style: &MapStyle) -> MapFrame {
     }
 }
 
+/// Horn (1981) hillshade in [0, 1] as the Lambert term `max(0, n · sun)` of the surface normal
+/// `n ∝ (-dz/dx, -dz/dy, 1)`: mathematically the Burrough & McDonnell formula of
+/// [`crate::terrain::hillshade()`] (`cos Z cos S + sin Z sin S cos(A - aspect)`). No-fly cells give
+/// `NaN`; no-fly or outside neighbours are replaced by the centre cell.
+pub fn lambert_hillshade(terrain: &Terrain, azimuth_deg: f64, altitude_deg: f64) -> Grid<f32> {
+    let g = terrain.elevation();
+    let (w, h) = (g.width(), g.height());
+    let d = g.data();
+    let inv8 = 1.0 / (8.0 * terrain.cell_size());
+    let (az, alt) = (azimuth_deg.to_radians(), altitude_deg.to_radians());
+    let sun = [alt.cos() * az.sin(), alt.cos() * az.cos(), alt.sin()];
+    let mut out = vec![f32::NAN; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(r, row)| {
+        let rn = r.saturating_sub(1);
+        let rs = (r + 1).min(h - 1);
+        for (c, px) in row.iter_mut().enumerate() {
+            let z0 = d[r * w + c];
+            if z0.is_nan() {
+                continue;
+            }
+            let cw = c.saturating_sub(1);
+            let ce = (c + 1).min(w - 1);
+            let z = |rr: usize, cc: usize| -> f64 {
+                let v = d[rr * w + cc];
+                f64::from(if v.is_nan() { z0 } else { v })
+            };
+            let dzdx = ((z(rn, ce) + 2.0 * z(r, ce) + z(rs, ce))
+                - (z(rn, cw) + 2.0 * z(r, cw) + z(rs, cw)))
+                * inv8;
+            let dzdy = ((z(rn, cw) + 2.0 * z(rn, c) + z(rn, ce))
+                - (z(rs, cw) + 2.0 * z(rs, c) + z(rs, ce)))
+                * inv8;
+            let dot = -dzdx * sun[0] - dzdy * sun[1] + sun[2];
+            let v = dot / (dzdx * dzdx + dzdy * dzdy + 1.0).sqrt();
+            *px = v.clamp(0.0, 1.0) as f32;
+        }
+    });
+    Grid::from_vec(w, h, out).expect("size")
+}
+
 /// Shaded, tinted terrain pixels for a `frame.width_px` x `frame.height_px` raster.
 pub(crate) fn relief_raster(
     terrain: &Terrain,
@@ -180,7 +223,7 @@ pub(crate) fn relief_raster(
     out_h: usize,
     px_per_cell: f64,
 ) -> Vec<Rgb> {
-    let shadeg = hillshade(terrain, theme.sun_azimuth_deg, theme.sun_altitude_deg, 1.0);
+    let shadeg = lambert_hillshade(terrain, theme.sun_azimuth_deg, theme.sun_altitude_deg);
     let flat = (90.0 - theme.sun_altitude_deg).to_radians().cos();
     let (lo, hi) = terrain.elevation_range();
     let span = (hi - lo).max(1e-9);
@@ -404,4 +447,22 @@ pub fn render_map(
     );
     legend::draw_legend(&mut img, px, frame.y0 + cb_h + GAP, &items, None, theme);
     Ok(img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lambert_hillshade_matches_the_terrain_hillshade() {
+        let t = Terrain::from_fn(30, 20, 25.0, "bumps", |x, y| {
+            300.0 * (x / 200.0).sin() * (y / 150.0).cos() + 0.2 * x
+        })
+        .unwrap();
+        let a = crate::terrain::hillshade(&t, 315.0, 45.0, 1.0);
+        let b = lambert_hillshade(&t, 315.0, 45.0);
+        for (p, q) in a.data().iter().zip(b.data()) {
+            assert!((p - q).abs() < 1e-4, "{p} vs {q}");
+        }
+    }
 }
