@@ -4,3 +4,4 @@ pub mod common;
 pub mod dem;
 pub mod experiment;
 pub mod export;
+pub mod render;
