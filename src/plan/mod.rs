@@ -6,6 +6,8 @@
 
 pub mod aircraft;
 pub mod cost;
+pub mod dijkstra;
+pub mod profile;
 
 pub use aircraft::{Aircraft, AircraftError};
 pub use cost::CostWeights;
