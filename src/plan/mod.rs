@@ -5,9 +5,11 @@
 //! bearings (0 = north, clockwise); pitch is the flight-path angle, positive climbing.
 
 pub mod aircraft;
+pub mod apf;
 pub mod cost;
 pub mod dijkstra;
 pub mod profile;
+pub mod trrt;
 
 pub use aircraft::{Aircraft, AircraftError};
 pub use cost::CostWeights;

@@ -501,9 +501,14 @@ mod tests {
         let p = pinned_profile(&s, &f, 0.0, 0.0, 0.2, 0.2);
         assert!(!p.start_ok && !p.goal_ok);
         assert_eq!((p.z[0], p.z[1], p.z[2]), (0.0, 100.0, 0.0));
-        let p = pinned_profile(&s, &[0.0, 1.0, 0.0], 0.0, 5.0, 0.2, 0.2);
+        // Goal 3 m up after 10 m at a 0.2 climb: reachable, so nothing rises early.
+        let p = pinned_profile(&s, &[0.0, 1.0, 0.0], 0.0, 3.0, 0.2, 0.2);
         assert!(p.start_ok && p.goal_ok);
-        assert!((p.z[1] - 2.0).abs() < 1e-9);
+        assert!((p.z[1] - 1.0).abs() < 1e-9);
+        // Goal 5 m up: the climb would have to start before the start.
+        let p = pinned_profile(&s, &[0.0, 1.0, 0.0], 0.0, 5.0, 0.2, 0.2);
+        assert!(!p.start_ok && p.goal_ok);
+        assert!((p.z[1] - 3.0).abs() < 1e-9);
     }
 
     #[test]
