@@ -15,9 +15,7 @@ use thalweg::grid::{Crs, Grid};
 use thalweg::plan::apf::Apf;
 use thalweg::plan::dijkstra::{Connectivity, Dijkstra, DijkstraParams, DijkstraValley};
 use thalweg::plan::trrt::Trrt;
-use thalweg::plan::{
-    Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Planner, Problem,
-};
+use thalweg::plan::{Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Planner, Problem};
 use thalweg::progress::NoProgress;
 use thalweg::terrain::Terrain;
 use thalweg::valley::ValleyMap;
@@ -135,7 +133,10 @@ fn benches(c: &mut Criterion) {
         connectivity: Connectivity::Sixteen,
     };
     for (name, planner) in [
-        ("surface_8", Box::new(Dijkstra { params: eight }) as Box<dyn Planner>),
+        (
+            "surface_8",
+            Box::new(Dijkstra { params: eight }) as Box<dyn Planner>,
+        ),
         ("surface_16", Box::new(Dijkstra { params: sixteen })),
         ("valley_8", Box::new(DijkstraValley { params: eight })),
         ("valley_16", Box::new(DijkstraValley { params: sixteen })),

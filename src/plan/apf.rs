@@ -200,7 +200,11 @@ impl Field<'_> {
             }
             let d_eff = d.max(cell / 2.0);
             let u = d_eff / self.rho;
-            let (nx, ny) = if d > 1e-9 { (vx / d, vy / d) } else { (0.0, 0.0) };
+            let (nx, ny) = if d > 1e-9 {
+                (vx / d, vy / d)
+            } else {
+                (0.0, 0.0)
+            };
             let zq = f64::from(elev[(r * w + c) as usize]);
             let mut mag = 0.0;
             if !zq.is_finite() || zq > z_fly {
@@ -263,7 +267,6 @@ impl Planner for Apf {
         let t1 = Instant::now();
         let mut rng = ChaCha8Rng::seed_from_u64(problem.seed);
         let max_steps = p.max_steps.min(problem.budget.max_expansions.max(1));
-        let seg_step = cell / 4.0;
         let g = [goal[0], goal[1]];
         let mut pos = [start[0], start[1]];
         let mut path = vec![pos];
@@ -272,9 +275,7 @@ impl Planner for Apf {
         // Index in `path` from which stall detection restarts (after an escape).
         let mut window_start = 0usize;
         loop {
-            if (g[0] - pos[0]).hypot(g[1] - pos[1]) <= step
-                && segment_flyable(terrain, pos, g, seg_step)
-            {
+            if (g[0] - pos[0]).hypot(g[1] - pos[1]) <= step && segment_flyable(terrain, pos, g) {
                 path.push(g);
                 break;
             }
@@ -312,7 +313,7 @@ impl Planner for Apf {
                     let turn = (20f64).to_radians() * k.div_ceil(2) as f64;
                     let a = if k % 2 == 1 { base + turn } else { base - turn };
                     let q = [pos[0] + step * a.cos(), pos[1] + step * a.sin()];
-                    if segment_flyable(terrain, pos, q, seg_step) {
+                    if segment_flyable(terrain, pos, q) {
                         next = Some(q);
                         break;
                     }
@@ -348,7 +349,7 @@ impl Planner for Apf {
                     for _try in 0..16 {
                         let a = rng.random_range(0.0..std::f64::consts::TAU);
                         let q = [pos[0] + step * a.cos(), pos[1] + step * a.sin()];
-                        if segment_flyable(terrain, pos, q, seg_step) {
+                        if segment_flyable(terrain, pos, q) {
                             pos = q;
                             path.push(q);
                             counts.steps += 1;

@@ -85,7 +85,13 @@ impl Planner for Dijkstra {
         "dijkstra"
     }
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
-        plan_grid(problem, self.params, Objective::Surface, self.name(), progress)
+        plan_grid(
+            problem,
+            self.params,
+            Objective::Surface,
+            self.name(),
+            progress,
+        )
     }
 }
 
@@ -94,7 +100,13 @@ impl Planner for DijkstraValley {
         "dijkstra-valley"
     }
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
-        plan_grid(problem, self.params, Objective::Valley, self.name(), progress)
+        plan_grid(
+            problem,
+            self.params,
+            Objective::Valley,
+            self.name(),
+            progress,
+        )
     }
 }
 
@@ -232,7 +244,7 @@ fn plan_grid(
                 if best.is_some_and(|(bd, _)| bd <= d) {
                     continue;
                 }
-                if segment_flyable(terrain, [p[0], p[1]], [x, y], cell / 4.0) {
+                if segment_flyable(terrain, [p[0], p[1]], [x, y]) {
                     best = Some((d, i));
                 }
             }
@@ -417,6 +429,9 @@ mod tests {
         assert_eq!(neighbours(Connectivity::Eight).len(), 8);
         let n16 = neighbours(Connectivity::Sixteen);
         assert_eq!(n16.len(), 16);
-        assert!(n16.iter().any(|&(dc, dr, l)| dc == 2 && dr == 1 && (l - 5f64.sqrt()).abs() < 1e-12));
+        assert!(
+            n16.iter()
+                .any(|&(dc, dr, l)| dc == 2 && dr == 1 && (l - 5f64.sqrt()).abs() < 1e-12)
+        );
     }
 }

@@ -5,7 +5,7 @@
 //! # Method
 //! The polyline is densified to samples at most half a cell apart (closer when needed so that
 //! one sample step can never exceed h_max at the steepest allowed angle). Each dense chord
-//! `[i-1, i]` gets the maximum bilinear terrain sampled every ≤ cell/8 along it, and the floor of
+//! `[i-1, i]` gets the maximum bilinear terrain sampled every ≤ cell/32 along it, and the floor of
 //! sample `i` is `f_i = max(chordmax[i-1], chordmax[i]) + H_safe`: both ends of every chord sit
 //! above all terrain under that chord, so the straight 3D chord between samples never dips below
 //! the margin (up to the sampling of the bilinear surface).
@@ -34,7 +34,9 @@
 //! tests check both properties against random instances.
 //!
 //! The start and goal altitudes (from [`resolve_endpoint`]) enter as floors at the two ends and
-//! are then pinned exactly. When the lowest profile would need to be *higher* than the start or
+//! are then pinned exactly; the first and last chords hang from those pinned altitudes, so the
+//! floor of the sample next to an endpoint is raised until the chord from the endpoint clears
+//! the terrain under it. When the lowest profile would need to be *higher* than the start or
 //! goal altitude (terrain right after the start rises faster than the climb limit, or a ridge
 //! right before the goal forces a steeper dive), no profile respecting the limits exists for
 //! this horizontal path: the endpoint is pinned anyway, the violation is left for
@@ -141,8 +143,9 @@ pub fn endpoints(problem: &Problem<'_>) -> Result<([f64; 3], [f64; 3]), PlanErro
         .weights
         .validate()
         .map_err(PlanError::InvalidParameter)?;
-    let (sx, sy, sz) = resolve_endpoint(problem.terrain, &problem.aircraft, &problem.start, "start")
-        .map_err(PlanError::InvalidStart)?;
+    let (sx, sy, sz) =
+        resolve_endpoint(problem.terrain, &problem.aircraft, &problem.start, "start")
+            .map_err(PlanError::InvalidStart)?;
     let (gx, gy, gz) = resolve_endpoint(problem.terrain, &problem.aircraft, &problem.goal, "goal")
         .map_err(PlanError::InvalidGoal)?;
     Ok(([sx, sy, sz], [gx, gy, gz]))
@@ -209,14 +212,60 @@ pub(crate) fn segment_cost_2d(
     Some(sum)
 }
 
-/// True when every point of the segment `a → b`, sampled at ≤ `step`, is over valid terrain.
-pub(crate) fn segment_flyable(terrain: &Terrain, a: [f64; 2], b: [f64; 2], step: f64) -> bool {
-    let len = (b[0] - a[0]).hypot(b[1] - a[1]);
-    let n = ((len / step).ceil() as usize).max(1);
-    (0..=n).all(|k| {
-        let t = k as f64 / n as f64;
-        terrain.is_flyable(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
-    })
+/// True when **every** point of the segment `a → b` is over valid terrain, i.e. where
+/// [`Terrain::elevation_at`] is defined: inside the extent, and in lattice squares (between
+/// four cell centres, edge-clamped) whose four corners have valid elevation. Exact: the
+/// squares the segment passes through are walked with a grid traversal (Amanatides & Woo
+/// 1987), not sampled, so no sliver of a no-fly square is missed.
+pub fn segment_flyable(terrain: &Terrain, a: [f64; 2], b: [f64; 2]) -> bool {
+    if !terrain.contains(a[0], a[1]) || !terrain.contains(b[0], b[1]) {
+        return false;
+    }
+    let (w, h) = (terrain.width() as i64, terrain.height() as i64);
+    let e = terrain.elevation().data();
+    let square_ok = |c: i64, r: i64| {
+        let c = c.clamp(0, w - 2) as usize;
+        let r = r.clamp(0, h - 2) as usize;
+        let i = r * w as usize + c;
+        let wu = w as usize;
+        e[i].is_finite()
+            && e[i + 1].is_finite()
+            && e[i + wu].is_finite()
+            && e[i + wu + 1].is_finite()
+    };
+    let (x0, y0) = terrain.to_cell(a[0], a[1]);
+    let (x1, y1) = terrain.to_cell(b[0], b[1]);
+    let (mut cx, mut cy) = (x0.floor() as i64, y0.floor() as i64);
+    let (ex, ey) = (x1.floor() as i64, y1.floor() as i64);
+    let (dx, dy) = (x1 - x0, y1 - y0);
+    let axis = |d: f64, p0: f64, c: i64| -> (i64, f64, f64) {
+        if d > 0.0 {
+            (1, (c as f64 + 1.0 - p0) / d, 1.0 / d)
+        } else if d < 0.0 {
+            (-1, (p0 - c as f64) / -d, -1.0 / d)
+        } else {
+            (0, f64::INFINITY, f64::INFINITY)
+        }
+    };
+    let (sx, mut tx, dtx) = axis(dx, x0, cx);
+    let (sy, mut ty, dty) = axis(dy, y0, cy);
+    let max_steps = (ex - cx).abs() + (ey - cy).abs() + 2;
+    for _ in 0..=max_steps {
+        if !square_ok(cx, cy) {
+            return false;
+        }
+        if (cx == ex && cy == ey) || (tx > 1.0 && ty > 1.0) {
+            return true;
+        }
+        if tx < ty {
+            cx += sx;
+            tx += dtx;
+        } else {
+            cy += sy;
+            ty += dty;
+        }
+    }
+    true
 }
 
 /// Merges duplicate points and interior vertices of straight runs; keeps both ends.
@@ -302,8 +351,11 @@ pub fn route_from_path(
         s[i] = s[i - 1] + (pts[i][0] - pts[i - 1][0]).hypot(pts[i][1] - pts[i - 1][1]);
     }
 
-    // Chord maxima of the terrain at ≤ cell/8, then floors.
-    let fine = cell / 8.0;
+    // Chord maxima of the terrain sampled every ≤ cell/32: along a line the bilinear surface is
+    // piecewise quadratic, so the sampled maximum is low by at most |twist|/4096 (the twist
+    // `z00 - z10 - z01 + z11` of a cell, a few hundred metres at most on 90 m SRTM): well
+    // inside the checker's 0.5 m clearance tolerance.
+    let fine = cell / 32.0;
     let mut ground = vec![0.0; n];
     for (i, p) in pts.iter().enumerate() {
         ground[i] = terrain.elevation_at(p[0], p[1]).ok_or_else(|| {
@@ -332,14 +384,17 @@ pub fn route_from_path(
         chord_max[i] = mx;
     }
     let margin = ac.safety_margin_m;
-    let floor: Vec<f64> = (0..n)
+    // Interior chords (1 ..= n-3) lift both their ends; the end chords (0 and n-2) are
+    // handled below from the pinned endpoint altitudes.
+    let interior = |c: usize| c >= 1 && c + 2 < n;
+    let mut floor: Vec<f64> = (0..n)
         .map(|i| {
-            let left = if i > 0 {
+            let left = if i >= 1 && interior(i - 1) {
                 chord_max[i - 1]
             } else {
                 f64::NEG_INFINITY
             };
-            let right = if i + 1 < n {
+            let right = if interior(i) {
                 chord_max[i]
             } else {
                 f64::NEG_INFINITY
@@ -347,6 +402,27 @@ pub fn route_from_path(
             left.max(right).max(ground[i]) + margin
         })
         .collect();
+    // The end chords hang from pinned endpoints: the neighbour of an endpoint must be high
+    // enough that the straight chord from the endpoint altitude clears every terrain sample
+    // under it, z_1 ≥ max_t (g(t) + margin − (1 − t)·z_0) / t.
+    if n >= 3 {
+        let need = |from: usize, to: usize, z0: f64| -> f64 {
+            let (a, b) = (pts[from], pts[to]);
+            let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+            let m = ((len / fine).ceil() as usize).max(1);
+            let mut req = ground[to] + margin;
+            for k in 1..=m {
+                let tt = k as f64 / m as f64;
+                let g = terrain
+                    .elevation_at(a[0] + tt * (b[0] - a[0]), a[1] + tt * (b[1] - a[1]))
+                    .unwrap_or(ground[to]);
+                req = req.max((g + margin - (1.0 - tt) * z0) / tt);
+            }
+            req
+        };
+        floor[1] = floor[1].max(need(0, 1, start[2]));
+        floor[n - 2] = floor[n - 2].max(need(n - 1, n - 2, goal[2]));
+    }
     let prof = pinned_profile(&s, &floor, start[2], goal[2], tan_c, tan_d);
     if !prof.start_ok {
         progress.note(&format!(
@@ -411,7 +487,10 @@ pub fn route_from_path(
             wp_idx.push(j);
         }
     }
-    let waypoints = wp_idx.iter().map(|&i| [pts[i][0], pts[i][1], z[i]]).collect();
+    let waypoints = wp_idx
+        .iter()
+        .map(|&i| [pts[i][0], pts[i][1], z[i]])
+        .collect();
 
     Ok(Route {
         planner: planner.to_string(),
@@ -522,5 +601,47 @@ mod tests {
             [4.0, 2.0],
         ]);
         assert_eq!(p, vec![[0.0, 0.0], [2.0, 0.0], [4.0, 2.0]]);
+    }
+
+    #[test]
+    fn segment_flyable_is_exact_against_dense_sampling() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let t = Terrain::from_fn(30, 20, 10.0, "holes", |x, y| {
+            if ((x * 0.37).sin() * (y * 0.29).cos()) > 0.93 {
+                f64::NAN
+            } else {
+                1.0
+            }
+        })
+        .unwrap();
+        let mut unconfirmed = 0;
+        for _ in 0..2000 {
+            let a = [rng.random_range(0.0..300.0), rng.random_range(0.0..200.0)];
+            let b = [
+                (a[0] + rng.random_range(-60.0..60.0)).clamp(0.0, 300.0),
+                (a[1] + rng.random_range(-60.0..60.0)).clamp(0.0, 200.0),
+            ];
+            let dense = (0..=4000).all(|k| {
+                let s = k as f64 / 4000.0;
+                t.is_flyable(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
+            });
+            let exact = segment_flyable(&t, a, b);
+            // Sound: never "flyable" when sampling finds a no-fly point...
+            assert!(!(exact && !dense), "{a:?} {b:?}");
+            // ...and not overly strict: a "no" is (almost always) confirmed by fine sampling.
+            if !exact {
+                let finer = (0..=100_000).all(|k| {
+                    let s = k as f64 / 100_000.0;
+                    t.is_flyable(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
+                });
+                if finer {
+                    unconfirmed += 1;
+                }
+            }
+        }
+        assert!(
+            unconfirmed <= 5,
+            "{unconfirmed} refusals not confirmed by sampling"
+        );
     }
 }

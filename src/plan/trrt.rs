@@ -17,8 +17,8 @@
 //! - **Minimum expansion control**: when `|q_rand − q_near| < frontier_threshold` the move only
 //!   refines the explored region; it is rejected when refinement nodes already make up more
 //!   than `refinement_ratio` of the tree (T-RO 2010, Sec. IV-B).
-//! - **Edge validity**: the segment `q_near → q_new` is sampled every ≤ half cell and every
-//!   sample must be over valid terrain.
+//! - **Edge validity**: every point of the segment `q_near → q_new` must be over valid terrain
+//!   (checked exactly by [`crate::plan::profile::segment_flyable`]).
 //! - **Transition test** — the paper's *random draw* variant, with the temperature adaptation
 //!   of the original T-RRT: a move to a cost above `c_max` is rejected; a move to a lower cost
 //!   is accepted; otherwise it is accepted with probability
@@ -295,7 +295,6 @@ impl Planner for Trrt {
             .unwrap_or_else(|| (10.0 * cell).max(wm.max(hm) / 50.0));
         let frontier = p.frontier_threshold_m.unwrap_or(delta);
         let zr = z_ref(problem);
-        let seg_step = cell / 2.0;
         let s = [start[0], start[1]];
         let g = [goal[0], goal[1]];
         let cost_at = |q: [f64; 2]| cost_2d_at(problem, zr, q[0], q[1]);
@@ -327,8 +326,7 @@ impl Planner for Trrt {
 
         // The root gets the same goal check as every new node.
         let mut solution: Option<u32> = None;
-        if (g[0] - s[0]).hypot(g[1] - s[1]) <= delta && segment_flyable(terrain, s, g, seg_step)
-        {
+        if (g[0] - s[0]).hypot(g[1] - s[1]) <= delta && segment_flyable(terrain, s, g) {
             solution = Some(0);
         }
         let mut iter = 0usize;
@@ -383,7 +381,7 @@ impl Planner for Trrt {
                 qn[0] + (q_rand[0] - qn[0]) * step / d_rand,
                 qn[1] + (q_rand[1] - qn[1]) * step / d_rand,
             ];
-            if !segment_flyable(terrain, qn, q_new, seg_step) {
+            if !segment_flyable(terrain, qn, q_new) {
                 continue;
             }
             let Some(c_new) = cost_at(q_new) else {
@@ -403,7 +401,7 @@ impl Planner for Trrt {
                 n_refine += 1;
             }
             if (g[0] - q_new[0]).hypot(g[1] - q_new[1]) <= delta
-                && segment_flyable(terrain, q_new, g, seg_step)
+                && segment_flyable(terrain, q_new, g)
             {
                 solution = Some(id);
             }
@@ -467,7 +465,7 @@ fn shortcut(
         let i = rng.random_range(0..path.len() - 2);
         let j = rng.random_range(i + 2..path.len());
         let (a, b) = (path[i], path[j]);
-        if !segment_flyable(problem.terrain, a, b, step) {
+        if !segment_flyable(problem.terrain, a, b) {
             continue;
         }
         let Some(c) = seg(a, b) else { continue };
@@ -493,7 +491,10 @@ mod tests {
             pts.push(p);
             b.insert(p, i);
             for _ in 0..5 {
-                let q = [rng.random_range(-50.0..1050.0), rng.random_range(-50.0..650.0)];
+                let q = [
+                    rng.random_range(-50.0..1050.0),
+                    rng.random_range(-50.0..650.0),
+                ];
                 let (id, d) = b.nearest(q, &pts).unwrap();
                 let best = pts
                     .iter()
@@ -515,8 +516,14 @@ mod tests {
             rate: 1.0,
             c_max: 10.0,
         };
-        assert!(tr.test(2.0, 1.0, 1.0, 1.0, &mut rng), "downhill is accepted");
-        assert!(!tr.test(2.0, 11.0, 1.0, 1.0, &mut rng), "above c_max is rejected");
+        assert!(
+            tr.test(2.0, 1.0, 1.0, 1.0, &mut rng),
+            "downhill is accepted"
+        );
+        assert!(
+            !tr.test(2.0, 11.0, 1.0, 1.0, &mut rng),
+            "above c_max is rejected"
+        );
         // A huge uphill slope at low temperature is rejected, and repeated rejections heat up.
         tr.t = 1e-6;
         for _ in 0..4 {

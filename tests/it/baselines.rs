@@ -8,7 +8,7 @@ use thalweg::plan::trrt::Trrt;
 use thalweg::plan::{
     Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, PlanError, Planner, Problem,
 };
-use thalweg::progress::NoProgress;
+use thalweg::progress::{NoProgress, NoteCollector};
 use thalweg::terrain::Terrain;
 use thalweg::valley::ValleyMap;
 
@@ -131,7 +131,12 @@ fn dijkstra_costs_equal_a_bellman_ford_oracle_on_small_grids() {
     let c2d = |i: usize| weights.cost_2d(f64::from(dist[i]), f64::from(e[i]), margin, z_ref);
     let surface = |u: usize, v: usize, len: f64| len.hypot(f64::from(e[v]) - f64::from(e[u]));
     let valley = |u: usize, v: usize, len: f64| 0.5 * (c2d(u) + c2d(v)) * len;
-    let pairs = [((0, 0), (10, 8)), ((1, 7), (9, 1)), ((10, 0), (0, 8)), ((1, 4), (10, 4))];
+    let pairs = [
+        ((0, 0), (10, 8)),
+        ((1, 7), (9, 1)),
+        ((10, 0), (0, 8)),
+        ((1, 4), (10, 4)),
+    ];
     let mut compared = 0;
     for sixteen in [false, true] {
         let params = DijkstraParams {
@@ -218,12 +223,18 @@ fn all_planners() -> Vec<Box<dyn Planner>> {
 #[test]
 fn every_baseline_route_clears_terrain_and_turn_violations_are_reported() {
     let (t, v) = winding_valley();
-    let pb = problem(&t, &v, (150.0, 2500.0), (5850.0, 2500.0 + 800.0 * (3.9f64).sin()));
+    let pb = problem(
+        &t,
+        &v,
+        (150.0, 2500.0),
+        (5850.0, 2500.0 + 800.0 * (3.9f64).sin()),
+    );
     let ac = pb.aircraft;
     let mut turn_reports = 0;
     let mut found = 0;
     for planner in all_planners() {
-        let r = match planner.plan(&pb, &mut NoProgress) {
+        let mut notes = NoteCollector::default();
+        let r = match planner.plan(&pb, &mut notes) {
             Ok(r) => r,
             Err(e) => {
                 assert!(e.is_outcome(), "{}: {e}", planner.name());
@@ -248,10 +259,29 @@ fn every_baseline_route_clears_terrain_and_turn_violations_are_reported() {
             f.worst_violation
         );
         assert!(!f.leaves_map, "{}", r.planner);
-        assert!(f.min_clearance_m >= ac.safety_margin_m - 0.5, "{}", r.planner);
-        assert!(f.max_climb_deg <= ac.max_climb_deg + 0.05, "{}", r.planner);
-        assert!(f.max_dive_deg <= ac.max_dive_deg + 0.05, "{}", r.planner);
-        assert!(f.max_altitude_step_m <= ac.max_altitude_step_m + 1e-6, "{}", r.planner);
+        assert!(
+            f.min_clearance_m >= ac.safety_margin_m - 0.5,
+            "{}",
+            r.planner
+        );
+        // Climb and dive limits hold, except where the profiler said the 2D path leaves no
+        // feasible way out of the start or into the goal; then the checker must flag it.
+        let endpoint_note = notes
+            .notes
+            .iter()
+            .any(|n| n.contains("left for the flyability"));
+        if endpoint_note {
+            eprintln!("{}: {:?}", r.planner, notes.notes);
+            assert!(!f.flyable, "{}", r.planner);
+        } else {
+            assert!(f.max_climb_deg <= ac.max_climb_deg + 0.05, "{}", r.planner);
+            assert!(f.max_dive_deg <= ac.max_dive_deg + 0.05, "{}", r.planner);
+        }
+        assert!(
+            f.max_altitude_step_m <= ac.max_altitude_step_m + 1e-6,
+            "{}",
+            r.planner
+        );
         // The 2D planners ignore the turning radius: the checker must say so, not hide it.
         if f.min_turn_radius_m < ac.turn_radius_m() * 0.99 {
             assert!(!f.flyable, "{}", r.planner);
@@ -262,7 +292,7 @@ fn every_baseline_route_clears_terrain_and_turn_violations_are_reported() {
                 r.planner
             );
             turn_reports += 1;
-        } else {
+        } else if !endpoint_note {
             assert!(f.flyable, "{}: {:?}", r.planner, f.worst_violation);
         }
         // Dense samples: at most half a cell apart.
@@ -271,16 +301,26 @@ fn every_baseline_route_clears_terrain_and_turn_violations_are_reported() {
         }
     }
     assert!(found >= 4, "only {found} baselines found a route");
-    assert!(turn_reports >= 1, "grid corners must show up as turn violations");
+    assert!(
+        turn_reports >= 1,
+        "grid corners must show up as turn violations"
+    );
 }
 
 #[test]
 fn dijkstra_valley_stays_in_the_valley_and_bounds_the_sampling_planners() {
     let (t, v) = winding_valley();
-    let pb = problem(&t, &v, (150.0, 2500.0), (5850.0, 2500.0 + 800.0 * (3.9f64).sin()));
+    let pb = problem(
+        &t,
+        &v,
+        (150.0, 2500.0),
+        (5850.0, 2500.0 + 800.0 * (3.9f64).sin()),
+    );
     let ac = pb.aircraft;
     let short = Dijkstra::default().plan(&pb, &mut NoProgress).unwrap();
-    let valley = DijkstraValley::default().plan(&pb, &mut NoProgress).unwrap();
+    let valley = DijkstraValley::default()
+        .plan(&pb, &mut NoProgress)
+        .unwrap();
     let ms = evaluate(&short, &t, &v, &ac);
     let mv = evaluate(&valley, &t, &v, &ac);
     eprintln!(
@@ -419,7 +459,9 @@ fn trrt_over_20_seeds_on_the_andes_scenarios() {
     let Some((t, v)) = andes() else { return };
     for (name, s, g) in andes_scenarios(&t) {
         let mut pb = problem(&t, &v, s, g);
-        let dv = DijkstraValley::default().plan(&pb, &mut NoProgress).unwrap();
+        let dv = DijkstraValley::default()
+            .plan(&pb, &mut NoProgress)
+            .unwrap();
         let mut costs = Vec::new();
         let mut short_costs = Vec::new();
         let mut fails = 0;
@@ -428,7 +470,9 @@ fn trrt_over_20_seeds_on_the_andes_scenarios() {
             match Trrt::default().plan(&pb, &mut NoProgress) {
                 Ok(r) => {
                     let f = check_flyability(&r, &t, &pb.aircraft);
-                    assert!(!f.leaves_map && f.min_clearance_m >= pb.aircraft.safety_margin_m - 0.5);
+                    assert!(
+                        !f.leaves_map && f.min_clearance_m >= pb.aircraft.safety_margin_m - 0.5
+                    );
                     costs.push(r.stats.cost);
                 }
                 Err(e) => {
@@ -477,7 +521,10 @@ fn apf_success_and_stuck_counts_over_the_scenarios() {
             match Apf::default().plan(&pb, &mut NoProgress) {
                 Ok(r) => {
                     let f = check_flyability(&r, t, &pb.aircraft);
-                    assert!(!f.leaves_map && f.min_clearance_m >= pb.aircraft.safety_margin_m - 0.5);
+                    assert!(
+                        !f.leaves_map && f.min_clearance_m >= pb.aircraft.safety_margin_m - 0.5,
+                        "apf {name} seed {seed}: {f:?}"
+                    );
                     ok += 1;
                     eprintln!("apf {name} seed {seed}: reached, cost {:.0}", r.stats.cost);
                 }

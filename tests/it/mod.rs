@@ -1,4 +1,4 @@
 //! Integration test modules.
 
-pub mod common;
 pub mod baselines;
+pub mod common;
