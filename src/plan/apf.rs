@@ -305,7 +305,7 @@ impl Planner for Apf {
             let f = field.force(pos);
             evals += 1;
             let fm = f[0].hypot(f[1]);
-            let mut stalled = !(fm > 1e-12);
+            let mut stalled = fm.is_nan() || fm <= 1e-12;
             let mut next = None;
             if !stalled {
                 let base = f[1].atan2(f[0]);

@@ -616,10 +616,10 @@ mod tests {
         .unwrap();
         let mut unconfirmed = 0;
         for _ in 0..2000 {
-            let a = [rng.random_range(0.0..300.0), rng.random_range(0.0..200.0)];
+            let a: [f64; 2] = [rng.random_range(0.0..300.0), rng.random_range(0.0..200.0)];
             let b = [
-                (a[0] + rng.random_range(-60.0..60.0)).clamp(0.0, 300.0),
-                (a[1] + rng.random_range(-60.0..60.0)).clamp(0.0, 200.0),
+                (a[0] + rng.random_range(-60.0f64..60.0)).clamp(0.0, 300.0),
+                (a[1] + rng.random_range(-60.0f64..60.0)).clamp(0.0, 200.0),
             ];
             let dense = (0..=4000).all(|k| {
                 let s = k as f64 / 4000.0;
@@ -627,7 +627,7 @@ mod tests {
             });
             let exact = segment_flyable(&t, a, b);
             // Sound: never "flyable" when sampling finds a no-fly point...
-            assert!(!(exact && !dense), "{a:?} {b:?}");
+            assert!(!exact || dense, "{a:?} {b:?}");
             // ...and not overly strict: a "no" is (almost always) confirmed by fine sampling.
             if !exact {
                 let finer = (0..=100_000).all(|k| {

@@ -430,7 +430,10 @@ pub(crate) fn lowest_near(t: &Terrain, c: usize, r: usize, rad: usize) -> (f64, 
 
 /// Scenarios on the Andes tile: Río Mendoza valley (Puente del Inca to Uspallata) and a
 /// shorter hop across the Precordillera.
-pub(crate) fn andes_scenarios(t: &Terrain) -> Vec<(&'static str, (f64, f64), (f64, f64))> {
+/// A named start/goal pair (workspace metres).
+pub(crate) type Scenario = (&'static str, (f64, f64), (f64, f64));
+
+pub(crate) fn andes_scenarios(t: &Terrain) -> Vec<Scenario> {
     vec![
         (
             "mendoza-valley",
@@ -499,7 +502,8 @@ fn trrt_over_20_seeds_on_the_andes_scenarios() {
 
 #[test]
 fn apf_success_and_stuck_counts_over_the_scenarios() {
-    let mut scenarios: Vec<(String, Terrain, ValleyMap, (f64, f64), (f64, f64))> = vec![];
+    type Case = (String, Terrain, ValleyMap, (f64, f64), (f64, f64));
+    let mut scenarios: Vec<Case> = vec![];
     let (t, v) = winding_valley();
     scenarios.push((
         "winding".into(),
