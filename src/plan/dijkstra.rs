@@ -24,14 +24,12 @@
 //! connectors are costed with the same objective along the straight segment.
 //!
 //! # Implementation
-//! Flat arrays (`Vec<f64>` distances, `Vec<u32>` parents, `Vec<bool>` passability), a binary
+//! Flat arrays (`Vec<f64>` distances, `Vec<u32>` parents, `Vec<bool>` passability), a radix
 //! heap keyed by the bit pattern of non-negative `f64` costs (monotone as `u64`) with lazy
 //! deletion, and an early exit when the goal cell is settled. The node budget and wall time are
 //! checked every 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D
 //! planner this one ignores the turning radius, which the flyability checker reports.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -313,6 +311,63 @@ fn plan_grid(
     route_from_path(problem, name, &path, stats, progress)
 }
 
+/// A radix heap (Ahuja, Mehlhorn, Orlin & Tarjan 1990) over `u64` keys: a monotone priority
+/// queue for Dijkstra, where no key pushed is below the last key popped. Non-negative `f64`
+/// costs keep their order as `u64` bit patterns. Bucket `i` holds keys whose highest bit
+/// differing from the last popped key is bit `i - 1`; popping refills bucket 0 from the first
+/// non-empty bucket, so each entry moves at most 64 times (in practice a handful).
+struct RadixHeap {
+    last: u64,
+    len: usize,
+    buckets: Vec<Vec<(u64, u32)>>,
+}
+
+impl RadixHeap {
+    fn new() -> Self {
+        Self {
+            last: 0,
+            len: 0,
+            buckets: (0..65).map(|_| Vec::new()).collect(),
+        }
+    }
+
+    #[inline]
+    fn bucket(&self, key: u64) -> usize {
+        (64 - (key ^ self.last).leading_zeros()) as usize
+    }
+
+    #[inline]
+    fn push(&mut self, key: u64, item: u32) {
+        debug_assert!(key >= self.last, "radix heap keys must be monotone");
+        let b = self.bucket(key);
+        self.buckets[b].push((key, item));
+        self.len += 1;
+    }
+
+    fn pop(&mut self) -> Option<(u64, u32)> {
+        if self.len == 0 {
+            return None;
+        }
+        if self.buckets[0].is_empty() {
+            let i = (1..65)
+                .find(|&i| !self.buckets[i].is_empty())
+                .expect("len > 0");
+            let moved = std::mem::take(&mut self.buckets[i]);
+            self.last = moved.iter().map(|e| e.0).min().expect("non-empty");
+            for e in &moved {
+                let b = self.bucket(e.0);
+                self.buckets[b].push(*e);
+            }
+            // Give the emptied bucket its allocation back.
+            let mut moved = moved;
+            moved.clear();
+            self.buckets[i] = moved;
+        }
+        self.len -= 1;
+        self.buckets[0].pop()
+    }
+}
+
 struct GridPath {
     cells: Vec<usize>,
     cost: f64,
@@ -337,14 +392,14 @@ fn search(
     let n = w * h;
     let mut dist = vec![f64::INFINITY; n];
     let mut parent = vec![u32::MAX; n];
-    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::with_capacity(1 << 16);
+    let mut heap = RadixHeap::new();
     dist[s_idx] = 0.0;
-    heap.push(Reverse((0f64.to_bits(), s_idx as u32)));
+    heap.push(0f64.to_bits(), s_idx as u32);
     let mut expanded = 0usize;
     let mut generated = 1usize;
     let budget = problem.budget;
     let (wi, hi) = (w as isize, h as isize);
-    while let Some(Reverse((key, u32_u))) = heap.pop() {
+    while let Some((key, u32_u)) = heap.pop() {
         let u = u32_u as usize;
         let du = f64::from_bits(key);
         if du > dist[u] {
@@ -396,7 +451,7 @@ fn search(
             if nd < dist[v] {
                 dist[v] = nd;
                 parent[v] = u as u32;
-                heap.push(Reverse((nd.to_bits(), v as u32)));
+                heap.push(nd.to_bits(), v as u32);
                 generated += 1;
             }
         }
@@ -422,6 +477,38 @@ mod tests {
                 assert_eq!(p[r * 5 + c], !near, "({c}, {r})");
             }
         }
+    }
+
+    #[test]
+    fn radix_heap_pops_in_order() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut h = RadixHeap::new();
+        let mut last = 0.0f64;
+        let mut reference: Vec<f64> = Vec::new();
+        h.push(0f64.to_bits(), 0);
+        reference.push(0.0);
+        let mut popped = 0;
+        while let Some((k, _)) = h.pop() {
+            let key = f64::from_bits(k);
+            assert!(key >= last);
+            let (i, _) = reference
+                .iter()
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap();
+            assert_eq!(reference.swap_remove(i), key);
+            last = key;
+            popped += 1;
+            if popped < 2000 {
+                for _ in 0..rng.random_range(1..4) {
+                    let k = key + rng.random_range(0.0..100.0);
+                    h.push(k.to_bits(), 1);
+                    reference.push(k);
+                }
+            }
+        }
+        assert!(reference.is_empty() && popped > 100);
     }
 
     #[test]

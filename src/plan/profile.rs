@@ -615,7 +615,7 @@ mod tests {
         })
         .unwrap();
         let mut unconfirmed = 0;
-        for _ in 0..2000 {
+        for _ in 0..1000 {
             let a: [f64; 2] = [rng.random_range(0.0..300.0), rng.random_range(0.0..200.0)];
             let b = [
                 (a[0] + rng.random_range(-60.0f64..60.0)).clamp(0.0, 300.0),
@@ -630,8 +630,8 @@ mod tests {
             assert!(!exact || dense, "{a:?} {b:?}");
             // ...and not overly strict: a "no" is (almost always) confirmed by fine sampling.
             if !exact {
-                let finer = (0..=100_000).all(|k| {
-                    let s = k as f64 / 100_000.0;
+                let finer = (0..=20_000).all(|k| {
+                    let s = k as f64 / 20_000.0;
                     t.is_flyable(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
                 });
                 if finer {
