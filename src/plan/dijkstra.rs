@@ -182,7 +182,7 @@ fn plan_grid(
     let t0 = Instant::now();
     let terrain = problem.terrain;
     let (w, h) = (terrain.width(), terrain.height());
-    if w * h >= u32::MAX as usize {
+    if (w + 4) * (h + 4) >= u32::MAX as usize {
         return Err(PlanError::InvalidParameter(format!(
             "workspace of {w} x {h} cells is too large for the grid planners"
         )));
@@ -261,42 +261,45 @@ fn plan_grid(
     let (s_idx, s_cost) = snap(start, "start").map_err(PlanError::InvalidStart)?;
     let (g_idx, g_cost) = snap(goal, "goal").map_err(PlanError::InvalidGoal)?;
 
-    let nbrs = neighbours(params.connectivity);
+    // Search on a copy padded by two impassable cells on every side: neighbour indices are then
+    // plain offsets, with no bounds tests or divisions in the hot loop.
+    const PAD: usize = 2;
+    let pw = w + 2 * PAD;
+    let ph = h + 2 * PAD;
+    let to_p = |i: usize| (i / w + PAD) * pw + (i % w + PAD);
+    let from_p = |p: usize| (p / pw - PAD) * w + (p % pw - PAD);
+    let mut ppass = vec![false; pw * ph];
+    let mut pelev = vec![0f32; pw * ph];
+    let mut pcost = vec![0f64; if cell_cost.is_empty() { 0 } else { pw * ph }];
+    for r in 0..h {
+        let (src, dst) = (r * w, (r + PAD) * pw + PAD);
+        ppass[dst..dst + w].copy_from_slice(&passable[src..src + w]);
+        pelev[dst..dst + w].copy_from_slice(&elev[src..src + w]);
+        if !cell_cost.is_empty() {
+            pcost[dst..dst + w].copy_from_slice(&cell_cost[src..src + w]);
+        }
+    }
+    let offs: Vec<(isize, f64)> = neighbours(params.connectivity)
+        .into_iter()
+        .map(|(dc, dr, len)| (dr * pw as isize + dc, len))
+        .collect();
+    let (ps, pg) = (to_p(s_idx), to_p(g_idx));
     let result = match objective {
         Objective::Surface => {
             let cs2 = cell * cell;
-            search(
-                w,
-                h,
-                &passable,
-                &nbrs,
-                s_idx,
-                g_idx,
-                problem,
-                progress,
-                t1,
-                |u, v, len| {
-                    let dz = f64::from(elev[v]) - f64::from(elev[u]);
-                    (len * len * cs2 + dz * dz).sqrt()
-                },
-            )?
+            search(&ppass, &offs, ps, pg, problem, progress, t1, |u, v, len| {
+                let dz = f64::from(pelev[v]) - f64::from(pelev[u]);
+                (len * len * cs2 + dz * dz).sqrt()
+            })?
         }
-        Objective::Valley => search(
-            w,
-            h,
-            &passable,
-            &nbrs,
-            s_idx,
-            g_idx,
-            problem,
-            progress,
-            t1,
-            |u, v, len| 0.5 * (cell_cost[u] + cell_cost[v]) * len * cell,
-        )?,
+        Objective::Valley => search(&ppass, &offs, ps, pg, problem, progress, t1, |u, v, len| {
+            0.5 * (pcost[u] + pcost[v]) * len * cell
+        })?,
     };
     let mut path = Vec::with_capacity(result.cells.len() + 2);
     path.push([start[0], start[1]]);
-    for &i in &result.cells {
+    for &pi in &result.cells {
+        let i = from_p(pi);
         let (x, y) = terrain.cell_center(i % w, i / w);
         path.push([x, y]);
     }
@@ -375,12 +378,12 @@ struct GridPath {
     generated: usize,
 }
 
+/// Dijkstra on a padded grid: `passable` must be false on a border at least as wide as the
+/// longest offset, so `u + offset` never leaves the array.
 #[allow(clippy::too_many_arguments)]
 fn search(
-    w: usize,
-    h: usize,
     passable: &[bool],
-    nbrs: &[(isize, isize, f64)],
+    offs: &[(isize, f64)],
     s_idx: usize,
     g_idx: usize,
     problem: &Problem<'_>,
@@ -389,7 +392,7 @@ fn search(
     edge: impl Fn(usize, usize, f64) -> f64,
 ) -> Result<GridPath, PlanError> {
     const CHECK_EVERY: usize = 16_384;
-    let n = w * h;
+    let n = passable.len();
     let mut dist = vec![f64::INFINITY; n];
     let mut parent = vec![u32::MAX; n];
     let mut heap = RadixHeap::new();
@@ -398,7 +401,6 @@ fn search(
     let mut expanded = 0usize;
     let mut generated = 1usize;
     let budget = problem.budget;
-    let (wi, hi) = (w as isize, h as isize);
     while let Some((key, u32_u)) = heap.pop() {
         let u = u32_u as usize;
         let du = f64::from_bits(key);
@@ -437,13 +439,8 @@ fn search(
                 });
             }
         }
-        let (uc, ur) = ((u % w) as isize, (u / w) as isize);
-        for &(dc, dr, len) in nbrs {
-            let (vc, vr) = (uc + dc, ur + dr);
-            if vc < 0 || vr < 0 || vc >= wi || vr >= hi {
-                continue;
-            }
-            let v = (vr * wi + vc) as usize;
+        for &(off, len) in offs {
+            let v = (u as isize + off) as usize;
             if !passable[v] {
                 continue;
             }
