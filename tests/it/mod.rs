@@ -1,5 +1,6 @@
 //! Integration test modules.
 
+pub mod baselines;
 pub mod common;
 pub mod dem;
 pub mod experiment;
