@@ -2,11 +2,11 @@
 
 use std::path::PathBuf;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use thalweg::dem::{self, OpenOptions};
 use thalweg::grid::Crs;
 use thalweg::progress::Progress;
-use thalweg::terrain::{Terrain, TerrainParams};
+use thalweg::terrain::{Crop, NodataPolicy, Terrain, TerrainParams};
 
 /// Which DEM, in which CRS, cropped how, at what cell size.
 #[derive(Debug, Clone, clap::Args)]
@@ -19,15 +19,74 @@ pub struct WorkspaceArgs {
     /// Workspace cell size in metres (default: close to the native spacing).
     #[arg(long, value_name = "M")]
     pub cell_size: Option<f64>,
+    /// Crop to a lat/lon box: south,west,north,east in degrees.
+    #[arg(long, value_name = "S,W,N,E", allow_hyphen_values = true, conflicts_with = "center")]
+    pub bbox: Option<String>,
+    /// Crop to a square around a point: lat,lon in degrees (with --radius-km).
+    #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true, requires = "radius_km")]
+    pub center: Option<String>,
+    /// Half the side of the --center square, in kilometres.
+    #[arg(long, value_name = "KM", requires = "center")]
+    pub radius_km: Option<f64>,
+    /// Nodata voids of at most this many cells are filled; larger ones are no-fly.
+    #[arg(long, value_name = "N", default_value_t = NodataPolicy::default().max_fill_cells)]
+    pub max_fill_cells: usize,
+}
+
+/// Parses `a,b,c,...` into exactly `n` finite numbers.
+fn numbers(flag: &str, s: &str, n: usize) -> anyhow::Result<Vec<f64>> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{flag} '{s}': expected {n} comma-separated numbers"))?;
+    if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+        bail!("{flag} '{s}': expected {n} comma-separated finite numbers");
+    }
+    Ok(v)
 }
 
 impl WorkspaceArgs {
+    /// The crop from `--bbox` or `--center` + `--radius-km`.
+    pub fn crop(&self) -> anyhow::Result<Option<Crop>> {
+        if let Some(b) = &self.bbox {
+            let v = numbers("--bbox", b, 4)?;
+            let crop = Crop::BBox {
+                south: v[0],
+                west: v[1],
+                north: v[2],
+                east: v[3],
+            };
+            crop.validate().context("--bbox")?;
+            return Ok(Some(crop));
+        }
+        match (&self.center, self.radius_km) {
+            (Some(c), Some(r)) => {
+                let v = numbers("--center", c, 2)?;
+                let crop = Crop::Center {
+                    lat: v[0],
+                    lon: v[1],
+                    radius_m: r * 1000.0,
+                };
+                crop.validate().context("--center/--radius-km")?;
+                Ok(Some(crop))
+            }
+            (None, None) => Ok(None),
+            _ => bail!("--center and --radius-km go together"),
+        }
+    }
+
     /// Terrain parameters from the flags.
     pub fn terrain_params(&self) -> anyhow::Result<TerrainParams> {
-        Ok(TerrainParams {
+        let p = TerrainParams {
             cell_size_m: self.cell_size,
-            ..TerrainParams::default()
-        })
+            crop: self.crop()?,
+            nodata: NodataPolicy {
+                max_fill_cells: self.max_fill_cells,
+            },
+        };
+        p.validate()?;
+        Ok(p)
     }
 }
 
@@ -36,6 +95,7 @@ pub fn load_workspace(
     args: &WorkspaceArgs,
     progress: &mut dyn Progress,
 ) -> anyhow::Result<Terrain> {
+    let params = args.terrain_params()?;
     let crs = args
         .crs
         .as_deref()
@@ -43,7 +103,56 @@ pub fn load_workspace(
         .transpose()
         .context("--crs")?;
     let dem = dem::open_with(&args.dem, &OpenOptions { crs })?;
-    let terrain = Terrain::from_dem(&dem, &args.terrain_params()?, progress)
+    let terrain = Terrain::from_dem(&dem, &params, progress)
         .with_context(|| format!("{}: building the workspace", args.dem.display()))?;
     Ok(terrain)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct T {
+        #[command(flatten)]
+        ws: WorkspaceArgs,
+    }
+
+    #[test]
+    fn crop_flags() {
+        let t = T::try_parse_from(["t", "x.hgt", "--bbox", "-33,-70,-32.5,-69.5"]).unwrap();
+        assert_eq!(
+            t.ws.crop().unwrap(),
+            Some(Crop::BBox {
+                south: -33.0,
+                west: -70.0,
+                north: -32.5,
+                east: -69.5
+            })
+        );
+        let t = T::try_parse_from(["t", "x.hgt", "--center", "-32.6,-69.8", "--radius-km", "5"])
+            .unwrap();
+        let p = t.ws.terrain_params().unwrap();
+        assert_eq!(
+            p.crop,
+            Some(Crop::Center {
+                lat: -32.6,
+                lon: -69.8,
+                radius_m: 5000.0
+            })
+        );
+        assert_eq!(p.nodata.max_fill_cells, 64);
+        let t = T::try_parse_from(["t", "x.hgt", "--max-fill-cells", "0"]).unwrap();
+        assert_eq!(t.ws.terrain_params().unwrap().nodata.max_fill_cells, 0);
+        assert!(T::try_parse_from(["t", "x.hgt", "--center", "1,2"]).is_err());
+        assert!(
+            T::try_parse_from(["t", "x", "--bbox", "1,2,3,4", "--center", "1,2", "--radius-km", "1"])
+                .is_err()
+        );
+        let bad = T::try_parse_from(["t", "x.hgt", "--bbox", "1,2,3"]).unwrap();
+        assert!(bad.ws.terrain_params().is_err());
+        let bad = T::try_parse_from(["t", "x.hgt", "--bbox", "3,2,1,4"]).unwrap();
+        assert!(bad.ws.terrain_params().is_err());
+    }
 }

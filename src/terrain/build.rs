@@ -1,11 +1,55 @@
 //! Building a [`Terrain`] from a [`Dem`]: crop, reprojection of geographic DEMs into UTM,
-//! resampling, and the nodata policy.
+//! bilinear resampling, and the nodata policy.
+//!
+//! # Pipeline
+//! 1. **Target rectangle.** The workspace CRS is the DEM's own CRS when it is projected (units
+//!    must be metres), or the UTM zone of the area's centre (the crop's centre, else the DEM's)
+//!    for a geographic DEM, hemisphere from the centre latitude. The target rectangle is the
+//!    bounding box, in that CRS, of the DEM footprint, intersected with the crop ([`Crop`]).
+//! 2. **Source window.** Only the part of the native grid that the target needs is read: the
+//!    pixel bounding box of the target rectangle's outline (sampled densely, so the curved
+//!    image of a UTM rectangle in lon/lat is covered) plus a two-cell margin.
+//! 3. **Nodata** ([`super::nodata`]) on the native window, before resampling: small voids are
+//!    filled, large ones stay `NaN`. A void cut by the window edge is measured in the full
+//!    raster; the window grows to contain it when it is small, and it is forced no-fly when it
+//!    is large, so a crop never changes how a void is treated.
+//! 4. **Grid.** A projected, north-up, square-pixel DEM keeps its grid exactly (the crop snaps
+//!    to whole native cells) unless a different `cell_size_m` is asked for. Otherwise the
+//!    workspace is a north-up grid of square cells aligned to whole multiples of the cell size
+//!    in the target CRS, resampled bilinearly. The default cell size of a geographic DEM is the
+//!    geometric mean of its E-W and N-S spacings in metres at the centre latitude (ellipsoidal
+//!    radii of curvature), rounded to a whole metre; for a rotated or non-square projected grid
+//!    it is the geometric mean of the pixel sides.
+//! 5. **Resampling.** For every output cell centre the source position is found by the exact
+//!    inverse map (inverse UTM from [`super::utm`], then the inverse geotransform) on a coarse
+//!    lattice of every [`LATTICE_STEP`] output cells, and by bilinear interpolation of the
+//!    source position inside each lattice block. The map is smooth, so the interpolation error
+//!    is `≤ (8·cell)²/8 · max|∂²p|`; the dominant curvature is that of the parallels,
+//!    `tan φ / R`, which gives an error on the ground of about `(8·cell)² · tan|φ| / (8 R)`:
+//!    6 mm for 85 m cells at 33°, 3.5 cm for 100 m cells at 70° (test `lattice_error_is_tiny`
+//!    checks it against this bound with a 25 % allowance), far below any DEM's accuracy. For
+//!    affine maps (projected DEMs) it is exact. Elevation is
+//!    then bilinear in the native samples; any `NaN` among the four neighbours gives `NaN`.
+//!    Output cells whose source position lies outside the DEM (more than half a pixel beyond
+//!    the outer samples) are `NaN` (no-fly) and counted in [`NodataReport::outside_cells`].
+//!    Rows are computed in parallel (rayon); each cell depends only on its inputs, so the
+//!    result is identical for any thread count.
 
+use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{Terrain, TerrainError};
-use crate::dem::Dem;
+use super::nodata::{fill_small_voids, small_region_bbox};
+use super::utm::{Utm, radii_of_curvature};
+use super::{NodataReport, Terrain, TerrainError};
+use crate::dem::{Dem, MAX_CELLS};
+use crate::grid::{Crs, GeoTransform, Grid};
 use crate::progress::Progress;
+
+/// Output cells between exact inverse-projection lattice nodes (see the module docs).
+pub const LATTICE_STEP: usize = 8;
+
+/// Extra native cells read around the target area.
+const MARGIN_CELLS: usize = 2;
 
 /// A crop of the source DEM, in WGS 84 degrees / metres.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -30,6 +74,73 @@ pub enum Crop {
         /// Half the side of the square (m).
         radius_m: f64,
     },
+}
+
+impl Crop {
+    /// Checks ranges: latitudes in [-90, 90], south < north, west < east (a box may not cross
+    /// the antimeridian), a positive finite radius.
+    pub fn validate(&self) -> Result<(), TerrainError> {
+        let bad = |m: String| Err(TerrainError::InvalidParameter(m));
+        match *self {
+            Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            } => {
+                if ![south, west, north, east].iter().all(|v| v.is_finite()) {
+                    return bad(format!("crop box has a non-finite edge: {self}"));
+                }
+                if !(-90.0..=90.0).contains(&south) || !(-90.0..=90.0).contains(&north) {
+                    return bad(format!("crop box latitudes must lie in [-90, 90]: {self}"));
+                }
+                if south >= north || west >= east {
+                    return bad(format!(
+                        "crop box must have south < north and west < east: {self}"
+                    ));
+                }
+                Ok(())
+            }
+            Crop::Center { lat, lon, radius_m } => {
+                if !(lat.is_finite() && lon.is_finite() && (-90.0..=90.0).contains(&lat)) {
+                    return bad(format!("crop centre is not a valid lat/lon: {self}"));
+                }
+                if !(radius_m.is_finite() && radius_m > 0.0) {
+                    return bad(format!("crop radius must be positive: {self}"));
+                }
+                Ok(())
+            }
+        }
+    }
+
+    /// The crop's centre `(lon, lat)` in degrees.
+    pub fn center_lonlat(&self) -> (f64, f64) {
+        match *self {
+            Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            } => ((west + east) / 2.0, (south + north) / 2.0),
+            Crop::Center { lat, lon, .. } => (lon, lat),
+        }
+    }
+}
+
+impl std::fmt::Display for Crop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            } => write!(f, "box S {south} W {west} N {north} E {east}"),
+            Crop::Center { lat, lon, radius_m } => {
+                write!(f, "{radius_m} m around {lat},{lon}")
+            }
+        }
+    }
 }
 
 /// What to do with nodata cells.
@@ -57,38 +168,839 @@ pub struct TerrainParams {
     pub nodata: NodataPolicy,
 }
 
+impl TerrainParams {
+    /// Checks the cell size and the crop.
+    pub fn validate(&self) -> Result<(), TerrainError> {
+        if let Some(cs) = self.cell_size_m
+            && !(cs.is_finite() && cs > 0.0)
+        {
+            return Err(TerrainError::InvalidParameter(format!(
+                "cell size must be a positive number of metres, got {cs}"
+            )));
+        }
+        if let Some(c) = &self.crop {
+            c.validate()?;
+        }
+        Ok(())
+    }
+}
+
+/// A rectangle `(min_x, min_y, max_x, max_y)`.
+type Rect = (f64, f64, f64, f64);
+
+fn intersect(a: Rect, b: Rect) -> Option<Rect> {
+    let r = (a.0.max(b.0), a.1.max(b.1), a.2.min(b.2), a.3.min(b.3));
+    (r.0 < r.2 && r.1 < r.3).then_some(r)
+}
+
+/// Points along the outline of a rectangle, `per_edge` intervals per edge.
+fn outline(r: Rect, per_edge: usize) -> Vec<(f64, f64)> {
+    let mut pts = Vec::with_capacity(4 * per_edge);
+    for k in 0..per_edge {
+        let t = k as f64 / per_edge as f64;
+        pts.push((r.0 + t * (r.2 - r.0), r.1));
+        pts.push((r.2, r.1 + t * (r.3 - r.1)));
+        pts.push((r.2 - t * (r.2 - r.0), r.3));
+        pts.push((r.0, r.3 - t * (r.3 - r.1)));
+    }
+    pts
+}
+
+fn bbox_of(pts: impl IntoIterator<Item = (f64, f64)>) -> Option<Rect> {
+    let mut b = (
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    );
+    for (x, y) in pts {
+        if x.is_finite() && y.is_finite() {
+            b = (b.0.min(x), b.1.min(y), b.2.max(x), b.3.max(y));
+        }
+    }
+    (b.0 <= b.2 && b.1 <= b.3).then_some(b)
+}
+
+/// How a target CRS point maps to the source CRS.
+#[derive(Clone, Copy)]
+enum Mapping {
+    /// Same CRS.
+    Identity,
+    /// Target is UTM, source is lon/lat degrees; `lon_ref` is near the DEM's longitudes (for
+    /// DEMs stored in 0..360).
+    InverseUtm { utm: Utm, lon_ref: f64 },
+}
+
+impl Mapping {
+    #[inline]
+    fn to_source(&self, e: f64, n: f64) -> (f64, f64) {
+        match *self {
+            Mapping::Identity => (e, n),
+            Mapping::InverseUtm { utm, lon_ref } => {
+                let (lon, lat) = utm.inverse(e, n);
+                (lon + 360.0 * ((lon_ref - lon) / 360.0).round(), lat)
+            }
+        }
+    }
+}
+
+/// A window of native cells `[c0, c1) x [r0, r1)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Window {
+    c0: usize,
+    r0: usize,
+    c1: usize,
+    r1: usize,
+}
+
+impl Window {
+    fn width(&self) -> usize {
+        self.c1 - self.c0
+    }
+    fn height(&self) -> usize {
+        self.r1 - self.r0
+    }
+}
+
+fn metric_units(crs: &Crs) -> bool {
+    let p = crs.proj4();
+    let units_ok = p
+        .split_whitespace()
+        .find_map(|t| t.strip_prefix("+units="))
+        .is_none_or(|u| u == "m");
+    let to_meter_ok = p
+        .split_whitespace()
+        .find_map(|t| t.strip_prefix("+to_meter="))
+        .is_none_or(|v| v.parse::<f64>().is_ok_and(|f| (f - 1.0).abs() < 1e-12));
+    units_ok && to_meter_ok
+}
+
 impl Terrain {
     /// Builds the metric workspace from a DEM: a projected north-up DEM keeps its CRS and grid;
-    /// a geographic one is resampled (bilinear) into the UTM zone of its centre.
+    /// a geographic one is resampled (bilinear) into the UTM zone of its centre. See the
+    /// [module docs](self) for the steps and their guarantees.
     pub fn from_dem(
         dem: &Dem,
         params: &TerrainParams,
         progress: &mut dyn Progress,
     ) -> Result<Terrain, TerrainError> {
-        let _ = progress;
-        let crs = dem
-            .crs
-            .clone()
-            .ok_or_else(|| TerrainError::InvalidParameter("the DEM has no CRS".into()))?;
-        if crs.is_geographic() || params.crop.is_some() || params.cell_size_m.is_some() {
+        params.validate()?;
+        let src_crs = dem.crs.clone().ok_or_else(|| {
+            TerrainError::InvalidParameter(
+                "the DEM has no CRS; name one (e.g. --crs EPSG:21781)".into(),
+            )
+        })?;
+        let (sw, sh) = (dem.elevation.width(), dem.elevation.height());
+        if sw < 2 || sh < 2 {
+            return Err(TerrainError::InvalidParameter(format!(
+                "the DEM must be at least 2x2 cells, got {sw}x{sh}"
+            )));
+        }
+        let t = dem.transform;
+        if t.invert(0.0, 0.0).is_none() {
             return Err(TerrainError::InvalidParameter(
-                "geographic DEMs, crops and resampling are not available yet".into(),
+                "the DEM's geotransform is singular".into(),
             ));
         }
-        let (dx, dy) = dem.transform.pixel_size();
-        if !dem.transform.is_north_up() || (dx - dy).abs() > 1e-9 * dx {
-            return Err(TerrainError::InvalidParameter(
-                "only north-up square-pixel projected DEMs are supported yet".into(),
-            ));
-        }
-        let (min_x, min_y, _, _) = dem
-            .transform
-            .bounds(dem.elevation.width(), dem.elevation.height());
         let name = dem
             .path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        Terrain::from_grid(dem.elevation.clone(), dx, min_x, min_y, crs, name)
+            .unwrap_or_else(|| "dem".into());
+        let src_bounds = t.bounds(sw, sh);
+        let crop_desc = || {
+            params
+                .crop
+                .map(|c| c.to_string())
+                .unwrap_or_else(|| "(none)".into())
+        };
+
+        // 1. Target CRS, mapping, rectangle and cell size.
+        let (dst_crs, mapping, target, cell, keep_grid) = if src_crs.is_geographic() {
+            let (clon, clat) = match &params.crop {
+                Some(c) => c.center_lonlat(),
+                None => {
+                    let (x, y) = t.apply(sw as f64 / 2.0, sh as f64 / 2.0);
+                    (x, y)
+                }
+            };
+            if !(-89.0..=89.0).contains(&clat) {
+                return Err(TerrainError::InvalidParameter(format!(
+                    "centre latitude {clat:.3} is too close to a pole for a UTM workspace"
+                )));
+            }
+            let utm = Utm::for_lonlat(clon, clat);
+            let lon_ref = t.apply(sw as f64 / 2.0, sh as f64 / 2.0).0;
+            let shift = |lon: f64| lon + 360.0 * ((lon_ref - lon) / 360.0).round();
+            // The lon/lat region of interest: DEM bounds, intersected with the crop's.
+            let crop_ll = match params.crop {
+                None => None,
+                Some(Crop::BBox {
+                    south,
+                    west,
+                    north,
+                    east,
+                }) => Some((shift(west), south, shift(west) + (east - west), north)),
+                Some(Crop::Center { lat, lon, radius_m }) => {
+                    let (e, n) = utm.forward(lon, lat);
+                    let sq = (e - radius_m, n - radius_m, e + radius_m, n + radius_m);
+                    bbox_of(outline(sq, 16).into_iter().map(|(x, y)| {
+                        let (lo, la) = utm.inverse(x, y);
+                        (shift(lo), la)
+                    }))
+                }
+            };
+            let ll_bounds = (src_bounds.0, src_bounds.1, src_bounds.2, src_bounds.3);
+            let roi = match crop_ll {
+                Some(c) => intersect(ll_bounds, c)
+                    .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?,
+                None => ll_bounds,
+            };
+            let cm = utm.central_meridian_deg();
+            let dlon_max = (roi.0 - cm)
+                .abs()
+                .max((roi.2 - cm).abs())
+                .min(360.0 - (roi.0 - cm).abs());
+            if (roi.2 - roi.0) > 24.0 || dlon_max > 15.0 || roi.1 < -89.5 || roi.3 > 89.5 {
+                return Err(TerrainError::InvalidParameter(format!(
+                    "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one UTM zone \
+                     workspace; crop it (e.g. --bbox or --center/--radius-km)",
+                    roi.0, roi.2, roi.1, roi.3
+                )));
+            }
+            let footprint = bbox_of(
+                outline(roi, 64)
+                    .into_iter()
+                    .map(|(lo, la)| utm.forward(lo, la)),
+            )
+            .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?;
+            let target = match params.crop {
+                Some(Crop::Center { lat, lon, radius_m }) => {
+                    let (e, n) = utm.forward(lon, lat);
+                    intersect(
+                        footprint,
+                        (e - radius_m, n - radius_m, e + radius_m, n + radius_m),
+                    )
+                    .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
+                }
+                _ => footprint,
+            };
+            let cell = match params.cell_size_m {
+                Some(c) => c,
+                None => {
+                    let (m, nrad) = radii_of_curvature(clat);
+                    let (dlon, dlat) = if t.is_north_up() {
+                        t.pixel_size()
+                    } else {
+                        let c = &t.0;
+                        let s = (c[1] * c[5] - c[2] * c[4]).abs().sqrt();
+                        (s, s)
+                    };
+                    let dx = dlon.to_radians() * nrad * clat.to_radians().cos();
+                    let dy = dlat.to_radians() * m;
+                    (dx * dy).sqrt().round().max(1.0)
+                }
+            };
+            let crs = Crs::utm(utm.zone(), utm.is_north())?;
+            (
+                crs,
+                Mapping::InverseUtm { utm, lon_ref },
+                target,
+                cell,
+                false,
+            )
+        } else {
+            if !metric_units(&src_crs) {
+                return Err(TerrainError::InvalidParameter(format!(
+                    "the DEM's CRS {src_crs} is not in metres; a workspace needs metric units"
+                )));
+            }
+            let crop_rect = match params.crop {
+                None => None,
+                Some(Crop::BBox {
+                    south,
+                    west,
+                    north,
+                    east,
+                }) => {
+                    let mut pts = Vec::new();
+                    for (lo, la) in outline((west, south, east, north), 16) {
+                        pts.push(src_crs.from_lonlat(lo, la)?);
+                    }
+                    bbox_of(pts)
+                }
+                Some(Crop::Center { lat, lon, radius_m }) => {
+                    let (e, n) = src_crs.from_lonlat(lon, lat)?;
+                    Some((e - radius_m, n - radius_m, e + radius_m, n + radius_m))
+                }
+            };
+            let target = match crop_rect {
+                Some(c) => {
+                    intersect(src_bounds, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
+                }
+                None => src_bounds,
+            };
+            let (dx, dy) = t.pixel_size();
+            let square_north_up = t.is_north_up() && (dx - dy).abs() <= 1e-9 * dx;
+            let keep = square_north_up
+                && params
+                    .cell_size_m
+                    .is_none_or(|c| (c - dx).abs() <= 1e-9 * dx);
+            let cell = match params.cell_size_m {
+                Some(c) => c,
+                None if t.is_north_up() => (dx * dy).sqrt(),
+                None => {
+                    let c = &t.0;
+                    (c[1] * c[5] - c[2] * c[4]).abs().sqrt()
+                }
+            };
+            (src_crs.clone(), Mapping::Identity, target, cell, keep)
+        };
+
+        // 2. Source window (pixel coordinates of the target outline, plus a margin).
+        let to_px = |e: f64, n: f64| {
+            let (sx, sy) = mapping.to_source(e, n);
+            t.invert(sx, sy).unwrap_or((f64::NAN, f64::NAN))
+        };
+        let need = if keep_grid {
+            // Whole native cells overlapping the target rectangle.
+            let (a, b) = (to_px(target.0, target.3), to_px(target.2, target.1));
+            let eps = 1e-3;
+            Window {
+                c0: (a.0 + eps).floor().clamp(0.0, sw as f64) as usize,
+                r0: (a.1 + eps).floor().clamp(0.0, sh as f64) as usize,
+                c1: (b.0 - eps).ceil().clamp(0.0, sw as f64) as usize,
+                r1: (b.1 - eps).ceil().clamp(0.0, sh as f64) as usize,
+            }
+        } else {
+            let px = bbox_of(
+                outline(target, 64)
+                    .into_iter()
+                    .map(|(e, n)| to_px(e, n))
+                    .chain(std::iter::once(to_px(
+                        (target.0 + target.2) / 2.0,
+                        (target.1 + target.3) / 2.0,
+                    ))),
+            )
+            .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?;
+            let m = MARGIN_CELLS as f64;
+            Window {
+                c0: (px.0 - m).floor().clamp(0.0, sw as f64) as usize,
+                r0: (px.1 - m).floor().clamp(0.0, sh as f64) as usize,
+                c1: (px.2 + m).ceil().clamp(0.0, sw as f64) as usize,
+                r1: (px.3 + m).ceil().clamp(0.0, sh as f64) as usize,
+            }
+        };
+        if need.c1 < need.c0 + 2 || need.r1 < need.r0 + 2 {
+            return Err(TerrainError::EmptyCrop(format!(
+                "{} (fewer than 2x2 source cells)",
+                crop_desc()
+            )));
+        }
+
+        // 3. Nodata on the native window.
+        progress.start("nodata", 0);
+        let max_fill = params.nodata.max_fill_cells;
+        let (work, forced) = grow_window_for_voids(&dem.elevation, need, max_fill);
+        let mut grid = copy_window(&dem.elevation, work);
+        let forced_local: Vec<usize> = forced
+            .iter()
+            .map(|&i| {
+                let (c, r) = (i % sw, i / sw);
+                (r - work.r0) * work.width() + (c - work.c0)
+            })
+            .collect();
+        let stats = fill_small_voids(&mut grid, max_fill, &forced_local);
+        progress.finish();
+        if progress.is_cancelled() {
+            return Err(TerrainError::InvalidParameter("cancelled".into()));
+        }
+
+        // 4./5. Output grid.
+        let (out, origin_e, origin_n, cell, outside) = if keep_grid {
+            let sub = Window {
+                c0: need.c0 - work.c0,
+                r0: need.r0 - work.r0,
+                c1: need.c1 - work.c0,
+                r1: need.r1 - work.r0,
+            };
+            let g = copy_window(&grid, sub);
+            let (x0, y0) = t.apply(need.c0 as f64, need.r1 as f64);
+            (g, x0, y0, t.pixel_size().0, 0)
+        } else {
+            let x0 = (target.0 / cell).floor() * cell;
+            let y0 = (target.1 / cell).floor() * cell;
+            let w_out = ((target.2 - x0) / cell).ceil().max(2.0);
+            let h_out = ((target.3 - y0) / cell).ceil().max(2.0);
+            if w_out * h_out > MAX_CELLS as f64 {
+                return Err(TerrainError::InvalidParameter(format!(
+                    "a {cell} m cell size gives {w_out} x {h_out} cells, beyond the limit of \
+                     {MAX_CELLS}; choose a larger cell size or a smaller crop"
+                )));
+            }
+            let (w_out, h_out) = (w_out as usize, h_out as usize);
+            progress.start("resample", h_out as u64);
+            let geom = OutGrid {
+                x0,
+                y_top: y0 + h_out as f64 * cell,
+                cell,
+                width: w_out,
+                height: h_out,
+            };
+            let (g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom);
+            progress.advance(h_out as u64);
+            progress.finish();
+            (g, x0, y0, cell, outside)
+        };
+        let mut terrain = Terrain::from_grid(out, cell, origin_e, origin_n, dst_crs, name)?;
+        let no_fly = terrain
+            .elevation()
+            .data()
+            .iter()
+            .filter(|v| v.is_nan())
+            .count();
+        terrain.nodata = NodataReport {
+            source_nodata_cells: stats.nodata_cells,
+            void_regions: stats.regions,
+            filled_cells: stats.filled_cells,
+            no_fly_cells: no_fly,
+            outside_cells: outside,
+        };
+        if stats.nodata_cells > 0 {
+            progress.note(&format!(
+                "nodata: {} source cells in {} voids, {} filled, {} workspace cells no-fly",
+                stats.nodata_cells, stats.regions, stats.filled_cells, no_fly
+            ));
+        }
+        Ok(terrain)
+    }
+}
+
+/// Grows `need` until no small void is cut by its edge; returns the window and the source
+/// indices of cut voids that are too large to fill (they must stay no-fly).
+fn grow_window_for_voids(src: &Grid<f32>, need: Window, max_fill: usize) -> (Window, Vec<usize>) {
+    let (sw, sh) = (src.width(), src.height());
+    let mut win = need;
+    let mut forced = Vec::new();
+    if max_fill == 0 {
+        return (win, forced);
+    }
+    for round in 0..=8 {
+        forced.clear();
+        let mut grown = win;
+        let mut border = Vec::new();
+        if win.c0 > 0 {
+            border.extend((win.r0..win.r1).map(|r| (win.c0, r)));
+        }
+        if win.c1 < sw {
+            border.extend((win.r0..win.r1).map(|r| (win.c1 - 1, r)));
+        }
+        if win.r0 > 0 {
+            border.extend((win.c0..win.c1).map(|c| (c, win.r0)));
+        }
+        if win.r1 < sh {
+            border.extend((win.c0..win.c1).map(|c| (c, win.r1 - 1)));
+        }
+        for (c, r) in border {
+            let i = r * sw + c;
+            if !src.data()[i].is_nan() {
+                continue;
+            }
+            match small_region_bbox(src, i, max_fill) {
+                None => forced.push(i),
+                Some((bc0, br0, bc1, br1)) => {
+                    let inside =
+                        bc0 >= win.c0 && br0 >= win.r0 && bc1 < win.c1 && br1 < win.r1;
+                    if !inside {
+                        if round == 8 {
+                            // Budget spent: treat as cut, hence no-fly (conservative).
+                            forced.push(i);
+                        } else {
+                            grown.c0 = grown.c0.min(bc0.saturating_sub(1));
+                            grown.r0 = grown.r0.min(br0.saturating_sub(1));
+                            grown.c1 = grown.c1.max((bc1 + 2).min(sw));
+                            grown.r1 = grown.r1.max((br1 + 2).min(sh));
+                        }
+                    }
+                }
+            }
+        }
+        if grown == win {
+            break;
+        }
+        win = grown;
+    }
+    (win, forced)
+}
+
+fn copy_window(src: &Grid<f32>, w: Window) -> Grid<f32> {
+    let mut data = Vec::with_capacity(w.width() * w.height());
+    for r in w.r0..w.r1 {
+        data.extend_from_slice(&src.row(r)[w.c0..w.c1]);
+    }
+    Grid::from_vec(w.width(), w.height(), data).expect("window size")
+}
+
+/// The output lattice: cell `(c, r)` has its centre at `(x0 + (c+0.5)·cell, y_top − (r+0.5)·cell)`.
+struct OutGrid {
+    x0: f64,
+    y_top: f64,
+    cell: f64,
+    width: usize,
+    height: usize,
+}
+
+/// Source positions (native pixel-space, corner convention) of every [`LATTICE_STEP`]-th output
+/// cell centre, as a `(nx, ny)` lattice row-major.
+fn lattice(
+    t: &GeoTransform,
+    mapping: Mapping,
+    g: &OutGrid,
+) -> (usize, usize, Vec<(f64, f64)>) {
+    let b = LATTICE_STEP;
+    let nx = (g.width - 1) / b + 2;
+    let ny = (g.height - 1) / b + 2;
+    let mut nodes = vec![(f64::NAN, f64::NAN); nx * ny];
+    nodes.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+        let n = g.y_top - ((j * b) as f64 + 0.5) * g.cell;
+        for (i, p) in row.iter_mut().enumerate() {
+            let e = g.x0 + ((i * b) as f64 + 0.5) * g.cell;
+            let (sx, sy) = mapping.to_source(e, n);
+            *p = t.invert(sx, sy).unwrap_or((f64::NAN, f64::NAN));
+        }
+    });
+    (nx, ny, nodes)
+}
+
+/// Bilinear resampling of the native window `src` (at `win` in a raster of `full` size) onto the
+/// output grid. Returns the grid and the number of cells outside the source footprint.
+fn resample(
+    src: &Grid<f32>,
+    win: Window,
+    full: (usize, usize),
+    t: &GeoTransform,
+    mapping: Mapping,
+    g: &OutGrid,
+) -> (Grid<f32>, usize) {
+    let (nx, _ny, nodes) = lattice(t, mapping, g);
+    let b = LATTICE_STEP;
+    let inv_b = 1.0 / b as f64;
+    let (ww, wh) = (src.width(), src.height());
+    let data = src.data();
+    // Outside test on the full raster, in window-relative centre-lattice coordinates.
+    let lo_c = -0.5 - win.c0 as f64;
+    let hi_c = full.0 as f64 - 0.5 - win.c0 as f64;
+    let lo_r = -0.5 - win.r0 as f64;
+    let hi_r = full.1 as f64 - 0.5 - win.r0 as f64;
+    let mut out = vec![f32::NAN; g.width * g.height];
+    let outside: usize = out
+        .par_chunks_mut(g.width)
+        .enumerate()
+        .map(|(r, row)| {
+            let j = r / b;
+            let ty = (r % b) as f64 * inv_b;
+            let mut outside = 0usize;
+            for (c, px) in row.iter_mut().enumerate() {
+                let i = c / b;
+                let tx = (c % b) as f64 * inv_b;
+                let k = j * nx + i;
+                let (p00, p10, p01, p11) = (nodes[k], nodes[k + 1], nodes[k + nx], nodes[k + nx + 1]);
+                let sx = (1.0 - ty) * ((1.0 - tx) * p00.0 + tx * p10.0)
+                    + ty * ((1.0 - tx) * p01.0 + tx * p11.0);
+                let sy = (1.0 - ty) * ((1.0 - tx) * p00.1 + tx * p10.1)
+                    + ty * ((1.0 - tx) * p01.1 + tx * p11.1);
+                // Centre lattice, window-relative.
+                let fc = sx - 0.5 - win.c0 as f64;
+                let fr = sy - 0.5 - win.r0 as f64;
+                if !(fc >= lo_c && fc <= hi_c && fr >= lo_r && fr <= hi_r) {
+                    outside += 1;
+                    continue;
+                }
+                if !(fc >= -0.5 && fc <= ww as f64 - 0.5 && fr >= -0.5 && fr <= wh as f64 - 0.5) {
+                    // Inside the DEM but outside the window read: cannot happen with the
+                    // margin; stay safe.
+                    outside += 1;
+                    continue;
+                }
+                let fc = fc.clamp(0.0, (ww - 1) as f64);
+                let fr = fr.clamp(0.0, (wh - 1) as f64);
+                let c0 = (fc as usize).min(ww - 2);
+                let r0 = (fr as usize).min(wh - 2);
+                let ax = fc - c0 as f64;
+                let ay = fr - r0 as f64;
+                let q = r0 * ww + c0;
+                let (a, bb, cc, d) = (data[q], data[q + 1], data[q + ww], data[q + ww + 1]);
+                let v = (1.0 - ay) * ((1.0 - ax) * f64::from(a) + ax * f64::from(bb))
+                    + ay * ((1.0 - ax) * f64::from(cc) + ax * f64::from(d));
+                *px = v as f32;
+            }
+            outside
+        })
+        .sum();
+    (
+        Grid::from_vec(g.width, g.height, out).expect("size"),
+        outside,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dem::DemFormat;
+    use crate::grid::PixelIs;
+    use crate::progress::NoProgress;
+
+    fn geo_dem(lon0: f64, lat0: f64, n: usize, step: f64, f: impl Fn(f64, f64) -> f32) -> Dem {
+        let t = GeoTransform::north_up(lon0, lat0 + n as f64 * step, step, step);
+        let g = Grid::from_fn(n, n, |c, r| {
+            let (lon, lat) = t.apply(c as f64 + 0.5, r as f64 + 0.5);
+            f(lon, lat)
+        });
+        Dem {
+            elevation: g,
+            transform: t,
+            crs: Some(Crs::wgs84()),
+            nodata: None,
+            pixel_is: PixelIs::Area,
+            format: DemFormat::Memory,
+            sample_type: "float32".into(),
+            path: "mem.tif".into(),
+        }
+    }
+
+    #[test]
+    fn lattice_error_is_tiny() {
+        // 100 m cells, 3 degrees off the central meridian, 70 N: compare the interpolated
+        // source position with the exact inverse at every cell of a few blocks.
+        for &(lon, lat) in &[(75.0, 70.0), (75.0, 35.0), (-66.0, -33.0), (3.0, 0.5)] {
+            let utm = Utm::for_lonlat(lon - 2.9, lat);
+            let (e, n) = utm.forward(lon, lat);
+            let t = GeoTransform::north_up(lon - 1.0, lat + 1.0, 1.0 / 1200.0, 1.0 / 1200.0);
+            let lon_ref = lon;
+            let mapping = Mapping::InverseUtm { utm, lon_ref };
+            let g = OutGrid {
+                x0: e - 2000.0,
+                y_top: n + 2000.0,
+                cell: 100.0,
+                width: 33,
+                height: 33,
+            };
+            let (nx, _, nodes) = lattice(&t, mapping, &g);
+            let (m, nr) = radii_of_curvature(lat);
+            let mut worst = 0.0f64;
+            for r in 0..g.height {
+                for c in 0..g.width {
+                    let (i, j) = (c / 8, r / 8);
+                    let (tx, ty) = ((c % 8) as f64 / 8.0, (r % 8) as f64 / 8.0);
+                    let k = j * nx + i;
+                    let p = |s: usize, sel: fn(&(f64, f64)) -> f64| sel(&nodes[s]);
+                    let interp = |sel: fn(&(f64, f64)) -> f64| {
+                        (1.0 - ty) * ((1.0 - tx) * p(k, sel) + tx * p(k + 1, sel))
+                            + ty * ((1.0 - tx) * p(k + nx, sel) + tx * p(k + nx + 1, sel))
+                    };
+                    let (sx, sy) = (interp(|q| q.0), interp(|q| q.1));
+                    let ee = g.x0 + (c as f64 + 0.5) * g.cell;
+                    let nn = g.y_top - (r as f64 + 0.5) * g.cell;
+                    let (lo, la) = mapping.to_source(ee, nn);
+                    let (ex, ey) = t.invert(lo, la).unwrap();
+                    // Pixel error to metres on the ground.
+                    let dx = (sx - ex) / 1200.0 * nr * lat.to_radians().cos() * 1f64.to_radians();
+                    let dy = (sy - ey) / 1200.0 * m * 1f64.to_radians();
+                    worst = worst.max(dx.hypot(dy));
+                }
+            }
+            let bound =
+                1.25 * (8.0 * g.cell).powi(2) * (lat.to_radians().tan().abs() + 0.05) / (8.0 * m);
+            eprintln!("lattice error {worst} m at {lon},{lat}, bound {bound}");
+            assert!(worst < bound, "lattice error {worst} m at {lon},{lat}, bound {bound}");
+        }
+    }
+
+    #[test]
+    fn geographic_dem_is_resampled_into_utm() {
+        // A plane in lon/lat: elevation = 1000 + 100 * (lat - lat0); must stay a plane.
+        let dem = geo_dem(-70.0, -33.0, 241, 1.0 / 1200.0, |_, lat| {
+            (1000.0 + 1000.0 * (lat + 33.0)) as f32
+        });
+        let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+        assert_eq!(t.crs().epsg(), Some(32719));
+        assert_eq!(t.cell_size(), 85.0);
+        // Check a point: elevation at a known lat/lon.
+        let (x, y) = t.from_latlon(-32.9, -69.9).unwrap();
+        let z = t.elevation_at(x, y).unwrap();
+        assert!((z - 1100.0).abs() < 0.05, "{z}");
+        // Wedges outside the footprint are counted.
+        assert!(t.nodata.outside_cells > 0);
+        assert_eq!(t.nodata.no_fly_cells, t.nodata.outside_cells);
+        // Crop by centre and radius.
+        let p = TerrainParams {
+            crop: Some(Crop::Center {
+                lat: -32.95,
+                lon: -69.95,
+                radius_m: 2000.0,
+            }),
+            cell_size_m: Some(50.0),
+            ..TerrainParams::default()
+        };
+        let c = Terrain::from_dem(&dem, &p, &mut NoProgress).unwrap();
+        assert!(c.width() >= 80 && c.width() <= 82, "{}", c.width());
+        assert_eq!(c.nodata.outside_cells, 0);
+        let (x, y) = c.from_latlon(-32.95, -69.95).unwrap();
+        assert!((x - 2000.0).abs() < 60.0 && (y - 2000.0).abs() < 60.0);
+        let z = c.elevation_at(x, y).unwrap();
+        assert!((z - 1050.0).abs() < 0.05, "{z}");
+        // A crop that misses the DEM.
+        let miss = TerrainParams {
+            crop: Some(Crop::BBox {
+                south: 10.0,
+                west: 10.0,
+                north: 11.0,
+                east: 11.0,
+            }),
+            ..TerrainParams::default()
+        };
+        assert!(matches!(
+            Terrain::from_dem(&dem, &miss, &mut NoProgress),
+            Err(TerrainError::EmptyCrop(_))
+        ));
+    }
+
+    #[test]
+    fn cut_voids_are_judged_by_their_full_size() {
+        // A large void straddling a crop edge stays no-fly even if the in-window part is small;
+        // a small void straddling it is filled.
+        let mut dem = geo_dem(10.0, 46.0, 600, 1.0 / 1200.0, |lon, lat| {
+            (500.0 + 300.0 * (lon - 10.0) + 200.0 * (lat - 46.0)) as f32
+        });
+        let g = &mut dem.elevation;
+        for r in 100..400 {
+            for c in 300..302 {
+                *g.at_mut(c, r) = f32::NAN; // 600 cells, a long thin void
+            }
+        }
+        let bbox = Crop::BBox {
+            south: 46.0 + 250.0 / 1200.0,
+            west: 10.0 + 200.0 / 1200.0,
+            north: 46.0 + 500.0 / 1200.0,
+            east: 10.0 + 400.0 / 1200.0,
+        };
+        let p = TerrainParams {
+            crop: Some(bbox),
+            ..TerrainParams::default()
+        };
+        let t = Terrain::from_dem(&dem, &p, &mut NoProgress).unwrap();
+        assert!(t.nodata.no_fly_cells > 0);
+        assert_eq!(t.nodata.filled_cells, 0);
+        // Shrink the void to 40 cells: filled, no no-fly at all.
+        let g = &mut dem.elevation;
+        for r in 100..400 {
+            for c in 300..302 {
+                *g.at_mut(c, r) = if (260..280).contains(&r) { f32::NAN } else { 1.0 };
+            }
+        }
+        let mut dem2 = dem.clone();
+        let plane = geo_dem(10.0, 46.0, 600, 1.0 / 1200.0, |lon, lat| {
+            (500.0 + 300.0 * (lon - 10.0) + 200.0 * (lat - 46.0)) as f32
+        });
+        for (a, b) in dem2.elevation.data_mut().iter_mut().zip(plane.elevation.data()) {
+            if !a.is_nan() {
+                *a = *b;
+            }
+        }
+        let t2 = Terrain::from_dem(&dem2, &p, &mut NoProgress).unwrap();
+        assert_eq!(t2.nodata.filled_cells, 40);
+        assert_eq!(t2.nodata.no_fly_cells, t2.nodata.outside_cells);
+    }
+
+    #[test]
+    fn projected_dem_keeps_its_grid_and_crops_to_whole_cells() {
+        let crs = Crs::utm(11, true).unwrap();
+        let t = GeoTransform::north_up(376_313.655, 3_807_917.828, 30.0, 30.0);
+        let g = Grid::from_fn(200, 100, |c, r| (c + 1000 * r) as f32);
+        let dem = Dem {
+            elevation: g,
+            transform: t,
+            crs: Some(crs.clone()),
+            nodata: None,
+            pixel_is: PixelIs::Area,
+            format: DemFormat::Memory,
+            sample_type: "int16".into(),
+            path: "sg.tif".into(),
+        };
+        let full = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+        assert_eq!((full.width(), full.height(), full.cell_size()), (200, 100, 30.0));
+        assert_eq!(full.elevation(), &dem.elevation);
+        assert_eq!(full.geotransform(), t);
+        let (clat, clon) = full.to_latlon(3000.0, 1500.0).unwrap();
+        let p = TerrainParams {
+            crop: Some(Crop::Center {
+                lat: clat,
+                lon: clon,
+                radius_m: 600.0,
+            }),
+            ..TerrainParams::default()
+        };
+        let c = Terrain::from_dem(&dem, &p, &mut NoProgress).unwrap();
+        assert_eq!((c.width(), c.height()), (40, 40));
+        // Same values as the native cells.
+        let (x, y) = c.cell_center(0, 0);
+        let (e, n) = (c.origin().0 + x, c.origin().1 + y);
+        let (pc, pr) = t.invert(e, n).unwrap();
+        let v = *dem.elevation.at(pc as usize, pr as usize);
+        assert_eq!(*c.elevation().at(0, 0), v);
+        // Resampling to another cell size stays in the CRS.
+        let p2 = TerrainParams {
+            cell_size_m: Some(45.0),
+            ..TerrainParams::default()
+        };
+        let r = Terrain::from_dem(&dem, &p2, &mut NoProgress).unwrap();
+        assert_eq!(r.crs(), &crs);
+        assert_eq!(r.cell_size(), 45.0);
+        let (x, y) = (1234.0, 987.0);
+        let (e, n) = (r.origin().0 + x, r.origin().1 + y);
+        let (fx, fy) = (e - full.origin().0, n - full.origin().1);
+        let a = r.elevation_at(x, y).unwrap();
+        let b = full.elevation_at(fx, fy).unwrap();
+        assert!((a - b).abs() < 1e-2, "{a} {b}");
+    }
+
+    #[test]
+    fn bad_parameters_are_errors() {
+        let dem = geo_dem(0.0, 0.0, 50, 1.0 / 1200.0, |_, _| 1.0);
+        for p in [
+            TerrainParams {
+                cell_size_m: Some(0.0),
+                ..TerrainParams::default()
+            },
+            TerrainParams {
+                cell_size_m: Some(1e-4),
+                ..TerrainParams::default()
+            },
+            TerrainParams {
+                crop: Some(Crop::Center {
+                    lat: 0.0,
+                    lon: 0.0,
+                    radius_m: -1.0,
+                }),
+                ..TerrainParams::default()
+            },
+            TerrainParams {
+                crop: Some(Crop::BBox {
+                    south: 1.0,
+                    west: 0.0,
+                    north: 0.5,
+                    east: 1.0,
+                }),
+                ..TerrainParams::default()
+            },
+        ] {
+            assert!(Terrain::from_dem(&dem, &p, &mut NoProgress).is_err(), "{p:?}");
+        }
+        let mut all_nan = dem.clone();
+        all_nan.elevation.data_mut().fill(f32::NAN);
+        assert!(matches!(
+            Terrain::from_dem(&all_nan, &TerrainParams::default(), &mut NoProgress),
+            Err(TerrainError::AllNodata)
+        ));
     }
 }

@@ -1,4 +1,5 @@
-//! Hillshade (Horn 1981 gradients, illumination after Burrough & McDonnell), in [0, 1].
+//! Hillshade (Horn 1981 gradients, illumination after Burrough & McDonnell), in [0, 1], and a
+//! shaded-relief colouring (hypsometric tint multiplied by the hillshade).
 
 use rayon::prelude::*;
 
@@ -55,6 +56,62 @@ pub fn hillshade(
     Grid::from_vec(w, h, out).expect("size")
 }
 
+/// Hypsometric tint stops: (fraction of the elevation range, sRGB colour).
+const RAMP: [(f64, [u8; 3]); 6] = [
+    (0.00, [64, 120, 72]),
+    (0.20, [132, 166, 96]),
+    (0.40, [214, 200, 134]),
+    (0.62, [176, 128, 82]),
+    (0.82, [150, 138, 130]),
+    (1.00, [250, 250, 250]),
+];
+
+/// The hypsometric tint for `t` in [0, 1] (0 = lowest): green lowlands, tan and brown slopes,
+/// grey rock, white summits. Values outside [0, 1] are clamped.
+pub fn elevation_color(t: f64) -> [u8; 3] {
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    for k in 1..RAMP.len() {
+        let (t1, c1) = RAMP[k];
+        if t <= t1 {
+            let (t0, c0) = RAMP[k - 1];
+            let f = (t - t0) / (t1 - t0);
+            let mut c = [0u8; 3];
+            for i in 0..3 {
+                c[i] = (f64::from(c0[i]) + f * (f64::from(c1[i]) - f64::from(c0[i]))).round() as u8;
+            }
+            return c;
+        }
+    }
+    RAMP[RAMP.len() - 1].1
+}
+
+/// Colour of no-fly cells in [`shaded_relief`].
+pub const NO_FLY_COLOR: [u8; 3] = [110, 40, 48];
+
+/// Shaded relief: the elevation tint ([`elevation_color`] over the terrain's own range)
+/// darkened by the hillshade (sun from the NW at 45°, `z_factor` vertical exaggeration) as
+/// `tint · (0.25 + 0.75 · shade)`. No-fly cells get [`NO_FLY_COLOR`]. Row 0 is north.
+pub fn shaded_relief(terrain: &Terrain, z_factor: f64) -> Grid<[u8; 3]> {
+    let shade = hillshade(terrain, 315.0, 45.0, z_factor);
+    let (lo, hi) = terrain.elevation_range();
+    let span = if hi > lo { hi - lo } else { 1.0 };
+    let g = terrain.elevation();
+    let px: Vec<[u8; 3]> = g
+        .data()
+        .par_iter()
+        .zip(shade.data().par_iter())
+        .map(|(&z, &s)| {
+            if z.is_nan() {
+                return NO_FLY_COLOR;
+            }
+            let c = elevation_color((f64::from(z) - lo) / span);
+            let k = 0.25 + 0.75 * f64::from(s);
+            c.map(|v| (f64::from(v) * k).round().clamp(0.0, 255.0) as u8)
+        })
+        .collect();
+    Grid::from_vec(g.width(), g.height(), px).expect("size")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -69,5 +126,21 @@ mod tests {
         let flat = Terrain::from_fn(5, 5, 10.0, "flat", |_, _| 1.0).unwrap();
         let f = hillshade(&flat, 315.0, 45.0, 1.0);
         assert!((f64::from(*f.at(2, 2)) - 45f64.to_radians().cos()).abs() < 1e-6);
+    }
+
+    #[test]
+    fn tint_and_relief() {
+        assert_eq!(elevation_color(0.0), RAMP[0].1);
+        assert_eq!(elevation_color(2.0), [250, 250, 250]);
+        assert_eq!(elevation_color(f64::NAN), RAMP[0].1);
+        let mut g = crate::grid::Grid::from_fn(8, 8, |c, r| (c * 10 + r) as f32);
+        *g.at_mut(3, 3) = f32::NAN;
+        let t = Terrain::from_grid(g, 30.0, 0.0, 0.0, crate::grid::Crs::utm(31, true).unwrap(), "t")
+            .unwrap();
+        let img = shaded_relief(&t, 1.0);
+        assert_eq!(*img.at(3, 3), NO_FLY_COLOR);
+        // Higher cells are lighter (same slope everywhere, so same shade).
+        let sum = |p: &[u8; 3]| p.iter().map(|&v| u32::from(v)).sum::<u32>();
+        assert!(sum(img.at(6, 5)) > sum(img.at(1, 5)));
     }
 }

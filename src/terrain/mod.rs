@@ -10,6 +10,9 @@
 
 pub mod build;
 pub mod hillshade;
+pub mod nodata;
+pub mod synthetic;
+pub mod utm;
 
 pub use build::{Crop, NodataPolicy, TerrainParams};
 
@@ -17,7 +20,8 @@ pub use hillshade::hillshade;
 
 use serde::Serialize;
 
-use crate::grid::{Crs, CrsError, Grid};
+use crate::grid::{Crs, CrsError, GeoTransform, Grid};
+use utm::Utm;
 
 /// Counts from the nodata policy, reported to the user.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -28,8 +32,11 @@ pub struct NodataReport {
     pub void_regions: usize,
     /// Cells filled by interpolation (small voids).
     pub filled_cells: usize,
-    /// Cells left as no-fly (large voids, or outside the source raster).
+    /// Workspace cells left as no-fly (large voids, or outside the source raster).
     pub no_fly_cells: usize,
+    /// Workspace cells whose source position lies outside the DEM (part of `no_fly_cells`;
+    /// e.g. the thin wedges where a lon/lat tile does not fill its UTM bounding box).
+    pub outside_cells: usize,
 }
 
 /// The metric terrain workspace. Elevation `NaN` marks no-fly cells.
@@ -40,6 +47,8 @@ pub struct Terrain {
     origin_e: f64,
     origin_n: f64,
     crs: Crs,
+    /// Closed-form projection when `crs` is WGS 84 / UTM (fast conversions).
+    utm: Option<Utm>,
     /// What the nodata policy did.
     pub nodata: NodataReport,
     /// A short name for reports (usually the DEM file stem).
@@ -95,12 +104,14 @@ impl Terrain {
             return Err(TerrainError::AllNodata);
         }
         let source_nodata_cells = elevation.data().iter().filter(|v| v.is_nan()).count();
+        let utm = crs.epsg().and_then(Utm::from_epsg);
         Ok(Self {
             elevation,
             cell_size,
             origin_e,
             origin_n,
             crs,
+            utm,
             nodata: NodataReport {
                 source_nodata_cells,
                 no_fly_cells: source_nodata_cells,
@@ -242,16 +253,35 @@ impl Terrain {
         self.elevation_at(x, y).is_some()
     }
 
-    /// Workspace `(x, y)` to WGS 84 `(lat, lon)` degrees.
+    /// Workspace `(x, y)` to WGS 84 `(lat, lon)` degrees. UTM workspaces use the closed-form
+    /// series of [`utm`] (agrees with PROJ to well under a millimetre); others use proj4rs.
     pub fn to_latlon(&self, x: f64, y: f64) -> Result<(f64, f64), CrsError> {
-        let (lon, lat) = self.crs.to_lonlat(self.origin_e + x, self.origin_n + y)?;
+        let (e, n) = (self.origin_e + x, self.origin_n + y);
+        let (lon, lat) = match &self.utm {
+            Some(u) if e.is_finite() && n.is_finite() => u.inverse(e, n),
+            _ => self.crs.to_lonlat(e, n)?,
+        };
         Ok((lat, lon))
     }
 
     /// WGS 84 `(lat, lon)` degrees to workspace `(x, y)` metres (may lie outside the extent).
     pub fn from_latlon(&self, lat: f64, lon: f64) -> Result<(f64, f64), CrsError> {
-        let (e, n) = self.crs.from_lonlat(lon, lat)?;
+        let (e, n) = match &self.utm {
+            Some(u) if (-90.0..=90.0).contains(&lat) && lon.is_finite() => u.forward(lon, lat),
+            _ => self.crs.from_lonlat(lon, lat)?,
+        };
         Ok((e - self.origin_e, n - self.origin_n))
+    }
+
+    /// The CRS-coordinate georeference of the elevation grid (outer corner of the NW cell,
+    /// north-up, square cells), for writing rasters aligned with the workspace.
+    pub fn geotransform(&self) -> GeoTransform {
+        GeoTransform::north_up(
+            self.origin_e,
+            self.origin_n + self.height() as f64 * self.cell_size,
+            self.cell_size,
+            self.cell_size,
+        )
     }
 
     /// Minimum and maximum valid elevation.

@@ -1,0 +1,313 @@
+//! WGS 84 Universal Transverse Mercator, forward and inverse, in closed form.
+//!
+//! # Method
+//! Krüger's series for the transverse Mercator projection, carried to sixth order in the third
+//! flattening `n`, as given by Karney, *Transverse Mercator with an accuracy of a few
+//! nanometers*, J. Geodesy 85 (2011) 475–485, eqs. (7)–(11), (35), (36):
+//!
+//! - forward: geodetic latitude φ → conformal latitude via τ' = τ√(1+σ²) − σ√(1+τ²) with
+//!   τ = tan φ and σ = sinh(e·atanh(e·τ/√(1+τ²))); then the Gauss–Schreiber coordinates
+//!   (ξ', η') and the α-series give (ξ, η); `x = k0·A·η`, `y = k0·A·ξ`;
+//! - inverse: the β-series recovers (ξ', η') from (ξ, η); τ is solved from τ' by Newton's method
+//!   (Karney eqs. 19–21), which converges to machine precision in at most three steps from the
+//!   start value τ = τ' (the loop is capped at six).
+//!
+//! Within the UTM zone (|λ − λ0| ≤ 3°, and far beyond) the series error is below 5 nm, so the
+//! result agrees with PROJ's `etmerc` (Poder/Engsager, same order) to well under a millimetre.
+//!
+//! # Conventions
+//! Degrees at the interface; easting/northing in metres with the UTM false easting of 500 km and
+//! a false northing of 10 000 km in the southern hemisphere; scale `k0 = 0.9996`. Zones are the
+//! standard 6° zones from longitude (no Norway/Svalbard exceptions), hemisphere chosen by the
+//! caller (the centre latitude of the area of interest).
+
+use std::f64::consts::PI;
+
+/// WGS 84 semi-major axis (m).
+pub const WGS84_A: f64 = 6_378_137.0;
+/// WGS 84 flattening.
+pub const WGS84_F: f64 = 1.0 / 298.257_223_563;
+/// UTM central scale factor.
+pub const UTM_K0: f64 = 0.9996;
+/// UTM false easting (m).
+pub const FALSE_EASTING_M: f64 = 500_000.0;
+/// UTM false northing in the southern hemisphere (m).
+pub const FALSE_NORTHING_SOUTH_M: f64 = 10_000_000.0;
+
+/// The UTM zone (1..=60) whose 6° band contains `lon_deg` (any longitude, wrapped).
+pub fn zone_for_lon(lon_deg: f64) -> u8 {
+    let l = (lon_deg + 180.0).rem_euclid(360.0);
+    ((l / 6.0).floor() as i64).clamp(0, 59) as u8 + 1
+}
+
+/// Central meridian (degrees) of UTM zone `zone`.
+pub fn central_meridian_deg(zone: u8) -> f64 {
+    f64::from(zone) * 6.0 - 183.0
+}
+
+/// A UTM projection (one zone and hemisphere) with its series coefficients precomputed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Utm {
+    zone: u8,
+    north: bool,
+    lon0_rad: f64,
+    e: f64,
+    e2m: f64,
+    k0a: f64,
+    alpha: [f64; 6],
+    beta: [f64; 6],
+}
+
+impl Utm {
+    /// UTM zone `zone` (1..=60), northern (`north = true`) or southern hemisphere.
+    /// Returns `None` for a zone outside 1..=60.
+    pub fn new(zone: u8, north: bool) -> Option<Self> {
+        if !(1..=60).contains(&zone) {
+            return None;
+        }
+        let f = WGS84_F;
+        let n = f / (2.0 - f);
+        let e2 = f * (2.0 - f);
+        let (n2, n3) = (n * n, n * n * n);
+        let (n4, n5, n6) = (n2 * n2, n2 * n3, n3 * n3);
+        // Rectifying radius A (Karney eq. 14).
+        let a_rect = WGS84_A / (1.0 + n) * (1.0 + n2 / 4.0 + n4 / 64.0 + n6 / 256.0);
+        // Karney eq. (35).
+        let alpha = [
+            n / 2.0 - 2.0 / 3.0 * n2 + 5.0 / 16.0 * n3 + 41.0 / 180.0 * n4 - 127.0 / 288.0 * n5
+                + 7891.0 / 37800.0 * n6,
+            13.0 / 48.0 * n2 - 3.0 / 5.0 * n3 + 557.0 / 1440.0 * n4 + 281.0 / 630.0 * n5
+                - 1_983_433.0 / 1_935_360.0 * n6,
+            61.0 / 240.0 * n3 - 103.0 / 140.0 * n4
+                + 15061.0 / 26880.0 * n5
+                + 167_603.0 / 181_440.0 * n6,
+            49561.0 / 161_280.0 * n4 - 179.0 / 168.0 * n5 + 6_601_661.0 / 7_257_600.0 * n6,
+            34729.0 / 80640.0 * n5 - 3_418_889.0 / 1_995_840.0 * n6,
+            212_378_941.0 / 319_334_400.0 * n6,
+        ];
+        // Karney eq. (36).
+        let beta = [
+            n / 2.0 - 2.0 / 3.0 * n2 + 37.0 / 96.0 * n3 - 1.0 / 360.0 * n4 - 81.0 / 512.0 * n5
+                + 96199.0 / 604_800.0 * n6,
+            n2 / 48.0 + n3 / 15.0 - 437.0 / 1440.0 * n4 + 46.0 / 105.0 * n5
+                - 1_118_711.0 / 3_870_720.0 * n6,
+            17.0 / 480.0 * n3 - 37.0 / 840.0 * n4 - 209.0 / 4480.0 * n5 + 5569.0 / 90720.0 * n6,
+            4397.0 / 161_280.0 * n4 - 11.0 / 504.0 * n5 - 830_251.0 / 7_257_600.0 * n6,
+            4583.0 / 161_280.0 * n5 - 108_847.0 / 3_991_680.0 * n6,
+            20_648_693.0 / 638_668_800.0 * n6,
+        ];
+        Some(Self {
+            zone,
+            north,
+            lon0_rad: central_meridian_deg(zone).to_radians(),
+            e: e2.sqrt(),
+            e2m: 1.0 - e2,
+            k0a: UTM_K0 * a_rect,
+            alpha,
+            beta,
+        })
+    }
+
+    /// The zone containing `lon_deg`, hemisphere from `lat_deg` (north when `lat_deg >= 0`).
+    pub fn for_lonlat(lon_deg: f64, lat_deg: f64) -> Self {
+        Self::new(zone_for_lon(lon_deg), lat_deg >= 0.0).expect("zone_for_lon is in 1..=60")
+    }
+
+    /// The zone number (1..=60).
+    pub fn zone(&self) -> u8 {
+        self.zone
+    }
+
+    /// True for the northern hemisphere variant.
+    pub fn is_north(&self) -> bool {
+        self.north
+    }
+
+    /// The EPSG code (326zz north, 327zz south).
+    pub fn epsg(&self) -> u32 {
+        let base = if self.north { 32600 } else { 32700 };
+        base + u32::from(self.zone)
+    }
+
+    /// The UTM variant behind an EPSG code 32601..=32660 or 32701..=32760.
+    pub fn from_epsg(code: u32) -> Option<Self> {
+        match code {
+            32601..=32660 => Self::new((code - 32600) as u8, true),
+            32701..=32760 => Self::new((code - 32700) as u8, false),
+            _ => None,
+        }
+    }
+
+    /// Central meridian in degrees.
+    pub fn central_meridian_deg(&self) -> f64 {
+        central_meridian_deg(self.zone)
+    }
+
+    /// Longitude/latitude (degrees) to easting/northing (metres).
+    pub fn forward(&self, lon_deg: f64, lat_deg: f64) -> (f64, f64) {
+        let lam = wrap_pi(lon_deg.to_radians() - self.lon0_rad);
+        let phi = lat_deg.to_radians();
+        let tau = phi.tan();
+        let (taup, _) = self.taupf(tau);
+        let (sl, cl) = lam.sin_cos();
+        let xip = taup.atan2(cl);
+        let etap = (sl / taup.hypot(cl)).asinh();
+        let mut xi = xip;
+        let mut eta = etap;
+        for (j, a) in self.alpha.iter().enumerate() {
+            let k = 2.0 * (j as f64 + 1.0);
+            let (s, c) = (k * xip).sin_cos();
+            xi += a * s * (k * etap).cosh();
+            eta += a * c * (k * etap).sinh();
+        }
+        let e = FALSE_EASTING_M + self.k0a * eta;
+        let n = self.k0a * xi + if self.north { 0.0 } else { FALSE_NORTHING_SOUTH_M };
+        (e, n)
+    }
+
+    /// Easting/northing (metres) to longitude/latitude (degrees).
+    pub fn inverse(&self, easting: f64, northing: f64) -> (f64, f64) {
+        let y = northing - if self.north { 0.0 } else { FALSE_NORTHING_SOUTH_M };
+        let xi = y / self.k0a;
+        let eta = (easting - FALSE_EASTING_M) / self.k0a;
+        let mut xip = xi;
+        let mut etap = eta;
+        for (j, b) in self.beta.iter().enumerate() {
+            let k = 2.0 * (j as f64 + 1.0);
+            let (s, c) = (k * xi).sin_cos();
+            xip -= b * s * (k * eta).cosh();
+            etap -= b * c * (k * eta).sinh();
+        }
+        let (sx, cx) = xip.sin_cos();
+        let she = etap.sinh();
+        let taup = sx / she.hypot(cx);
+        let lam = she.atan2(cx);
+        let tau = self.tauf(taup);
+        let lat = tau.atan().to_degrees();
+        let lon = wrap_pi(lam + self.lon0_rad).to_degrees();
+        (lon, lat)
+    }
+
+    /// τ' from τ, and the intermediate σ (Karney eqs. 7–9).
+    #[inline]
+    fn taupf(&self, tau: f64) -> (f64, f64) {
+        let tau1 = tau.hypot(1.0);
+        let sig = (self.e * (self.e * tau / tau1).atanh()).sinh();
+        (tau * sig.hypot(1.0) - sig * tau1, sig)
+    }
+
+    /// τ from τ' by Newton's method (Karney eqs. 19–21).
+    #[inline]
+    fn tauf(&self, taup: f64) -> f64 {
+        let mut tau = taup;
+        for _ in 0..6 {
+            let (taupa, _) = self.taupf(tau);
+            let dtau = (taup - taupa) * (1.0 + self.e2m * tau * tau)
+                / (self.e2m * tau.hypot(1.0) * taupa.hypot(1.0));
+            tau += dtau;
+            if dtau.abs() <= 1e-15 * tau.abs().max(1.0) {
+                break;
+            }
+        }
+        tau
+    }
+}
+
+/// Wraps an angle in radians into (−π, π].
+#[inline]
+fn wrap_pi(a: f64) -> f64 {
+    if (-PI..=PI).contains(&a) {
+        a
+    } else {
+        let w = (a + PI).rem_euclid(2.0 * PI) - PI;
+        if w == -PI { PI } else { w }
+    }
+}
+
+/// Meridional and prime-vertical radii of curvature `(M, N)` in metres at `lat_deg` (WGS 84).
+pub fn radii_of_curvature(lat_deg: f64) -> (f64, f64) {
+    let e2 = WGS84_F * (2.0 - WGS84_F);
+    let s = lat_deg.to_radians().sin();
+    let w2 = 1.0 - e2 * s * s;
+    let n = WGS84_A / w2.sqrt();
+    (n * (1.0 - e2) / w2, n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Crs;
+
+    #[test]
+    fn zones() {
+        assert_eq!(zone_for_lon(-180.0), 1);
+        assert_eq!(zone_for_lon(-69.5), 19);
+        assert_eq!(zone_for_lon(3.0), 31);
+        assert_eq!(zone_for_lon(76.4), 43);
+        assert_eq!(zone_for_lon(179.999), 60);
+        assert_eq!(zone_for_lon(180.0), 1);
+        assert_eq!(central_meridian_deg(19), -69.0);
+        assert!(Utm::new(0, true).is_none() && Utm::new(61, true).is_none());
+        assert_eq!(Utm::for_lonlat(-69.5, -32.5).epsg(), 32719);
+        assert_eq!(Utm::from_epsg(32643), Utm::new(43, true));
+    }
+
+    #[test]
+    fn agrees_with_proj4rs_to_a_millimetre() {
+        let cases = [
+            (19u8, false, -69.5, -32.5),
+            (19, false, -70.0, -33.0),
+            (19, false, -66.01, -0.2),
+            (43, true, 76.4, 35.75),
+            (43, true, 72.1, 70.3),
+            (31, true, 3.0, 0.0),
+            (31, true, 5.9, 83.0),
+            (32, true, 11.2, 46.8),
+            (13, true, -105.5, 40.1),
+            (59, false, 171.0, -79.0),
+        ];
+        for (zone, north, lon, lat) in cases {
+            let utm = Utm::new(zone, north).unwrap();
+            let crs = Crs::utm(zone, north).unwrap();
+            let (e, n) = utm.forward(lon, lat);
+            let (pe, pn) = crs.from_lonlat(lon, lat).unwrap();
+            assert!(
+                (e - pe).abs() < 1e-3 && (n - pn).abs() < 1e-3,
+                "forward {zone}{north} {lon},{lat}: {e},{n} vs proj {pe},{pn}"
+            );
+            let (lo, la) = utm.inverse(e, n);
+            assert!(
+                (lo - lon).abs() < 1e-10 && (la - lat).abs() < 1e-10,
+                "round trip {lon},{lat} -> {lo},{la}"
+            );
+            // Inverse against proj4rs on an off-grid point.
+            let (e2, n2) = (e + 1234.5, n - 2345.25);
+            let (lo2, la2) = utm.inverse(e2, n2);
+            let (plo, pla) = crs.to_lonlat(e2, n2).unwrap();
+            let (m, nn) = radii_of_curvature(la2);
+            let de = (lo2 - plo).to_radians() * nn * la2.to_radians().cos();
+            let dn = (la2 - pla).to_radians() * m;
+            assert!(
+                de.abs() < 1e-3 && dn.abs() < 1e-3,
+                "inverse {e2},{n2}: {de} {dn} m"
+            );
+        }
+    }
+
+    #[test]
+    fn known_values() {
+        // The central meridian on the equator maps to the false origin.
+        let u = Utm::new(31, true).unwrap();
+        let (e, n) = u.forward(3.0, 0.0);
+        assert!((e - 500_000.0).abs() < 1e-9 && n.abs() < 1e-9);
+        // Scale on the central meridian is k0: a short meridian arc at the equator measures
+        // k0 * M(0) per radian.
+        let (_, n1) = u.forward(3.0, 0.001);
+        let (m0, _) = radii_of_curvature(0.0005);
+        let expect = UTM_K0 * m0 * 0.001f64.to_radians();
+        assert!((n1 - expect).abs() < 1e-6, "{n1} {expect}");
+        let s = Utm::new(19, false).unwrap();
+        let (_, ns) = s.forward(-69.0, 0.0);
+        assert!((ns - 10_000_000.0).abs() < 1e-6);
+    }
+}
