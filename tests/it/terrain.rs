@@ -1,0 +1,189 @@
+//! The metric workspace on real tiles and synthetic terrain: reprojection, crops, nodata,
+//! distances against the WGS 84 geodesic, and the demo command.
+
+use geographiclib_rs::{DirectGeodesic, Geodesic, InverseGeodesic};
+use thalweg::dem::{self, Dem, DemFormat};
+use thalweg::grid::{Crs, GeoTransform, Grid, PixelIs};
+use thalweg::progress::NoProgress;
+use thalweg::terrain::synthetic::{self, SyntheticParams};
+use thalweg::terrain::{Crop, Terrain, TerrainParams};
+
+use super::common;
+
+/// Worst relative error between workspace distance and geodesic distance for 100 km chords
+/// through `(lat, lon)` in eight directions.
+fn worst_distance_error(t: &Terrain, lat: f64, lon: f64) -> f64 {
+    let g = Geodesic::wgs84();
+    let mut worst = 0.0f64;
+    for k in 0..8 {
+        let az = k as f64 * 22.5;
+        let (lat1, lon1): (f64, f64) = g.direct(lat, lon, az + 180.0, 50_000.0);
+        let (lat2, lon2): (f64, f64) = g.direct(lat, lon, az, 50_000.0);
+        let s12: f64 = g.inverse(lat1, lon1, lat2, lon2);
+        let (x1, y1) = t.from_latlon(lat1, lon1).unwrap();
+        let (x2, y2) = t.from_latlon(lat2, lon2).unwrap();
+        let d = (x2 - x1).hypot(y2 - y1);
+        worst = worst.max((d - s12).abs() / s12);
+        // And back: the conversions invert each other.
+        let (la, lo) = t.to_latlon(x1, y1).unwrap();
+        assert!((la - lat1).abs() < 1e-9 && (lo - lon1).abs() < 1e-9);
+    }
+    worst
+}
+
+#[test]
+fn s33w070_builds_a_utm_workspace_with_voids_handled() {
+    let Some(path) = common::dem("S33W070.hgt") else {
+        return;
+    };
+    let dem = dem::open(&path).unwrap();
+    let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+    assert_eq!(t.crs().epsg(), Some(32719));
+    assert_eq!(t.cell_size(), 85.0);
+    // About 94 km x 111 km.
+    let (w_m, h_m) = t.extent();
+    assert!((93_000.0..97_000.0).contains(&w_m), "{w_m}");
+    assert!((110_000.0..113_000.0).contains(&h_m), "{h_m}");
+    let n = t.nodata;
+    assert_eq!(n.source_nodata_cells, 19_545);
+    assert!(n.void_regions > 10);
+    assert!(n.filled_cells > 0 && n.filled_cells < 19_545);
+    assert!(n.no_fly_cells > n.outside_cells && n.outside_cells > 0);
+    // Nodata is never low ground: the filled and resampled surface stays within the tile's
+    // real elevation range (PROVENANCE: 1269 .. 6518 m).
+    let (lo, hi) = t.elevation_range();
+    assert!(lo >= 1268.5 && hi <= 6518.5, "{lo} {hi}");
+    // Workspace distances agree with the geodesic to 0.1 % over 100 km.
+    let e = worst_distance_error(&t, -32.5, -69.5);
+    assert!(e < 1e-3, "relative distance error {e}");
+    // The geotransform places cell centres where to_latlon says.
+    let gt = t.geotransform();
+    let (ce, cn) = gt.apply(10.5, 20.5);
+    let (x, y) = t.cell_center(10, 20);
+    assert!((ce - t.origin().0 - x).abs() < 1e-6 && (cn - t.origin().1 - y).abs() < 1e-6);
+}
+
+#[test]
+fn s33w070_crops_agree_with_the_full_workspace() {
+    let Some(path) = common::dem("S33W070.hgt") else {
+        return;
+    };
+    let dem = dem::open(&path).unwrap();
+    let full = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+    for crop in [
+        Crop::Center {
+            lat: -32.82,
+            lon: -69.6,
+            radius_m: 10_000.0,
+        },
+        // The high, void-rich west side.
+        Crop::BBox {
+            south: -32.75,
+            west: -70.0,
+            north: -32.55,
+            east: -69.8,
+        },
+    ] {
+        let p = TerrainParams {
+            crop: Some(crop),
+            ..TerrainParams::default()
+        };
+        let c = Terrain::from_dem(&dem, &p, &mut NoProgress).unwrap();
+        assert_eq!(c.crs(), full.crs());
+        if let Crop::Center { radius_m, .. } = crop {
+            let (w, _) = c.extent();
+            assert!((w - 2.0 * radius_m).abs() <= 2.0 * 85.0, "{w}");
+        }
+        // Same lattice (both snapped to whole cells in the same zone): same values and the
+        // same no-fly cells, so a crop never changes how a void is treated.
+        let (dx, dy) = (c.origin().0 - full.origin().0, c.origin().1 - full.origin().1);
+        let (mut compared, mut nan_mismatch) = (0, 0);
+        for r in 0..c.height() {
+            for col in 0..c.width() {
+                let (x, y) = c.cell_center(col, r);
+                let Some((fc, fr)) = full.cell_of(x + dx, y + dy) else {
+                    continue;
+                };
+                let a = *c.elevation().at(col, r);
+                let b = *full.elevation().at(fc, fr);
+                if a.is_nan() != b.is_nan() {
+                    nan_mismatch += 1;
+                } else if a.is_finite() {
+                    assert!((a - b).abs() < 0.05, "{a} {b} at {col},{r}");
+                    compared += 1;
+                }
+            }
+        }
+        assert_eq!(nan_mismatch, 0, "{crop}");
+        assert!(compared > 10_000);
+    }
+}
+
+/// The Karakoram tile's georeference (PROVENANCE: 860 x 430 at 3", UL 76.04791703,
+/// 35.93125010, EPSG:4326) on an in-memory DEM, until the GeoTIFF reader is merged.
+fn karakoram_like() -> Dem {
+    let step = 1.0 / 1200.0;
+    let t = GeoTransform::north_up(76.047_917_03, 35.931_250_10, step, step);
+    Dem {
+        elevation: Grid::from_fn(860, 430, |c, r| 4000.0 + (c as f32) - (r as f32)),
+        transform: t,
+        crs: Some(Crs::wgs84()),
+        nodata: Some(-32768.0),
+        pixel_is: PixelIs::Area,
+        format: DemFormat::Memory,
+        sample_type: "int16".into(),
+        path: "karakoram_baltoro_srtm3.tif".into(),
+    }
+}
+
+#[test]
+fn karakoram_distances_match_the_geodesic() {
+    let dem = karakoram_like();
+    let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+    assert_eq!(t.crs().epsg(), Some(32643));
+    // 75.2 m x 92.4 m at 35.75 N: geometric mean 83.4 -> 83 m (rounded).
+    assert_eq!(t.cell_size(), 83.0);
+    assert_eq!(t.nodata.source_nodata_cells, 0);
+    let e = worst_distance_error(&t, 35.75, 76.4);
+    assert!(e < 1e-3, "relative distance error {e}");
+}
+
+#[test]
+fn synthetic_distances_match_the_geodesic() {
+    let t = synthetic::generate(&SyntheticParams {
+        width: 64,
+        height: 64,
+        iterations: 5,
+        ..SyntheticParams::default()
+    })
+    .unwrap();
+    let (w, h) = t.extent();
+    let (lat, lon) = t.to_latlon(w / 2.0, h / 2.0).unwrap();
+    let e = worst_distance_error(&t, lat, lon);
+    assert!(e < 1e-3, "relative distance error {e}");
+}
+
+#[test]
+fn demo_writes_a_picture_and_a_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo");
+    let st = common::thalweg()
+        .args(["demo", "--seed", "3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    let text = String::from_utf8_lossy(&st.stdout);
+    assert!(text.contains("synthetic terrain"), "{text}");
+    let png = std::fs::File::open(out.join("terrain.png")).unwrap();
+    let info = png::Decoder::new(std::io::BufReader::new(png))
+        .read_info()
+        .unwrap();
+    assert_eq!((info.info().width, info.info().height), (256, 256));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["synthetic"]["seed"], 3);
+    assert_eq!(s["size"][0], 256);
+    let relief = s["elevation_m"][2].as_f64().unwrap() - s["elevation_m"][0].as_f64().unwrap();
+    assert!((relief - 1500.0).abs() < 0.1, "{relief}");
+}
