@@ -357,10 +357,8 @@ impl Terrain {
                 None => ll_bounds,
             };
             let cm = utm.central_meridian_deg();
-            let dlon_max = (roi.0 - cm)
-                .abs()
-                .max((roi.2 - cm).abs())
-                .min(360.0 - (roi.0 - cm).abs());
+            let off = |l: f64| ((l - cm + 180.0).rem_euclid(360.0) - 180.0).abs();
+            let dlon_max = off(roi.0).max(off(roi.2));
             if (roi.2 - roi.0) > 24.0 || dlon_max > 15.0 || roi.1 < -89.5 || roi.3 > 89.5 {
                 return Err(TerrainError::InvalidParameter(format!(
                     "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one UTM zone \
@@ -513,7 +511,7 @@ impl Terrain {
         let stats = fill_small_voids(&mut grid, max_fill, &forced_local);
         progress.finish();
         if progress.is_cancelled() {
-            return Err(TerrainError::InvalidParameter("cancelled".into()));
+            return Err(TerrainError::Cancelled);
         }
 
         // 4./5. Output grid.

@@ -7,6 +7,14 @@
 //! `x = (col + 0.5) * cell_size`, `y = (height - row - 0.5) * cell_size`. The CRS coordinates of a
 //! workspace point are `(origin_e + x, origin_n + y)` in [`Terrain::crs`] (projected, metres).
 //! Headings are compass bearings in radians: 0 = north, π/2 = east; direction `(sin ψ, cos ψ)`.
+//!
+//! # Parts
+//! - [`build`]: [`Terrain::from_dem`] (crop, reprojection into UTM, resampling, nodata);
+//! - [`utm`]: closed-form WGS 84 UTM (Krüger/Karney series), used for bulk reprojection and
+//!   for the lat/lon conversions of UTM workspaces;
+//! - [`nodata`]: void regions, harmonic fill of small voids, no-fly for large ones;
+//! - [`synthetic`]: the eroded demo terrain and analytic surfaces with known valley lines;
+//! - [`hillshade`](mod@hillshade): hillshade and shaded relief.
 
 pub mod build;
 pub mod hillshade;
@@ -73,6 +81,9 @@ pub enum TerrainError {
     /// Every cell of the workspace is nodata.
     #[error("the workspace has no valid elevation (all nodata)")]
     AllNodata,
+    /// The caller's [`crate::progress::Progress`] asked to stop.
+    #[error("cancelled")]
+    Cancelled,
 }
 
 impl Terrain {

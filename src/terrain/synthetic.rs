@@ -57,7 +57,8 @@ pub struct SyntheticParams {
     pub iterations: usize,
     /// Drainage-area exponent `m` of the stream-power law (`n` = 1); about 0.4–0.6 in nature.
     pub area_exponent: f64,
-    /// Hillslope diffusion per step, dimensionless (`κ·dt/Δx²`, 0 ..= 0.25).
+    /// Hillslope diffusion per step, dimensionless (`κ·dt/Δx²`, 0 ..= 0.25; with the step
+    /// `dt = 0.12` of the dimensionless model, 0.2 means `κ ≈ 1.7` cells² per unit time).
     pub diffusion: f64,
 }
 
@@ -70,9 +71,9 @@ impl Default for SyntheticParams {
             relief_m: 1500.0,
             base_elevation_m: 400.0,
             seed: 7,
-            iterations: 40,
+            iterations: 120,
             area_exponent: 0.5,
-            diffusion: 0.05,
+            diffusion: 0.2,
         }
     }
 }
@@ -220,6 +221,70 @@ fn route(
     }
 }
 
+/// Steepest-descent (D8) routing with a donor-stack order (Braun & Willett 2013): fills `order`
+/// (receivers before donors) and `receiver` (edge cells and pits are their own receiver).
+fn route_d8(
+    h: &[f32],
+    w: usize,
+    ht: usize,
+    order: &mut Vec<u32>,
+    receiver: &mut [u32],
+    ndonors: &mut [u32],
+    donors: &mut [u32],
+) {
+    let n = h.len();
+    for r in 0..ht {
+        for c in 0..w {
+            let i = r * w + c;
+            receiver[i] = i as u32;
+            if r == 0 || c == 0 || r == ht - 1 || c == w - 1 {
+                continue;
+            }
+            let mut best = 0.0f32;
+            for (dc, dr) in NEIGHBOURS {
+                let j = (r as isize + dr) as usize * w + (c as isize + dc) as usize;
+                let dist = if dc != 0 && dr != 0 { std::f32::consts::SQRT_2 } else { 1.0 };
+                let s = (h[i] - h[j]) / dist;
+                if s > best {
+                    best = s;
+                    receiver[i] = j as u32;
+                }
+            }
+        }
+    }
+    // Donor lists in CSR form: ndonors[k] is the start of cell k's donors.
+    ndonors.fill(0);
+    for i in 0..n {
+        let r = receiver[i] as usize;
+        if r != i {
+            ndonors[r + 1] += 1;
+        }
+    }
+    for k in 0..n {
+        ndonors[k + 1] += ndonors[k];
+    }
+    let mut fill = ndonors[..n].to_vec();
+    for i in 0..n {
+        let r = receiver[i] as usize;
+        if r != i {
+            donors[fill[r] as usize] = i as u32;
+            fill[r] += 1;
+        }
+    }
+    order.clear();
+    let mut stack = Vec::with_capacity(64);
+    for i in 0..n {
+        if receiver[i] as usize == i {
+            stack.push(i as u32);
+            while let Some(k) = stack.pop() {
+                order.push(k);
+                let k = k as usize;
+                stack.extend_from_slice(&donors[ndonors[k] as usize..ndonors[k + 1] as usize]);
+            }
+        }
+    }
+}
+
 const NEIGHBOURS: [(isize, isize); 8] = [
     (-1, -1),
     (0, -1),
@@ -255,9 +320,12 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
     let mut order = Vec::with_capacity(n);
     let mut receiver = vec![0u32; n];
     let mut visited = vec![false; n];
+    let mut ndonors = vec![0u32; n + 1];
+    let mut donors = vec![0u32; n];
     let mut area = vec![0f32; n];
     let mut lap = vec![0f32; n];
-    let dt = 1.0f32;
+    // Dimensionless K = U = 1; a step of dt = 0.12 keeps the explicit diffusion stable.
+    let dt = 0.12f32;
     let k_dt = 1.0f32 * dt;
     let m = params.area_exponent as f32;
     let kappa = params.diffusion as f32;
@@ -268,15 +336,21 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
     for i in 0..n {
         if is_edge(i) {
             z[i] = 0.0;
+            uplift[i] = 0.0;
         }
     }
-    for _ in 0..params.iterations {
-        for i in 0..n {
-            if !is_edge(i) {
-                z[i] += uplift[i] * dt;
-            }
+    let sqrt_area = (params.area_exponent - 0.5).abs() < 1e-12;
+    for it in 0..params.iterations {
+        for (zi, ui) in z.iter_mut().zip(&uplift) {
+            *zi += ui * dt;
         }
-        route(&z, w, h, &mut order, &mut receiver, &mut visited);
+        // Priority-Flood now and then drains closed depressions through their spill points;
+        // in between, plain steepest descent (pits are temporary local base levels).
+        if it % 10 == 0 {
+            route(&z, w, h, &mut order, &mut receiver, &mut visited);
+        } else {
+            route_d8(&z, w, h, &mut order, &mut receiver, &mut ndonors, &mut donors);
+        }
         area.fill(1.0);
         for &i in order.iter().rev() {
             let (i, rcv) = (i as usize, receiver[i as usize] as usize);
@@ -291,7 +365,8 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
             }
             let diag = (i % w != rcv % w) && (i / w != rcv / w);
             let dist = if diag { std::f32::consts::SQRT_2 } else { 1.0 };
-            let f = k_dt * area[i].powf(m) / dist;
+            let am = if sqrt_area { area[i].sqrt() } else { area[i].powf(m) };
+            let f = k_dt * am / dist;
             z[i] = (z[i] + f * z[rcv]) / (1.0 + f);
         }
         if kappa > 0.0 {
@@ -301,10 +376,9 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
                     lap[i] = z[i - 1] + z[i + 1] + z[i - w] + z[i + w] - 4.0 * z[i];
                 }
             }
-            for i in 0..n {
-                if !is_edge(i) {
-                    z[i] += kappa * lap[i];
-                }
+            // `lap` is zero on the edge, which stays at base level.
+            for (zi, li) in z.iter_mut().zip(&lap) {
+                *zi += kappa * li;
             }
         }
     }
