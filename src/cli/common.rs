@@ -20,10 +20,20 @@ pub struct WorkspaceArgs {
     #[arg(long, value_name = "M")]
     pub cell_size: Option<f64>,
     /// Crop to a lat/lon box: south,west,north,east in degrees.
-    #[arg(long, value_name = "S,W,N,E", allow_hyphen_values = true, conflicts_with = "center")]
+    #[arg(
+        long,
+        value_name = "S,W,N,E",
+        allow_hyphen_values = true,
+        conflicts_with = "center"
+    )]
     pub bbox: Option<String>,
     /// Crop to a square around a point: lat,lon in degrees (with --radius-km).
-    #[arg(long, value_name = "LAT,LON", allow_hyphen_values = true, requires = "radius_km")]
+    #[arg(
+        long,
+        value_name = "LAT,LON",
+        allow_hyphen_values = true,
+        requires = "radius_km"
+    )]
     pub center: Option<String>,
     /// Half the side of the --center square, in kilometres.
     #[arg(long, value_name = "KM", requires = "center")]
@@ -147,8 +157,17 @@ mod tests {
         assert_eq!(t.ws.terrain_params().unwrap().nodata.max_fill_cells, 0);
         assert!(T::try_parse_from(["t", "x.hgt", "--center", "1,2"]).is_err());
         assert!(
-            T::try_parse_from(["t", "x", "--bbox", "1,2,3,4", "--center", "1,2", "--radius-km", "1"])
-                .is_err()
+            T::try_parse_from([
+                "t",
+                "x",
+                "--bbox",
+                "1,2,3,4",
+                "--center",
+                "1,2",
+                "--radius-km",
+                "1"
+            ])
+            .is_err()
         );
         let bad = T::try_parse_from(["t", "x.hgt", "--bbox", "1,2,3"]).unwrap();
         assert!(bad.ws.terrain_params().is_err());

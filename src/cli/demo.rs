@@ -57,7 +57,11 @@ pub struct DemoSummary {
 }
 
 /// Builds the demo into `out` and returns its summary (also written as `summary.json`).
-pub fn build_demo(out: &Path, seed: u64, progress: &mut dyn Progress) -> anyhow::Result<DemoSummary> {
+pub fn build_demo(
+    out: &Path,
+    seed: u64,
+    progress: &mut dyn Progress,
+) -> anyhow::Result<DemoSummary> {
     std::fs::create_dir_all(out).with_context(|| format!("{}: cannot create", out.display()))?;
     let params = SyntheticParams {
         seed,

@@ -233,8 +233,8 @@ enum Mapping {
 
 impl Mapping {
     #[inline]
-    fn to_source(&self, e: f64, n: f64) -> (f64, f64) {
-        match *self {
+    fn source_of(self, e: f64, n: f64) -> (f64, f64) {
+        match self {
             Mapping::Identity => (e, n),
             Mapping::InverseUtm { utm, lon_ref } => {
                 let (lon, lat) = utm.inverse(e, n);
@@ -352,8 +352,9 @@ impl Terrain {
             };
             let ll_bounds = (src_bounds.0, src_bounds.1, src_bounds.2, src_bounds.3);
             let roi = match crop_ll {
-                Some(c) => intersect(ll_bounds, c)
-                    .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?,
+                Some(c) => {
+                    intersect(ll_bounds, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
+                }
                 None => ll_bounds,
             };
             let cm = utm.central_meridian_deg();
@@ -457,7 +458,7 @@ impl Terrain {
 
         // 2. Source window (pixel coordinates of the target outline, plus a margin).
         let to_px = |e: f64, n: f64| {
-            let (sx, sy) = mapping.to_source(e, n);
+            let (sx, sy) = mapping.source_of(e, n);
             t.invert(sx, sy).unwrap_or((f64::NAN, f64::NAN))
         };
         let need = if keep_grid {
@@ -607,8 +608,7 @@ fn grow_window_for_voids(src: &Grid<f32>, need: Window, max_fill: usize) -> (Win
             match small_region_bbox(src, i, max_fill) {
                 None => forced.push(i),
                 Some((bc0, br0, bc1, br1)) => {
-                    let inside =
-                        bc0 >= win.c0 && br0 >= win.r0 && bc1 < win.c1 && br1 < win.r1;
+                    let inside = bc0 >= win.c0 && br0 >= win.r0 && bc1 < win.c1 && br1 < win.r1;
                     if !inside {
                         if round == 8 {
                             // Budget spent: treat as cut, hence no-fly (conservative).
@@ -650,11 +650,7 @@ struct OutGrid {
 
 /// Source positions (native pixel-space, corner convention) of every [`LATTICE_STEP`]-th output
 /// cell centre, as a `(nx, ny)` lattice row-major.
-fn lattice(
-    t: &GeoTransform,
-    mapping: Mapping,
-    g: &OutGrid,
-) -> (usize, usize, Vec<(f64, f64)>) {
+fn lattice(t: &GeoTransform, mapping: Mapping, g: &OutGrid) -> (usize, usize, Vec<(f64, f64)>) {
     let b = LATTICE_STEP;
     let nx = (g.width - 1) / b + 2;
     let ny = (g.height - 1) / b + 2;
@@ -663,7 +659,7 @@ fn lattice(
         let n = g.y_top - ((j * b) as f64 + 0.5) * g.cell;
         for (i, p) in row.iter_mut().enumerate() {
             let e = g.x0 + ((i * b) as f64 + 0.5) * g.cell;
-            let (sx, sy) = mapping.to_source(e, n);
+            let (sx, sy) = mapping.source_of(e, n);
             *p = t.invert(sx, sy).unwrap_or((f64::NAN, f64::NAN));
         }
     });
@@ -702,7 +698,8 @@ fn resample(
                 let i = c / b;
                 let tx = (c % b) as f64 * inv_b;
                 let k = j * nx + i;
-                let (p00, p10, p01, p11) = (nodes[k], nodes[k + 1], nodes[k + nx], nodes[k + nx + 1]);
+                let (p00, p10, p01, p11) =
+                    (nodes[k], nodes[k + 1], nodes[k + nx], nodes[k + nx + 1]);
                 let sx = (1.0 - ty) * ((1.0 - tx) * p00.0 + tx * p10.0)
                     + ty * ((1.0 - tx) * p01.0 + tx * p11.0);
                 let sy = (1.0 - ty) * ((1.0 - tx) * p00.1 + tx * p10.1)
@@ -799,7 +796,7 @@ mod tests {
                     let (sx, sy) = (interp(|q| q.0), interp(|q| q.1));
                     let ee = g.x0 + (c as f64 + 0.5) * g.cell;
                     let nn = g.y_top - (r as f64 + 0.5) * g.cell;
-                    let (lo, la) = mapping.to_source(ee, nn);
+                    let (lo, la) = mapping.source_of(ee, nn);
                     let (ex, ey) = t.invert(lo, la).unwrap();
                     // Pixel error to metres on the ground.
                     let dx = (sx - ex) / 1200.0 * nr * lat.to_radians().cos() * 1f64.to_radians();
@@ -810,7 +807,10 @@ mod tests {
             let bound =
                 1.25 * (8.0 * g.cell).powi(2) * (lat.to_radians().tan().abs() + 0.05) / (8.0 * m);
             eprintln!("lattice error {worst} m at {lon},{lat}, bound {bound}");
-            assert!(worst < bound, "lattice error {worst} m at {lon},{lat}, bound {bound}");
+            assert!(
+                worst < bound,
+                "lattice error {worst} m at {lon},{lat}, bound {bound}"
+            );
         }
     }
 
@@ -893,14 +893,23 @@ mod tests {
         let g = &mut dem.elevation;
         for r in 100..400 {
             for c in 300..302 {
-                *g.at_mut(c, r) = if (260..280).contains(&r) { f32::NAN } else { 1.0 };
+                *g.at_mut(c, r) = if (260..280).contains(&r) {
+                    f32::NAN
+                } else {
+                    1.0
+                };
             }
         }
         let mut dem2 = dem.clone();
         let plane = geo_dem(10.0, 46.0, 600, 1.0 / 1200.0, |lon, lat| {
             (500.0 + 300.0 * (lon - 10.0) + 200.0 * (lat - 46.0)) as f32
         });
-        for (a, b) in dem2.elevation.data_mut().iter_mut().zip(plane.elevation.data()) {
+        for (a, b) in dem2
+            .elevation
+            .data_mut()
+            .iter_mut()
+            .zip(plane.elevation.data())
+        {
             if !a.is_nan() {
                 *a = *b;
             }
@@ -926,7 +935,10 @@ mod tests {
             path: "sg.tif".into(),
         };
         let full = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
-        assert_eq!((full.width(), full.height(), full.cell_size()), (200, 100, 30.0));
+        assert_eq!(
+            (full.width(), full.height(), full.cell_size()),
+            (200, 100, 30.0)
+        );
         assert_eq!(full.elevation(), &dem.elevation);
         assert_eq!(full.geotransform(), t);
         let (clat, clon) = full.to_latlon(3000.0, 1500.0).unwrap();
@@ -992,7 +1004,10 @@ mod tests {
                 ..TerrainParams::default()
             },
         ] {
-            assert!(Terrain::from_dem(&dem, &p, &mut NoProgress).is_err(), "{p:?}");
+            assert!(
+                Terrain::from_dem(&dem, &p, &mut NoProgress).is_err(),
+                "{p:?}"
+            );
         }
         let mut all_nan = dem.clone();
         all_nan.elevation.data_mut().fill(f32::NAN);

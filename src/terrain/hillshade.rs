@@ -69,7 +69,11 @@ const RAMP: [(f64, [u8; 3]); 6] = [
 /// The hypsometric tint for `t` in [0, 1] (0 = lowest): green lowlands, tan and brown slopes,
 /// grey rock, white summits. Values outside [0, 1] are clamped.
 pub fn elevation_color(t: f64) -> [u8; 3] {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     for k in 1..RAMP.len() {
         let (t1, c1) = RAMP[k];
         if t <= t1 {
@@ -135,8 +139,15 @@ mod tests {
         assert_eq!(elevation_color(f64::NAN), RAMP[0].1);
         let mut g = crate::grid::Grid::from_fn(8, 8, |c, r| (c * 10 + r) as f32);
         *g.at_mut(3, 3) = f32::NAN;
-        let t = Terrain::from_grid(g, 30.0, 0.0, 0.0, crate::grid::Crs::utm(31, true).unwrap(), "t")
-            .unwrap();
+        let t = Terrain::from_grid(
+            g,
+            30.0,
+            0.0,
+            0.0,
+            crate::grid::Crs::utm(31, true).unwrap(),
+            "t",
+        )
+        .unwrap();
         let img = shaded_relief(&t, 1.0);
         assert_eq!(*img.at(3, 3), NO_FLY_COLOR);
         // Higher cells are lighter (same slope everywhere, so same shade).

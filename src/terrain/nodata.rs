@@ -217,7 +217,9 @@ fn harmonic_fill(data: &[f32], w: usize, h: usize, cells: &[usize]) -> Vec<f32> 
             let v = data[j];
             if v.is_nan() {
                 // Same region (voids are maximal 4-connected components).
-                let kj = cells.binary_search(&j).expect("4-neighbour void is in the region");
+                let kj = cells
+                    .binary_search(&j)
+                    .expect("4-neighbour void is in the region");
                 links[k][slot] = kj as u32;
             } else {
                 fixed_sum[k] += f64::from(v);

@@ -89,7 +89,10 @@ impl SyntheticParams {
             ));
         }
         if !(self.cell_size_m.is_finite() && self.cell_size_m > 0.0) {
-            return bad(format!("cell size must be positive, got {}", self.cell_size_m));
+            return bad(format!(
+                "cell size must be positive, got {}",
+                self.cell_size_m
+            ));
         }
         if !(self.relief_m.is_finite() && self.relief_m > 0.0) {
             return bad(format!("relief must be positive, got {}", self.relief_m));
@@ -135,14 +138,7 @@ fn lattice_value(seed: u64, octave: u32, ix: i64, iy: i64) -> f64 {
 /// Fractal value noise (fBm): `octaves` octaves of smoothly interpolated lattice noise, the
 /// first with wavelength `wavelength` (cells), each next at half the wavelength and
 /// `persistence` times the amplitude. Roughly in [-1, 1].
-pub fn fbm(
-    seed: u64,
-    x: f64,
-    y: f64,
-    wavelength: f64,
-    octaves: u32,
-    persistence: f64,
-) -> f64 {
+pub fn fbm(seed: u64, x: f64, y: f64, wavelength: f64, octaves: u32, persistence: f64) -> f64 {
     let mut sum = 0.0;
     let mut amp = 1.0;
     let mut norm = 0.0;
@@ -171,7 +167,11 @@ pub fn fbm(
 #[inline]
 fn key(v: f32) -> u64 {
     let b = v.to_bits();
-    u64::from(if b & 0x8000_0000 != 0 { !b } else { b | 0x8000_0000 })
+    u64::from(if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    })
 }
 
 /// Priority-Flood flow routing from the raster edge. Fills `order` (receivers before donors)
@@ -243,7 +243,11 @@ fn route_d8(
             let mut best = 0.0f32;
             for (dc, dr) in NEIGHBOURS {
                 let j = (r as isize + dr) as usize * w + (c as isize + dc) as usize;
-                let dist = if dc != 0 && dr != 0 { std::f32::consts::SQRT_2 } else { 1.0 };
+                let dist = if dc != 0 && dr != 0 {
+                    std::f32::consts::SQRT_2
+                } else {
+                    1.0
+                };
                 let s = (h[i] - h[j]) / dist;
                 if s > best {
                     best = s;
@@ -254,8 +258,8 @@ fn route_d8(
     }
     // Donor lists in CSR form: ndonors[k] is the start of cell k's donors.
     ndonors.fill(0);
-    for i in 0..n {
-        let r = receiver[i] as usize;
+    for (i, &r) in receiver.iter().enumerate() {
+        let r = r as usize;
         if r != i {
             ndonors[r + 1] += 1;
         }
@@ -264,8 +268,8 @@ fn route_d8(
         ndonors[k + 1] += ndonors[k];
     }
     let mut fill = ndonors[..n].to_vec();
-    for i in 0..n {
-        let r = receiver[i] as usize;
+    for (i, &r) in receiver.iter().enumerate() {
+        let r = r as usize;
         if r != i {
             donors[fill[r] as usize] = i as u32;
             fill[r] += 1;
@@ -273,8 +277,8 @@ fn route_d8(
     }
     order.clear();
     let mut stack = Vec::with_capacity(64);
-    for i in 0..n {
-        if receiver[i] as usize == i {
+    for (i, &r) in receiver.iter().enumerate() {
+        if r as usize == i {
             stack.push(i as u32);
             while let Some(k) = stack.pop() {
                 order.push(k);
@@ -308,13 +312,15 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
     let mut z = vec![0f32; n];
     for r in 0..h {
         for c in 0..w {
-            let (x, y) = (c as f64 / w as f64 - 0.5, (h - 1 - r) as f64 / h as f64 - 0.5);
+            let (x, y) = (
+                c as f64 / w as f64 - 0.5,
+                (h - 1 - r) as f64 / h as f64 - 0.5,
+            );
             let across = (x - y) / std::f64::consts::SQRT_2;
             let band = (-(across / 0.33).powi(2)).exp();
             let m = fbm(seed ^ 0xA5A5, c as f64, r as f64, size / 2.0, 3, 0.5);
             uplift[r * w + c] = (0.25 + 0.75 * band) as f32 * (1.0 + 0.6 * m) as f32;
-            z[r * w + c] =
-                (2.0 + fbm(seed, c as f64, r as f64, size / 8.0, 5, 0.55)) as f32 * 0.5;
+            z[r * w + c] = (2.0 + fbm(seed, c as f64, r as f64, size / 8.0, 5, 0.55)) as f32 * 0.5;
         }
     }
     let mut order = Vec::with_capacity(n);
@@ -349,7 +355,15 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
         if it % 10 == 0 {
             route(&z, w, h, &mut order, &mut receiver, &mut visited);
         } else {
-            route_d8(&z, w, h, &mut order, &mut receiver, &mut ndonors, &mut donors);
+            route_d8(
+                &z,
+                w,
+                h,
+                &mut order,
+                &mut receiver,
+                &mut ndonors,
+                &mut donors,
+            );
         }
         area.fill(1.0);
         for &i in order.iter().rev() {
@@ -365,7 +379,11 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
             }
             let diag = (i % w != rcv % w) && (i / w != rcv / w);
             let dist = if diag { std::f32::consts::SQRT_2 } else { 1.0 };
-            let am = if sqrt_area { area[i].sqrt() } else { area[i].powf(m) };
+            let am = if sqrt_area {
+                area[i].sqrt()
+            } else {
+                area[i].powf(m)
+            };
             let f = k_dt * am / dist;
             z[i] = (z[i] + f * z[rcv]) / (1.0 + f);
         }
@@ -470,11 +488,14 @@ impl Frame {
                 a.width, a.height
             )));
         }
-        if !(a.cell_size_m.is_finite() && a.cell_size_m > 0.0)
-            || !(a.relief_m.is_finite() && a.relief_m > 0.0)
-            || !(a.floor_slope.is_finite() && a.floor_slope >= 0.0)
-            || !a.azimuth_deg.is_finite()
-        {
+        let ok = a.cell_size_m.is_finite()
+            && a.cell_size_m > 0.0
+            && a.relief_m.is_finite()
+            && a.relief_m > 0.0
+            && a.floor_slope.is_finite()
+            && a.floor_slope >= 0.0
+            && a.azimuth_deg.is_finite();
+        if !ok {
             return Err(TerrainError::InvalidParameter(format!(
                 "analytic surface needs positive cell size and relief, a finite azimuth and a \
                  non-negative floor slope: {a:?}"
@@ -504,7 +525,10 @@ impl Frame {
     #[inline]
     fn sd(&self, x: f64, y: f64) -> (f64, f64) {
         let (dx, dy) = (x - self.p[0], y - self.p[1]);
-        (dx * self.u[0] + dy * self.u[1], dx * self.v[0] + dy * self.v[1])
+        (
+            dx * self.u[0] + dy * self.u[1],
+            dx * self.v[0] + dy * self.v[1],
+        )
     }
 
     /// The centre line `p + t·u` for `t` in `[t0, t1]` clipped to the cell-centre extent,
@@ -646,7 +670,13 @@ mod tests {
         let c = generate(&SyntheticParams { seed: 8, ..p }).unwrap();
         assert_ne!(a.elevation(), c.elevation());
         assert!(generate(&SyntheticParams { width: 2, ..p }).is_err());
-        assert!(generate(&SyntheticParams { diffusion: 0.5, ..p }).is_err());
+        assert!(
+            generate(&SyntheticParams {
+                diffusion: 0.5,
+                ..p
+            })
+            .is_err()
+        );
     }
 
     #[test]
@@ -694,7 +724,11 @@ mod tests {
                 azimuth_deg: az,
                 ..AnalyticParams::default()
             };
-            for an in [v_valley(&a).unwrap(), u_valley(&a).unwrap(), saddle(&a).unwrap()] {
+            for an in [
+                v_valley(&a).unwrap(),
+                u_valley(&a).unwrap(),
+                saddle(&a).unwrap(),
+            ] {
                 assert!(!an.valley_lines.is_empty());
                 let t = &an.terrain;
                 for line in &an.valley_lines {
@@ -708,7 +742,11 @@ mod tests {
                             let (x, y) = (p[0] + sgn * 45.0 * vx, p[1] + sgn * 45.0 * vy);
                             let (w_m, h_m) = t.extent();
                             let inner = |v: f64, e: f64| v > 30.0 && v < e - 30.0;
-                            if !(inner(x, w_m) && inner(y, h_m) && inner(p[0], w_m) && inner(p[1], h_m)) {
+                            if !(inner(x, w_m)
+                                && inner(y, h_m)
+                                && inner(p[0], w_m)
+                                && inner(p[1], h_m))
+                            {
                                 continue;
                             }
                             let z = t.elevation_at(x, y).unwrap();
@@ -727,6 +765,12 @@ mod tests {
         let l = &v.valley_lines[0];
         assert!(l.iter().all(|q| (q[0] - 64.5 * 30.0).abs() < 1e-9));
         assert!((l[0][1] - 15.0).abs() < 1e-9 && (l[l.len() - 1][1] - 3855.0).abs() < 1e-9);
-        assert!(v_valley(&AnalyticParams { width: 1, ..AnalyticParams::default() }).is_err());
+        assert!(
+            v_valley(&AnalyticParams {
+                width: 1,
+                ..AnalyticParams::default()
+            })
+            .is_err()
+        );
     }
 }

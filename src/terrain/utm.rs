@@ -161,13 +161,23 @@ impl Utm {
             eta += a * c * (k * etap).sinh();
         }
         let e = FALSE_EASTING_M + self.k0a * eta;
-        let n = self.k0a * xi + if self.north { 0.0 } else { FALSE_NORTHING_SOUTH_M };
+        let n = self.k0a * xi
+            + if self.north {
+                0.0
+            } else {
+                FALSE_NORTHING_SOUTH_M
+            };
         (e, n)
     }
 
     /// Easting/northing (metres) to longitude/latitude (degrees).
     pub fn inverse(&self, easting: f64, northing: f64) -> (f64, f64) {
-        let y = northing - if self.north { 0.0 } else { FALSE_NORTHING_SOUTH_M };
+        let y = northing
+            - if self.north {
+                0.0
+            } else {
+                FALSE_NORTHING_SOUTH_M
+            };
         let xi = y / self.k0a;
         let eta = (easting - FALSE_EASTING_M) / self.k0a;
         let mut xip = xi;

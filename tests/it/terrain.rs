@@ -96,7 +96,10 @@ fn s33w070_crops_agree_with_the_full_workspace() {
         }
         // Same lattice (both snapped to whole cells in the same zone): same values and the
         // same no-fly cells, so a crop never changes how a void is treated.
-        let (dx, dy) = (c.origin().0 - full.origin().0, c.origin().1 - full.origin().1);
+        let (dx, dy) = (
+            c.origin().0 - full.origin().0,
+            c.origin().1 - full.origin().1,
+        );
         let (mut compared, mut nan_mismatch) = (0, 0);
         for r in 0..c.height() {
             for col in 0..c.width() {
@@ -172,7 +175,11 @@ fn demo_writes_a_picture_and_a_summary() {
         .arg(&out)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let text = String::from_utf8_lossy(&st.stdout);
     assert!(text.contains("synthetic terrain"), "{text}");
     let png = std::fs::File::open(out.join("terrain.png")).unwrap();
