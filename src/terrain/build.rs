@@ -608,16 +608,20 @@ fn grow_window_for_voids(src: &Grid<f32>, need: Window, max_fill: usize) -> (Win
             match small_region_bbox(src, i, max_fill) {
                 None => forced.push(i),
                 Some((bc0, br0, bc1, br1)) => {
-                    let inside = bc0 >= win.c0 && br0 >= win.r0 && bc1 < win.c1 && br1 < win.r1;
+                    // The void plus its ring of boundary cells must be inside the window, or
+                    // the fill would see a different boundary than in the full raster.
+                    let (nc0, nr0) = (bc0.saturating_sub(1), br0.saturating_sub(1));
+                    let (nc1, nr1) = ((bc1 + 2).min(sw), (br1 + 2).min(sh));
+                    let inside = nc0 >= win.c0 && nr0 >= win.r0 && nc1 <= win.c1 && nr1 <= win.r1;
                     if !inside {
                         if round == 8 {
                             // Budget spent: treat as cut, hence no-fly (conservative).
                             forced.push(i);
                         } else {
-                            grown.c0 = grown.c0.min(bc0.saturating_sub(1));
-                            grown.r0 = grown.r0.min(br0.saturating_sub(1));
-                            grown.c1 = grown.c1.max((bc1 + 2).min(sw));
-                            grown.r1 = grown.r1.max((br1 + 2).min(sh));
+                            grown.c0 = grown.c0.min(nc0);
+                            grown.r0 = grown.r0.min(nr0);
+                            grown.c1 = grown.c1.max(nc1);
+                            grown.r1 = grown.r1.max(nr1);
                         }
                     }
                 }
