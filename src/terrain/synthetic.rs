@@ -58,7 +58,7 @@ pub struct SyntheticParams {
     /// Drainage-area exponent `m` of the stream-power law (`n` = 1); about 0.4–0.6 in nature.
     pub area_exponent: f64,
     /// Hillslope diffusion per step, dimensionless (`κ·dt/Δx²`, 0 ..= 0.25; with the step
-    /// `dt = 0.12` of the dimensionless model, 0.2 means `κ ≈ 1.7` cells² per unit time).
+    /// `dt = 0.144` of the dimensionless model, 0.2 means `κ ≈ 1.4` cells² per unit time).
     pub diffusion: f64,
 }
 
@@ -71,7 +71,7 @@ impl Default for SyntheticParams {
             relief_m: 1500.0,
             base_elevation_m: 400.0,
             seed: 7,
-            iterations: 120,
+            iterations: 100,
             area_exponent: 0.5,
             diffusion: 0.2,
         }
@@ -330,8 +330,8 @@ pub fn generate(params: &SyntheticParams) -> Result<Terrain, TerrainError> {
     let mut donors = vec![0u32; n];
     let mut area = vec![0f32; n];
     let mut lap = vec![0f32; n];
-    // Dimensionless K = U = 1; a step of dt = 0.12 keeps the explicit diffusion stable.
-    let dt = 0.12f32;
+    // Dimensionless K = U = 1; a step of dt = 0.144 keeps the explicit diffusion stable.
+    let dt = 0.144f32;
     let k_dt = 1.0f32 * dt;
     let m = params.area_exponent as f32;
     let kappa = params.diffusion as f32;
