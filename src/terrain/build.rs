@@ -697,17 +697,20 @@ fn resample(
         .map(|(r, row)| {
             let j = r / b;
             let ty = (r % b) as f64 * inv_b;
+            // Lattice nodes interpolated to this row once; cells then interpolate along it.
+            let line: Vec<(f64, f64)> = (0..nx)
+                .map(|i| {
+                    let (a, q) = (nodes[j * nx + i], nodes[(j + 1) * nx + i]);
+                    (a.0 + ty * (q.0 - a.0), a.1 + ty * (q.1 - a.1))
+                })
+                .collect();
             let mut outside = 0usize;
             for (c, px) in row.iter_mut().enumerate() {
                 let i = c / b;
                 let tx = (c % b) as f64 * inv_b;
-                let k = j * nx + i;
-                let (p00, p10, p01, p11) =
-                    (nodes[k], nodes[k + 1], nodes[k + nx], nodes[k + nx + 1]);
-                let sx = (1.0 - ty) * ((1.0 - tx) * p00.0 + tx * p10.0)
-                    + ty * ((1.0 - tx) * p01.0 + tx * p11.0);
-                let sy = (1.0 - ty) * ((1.0 - tx) * p00.1 + tx * p10.1)
-                    + ty * ((1.0 - tx) * p01.1 + tx * p11.1);
+                let (a, q) = (line[i], line[i + 1]);
+                let sx = a.0 + tx * (q.0 - a.0);
+                let sy = a.1 + tx * (q.1 - a.1);
                 // Centre lattice, window-relative.
                 let fc = sx - 0.5 - win.c0 as f64;
                 let fr = sy - 0.5 - win.r0 as f64;
