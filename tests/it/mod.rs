@@ -6,3 +6,4 @@ pub mod dem;
 pub mod experiment;
 pub mod export;
 pub mod render;
+pub mod terrain;
