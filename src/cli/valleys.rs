@@ -1,14 +1,198 @@
-//! `thalweg valleys`.
+//! `thalweg valleys`: detect valleys and write them as GeoJSON (MultiPoint in lon/lat) and a
+//! PNG (hillshade with the valley points in red, like the paper's Figures 6–8).
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::Context;
+use thalweg::render::image::Image;
+use thalweg::terrain::{self, Terrain};
+use thalweg::valley::curvature::CurvatureParams;
+use thalweg::valley::flow::FlowParams;
+use thalweg::valley::obstruction::ObstructionParams;
+use thalweg::valley::{self, Combine, Method, ValleyMap, ValleyParams};
+
 use super::Ctx;
+use super::common::{WorkspaceArgs, load_workspace};
+use super::progress::Bar;
+
+/// The detector, as named on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MethodArg {
+    /// Principal-curvature valley lines (paper Eq. 5–6).
+    Curvature,
+    /// Lateral obstruction over a set of headings (paper Eq. 7–9).
+    Obstruction,
+    /// Hydrological thalwegs (Priority-Flood, D8, accumulation).
+    Flow,
+    /// All three, combined by --combine.
+    Combined,
+}
+
+/// How `combined` merges the detectors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CombineArg {
+    /// Any detector.
+    Union,
+    /// All three detectors.
+    Intersection,
+    /// At least --votes detectors.
+    Vote,
+}
 
 /// Arguments of `thalweg valleys`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    #[command(flatten)]
+    workspace: WorkspaceArgs,
+    /// Detector.
+    #[arg(long, value_enum, default_value = "curvature")]
+    method: MethodArg,
+    /// Curvature: Gaussian smoothing scale (m).
+    #[arg(long, value_name = "M", default_value_t = CurvatureParams::default().sigma_m)]
+    sigma_m: f64,
+    /// Curvature: noise threshold on k_max (1/m).
+    #[arg(long, value_name = "PER_M", default_value_t = CurvatureParams::default().min_curvature_per_m)]
+    min_curvature: f64,
+    /// Obstruction: height of the probe point above the terrain (m).
+    #[arg(long, value_name = "M", default_value_t = ObstructionParams::default().clearance_m)]
+    clearance_m: f64,
+    /// Obstruction: largest lateral probe distance (m).
+    #[arg(long, value_name = "M", default_value_t = ObstructionParams::default().radius_m)]
+    radius_m: f64,
+    /// Obstruction: probe spacing (m; default the cell size).
+    #[arg(long, value_name = "M")]
+    step_m: Option<f64>,
+    /// Obstruction: headings per cell, evenly spaced over 360°.
+    #[arg(long, value_name = "N", default_value_t = ObstructionParams::default().headings)]
+    headings: usize,
+    /// Obstruction: keep the literal band of Eq. 9 (no lowest-point-of-the-section refinement).
+    #[arg(long)]
+    no_lateral_minimum: bool,
+    /// Flow: contributing area from which a cell is a thalweg (km²).
+    #[arg(long, value_name = "KM2", default_value_t = FlowParams::default().min_area_km2)]
+    min_area_km2: f64,
+    /// Combined: rule.
+    #[arg(long, value_enum, default_value = "vote")]
+    combine: CombineArg,
+    /// Combined: detectors that must agree for `--combine vote`.
+    #[arg(long, value_name = "N", default_value_t = 2)]
+    votes: u8,
+    /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]).
+    #[arg(short = 'o', long, value_name = "FILE")]
+    output: PathBuf,
+    /// Also write a PNG: hillshade with valley points in red.
+    #[arg(long, value_name = "FILE")]
+    png: Option<PathBuf>,
+}
+
+impl Args {
+    /// The detection parameters from the flags.
+    fn params(&self) -> ValleyParams {
+        ValleyParams {
+            method: match self.method {
+                MethodArg::Curvature => Method::Curvature,
+                MethodArg::Obstruction => Method::Obstruction,
+                MethodArg::Flow => Method::Flow,
+                MethodArg::Combined => Method::Combined,
+            },
+            curvature: CurvatureParams {
+                sigma_m: self.sigma_m,
+                min_curvature_per_m: self.min_curvature,
+            },
+            obstruction: ObstructionParams {
+                clearance_m: self.clearance_m,
+                radius_m: self.radius_m,
+                step_m: self.step_m,
+                headings: self.headings,
+                lateral_minimum: !self.no_lateral_minimum,
+            },
+            flow: FlowParams {
+                min_area_km2: self.min_area_km2,
+            },
+            combine: match self.combine {
+                CombineArg::Union => Combine::Union,
+                CombineArg::Intersection => Combine::Intersection,
+                CombineArg::Vote => Combine::Vote(self.votes),
+            },
+            combine_tolerance_cells: None,
+        }
+    }
+}
 
 /// Runs the command.
-pub fn run(_args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("'thalweg valleys' is being built in this change")
+pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
+    let params = args.params();
+    params.validate()?;
+    let mut bar = Bar::new(ctx.progress);
+    let terrain = load_workspace(&args.workspace, &mut bar)?;
+    let map = valley::detect(&terrain, &params, &mut bar)
+        .with_context(|| format!("{}: detecting valleys", args.workspace.dem.display()))?;
+    write_geojson(&args.output, &terrain, &map)?;
+    if let Some(png) = &args.png {
+        valley_png(&terrain, &map)
+            .save_png(png)
+            .with_context(|| format!("{}: writing the PNG", png.display()))?;
+    }
+    bar.note(&format!(
+        "{} valley points ({}) written to {}",
+        map.len(),
+        map.method,
+        args.output.display()
+    ));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the valley points as a GeoJSON FeatureCollection with one MultiPoint `[lon, lat]`.
+fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
+    let coords: Vec<[f64; 2]> = map
+        .points_latlon(terrain)
+        .context("converting valley points to lat/lon")?
+        .into_iter()
+        .map(|[lat, lon]| [round7(lon), round7(lat)])
+        .collect();
+    let doc = serde_json::json!({
+        "type": "FeatureCollection",
+        "features": [{
+            "type": "Feature",
+            "geometry": { "type": "MultiPoint", "coordinates": coords },
+            "properties": {
+                "method": map.method,
+                "points": coords.len(),
+                "terrain": terrain.name,
+                "cell_size_m": terrain.cell_size(),
+            }
+        }]
+    });
+    let file = std::fs::File::create(path).with_context(|| format!("{}", path.display()))?;
+    serde_json::to_writer(std::io::BufWriter::new(file), &doc)
+        .with_context(|| format!("{}: writing GeoJSON", path.display()))?;
+    Ok(())
+}
+
+/// Seven decimals (~1 cm) keep the file small without losing anything.
+fn round7(v: f64) -> f64 {
+    (v * 1e7).round() / 1e7
+}
+
+/// Grey hillshade with valley cells in red; no-fly cells dark blue.
+pub fn valley_png(terrain: &Terrain, map: &ValleyMap) -> Image {
+    let shade = terrain::hillshade(terrain, 315.0, 45.0, 1.0);
+    let (w, h) = (terrain.width(), terrain.height());
+    let mut img = Image::new(w, h, [0, 0, 0]);
+    for r in 0..h {
+        for c in 0..w {
+            let s = *shade.at(c, r);
+            let px = if *map.mask().at(c, r) {
+                [230, 20, 20]
+            } else if s.is_nan() {
+                [20, 30, 70]
+            } else {
+                let g = (40.0 + 200.0 * s).round() as u8;
+                [g, g, g]
+            };
+            img.put(c as i64, r as i64, px);
+        }
+    }
+    img
 }

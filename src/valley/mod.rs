@@ -1,12 +1,30 @@
 //! Valley detection and the [`ValleyMap`] planners query.
 //!
-//! Detectors, one file each: `curvature` (paper Eq. 5–6), `obstruction` (Eq. 7–9), `flow`
-//! (Priority-Flood + D8 thalwegs, a hydrological reference); `distance` holds the exact
-//! Euclidean distance transform behind [`ValleyMap::distance_at`].
+//! Detectors, one file each: [`curvature`] (paper Eq. 5–6), [`obstruction`] (Eq. 7–9),
+//! [`flow`] (Priority-Flood + D8 thalwegs, a hydrological reference); [`detect()`] runs one of
+//! them (or a combination) from [`ValleyParams`]; [`distance`] holds the exact Euclidean
+//! distance transform behind [`ValleyMap::distance_at`]; [`agreement()`] compares two valley
+//! masks (precision / recall within a tolerance, mean distance).
+//!
+//! Distance queries: [`ValleyMap::distance_at`] is O(1) (bilinear over the exact EDT raster,
+//! distances between cell centres); [`ValleyMap::nearest`] is exact for any query point (a
+//! kd-tree over the valley points, `kiddo`).
 
+pub mod agreement;
+pub mod curvature;
+pub mod detect;
 pub mod distance;
+pub mod flow;
+pub mod obstruction;
 
-use crate::grid::Grid;
+pub use agreement::{Agreement, agreement, random_mask};
+pub use detect::{Combine, Method, ValleyError, ValleyParams, detect};
+
+use std::sync::Arc;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+
+use crate::grid::{CrsError, Grid};
 use crate::terrain::Terrain;
 
 /// Valley cells of a workspace with O(1) distance queries.
@@ -16,9 +34,9 @@ pub struct ValleyMap {
     score: Grid<f32>,
     /// Distance (m) from each cell centre to the nearest valley cell centre (exact EDT).
     distance: Grid<f32>,
-    /// Linear index of the nearest valley cell for each cell (`u32::MAX` if there is none).
-    nearest: Grid<u32>,
     points: Vec<[f64; 2]>,
+    /// Exact nearest-point index over `points` (`None` when there are none).
+    tree: Option<Arc<ImmutableKdTree<f64, 2>>>,
     cell_size: f64,
     height: usize,
     /// The detector that produced it, for reports.
@@ -49,8 +67,8 @@ impl ValleyMap {
                 *m = false;
             }
         }
-        let (distance, nearest) = distance::edt(&mask, terrain.cell_size());
-        let points = mask
+        let (distance, _) = distance::edt(&mask, terrain.cell_size());
+        let points: Vec<[f64; 2]> = mask
             .data()
             .iter()
             .enumerate()
@@ -61,12 +79,17 @@ impl ValleyMap {
                 [x, y]
             })
             .collect();
+        let tree = if points.is_empty() {
+            None
+        } else {
+            ImmutableKdTree::new_from_slice(&points).ok().map(Arc::new)
+        };
         Self {
             mask,
             score,
             distance,
-            nearest,
             points,
+            tree,
             cell_size: terrain.cell_size(),
             height: terrain.height(),
             method: method.to_string(),
@@ -119,23 +142,35 @@ impl ValleyMap {
             + ty * ((1.0 - tx) * f64::from(c) + tx * f64::from(e))
     }
 
-    /// The valley point nearest to `(x, y)` and its exact distance, looked up through the
-    /// feature transform of the cell containing the point. `None` when there are no valleys.
+    /// The valley point nearest to `(x, y)` and its exact Euclidean distance (m), from a
+    /// kd-tree over all valley points: exact for any query point, inside the map or not.
+    /// `None` when there are no valleys.
     pub fn nearest(&self, x: f64, y: f64) -> Option<([f64; 2], f64)> {
-        let w = self.distance.width();
-        let h = self.distance.height();
-        let c = ((x / self.cell_size).floor().max(0.0) as usize).min(w - 1);
-        let r = ((self.height as f64 - y / self.cell_size).floor().max(0.0) as usize).min(h - 1);
-        let k = *self.nearest.at(c, r);
-        if k == u32::MAX {
-            return None;
-        }
-        let (vc, vr) = self.nearest.col_row(k as usize);
-        let p = [
-            (vc as f64 + 0.5) * self.cell_size,
-            (self.height as f64 - vr as f64 - 0.5) * self.cell_size,
-        ];
-        Some((p, ((p[0] - x).powi(2) + (p[1] - y).powi(2)).sqrt()))
+        let tree = self.tree.as_ref()?;
+        let hit = tree
+            .query(&[x, y])
+            .nearest_one::<SquaredEuclidean<f64>>()
+            .execute();
+        let p = *self.points.get(hit.item as usize)?;
+        Some((p, hit.distance.max(0.0).sqrt()))
+    }
+
+    /// Valley points as WGS 84 `[lat, lon]` degrees (for output).
+    pub fn points_latlon(&self, terrain: &Terrain) -> Result<Vec<[f64; 2]>, CrsError> {
+        self.points
+            .iter()
+            .map(|p| terrain.to_latlon(p[0], p[1]).map(|(lat, lon)| [lat, lon]))
+            .collect()
+    }
+
+    /// Number of valley points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True when there are no valley points.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
     }
 
     /// Mean valley-point deviation of a polyline (paper Eq. 12–14): the mean over the points of
@@ -166,5 +201,44 @@ mod tests {
         let (p, d) = vm.nearest(305.0, 145.0).unwrap();
         assert!((p[0] - 205.0).abs() < 1e-9 && (d - 100.0).abs() < 1e-9);
         assert!((vm.mean_deviation([(205.0, 5.0), (215.0, 5.0)]) - 5.0).abs() < 1e-9);
+        // Off-lattice and outside queries are exact too.
+        let (p, d) = vm.nearest(-100.0, 1000.0).unwrap();
+        assert!((p[0] - 205.0).abs() < 1e-9 && (p[1] - 295.0).abs() < 1e-9);
+        assert!((d - (305.0f64.powi(2) + 705.0f64.powi(2)).sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn nearest_matches_brute_force() {
+        let t = Terrain::from_fn(50, 40, 7.0, "p", |_, _| 0.0).unwrap();
+        let mut state = 99u64;
+        let mask = Grid::from_fn(50, 40, |_, _| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) % 37 == 0
+        });
+        let vm = ValleyMap::from_mask(&t, mask, Grid::new(50, 40, 0.0), "rand");
+        assert!(vm.len() > 10);
+        for k in 0..500 {
+            let x = -30.0 + (k as f64 * 7.31) % 420.0;
+            let y = -20.0 + (k as f64 * 13.7) % 330.0;
+            let best = vm
+                .points()
+                .iter()
+                .map(|p| ((p[0] - x).powi(2) + (p[1] - y).powi(2)).sqrt())
+                .fold(f64::INFINITY, f64::min);
+            let (p, d) = vm.nearest(x, y).unwrap();
+            assert!((d - best).abs() < 1e-9, "{x} {y}");
+            assert!((((p[0] - x).powi(2) + (p[1] - y).powi(2)).sqrt() - best).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn empty_map_has_no_nearest() {
+        let t = Terrain::from_fn(5, 5, 1.0, "p", |_, _| 0.0).unwrap();
+        let vm = ValleyMap::from_mask(&t, Grid::new(5, 5, false), Grid::new(5, 5, 0.0), "e");
+        assert!(vm.nearest(1.0, 1.0).is_none());
+        assert!(vm.distance_at(1.0, 1.0).is_infinite());
+        assert!(vm.is_empty());
     }
 }

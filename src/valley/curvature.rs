@@ -1,0 +1,335 @@
+//! Curvature valley detector (paper Sec. 3.2, Eq. 5–6, after Page et al. 2001/2002 and the
+//! ridge–valley definition of Ohtake, Belyaev & Seidel 2004).
+//!
+//! # Method
+//! 1. Gaussian smoothing at scale σ (metres; `sigma_m / cell_size` cells), separable, truncated
+//!    at 3σ, as a *normalised* convolution: no-fly (`NaN`) cells and cells beyond the border get
+//!    zero weight and the kernel is renormalised, so voids and edges do not drag the surface.
+//! 2. Second derivatives of the smoothed grid by central differences (the 3x3 "Hessian of the
+//!    smoothed grid" option; not an Evans–Young / Florinsky quadratic fit): `z_xx`, `z_yy`,
+//!    `z_xy` with x east, y north, in 1/m. Cells whose 3x3 neighbourhood leaves the grid or
+//!    touches a no-fly cell get no curvature (they can never be valley cells, which also keeps
+//!    valley lines off the border).
+//! 3. Principal curvatures = **eigenvalues of the Hessian**, `k_max ≥ k_min`, with `T_max` the
+//!    eigenvector of `k_max` (a direction in the map plane). These equal the principal
+//!    curvatures of the surface, `II / I`, wherever the gradient vanishes and differ from them by
+//!    the metric factor `(1 + |∇z|²)^{-3/2}`-ish elsewhere. We use the Hessian because (a) at a
+//!    thalweg the cross-valley gradient is zero, so the value there is the surface curvature up
+//!    to the along-valley slope, (b) `T_max` stays a map-plane direction for the non-maximum
+//!    suppression, and (c) steep valley walls are not penalised.
+//! 4. A cell is a valley cell when `k_max > |k_min|` (cross-valley bending dominates), `k_max`
+//!    exceeds the noise threshold `min_curvature_per_m`, and `k_max` is a local maximum along
+//!    `T_max`: `k_max(p) ≥ k_max(p + T_max)` and `k_max(p) > k_max(p − T_max)` with bilinear
+//!    samples one cell away. That is the zero crossing of `c_max = ∂k_max/∂T_max` (Eq. 5)
+//!    between a cell and its neighbours along `T_max`, and the non-maximum suppression makes
+//!    lines one cell wide. The asymmetric tie rule (with a canonical sign of `T_max`) keeps
+//!    exactly one of two equal cells.
+//!
+//! # Sign convention (checked on `z = |x|`)
+//! With z pointing **up**, a valley bottom bends upwards: on `z = s|x − x0|` smoothed at σ the
+//! cross-valley curvature is `k_max = 2s·G_σ(x − x0) > 0`, largest at the bottom, and
+//! `k_min = 0` along the valley, so `k_max > |k_min|` holds as in Eq. 6. But `k_max` is a
+//! *maximum* across the valley, so `∂c_max/∂T_max = ∂²k_max/∂T_max² < 0` there. The paper's
+//! `∂c_max/∂T_max > 0` is the sign of Ohtake et al.'s valley condition, whose normal points the
+//! other way (valleys have `k_min < −|k_max|`, a minimum); the paper combines the two
+//! conventions. We implement the z-up form (maximum of `k_max`), which the tests check on V-,
+//! U- and saddle valleys and on ridges (where `k_max ≈ 0 < |k_min|`, never detected).
+//!
+//! Score = `k_max` (1/m) on valley cells. O(n·σ) for the smoothing, O(n) for the rest; rows in
+//! parallel (rayon), deterministic.
+
+use serde::{Deserialize, Serialize};
+
+use super::ValleyError;
+use super::detect::{Detection, par_rows};
+use crate::grid::Grid;
+use crate::progress::Progress;
+use crate::terrain::Terrain;
+
+/// Parameters of the curvature detector.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CurvatureParams {
+    /// Gaussian smoothing scale σ in metres (> 0). Larger σ keeps only broader valleys.
+    pub sigma_m: f64,
+    /// Noise threshold on `k_max` in 1/m (≥ 0): weaker bending is not a valley.
+    pub min_curvature_per_m: f64,
+}
+
+impl Default for CurvatureParams {
+    fn default() -> Self {
+        Self {
+            sigma_m: 150.0,
+            min_curvature_per_m: 1e-4,
+        }
+    }
+}
+
+impl CurvatureParams {
+    /// Checks ranges: σ > 0 and finite, threshold ≥ 0 and finite.
+    pub fn validate(&self) -> Result<(), ValleyError> {
+        if !(self.sigma_m.is_finite() && self.sigma_m > 0.0) {
+            return Err(ValleyError::InvalidParameter(format!(
+                "curvature smoothing sigma must be a positive number of metres, got {}",
+                self.sigma_m
+            )));
+        }
+        if !(self.min_curvature_per_m.is_finite() && self.min_curvature_per_m >= 0.0) {
+            return Err(ValleyError::InvalidParameter(format!(
+                "curvature threshold must be >= 0 (1/m), got {}",
+                self.min_curvature_per_m
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Principal curvatures of the smoothed surface (see the module docs).
+#[derive(Debug, Clone)]
+pub struct Curvatures {
+    /// Larger Hessian eigenvalue (1/m); `NaN` where undefined.
+    pub k_max: Grid<f32>,
+    /// Smaller Hessian eigenvalue (1/m); `NaN` where undefined.
+    pub k_min: Grid<f32>,
+    /// `T_max` as `(d_col, d_row)` grid steps of unit length (row grows southwards), with a
+    /// canonical sign (`d_col > 0`, or `d_col = 0` and `d_row < 0`).
+    pub t_max: Grid<[f32; 2]>,
+}
+
+/// The Gaussian kernel (normalised) of standard deviation `sigma_cells`, truncated at 3σ
+/// (radius at least 1).
+fn kernel(sigma_cells: f64) -> Vec<f64> {
+    let r = (3.0 * sigma_cells).ceil().max(1.0) as usize;
+    let mut k: Vec<f64> = (0..=2 * r)
+        .map(|i| {
+            let d = i as f64 - r as f64;
+            (-0.5 * d * d / (sigma_cells * sigma_cells)).exp()
+        })
+        .collect();
+    let s: f64 = k.iter().sum();
+    k.iter_mut().for_each(|v| *v /= s);
+    k
+}
+
+/// Normalised-convolution Gaussian smoothing of `elev` at `sigma_cells` (no-fly and outside
+/// cells get zero weight; no-fly cells stay `NaN`). Returns a row-major `f64` grid.
+pub fn smooth(
+    elev: &Grid<f32>,
+    sigma_cells: f64,
+    progress: &mut dyn Progress,
+) -> Result<Vec<f64>, ValleyError> {
+    let (w, h) = (elev.width(), elev.height());
+    let k = kernel(sigma_cells);
+    let r = k.len() / 2;
+    let src = elev.data();
+    // Horizontal pass over value·valid and valid, interleaved as (sum, weight).
+    let mut horiz = vec![(0.0f64, 0.0f64); w * h];
+    par_rows(&mut horiz, w, "smoothing (rows)", progress, |row, out| {
+        let line = &src[row * w..(row + 1) * w];
+        for (c, o) in out.iter_mut().enumerate() {
+            let a = c.saturating_sub(r);
+            let b = (c + r).min(w - 1);
+            let mut s = 0.0;
+            let mut wt = 0.0;
+            for (cc, &z) in line.iter().enumerate().take(b + 1).skip(a) {
+                if z.is_finite() {
+                    let kw = k[cc + r - c];
+                    s += kw * f64::from(z);
+                    wt += kw;
+                }
+            }
+            *o = (s, wt);
+        }
+    })?;
+    // Vertical pass, row-parallel: accumulate whole rows of the horizontal result.
+    let mut out = vec![0.0f64; w * h];
+    par_rows(&mut out, w, "smoothing (columns)", progress, |row, o| {
+        let a = row.saturating_sub(r);
+        let b = (row + r).min(h - 1);
+        let mut acc = vec![(0.0f64, 0.0f64); w];
+        for rr in a..=b {
+            let kw = k[rr + r - row];
+            for (acc_c, &(s, wt)) in acc.iter_mut().zip(&horiz[rr * w..(rr + 1) * w]) {
+                acc_c.0 += kw * s;
+                acc_c.1 += kw * wt;
+            }
+        }
+        let line = &src[row * w..(row + 1) * w];
+        for ((v, &(s, wt)), &z) in o.iter_mut().zip(&acc).zip(line) {
+            *v = if z.is_finite() && wt > 0.0 {
+                s / wt
+            } else {
+                f64::NAN
+            };
+        }
+    })?;
+    Ok(out)
+}
+
+/// Principal curvatures and `T_max` of the terrain smoothed at `sigma_m` (see module docs).
+pub fn principal_curvatures(
+    terrain: &Terrain,
+    sigma_m: f64,
+    progress: &mut dyn Progress,
+) -> Result<Curvatures, ValleyError> {
+    let (w, h) = (terrain.width(), terrain.height());
+    let cs = terrain.cell_size();
+    let z = smooth(terrain.elevation(), sigma_m / cs, progress)?;
+    let mut cells = vec![(f32::NAN, f32::NAN, [0.0f32; 2]); w * h];
+    let inv2 = 1.0 / (cs * cs);
+    par_rows(&mut cells, w, "curvature", progress, |r, out| {
+        if r == 0 || r + 1 >= h {
+            return;
+        }
+        let up = &z[(r - 1) * w..r * w]; // north
+        let mid = &z[r * w..(r + 1) * w];
+        let dn = &z[(r + 1) * w..(r + 2) * w]; // south
+        for c in 1..w.saturating_sub(1) {
+            let (nw, n, ne) = (up[c - 1], up[c], up[c + 1]);
+            let (wv, ce, ev) = (mid[c - 1], mid[c], mid[c + 1]);
+            let (sw, s, se) = (dn[c - 1], dn[c], dn[c + 1]);
+            let zxx = (ev - 2.0 * ce + wv) * inv2;
+            let zyy = (n - 2.0 * ce + s) * inv2;
+            // y north: (NE - NW - SE + SW) / 4h².
+            let zxy = (ne - nw - se + sw) * 0.25 * inv2;
+            if !(zxx.is_finite() && zyy.is_finite() && zxy.is_finite()) {
+                continue;
+            }
+            let m = 0.5 * (zxx + zyy);
+            let d = (0.25 * (zxx - zyy) * (zxx - zyy) + zxy * zxy).sqrt();
+            // Eigenvector of the larger eigenvalue: angle θ from +x (east) towards +y (north).
+            let theta = 0.5 * (2.0 * zxy).atan2(zxx - zyy);
+            let (mut dc, mut dr) = (theta.cos(), -theta.sin());
+            if dc < 0.0 || (dc == 0.0 && dr > 0.0) {
+                dc = -dc;
+                dr = -dr;
+            }
+            out[c] = ((m + d) as f32, (m - d) as f32, [dc as f32, dr as f32]);
+        }
+    })?;
+    let k_max = Grid::from_vec(w, h, cells.iter().map(|v| v.0).collect()).expect("size");
+    let k_min = Grid::from_vec(w, h, cells.iter().map(|v| v.1).collect()).expect("size");
+    let t_max = Grid::from_vec(w, h, cells.into_iter().map(|v| v.2).collect()).expect("size");
+    Ok(Curvatures {
+        k_max,
+        k_min,
+        t_max,
+    })
+}
+
+/// Bilinear sample of `g` at fractional `(fc, fr)`; `NaN` outside or next to `NaN`.
+#[inline]
+fn bilinear(g: &[f32], w: usize, h: usize, fc: f64, fr: f64) -> f64 {
+    if fc < 0.0 || fr < 0.0 || fc > (w - 1) as f64 || fr > (h - 1) as f64 {
+        return f64::NAN;
+    }
+    let c0 = (fc as usize).min(w - 2);
+    let r0 = (fr as usize).min(h - 2);
+    let tx = fc - c0 as f64;
+    let ty = fr - r0 as f64;
+    let i = r0 * w + c0;
+    let (a, b, c, d) = (
+        f64::from(g[i]),
+        f64::from(g[i + 1]),
+        f64::from(g[i + w]),
+        f64::from(g[i + w + 1]),
+    );
+    (1.0 - ty) * ((1.0 - tx) * a + tx * b) + ty * ((1.0 - tx) * c + tx * d)
+}
+
+/// Runs the curvature detector. Score = `k_max` (1/m).
+pub fn detect(
+    terrain: &Terrain,
+    params: &CurvatureParams,
+    progress: &mut dyn Progress,
+) -> Result<Detection, ValleyError> {
+    params.validate()?;
+    let (w, h) = (terrain.width(), terrain.height());
+    if w < 3 || h < 3 {
+        return Ok(Detection::empty(w, h));
+    }
+    let k = principal_curvatures(terrain, params.sigma_m, progress)?;
+    let kmax = k.k_max.data();
+    let kmin = k.k_min.data();
+    let dirs = k.t_max.data();
+    let thr = params.min_curvature_per_m;
+    let mut out = vec![0.0f32; w * h];
+    par_rows(&mut out, w, "valley lines", progress, |r, row| {
+        for (c, o) in row.iter_mut().enumerate() {
+            let i = r * w + c;
+            let km = f64::from(kmax[i]);
+            if !(km.is_finite() && km > thr && km > f64::from(kmin[i]).abs()) {
+                continue;
+            }
+            let [dc, dr] = dirs[i];
+            let (dc, dr) = (f64::from(dc), f64::from(dr));
+            let ahead = bilinear(kmax, w, h, c as f64 + dc, r as f64 + dr);
+            let behind = bilinear(kmax, w, h, c as f64 - dc, r as f64 - dr);
+            // NaN neighbours (void, border) fail these comparisons: no valley without support.
+            if km >= ahead && km > behind {
+                *o = km as f32;
+            }
+        }
+    })?;
+    let mask = Grid::from_vec(w, h, out.iter().map(|&s| s > 0.0).collect()).expect("size");
+    Ok(Detection {
+        mask,
+        score: Grid::from_vec(w, h, out).expect("size"),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::NoProgress;
+
+    #[test]
+    fn kernel_is_normalised_and_symmetric() {
+        let k = kernel(1.7);
+        assert_eq!(k.len(), 2 * 6 + 1);
+        assert!((k.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!((k[0] - k[12]).abs() < 1e-15 && k[6] > k[5]);
+    }
+
+    #[test]
+    fn smoothing_keeps_planes_and_nan() {
+        let mut t = Terrain::from_fn(20, 15, 10.0, "p", |x, y| 3.0 + 0.5 * x - 0.25 * y).unwrap();
+        *t.elevation_mut().at_mut(5, 5) = f32::NAN;
+        let s = smooth(t.elevation(), 2.0, &mut NoProgress).unwrap();
+        assert!(s[5 * 20 + 5].is_nan());
+        // Away from the border and the void a symmetric kernel reproduces a plane exactly.
+        let z = f64::from(*t.elevation().at(12, 8));
+        assert!((s[8 * 20 + 12] - z).abs() < 1e-3);
+    }
+
+    #[test]
+    fn v_valley_sign_convention() {
+        // z = 0.3 |x - x0|, valley bottom at column 20 (x0 on the centre of column 20).
+        let t = Terrain::from_fn(41, 21, 10.0, "v", |x, _| 0.3 * (x - 205.0).abs()).unwrap();
+        let k = principal_curvatures(&t, 20.0, &mut NoProgress).unwrap();
+        let bottom = *k.k_max.at(20, 10);
+        assert!(bottom > 0.0, "valley bottom bends up with z up: {bottom}");
+        assert!(bottom > k.k_min.at(20, 10).abs());
+        assert!(bottom > *k.k_max.at(19, 10) && bottom > *k.k_max.at(21, 10));
+        // T_max is across the valley (east-west).
+        let [dc, dr] = *k.t_max.at(20, 10);
+        assert!(dc > 0.99 && dr.abs() < 0.1, "{dc} {dr}");
+        // Ridge: k_max ≈ 0 < |k_min|.
+        let r = Terrain::from_fn(41, 21, 10.0, "r", |x, _| -0.3 * (x - 205.0).abs()).unwrap();
+        let k = principal_curvatures(&r, 20.0, &mut NoProgress).unwrap();
+        assert!(*k.k_max.at(20, 10) < k.k_min.at(20, 10).abs());
+    }
+
+    #[test]
+    fn bad_sigma_is_an_error() {
+        let t = Terrain::from_fn(10, 10, 10.0, "p", |x, _| x).unwrap();
+        for s in [0.0, -1.0, f64::NAN] {
+            let p = CurvatureParams {
+                sigma_m: s,
+                ..CurvatureParams::default()
+            };
+            let e = detect(&t, &p, &mut NoProgress).unwrap_err();
+            assert!(e.to_string().contains("sigma"), "{e}");
+        }
+    }
+}

@@ -1,0 +1,390 @@
+//! The valley-detection entry point: [`detect`] runs one detector, or combines several, and
+//! returns a [`ValleyMap`].
+//!
+//! Methods ([`Method`]): the paper's curvature criterion (Eq. 5–6, [`super::curvature`]), its
+//! lateral-obstruction test (Eq. 7–9, [`super::obstruction`]), the hydrological thalweg
+//! reference ([`super::flow`]), or a combination of the three ([`Combine`]): each detector
+//! *supports* a cell when it has a valley cell within `combine_tolerance_cells` (Chebyshev
+//! distance, so that 1-cell lines offset by one cell still agree); a cell is a combined valley
+//! cell when at least one detector found it and enough detectors support it (all for
+//! [`Combine::Intersection`], one for [`Combine::Union`], `k` for [`Combine::Vote`]). The
+//! combined score is the number of supporting detectors.
+//!
+//! Degenerate terrain (all flat, all no-fly) gives an empty map and a note through
+//! [`Progress::note`], never an error or a panic; parameters out of range give
+//! [`ValleyError::InvalidParameter`].
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::ValleyMap;
+use super::curvature::{self, CurvatureParams};
+use super::flow::{self, FlowParams};
+use super::obstruction::{self, ObstructionParams};
+use crate::grid::Grid;
+use crate::progress::Progress;
+use crate::terrain::Terrain;
+
+/// Errors from valley detection.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ValleyError {
+    /// A parameter is out of range; the message names it and the allowed range.
+    #[error("invalid valley parameter: {0}")]
+    InvalidParameter(String),
+    /// The work was cancelled through [`Progress::is_cancelled`].
+    #[error("valley detection was cancelled")]
+    Cancelled,
+}
+
+/// Which detector to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Principal-curvature valley lines (paper Eq. 5–6, after Page et al.).
+    #[default]
+    Curvature,
+    /// Lateral obstruction on both sides over a set of headings (paper Eq. 7–9).
+    Obstruction,
+    /// Hydrological thalwegs: Priority-Flood, D8, flow accumulation above a threshold.
+    Flow,
+    /// The three detectors combined by [`ValleyParams::combine`].
+    Combined,
+}
+
+impl Method {
+    /// The lower-case name used on the command line and in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Method::Curvature => "curvature",
+            Method::Obstruction => "obstruction",
+            Method::Flow => "flow",
+            Method::Combined => "combined",
+        }
+    }
+}
+
+/// How [`Method::Combined`] merges the detectors (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Combine {
+    /// Any detector.
+    Union,
+    /// All three detectors must support the cell.
+    Intersection,
+    /// At least this many detectors (1–3) must support the cell.
+    Vote(u8),
+}
+
+impl Default for Combine {
+    fn default() -> Self {
+        Combine::Vote(2)
+    }
+}
+
+/// Parameters of [`detect`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ValleyParams {
+    /// The detector.
+    pub method: Method,
+    /// Curvature detector parameters.
+    pub curvature: CurvatureParams,
+    /// Obstruction detector parameters.
+    pub obstruction: ObstructionParams,
+    /// Flow reference parameters.
+    pub flow: FlowParams,
+    /// How [`Method::Combined`] merges the detectors.
+    pub combine: Combine,
+    /// Support distance for combining, in cells (Chebyshev); default 1.
+    pub combine_tolerance_cells: Option<usize>,
+}
+
+impl ValleyParams {
+    /// Checks the parameters the chosen method uses.
+    pub fn validate(&self) -> Result<(), ValleyError> {
+        let uses = |m: Method| self.method == m || self.method == Method::Combined;
+        if uses(Method::Curvature) {
+            self.curvature.validate()?;
+        }
+        if uses(Method::Obstruction) {
+            self.obstruction.validate()?;
+        }
+        if uses(Method::Flow) {
+            self.flow.validate()?;
+        }
+        if self.method == Method::Combined {
+            if let Combine::Vote(k) = self.combine {
+                if !(1..=3).contains(&k) {
+                    return Err(ValleyError::InvalidParameter(format!(
+                        "combine vote must be 1, 2 or 3 detectors, got {k}"
+                    )));
+                }
+            }
+            if self.combine_tolerance_cells.is_some_and(|t| t > 16) {
+                return Err(ValleyError::InvalidParameter(
+                    "combine tolerance must be at most 16 cells".into(),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A detector's output: a valley mask and a score raster (0 where not a valley).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Detection {
+    /// Valley cells.
+    pub mask: Grid<bool>,
+    /// Detector strength (units depend on the detector; 0 off the valleys).
+    pub score: Grid<f32>,
+}
+
+impl Detection {
+    /// An empty detection of the terrain's size.
+    pub fn empty(width: usize, height: usize) -> Self {
+        Self {
+            mask: Grid::new(width, height, false),
+            score: Grid::new(width, height, 0.0),
+        }
+    }
+
+    /// Number of valley cells.
+    pub fn count(&self) -> usize {
+        self.mask.data().iter().filter(|&&m| m).count()
+    }
+}
+
+/// Detects valleys on `terrain` with `params` and builds the [`ValleyMap`] (valley points,
+/// exact distance raster, kd-tree). No-fly cells are never valley cells.
+pub fn detect(
+    terrain: &Terrain,
+    params: &ValleyParams,
+    progress: &mut dyn Progress,
+) -> Result<ValleyMap, ValleyError> {
+    let det = detect_mask(terrain, params, progress)?;
+    if det.count() == 0 {
+        progress.note(&format!(
+            "{} detector found no valley points on {}",
+            params.method.name(),
+            terrain.name
+        ));
+    }
+    progress.start("valley map", 0);
+    let map = ValleyMap::from_mask(terrain, det.mask, det.score, params.method.name());
+    progress.finish();
+    Ok(map)
+}
+
+/// Runs the detector(s) and returns the raw mask and score (no [`ValleyMap`]).
+pub fn detect_mask(
+    terrain: &Terrain,
+    params: &ValleyParams,
+    progress: &mut dyn Progress,
+) -> Result<Detection, ValleyError> {
+    params.validate()?;
+    let (w, h) = (terrain.width(), terrain.height());
+    if let Some(reason) = degenerate(terrain) {
+        progress.note(&format!("{}: {reason}; no valleys", terrain.name));
+        return Ok(Detection::empty(w, h));
+    }
+    match params.method {
+        Method::Curvature => curvature::detect(terrain, &params.curvature, progress),
+        Method::Obstruction => obstruction::detect(terrain, &params.obstruction, progress),
+        Method::Flow => flow::detect(terrain, &params.flow, progress),
+        Method::Combined => {
+            let parts = [
+                curvature::detect(terrain, &params.curvature, progress)?,
+                obstruction::detect(terrain, &params.obstruction, progress)?,
+                flow::detect(terrain, &params.flow, progress)?,
+            ];
+            let need = match params.combine {
+                Combine::Union => 1,
+                Combine::Intersection => parts.len(),
+                Combine::Vote(k) => usize::from(k),
+            };
+            Ok(combine(
+                &parts,
+                need,
+                params.combine_tolerance_cells.unwrap_or(1),
+            ))
+        }
+    }
+}
+
+/// Why the terrain cannot hold valleys (all no-fly, or flat to 1 mm), if so.
+fn degenerate(terrain: &Terrain) -> Option<&'static str> {
+    let (lo, hi) = terrain.elevation_range();
+    if !(lo.is_finite() && hi.is_finite()) {
+        Some("every cell is no-fly (nodata)")
+    } else if hi - lo < 1e-3 {
+        Some("the terrain is flat")
+    } else {
+        None
+    }
+}
+
+/// Combines detections: a cell is kept when some detector found it and at least `need`
+/// detectors have a valley cell within `tol` cells (Chebyshev). Score = supporting detectors.
+pub fn combine(parts: &[Detection], need: usize, tol: usize) -> Detection {
+    let Some(first) = parts.first() else {
+        return Detection::empty(0, 0);
+    };
+    let (w, h) = (first.mask.width(), first.mask.height());
+    let dilated: Vec<Grid<bool>> = parts.iter().map(|p| dilate(&p.mask, tol)).collect();
+    let mut mask = vec![false; w * h];
+    let mut score = vec![0.0f32; w * h];
+    mask.par_iter_mut()
+        .zip(score.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (m, s))| {
+            if !parts.iter().any(|p| p.mask.data()[i]) {
+                return;
+            }
+            let votes = dilated.iter().filter(|d| d.data()[i]).count();
+            if votes >= need {
+                *m = true;
+                *s = votes as f32;
+            }
+        });
+    Detection {
+        mask: Grid::from_vec(w, h, mask).expect("size"),
+        score: Grid::from_vec(w, h, score).expect("size"),
+    }
+}
+
+/// Chebyshev dilation of a mask by `r` cells (separable max filter).
+pub(crate) fn dilate(mask: &Grid<bool>, r: usize) -> Grid<bool> {
+    if r == 0 {
+        return mask.clone();
+    }
+    let (w, h) = (mask.width(), mask.height());
+    let src = mask.data();
+    let mut horiz = vec![false; w * h];
+    horiz.par_chunks_mut(w).enumerate().for_each(|(row, out)| {
+        let line = &src[row * w..(row + 1) * w];
+        for (c, o) in out.iter_mut().enumerate() {
+            let a = c.saturating_sub(r);
+            let b = (c + r).min(w - 1);
+            *o = line[a..=b].iter().any(|&v| v);
+        }
+    });
+    let mut out = vec![false; w * h];
+    out.par_chunks_mut(w).enumerate().for_each(|(row, o)| {
+        let a = row.saturating_sub(r);
+        let b = (row + r).min(h - 1);
+        for (c, v) in o.iter_mut().enumerate() {
+            *v = (a..=b).any(|rr| horiz[rr * w + c]);
+        }
+    });
+    Grid::from_vec(w, h, out).expect("size")
+}
+
+/// Rows per progress step of the row-parallel kernels.
+const BLOCK_ROWS: usize = 64;
+
+/// Fills `out` (row-major, `width` per row) with `f(row, row_slice)` in parallel, a block of
+/// rows at a time, reporting progress in rows and honouring cancellation between blocks.
+/// Deterministic: each row is written by exactly one call.
+pub(crate) fn par_rows<T: Send>(
+    out: &mut [T],
+    width: usize,
+    phase: &str,
+    progress: &mut dyn Progress,
+    f: impl Fn(usize, &mut [T]) + Sync,
+) -> Result<(), ValleyError> {
+    let height = out.len() / width.max(1);
+    progress.start(phase, height as u64);
+    for (b, block) in out.chunks_mut(BLOCK_ROWS * width).enumerate() {
+        if progress.is_cancelled() {
+            progress.finish();
+            return Err(ValleyError::Cancelled);
+        }
+        let rows = block.len() / width;
+        block
+            .par_chunks_mut(width)
+            .enumerate()
+            .for_each(|(k, row)| f(b * BLOCK_ROWS + k, row));
+        progress.advance(rows as u64);
+    }
+    progress.finish();
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::NoteCollector;
+
+    #[test]
+    fn dilate_is_chebyshev() {
+        let mut m = Grid::new(7, 6, false);
+        *m.at_mut(3, 2) = true;
+        let d = dilate(&m, 1);
+        for r in 0..6 {
+            for c in 0..7 {
+                let expect = c.abs_diff(3) <= 1 && r.abs_diff(2) <= 1;
+                assert_eq!(*d.at(c, r), expect, "({c},{r})");
+            }
+        }
+    }
+
+    #[test]
+    fn combine_rules() {
+        let mk = |cells: &[(usize, usize)]| {
+            let mut d = Detection::empty(10, 10);
+            for &(c, r) in cells {
+                *d.mask.at_mut(c, r) = true;
+            }
+            d
+        };
+        let parts = [mk(&[(2, 2), (7, 7)]), mk(&[(3, 2)]), mk(&[(2, 3), (0, 9)])];
+        let union = combine(&parts, 1, 1);
+        assert_eq!(union.count(), 5);
+        let all = combine(&parts, 3, 1);
+        assert!(*all.mask.at(2, 2) && *all.mask.at(3, 2) && *all.mask.at(2, 3));
+        assert!(!*all.mask.at(7, 7) && !*all.mask.at(0, 9));
+        assert_eq!(*all.score.at(2, 2), 3.0);
+        let strict = combine(&parts, 2, 0);
+        assert_eq!(strict.count(), 0);
+    }
+
+    #[test]
+    fn flat_map_is_empty_with_a_note() {
+        let t = Terrain::from_fn(30, 30, 10.0, "flat", |_, _| 100.0).unwrap();
+        for method in [
+            Method::Curvature,
+            Method::Obstruction,
+            Method::Flow,
+            Method::Combined,
+        ] {
+            let mut notes = NoteCollector::default();
+            let params = ValleyParams {
+                method,
+                obstruction: ObstructionParams {
+                    radius_m: 100.0,
+                    ..ObstructionParams::default()
+                },
+                ..ValleyParams::default()
+            };
+            let vm = detect(&t, &params, &mut notes).unwrap();
+            assert!(vm.is_empty());
+            assert!(notes.notes.iter().any(|n| n.contains("flat")), "{notes:?}");
+        }
+    }
+
+    #[test]
+    fn bad_combine_vote_is_an_error() {
+        let t = Terrain::from_fn(10, 10, 10.0, "p", |x, _| x).unwrap();
+        let params = ValleyParams {
+            method: Method::Combined,
+            combine: Combine::Vote(0),
+            obstruction: ObstructionParams {
+                radius_m: 50.0,
+                ..ObstructionParams::default()
+            },
+            ..ValleyParams::default()
+        };
+        let e = detect(&t, &params, &mut crate::progress::NoProgress).unwrap_err();
+        assert!(e.to_string().contains("vote"), "{e}");
+    }
+}
