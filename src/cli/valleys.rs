@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
+use thalweg::progress::Progress;
 use thalweg::render::image::Image;
 use thalweg::terrain::{self, Terrain};
 use thalweg::valley::curvature::CurvatureParams;

@@ -3,8 +3,10 @@
 //!
 //! # Method
 //! 1. Gaussian smoothing at scale σ (metres; `sigma_m / cell_size` cells), separable, truncated
-//!    at 3σ, as a *normalised* convolution: no-fly (`NaN`) cells and cells beyond the border get
-//!    zero weight and the kernel is renormalised, so voids and edges do not drag the surface.
+//!    at 3σ. Beyond the border each 1D pass continues the profile by point reflection
+//!    (`2·z_edge − z_mirror`), which keeps planes exactly planar up to the edge (a truncated,
+//!    renormalised kernel would bend them and draw false valleys along the border); no-fly
+//!    (`NaN`) samples get zero weight and the kernel is renormalised.
 //! 2. Second derivatives of the smoothed grid by central differences (the 3x3 "Hessian of the
 //!    smoothed grid" option; not an Evans–Young / Florinsky quadratic fit): `z_xx`, `z_yy`,
 //!    `z_xy` with x east, y north, in 1/m. Cells whose 3x3 neighbourhood leaves the grid or
@@ -38,6 +40,7 @@
 //! Score = `k_max` (1/m) on valley cells. O(n·σ) for the smoothing, O(n) for the rest; rows in
 //! parallel (rayon), deterministic.
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::ValleyError;
@@ -59,8 +62,8 @@ pub struct CurvatureParams {
 impl Default for CurvatureParams {
     fn default() -> Self {
         Self {
-            sigma_m: 150.0,
-            min_curvature_per_m: 1e-4,
+            sigma_m: 250.0,
+            min_curvature_per_m: 5e-4,
         }
     }
 }
@@ -111,8 +114,44 @@ fn kernel(sigma_cells: f64) -> Vec<f64> {
     k
 }
 
-/// Normalised-convolution Gaussian smoothing of `elev` at `sigma_cells` (no-fly and outside
-/// cells get zero weight; no-fly cells stay `NaN`). Returns a row-major `f64` grid.
+/// One 1D pass of the smoothing over `line` into `out`: Gaussian weights `k` (radius `r`),
+/// beyond the ends the line is continued by point reflection (`2·z_end − z_mirror`, which keeps
+/// linear trends exactly), `NaN` samples get zero weight and the kernel is renormalised. `NaN`
+/// when no valid sample is in reach.
+#[inline]
+fn smooth_line(line: &[f64], out: &mut [f64], k: &[f64], r: usize) {
+    let n = line.len() as isize;
+    let at = |i: isize| -> f64 {
+        if (0..n).contains(&i) {
+            line[i as usize]
+        } else if i < 0 {
+            let m = (-i).min(n - 1) as usize;
+            2.0 * line[0] - line[m]
+        } else {
+            let m = (2 * (n - 1) - i).max(0) as usize;
+            2.0 * line[n as usize - 1] - line[m]
+        }
+    };
+    for (c, o) in out.iter_mut().enumerate() {
+        let mut s = 0.0;
+        let mut wt = 0.0;
+        let interior = c >= r && c + r < line.len();
+        for (t, &kw) in k.iter().enumerate() {
+            let i = c as isize + t as isize - r as isize;
+            let z = if interior { line[i as usize] } else { at(i) };
+            if z.is_finite() {
+                s += kw * z;
+                wt += kw;
+            }
+        }
+        *o = if wt > 0.0 { s / wt } else { f64::NAN };
+    }
+}
+
+/// Gaussian smoothing of `elev` at `sigma_cells`: separable (rows, then columns), each pass
+/// continued across the border by point reflection (planes stay planes up to the edge) and
+/// renormalised over valid samples next to no-fly cells; no-fly cells stay `NaN`. Returns a
+/// row-major `f64` grid.
 pub fn smooth(
     elev: &Grid<f32>,
     sigma_cells: f64,
@@ -122,47 +161,30 @@ pub fn smooth(
     let k = kernel(sigma_cells);
     let r = k.len() / 2;
     let src = elev.data();
-    // Horizontal pass over value·valid and valid, interleaved as (sum, weight).
-    let mut horiz = vec![(0.0f64, 0.0f64); w * h];
+    let mut horiz = vec![0.0f64; w * h];
     par_rows(&mut horiz, w, "smoothing (rows)", progress, |row, out| {
-        let line = &src[row * w..(row + 1) * w];
-        for (c, o) in out.iter_mut().enumerate() {
-            let a = c.saturating_sub(r);
-            let b = (c + r).min(w - 1);
-            let mut s = 0.0;
-            let mut wt = 0.0;
-            for (cc, &z) in line.iter().enumerate().take(b + 1).skip(a) {
-                if z.is_finite() {
-                    let kw = k[cc + r - c];
-                    s += kw * f64::from(z);
-                    wt += kw;
-                }
-            }
-            *o = (s, wt);
-        }
+        let line: Vec<f64> = src[row * w..(row + 1) * w]
+            .iter()
+            .map(|&z| f64::from(z))
+            .collect();
+        smooth_line(&line, out, &k, r);
     })?;
-    // Vertical pass, row-parallel: accumulate whole rows of the horizontal result.
+    // Columns: transpose into column-major lines so each pass reads contiguous memory.
+    let mut cols = vec![0.0f64; w * h];
+    par_rows(&mut cols, h, "smoothing (columns)", progress, |c, out| {
+        let line: Vec<f64> = (0..h).map(|rr| horiz[rr * w + c]).collect();
+        smooth_line(&line, out, &k, r);
+    })?;
     let mut out = vec![0.0f64; w * h];
-    par_rows(&mut out, w, "smoothing (columns)", progress, |row, o| {
-        let a = row.saturating_sub(r);
-        let b = (row + r).min(h - 1);
-        let mut acc = vec![(0.0f64, 0.0f64); w];
-        for rr in a..=b {
-            let kw = k[rr + r - row];
-            for (acc_c, &(s, wt)) in acc.iter_mut().zip(&horiz[rr * w..(rr + 1) * w]) {
-                acc_c.0 += kw * s;
-                acc_c.1 += kw * wt;
-            }
-        }
-        let line = &src[row * w..(row + 1) * w];
-        for ((v, &(s, wt)), &z) in o.iter_mut().zip(&acc).zip(line) {
-            *v = if z.is_finite() && wt > 0.0 {
-                s / wt
+    out.par_chunks_mut(w).enumerate().for_each(|(row, o)| {
+        for (c, v) in o.iter_mut().enumerate() {
+            *v = if src[row * w + c].is_finite() {
+                cols[c * h + row]
             } else {
                 f64::NAN
             };
         }
-    })?;
+    });
     Ok(out)
 }
 
@@ -297,9 +319,11 @@ mod tests {
         *t.elevation_mut().at_mut(5, 5) = f32::NAN;
         let s = smooth(t.elevation(), 2.0, &mut NoProgress).unwrap();
         assert!(s[5 * 20 + 5].is_nan());
-        // Away from the border and the void a symmetric kernel reproduces a plane exactly.
-        let z = f64::from(*t.elevation().at(12, 8));
-        assert!((s[8 * 20 + 12] - z).abs() < 1e-3);
+        // Away from the void, borders included, the reflected kernel reproduces a plane.
+        for (c, r) in [(12, 8), (0, 0), (19, 14), (0, 9), (15, 0)] {
+            let z = f64::from(*t.elevation().at(c, r));
+            assert!((s[r * 20 + c] - z).abs() < 1e-3, "({c},{r})");
+        }
     }
 
     #[test]

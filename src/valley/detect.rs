@@ -320,8 +320,8 @@ mod tests {
         let mut m = Grid::new(7, 6, false);
         *m.at_mut(3, 2) = true;
         let d = dilate(&m, 1);
-        for r in 0..6 {
-            for c in 0..7 {
+        for r in 0..6usize {
+            for c in 0..7usize {
                 let expect = c.abs_diff(3) <= 1 && r.abs_diff(2) <= 1;
                 assert_eq!(*d.at(c, r), expect, "({c},{r})");
             }

@@ -14,15 +14,17 @@
 //!    order on ties, so the result is deterministic).
 //! 3. **Flow accumulation** in topological order (donor counts, then a queue; O(n)): the
 //!    contributing area of a cell is its own area plus that of all cells draining through it.
-//! 4. **Thalweg cells**: contributing area ≥ `min_area_km2`. Score = contributing area (km²).
+//! 4. **Thalweg cells**: contributing area ≥ `min_area_km2`, except cells inside a flat (all 8
+//!    neighbours at exactly the same original elevation: sea, lakes), whose ε-drainage lines
+//!    are arbitrary. Score = contributing area (km²).
 //!
 //! # Outlets, no-fly cells, edges
 //! Border cells and cells next to a no-fly (`NaN`) cell are **outlets**: water reaching the map
 //! edge or a void leaves the map there (we cannot know where it goes). No-fly cells themselves
 //! are barriers: they carry no flow and are never thalweg cells. Flats inside the map are
 //! drained by the ε-gradient, which is correct topologically but puts the flow line of a large
-//! flat (a lake, the sea) along arbitrary straight paths; large flats are better masked as
-//! no-fly first. A map that is flat everywhere is reported as having no valleys by
+//! flat (a lake, the sea) along arbitrary straight paths; hence the flat-interior rule of step 4
+//! (large flats are better masked as no-fly first). A map that is flat everywhere is reported as having no valleys by
 //! [`super::detect()`].
 //!
 //! Memory: about 25 bytes per cell. Filling is O(n log n) in the worst case (the heap); the rest
@@ -31,6 +33,7 @@
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, VecDeque};
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::ValleyError;
@@ -152,7 +155,10 @@ pub fn fill_depressions(
             } else if is_outlet(g, w, h, c, r) {
                 closed[i] = true;
                 outlet[i] = true;
-                open.push(Node { z: z[i], i: i as u32 });
+                open.push(Node {
+                    z: z[i],
+                    i: i as u32,
+                });
             }
         }
     }
@@ -190,7 +196,10 @@ pub fn fill_depressions(
                 z[j] = lift;
                 pit.push_back(j as u32);
             } else {
-                open.push(Node { z: z[j], i: j as u32 });
+                open.push(Node {
+                    z: z[j],
+                    i: j as u32,
+                });
             }
         }
     }
@@ -293,7 +302,31 @@ pub fn detect(
     params.validate()?;
     let area = flow_accumulation(terrain, progress)?;
     let thr = params.min_area_km2 as f32;
-    let score = area.map(|&a| if a >= thr { a } else { 0.0 });
+    let (w, h) = (terrain.width(), terrain.height());
+    let g = terrain.elevation().data();
+    let mut score = area.map(|&a| if a >= thr { a } else { 0.0 });
+    // Cells inside a flat (all 8 neighbours at exactly the same elevation: sea, lakes, SRTM
+    // water bodies) carry only the arbitrary ε-gradient flow lines: not thalwegs.
+    score
+        .data_mut()
+        .par_chunks_mut(w)
+        .enumerate()
+        .for_each(|(r, row)| {
+            if r == 0 || r + 1 >= h {
+                return;
+            }
+            for (c, s) in row.iter_mut().enumerate().take(w - 1).skip(1) {
+                if *s > 0.0 {
+                    let z = g[r * w + c];
+                    let flat = D8.iter().all(|&(dc, dr)| {
+                        g[(r as isize + dr) as usize * w + (c as isize + dc) as usize] == z
+                    });
+                    if flat {
+                        *s = 0.0;
+                    }
+                }
+            }
+        });
     let mask = score.map(|&s| s > 0.0);
     Ok(Detection { mask, score })
 }
@@ -356,6 +389,12 @@ mod tests {
     #[test]
     fn bad_threshold_is_an_error() {
         assert!(FlowParams { min_area_km2: 0.0 }.validate().is_err());
-        assert!(FlowParams { min_area_km2: f64::NAN }.validate().is_err());
+        assert!(
+            FlowParams {
+                min_area_km2: f64::NAN
+            }
+            .validate()
+            .is_err()
+        );
     }
 }

@@ -58,8 +58,8 @@ pub struct ObstructionParams {
 impl Default for ObstructionParams {
     fn default() -> Self {
         Self {
-            clearance_m: 30.0,
-            radius_m: 1500.0,
+            clearance_m: 100.0,
+            radius_m: 1000.0,
             step_m: None,
             headings: 8,
             lateral_minimum: true,
@@ -320,14 +320,7 @@ mod tests {
         // Flying north along the bottom at 20 m: walls on both sides.
         assert!(obstructed_both_sides(&t, 500.0, 500.0, 20.0, 0.0, &p));
         // Flying east across the valley: the probes run along the flat-bottomed line, no wall.
-        assert!(!obstructed_both_sides(
-            &t,
-            500.0,
-            500.0,
-            20.0,
-            PI / 2.0,
-            &p
-        ));
+        assert!(!obstructed_both_sides(&t, 500.0, 500.0, 20.0, PI / 2.0, &p));
         // Too high: the walls within 300 m reach 90 m only.
         assert!(!obstructed_both_sides(&t, 500.0, 500.0, 95.0, 0.0, &p));
         // Heading and its reverse give the same answer.

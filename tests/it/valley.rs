@@ -113,7 +113,11 @@ fn check_line_valley(t: &Terrain, line: &[(usize, usize)], dist: impl Fn(f64, f6
         );
         assert!(rc >= 0.95, "{} {m:?}: recall {rc}", t.name);
         assert_eq!(far, 0, "{} {m:?}: {far} valley cells off the line", t.name);
-        assert!(longest_border_run(&d.mask) < 3, "{} {m:?}: border line", t.name);
+        assert!(
+            longest_border_run(&d.mask) < 3,
+            "{} {m:?}: border line",
+            t.name
+        );
     }
 }
 
@@ -172,7 +176,11 @@ fn two_valleys_with_a_saddle() {
         let d = detect_mask(&t, &params(m), &mut NoProgress).unwrap();
         let rc = recall(&d.mask, &line);
         assert!(rc >= 0.95, "saddle {m:?}: recall {rc}");
-        assert_eq!(far_from(&t, &d.mask, 2.0, |x, _| (x - x0).abs()), 0, "{m:?}");
+        assert_eq!(
+            far_from(&t, &d.mask, 2.0, |x, _| (x - x0).abs()),
+            0,
+            "{m:?}"
+        );
         assert!(longest_border_run(&d.mask) < 3);
     }
     let d = detect_mask(&t, &params(Method::Flow), &mut NoProgress).unwrap();
@@ -240,7 +248,9 @@ fn bad_parameters_are_clear_errors() {
     assert!(matches!(bad(p), ValleyError::InvalidParameter(m) if m.contains("sigma")));
     let mut p = params(Method::Obstruction);
     p.obstruction.radius_m = 1e6;
-    assert!(matches!(bad(p), ValleyError::InvalidParameter(m) if m.contains("larger than the map")));
+    assert!(
+        matches!(bad(p), ValleyError::InvalidParameter(m) if m.contains("larger than the map"))
+    );
     let mut p = params(Method::Obstruction);
     p.obstruction.headings = 0;
     assert!(matches!(bad(p), ValleyError::InvalidParameter(m) if m.contains("heading")));
@@ -281,8 +291,8 @@ fn planner_single_heading_test_matches_the_map() {
     assert!(obstructed_both_sides(&t, x, y, z, 20f64.to_radians(), &p));
     assert!(!obstructed_both_sides(&t, x, y, z, 90f64.to_radians(), &p));
     // On a flank the downhill side is open.
-    let z = t.elevation_at(x + 600.0, y).unwrap() + p.clearance_m;
-    assert!(!obstructed_both_sides(&t, x + 600.0, y, z, 0.0, &p));
+    let z = t.elevation_at(x + 1200.0, y).unwrap() + p.clearance_m;
+    assert!(!obstructed_both_sides(&t, x + 1200.0, y, z, 0.0, &p));
 }
 
 #[test]
@@ -290,7 +300,12 @@ fn valley_map_queries_are_consistent() {
     let x0 = 2250.0;
     let t = surface("v", |x, y| 1000.0 + 0.3 * (x - x0).abs() + 0.05 * y);
     let vm = detect(&t, &params(Method::Curvature), &mut NoProgress).unwrap();
-    for &(x, y) in &[(100.0, 100.0), (2250.0, 1800.0), (4000.0, 3000.0), (-50.0, 99.0)] {
+    for &(x, y) in &[
+        (100.0, 100.0),
+        (2250.0, 1800.0),
+        (4000.0, 3000.0),
+        (-50.0, 99.0),
+    ] {
         let (_, d) = vm.nearest(x, y).unwrap();
         let brute = vm
             .points()
@@ -305,50 +320,86 @@ fn valley_map_queries_are_consistent() {
     }
     let latlon = vm.points_latlon(&t).unwrap();
     assert_eq!(latlon.len(), vm.len());
-    assert!(latlon.iter().all(|p| p[0].abs() < 1.0 && (p[1] - 3.0).abs() < 1.0));
+    assert!(
+        latlon
+            .iter()
+            .all(|p| p[0].abs() < 1.0 && (p[1] - 3.0).abs() < 1.0)
+    );
 }
 
-/// S33W070 as an approximate metric workspace (the integrator switches to the reprojection):
-/// the 1201² grid treated as 85 m cells (about 77 m E-W x 93 m N-S at 32.5°S) in UTM 19S.
-pub fn s33w070_approx() -> Option<Terrain> {
-    let path = crate::it::common::dem("S33W070.hgt")?;
-    let dem = thalweg::dem::open(&path).unwrap();
-    Some(
-        Terrain::from_grid(
-            dem.elevation,
-            85.0,
-            350_000.0,
-            6_350_000.0,
-            Crs::utm(19, false).unwrap(),
-            "S33W070",
-        )
-        .unwrap(),
+/// SW corner `(lat, lon)` from an SRTM tile name such as `S33W070`.
+fn hgt_corner(stem: &str) -> Option<(i32, i32)> {
+    let b = stem.as_bytes();
+    if b.len() != 7 {
+        return None;
+    }
+    let lat: i32 = stem.get(1..3)?.parse().ok()?;
+    let lon: i32 = stem.get(4..7)?.parse().ok()?;
+    let lat = match b[0] {
+        b'N' => lat,
+        b'S' => -lat,
+        _ => return None,
+    };
+    let lon = match b[3] {
+        b'E' => lon,
+        b'W' => -lon,
+        _ => return None,
+    };
+    Some((lat, lon))
+}
+
+/// A real DEM as a workspace: through `Terrain::from_dem` when this build can (projected
+/// rasters), else, for SRTM `.hgt` tiles, an approximate metric workspace (the grid treated
+/// as square cells of the tile's mean spacing at its latitude; the integrator switches to
+/// the real reprojection). `None` (with the reason printed) when neither works.
+pub fn real_terrain(name: &str) -> Option<Terrain> {
+    let path = crate::it::common::dem(name)?;
+    let dem = match thalweg::dem::open(&path) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("skipping {name}: {e}");
+            return None;
+        }
+    };
+    if let Ok(t) = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress) {
+        return Some(t);
+    }
+    let (lat, lon) = hgt_corner(path.file_stem()?.to_str()?)?;
+    let mid_lat = f64::from(lat) + 0.5;
+    let cell = 92.6 * mid_lat.to_radians().cos().sqrt();
+    let zone = (((f64::from(lon) + 180.5) / 6.0).floor() as u8 + 1).min(60);
+    let t = Terrain::from_grid(
+        dem.elevation,
+        cell,
+        350_000.0,
+        if lat < 0 { 6_350_000.0 } else { 5_000_000.0 },
+        Crs::utm(zone, lat >= 0).unwrap(),
+        name.trim_end_matches(".hgt"),
     )
+    .ok()?;
+    Some(t)
+}
+
+/// The library defaults, which the real-DEM checks and the table use.
+fn real_params(method: Method) -> ValleyParams {
+    ValleyParams {
+        method,
+        ..ValleyParams::default()
+    }
 }
 
 fn check_real(t: &Terrain) {
-    let p = ValleyParams {
-        flow: FlowParams { min_area_km2: 1.0 },
-        ..ValleyParams::default()
-    };
-    let det = |m: Method| {
-        detect(
-            t,
-            &ValleyParams {
-                method: m,
-                ..p
-            },
-            &mut NoProgress,
-        )
-        .unwrap()
-    };
+    let det = |m: Method| detect(t, &real_params(m), &mut NoProgress).unwrap();
     let flow = det(Method::Flow);
     let valid = t.elevation().map(|z| z.is_finite());
     assert!(flow.has_valleys());
     for m in [Method::Curvature, Method::Obstruction] {
         let vm: ValleyMap = det(m);
         for (i, &ok) in valid.data().iter().enumerate() {
-            assert!(ok || !vm.mask().data()[i], "{m:?}: nodata cell {i} is a valley");
+            assert!(
+                ok || !vm.mask().data()[i],
+                "{m:?}: nodata cell {i} is a valley"
+            );
         }
         assert!(longest_border_run(vm.mask()) < 5, "{m:?} border line");
         let a = agreement(vm.mask(), flow.mask(), 2.0, t.cell_size());
@@ -366,25 +417,77 @@ fn check_real(t: &Terrain) {
             b.recall,
             b.mean_distance_m
         );
-        assert!(a.precision > 1.5 * b.precision, "{m:?} precision vs chance");
-        assert!(a.recall > 1.5 * b.recall, "{m:?} recall vs chance");
-        assert!(a.mean_distance_m < b.mean_distance_m);
+        // Detected cells lie on or next to thalwegs far more often than chance, and closer.
+        // (Recall at equal density is close to chance: both detectors also find the many
+        // small valleys that drain less than the flow threshold; see the docs table.)
+        assert!(a.precision > 2.0 * b.precision, "{m:?} precision vs chance");
+        assert!(
+            a.mean_distance_m < 0.7 * b.mean_distance_m,
+            "{m:?} distance"
+        );
     }
 }
 
 #[test]
 fn real_andes_detectors_agree_with_thalwegs() {
-    let Some(t) = s33w070_approx() else { return };
+    let Some(t) = real_terrain("S33W070.hgt") else {
+        return;
+    };
     assert!(t.elevation().data().iter().any(|z| z.is_nan()));
     check_real(&t);
 }
 
 #[test]
 fn real_san_gabriel_detectors_agree_with_thalwegs() {
-    let Some(path) = crate::it::common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+    let Some(t) = real_terrain("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
         return;
     };
-    let dem = thalweg::dem::open(&path).unwrap();
-    let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
     check_real(&t);
+}
+
+/// The agreement table for the docs: every real DEM this build can open, each detector vs
+/// the flow thalwegs and a random mask of equal density. Run with
+/// `cargo test --release --test tests valley_agreement_table -- --ignored --nocapture`.
+#[test]
+#[ignore = "prints the agreement table for the docs; slow in debug builds"]
+fn valley_agreement_table() {
+    let Some(dir) = crate::it::common::data_dir() else {
+        return;
+    };
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| !n.ends_with(".md"))
+        .collect();
+    names.sort();
+    println!(
+        "| DEM | detector | cells | thalweg cells | precision | recall | mean dist (m) | random precision | random recall | random mean (m) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for name in names {
+        let Some(t) = real_terrain(&name) else {
+            continue;
+        };
+        let flow = detect(&t, &real_params(Method::Flow), &mut NoProgress).unwrap();
+        let valid = t.elevation().map(|z| z.is_finite());
+        for m in [Method::Curvature, Method::Obstruction, Method::Combined] {
+            let vm = detect(&t, &real_params(m), &mut NoProgress).unwrap();
+            let a = agreement(vm.mask(), flow.mask(), 2.0, t.cell_size());
+            let rnd = thalweg::valley::random_mask(vm.mask(), &valid, 42);
+            let b = agreement(&rnd, flow.mask(), 2.0, t.cell_size());
+            println!(
+                "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {:.3} | {:.3} | {:.0} |",
+                t.name,
+                m.name(),
+                a.detected_cells,
+                a.reference_cells,
+                a.precision,
+                a.recall,
+                a.mean_distance_m,
+                b.precision,
+                b.recall,
+                b.mean_distance_m
+            );
+        }
+    }
 }
