@@ -197,3 +197,37 @@ pub fn valley_png(terrain: &Terrain, map: &ValleyMap) -> Image {
     }
     img
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use thalweg::progress::NoProgress;
+
+    #[test]
+    fn geojson_and_png_outputs() {
+        let t = Terrain::from_fn(60, 50, 30.0, "v", |x, y| {
+            1000.0 + 0.3 * (x - 905.0).abs() + 0.05 * y
+        })
+        .unwrap();
+        let map = valley::detect(&t, &ValleyParams::default(), &mut NoProgress).unwrap();
+        assert!(map.has_valleys());
+        let dir = tempfile::tempdir().unwrap();
+        let gj = dir.path().join("v.geojson");
+        write_geojson(&gj, &t, &map).unwrap();
+        let doc: serde_json::Value =
+            serde_json::from_reader(std::fs::File::open(&gj).unwrap()).unwrap();
+        let coords = doc["features"][0]["geometry"]["coordinates"]
+            .as_array()
+            .unwrap();
+        assert_eq!(coords.len(), map.len());
+        assert_eq!(doc["features"][0]["geometry"]["type"], "MultiPoint");
+        // [lon, lat] near 3°E on the equator (the test frame).
+        let lon = coords[0][0].as_f64().unwrap();
+        let lat = coords[0][1].as_f64().unwrap();
+        assert!((lon - 3.0).abs() < 0.1 && lat.abs() < 0.1, "{lon} {lat}");
+        let img = valley_png(&t, &map);
+        let red = img.pixels().iter().filter(|p| **p == [230, 20, 20]).count();
+        assert_eq!(red, map.len());
+        img.save_png(dir.path().join("v.png")).unwrap();
+    }
+}
