@@ -219,9 +219,21 @@ pub fn principal_curvatures(
             }
             let m = 0.5 * (zxx + zyy);
             let d = (0.25 * (zxx - zyy) * (zxx - zyy) + zxy * zxy).sqrt();
-            // Eigenvector of the larger eigenvalue: angle θ from +x (east) towards +y (north).
-            let theta = 0.5 * (2.0 * zxy).atan2(zxx - zyy);
-            let (mut dc, mut dr) = (theta.cos(), -theta.sin());
+            // Eigenvector of the larger eigenvalue λ (x east, y north), from the better
+            // conditioned row of (H − λI) v = 0; no trigonometry in the hot loop.
+            let lam = m + d;
+            let (vx, vy) = if zxx >= zyy {
+                (lam - zyy, zxy)
+            } else {
+                (zxy, lam - zxx)
+            };
+            let norm = vx.hypot(vy);
+            let (vx, vy) = if norm > 0.0 {
+                (vx / norm, vy / norm)
+            } else {
+                (1.0, 0.0)
+            };
+            let (mut dc, mut dr) = (vx, -vy);
             if dc < 0.0 || (dc == 0.0 && dr > 0.0) {
                 dc = -dc;
                 dr = -dr;

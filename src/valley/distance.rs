@@ -45,6 +45,22 @@ fn dt1d(f: &[f64], d: &mut [f64], arg: &mut [usize], v: &mut [usize], z: &mut [f
     }
 }
 
+/// Cache-friendly tiled transpose of a row-major `w` x `h` array into a row-major `h` x `w` one.
+fn transpose<T: Copy + Default>(src: &[T], w: usize, h: usize) -> Vec<T> {
+    const TILE: usize = 32;
+    let mut out = vec![T::default(); w * h];
+    for r0 in (0..h).step_by(TILE) {
+        for c0 in (0..w).step_by(TILE) {
+            for r in r0..(r0 + TILE).min(h) {
+                for c in c0..(c0 + TILE).min(w) {
+                    out[c * h + r] = src[r * w + c];
+                }
+            }
+        }
+    }
+    out
+}
+
 /// Distance (metres) from every cell to the nearest `true` cell, and the linear index of that cell
 /// (`u32::MAX` and `f32::INFINITY` when the mask is empty).
 pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
@@ -54,21 +70,26 @@ pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
         return (Grid::new(w, h, f32::INFINITY), Grid::new(w, h, u32::MAX));
     }
     // Pass 1: along each column (in squared cells), remembering the row of the nearest feature.
+    // Columns are made contiguous by a tiled transpose, so both passes read memory in order.
+    let f_cols: Vec<f64> = transpose(mask.data(), w, h)
+        .into_iter()
+        .map(|m| if m { 0.0 } else { FAR })
+        .collect();
     let mut col_d = vec![0.0f64; w * h]; // column-major: [c * h + r]
     let mut col_arg = vec![0usize; w * h];
     col_d
         .par_chunks_mut(h)
         .zip(col_arg.par_chunks_mut(h))
-        .enumerate()
+        .zip(f_cols.par_chunks(h))
         .for_each_init(
-            || (vec![0.0; h], vec![0usize; h], vec![0.0; h + 1]),
-            |(f, v, z), (c, (d, arg))| {
-                for (r, fr) in f.iter_mut().enumerate() {
-                    *fr = if *mask.at(c, r) { 0.0 } else { FAR };
-                }
-                dt1d(f, d, arg, v, z);
-            },
+            || (vec![0usize; h], vec![0.0; h + 1]),
+            |(v, z), ((d, arg), f)| dt1d(f, d, arg, v, z),
         );
+    drop(f_cols);
+    let row_d = transpose(&col_d, h, w);
+    drop(col_d);
+    let row_arg = transpose(&col_arg, h, w);
+    drop(col_arg);
     // Pass 2: along each row over the column results.
     let mut dist = vec![0.0f32; w * h];
     let mut near = vec![u32::MAX; w * h];
@@ -79,20 +100,18 @@ pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
             || {
                 (
                     vec![0.0; w],
-                    vec![0.0; w],
                     vec![0usize; w],
                     vec![0usize; w],
                     vec![0.0; w + 1],
                 )
             },
-            |(f, d, arg, v, z), (r, (out_d, out_n))| {
-                for (c, fc) in f.iter_mut().enumerate() {
-                    *fc = col_d[c * h + r];
-                }
+            |(d, arg, v, z), (r, (out_d, out_n))| {
+                let f = &row_d[r * w..(r + 1) * w];
+                let fr_row = &row_arg[r * w..(r + 1) * w];
                 dt1d(f, d, arg, v, z);
                 for c in 0..w {
                     let fc = arg[c];
-                    let fr = col_arg[fc * h + r];
+                    let fr = fr_row[fc];
                     if d[c] >= FAR {
                         out_d[c] = f32::INFINITY;
                     } else {
