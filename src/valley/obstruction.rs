@@ -194,18 +194,52 @@ fn sample(g: &[f32], w: usize, h: usize, fc: f64, fr: f64) -> Option<f64> {
 }
 
 /// Largest rise above `z` (m) along one side, probing the precomputed lattice offsets; `≤ 0`
-/// when nothing rises above `z`.
+/// when nothing rises above `z`. `int_offs`, when given, are the same offsets as whole cells
+/// (axis-aligned and diagonal axes with a one-cell step): read directly, no interpolation.
 #[inline]
-fn max_rise(g: &[f32], w: usize, h: usize, c: f64, r: f64, z: f64, offs: &[[f64; 2]]) -> f64 {
+#[allow(clippy::too_many_arguments)]
+fn max_rise(
+    g: &[f32],
+    w: usize,
+    h: usize,
+    c: usize,
+    r: usize,
+    z: f64,
+    offs: &[[f64; 2]],
+    int_offs: Option<&[[isize; 2]]>,
+) -> f64 {
     let mut best = f64::NEG_INFINITY;
+    if let Some(io) = int_offs {
+        for o in io {
+            let (cc, rr) = (c as isize + o[0], r as isize + o[1]);
+            if cc < 0 || rr < 0 || cc as usize >= w || rr as usize >= h {
+                break;
+            }
+            let e = f64::from(g[rr as usize * w + cc as usize]);
+            if e.is_finite() {
+                best = best.max(e - z);
+            }
+        }
+        return best;
+    }
     for o in offs {
-        match sample(g, w, h, c + o[0], r + o[1]) {
+        match sample(g, w, h, c as f64 + o[0], r as f64 + o[1]) {
             None => break,
             Some(e) if e.is_finite() => best = best.max(e - z),
             Some(_) => {}
         }
     }
     best
+}
+
+/// The offsets as whole cells when every one is an integer (to 1e-9), else `None`.
+fn integral(offs: &[[f64; 2]]) -> Option<Vec<[isize; 2]>> {
+    offs.iter()
+        .map(|o| {
+            let (a, b) = (o[0].round(), o[1].round());
+            ((o[0] - a).abs() < 1e-9 && (o[1] - b).abs() < 1e-9).then_some([a as isize, b as isize])
+        })
+        .collect()
 }
 
 /// Runs the obstruction detector over the map. Score = obstruction depth (m).
@@ -225,6 +259,8 @@ pub fn detect(
     struct Axis {
         pos: Vec<[f64; 2]>,
         neg: Vec<[f64; 2]>,
+        pos_int: Option<Vec<[isize; 2]>>,
+        neg_int: Option<Vec<[isize; 2]>>,
         unit: [f64; 2],
     }
     let axes: Vec<Axis> = lateral_axes(params.headings)
@@ -237,13 +273,16 @@ pub fn detect(
                     [d * dc, d * dr]
                 })
                 .collect();
-            let neg = pos.iter().map(|o| [-o[0], -o[1]]).collect();
+            let neg: Vec<[f64; 2]> = pos.iter().map(|o| [-o[0], -o[1]]).collect();
+            let (pos_int, neg_int) = (integral(&pos), integral(&neg));
             // Snap near-grid directions so axis-aligned neighbours are exact cells.
             let snap = |v: f64| if v.abs() < 1e-12 { 0.0 } else { v };
             let diag = dc.abs().max(dr.abs());
             Axis {
                 pos,
                 neg,
+                pos_int,
+                neg_int,
                 unit: [snap(dc / diag), snap(dr / diag)],
             }
         })
@@ -271,11 +310,11 @@ pub fn detect(
                         _ => continue,
                     }
                 }
-                let left = max_rise(g, w, h, fc, fr, z, &a.pos);
+                let left = max_rise(g, w, h, c, r, z, &a.pos, a.pos_int.as_deref());
                 if left <= 0.0 {
                     continue;
                 }
-                let right = max_rise(g, w, h, fc, fr, z, &a.neg);
+                let right = max_rise(g, w, h, c, r, z, &a.neg, a.neg_int.as_deref());
                 if right <= 0.0 {
                     continue;
                 }
