@@ -7,3 +7,4 @@ pub mod experiment;
 pub mod export;
 pub mod render;
 pub mod terrain;
+pub mod valley;
