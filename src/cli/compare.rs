@@ -18,7 +18,8 @@ use thalweg::export::{self, GeoRoute};
 use thalweg::plan::Planner;
 use thalweg::progress::Progress;
 use thalweg::terrain::Terrain;
-use thalweg::valley::ValleyMap;
+use serde::Deserialize;
+use thalweg::valley::{ValleyMap, ValleyParams};
 
 use super::progress::Bar;
 use super::{Ctx, EXIT_NO_ROUTE};
@@ -63,20 +64,17 @@ pub fn planners_by_name(
     Ok(planners)
 }
 
-/// Builds the valley map of the workspace from the scenario's `[valley]` table.
-///
-/// INTEGRATOR: connect `valley::detect` here (parse `params` into the detector's parameter
-/// struct, run it with `progress`).
+/// Builds the valley map of the workspace from the scenario's `[valley]` table
+/// (fields of [`ValleyParams`]; an empty table means the detector defaults).
 pub fn build_valleys(
     terrain: &Terrain,
     params: &toml::Table,
     progress: &mut dyn Progress,
 ) -> anyhow::Result<ValleyMap> {
-    let _ = (terrain, params, progress);
-    bail!(
-        "valley detection is not available in this build: valley::detect is not connected to \
-         'thalweg compare' yet (see build_valleys in src/cli/compare.rs)"
-    )
+    let params = ValleyParams::deserialize(toml::Value::Table(params.clone()))
+        .context("scenario [valley] table")?;
+    params.validate()?;
+    Ok(thalweg::valley::detect(terrain, &params, progress)?)
 }
 
 /// File-name-safe version of a planner name.

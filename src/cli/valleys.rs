@@ -85,6 +85,13 @@ pub struct Args {
     /// Also write a PNG: hillshade with valley points in red.
     #[arg(long, value_name = "FILE")]
     png: Option<PathBuf>,
+    /// Also write the valley raster, georeferenced: `.tif` (GeoTIFF float32) or `.asc`.
+    /// Values: detector score in valley cells, 0 elsewhere, nodata over no-fly cells.
+    #[arg(long, value_name = "FILE")]
+    raster: Option<PathBuf>,
+    /// Also write the distance-to-valley raster (m), `.tif` or `.asc`.
+    #[arg(long, value_name = "FILE")]
+    distance_raster: Option<PathBuf>,
 }
 
 impl Args {
@@ -130,6 +137,19 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let map = valley::detect(&terrain, &params, &mut bar)
         .with_context(|| format!("{}: detecting valleys", args.workspace.dem.display()))?;
     write_geojson(&args.output, &terrain, &map)?;
+    if let Some(path) = &args.raster {
+        let score = valley_raster(&terrain, &map);
+        write_raster(path, &terrain, &score)?;
+    }
+    if let Some(path) = &args.distance_raster {
+        let mut d = map.distance_grid().clone();
+        for (v, z) in d.data_mut().iter_mut().zip(terrain.elevation().data()) {
+            if z.is_nan() || v.is_infinite() {
+                *v = f32::NAN;
+            }
+        }
+        write_raster(path, &terrain, &d)?;
+    }
     if let Some(png) = &args.png {
         valley_png(&terrain, &map)
             .save_png(png)
@@ -168,6 +188,45 @@ fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::
     let file = std::fs::File::create(path).with_context(|| format!("{}", path.display()))?;
     serde_json::to_writer(std::io::BufWriter::new(file), &doc)
         .with_context(|| format!("{}: writing GeoJSON", path.display()))?;
+    Ok(())
+}
+
+/// Detector score in valley cells (at least a small positive value), 0 elsewhere, NaN over
+/// no-fly cells.
+fn valley_raster(terrain: &Terrain, map: &ValleyMap) -> thalweg::grid::Grid<f32> {
+    let mut g = thalweg::grid::Grid::new(terrain.width(), terrain.height(), 0.0f32);
+    for (i, v) in g.data_mut().iter_mut().enumerate() {
+        if terrain.elevation().data()[i].is_nan() {
+            *v = f32::NAN;
+        } else if map.mask().data()[i] {
+            *v = map.score().data()[i].max(1e-6);
+        }
+    }
+    g
+}
+
+/// Writes a workspace-aligned raster as GeoTIFF (`.tif`/`.tiff`) or ESRI ASCII (`.asc`).
+fn write_raster(
+    path: &std::path::Path,
+    terrain: &Terrain,
+    grid: &thalweg::grid::Grid<f32>,
+) -> anyhow::Result<()> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    let t = terrain.geotransform();
+    let nodata = Some(-9999.0);
+    match ext.as_deref() {
+        Some("tif" | "tiff") => {
+            thalweg::dem::write::write_geotiff(path, grid, &t, Some(terrain.crs()), nodata)?
+        }
+        Some("asc") => thalweg::dem::write::write_asc(path, grid, &t, Some(terrain.crs()), nodata)?,
+        _ => anyhow::bail!(
+            "{}: unknown raster extension; use .tif (GeoTIFF) or .asc (ESRI ASCII grid)",
+            path.display()
+        ),
+    }
     Ok(())
 }
 
