@@ -1,1 +1,3 @@
 //! Route writers: GeoJSON, KML, GPX, CSV and QGroundControl `.plan`.
+
+pub mod geojson;

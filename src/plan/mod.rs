@@ -5,10 +5,13 @@
 //! bearings (0 = north, clockwise); pitch is the flight-path angle, positive climbing.
 
 pub mod aircraft;
+pub mod collision;
 pub mod cost;
+pub mod hybrid_astar;
 
 pub use aircraft::{Aircraft, AircraftError};
 pub use cost::CostWeights;
+pub use hybrid_astar::HybridAStar;
 
 use serde::Serialize;
 

@@ -1,3 +1,4 @@
 //! Integration test modules.
 
 pub mod common;
+pub mod hybrid_astar;

@@ -1,0 +1,314 @@
+//! Admissible 2D cost-to-go for the default objective: one Dijkstra from the goal over the grid,
+//! computed once per goal (the "holonomic with obstacles" heuristic of Dolgov et al. 2008, made
+//! cost-aware as in Nav2 Smac).
+//!
+//! # Field
+//! [`CostWeights::cost_2d`] bounds the per-horizontal-metre cost of any flight element from below
+//! (flight altitude ≥ terrain + margin; climb and the vertical part of length are ≥ 0). It is
+//! monotone non-decreasing in both the valley distance and the terrain elevation. For each cell
+//! the field is evaluated with the **minimum** valley distance and the minimum terrain elevation
+//! over its 3×3 neighbourhood (valid cells only): `f(C)`.
+//!
+//! # Proof sketch of admissibility
+//! 1. The planner integrates cost at sample points `p_i` at most a quarter cell apart, charging
+//!    segment `i` the field at its end `p_i`. The bilinear values at `p_i` are convex
+//!    combinations of four cell-centre values whose centres are within one cell (per axis, in
+//!    whole cells) of every cell touched by a point within a quarter cell of `p_i`; by
+//!    monotonicity `cost_2d(p_i) ≥ f(C)` for every cell `C` the segment passes through. So the
+//!    planner's cost of any route is ≥ `∫ f ds` along its horizontal projection, `f` piecewise
+//!    constant on cells.
+//! 2. Dijkstra edges are the 16-connected moves (0°, 26.6°, 45°, … directions) with cost
+//!    `length × min(f(A), f(B))` over their end cells `A`, `B`. A straight piece of curve can be
+//!    followed by the two nearest move directions with length at most `κ = 1/cos(26.57°/2) ≈
+//!    1.0275` times its own (the worst case lies midway between two adjacent directions), through
+//!    cells within one cell of the piece, whose `f` is no larger than the field under the piece
+//!    thanks to the 3×3 minimum. Hence `D(C) ≤ κ · (route cost + end allowances)`.
+//! 3. The route starts at `p` inside cell `X` and ends at the goal inside cell `G`, not at their
+//!    centres: the allowances are the half-diagonals `r = √2/2 · cell` at `f(X)` and `f(G)`.
+//!
+//! Therefore `h(p) = max(0, D(X)/κ − (f(X) + f(G))·r)` never exceeds the cost of a route from
+//! `p`. The argument in step 2 is a sketch (the tube bound for curved, non-uniform paths is not
+//! proved in full); `tests::heuristic_never_exceeds_sampled_straight_paths` and the property test
+//! "route cost ≥ heuristic at start" check it numerically. The planner combines `h` by `max` with
+//! `w_length ×` the 3D Euclidean distance, itself a lower bound of the length term.
+//!
+//! No-fly (`NaN`) cells are impassable. Every flyable point lies in a valid cell and a continuous
+//! flight moves between 4-adjacent valid cells, so the 16-connected graph is at least as
+//! connected as reality: an infinite `D` proves the goal unreachable.
+
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+use crate::plan::{CostWeights, PlanError};
+use crate::progress::Progress;
+use crate::terrain::Terrain;
+use crate::valley::ValleyMap;
+
+/// Worst-case length ratio of a 16-connected grid path to a straight line.
+pub const KAPPA_16: f64 = 1.027_5;
+
+/// The 2D cost-to-go field from one goal.
+#[derive(Debug, Clone)]
+pub struct CostToGo {
+    width: usize,
+    height: usize,
+    cell: f64,
+    /// Dijkstra cost from each cell centre to the goal cell centre (INFINITY = unreachable).
+    dist: Vec<f64>,
+    /// Min-filtered per-metre lower bound per cell (INFINITY for no-fly cells).
+    field: Vec<f64>,
+    goal_allowance: f64,
+}
+
+#[derive(Copy, Clone, PartialEq)]
+struct Item(f64, u32);
+impl Eq for Item {}
+impl Ord for Item {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.total_cmp(&self.0).then_with(|| o.1.cmp(&self.1))
+    }
+}
+impl PartialOrd for Item {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+impl CostToGo {
+    /// Runs the Dijkstra from the goal `(gx, gy)` (workspace metres). `margin` is H_safe and
+    /// `z_ref` the altitude reference of the default objective.
+    pub fn compute(
+        terrain: &Terrain,
+        valleys: &ValleyMap,
+        weights: &CostWeights,
+        margin: f64,
+        z_ref: f64,
+        goal: (f64, f64),
+        progress: &mut dyn Progress,
+    ) -> Result<Self, PlanError> {
+        let w = terrain.width();
+        let h = terrain.height();
+        let cell = terrain.cell_size();
+        let elev = terrain.elevation().data();
+        let vd = valleys.distance_grid().data();
+        let n = w * h;
+        // 3x3 minima of terrain and valley distance over valid cells.
+        let mut field = vec![f64::INFINITY; n];
+        for r in 0..h {
+            for c in 0..w {
+                let i = r * w + c;
+                if elev[i].is_nan() {
+                    continue;
+                }
+                let mut tmin = f64::INFINITY;
+                let mut dmin = f64::INFINITY;
+                for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+                    for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                        let j = rr * w + cc;
+                        let e = elev[j];
+                        if e.is_nan() {
+                            continue;
+                        }
+                        tmin = tmin.min(f64::from(e));
+                        dmin = dmin.min(f64::from(vd.get(j).copied().unwrap_or(f32::INFINITY)));
+                    }
+                }
+                field[i] = weights.cost_2d(dmin, tmin, margin, z_ref);
+            }
+        }
+        let (gc, gr) = terrain
+            .cell_of(goal.0, goal.1)
+            .ok_or_else(|| PlanError::InvalidGoal("goal is outside the workspace".to_string()))?;
+        let g = gr * w + gc;
+        let mut dist = vec![f64::INFINITY; n];
+        progress.start("cost-to-go", n as u64);
+        if field[g].is_finite() {
+            dist[g] = 0.0;
+            let moves: [(isize, isize, f64); 16] = {
+                let s2 = std::f64::consts::SQRT_2;
+                let s5 = 5f64.sqrt();
+                [
+                    (1, 0, 1.0),
+                    (-1, 0, 1.0),
+                    (0, 1, 1.0),
+                    (0, -1, 1.0),
+                    (1, 1, s2),
+                    (1, -1, s2),
+                    (-1, 1, s2),
+                    (-1, -1, s2),
+                    (1, 2, s5),
+                    (2, 1, s5),
+                    (-1, 2, s5),
+                    (-2, 1, s5),
+                    (1, -2, s5),
+                    (2, -1, s5),
+                    (-1, -2, s5),
+                    (-2, -1, s5),
+                ]
+            };
+            let mut heap = BinaryHeap::with_capacity(4 * (w + h));
+            heap.push(Item(0.0, g as u32));
+            let mut settled = 0u64;
+            while let Some(Item(d, i)) = heap.pop() {
+                let i = i as usize;
+                if d > dist[i] {
+                    continue;
+                }
+                settled += 1;
+                if settled % 65_536 == 0 {
+                    progress.advance(65_536);
+                    if progress.is_cancelled() {
+                        progress.finish();
+                        return Err(PlanError::Cancelled);
+                    }
+                }
+                let (c, r) = ((i % w) as isize, (i / w) as isize);
+                let fi = field[i];
+                for &(dc, dr, len) in &moves {
+                    let (cc, rr) = (c + dc, r + dr);
+                    if cc < 0 || rr < 0 || cc >= w as isize || rr >= h as isize {
+                        continue;
+                    }
+                    let j = rr as usize * w + cc as usize;
+                    let fj = field[j];
+                    if !fj.is_finite() {
+                        continue;
+                    }
+                    let nd = d + len * cell * fi.min(fj);
+                    if nd < dist[j] {
+                        dist[j] = nd;
+                        heap.push(Item(nd, j as u32));
+                    }
+                }
+            }
+        }
+        progress.finish();
+        let r = std::f64::consts::FRAC_1_SQRT_2 * cell;
+        Ok(Self {
+            width: w,
+            height: h,
+            cell,
+            dist,
+            goal_allowance: if field[g].is_finite() {
+                field[g] * r
+            } else {
+                0.0
+            },
+            field,
+        })
+    }
+
+    #[inline]
+    fn index(&self, x: f64, y: f64) -> Option<usize> {
+        if !(x >= 0.0 && y >= 0.0) {
+            return None;
+        }
+        let c = (x / self.cell) as usize;
+        let r = (self.height as f64 - y / self.cell).floor();
+        if r < 0.0 || c >= self.width + 1 {
+            return None;
+        }
+        let r = (r as usize).min(self.height - 1);
+        Some(r * self.width + c.min(self.width - 1))
+    }
+
+    /// Admissible lower bound (cost units) of the cost from `(x, y)` to the goal;
+    /// `f64::INFINITY` when unreachable or outside.
+    #[inline]
+    pub fn at(&self, x: f64, y: f64) -> f64 {
+        match self.index(x, y) {
+            Some(i) => {
+                let d = self.dist[i];
+                if d.is_finite() {
+                    (d / KAPPA_16
+                        - self.field[i] * std::f64::consts::FRAC_1_SQRT_2 * self.cell
+                        - self.goal_allowance)
+                        .max(0.0)
+                } else {
+                    f64::INFINITY
+                }
+            }
+            None => f64::INFINITY,
+        }
+    }
+
+    /// True when the cell of `(x, y)` is connected to the goal.
+    pub fn reachable(&self, x: f64, y: f64) -> bool {
+        self.at(x, y).is_finite()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use crate::progress::NoProgress;
+
+    #[test]
+    fn heuristic_never_exceeds_sampled_straight_paths() {
+        let t = Terrain::from_fn(60, 50, 30.0, "hills", |x, y| {
+            200.0 + 80.0 * (x / 170.0).sin() * (y / 230.0).cos() + 0.05 * x
+        })
+        .unwrap();
+        let mask = Grid::from_fn(60, 50, |c, r| c == 30 || r == 10);
+        let vm = ValleyMap::from_mask(&t, mask, Grid::new(60, 50, 0.0), "t");
+        let w = CostWeights::default();
+        let margin = 50.0;
+        let z_ref = t.elevation_range().0 + margin;
+        let goal = (1234.0, 987.0);
+        let h = CostToGo::compute(&t, &vm, &w, margin, z_ref, goal, &mut NoProgress).unwrap();
+        let step = t.cell_size() / 4.0;
+        let mut seed = 11u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..400 {
+            let p = (1.0 + rnd() * 1797.0, 1.0 + rnd() * 1497.0);
+            // Straight path at terrain + margin, costed like the planner.
+            let d = (goal.0 - p.0).hypot(goal.1 - p.1);
+            let n = (d / step).ceil().max(1.0) as usize;
+            let mut cost = 0.0;
+            for k in 1..=n {
+                let t1 = k as f64 / n as f64;
+                let x = p.0 + t1 * (goal.0 - p.0);
+                let y = p.1 + t1 * (goal.1 - p.1);
+                let g = t.elevation_at(x, y).unwrap();
+                cost += w.cost_2d(vm.distance_at(x, y), g, margin, z_ref) * d / n as f64;
+            }
+            assert!(
+                h.at(p.0, p.1) <= cost + 1e-9,
+                "{p:?}: {} > {cost}",
+                h.at(p.0, p.1)
+            );
+        }
+    }
+
+    #[test]
+    fn enclosed_goal_is_unreachable() {
+        let t = Terrain::from_fn(30, 30, 30.0, "ring", |x, y| {
+            let r = (x - 450.0).hypot(y - 450.0);
+            if (150.0..200.0).contains(&r) {
+                f64::NAN
+            } else {
+                100.0
+            }
+        })
+        .unwrap();
+        let vm = ValleyMap::from_mask(&t, Grid::new(30, 30, false), Grid::new(30, 30, 0.0), "none");
+        let h = CostToGo::compute(
+            &t,
+            &vm,
+            &CostWeights::default(),
+            50.0,
+            150.0,
+            (450.0, 450.0),
+            &mut NoProgress,
+        )
+        .unwrap();
+        assert!(h.reachable(460.0, 440.0));
+        assert!(!h.reachable(50.0, 50.0));
+    }
+}

@@ -1,0 +1,156 @@
+//! Hybrid A* valley planner (Dolgov, Thrun, Montemerlo & Diebel 2008, "Practical search
+//! techniques in path planning for autonomous driving"; the paper's Sec. 4).
+//!
+//! A best-first search over continuous 3D states `(x, y, z, ψ)` whose successors are the arc
+//! primitives of [`primitives`] (fixed length, radius ≥ R, whole heading bins, constant pitch).
+//! States are pruned per discretised key `(cell, heading bin, altitude band)`: a key is expanded
+//! at most once (closed set) and a cheaper duplicate replaces the open one (lazy deletion in a
+//! binary heap). Every primitive is checked at ≤ a quarter cell ([`crate::plan::collision`]):
+//! inside the map, not over no-fly cells, altitude ≥ terrain + H_safe (and ≤ the optional
+//! ceiling); `|Δz| ≤ h_max` holds by construction of the pitch set.
+//!
+//! Near the goal an **analytic expansion** ([`dubins`]) connects the node to the goal exactly:
+//! horizontal Dubins path at the turning radius (the six words when a goal heading is given,
+//! the two CS paths to the point otherwise) with a constant climb gradient within the pitch
+//! limits, accepted only when collision-free.
+//!
+//! # Objectives
+//! - [`ObjectiveKind::Default`]: the additive cost of [`CostWeights::element`], integrated at the
+//!   check points, with `h = max(cost-to-go 2D (see [`heuristic`]), w_length · 3D distance)`,
+//!   which is admissible. Goal connections found by analytic expansion are kept as candidates
+//!   and the search stops when the smallest `f = g + ε·h` in the open list reaches the best
+//!   candidate. With `ε = 1` the route is optimal for the search graph (cell-pruned lattice +
+//!   analytic connections); with `ε > 1` its cost is at most `ε ×` that optimum (weighted A*).
+//! - [`ObjectiveKind::Paper`]: Eq. 10–18 literally (see [`paper`]), first connection wins.
+//!
+//! Units: metres, radians inside. Deterministic: no randomness, ties broken by insertion order.
+
+pub mod dubins;
+pub mod heuristic;
+pub mod paper;
+pub mod primitives;
+mod search;
+
+pub use heuristic::CostToGo;
+pub use paper::PaperWeights;
+pub use primitives::Primitives;
+
+use serde::{Deserialize, Serialize};
+
+use crate::plan::{ObjectiveKind, PlanError, Planner, Problem, Route};
+use crate::progress::Progress;
+
+#[allow(unused_imports)] // for intra-doc links
+use crate::plan::CostWeights;
+
+/// Hybrid A* parameters. `Default` gives the values used by the CLI and benchmarks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HybridAStar {
+    /// Heading bins in a full circle (N).
+    pub heading_bins: usize,
+    /// Largest turn of one primitive in heading bins (ψ_max / 2 of Eq. 20); further limited
+    /// by the turning radius.
+    pub max_turn_bins: usize,
+    /// Number of pitch angles (odd; Eq. 22), level included.
+    pub pitch_steps: usize,
+    /// Primitive length (m); `None` = max(1.5 cells, R · bin).
+    pub step_m: Option<f64>,
+    /// Altitude band of the closed-set key (m).
+    pub altitude_band_m: f64,
+    /// Heuristic inflation ε ≥ 1 (default objective only).
+    pub epsilon: f64,
+    /// Horizontal distance to the goal (m) within which analytic expansion is tried;
+    /// `None` = max(8 R, 8 steps).
+    pub analytic_range_m: Option<f64>,
+    /// Try the analytic expansion every this many in-range expansions (always within three
+    /// steps of the goal).
+    pub analytic_interval: usize,
+    /// Weights of the paper objective.
+    pub paper: PaperWeights,
+}
+
+impl Default for HybridAStar {
+    fn default() -> Self {
+        Self {
+            heading_bins: 16,
+            max_turn_bins: 2,
+            pitch_steps: 5,
+            step_m: None,
+            altitude_band_m: 20.0,
+            epsilon: 1.0,
+            analytic_range_m: None,
+            analytic_interval: 4,
+            paper: PaperWeights::default(),
+        }
+    }
+}
+
+impl HybridAStar {
+    /// Checks the parameter ranges.
+    pub fn validate(&self) -> Result<(), PlanError> {
+        let bad = |s: String| Err(PlanError::InvalidParameter(s));
+        if !(self.altitude_band_m.is_finite() && self.altitude_band_m > 0.0) {
+            return bad(format!(
+                "altitude_band_m must be > 0, got {}",
+                self.altitude_band_m
+            ));
+        }
+        if !(self.epsilon.is_finite() && self.epsilon >= 1.0) {
+            return bad(format!("epsilon must be >= 1, got {}", self.epsilon));
+        }
+        if let Some(r) = self.analytic_range_m {
+            if !(r.is_finite() && r > 0.0) {
+                return bad(format!("analytic_range_m must be > 0, got {r}"));
+            }
+        }
+        if self.analytic_interval == 0 {
+            return bad("analytic_interval must be >= 1".into());
+        }
+        if self.max_turn_bins == 0 {
+            return bad("max_turn_bins must be >= 1".into());
+        }
+        self.paper.validate().map_err(PlanError::InvalidParameter)
+    }
+
+    /// The admissible heuristic value at the start of `problem` (default objective), computed
+    /// the way the planner does: for tests and reports.
+    pub fn start_heuristic(&self, problem: &Problem<'_>) -> Result<f64, PlanError> {
+        let ctx = search::Ctx::new(self, problem, &mut crate::progress::NoProgress)?;
+        let (x, y, z) = ctx.start;
+        Ok(ctx.heuristic(x, y, z))
+    }
+}
+
+impl Planner for HybridAStar {
+    fn name(&self) -> &'static str {
+        "hybrid-astar"
+    }
+
+    fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
+        self.validate()?;
+        let t0 = std::time::Instant::now();
+        let ctx = search::Ctx::new(self, problem, progress)?;
+        let pre = t0.elapsed().as_secs_f64();
+        let mut route = ctx.search(progress, problem.objective == ObjectiveKind::Paper)?;
+        route.stats.preprocess_time_s = pre;
+        Ok(route)
+    }
+}
+
+/// Recomputes the default objective of a route from its samples (each chord charged with the
+/// field at its end point, as the planner does). Arcs are measured by chords, so the result is
+/// slightly below the planner's own [`crate::plan::SearchStats::cost`] on turns.
+pub fn route_cost(route: &Route, problem: &Problem<'_>) -> f64 {
+    let z_ref = problem.terrain.elevation_range().0 + problem.aircraft.safety_margin_m;
+    route
+        .samples
+        .windows(2)
+        .map(|w| {
+            let ds = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
+            let dz = w[1].z - w[0].z;
+            let dv = problem.valleys.distance_at(w[1].x, w[1].y);
+            problem.weights.element(ds, dz, dv, w[1].z, z_ref)
+        })
+        .sum()
+}

@@ -1,0 +1,693 @@
+//! The search loop of [`super::HybridAStar`]: open list, closed set, expansion, analytic
+//! expansion and route assembly. See the module docs of [`super`] for the method.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+use std::hash::{BuildHasherDefault, Hasher};
+use std::time::Instant;
+
+use super::dubins::{self, DubinsPath, Pose};
+use super::heuristic::CostToGo;
+use super::primitives::{Primitives, world};
+use super::{HybridAStar, PaperWeights};
+use crate::plan::collision::{Clearance, check_spacing};
+use crate::plan::{
+    CostWeights, PlanError, Problem, Route, RouteSample, SearchStats, resolve_endpoint,
+};
+use crate::progress::Progress;
+use crate::terrain::Terrain;
+use crate::valley::ValleyMap;
+
+/// A multiply-rotate hasher for the u64 state keys (the keys are already well mixed integers).
+#[derive(Default, Clone, Copy)]
+struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, k: u64) {
+        self.0 = (self.0.rotate_left(5) ^ k).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+type KeyMap<V> = HashMap<u64, V, BuildHasherDefault<KeyHasher>>;
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    x: f64,
+    y: f64,
+    z: f64,
+    psi: f64,
+    /// Cost so far (default objective) or 3D length so far (paper G).
+    g: f64,
+    parent: u32,
+    turn: u8,
+    pitch: u8,
+    /// Paper mode: sums over the route points so far.
+    sum_dev: f64,
+    sum_alt: f64,
+    count: u32,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    cost: f64,
+    node: u32,
+    closed: bool,
+}
+
+#[derive(Copy, Clone, PartialEq)]
+struct Open {
+    f: f64,
+    h: f64,
+    node: u32,
+}
+impl Eq for Open {}
+impl Ord for Open {
+    fn cmp(&self, o: &Self) -> Ordering {
+        // Min-heap on f, then on h (deeper first), then on insertion order.
+        o.f.total_cmp(&self.f)
+            .then_with(|| o.h.total_cmp(&self.h))
+            .then_with(|| o.node.cmp(&self.node))
+    }
+}
+impl PartialOrd for Open {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+
+/// A collision-free connection from a node to the goal.
+#[derive(Debug, Clone, Copy)]
+struct Analytic {
+    path: DubinsPath,
+    z0: f64,
+    grad: f64,
+    cost: f64,
+    len3d: f64,
+}
+
+const NO_PARENT: u32 = u32::MAX;
+
+/// Everything fixed for one problem: limits, primitives, heuristic.
+pub(super) struct Ctx<'a> {
+    params: &'a HybridAStar,
+    terrain: &'a Terrain,
+    valleys: &'a ValleyMap,
+    weights: CostWeights,
+    paper: PaperWeights,
+    clearance: Clearance,
+    prims: Primitives,
+    ctg: CostToGo,
+    pub(super) start: (f64, f64, f64),
+    start_heading: Option<f64>,
+    goal: (f64, f64, f64),
+    goal_heading: Option<f64>,
+    radius: f64,
+    max_climb: f64,
+    max_dive: f64,
+    h_max: f64,
+    z_ref: f64,
+    z_lo: f64,
+    bands: u64,
+    spacing: f64,
+    epsilon: f64,
+    analytic_range: f64,
+    budget: crate::plan::Budget,
+}
+
+impl<'a> Ctx<'a> {
+    pub(super) fn new(
+        params: &'a HybridAStar,
+        problem: &Problem<'a>,
+        progress: &mut dyn Progress,
+    ) -> Result<Self, PlanError> {
+        params.validate()?;
+        let a = &problem.aircraft;
+        a.validate()
+            .map_err(|e| PlanError::InvalidParameter(e.to_string()))?;
+        problem
+            .weights
+            .validate()
+            .map_err(PlanError::InvalidParameter)?;
+        let b = problem.budget;
+        if !(b.max_time_s > 0.0) || b.max_expansions == 0 {
+            return Err(PlanError::InvalidParameter(format!(
+                "budget must allow some work: {} expansions, {} s",
+                b.max_expansions, b.max_time_s
+            )));
+        }
+        let terrain = problem.terrain;
+        let start = resolve_endpoint(terrain, a, &problem.start, "start")
+            .map_err(PlanError::InvalidStart)?;
+        let goal =
+            resolve_endpoint(terrain, a, &problem.goal, "goal").map_err(PlanError::InvalidGoal)?;
+        let clearance = Clearance::of(a);
+        for (p, what) in [(start, "start"), (goal, "goal")] {
+            let g = terrain.elevation_at(p.0, p.1).unwrap_or(f64::NAN);
+            if let Some(c) = a.max_agl_m {
+                if p.2 > g + c + 1e-6 {
+                    let msg = format!(
+                        "{what} altitude {:.1} m is above the ceiling of {c:.0} m above terrain {g:.1} m",
+                        p.2
+                    );
+                    return Err(if what == "start" {
+                        PlanError::InvalidStart(msg)
+                    } else {
+                        PlanError::InvalidGoal(msg)
+                    });
+                }
+            }
+        }
+        for h in [problem.start.heading, problem.goal.heading]
+            .into_iter()
+            .flatten()
+        {
+            if !h.is_finite() {
+                return Err(PlanError::InvalidParameter(format!(
+                    "heading must be finite, got {h}"
+                )));
+            }
+        }
+        let cell = terrain.cell_size();
+        let prims = Primitives::new(
+            cell,
+            a,
+            params.heading_bins,
+            params.max_turn_bins,
+            params.pitch_steps,
+            params.step_m,
+        )?;
+        let (lo, hi) = terrain.elevation_range();
+        let margin = a.safety_margin_m;
+        let z_ref = lo + margin;
+        let ctg = CostToGo::compute(
+            terrain,
+            problem.valleys,
+            &problem.weights,
+            margin,
+            z_ref,
+            (goal.0, goal.1),
+            progress,
+        )?;
+        if !ctg.reachable(start.0, start.1) {
+            return Err(PlanError::NoRoute(
+                "the goal is not connected to the start through flyable cells (2D cost-to-go is infinite)"
+                    .into(),
+            ));
+        }
+        let spacing = check_spacing(terrain);
+        let radius = a.turn_radius_m();
+        // Chord angles of sampled arcs exceed the arc's flight-path angle by the factor
+        // 1/sinc(δ/2); shrink the analytic climb limits so the checker's chord angles hold.
+        let delta = spacing / radius;
+        let sinc = (delta / 2.0).sin() / (delta / 2.0);
+        let z_top = hi.max(start.2).max(goal.2) + margin;
+        Ok(Self {
+            params,
+            terrain,
+            valleys: problem.valleys,
+            weights: problem.weights,
+            paper: params.paper,
+            clearance,
+            analytic_range: params
+                .analytic_range_m
+                .unwrap_or((8.0 * radius).max(8.0 * prims.step_m)),
+            prims,
+            ctg,
+            start,
+            start_heading: problem.start.heading,
+            goal,
+            goal_heading: problem.goal.heading,
+            radius,
+            max_climb: (a.max_climb_rad().tan() * sinc).atan(),
+            max_dive: (a.max_dive_rad().tan() * sinc).atan(),
+            h_max: a.max_altitude_step_m,
+            z_ref,
+            z_lo: lo,
+            bands: ((z_top - lo) / params.altitude_band_m).ceil() as u64 + 1,
+            spacing,
+            epsilon: params.epsilon,
+            budget: problem.budget,
+        })
+    }
+
+    /// Admissible heuristic of the default objective at a point.
+    #[inline]
+    pub(super) fn heuristic(&self, x: f64, y: f64, z: f64) -> f64 {
+        let (gx, gy, gz) = self.goal;
+        let d3 = ((gx - x).powi(2) + (gy - y).powi(2) + (gz - z).powi(2)).sqrt();
+        self.ctg.at(x, y).max(self.weights.w_length * d3)
+    }
+
+    #[inline]
+    fn key(&self, x: f64, y: f64, z: f64, psi: f64) -> u64 {
+        let w = self.terrain.width() as u64;
+        let (c, r) = self.terrain.cell_of(x, y).unwrap_or((0, 0));
+        let n = self.prims.heading_bins as u64;
+        let hb = ((dubins::wrap_tau(psi) / self.prims.bin_rad).round() as u64) % n;
+        let band = (((z - self.z_lo) / self.params.altitude_band_m)
+            .floor()
+            .max(0.0) as u64)
+            .min(self.bands - 1);
+        ((r as u64 * w + c as u64) * n + hb) * self.bands + band
+    }
+
+    fn paper_h(&self, x: f64, y: f64, z: f64, psi: f64, dz: f64, node: &Node) -> f64 {
+        let (gx, gy, gz) = self.goal;
+        let remaining = ((gx - x).powi(2) + (gy - y).powi(2) + (gz - z).powi(2)).sqrt();
+        let valley = self
+            .paper
+            .is_valley_point(self.terrain, self.valleys, x, y, z, psi);
+        let n = f64::from(node.count);
+        self.paper
+            .h(node.sum_dev / n, node.sum_alt / n, remaining, dz, valley)
+    }
+
+    /// Tries to connect `n` to the goal; `None` when every candidate collides or is too steep.
+    fn analytic(&self, n: &Node) -> Option<Analytic> {
+        let start = Pose {
+            x: n.x,
+            y: n.y,
+            heading: n.psi,
+        };
+        let (gx, gy, gz) = self.goal;
+        let cands = match self.goal_heading {
+            Some(h) => dubins::words(
+                start,
+                Pose {
+                    x: gx,
+                    y: gy,
+                    heading: h,
+                },
+                self.radius,
+            ),
+            None => dubins::to_point(start, gx, gy, self.radius),
+        };
+        'cand: for path in cands {
+            let len = path.length();
+            let Some(grad) = dubins::climb_gradient(len, gz - n.z, self.max_climb, self.max_dive)
+            else {
+                continue;
+            };
+            let k = ((len / self.spacing).ceil() as usize).max(1);
+            let ds = len / k as f64;
+            let dz = ds * grad;
+            let mut cost = 0.0;
+            // End first (cheapest rejection), then the rest in order.
+            if self
+                .clearance
+                .check_point(self.terrain, gx, gy, gz)
+                .is_err()
+            {
+                return None;
+            }
+            for i in 1..=k {
+                let p = path.sample(ds * i as f64);
+                let z = n.z + grad * ds * i as f64;
+                if self
+                    .clearance
+                    .check_point(self.terrain, p.x, p.y, z)
+                    .is_err()
+                {
+                    continue 'cand;
+                }
+                let dv = self.valleys.distance_at(p.x, p.y);
+                cost += self.weights.element(ds, dz, dv, z, self.z_ref);
+            }
+            return Some(Analytic {
+                path,
+                z0: n.z,
+                grad,
+                cost,
+                len3d: len * (1.0 + grad * grad).sqrt(),
+            });
+        }
+        None
+    }
+
+    pub(super) fn search(
+        &self,
+        progress: &mut dyn Progress,
+        paper_mode: bool,
+    ) -> Result<Route, PlanError> {
+        let t0 = Instant::now();
+        let mut nodes: Vec<Node> = Vec::with_capacity(1 << 14);
+        let mut map: KeyMap<Slot> = KeyMap::default();
+        let mut open: BinaryHeap<Open> = BinaryHeap::with_capacity(1 << 14);
+        let (sx, sy, sz) = self.start;
+        let headings: Vec<f64> = match self.start_heading {
+            Some(h) => vec![dubins::wrap_tau(h)],
+            None => (0..self.prims.heading_bins)
+                .map(|k| k as f64 * self.prims.bin_rad)
+                .collect(),
+        };
+        let dev0 = self.valleys.distance_at(sx, sy);
+        for psi in headings {
+            let node = Node {
+                x: sx,
+                y: sy,
+                z: sz,
+                psi,
+                g: 0.0,
+                parent: NO_PARENT,
+                turn: 0,
+                pitch: 0,
+                sum_dev: dev0,
+                sum_alt: sz,
+                count: 1,
+            };
+            let h = if paper_mode {
+                self.paper_h(sx, sy, sz, psi, 0.0, &node)
+            } else {
+                self.heuristic(sx, sy, sz)
+            };
+            let f = if paper_mode { h } else { self.epsilon * h };
+            let idx = nodes.len() as u32;
+            nodes.push(node);
+            map.insert(
+                self.key(sx, sy, sz, psi),
+                Slot {
+                    cost: if paper_mode { f } else { 0.0 },
+                    node: idx,
+                    closed: false,
+                },
+            );
+            open.push(Open { f, h, node: idx });
+        }
+        progress.start("hybrid A* search", 0);
+        let mut expanded = 0usize;
+        let mut generated = 0usize;
+        let mut best: Option<(f64, u32, Analytic)> = None;
+        let mut since_try = self.params.analytic_interval;
+        let n_s = self.prims.turns[0].samples.len();
+        let mut xs = vec![0.0; n_s];
+        let mut ys = vec![0.0; n_s];
+        let mut gs = vec![0.0; n_s];
+        let mut dv = vec![0.0; n_s];
+        let margin = self.clearance.margin_m;
+        let ceiling = self.clearance.ceiling_agl_m.unwrap_or(f64::INFINITY);
+        let step = self.prims.step_m;
+        let ds = step / n_s as f64;
+        let exhausted = |expanded: usize, detail: String| PlanError::BudgetExhausted {
+            expanded,
+            elapsed_s: t0.elapsed().as_secs_f64(),
+            detail,
+        };
+        while let Some(top) = open.pop() {
+            if let Some((c, _, _)) = &best {
+                if !paper_mode && *c <= top.f {
+                    break;
+                }
+            }
+            let node = nodes[top.node as usize];
+            let key = self.key(node.x, node.y, node.z, node.psi);
+            match map.get_mut(&key) {
+                Some(s) if s.node == top.node && !s.closed => s.closed = true,
+                _ => continue,
+            }
+            expanded += 1;
+            if expanded % 256 == 0 {
+                progress.advance(256);
+                if progress.is_cancelled() {
+                    progress.finish();
+                    return Err(PlanError::Cancelled);
+                }
+                if t0.elapsed().as_secs_f64() > self.budget.max_time_s {
+                    progress.finish();
+                    return Err(exhausted(
+                        expanded,
+                        format!(
+                            "time budget of {} s (raise it, or use epsilon > 1)",
+                            self.budget.max_time_s
+                        ),
+                    ));
+                }
+            }
+            if expanded > self.budget.max_expansions {
+                progress.finish();
+                return Err(exhausted(
+                    expanded - 1,
+                    format!("expansion budget of {}", self.budget.max_expansions),
+                ));
+            }
+            // Analytic expansion toward the goal.
+            let d2 = (self.goal.0 - node.x).hypot(self.goal.1 - node.y);
+            if d2 <= self.analytic_range {
+                since_try += 1;
+                let promising = !paper_mode
+                    && best
+                        .as_ref()
+                        .is_none_or(|(c, _, _)| node.g + self.weights.w_length * d2 < *c);
+                if (since_try >= self.params.analytic_interval || d2 <= 3.0 * step)
+                    && (paper_mode || promising)
+                {
+                    since_try = 0;
+                    if let Some(a) = self.analytic(&node) {
+                        let total = node.g + if paper_mode { a.len3d } else { a.cost };
+                        if best.as_ref().is_none_or(|(c, _, _)| total < *c) {
+                            best = Some((total, top.node, a));
+                        }
+                        if paper_mode {
+                            break;
+                        }
+                    }
+                }
+            }
+            // Successors.
+            let (sp, cp) = node.psi.sin_cos();
+            'turn: for (ti, turn) in self.prims.turns.iter().enumerate() {
+                for (k, l) in turn.samples.iter().enumerate() {
+                    let (x, y) = world(node.x, node.y, sp, cp, l);
+                    if !self.terrain.contains(x, y) {
+                        continue 'turn;
+                    }
+                    xs[k] = x;
+                    ys[k] = y;
+                }
+                // End point first: most rejections happen there.
+                let last = n_s - 1;
+                let top_z =
+                    node.z + step * self.prims.pitches.iter().map(|p| p.tan).fold(0.0, f64::max);
+                match self.terrain.elevation_at(xs[last], ys[last]) {
+                    Some(g) if top_z + 1e-6 >= g + margin => gs[last] = g,
+                    _ => continue 'turn,
+                }
+                for k in 0..last {
+                    match self.terrain.elevation_at(xs[k], ys[k]) {
+                        Some(g) => gs[k] = g,
+                        None => continue 'turn,
+                    }
+                }
+                let mut have_dv = false;
+                let psi_end = node.psi + turn.dpsi;
+                'pitch: for (pi, p) in self.prims.pitches.iter().enumerate() {
+                    let z_end = node.z + step * p.tan;
+                    if z_end + 1e-6 < gs[last] + margin || z_end - 1e-6 > gs[last] + ceiling {
+                        continue;
+                    }
+                    for k in 0..last {
+                        let z = node.z + turn.samples[k].u * p.tan;
+                        if z + 1e-6 < gs[k] + margin || z - 1e-6 > gs[k] + ceiling {
+                            continue 'pitch;
+                        }
+                    }
+                    generated += 1;
+                    if !have_dv {
+                        for k in 0..n_s {
+                            dv[k] = self.valleys.distance_at(xs[k], ys[k]);
+                        }
+                        have_dv = true;
+                    }
+                    let (x, y) = (xs[last], ys[last]);
+                    let dz = ds * p.tan;
+                    let (g_new, f_new, h_new, child);
+                    if paper_mode {
+                        let c = Node {
+                            x,
+                            y,
+                            z: z_end,
+                            psi: dubins::wrap_tau(psi_end),
+                            g: node.g + step * (1.0 + p.tan * p.tan).sqrt(),
+                            parent: top.node,
+                            turn: ti as u8,
+                            pitch: pi as u8,
+                            sum_dev: node.sum_dev + dv[last],
+                            sum_alt: node.sum_alt + z_end,
+                            count: node.count + 1,
+                        };
+                        let h = self.paper_h(x, y, z_end, c.psi, step * p.tan, &c);
+                        g_new = c.g + h;
+                        f_new = g_new;
+                        h_new = h;
+                        child = c;
+                    } else {
+                        let mut cost = 0.0;
+                        for k in 0..n_s {
+                            let z = node.z + turn.samples[k].u * p.tan;
+                            cost += self.weights.element(ds, dz, dv[k], z, self.z_ref);
+                        }
+                        let h = self.heuristic(x, y, z_end);
+                        if !h.is_finite() {
+                            continue;
+                        }
+                        g_new = node.g + cost;
+                        f_new = g_new + self.epsilon * h;
+                        h_new = h;
+                        child = Node {
+                            x,
+                            y,
+                            z: z_end,
+                            psi: dubins::wrap_tau(psi_end),
+                            g: g_new,
+                            parent: top.node,
+                            turn: ti as u8,
+                            pitch: pi as u8,
+                            sum_dev: 0.0,
+                            sum_alt: 0.0,
+                            count: 0,
+                        };
+                    }
+                    let key = self.key(x, y, z_end, child.psi);
+                    let idx = nodes.len() as u32;
+                    match map.get_mut(&key) {
+                        Some(s) if s.closed || s.cost <= g_new => continue,
+                        Some(s) => {
+                            s.cost = g_new;
+                            s.node = idx;
+                        }
+                        None => {
+                            map.insert(
+                                key,
+                                Slot {
+                                    cost: g_new,
+                                    node: idx,
+                                    closed: false,
+                                },
+                            );
+                        }
+                    }
+                    nodes.push(child);
+                    open.push(Open {
+                        f: f_new,
+                        h: h_new,
+                        node: idx,
+                    });
+                }
+            }
+        }
+        progress.finish();
+        let Some((cost, last, analytic)) = best else {
+            return Err(PlanError::NoRoute(format!(
+                "search space exhausted after {expanded} expansions without a flyable connection to the goal"
+            )));
+        };
+        let mut route = self.assemble(&nodes, last, &analytic);
+        route.stats = SearchStats {
+            expanded,
+            generated,
+            plan_time_s: t0.elapsed().as_secs_f64(),
+            preprocess_time_s: 0.0,
+            cost,
+        };
+        Ok(route)
+    }
+
+    fn sample(&self, x: f64, y: f64, z: f64, heading: f64, pitch: f64, s: f64) -> RouteSample {
+        let terrain = self.terrain.elevation_at(x, y).unwrap_or(f64::NAN);
+        RouteSample {
+            x,
+            y,
+            z,
+            heading: dubins::wrap_tau(heading),
+            pitch,
+            terrain,
+            agl: z - terrain,
+            s,
+        }
+    }
+
+    fn assemble(&self, nodes: &[Node], last: u32, a: &Analytic) -> Route {
+        let mut chain = Vec::new();
+        let mut i = last;
+        while i != NO_PARENT {
+            chain.push(i);
+            i = nodes[i as usize].parent;
+        }
+        chain.reverse();
+        let first = nodes[chain[0] as usize];
+        let mut samples = vec![self.sample(first.x, first.y, first.z, first.psi, 0.0, 0.0)];
+        let mut waypoints = vec![[first.x, first.y, first.z]];
+        let mut s_acc = 0.0;
+        for w in chain.windows(2) {
+            let p = nodes[w[0] as usize];
+            let c = nodes[w[1] as usize];
+            let turn = &self.prims.turns[c.turn as usize];
+            let pitch = self.prims.pitches[c.pitch as usize];
+            let (sp, cp) = p.psi.sin_cos();
+            for l in &turn.samples {
+                let (x, y) = world(p.x, p.y, sp, cp, l);
+                samples.push(self.sample(
+                    x,
+                    y,
+                    p.z + l.u * pitch.tan,
+                    p.psi + l.dpsi,
+                    pitch.theta,
+                    s_acc + l.u,
+                ));
+            }
+            // The last sample is the node itself (exactly, up to rounding).
+            if let Some(last) = samples.last_mut() {
+                last.x = c.x;
+                last.y = c.y;
+                last.z = c.z;
+            }
+            s_acc += self.prims.step_m;
+            waypoints.push([c.x, c.y, c.z]);
+        }
+        // Analytic connection: samples at the check spacing, waypoints so that each altitude
+        // step is at most h_max and no leg is longer than a primitive.
+        let len = a.path.length();
+        let k = ((len / self.spacing).ceil() as usize).max(1);
+        let ds = len / k as f64;
+        let pitch = a.grad.atan();
+        let wp_every = if a.grad.abs() > 1e-12 {
+            self.prims.step_m.min(self.h_max / a.grad.abs())
+        } else {
+            self.prims.step_m
+        };
+        let mut last_wp = 0.0;
+        for i in 1..=k {
+            let u = ds * i as f64;
+            let p = a.path.sample(u);
+            let z = a.z0 + a.grad * u;
+            samples.push(self.sample(p.x, p.y, z, p.heading, pitch, s_acc + u));
+            // A waypoint on this sample when the next one would be too far from the last.
+            if i < k && u + ds - last_wp > wp_every + 1e-9 {
+                waypoints.push([p.x, p.y, z]);
+                last_wp = u;
+            }
+        }
+        let (gx, gy, gz) = self.goal;
+        if let Some(l) = samples.last_mut() {
+            l.x = gx;
+            l.y = gy;
+            l.z = gz;
+        }
+        if len > 1e-9 {
+            waypoints.push([gx, gy, gz]);
+        }
+        Route {
+            planner: "hybrid-astar".into(),
+            samples,
+            waypoints,
+            stats: SearchStats::default(),
+        }
+    }
+}
