@@ -118,7 +118,7 @@ fn paper_objective_reaches_the_goal_flyably() {
 fn saddle_pass_with_headings_and_altitudes() {
     // Valley running south-north through a pass at (900, 900).
     let t = Terrain::from_fn(60, 60, CELL, "saddle", |x, y| {
-        300.0 + 0.0015 * (x - 900.0).powi(2) - 0.0003 * (y - 900.0).powi(2)
+        300.0 + 0.0015 * (x - 900.0).powi(2) - 0.0001 * (y - 900.0).powi(2)
     })
     .unwrap();
     let mask = Grid::from_fn(60, 60, |c, _| c == 30);

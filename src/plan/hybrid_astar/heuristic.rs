@@ -33,8 +33,12 @@
 //! `w_length ×` the 3D Euclidean distance, itself a lower bound of the length term.
 //!
 //! No-fly (`NaN`) cells are impassable. Every flyable point lies in a valid cell and a continuous
-//! flight moves between 4-adjacent valid cells, so the 16-connected graph is at least as
-//! connected as reality: an infinite `D` proves the goal unreachable.
+//! flight moves between 4-adjacent valid cells (a bilinear sample next to a no-fly cell is
+//! itself no-fly), so a diagonal move needs one valid side cell and a knight move both cells its
+//! line crosses. The 4-connected moves are always present, so the graph is at least as
+//! connected as reality: an infinite `D` proves the goal unreachable. (The knight rule can make
+//! `D` slightly pessimistic right next to no-fly cells, where the continuous path squeezes past a
+//! corner; this is the one place the bound is not strict.)
 
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
@@ -172,6 +176,18 @@ impl CostToGo {
                     let j = rr as usize * w + cc as usize;
                     let fj = field[j];
                     if !fj.is_finite() {
+                        continue;
+                    }
+                    // A flight cannot cut between no-fly cells: a diagonal needs one valid side
+                    // cell, a knight move both cells its line crosses.
+                    let side = |a: isize, b: isize| field[b as usize * w + a as usize].is_finite();
+                    let ok = match (dc.abs(), dr.abs()) {
+                        (1, 1) => side(c + dc, r) || side(c, r + dr),
+                        (2, 1) => side(c + dc / 2, r) && side(c + dc / 2, r + dr),
+                        (1, 2) => side(c, r + dr / 2) && side(c + dc, r + dr / 2),
+                        _ => true,
+                    };
+                    if !ok {
                         continue;
                     }
                     let nd = d + len * cell * fi.min(fj);
