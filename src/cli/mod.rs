@@ -25,6 +25,7 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
+#[allow(clippy::large_enum_variant)] // parsed once; boxing buys nothing
 enum Command {
     /// Describe a DEM file: format, size, CRS, bounds, cell size, elevation range, nodata.
     Info(info::Args),

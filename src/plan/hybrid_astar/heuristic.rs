@@ -221,7 +221,7 @@ impl CostToGo {
         }
         let c = (x / self.cell) as usize;
         let r = (self.height as f64 - y / self.cell).floor();
-        if r < 0.0 || c >= self.width + 1 {
+        if r < 0.0 || c > self.width {
             return None;
         }
         let r = (r as usize).min(self.height - 1);

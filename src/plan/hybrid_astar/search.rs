@@ -137,7 +137,7 @@ impl<'a> Ctx<'a> {
             .validate()
             .map_err(PlanError::InvalidParameter)?;
         let b = problem.budget;
-        if !(b.max_time_s > 0.0) || b.max_expansions == 0 {
+        if b.max_time_s.is_nan() || b.max_time_s <= 0.0 || b.max_expansions == 0 {
             return Err(PlanError::InvalidParameter(format!(
                 "budget must allow some work: {} expansions, {} s",
                 b.max_expansions, b.max_time_s
@@ -492,16 +492,16 @@ impl<'a> Ctx<'a> {
                     if z_end + 1e-6 < gs[last] + margin || z_end - 1e-6 > gs[last] + ceiling {
                         continue;
                     }
-                    for k in 0..last {
-                        let z = node.z + turn.samples[k].u * p.tan;
-                        if z + 1e-6 < gs[k] + margin || z - 1e-6 > gs[k] + ceiling {
+                    for (l, &g) in turn.samples[..last].iter().zip(&gs[..last]) {
+                        let z = node.z + l.u * p.tan;
+                        if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling {
                             continue 'pitch;
                         }
                     }
                     generated += 1;
                     if !have_dv {
-                        for k in 0..n_s {
-                            dv[k] = self.valleys.distance_at(xs[k], ys[k]);
+                        for ((d, &x), &y) in dv.iter_mut().zip(&xs).zip(&ys) {
+                            *d = self.valleys.distance_at(x, y);
                         }
                         have_dv = true;
                     }
@@ -529,9 +529,9 @@ impl<'a> Ctx<'a> {
                         child = c;
                     } else {
                         let mut cost = 0.0;
-                        for k in 0..n_s {
-                            let z = node.z + turn.samples[k].u * p.tan;
-                            cost += self.weights.element(ds, dz, dv[k], z, self.z_ref);
+                        for (l, &d) in turn.samples.iter().zip(&dv) {
+                            let z = node.z + l.u * p.tan;
+                            cost += self.weights.element(ds, dz, d, z, self.z_ref);
                         }
                         let h = self.heuristic(x, y, z_end);
                         if !h.is_finite() {
