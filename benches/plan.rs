@@ -88,7 +88,25 @@ fn case(c: &mut Criterion, name: &str, t: &Terrain, vm: &ValleyMap, a: (f64, f64
         budget: Budget::default(),
         seed: 0,
     };
-    let planner = HybridAStar::default();
+    // THALWEG_BENCH_ONLY=name1,name2 limits the cases (for quick experiments).
+    if let Ok(only) = std::env::var("THALWEG_BENCH_ONLY") {
+        if !only.split(',').any(|o| o == name) {
+            return;
+        }
+    }
+    let mut planner = HybridAStar::default();
+    if let Some(e) = std::env::var("THALWEG_EPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        planner.epsilon = e;
+    }
+    if let Some(b) = std::env::var("THALWEG_BAND")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        planner.altitude_band_m = b;
+    }
     let mut search_s = Vec::new();
     let mut pre_s = Vec::new();
     for _ in 0..5 {

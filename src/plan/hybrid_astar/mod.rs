@@ -58,7 +58,10 @@ pub struct HybridAStar {
     pub step_m: Option<f64>,
     /// Altitude band of the closed-set key (m).
     pub altitude_band_m: f64,
-    /// Heuristic inflation ε ≥ 1 (default objective only).
+    /// Heuristic inflation ε ≥ 1 (default objective only): route cost ≤ ε × the optimum of the
+    /// search graph. Default 1.8: on real 90 m tiles ε = 1 explores millions of
+    /// (cell, heading, altitude) states for a 45 km route, ε = 1.5–1.8 a few thousand (see
+    /// `benches/plan.rs`); larger values turn greedy and get slower again in rugged terrain.
     pub epsilon: f64,
     /// Horizontal distance to the goal (m) within which analytic expansion is tried;
     /// `None` = max(8 R, 8 steps).
@@ -78,7 +81,7 @@ impl Default for HybridAStar {
             pitch_steps: 5,
             step_m: None,
             altitude_band_m: 20.0,
-            epsilon: 1.0,
+            epsilon: 1.8,
             analytic_range_m: None,
             analytic_interval: 4,
             paper: PaperWeights::default(),
