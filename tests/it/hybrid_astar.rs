@@ -322,3 +322,59 @@ proptest! {
         }
     }
 }
+
+/// The obstruction-test valley mask also used by the CLI's interim `build_valleys`.
+fn obstruction_valleys(t: &Terrain) -> ValleyMap {
+    let e = t.elevation();
+    let (w, h) = (e.width() as isize, e.height() as isize);
+    let k = 3isize;
+    let rise = 0.1 * k as f64 * t.cell_size();
+    let mask = Grid::from_fn(e.width(), e.height(), |c, r| {
+        let (c, r) = (c as isize, r as isize);
+        let z = f64::from(*e.at(c as usize, r as usize));
+        let at = |dc: isize, dr: isize| {
+            let (cc, rr) = (c + dc, r + dr);
+            (cc >= 0 && rr >= 0 && cc < w && rr < h)
+                .then(|| f64::from(*e.at(cc as usize, rr as usize)))
+                .filter(|v| v.is_finite())
+        };
+        z.is_finite()
+            && [(1, 0), (0, 1), (1, 1), (1, -1)].iter().any(|&(dc, dr)| {
+                matches!((at(dc * k, dr * k), at(-dc * k, -dr * k)),
+                    (Some(a), Some(b)) if a >= z + rise && b >= z + rise)
+            })
+    });
+    ValleyMap::from_mask(
+        t,
+        mask,
+        Grid::new(e.width(), e.height(), 0.0),
+        "obstruction-4",
+    )
+}
+
+#[test]
+fn andes_window_route_is_flyable_and_closer_to_valleys_than_the_straight_line() {
+    let Some(path) = crate::it::common::dem("S33W070.hgt") else {
+        return;
+    };
+    let dem = thalweg::dem::open(&path).unwrap();
+    // A 300 x 200 window treated as a 90 m metric grid (reprojection is another change).
+    let g = Grid::from_fn(300, 200, |c, r| *dem.elevation.at(400 + c, 400 + r));
+    let crs = thalweg::grid::Crs::utm(19, false).unwrap();
+    let t = Terrain::from_grid(g, 90.0, 400_000.0, 6_300_000.0, crs, "andes").unwrap();
+    let vm = obstruction_valleys(&t);
+    let (w, h) = t.extent();
+    let snap = |x: f64, y: f64| vm.nearest(x, y).map(|(p, _)| (p[0], p[1])).unwrap();
+    let s = snap(0.2 * w, 0.5 * h);
+    let g = snap(0.8 * w, 0.5 * h);
+    let p = problem(&t, &vm, Endpoint::at(s.0, s.1), Endpoint::at(g.0, g.1));
+    let route = HybridAStar::default().plan(&p, &mut NoProgress).unwrap();
+    assert_flyable(&route, &t, &p.aircraft);
+    let m = metrics::evaluate(&route, &t, &vm, &p.aircraft);
+    let straight = straight_line_deviation(&vm, s, g);
+    assert!(
+        m.valley_deviation_m < 0.7 * straight,
+        "route {} vs straight {straight}",
+        m.valley_deviation_m
+    );
+}
