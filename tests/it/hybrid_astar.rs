@@ -378,3 +378,24 @@ fn andes_window_route_is_flyable_and_closer_to_valleys_than_the_straight_line() 
         m.valley_deviation_m
     );
 }
+
+#[test]
+fn plan_cli_rejects_bad_points_with_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = crate::it::common::thalweg()
+        .args([
+            "plan",
+            "missing.hgt",
+            "--from",
+            "-32.5",
+            "--to",
+            "-32.5,-69.3",
+            "-o",
+        ])
+        .arg(dir.path().join("r.geojson"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--from must be LAT,LON"), "{err}");
+}
