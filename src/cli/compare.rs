@@ -11,14 +11,14 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
+use serde::Deserialize;
 use thalweg::dem::{self, OpenOptions};
 use thalweg::experiment::{NamedProblem, PairTable, Scenario, Summary, run_matrix};
 use thalweg::export::{self, GeoRoute};
 use thalweg::plan::Planner;
 use thalweg::progress::Progress;
 use thalweg::terrain::Terrain;
-use serde::Deserialize;
 use thalweg::valley::{ValleyMap, ValleyParams};
 
 use super::progress::Bar;
@@ -44,24 +44,14 @@ pub struct Args {
 }
 
 /// The planners to run, by CLI name, with their scenario parameter tables.
-///
-/// INTEGRATOR: connect the planners here. Map each name (`hybrid-astar`, `dijkstra`,
-/// `dijkstra-valley`, `apf`, `trrt`) to its parameter struct, parsed from `params[name]` when
-/// present (e.g. `HybridAStarParams::deserialize(table.clone())`), and box it. Unknown names
-/// must stay an error naming the known ones.
 pub fn planners_by_name(
     names: &[String],
     params: &BTreeMap<String, toml::Table>,
 ) -> anyhow::Result<Vec<Box<dyn Planner>>> {
-    let _ = params;
-    let planners: Vec<Box<dyn Planner>> = Vec::new();
-    if let Some(name) = names.first() {
-        bail!(
-            "planner '{name}' is not available in this build: no planners are connected to \
-             'thalweg compare' yet (see planners_by_name in src/cli/compare.rs)"
-        );
-    }
-    Ok(planners)
+    names
+        .iter()
+        .map(|n| Ok(thalweg::plan::registry::by_name(n, params.get(n))?))
+        .collect()
 }
 
 /// Builds the valley map of the workspace from the scenario's `[valley]` table

@@ -94,16 +94,23 @@ pub struct Args {
     distance_raster: Option<PathBuf>,
 }
 
+impl MethodArg {
+    /// The library's method.
+    pub fn method(self) -> Method {
+        match self {
+            MethodArg::Curvature => Method::Curvature,
+            MethodArg::Obstruction => Method::Obstruction,
+            MethodArg::Flow => Method::Flow,
+            MethodArg::Combined => Method::Combined,
+        }
+    }
+}
+
 impl Args {
     /// The detection parameters from the flags.
     fn params(&self) -> ValleyParams {
         ValleyParams {
-            method: match self.method {
-                MethodArg::Curvature => Method::Curvature,
-                MethodArg::Obstruction => Method::Obstruction,
-                MethodArg::Flow => Method::Flow,
-                MethodArg::Combined => Method::Combined,
-            },
+            method: self.method.method(),
             curvature: CurvatureParams {
                 sigma_m: self.sigma_m,
                 min_curvature_per_m: self.min_curvature,

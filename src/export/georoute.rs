@@ -66,6 +66,8 @@ pub struct GeoRoute {
     pub metrics: Metrics,
     /// Cruise speed written into autopilot missions (m/s); defaults to the default aircraft's.
     pub cruise_speed_mps: f64,
+    /// The planner's search statistics (generated nodes, objective cost).
+    pub stats: crate::plan::SearchStats,
 }
 
 /// Why a [`GeoRoute`] could not be built.
@@ -160,6 +162,7 @@ impl GeoRoute {
             waypoints,
             metrics: *metrics,
             cruise_speed_mps: crate::plan::Aircraft::default().airspeed_mps,
+            stats: route.stats,
         })
     }
 

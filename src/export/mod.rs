@@ -13,6 +13,7 @@
 //! | `.geojson`, `.json` | GeoJSON (QGIS) | `geojson` |
 
 pub mod csv;
+pub mod geojson;
 pub mod georoute;
 pub mod gpx;
 pub mod kml;
@@ -86,9 +87,6 @@ pub enum ExportError {
         /// The extension seen (lower case, may be empty).
         extension: String,
     },
-    /// The format is recognised but its writer is not part of this module.
-    #[error("{0:?} routes are not written by export::write_route_to; {1}")]
-    NotHere(Format, &'static str),
     /// The route has no samples.
     #[error("cannot export route from planner '{0}': it has no samples")]
     EmptyRoute(String),
@@ -120,11 +118,7 @@ pub fn write_route_to(
         Format::Gpx => gpx::write(out, route).map_err(io),
         Format::Csv => csv::write(out, route).map_err(io),
         Format::QgcPlan => qgc::write(out, route).map_err(io),
-        // INTEGRATOR: connect src/export/geojson.rs here (another helper's file).
-        Format::GeoJson => Err(ExportError::NotHere(
-            format,
-            "GeoJSON is written by the export::geojson module, which is not in this build",
-        )),
+        Format::GeoJson => geojson::write(out, route).map_err(io),
     }
 }
 

@@ -6,13 +6,17 @@
 
 pub mod aircraft;
 pub mod apf;
+pub mod collision;
 pub mod cost;
 pub mod dijkstra;
+pub mod hybrid_astar;
 pub mod profile;
+pub mod registry;
 pub mod trrt;
 
 pub use aircraft::{Aircraft, AircraftError};
 pub use cost::CostWeights;
+pub use hybrid_astar::HybridAStar;
 
 use serde::Serialize;
 

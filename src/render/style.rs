@@ -156,6 +156,14 @@ pub enum RenderError {
     /// A route has no samples.
     #[error("route '{0}' has no samples")]
     EmptyRoute(String),
+    /// A picture could not be written.
+    #[error("{path}: cannot write the picture: {reason}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The OS error.
+        reason: String,
+    },
 }
 
 /// Checks a requested picture size.

@@ -5,6 +5,7 @@ pub mod common;
 pub mod dem;
 pub mod experiment;
 pub mod export;
+pub mod hybrid_astar;
 pub mod render;
 pub mod terrain;
 pub mod valley;

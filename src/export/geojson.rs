@@ -1,0 +1,82 @@
+//! GeoJSON route writer (RFC 7946): a FeatureCollection with the route as a `LineString` of
+//! `[lon, lat, alt_msl]` samples carrying the metrics as properties, plus one `Point` feature
+//! per waypoint. Opens directly in QGIS.
+//!
+//! Coordinates are WGS 84 degrees, altitudes metres MSL, rounded to 1e-7 degrees (~1 cm) and
+//! 0.1 m. Non-finite metrics (e.g. the turn radius of a straight route) are written as `null`.
+
+use std::io::Write;
+
+use serde_json::{Value, json};
+
+use super::GeoRoute;
+
+fn round(v: f64, scale: f64) -> f64 {
+    (v * scale).round() / scale
+}
+
+fn finite(v: f64) -> Value {
+    if v.is_finite() { json!(v) } else { Value::Null }
+}
+
+/// The route and its waypoints as a GeoJSON FeatureCollection.
+pub fn to_value(route: &GeoRoute) -> Value {
+    let coords: Vec<Value> = route
+        .samples
+        .iter()
+        .map(|s| {
+            json!([
+                round(s.lon_deg, 1e7),
+                round(s.lat_deg, 1e7),
+                round(s.alt_msl_m, 10.0)
+            ])
+        })
+        .collect();
+    let m = &route.metrics;
+    let f = &m.flyability;
+    let mut features = vec![json!({
+        "type": "Feature",
+        "geometry": { "type": "LineString", "coordinates": coords },
+        "properties": {
+            "kind": "route",
+            "planner": route.planner,
+            "workspace": route.workspace,
+            "avg_elevation_m": finite(m.avg_elevation_m),
+            "mean_terrain_m": finite(m.mean_terrain_m),
+            "mean_agl_m": finite(m.mean_agl_m),
+            "length_m": finite(m.length_m),
+            "valley_deviation_m": finite(m.valley_deviation_m),
+            "plan_time_s": finite(m.plan_time_s),
+            "preprocess_time_s": finite(m.preprocess_time_s),
+            "expanded_nodes": m.expanded_nodes,
+            "generated_nodes": route.stats.generated,
+            "cost": finite(route.stats.cost),
+            "flyable": f.flyable,
+            "worst_violation": f.worst_violation,
+            "min_clearance_m": finite(f.min_clearance_m),
+            "min_turn_radius_m": finite(f.min_turn_radius_m),
+            "max_climb_deg": finite(f.max_climb_deg),
+            "max_dive_deg": finite(f.max_dive_deg),
+            "max_altitude_step_m": finite(f.max_altitude_step_m),
+            "samples": route.samples.len(),
+            "waypoints": route.waypoints.len(),
+        }
+    })];
+    for (i, w) in route.waypoints.iter().enumerate() {
+        features.push(json!({
+            "type": "Feature",
+            "geometry": {
+                "type": "Point",
+                "coordinates": [round(w.lon_deg, 1e7), round(w.lat_deg, 1e7), round(w.alt_msl_m, 10.0)]
+            },
+            "properties": { "kind": "waypoint", "index": i, "alt_msl_m": round(w.alt_msl_m, 10.0) }
+        }));
+    }
+    json!({ "type": "FeatureCollection", "features": features })
+}
+
+/// Writes [`to_value`] pretty-printed.
+pub fn write(out: &mut dyn Write, route: &GeoRoute) -> std::io::Result<()> {
+    serde_json::to_writer_pretty(&mut *out, &to_value(route)).map_err(std::io::Error::other)?;
+    out.write_all(b"\n")
+}
