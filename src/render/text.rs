@@ -25,6 +25,13 @@ fn glyph(c: char) -> [u8; 8] {
         BASIC_LEGACY[code as usize]
     } else if (0xA0..0x100).contains(&code) {
         LATIN_LEGACY[(code - 0xA0) as usize]
+    } else if matches!(c, '\u{2010}'..='\u{2015}' | '\u{2212}') {
+        // Hyphens, en and em dashes, minus sign.
+        BASIC_LEGACY[b'-' as usize]
+    } else if matches!(c, '\u{2018}' | '\u{2019}') {
+        BASIC_LEGACY[b'\'' as usize]
+    } else if matches!(c, '\u{201C}' | '\u{201D}') {
+        BASIC_LEGACY[b'"' as usize]
     } else {
         BASIC_LEGACY[b'?' as usize]
     }
