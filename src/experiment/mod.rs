@@ -4,7 +4,9 @@
 //!   [`crate::plan::Problem`]s.
 //! - [`runner`]: every planner (trait objects) on every problem, repeated, with medians.
 //! - [`table`]: the paper-style tables as Markdown, CSV and JSON.
+//! - [`demo`]: the whole pipeline on the embedded synthetic terrain (`thalweg demo`).
 
+pub mod demo;
 pub mod runner;
 pub mod scenario;
 pub mod table;

@@ -3,6 +3,7 @@
 pub mod baselines;
 pub mod common;
 pub mod dem;
+pub mod demo;
 pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
