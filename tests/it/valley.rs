@@ -327,57 +327,22 @@ fn valley_map_queries_are_consistent() {
     );
 }
 
-/// SW corner `(lat, lon)` from an SRTM tile name such as `S33W070`.
-fn hgt_corner(stem: &str) -> Option<(i32, i32)> {
-    let b = stem.as_bytes();
-    if b.len() != 7 {
-        return None;
-    }
-    let lat: i32 = stem.get(1..3)?.parse().ok()?;
-    let lon: i32 = stem.get(4..7)?.parse().ok()?;
-    let lat = match b[0] {
-        b'N' => lat,
-        b'S' => -lat,
-        _ => return None,
-    };
-    let lon = match b[3] {
-        b'E' => lon,
-        b'W' => -lon,
-        _ => return None,
-    };
-    Some((lat, lon))
-}
-
 /// A real DEM as a workspace: through `Terrain::from_dem` when this build can (projected
 /// rasters), else, for SRTM `.hgt` tiles, an approximate metric workspace (the grid treated
 /// as square cells of the tile's mean spacing at its latitude; the integrator switches to
 /// the real reprojection). `None` (with the reason printed) when neither works.
 pub fn real_terrain(name: &str) -> Option<Terrain> {
     let path = crate::it::common::dem(name)?;
-    let dem = match thalweg::dem::open(&path) {
-        Ok(d) => d,
-        Err(e) => {
-            eprintln!("skipping {name}: {e}");
-            return None;
-        }
-    };
-    if let Ok(t) = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress) {
-        return Some(t);
-    }
-    let (lat, lon) = hgt_corner(path.file_stem()?.to_str()?)?;
-    let mid_lat = f64::from(lat) + 0.5;
-    let cell = 92.6 * mid_lat.to_radians().cos().sqrt();
-    let zone = (((f64::from(lon) + 180.5) / 6.0).floor() as u8 + 1).min(60);
-    let t = Terrain::from_grid(
-        dem.elevation,
-        cell,
-        350_000.0,
-        if lat < 0 { 6_350_000.0 } else { 5_000_000.0 },
-        Crs::utm(zone, lat >= 0).unwrap(),
-        name.trim_end_matches(".hgt"),
+    // The Zurich tile carries no CRS (PROVENANCE.md): it is Swiss LV03.
+    let crs = name
+        .starts_with("zurich")
+        .then(|| Crs::from_epsg(21781).unwrap());
+    let dem = thalweg::dem::open_with(&path, &thalweg::dem::OpenOptions { crs })
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    Some(
+        Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress)
+            .unwrap_or_else(|e| panic!("{name}: {e}")),
     )
-    .ok()?;
-    Some(t)
 }
 
 /// The library defaults, which the real-DEM checks and the table use.
