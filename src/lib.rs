@@ -24,6 +24,41 @@
 //! | [`render`] | pictures |
 //! | [`experiment`] | scenario files and comparison tables |
 //! | [`progress`] | the [`progress::Progress`] trait (libraries never print) |
+//!
+//! # Example
+//!
+//! Plan a route along a synthetic valley and check it, the way the CLI does for a DEM file
+//! (for a file: `dem::open(path)?` then `Terrain::from_dem(&dem, &TerrainParams::default(), ..)`):
+//!
+//! ```
+//! use thalweg::metrics;
+//! use thalweg::plan::{registry, Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Problem};
+//! use thalweg::progress::NoProgress;
+//! use thalweg::terrain::synthetic::{self, SyntheticParams};
+//! use thalweg::valley::{self, ValleyParams};
+//!
+//! let terrain = synthetic::generate(&SyntheticParams { width: 96, height: 96, ..SyntheticParams::default() })?;
+//! let valleys = valley::detect(&terrain, &ValleyParams::default(), &mut NoProgress)?;
+//! let (start, goal) = thalweg::experiment::demo::pick_start_goal(&terrain, &valleys)
+//!     .expect("the synthetic terrain has valleys");
+//! let problem = Problem {
+//!     terrain: &terrain,
+//!     valleys: &valleys,
+//!     aircraft: Aircraft::default(),
+//!     start: Endpoint::at(start.0, start.1),
+//!     goal: Endpoint::at(goal.0, goal.1),
+//!     objective: ObjectiveKind::Default,
+//!     weights: CostWeights::default(),
+//!     budget: Budget::default(),
+//!     seed: 1,
+//! };
+//! let planner = registry::by_name("hybrid-astar", None)?;
+//! let route = planner.plan(&problem, &mut NoProgress)?;
+//! let m = metrics::evaluate(&route, &terrain, &valleys, &problem.aircraft);
+//! assert!(m.flyability.flyable);
+//! println!("{:.0} m long, {:.0} m from the valleys on average", m.length_m, m.valley_deviation_m);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
