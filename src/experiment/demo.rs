@@ -186,6 +186,15 @@ pub fn run_demo(
     times.planning = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
+    let relief = crate::terrain::hillshade::shaded_relief(&terrain, 1.5);
+    let mut img = render::Image::new(relief.width(), relief.height(), [0, 0, 0]);
+    for (i, px) in relief.data().iter().enumerate() {
+        let (c, r) = relief.col_row(i);
+        img.put(c as i64, r as i64, *px);
+    }
+    img.save_png(out.join("terrain.png"))
+        .map_err(stage("terrain picture"))?;
+    files.push("terrain.png".into());
     let table = PairTable::from_result("demo", 1, &result);
     for (name, text) in [
         ("table.md", table.to_markdown()),

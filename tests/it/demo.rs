@@ -33,6 +33,7 @@ fn demo_writes_the_whole_pipeline_and_hybrid_astar_is_flyable() {
         "valleys.tif",
         "terrain.tif",
         "summary.json",
+        "terrain.png",
     ] {
         let p = dir.path().join(f);
         assert!(
@@ -43,6 +44,15 @@ fn demo_writes_the_whole_pipeline_and_hybrid_astar_is_flyable() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("summary.json")).unwrap())
             .unwrap();
+    assert_eq!(summary["size"][0], 256);
+    let relief =
+        summary["elevation_m"][1].as_f64().unwrap() - summary["elevation_m"][0].as_f64().unwrap();
+    assert!((relief - 1500.0).abs() < 0.1, "{relief}");
+    let png = std::fs::File::open(dir.path().join("terrain.png")).unwrap();
+    let info = png::Decoder::new(std::io::BufReader::new(png))
+        .read_info()
+        .unwrap();
+    assert_eq!((info.info().width, info.info().height), (256, 256));
     let rows = summary["table"]["rows"].as_array().unwrap();
     let ha = rows.iter().find(|r| r["method"] == "hybrid-astar").unwrap();
     assert_eq!(ha["flyable"], true, "{ha}");

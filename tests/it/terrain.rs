@@ -165,32 +165,3 @@ fn synthetic_distances_match_the_geodesic() {
     let e = worst_distance_error(&t, lat, lon);
     assert!(e < 1e-3, "relative distance error {e}");
 }
-
-#[test]
-fn demo_writes_a_picture_and_a_summary() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("demo");
-    let st = common::thalweg()
-        .args(["demo", "--seed", "3", "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
-    let text = String::from_utf8_lossy(&st.stdout);
-    assert!(text.contains("synthetic terrain"), "{text}");
-    let png = std::fs::File::open(out.join("terrain.png")).unwrap();
-    let info = png::Decoder::new(std::io::BufReader::new(png))
-        .read_info()
-        .unwrap();
-    assert_eq!((info.info().width, info.info().height), (256, 256));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["synthetic"]["seed"], 3);
-    assert_eq!(s["size"][0], 256);
-    let relief = s["elevation_m"][2].as_f64().unwrap() - s["elevation_m"][0].as_f64().unwrap();
-    assert!((relief - 1500.0).abs() < 0.1, "{relief}");
-}
