@@ -1,6 +1,6 @@
-//! Baseline benchmarks on `S33W070.hgt` (1201² cells, taken as 90 m cells in UTM 19S as a
-//! stand-in for the real reprojection; valley mask: cells 30 m below their 9x9 mean, a stand-in
-//! for the valley detector).
+//! Baseline benchmarks on `S33W070.hgt`, read with `dem::open` and reprojected to its real
+//! metric workspace with `Terrain::from_dem` (1113x1312 cells of 85 m in UTM 19S); valley mask:
+//! cells 30 m below their 9x9 mean, a stand-in for the valley detector.
 //!
 //! - Dijkstra full search: a route corner to corner across the tile (nearly every cell is
 //!   settled before the goal), 8- and 16-connected, both objectives. Target ≤ 200 ms median.
@@ -11,13 +11,13 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use thalweg::grid::{Crs, Grid};
+use thalweg::grid::Grid;
 use thalweg::plan::apf::Apf;
 use thalweg::plan::dijkstra::{Connectivity, Dijkstra, DijkstraParams, DijkstraValley};
 use thalweg::plan::trrt::Trrt;
 use thalweg::plan::{Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Planner, Problem};
 use thalweg::progress::NoProgress;
-use thalweg::terrain::Terrain;
+use thalweg::terrain::{Terrain, TerrainParams};
 use thalweg::valley::ValleyMap;
 
 fn andes() -> Option<(Terrain, ValleyMap)> {
@@ -27,15 +27,7 @@ fn andes() -> Option<(Terrain, ValleyMap)> {
         return None;
     }
     let dem = thalweg::dem::open(&path).ok()?;
-    let t = Terrain::from_grid(
-        dem.elevation,
-        90.0,
-        406_000.0,
-        6_348_000.0,
-        Crs::utm(19, false).ok()?,
-        "S33W070",
-    )
-    .ok()?;
+    let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).ok()?;
     let (w, h) = (t.width(), t.height());
     let e = t.elevation().data();
     let k = 4usize;
@@ -114,8 +106,9 @@ fn success_rate(name: &str, planner: &dyn Planner, base: &Problem<'_>) {
 
 fn benches(c: &mut Criterion) {
     let Some((t, v)) = andes() else { return };
-    let corner_sw = lowest_near(&t, 20, 1180, 10);
-    let corner_ne = lowest_near(&t, 1180, 20, 10);
+    let (w, h) = (t.width(), t.height());
+    let corner_sw = lowest_near(&t, 30, h - 31, 10);
+    let corner_ne = lowest_near(&t, w - 31, 30, 10);
     let across = problem(&t, &v, corner_sw, corner_ne);
     let mendoza = problem(
         &t,
@@ -124,7 +117,7 @@ fn benches(c: &mut Criterion) {
         lowest_near(&t, 780, 708, 12),
     );
 
-    let mut g = c.benchmark_group("dijkstra_1201");
+    let mut g = c.benchmark_group("dijkstra_S33W070");
     g.sample_size(10).measurement_time(Duration::from_secs(6));
     let eight = DijkstraParams {
         connectivity: Connectivity::Eight,

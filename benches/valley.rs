@@ -1,17 +1,16 @@
 //! Valley-detection benchmarks on `S33W070.hgt` (1201² cells). Real tiles come from
 //! `THALWEG_DATA` (default `../shared/dem`).
 //!
-//! The tile is geographic; until the workspace reprojection lands the grid is treated as an
-//! approximate metric workspace of 85 m cells (about 77 m E-W x 93 m N-S at 32.5°S).
+//! The tile is read with `dem::open` and reprojected to its real metric workspace with
+//! `Terrain::from_dem` and default parameters (1113x1312 cells of 85 m in UTM 19S).
 //! Targets (2 cores): curvature ≤ 150 ms, obstruction (8 headings) ≤ 400 ms, flow ≤ 500 ms,
 //! EDT ≤ 50 ms, medians.
 
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use thalweg::grid::Crs;
 use thalweg::progress::NoProgress;
-use thalweg::terrain::Terrain;
+use thalweg::terrain::{Terrain, TerrainParams};
 use thalweg::valley::curvature::{self, CurvatureParams};
 use thalweg::valley::distance::edt;
 use thalweg::valley::flow::{self, FlowParams};
@@ -24,17 +23,7 @@ fn andes() -> Option<Terrain> {
         return None;
     }
     let dem = thalweg::dem::open(&path).expect("S33W070.hgt");
-    Some(
-        Terrain::from_grid(
-            dem.elevation,
-            85.0,
-            350_000.0,
-            6_350_000.0,
-            Crs::utm(19, false).expect("utm"),
-            "S33W070",
-        )
-        .expect("terrain"),
-    )
+    Some(Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).expect("terrain"))
 }
 
 fn benches(c: &mut Criterion) {
