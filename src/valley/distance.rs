@@ -45,20 +45,40 @@ fn dt1d(f: &[f64], d: &mut [f64], arg: &mut [usize], v: &mut [usize], z: &mut [f
     }
 }
 
-/// Cache-friendly tiled transpose of a row-major `w` x `h` array into a row-major `h` x `w` one.
-fn transpose<T: Copy + Default>(src: &[T], w: usize, h: usize) -> Vec<T> {
-    const TILE: usize = 32;
-    let mut out = vec![T::default(); w * h];
-    for r0 in (0..h).step_by(TILE) {
-        for c0 in (0..w).step_by(TILE) {
-            for r in r0..(r0 + TILE).min(h) {
-                for c in c0..(c0 + TILE).min(w) {
-                    out[c * h + r] = src[r * w + c];
-                }
+/// Row of the nearest `true` cell in the same column, for every cell of a row-major `w` x `h`
+/// mask (`u32::MAX` when the column has none). Ties go to the upper (lower-index) row, as in the
+/// lower envelope of [`dt1d`]. Two row-major sweeps (down, then up) with one running value per
+/// column: the binary-mask case of the column pass, without parabolas or transposes.
+fn nearest_in_columns(mask: &[bool], w: usize, h: usize) -> Vec<u32> {
+    let mut fr = vec![u32::MAX; w * h];
+    let mut last = vec![u32::MAX; w];
+    for r in 0..h {
+        let row = &mask[r * w..(r + 1) * w];
+        let out = &mut fr[r * w..(r + 1) * w];
+        for c in 0..w {
+            if row[c] {
+                last[c] = r as u32;
+            }
+            out[c] = last[c];
+        }
+    }
+    last.fill(u32::MAX);
+    for r in (0..h).rev() {
+        let r32 = r as u32;
+        let row = &mask[r * w..(r + 1) * w];
+        let out = &mut fr[r * w..(r + 1) * w];
+        for c in 0..w {
+            if row[c] {
+                last[c] = r32;
+            }
+            let (up, down) = (out[c], last[c]);
+            // `wrapping_sub` turns a missing side (u32::MAX) into a huge distance.
+            if down != u32::MAX && (up == u32::MAX || down - r32 < r32.wrapping_sub(up)) {
+                out[c] = down;
             }
         }
     }
-    out
+    fr
 }
 
 /// Distance (metres) from every cell to the nearest `true` cell, and the linear index of that cell
@@ -69,28 +89,9 @@ pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
     if !mask.data().iter().any(|&m| m) {
         return (Grid::new(w, h, f32::INFINITY), Grid::new(w, h, u32::MAX));
     }
-    // Pass 1: along each column (in squared cells), remembering the row of the nearest feature.
-    // Columns are made contiguous by a tiled transpose, so both passes read memory in order.
-    let f_cols: Vec<f64> = transpose(mask.data(), w, h)
-        .into_iter()
-        .map(|m| if m { 0.0 } else { FAR })
-        .collect();
-    let mut col_d = vec![0.0f64; w * h]; // column-major: [c * h + r]
-    let mut col_arg = vec![0usize; w * h];
-    col_d
-        .par_chunks_mut(h)
-        .zip(col_arg.par_chunks_mut(h))
-        .zip(f_cols.par_chunks(h))
-        .for_each_init(
-            || (vec![0usize; h], vec![0.0; h + 1]),
-            |(v, z), ((d, arg), f)| dt1d(f, d, arg, v, z),
-        );
-    drop(f_cols);
-    let row_d = transpose(&col_d, h, w);
-    drop(col_d);
-    let row_arg = transpose(&col_arg, h, w);
-    drop(col_arg);
-    // Pass 2: along each row over the column results.
+    // Pass 1: along each column, the row of the nearest feature (exact for a binary mask).
+    let col_fr = nearest_in_columns(mask.data(), w, h);
+    // Pass 2: along each row, the lower envelope of the column results (squared cells).
     let mut dist = vec![0.0f32; w * h];
     let mut near = vec![u32::MAX; w * h];
     dist.par_chunks_mut(w)
@@ -100,18 +101,26 @@ pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
             || {
                 (
                     vec![0.0; w],
+                    vec![0.0; w],
                     vec![0usize; w],
                     vec![0usize; w],
                     vec![0.0; w + 1],
                 )
             },
-            |(d, arg, v, z), (r, (out_d, out_n))| {
-                let f = &row_d[r * w..(r + 1) * w];
-                let fr_row = &row_arg[r * w..(r + 1) * w];
+            |(f, d, arg, v, z), (r, (out_d, out_n))| {
+                let fr_row = &col_fr[r * w..(r + 1) * w];
+                for (fc, &fr) in f.iter_mut().zip(fr_row) {
+                    *fc = if fr == u32::MAX {
+                        FAR
+                    } else {
+                        let dr = r as f64 - f64::from(fr);
+                        dr * dr
+                    };
+                }
                 dt1d(f, d, arg, v, z);
                 for c in 0..w {
                     let fc = arg[c];
-                    let fr = fr_row[fc];
+                    let fr = fr_row[fc] as usize;
                     if d[c] >= FAR {
                         out_d[c] = f32::INFINITY;
                     } else {
@@ -130,6 +139,87 @@ pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+/// Cache-friendly tiled transpose of a row-major `w` x `h` array into a row-major `h` x `w` one.
+    fn transpose<T: Copy + Default>(src: &[T], w: usize, h: usize) -> Vec<T> {
+        const TILE: usize = 32;
+        let mut out = vec![T::default(); w * h];
+        for r0 in (0..h).step_by(TILE) {
+            for c0 in (0..w).step_by(TILE) {
+                for r in r0..(r0 + TILE).min(h) {
+                    for c in c0..(c0 + TILE).min(w) {
+                        out[c * h + r] = src[r * w + c];
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The previous implementation (column parabolas over transposes), kept as an exact oracle.
+    fn edt_reference(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
+        let w = mask.width();
+        let h = mask.height();
+        if !mask.data().iter().any(|&m| m) {
+            return (Grid::new(w, h, f32::INFINITY), Grid::new(w, h, u32::MAX));
+        }
+        // Pass 1: along each column (in squared cells), remembering the row of the nearest feature.
+        // Columns are made contiguous by a tiled transpose, so both passes read memory in order.
+        let f_cols: Vec<f64> = transpose(mask.data(), w, h)
+            .into_iter()
+            .map(|m| if m { 0.0 } else { FAR })
+            .collect();
+        let mut col_d = vec![0.0f64; w * h]; // column-major: [c * h + r]
+        let mut col_arg = vec![0usize; w * h];
+        col_d
+            .par_chunks_mut(h)
+            .zip(col_arg.par_chunks_mut(h))
+            .zip(f_cols.par_chunks(h))
+            .for_each_init(
+                || (vec![0usize; h], vec![0.0; h + 1]),
+                |(v, z), ((d, arg), f)| dt1d(f, d, arg, v, z),
+            );
+        drop(f_cols);
+        let row_d = transpose(&col_d, h, w);
+        drop(col_d);
+        let row_arg = transpose(&col_arg, h, w);
+        drop(col_arg);
+        // Pass 2: along each row over the column results.
+        let mut dist = vec![0.0f32; w * h];
+        let mut near = vec![u32::MAX; w * h];
+        dist.par_chunks_mut(w)
+            .zip(near.par_chunks_mut(w))
+            .enumerate()
+            .for_each_init(
+                || {
+                    (
+                        vec![0.0; w],
+                        vec![0usize; w],
+                        vec![0usize; w],
+                        vec![0.0; w + 1],
+                    )
+                },
+                |(d, arg, v, z), (r, (out_d, out_n))| {
+                    let f = &row_d[r * w..(r + 1) * w];
+                    let fr_row = &row_arg[r * w..(r + 1) * w];
+                    dt1d(f, d, arg, v, z);
+                    for c in 0..w {
+                        let fc = arg[c];
+                        let fr = fr_row[fc];
+                        if d[c] >= FAR {
+                            out_d[c] = f32::INFINITY;
+                        } else {
+                            out_d[c] = (d[c].sqrt() * cell_size) as f32;
+                            out_n[c] = (fr * w + fc) as u32;
+                        }
+                    }
+                },
+            );
+        (
+            Grid::from_vec(w, h, dist).expect("size"),
+            Grid::from_vec(w, h, near).expect("size"),
+        )
+    }
 
     #[test]
     fn matches_brute_force() {
@@ -171,5 +261,37 @@ mod tests {
         let (d, n) = edt(&Grid::new(4, 3, false), 1.0);
         assert!(d.data().iter().all(|v| v.is_infinite()));
         assert!(n.data().iter().all(|&v| v == u32::MAX));
+    }
+
+    fn random_mask(w: usize, h: usize, seed: u64, one_in: u64) -> Grid<bool> {
+        let mut state = seed;
+        Grid::from_fn(w, h, |_, _| {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) % one_in == 0
+        })
+    }
+
+    #[test]
+    fn identical_to_the_parabola_column_pass() {
+        for (w, h, seed, one_in) in [
+            (37, 23, 1, 29),
+            (64, 50, 2, 3),
+            (90, 70, 3, 400),
+            (200, 3, 4, 50),
+            (3, 200, 5, 50),
+            (1, 1, 6, 1),
+            (41, 43, 7, 2000),
+        ] {
+            let mask = random_mask(w, h, seed, one_in);
+            if !mask.data().iter().any(|&m| m) {
+                continue;
+            }
+            let (d0, n0) = edt_reference(&mask, 85.0);
+            let (d1, n1) = edt(&mask, 85.0);
+            assert_eq!(d0.data(), d1.data(), "{w}x{h}");
+            assert_eq!(n0.data(), n1.data(), "{w}x{h}");
+        }
     }
 }

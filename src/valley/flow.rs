@@ -30,7 +30,7 @@
 //! Memory: about 25 bytes per cell. Filling is O(n log n) in the worst case (the heap); the rest
 //! is O(n). Serial (the flood order is inherently sequential) except the D8 pass (rayon rows).
 
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::{BinaryHeap, VecDeque};
 
 use rayon::prelude::*;
@@ -96,28 +96,19 @@ fn next_up(x: f64) -> f64 {
     }
 }
 
-#[derive(Clone, Copy, PartialEq)]
-struct Node {
-    z: f64,
-    i: u32,
-}
-
-impl Eq for Node {}
-
-impl Ord for Node {
-    fn cmp(&self, other: &Self) -> Ordering {
-        // Min-heap on z, then on index, for a deterministic order.
-        other
-            .z
-            .total_cmp(&self.z)
-            .then_with(|| other.i.cmp(&self.i))
-    }
-}
-
-impl PartialOrd for Node {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
+/// Heap key of an open cell: its original `f32` elevation mapped to bits that sort as unsigned
+/// integers in IEEE total order, above the cell index. Cells only enter the open heap with their
+/// unmodified `f32` elevation, so one `u64` comparison gives the order (lowest elevation, then
+/// lowest index) of a `(f64, u32)` pair compared with `total_cmp`, at integer speed.
+#[inline]
+fn open_key(z: f32, i: usize) -> Reverse<u64> {
+    let b = z.to_bits();
+    let ordered = if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    };
+    Reverse((u64::from(ordered) << 32) | i as u64)
 }
 
 /// Whether cell `(c, r)` is an outlet: on the border or next to a no-fly cell.
@@ -155,19 +146,17 @@ pub fn fill_depressions(
             } else if is_outlet(g, w, h, c, r) {
                 closed[i] = true;
                 outlet[i] = true;
-                open.push(Node {
-                    z: z[i],
-                    i: i as u32,
-                });
+                open.push(open_key(g[i], i));
             }
         }
     }
+    let offs = D8.map(|(dc, dr)| dr * w as isize + dc);
     let mut done = 0u64;
     loop {
         let i = if let Some(i) = pit.pop_front() {
             i as usize
-        } else if let Some(nd) = open.pop() {
-            nd.i as usize
+        } else if let Some(Reverse(key)) = open.pop() {
+            (key & 0xffff_ffff) as usize
         } else {
             break;
         };
@@ -181,25 +170,31 @@ pub fn fill_depressions(
         }
         let (c, r) = (i % w, i / w);
         let zi = z[i];
-        for &(dc, dr) in &D8 {
-            let (nc, nr) = (c as isize + dc, r as isize + dr);
-            if nc < 0 || nr < 0 || nc as usize >= w || nr as usize >= h {
-                continue;
-            }
-            let j = nr as usize * w + nc as usize;
+        let lift = next_up(zi);
+        let mut visit = |j: usize| {
             if closed[j] {
-                continue;
+                return;
             }
             closed[j] = true;
-            let lift = next_up(zi);
             if z[j] <= lift {
                 z[j] = lift;
                 pit.push_back(j as u32);
             } else {
-                open.push(Node {
-                    z: z[j],
-                    i: j as u32,
-                });
+                open.push(open_key(g[j], j));
+            }
+        };
+        if c == 0 || r == 0 || c + 1 == w || r + 1 == h {
+            for &(dc, dr) in &D8 {
+                let (nc, nr) = (c as isize + dc, r as isize + dr);
+                if nc < 0 || nr < 0 || nc as usize >= w || nr as usize >= h {
+                    continue;
+                }
+                visit(nr as usize * w + nc as usize);
+            }
+        } else {
+            // Interior cell: all 8 neighbours are in the grid.
+            for &off in &offs {
+                visit((i as isize + off) as usize);
             }
         }
     }
