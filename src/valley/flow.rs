@@ -331,6 +331,125 @@ mod tests {
     use super::*;
     use crate::progress::NoProgress;
 
+    /// The previous filling (a heap of `(f64, u32)` nodes compared with `total_cmp`), kept as
+    /// an exact oracle for the packed-key heap.
+    fn fill_reference(elev: &Grid<f32>) -> Vec<f64> {
+        #[derive(PartialEq)]
+        struct Node {
+            z: f64,
+            i: u32,
+        }
+        impl Eq for Node {}
+        impl Ord for Node {
+            fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+                other
+                    .z
+                    .total_cmp(&self.z)
+                    .then_with(|| other.i.cmp(&self.i))
+            }
+        }
+        impl PartialOrd for Node {
+            fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+                Some(self.cmp(other))
+            }
+        }
+        let (w, h) = (elev.width(), elev.height());
+        let g = elev.data();
+        let mut z: Vec<f64> = g.iter().map(|&v| f64::from(v)).collect();
+        let mut closed = vec![false; w * h];
+        let mut open = BinaryHeap::new();
+        let mut pit: VecDeque<u32> = VecDeque::new();
+        for r in 0..h {
+            for c in 0..w {
+                let i = r * w + c;
+                if g[i].is_nan() {
+                    closed[i] = true;
+                } else if is_outlet(g, w, h, c, r) {
+                    closed[i] = true;
+                    open.push(Node {
+                        z: z[i],
+                        i: i as u32,
+                    });
+                }
+            }
+        }
+        loop {
+            let i = if let Some(i) = pit.pop_front() {
+                i as usize
+            } else if let Some(nd) = open.pop() {
+                nd.i as usize
+            } else {
+                break;
+            };
+            let (c, r) = (i % w, i / w);
+            let zi = z[i];
+            for &(dc, dr) in &D8 {
+                let (nc, nr) = (c as isize + dc, r as isize + dr);
+                if nc < 0 || nr < 0 || nc as usize >= w || nr as usize >= h {
+                    continue;
+                }
+                let j = nr as usize * w + nc as usize;
+                if closed[j] {
+                    continue;
+                }
+                closed[j] = true;
+                let lift = next_up(zi);
+                if z[j] <= lift {
+                    z[j] = lift;
+                    pit.push_back(j as u32);
+                } else {
+                    open.push(Node {
+                        z: z[j],
+                        i: j as u32,
+                    });
+                }
+            }
+        }
+        z
+    }
+
+    fn same_bits(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
+    #[test]
+    fn packed_heap_fills_exactly_like_the_node_heap() {
+        let mut state = 99u64;
+        let mut rnd = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 33) as u32
+        };
+        // Rough terrain quantised to whole metres (many ties and flats), negative values, voids.
+        let g = Grid::from_fn(61, 47, |c, r| {
+            let v = rnd();
+            if v % 37 == 0 {
+                f32::NAN
+            } else if (20..30).contains(&c) && (10..20).contains(&r) {
+                -3.0
+            } else {
+                ((v % 13) as f32 - 4.0 + 0.3 * c as f32).round()
+            }
+        });
+        let (z, _) = fill_depressions(&g, &mut NoProgress).unwrap();
+        assert!(same_bits(&z, &fill_reference(&g)));
+    }
+
+    #[test]
+    fn real_tile_fill_is_unchanged() {
+        let path = crate::data_dir().join("S33W070.hgt");
+        if !path.is_file() {
+            eprintln!("skipping: {} not found", path.display());
+            return;
+        }
+        let dem = crate::dem::open(&path).unwrap();
+        let t = Terrain::from_dem(&dem, &crate::terrain::TerrainParams::default(), &mut NoProgress)
+            .unwrap();
+        let (z, _) = fill_depressions(t.elevation(), &mut NoProgress).unwrap();
+        assert!(same_bits(&z, &fill_reference(t.elevation())));
+    }
+
     #[test]
     fn next_up_is_strictly_greater() {
         for x in [-3.5, -0.0, 0.0, 1e-300, 1.0, 6518.0] {
