@@ -294,4 +294,28 @@ mod tests {
             assert_eq!(n0.data(), n1.data(), "{w}x{h}");
         }
     }
+
+    #[test]
+    fn real_tile_transform_is_unchanged() {
+        use crate::progress::NoProgress;
+        let path = crate::data_dir().join("S33W070.hgt");
+        if !path.is_file() {
+            eprintln!("skipping: {} not found", path.display());
+            return;
+        }
+        let dem = crate::dem::open(&path).unwrap();
+        let t = crate::terrain::Terrain::from_dem(
+            &dem,
+            &crate::terrain::TerrainParams::default(),
+            &mut NoProgress,
+        )
+        .unwrap();
+        let mask = crate::valley::flow::detect(&t, &Default::default(), &mut NoProgress)
+            .unwrap()
+            .mask;
+        let (d0, n0) = edt_reference(&mask, t.cell_size());
+        let (d1, n1) = edt(&mask, t.cell_size());
+        assert_eq!(d0.data(), d1.data());
+        assert_eq!(n0.data(), n1.data());
+    }
 }
