@@ -24,12 +24,18 @@
 //! connectors are costed with the same objective along the straight segment.
 //!
 //! # Implementation
-//! Flat arrays (`Vec<f64>` distances, `Vec<u32>` parents, `Vec<bool>` passability), a radix
-//! heap keyed by the bit pattern of non-negative `f64` costs (monotone as `u64`) with lazy
-//! deletion, and an early exit when the goal cell is settled. The node budget and wall time are
+//! A copy of the per-cell data padded by two cells, so neighbours are plain index offsets;
+//! impassable cells (padding included) carry an infinite cost (valley) or a `NaN` elevation
+//! (surface), so an edge into them never relaxes and the hot loop has no passability test. One
+//! flat array of `(distance, parent)` pairs, and a binary heap keyed by the bit pattern of
+//! non-negative `f64` costs (ordered as `u64`, ties by cell index) with lazy deletion, measured
+//! faster than a radix heap at this size (the frontier is small); an early exit when the goal
+//! cell is settled. The node budget and wall time are
 //! checked every 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D
 //! planner this one ignores the turning radius, which the flyability checker reports.
 
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -268,17 +274,36 @@ fn plan_grid(
     let ph = h + 2 * PAD;
     let to_p = |i: usize| (i / w + PAD) * pw + (i % w + PAD);
     let from_p = |p: usize| (p / pw - PAD) * w + (p % pw - PAD);
-    let mut ppass = vec![false; pw * ph];
-    let mut pelev = vec![0f32; pw * ph];
-    let mut pcost = vec![0f64; if cell_cost.is_empty() { 0 } else { pw * ph }];
+    // Impassable and padding cells: NaN elevation (surface) or infinite cost (valley), so the
+    // relaxation test `nd < dist` fails for every edge into them.
+    let mut pelev = vec![f32::NAN; if cell_cost.is_empty() { pw * ph } else { 0 }];
+    let mut pcost = vec![f64::INFINITY; if cell_cost.is_empty() { 0 } else { pw * ph }];
     for r in 0..h {
         let (src, dst) = (r * w, (r + PAD) * pw + PAD);
-        ppass[dst..dst + w].copy_from_slice(&passable[src..src + w]);
-        pelev[dst..dst + w].copy_from_slice(&elev[src..src + w]);
-        if !cell_cost.is_empty() {
-            pcost[dst..dst + w].copy_from_slice(&cell_cost[src..src + w]);
+        let pass = &passable[src..src + w];
+        if cell_cost.is_empty() {
+            for ((d, &z), &p) in pelev[dst..dst + w]
+                .iter_mut()
+                .zip(&elev[src..src + w])
+                .zip(pass)
+            {
+                if p {
+                    *d = z;
+                }
+            }
+        } else {
+            for ((d, &k), &p) in pcost[dst..dst + w]
+                .iter_mut()
+                .zip(&cell_cost[src..src + w])
+                .zip(pass)
+            {
+                if p {
+                    *d = k;
+                }
+            }
         }
     }
+    let pn = pw * ph;
     let offs: Vec<(isize, f64)> = neighbours(params.connectivity)
         .into_iter()
         .map(|(dc, dr, len)| (dr * pw as isize + dc, len))
@@ -287,12 +312,12 @@ fn plan_grid(
     let result = match objective {
         Objective::Surface => {
             let cs2 = cell * cell;
-            search(&ppass, &offs, ps, pg, problem, progress, t1, |u, v, len| {
+            search(pn, &offs, ps, pg, problem, progress, t1, |u, v, len| {
                 let dz = f64::from(pelev[v]) - f64::from(pelev[u]);
                 (len * len * cs2 + dz * dz).sqrt()
             })?
         }
-        Objective::Valley => search(&ppass, &offs, ps, pg, problem, progress, t1, |u, v, len| {
+        Objective::Valley => search(pn, &offs, ps, pg, problem, progress, t1, |u, v, len| {
             0.5 * (pcost[u] + pcost[v]) * len * cell
         })?,
     };
@@ -314,63 +339,6 @@ fn plan_grid(
     route_from_path(problem, name, &path, stats, progress)
 }
 
-/// A radix heap (Ahuja, Mehlhorn, Orlin & Tarjan 1990) over `u64` keys: a monotone priority
-/// queue for Dijkstra, where no key pushed is below the last key popped. Non-negative `f64`
-/// costs keep their order as `u64` bit patterns. Bucket `i` holds keys whose highest bit
-/// differing from the last popped key is bit `i - 1`; popping refills bucket 0 from the first
-/// non-empty bucket, so each entry moves at most 64 times (in practice a handful).
-struct RadixHeap {
-    last: u64,
-    len: usize,
-    buckets: Vec<Vec<(u64, u32)>>,
-}
-
-impl RadixHeap {
-    fn new() -> Self {
-        Self {
-            last: 0,
-            len: 0,
-            buckets: (0..65).map(|_| Vec::new()).collect(),
-        }
-    }
-
-    #[inline]
-    fn bucket(&self, key: u64) -> usize {
-        (64 - (key ^ self.last).leading_zeros()) as usize
-    }
-
-    #[inline]
-    fn push(&mut self, key: u64, item: u32) {
-        debug_assert!(key >= self.last, "radix heap keys must be monotone");
-        let b = self.bucket(key);
-        self.buckets[b].push((key, item));
-        self.len += 1;
-    }
-
-    fn pop(&mut self) -> Option<(u64, u32)> {
-        if self.len == 0 {
-            return None;
-        }
-        if self.buckets[0].is_empty() {
-            let i = (1..65)
-                .find(|&i| !self.buckets[i].is_empty())
-                .expect("len > 0");
-            let moved = std::mem::take(&mut self.buckets[i]);
-            self.last = moved.iter().map(|e| e.0).min().expect("non-empty");
-            for e in &moved {
-                let b = self.bucket(e.0);
-                self.buckets[b].push(*e);
-            }
-            // Give the emptied bucket its allocation back.
-            let mut moved = moved;
-            moved.clear();
-            self.buckets[i] = moved;
-        }
-        self.len -= 1;
-        self.buckets[0].pop()
-    }
-}
-
 struct GridPath {
     cells: Vec<usize>,
     cost: f64,
@@ -378,11 +346,12 @@ struct GridPath {
     generated: usize,
 }
 
-/// Dijkstra on a padded grid: `passable` must be false on a border at least as wide as the
-/// longest offset, so `u + offset` never leaves the array.
+/// Dijkstra on a padded grid of `n` cells: `edge(u, v, len)` must be `NaN` or infinite when `v`
+/// is impassable, and impassable cells must form a border at least as wide as the longest
+/// offset, so `u + offset` of a settled cell never leaves the array.
 #[allow(clippy::too_many_arguments)]
 fn search(
-    passable: &[bool],
+    n: usize,
     offs: &[(isize, f64)],
     s_idx: usize,
     g_idx: usize,
@@ -392,26 +361,25 @@ fn search(
     edge: impl Fn(usize, usize, f64) -> f64,
 ) -> Result<GridPath, PlanError> {
     const CHECK_EVERY: usize = 16_384;
-    let n = passable.len();
-    let mut dist = vec![f64::INFINITY; n];
-    let mut parent = vec![u32::MAX; n];
-    let mut heap = RadixHeap::new();
-    dist[s_idx] = 0.0;
-    heap.push(0f64.to_bits(), s_idx as u32);
+    // (distance, parent) side by side: a relaxation touches one cache line.
+    let mut node = vec![(f64::INFINITY, u32::MAX); n];
+    let mut heap = BinaryHeap::new();
+    node[s_idx].0 = 0.0;
+    heap.push(Reverse((0f64.to_bits(), s_idx as u32)));
     let mut expanded = 0usize;
     let mut generated = 1usize;
     let budget = problem.budget;
-    while let Some((key, u32_u)) = heap.pop() {
+    while let Some(Reverse((key, u32_u))) = heap.pop() {
         let u = u32_u as usize;
         let du = f64::from_bits(key);
-        if du > dist[u] {
+        if du > node[u].0 {
             continue; // stale entry
         }
         if u == g_idx {
             let mut cells = vec![u];
             let mut k = u;
-            while parent[k] != u32::MAX {
-                k = parent[k] as usize;
+            while node[k].1 != u32::MAX {
+                k = node[k].1 as usize;
                 cells.push(k);
             }
             cells.reverse();
@@ -441,14 +409,11 @@ fn search(
         }
         for &(off, len) in offs {
             let v = (u as isize + off) as usize;
-            if !passable[v] {
-                continue;
-            }
             let nd = du + edge(u, v, len);
-            if nd < dist[v] {
-                dist[v] = nd;
-                parent[v] = u as u32;
-                heap.push(nd.to_bits(), v as u32);
+            let nv = &mut node[v];
+            if nd < nv.0 {
+                *nv = (nd, u as u32);
+                heap.push(Reverse((nd.to_bits(), v as u32)));
                 generated += 1;
             }
         }
@@ -474,38 +439,6 @@ mod tests {
                 assert_eq!(p[r * 5 + c], !near, "({c}, {r})");
             }
         }
-    }
-
-    #[test]
-    fn radix_heap_pops_in_order() {
-        use rand::{RngExt, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let mut h = RadixHeap::new();
-        let mut last = 0.0f64;
-        let mut reference: Vec<f64> = Vec::new();
-        h.push(0f64.to_bits(), 0);
-        reference.push(0.0);
-        let mut popped = 0;
-        while let Some((k, _)) = h.pop() {
-            let key = f64::from_bits(k);
-            assert!(key >= last);
-            let (i, _) = reference
-                .iter()
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(b.1))
-                .unwrap();
-            assert_eq!(reference.swap_remove(i), key);
-            last = key;
-            popped += 1;
-            if popped < 2000 {
-                for _ in 0..rng.random_range(1..4) {
-                    let k = key + rng.random_range(0.0..100.0);
-                    h.push(k.to_bits(), 1);
-                    reference.push(k);
-                }
-            }
-        }
-        assert!(reference.is_empty() && popped > 100);
     }
 
     #[test]

@@ -140,7 +140,7 @@ pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
 mod tests {
     use super::*;
 
-/// Cache-friendly tiled transpose of a row-major `w` x `h` array into a row-major `h` x `w` one.
+    /// Cache-friendly tiled transpose of a row-major `w` x `h` array into a row-major `h` x `w` one.
     fn transpose<T: Copy + Default>(src: &[T], w: usize, h: usize) -> Vec<T> {
         const TILE: usize = 32;
         let mut out = vec![T::default(); w * h];

@@ -444,8 +444,12 @@ mod tests {
             return;
         }
         let dem = crate::dem::open(&path).unwrap();
-        let t = Terrain::from_dem(&dem, &crate::terrain::TerrainParams::default(), &mut NoProgress)
-            .unwrap();
+        let t = Terrain::from_dem(
+            &dem,
+            &crate::terrain::TerrainParams::default(),
+            &mut NoProgress,
+        )
+        .unwrap();
         let (z, _) = fill_depressions(t.elevation(), &mut NoProgress).unwrap();
         assert!(same_bits(&z, &fill_reference(t.elevation())));
     }
