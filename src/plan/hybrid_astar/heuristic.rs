@@ -32,6 +32,13 @@
 //! "route cost ≥ heuristic at start" check it numerically. The planner combines `h` by `max` with
 //! `w_length ×` the 3D Euclidean distance, itself a lower bound of the length term.
 //!
+//! # Climb bound
+//! A second, O(cells) pass gives for every cell the lowest altitude a flight to the goal must
+//! reach somewhere ([`CostToGo::pass_at`]: the minimax over 8-connected cell paths of the 3×3
+//! minimum terrain + margin, by a bucket queue over whole metres). The planner adds
+//! `w_climb · max(pass, z_goal) − z` to the 2D bound: the climb term of the cost is separate from
+//! the per-horizontal-metre field, so the sum stays a lower bound.
+//!
 //! No-fly (`NaN`) cells are impassable. Every flyable point lies in a valid cell and a continuous
 //! flight moves between 4-adjacent valid cells (a bilinear sample next to a no-fly cell is
 //! itself no-fly), so a diagonal move needs one valid side cell and a knight move both cells its
@@ -40,7 +47,7 @@
 //! `D` slightly pessimistic right next to no-fly cells, where the continuous path squeezes past a
 //! corner; this is the one place the bound is not strict.)
 
-use std::cmp::Ordering;
+use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use crate::plan::{CostWeights, PlanError};
@@ -62,20 +69,9 @@ pub struct CostToGo {
     /// Min-filtered per-metre lower bound per cell (INFINITY for no-fly cells).
     field: Vec<f64>,
     goal_allowance: f64,
-}
-
-#[derive(Copy, Clone, PartialEq)]
-struct Item(f64, u32);
-impl Eq for Item {}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then_with(|| o.1.cmp(&self.1))
-    }
-}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
+    /// Lowest possible peak altitude (m, floored) of a flight from each cell to the goal cell:
+    /// the minimax over 8-connected cell paths of `3×3-min terrain + margin` (NaN = unreachable).
+    pass_m: Vec<f32>,
 }
 
 impl CostToGo {
@@ -98,6 +94,7 @@ impl CostToGo {
         let n = w * h;
         // 3x3 minima of terrain and valley distance over valid cells.
         let mut field = vec![f64::INFINITY; n];
+        let mut tmin_grid = vec![f64::NAN; n];
         for r in 0..h {
             for c in 0..w {
                 let i = r * w + c;
@@ -118,6 +115,7 @@ impl CostToGo {
                     }
                 }
                 field[i] = weights.cost_2d(dmin, tmin, margin, z_ref);
+                tmin_grid[i] = tmin;
             }
         }
         let (gc, gr) = terrain
@@ -128,79 +126,13 @@ impl CostToGo {
         progress.start("cost-to-go", n as u64);
         if field[g].is_finite() {
             dist[g] = 0.0;
-            let moves: [(isize, isize, f64); 16] = {
-                let s2 = std::f64::consts::SQRT_2;
-                let s5 = 5f64.sqrt();
-                [
-                    (1, 0, 1.0),
-                    (-1, 0, 1.0),
-                    (0, 1, 1.0),
-                    (0, -1, 1.0),
-                    (1, 1, s2),
-                    (1, -1, s2),
-                    (-1, 1, s2),
-                    (-1, -1, s2),
-                    (1, 2, s5),
-                    (2, 1, s5),
-                    (-1, 2, s5),
-                    (-2, 1, s5),
-                    (1, -2, s5),
-                    (2, -1, s5),
-                    (-1, -2, s5),
-                    (-2, -1, s5),
-                ]
-            };
-            let mut heap = BinaryHeap::with_capacity(4 * (w + h));
-            heap.push(Item(0.0, g as u32));
-            let mut settled = 0u64;
-            while let Some(Item(d, i)) = heap.pop() {
-                let i = i as usize;
-                if d > dist[i] {
-                    continue;
-                }
-                settled += 1;
-                if settled % 65_536 == 0 {
-                    progress.advance(65_536);
-                    if progress.is_cancelled() {
-                        progress.finish();
-                        return Err(PlanError::Cancelled);
-                    }
-                }
-                let (c, r) = ((i % w) as isize, (i / w) as isize);
-                let fi = field[i];
-                for &(dc, dr, len) in &moves {
-                    let (cc, rr) = (c + dc, r + dr);
-                    if cc < 0 || rr < 0 || cc >= w as isize || rr >= h as isize {
-                        continue;
-                    }
-                    let j = rr as usize * w + cc as usize;
-                    let fj = field[j];
-                    if !fj.is_finite() {
-                        continue;
-                    }
-                    // A flight cannot cut between no-fly cells: a diagonal needs one valid side
-                    // cell, a knight move both cells its line crosses.
-                    let side = |a: isize, b: isize| field[b as usize * w + a as usize].is_finite();
-                    let ok = match (dc.abs(), dr.abs()) {
-                        (1, 1) => side(c + dc, r) || side(c, r + dr),
-                        (2, 1) => side(c + dc / 2, r) && side(c + dc / 2, r + dr),
-                        (1, 2) => side(c, r + dr / 2) && side(c + dc, r + dr / 2),
-                        _ => true,
-                    };
-                    if !ok {
-                        continue;
-                    }
-                    let nd = d + len * cell * fi.min(fj);
-                    if nd < dist[j] {
-                        dist[j] = nd;
-                        heap.push(Item(nd, j as u32));
-                    }
-                }
-            }
+            run_dijkstra(&field, w, h, cell, g, &mut dist, progress)?;
         }
+        let pass_m = pass_field(&tmin_grid, w, h, margin, g);
         progress.finish();
         let r = std::f64::consts::FRAC_1_SQRT_2 * cell;
         Ok(Self {
+            pass_m,
             width: w,
             height: h,
             cell,
@@ -248,10 +180,181 @@ impl CostToGo {
         }
     }
 
+    /// Lower bound (m) of the altitude that any flight from `(x, y)` to the goal must reach at
+    /// some check point: the lowest pass between them plus the margin; `f64::NEG_INFINITY`
+    /// outside or when unreachable. The total ascent of such a flight from altitude `z` is at
+    /// least `max(pass, z_goal) - z`.
+    #[inline]
+    pub fn pass_at(&self, x: f64, y: f64) -> f64 {
+        match self.index(x, y) {
+            Some(i) if !self.pass_m[i].is_nan() => f64::from(self.pass_m[i]),
+            _ => f64::NEG_INFINITY,
+        }
+    }
+
     /// True when the cell of `(x, y)` is connected to the goal.
     pub fn reachable(&self, x: f64, y: f64) -> bool {
         self.at(x, y).is_finite()
     }
+}
+
+/// The 16-connected Dijkstra from `g` over the per-metre `field` (see the module docs for the
+/// move set and the no-fly corner rules). Keys are the bit patterns of the non-negative f64
+/// distances, which order like the values, in a binary heap of `(u64, u32)` pairs; interior
+/// cells skip the bounds checks.
+fn run_dijkstra(
+    field: &[f64],
+    w: usize,
+    h: usize,
+    cell: f64,
+    g: usize,
+    dist: &mut [f64],
+    progress: &mut dyn Progress,
+) -> Result<(), PlanError> {
+    let s2 = std::f64::consts::SQRT_2;
+    let s5 = 5f64.sqrt();
+    let moves: [(isize, isize, f64); 16] = [
+        (1, 0, 1.0),
+        (-1, 0, 1.0),
+        (0, 1, 1.0),
+        (0, -1, 1.0),
+        (1, 1, s2),
+        (1, -1, s2),
+        (-1, 1, s2),
+        (-1, -1, s2),
+        (1, 2, s5),
+        (2, 1, s5),
+        (-1, 2, s5),
+        (-2, 1, s5),
+        (1, -2, s5),
+        (2, -1, s5),
+        (-1, -2, s5),
+        (-2, -1, s5),
+    ];
+    let wi = w as isize;
+    // Per move: index offset, metres, and the one or two side cells (offsets) that must be
+    // valid (`any` = one of them suffices, for diagonals).
+    let table: Vec<(isize, f64, isize, isize, bool)> = moves
+        .iter()
+        .map(|&(dc, dr, len)| {
+            let off = dr * wi + dc;
+            let (a, b, any) = match (dc.abs(), dr.abs()) {
+                (1, 1) => (dc, dr * wi, true),
+                (2, 1) => (dc / 2, dr * wi + dc / 2, false),
+                (1, 2) => (dr / 2 * wi, dr / 2 * wi + dc, false),
+                _ => (0, 0, false),
+            };
+            (off, len * cell, a, b, any)
+        })
+        .collect();
+    let valid: Vec<bool> = field.iter().map(|f| f.is_finite()).collect();
+    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::with_capacity(4 * (w + h));
+    heap.push(Reverse((0f64.to_bits(), g as u32)));
+    let mut settled = 0u64;
+    while let Some(Reverse((bits, i))) = heap.pop() {
+        let d = f64::from_bits(bits);
+        let i = i as usize;
+        if d > dist[i] {
+            continue;
+        }
+        settled += 1;
+        if settled % 65_536 == 0 {
+            progress.advance(65_536);
+            if progress.is_cancelled() {
+                progress.finish();
+                return Err(PlanError::Cancelled);
+            }
+        }
+        let (c, r) = (i % w, i / w);
+        let fi = field[i];
+        let interior = c >= 2 && r >= 2 && c + 2 < w && r + 2 < h;
+        for (k, &(off, len, a, b, any)) in table.iter().enumerate() {
+            if !interior {
+                let (dc, dr, _) = moves[k];
+                let (cc, rr) = (c as isize + dc, r as isize + dr);
+                if cc < 0 || rr < 0 || cc >= wi || rr >= h as isize {
+                    continue;
+                }
+            }
+            let j = (i as isize + off) as usize;
+            if !valid[j] {
+                continue;
+            }
+            // A flight cannot cut between no-fly cells: a diagonal needs one valid side
+            // cell, a knight move both cells its line crosses. (Side cells of an in-bounds
+            // move are in bounds.)
+            if a != 0 {
+                let va = valid[(i as isize + a) as usize];
+                let vb = valid[(i as isize + b) as usize];
+                if !(if any { va || vb } else { va && vb }) {
+                    continue;
+                }
+            }
+            let nd = d + len * fi.min(field[j]);
+            if nd < dist[j] {
+                dist[j] = nd;
+                heap.push(Reverse((nd.to_bits(), j as u32)));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Minimax ("bottleneck") field from the goal cell `g`: for every cell, the smallest possible
+/// maximum of `tmin + margin` over 8-connected paths of valid cells to `g` (NaN where `tmin` is
+/// NaN or unreachable). Values are floored to whole metres so a bucket queue over the
+/// elevation range makes it O(cells); flooring only lowers the bound.
+///
+/// Why it bounds a route's peak: consecutive check points of a route are at most a quarter
+/// cell apart, so the cells holding them form an 8-connected path from the start cell to the
+/// goal cell; at a check point in cell `C` the aircraft is at least at bilinear terrain +
+/// margin, and the bilinear value there mixes cell centres of `C`'s 3×3 neighbourhood, so it
+/// is ≥ `tmin(C)`.
+fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f32> {
+    let n = w * h;
+    let mut out = vec![f32::NAN; n];
+    if tmin[g].is_nan() {
+        return out;
+    }
+    let key = |i: usize| (tmin[i] + margin).floor();
+    let lo = tmin
+        .iter()
+        .filter(|v| !v.is_nan())
+        .fold(f64::INFINITY, |a, &v| a.min(v));
+    let hi = tmin
+        .iter()
+        .filter(|v| !v.is_nan())
+        .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+    let base = (lo + margin).floor();
+    let nb = ((hi + margin).floor() - base) as usize + 1;
+    let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nb];
+    let mut seen = vec![false; n];
+    seen[g] = true;
+    out[g] = key(g) as f32;
+    buckets[(key(g) - base) as usize].push(g as u32);
+    let mut b = 0;
+    while b < nb {
+        let Some(i) = buckets[b].pop() else {
+            b += 1;
+            continue;
+        };
+        let i = i as usize;
+        let level = base + b as f64;
+        let (c, r) = (i % w, i / w);
+        for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+            for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+                let j = rr * w + cc;
+                if seen[j] || tmin[j].is_nan() {
+                    continue;
+                }
+                seen[j] = true;
+                let v = key(j).max(level);
+                out[j] = v as f32;
+                buckets[(v - base) as usize].push(j as u32);
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -300,6 +403,41 @@ mod tests {
                 h.at(p.0, p.1)
             );
         }
+    }
+
+    #[test]
+    fn pass_bounds_the_ridge_between_start_and_goal() {
+        // A north-south ridge at x = 900 m rising to 400 m, with a saddle at 250 m.
+        let t = Terrain::from_fn(60, 40, 30.0, "ridge", |x, y| {
+            let ridge = (1.0 - ((x - 900.0) / 120.0).powi(2)).max(0.0);
+            let top = if (500.0..700.0).contains(&y) {
+                250.0
+            } else {
+                400.0
+            };
+            100.0 + (top - 100.0) * ridge
+        })
+        .unwrap();
+        let vm = ValleyMap::from_mask(&t, Grid::new(60, 40, false), Grid::new(60, 40, 0.0), "none");
+        let margin = 50.0;
+        let h = CostToGo::compute(
+            &t,
+            &vm,
+            &CostWeights::default(),
+            margin,
+            150.0,
+            (1500.0, 600.0),
+            &mut NoProgress,
+        )
+        .unwrap();
+        // From the west side every flight crosses the ridge, at best over the saddle.
+        let west = h.pass_at(300.0, 300.0);
+        assert!(west <= 250.0 + margin + 1e-9, "{west}");
+        // The 3x3 minimum lowers the saddle a little, never below the flanks it rises from.
+        assert!(west >= 200.0 + margin, "{west}");
+        // On the goal's side of the ridge the pass is only the local terrain.
+        assert!(h.pass_at(1400.0, 300.0) <= 100.0 + margin + 1e-9);
+        assert_eq!(h.pass_at(-5.0, 300.0), f64::NEG_INFINITY);
     }
 
     #[test]

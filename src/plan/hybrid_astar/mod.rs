@@ -16,9 +16,12 @@
 //!
 //! # Objectives
 //! - [`ObjectiveKind::Default`]: the additive cost of [`CostWeights::element`], integrated at the
-//!   check points, with `h = max(cost-to-go 2D (see [`heuristic`]), w_length · 3D distance)`,
-//!   which is admissible. Goal connections found by analytic expansion are kept as candidates
-//!   and the search stops when the smallest `f = g + ε·h` in the open list reaches the best
+//!   check points, with `h = max(cost-to-go 2D (see [`heuristic`]), w_length · 3D distance)
+//!   + w_climb · max(0, max(pass, z_goal) − z)` (the least climb still ahead, `pass` being the
+//!   lowest peak altitude of any flight to the goal), which is admissible. The open list is
+//!   ordered by `g + ε · h_2d + h_climb` (the climb part is not inflated, so the search is not
+//!   rewarded for climbing early). Goal connections found by analytic expansion are kept as candidates
+//!   and the search stops when the smallest priority in the open list reaches the best
 //!   candidate. With `ε = 1` the route is optimal for the search graph (cell-pruned lattice +
 //!   analytic connections); with `ε > 1` its cost is at most `ε ×` that optimum (weighted A*).
 //! - [`ObjectiveKind::Paper`]: Eq. 10–18 literally (see [`paper`]), first connection wins.

@@ -238,12 +238,41 @@ impl<'a> Ctx<'a> {
         })
     }
 
-    /// Admissible heuristic of the default objective at a point.
+    /// Admissible heuristic of the default objective at a point: [`Self::heuristic_parts`]
+    /// summed.
     #[inline]
     pub(super) fn heuristic(&self, x: f64, y: f64, z: f64) -> f64 {
+        let (h2, hc) = self.heuristic_parts(x, y, z);
+        h2 + hc
+    }
+
+    /// The two additive parts of the heuristic `(h_2d, h_climb)`.
+    ///
+    /// Every flight element costs at least `cost_2d · ds + w_climb · max(dz, 0)` (see
+    /// [`CostWeights::cost_2d`]) and at least `w_length · dl + w_climb · max(dz, 0)`, so a route
+    /// costs at least `max(cost-to-go, w_length · 3D distance) + w_climb · ascent`. The ascent
+    /// is at least `max(pass, z_goal) - z`, with `pass` the lowest peak altitude any flight to
+    /// the goal must reach ([`CostToGo::pass_at`]). Without that climb term the search has no
+    /// idea of the climb still ahead and floods every altitude band when the goal or the divide
+    /// before it is high above the node.
+    #[inline]
+    fn heuristic_parts(&self, x: f64, y: f64, z: f64) -> (f64, f64) {
         let (gx, gy, gz) = self.goal;
         let d3 = ((gx - x).powi(2) + (gy - y).powi(2) + (gz - z).powi(2)).sqrt();
-        self.ctg.at(x, y).max(self.weights.w_length * d3)
+        let h2 = self.ctg.at(x, y).max(self.weights.w_length * d3);
+        let peak = self.ctg.pass_at(x, y).max(gz);
+        (h2, self.weights.w_climb * (peak - z).max(0.0))
+    }
+
+    /// Inflated priority term `ε · h_2d + h_climb`, between `h` and `ε · h`, so the weighted-A*
+    /// bound holds. The climb part is not inflated: inflating it rewards every metre climbed
+    /// by `(ε - 1) · w_climb`, and the search then climbs early and flies far above the valley
+    /// floors (measured on the Karakoram pairs: ~600 m higher on average, 2–4× fewer
+    /// expansions), against the purpose of the objective.
+    #[inline]
+    fn inflated(&self, x: f64, y: f64, z: f64) -> (f64, f64) {
+        let (h2, hc) = self.heuristic_parts(x, y, z);
+        (h2 + hc, self.epsilon * h2 + hc)
     }
 
     #[inline]
@@ -368,7 +397,11 @@ impl<'a> Ctx<'a> {
             } else {
                 self.heuristic(sx, sy, sz)
             };
-            let f = if paper_mode { h } else { self.epsilon * h };
+            let f = if paper_mode {
+                h
+            } else {
+                self.inflated(sx, sy, sz).1
+            };
             let idx = nodes.len() as u32;
             nodes.push(node);
             map.insert(
@@ -533,12 +566,12 @@ impl<'a> Ctx<'a> {
                             let z = node.z + l.u * p.tan;
                             cost += self.weights.element(ds, dz, d, z, self.z_ref);
                         }
-                        let h = self.heuristic(x, y, z_end);
+                        let (h, h_inf) = self.inflated(x, y, z_end);
                         if !h.is_finite() {
                             continue;
                         }
                         g_new = node.g + cost;
-                        f_new = g_new + self.epsilon * h;
+                        f_new = g_new + h_inf;
                         h_new = h;
                         child = Node {
                             x,
