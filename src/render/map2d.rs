@@ -284,24 +284,7 @@ pub fn render_map(
     style: &MapStyle,
 ) -> Result<Image, RenderError> {
     style.validate()?;
-    if let Some(v) = valleys
-        && (v.mask().width() != terrain.width() || v.mask().height() != terrain.height())
-    {
-        return Err(RenderError::InvalidParameter(format!(
-            "valley map is {}x{} cells but the terrain is {}x{}",
-            v.mask().width(),
-            v.mask().height(),
-            terrain.width(),
-            terrain.height()
-        )));
-    }
-    for (p, what) in [(start, "start"), (goal, "goal")] {
-        if !(p.0.is_finite() && p.1.is_finite()) {
-            return Err(RenderError::InvalidParameter(format!(
-                "{what} position must be finite, got {p:?}"
-            )));
-        }
-    }
+    super::style::check_scene(terrain, valleys, start, goal)?;
     let theme = &style.theme;
     let frame = map_frame(terrain, style);
     let show_valleys = style.show_valleys && valleys.is_some();

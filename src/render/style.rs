@@ -166,6 +166,35 @@ pub enum RenderError {
     },
 }
 
+/// Checks what the map and the 3D view draw: a valley map of the terrain's size, finite start
+/// and goal.
+pub(crate) fn check_scene(
+    terrain: &crate::terrain::Terrain,
+    valleys: Option<&crate::valley::ValleyMap>,
+    start: (f64, f64),
+    goal: (f64, f64),
+) -> Result<(), RenderError> {
+    if let Some(v) = valleys
+        && (v.mask().width() != terrain.width() || v.mask().height() != terrain.height())
+    {
+        return Err(RenderError::InvalidParameter(format!(
+            "valley map is {}x{} cells but the terrain is {}x{}",
+            v.mask().width(),
+            v.mask().height(),
+            terrain.width(),
+            terrain.height()
+        )));
+    }
+    for (p, what) in [(start, "start"), (goal, "goal")] {
+        if !(p.0.is_finite() && p.1.is_finite()) {
+            return Err(RenderError::InvalidParameter(format!(
+                "{what} position must be finite, got {p:?}"
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Checks a requested picture size.
 pub(crate) fn check_size(what: &str, w: usize, h: usize) -> Result<(), RenderError> {
     if !(64..=8192).contains(&w) || !(64..=8192).contains(&h) {
