@@ -324,60 +324,103 @@ proptest! {
     }
 }
 
-/// The obstruction-test valley mask also used by the CLI's interim `build_valleys`.
-fn obstruction_valleys(t: &Terrain) -> ValleyMap {
-    let e = t.elevation();
-    let (w, h) = (e.width() as isize, e.height() as isize);
-    let k = 3isize;
-    let rise = 0.1 * k as f64 * t.cell_size();
-    let mask = Grid::from_fn(e.width(), e.height(), |c, r| {
-        let (c, r) = (c as isize, r as isize);
-        let z = f64::from(*e.at(c as usize, r as usize));
-        let at = |dc: isize, dr: isize| {
-            let (cc, rr) = (c + dc, r + dr);
-            (cc >= 0 && rr >= 0 && cc < w && rr < h)
-                .then(|| f64::from(*e.at(cc as usize, rr as usize)))
-                .filter(|v| v.is_finite())
-        };
-        z.is_finite()
-            && [(1, 0), (0, 1), (1, 1), (1, -1)].iter().any(|&(dc, dr)| {
-                matches!((at(dc * k, dr * k), at(-dc * k, -dr * k)),
-                    (Some(a), Some(b)) if a >= z + rise && b >= z + rise)
-            })
-    });
-    ValleyMap::from_mask(
-        t,
-        mask,
-        Grid::new(e.width(), e.height(), 0.0),
-        "obstruction-4",
-    )
-}
-
+/// Real workspaces (reprojected, cropped around the route) with the real valley detector: the
+/// route is flyable and much closer to the valleys than the straight line and than the shortest
+/// path over the terrain surface (`dijkstra`), on the four mountain tiles issue 4 names.
 #[test]
-fn andes_window_route_is_flyable_and_closer_to_valleys_than_the_straight_line() {
-    let Some(path) = crate::it::common::dem("S33W070.hgt") else {
-        return;
-    };
-    let dem = thalweg::dem::open(&path).unwrap();
-    // A 300 x 200 window treated as a 90 m metric grid (reprojection is another change).
-    let g = Grid::from_fn(300, 200, |c, r| *dem.elevation.at(400 + c, 400 + r));
-    let crs = thalweg::grid::Crs::utm(19, false).unwrap();
-    let t = Terrain::from_grid(g, 90.0, 400_000.0, 6_300_000.0, crs, "andes").unwrap();
-    let vm = obstruction_valleys(&t);
-    let (w, h) = t.extent();
-    let snap = |x: f64, y: f64| vm.nearest(x, y).map(|(p, _)| (p[0], p[1])).unwrap();
-    let s = snap(0.2 * w, 0.5 * h);
-    let g = snap(0.8 * w, 0.5 * h);
-    let p = problem(&t, &vm, Endpoint::at(s.0, s.1), Endpoint::at(g.0, g.1));
-    let route = HybridAStar::default().plan(&p, &mut NoProgress).unwrap();
-    assert_flyable(&route, &t, &p.aircraft);
-    let m = metrics::evaluate(&route, &t, &vm, &p.aircraft);
-    let straight = straight_line_deviation(&vm, s, g);
-    assert!(
-        m.valley_deviation_m < 0.7 * straight,
-        "route {} vs straight {straight}",
-        m.valley_deviation_m
-    );
+fn real_tiles_routes_are_flyable_and_follow_valleys() {
+    use thalweg::plan::registry;
+    use thalweg::terrain::{Crop, TerrainParams};
+    // (file, crs, crop centre lat/lon, crop half-side m, start lat/lon, goal lat/lon)
+    type Case = (&'static str, (f64, f64), f64, (f64, f64), (f64, f64));
+    let cases: [Case; 4] = [
+        // San Gabriel: Big Tujunga lower canyon (scenario ws1).
+        (
+            "sangabriel_bigtujunga_srtm30m_utm11.tif",
+            (34.29, -118.245),
+            6_000.0,
+            (34.30047, -118.27088),
+            (34.28069, -118.22039),
+        ),
+        // Karakoram: up the Baltoro trunk (scenario ws2, first 20 km).
+        (
+            "karakoram_baltoro_srtm3.tif",
+            (35.68, 76.20),
+            16_000.0,
+            (35.65750, 76.09333),
+            (35.69500, 76.30000),
+        ),
+        // Alps: the Ötztal from Sölden up the Venter Tal towards Vent.
+        (
+            "alps_oetztal_srtm3.tif",
+            (46.91, 10.96),
+            10_000.0,
+            (46.9660, 11.0070),
+            (46.8600, 10.9150),
+        ),
+        // Andes: the Río Mendoza from Puente del Inca to Punta de Vacas.
+        (
+            "S33W070.hgt",
+            (-32.84, -69.835),
+            12_000.0,
+            (-32.8260, -69.9110),
+            (-32.8550, -69.7600),
+        ),
+    ];
+    for (file, c, radius_m, from, to) in cases {
+        let Some(path) = crate::it::common::dem(file) else {
+            return;
+        };
+        let dem = thalweg::dem::open(&path).unwrap();
+        let params = TerrainParams {
+            crop: Some(Crop::Center {
+                lat: c.0,
+                lon: c.1,
+                radius_m,
+            }),
+            ..TerrainParams::default()
+        };
+        let t = Terrain::from_dem(&dem, &params, &mut NoProgress).unwrap();
+        let vm = thalweg::valley::detect(
+            &t,
+            &thalweg::valley::ValleyParams::default(),
+            &mut NoProgress,
+        )
+        .unwrap();
+        let s = t.from_latlon(from.0, from.1).unwrap();
+        let g = t.from_latlon(to.0, to.1).unwrap();
+        let mut p = problem(&t, &vm, Endpoint::at(s.0, s.1), Endpoint::at(g.0, g.1));
+        p.budget = Budget {
+            max_expansions: 400_000,
+            max_time_s: 600.0,
+        };
+        let route = HybridAStar::default()
+            .plan(&p, &mut NoProgress)
+            .unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert_flyable(&route, &t, &p.aircraft);
+        let m = metrics::evaluate(&route, &t, &vm, &p.aircraft);
+        let straight = straight_line_deviation(&vm, s, g);
+        let shortest = registry::by_name("dijkstra", None)
+            .unwrap()
+            .plan(&p, &mut NoProgress)
+            .unwrap();
+        let ms = metrics::evaluate(&shortest, &t, &vm, &p.aircraft);
+        eprintln!(
+            "{file}: hybrid-astar {:.0} m deviation, straight line {straight:.0} m, dijkstra {:.0} m; {} expansions",
+            m.valley_deviation_m, ms.valley_deviation_m, route.stats.expanded
+        );
+        assert!(
+            m.valley_deviation_m < 0.5 * straight,
+            "{file}: {} vs straight {straight}",
+            m.valley_deviation_m
+        );
+        assert!(
+            m.valley_deviation_m < ms.valley_deviation_m,
+            "{file}: {} vs dijkstra {}",
+            m.valley_deviation_m,
+            ms.valley_deviation_m
+        );
+    }
 }
 
 #[test]
