@@ -40,7 +40,6 @@
 //! Score = `k_max` (1/m) on valley cells. O(n·σ) for the smoothing, O(n) for the rest; rows in
 //! parallel (rayon), deterministic.
 
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::ValleyError;
@@ -169,22 +168,55 @@ pub fn smooth(
             .collect();
         smooth_line(&line, out, &k, r);
     })?;
-    // Columns: transpose into column-major lines so each pass reads contiguous memory.
-    let mut cols = vec![0.0f64; w * h];
-    par_rows(&mut cols, h, "smoothing (columns)", progress, |c, out| {
-        let line: Vec<f64> = (0..h).map(|rr| horiz[rr * w + c]).collect();
-        smooth_line(&line, out, &k, r);
-    })?;
+    // Columns: each output row accumulates whole input rows, so every read is contiguous (the
+    // same sums in the same order as `smooth_line` along a column).
     let mut out = vec![0.0f64; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(row, o)| {
-        for (c, v) in o.iter_mut().enumerate() {
-            *v = if src[row * w + c].is_finite() {
-                cols[c * h + row]
+    let hi = h as isize;
+    let row_of = |i: isize, c: usize| -> f64 {
+        if (0..hi).contains(&i) {
+            horiz[i as usize * w + c]
+        } else if i < 0 {
+            let m = (-i).min(hi - 1) as usize;
+            2.0 * horiz[c] - horiz[m * w + c]
+        } else {
+            let m = (2 * (hi - 1) - i).max(0) as usize;
+            2.0 * horiz[(h - 1) * w + c] - horiz[m * w + c]
+        }
+    };
+    par_rows(&mut out, w, "smoothing (columns)", progress, |row, o| {
+        let mut wt = vec![0.0f64; w];
+        o.iter_mut().for_each(|v| *v = 0.0);
+        let interior = row >= r && row + r < h;
+        for (t, &kw) in k.iter().enumerate() {
+            let i = row as isize + t as isize - r as isize;
+            if interior {
+                let line = &horiz[i as usize * w..(i as usize + 1) * w];
+                for ((s, wv), &z) in o.iter_mut().zip(wt.iter_mut()).zip(line) {
+                    if z.is_finite() {
+                        *s += kw * z;
+                        *wv += kw;
+                    }
+                }
+            } else {
+                for (c, (s, wv)) in o.iter_mut().zip(wt.iter_mut()).enumerate() {
+                    let z = row_of(i, c);
+                    if z.is_finite() {
+                        *s += kw * z;
+                        *wv += kw;
+                    }
+                }
+            }
+        }
+        for (c, (v, &wv)) in o.iter_mut().zip(&wt).enumerate() {
+            *v = if !src[row * w + c].is_finite() {
+                f64::NAN
+            } else if wv > 0.0 {
+                *v / wv
             } else {
                 f64::NAN
             };
         }
-    });
+    })?;
     Ok(out)
 }
 
