@@ -29,7 +29,7 @@ fn benches(c: &mut Criterion) {
     let mut g = c.benchmark_group("hybrid_astar");
     g.sample_size(10);
     g.measurement_time(std::time::Duration::from_secs(4));
-    for file in ["ws1-sangabriel", "ws2-karakoram", "ws3-amazon"] {
+    for file in ["ws1-sangabriel", "ws2-baltoro", "ws3-amazon"] {
         let sc = Scenario::load(root.join(format!("{file}.toml"))).expect("scenario");
         let dem = dem::open_with(
             sc.dem_path(&data),

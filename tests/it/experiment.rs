@@ -180,7 +180,7 @@ fn workspace1_high_relief_5km() {
 
 #[test]
 fn workspace2_high_mountains_35_to_55km() {
-    check_workspace("ws2-karakoram.toml", 3, 35.0, 55.0);
+    check_workspace("ws2-baltoro.toml", 3, 35.0, 55.0);
 }
 
 #[test]
@@ -477,7 +477,7 @@ fn compare_reports_missing_pieces_and_bad_input() {
 
     let out = crate::it::common::thalweg()
         .arg("compare")
-        .arg(scenario_path("ws2-karakoram.toml"))
+        .arg(scenario_path("ws2-baltoro.toml"))
         .args(["--repeat", "0"])
         .output()
         .unwrap();
