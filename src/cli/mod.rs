@@ -4,7 +4,6 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
-#[allow(dead_code)] // used by the commands as they land
 mod common;
 mod compare;
 mod demo;

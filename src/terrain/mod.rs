@@ -156,7 +156,7 @@ impl Terrain {
     }
 
     /// Replaces the elevation grid (same size), e.g. after filling voids.
-    #[allow(dead_code)] // used by the nodata filler
+    #[cfg_attr(not(test), allow(dead_code))] // tests punch no-fly holes with it
     pub(crate) fn elevation_mut(&mut self) -> &mut Grid<f32> {
         &mut self.elevation
     }
