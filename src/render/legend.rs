@@ -459,6 +459,46 @@ pub fn draw_north_arrow(img: &mut Image, cx: f64, cy: f64, size: f64, theme: &Th
     );
 }
 
+/// One legend line per route, in the planner palette's order.
+pub fn route_items(routes: &[(&str, &crate::plan::Route)], theme: &Theme) -> Vec<LegendItem> {
+    routes
+        .iter()
+        .enumerate()
+        .map(|(i, (name, _))| {
+            LegendItem::new(
+                *name,
+                Symbol::Line {
+                    color: theme.route_color(i),
+                    width_px: theme.route_width_px,
+                    dash: None,
+                },
+            )
+        })
+        .collect()
+}
+
+/// The start and goal markers' legend entries.
+pub fn endpoint_items(theme: &Theme) -> [LegendItem; 2] {
+    [
+        LegendItem::new(
+            "Start",
+            Symbol::Marker {
+                shape: MarkerShape::Circle,
+                fill: theme.start,
+                outline: theme.text,
+            },
+        ),
+        LegendItem::new(
+            "Goal",
+            Symbol::Marker {
+                shape: MarkerShape::Star,
+                fill: theme.goal,
+                outline: theme.text,
+            },
+        ),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

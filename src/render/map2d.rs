@@ -108,36 +108,8 @@ fn legend_items(
     no_fly: bool,
     theme: &Theme,
 ) -> Vec<LegendItem> {
-    let mut items: Vec<LegendItem> = routes
-        .iter()
-        .enumerate()
-        .map(|(i, (name, _))| {
-            LegendItem::new(
-                *name,
-                Symbol::Line {
-                    color: theme.route_color(i),
-                    width_px: theme.route_width_px,
-                    dash: None,
-                },
-            )
-        })
-        .collect();
-    items.push(LegendItem::new(
-        "Start",
-        Symbol::Marker {
-            shape: MarkerShape::Circle,
-            fill: theme.start,
-            outline: theme.text,
-        },
-    ));
-    items.push(LegendItem::new(
-        "Goal",
-        Symbol::Marker {
-            shape: MarkerShape::Star,
-            fill: theme.goal,
-            outline: theme.text,
-        },
-    ));
+    let mut items = legend::route_items(routes, theme);
+    items.extend(legend::endpoint_items(theme));
     if valleys {
         items.push(LegendItem::new("Valley points", Symbol::Dots(theme.valley)));
     }

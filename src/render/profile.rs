@@ -158,20 +158,7 @@ pub fn render_profile(
     let xticks = nice_ticks(0.0, smax_km, 10);
 
     // Legend.
-    let mut items: Vec<LegendItem> = routes
-        .iter()
-        .enumerate()
-        .map(|(i, (name, _))| {
-            LegendItem::new(
-                *name,
-                Symbol::Line {
-                    color: theme.route_color(i),
-                    width_px: theme.route_width_px,
-                    dash: None,
-                },
-            )
-        })
-        .collect();
+    let mut items = legend::route_items(routes, theme);
     items.push(LegendItem::new(
         "Terrain",
         Symbol::Patch {

@@ -368,20 +368,7 @@ pub fn render_view3d(
 
     // Layout: title, viewport on the left, colour bar and legend on the right.
     let show_valleys = style.show_valleys && valleys.is_some();
-    let mut items: Vec<LegendItem> = routes
-        .iter()
-        .enumerate()
-        .map(|(i, (name, _))| {
-            LegendItem::new(
-                *name,
-                Symbol::Line {
-                    color: theme.route_color(i),
-                    width_px: theme.route_width_px,
-                    dash: None,
-                },
-            )
-        })
-        .collect();
+    let mut items = legend::route_items(routes, theme);
     if style.drop_lines > 0 && !routes.is_empty() {
         items.push(LegendItem::new(
             "Height above ground",
@@ -400,22 +387,7 @@ pub fn render_view3d(
             },
         ));
     }
-    items.push(LegendItem::new(
-        "Start",
-        Symbol::Marker {
-            shape: MarkerShape::Circle,
-            fill: theme.start,
-            outline: theme.text,
-        },
-    ));
-    items.push(LegendItem::new(
-        "Goal",
-        Symbol::Marker {
-            shape: MarkerShape::Star,
-            fill: theme.goal,
-            outline: theme.text,
-        },
-    ));
+    items.extend(legend::endpoint_items(theme));
     if show_valleys {
         items.push(LegendItem::new("Valley cells", Symbol::Dots(theme.valley)));
     }
