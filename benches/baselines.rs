@@ -15,7 +15,7 @@ use thalweg::grid::Grid;
 use thalweg::plan::apf::Apf;
 use thalweg::plan::dijkstra::{Connectivity, Dijkstra, DijkstraParams, DijkstraValley};
 use thalweg::plan::trrt::Trrt;
-use thalweg::plan::{Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Planner, Problem};
+use thalweg::plan::{Planner, Problem};
 use thalweg::progress::NoProgress;
 use thalweg::terrain::{Terrain, TerrainParams};
 use thalweg::valley::ValleyMap;
@@ -68,17 +68,7 @@ fn lowest_near(t: &Terrain, c: usize, r: usize, rad: usize) -> (f64, f64) {
 }
 
 fn problem<'a>(t: &'a Terrain, v: &'a ValleyMap, s: (f64, f64), g: (f64, f64)) -> Problem<'a> {
-    Problem {
-        terrain: t,
-        valleys: v,
-        aircraft: Aircraft::default(),
-        start: Endpoint::at(s.0, s.1),
-        goal: Endpoint::at(g.0, g.1),
-        objective: ObjectiveKind::Default,
-        weights: CostWeights::default(),
-        budget: Budget::default(),
-        seed: 0,
-    }
+    Problem::new(t, v, s, g)
 }
 
 fn success_rate(name: &str, planner: &dyn Planner, base: &Problem<'_>) {

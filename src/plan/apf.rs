@@ -384,21 +384,13 @@ impl Planner for Apf {
 mod tests {
     use super::*;
     use crate::grid::Grid;
-    use crate::plan::{Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind};
     use crate::progress::NoProgress;
     use crate::valley::ValleyMap;
 
     fn problem<'a>(t: &'a Terrain, v: &'a ValleyMap, s: (f64, f64), g: (f64, f64)) -> Problem<'a> {
         Problem {
-            terrain: t,
-            valleys: v,
-            aircraft: Aircraft::default(),
-            start: Endpoint::at(s.0, s.1),
-            goal: Endpoint::at(g.0, g.1),
-            objective: ObjectiveKind::Default,
-            weights: CostWeights::default(),
-            budget: Budget::default(),
             seed: 1,
+            ..Problem::new(t, v, s, g)
         }
     }
 

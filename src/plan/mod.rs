@@ -101,6 +101,29 @@ pub struct Problem<'a> {
     pub seed: u64,
 }
 
+impl<'a> Problem<'a> {
+    /// A problem from `start` to `goal` (workspace metres, altitudes terrain + margin, free
+    /// headings) with the default aircraft, objective, weights, budget and seed 0.
+    pub fn new(
+        terrain: &'a Terrain,
+        valleys: &'a ValleyMap,
+        start: (f64, f64),
+        goal: (f64, f64),
+    ) -> Self {
+        Self {
+            terrain,
+            valleys,
+            aircraft: Aircraft::default(),
+            start: Endpoint::at(start.0, start.1),
+            goal: Endpoint::at(goal.0, goal.1),
+            objective: ObjectiveKind::Default,
+            weights: CostWeights::default(),
+            budget: Budget::default(),
+            seed: 0,
+        }
+    }
+}
+
 /// One dense sample of a route.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RouteSample {

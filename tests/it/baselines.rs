@@ -5,25 +5,13 @@ use thalweg::metrics::{check_flyability, evaluate};
 use thalweg::plan::apf::Apf;
 use thalweg::plan::dijkstra::{Connectivity, Dijkstra, DijkstraParams, DijkstraValley};
 use thalweg::plan::trrt::Trrt;
-use thalweg::plan::{
-    Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, PlanError, Planner, Problem,
-};
+use thalweg::plan::{Aircraft, CostWeights, PlanError, Planner, Problem};
 use thalweg::progress::{NoProgress, NoteCollector};
 use thalweg::terrain::Terrain;
 use thalweg::valley::ValleyMap;
 
 fn problem<'a>(t: &'a Terrain, v: &'a ValleyMap, s: (f64, f64), g: (f64, f64)) -> Problem<'a> {
-    Problem {
-        terrain: t,
-        valleys: v,
-        aircraft: Aircraft::default(),
-        start: Endpoint::at(s.0, s.1),
-        goal: Endpoint::at(g.0, g.1),
-        objective: ObjectiveKind::Default,
-        weights: CostWeights::default(),
-        budget: Budget::default(),
-        seed: 0,
-    }
+    Problem::new(t, v, s, g)
 }
 
 /// A winding valley (known valley line y = 2500 + 800 sin(x / 1500)) between ridges, 50 m cells.
