@@ -20,20 +20,24 @@
 //!   + w_climb · max(0, max(pass, z_goal) − z)` (the least climb still ahead, `pass` being the
 //!   lowest peak altitude of any flight to the goal), which is admissible. The open list is
 //!   ordered by `g + ε · h_2d + h_climb` (the climb part is not inflated, so the search is not
-//!   rewarded for climbing early). Goal connections found by analytic expansion are kept as candidates
-//!   and the search stops when the smallest priority in the open list reaches the best
-//!   candidate. With `ε = 1` the route is optimal for the search graph (cell-pruned lattice +
-//!   analytic connections); with `ε > 1` its cost is at most `ε ×` that optimum (weighted A*).
+//!   rewarded for climbing early), raised where the altitude-aware [`guide`] finds the state
+//!   too low for the terrain ahead, never above `cap · h`. Goal connections found by analytic
+//!   expansion are kept as candidates and the search stops when the smallest priority in the
+//!   open list reaches the best candidate. With `ε = 1` and the guide off the route is optimal
+//!   for the search graph (cell-pruned lattice + analytic connections); otherwise its cost is
+//!   at most `max(ε, cap) ×` that optimum (weighted A*).
 //! - [`ObjectiveKind::Paper`]: Eq. 10–18 literally (see [`paper`]), first connection wins.
 //!
 //! Units: metres, radians inside. Deterministic: no randomness, ties broken by insertion order.
 
 pub mod dubins;
+pub mod guide;
 pub mod heuristic;
 pub mod paper;
 pub mod primitives;
 mod search;
 
+pub use guide::{AltitudeGuide, GuideParams};
 pub use heuristic::CostToGo;
 pub use paper::PaperWeights;
 pub use primitives::Primitives;
@@ -62,7 +66,7 @@ pub struct HybridAStar {
     /// Altitude band of the closed-set key (m).
     pub altitude_band_m: f64,
     /// Heuristic inflation ε ≥ 1 (default objective only): route cost ≤ ε × the optimum of the
-    /// search graph. Default 1.8: on real 90 m tiles ε = 1 explores millions of
+    /// search graph (≤ max(ε, guide.cap) × with the guide on). Default 1.8: on real 90 m tiles ε = 1 explores millions of
     /// (cell, heading, altitude) states for a 45 km route, ε = 1.5–1.8 a few thousand (see
     /// `benches/plan.rs`); larger values turn greedy and get slower again in rugged terrain.
     pub epsilon: f64,
@@ -74,6 +78,8 @@ pub struct HybridAStar {
     pub analytic_interval: usize,
     /// Weights of the paper objective.
     pub paper: PaperWeights,
+    /// Altitude-aware guidance of the search order (default objective; see [`guide`]).
+    pub guide: GuideParams,
 }
 
 impl Default for HybridAStar {
@@ -88,6 +94,7 @@ impl Default for HybridAStar {
             analytic_range_m: None,
             analytic_interval: 4,
             paper: PaperWeights::default(),
+            guide: GuideParams::default(),
         }
     }
 }
@@ -116,6 +123,7 @@ impl HybridAStar {
         if self.max_turn_bins == 0 {
             return bad("max_turn_bins must be >= 1".into());
         }
+        self.guide.validate()?;
         self.paper.validate().map_err(PlanError::InvalidParameter)
     }
 

@@ -7,6 +7,7 @@ use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
 use super::dubins::{self, DubinsPath, Pose};
+use super::guide::{AltitudeGuide, GuideLimits};
 use super::heuristic::CostToGo;
 use super::primitives::{Primitives, world};
 use super::{HybridAStar, PaperWeights};
@@ -105,6 +106,7 @@ pub(super) struct Ctx<'a> {
     clearance: Clearance,
     prims: Primitives,
     ctg: CostToGo,
+    guide: Option<AltitudeGuide>,
     pub(super) start: (f64, f64, f64),
     start_heading: Option<f64>,
     goal: (f64, f64, f64),
@@ -196,6 +198,25 @@ impl<'a> Ctx<'a> {
             (goal.0, goal.1),
             progress,
         )?;
+        let guide = if params.guide.enabled {
+            AltitudeGuide::compute(
+                terrain,
+                problem.valleys,
+                &problem.weights,
+                GuideLimits {
+                    margin_m: margin,
+                    tan_climb: a.max_climb_rad().tan(),
+                    tan_dive: a.max_dive_rad().tan(),
+                },
+                z_ref,
+                start,
+                goal,
+                &params.guide,
+                progress,
+            )?
+        } else {
+            None
+        };
         if !ctg.reachable(start.0, start.1) {
             return Err(PlanError::NoRoute(
                 "the goal is not connected to the start through flyable cells (2D cost-to-go is infinite)"
@@ -221,6 +242,7 @@ impl<'a> Ctx<'a> {
                 .unwrap_or((8.0 * radius).max(8.0 * prims.step_m)),
             prims,
             ctg,
+            guide,
             start,
             start_heading: problem.start.heading,
             goal,
@@ -269,10 +291,24 @@ impl<'a> Ctx<'a> {
     /// by `(ε - 1) · w_climb`, and the search then climbs early and flies far above the valley
     /// floors (measured on the Karakoram pairs: ~600 m higher on average, 2–4× fewer
     /// expansions), against the purpose of the objective.
+    ///
+    /// With the altitude guide ([`super::guide`]) the term is `min(max(ε · h_2d + h_climb,
+    /// w · G), cap · h)`: states too low for the terrain ahead move back in the queue, and the
+    /// bound becomes `max(ε, cap)`.
     #[inline]
     fn inflated(&self, x: f64, y: f64, z: f64) -> (f64, f64) {
         let (h2, hc) = self.heuristic_parts(x, y, z);
-        (h2 + hc, self.epsilon * h2 + hc)
+        let h = h2 + hc;
+        let top = self.epsilon * h2 + hc;
+        if !top.is_finite() {
+            return (h, top);
+        }
+        let cap = self.params.guide.cap * h;
+        let p = match self.guide.as_ref().and_then(|g| g.at(x, y, z)) {
+            Some(e) if e.is_finite() => (self.params.guide.weight * e).max(top).min(cap.max(top)),
+            _ => top,
+        };
+        (h, p)
     }
 
     #[inline]
