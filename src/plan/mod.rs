@@ -14,6 +14,8 @@ pub mod profile;
 pub mod registry;
 pub mod trrt;
 
+mod bucket;
+
 pub use aircraft::{Aircraft, AircraftError};
 pub use cost::CostWeights;
 pub use hybrid_astar::HybridAStar;

@@ -48,6 +48,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::plan::bucket::DijkstraQueue;
 use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
 use crate::terrain::Terrain;
@@ -278,9 +279,8 @@ impl AltitudeGuide {
     }
 
     /// Dijkstra backwards from state `goal` over the moves of the module docs, with a bucket
-    /// queue (Dial 1969): every move costs at least `w_length ×` its horizontal length, so
-    /// with buckets no wider than the cheapest move a state's label is final when its bucket
-    /// is reached, and the result equals a heap Dijkstra's with O(1) queue operations.
+    /// queue ([`crate::plan::bucket`]): every move costs at least `w_length ×` its horizontal
+    /// length, so labels are final when their bucket is reached.
     #[allow(clippy::too_many_arguments)]
     fn backward(
         &mut self,
@@ -319,19 +319,28 @@ impl AltitudeGuide {
         ];
         let climb_loop = dz / limits.tan_climb;
         let dive_loop = dz / limits.tan_dive;
-        let width = weights.w_length * l.min(climb_loop).min(dive_loop) * (1.0 - 1e-6);
-        let inv_width = 1.0 / width;
-        let mut buckets: Vec<Vec<u32>> = vec![Vec::new()];
+        // Moves cost at least w_length × their horizontal length and at most the dearest move
+        // at the top of the workspace.
+        let min_edge = weights.w_length * l.min(climb_loop).min(dive_loop);
+        let ztop = self
+            .floor
+            .iter()
+            .filter(|f| !f.is_nan())
+            .fold(z_ref, |a, &f| a.max(f))
+            + nl as f64 * dz;
+        let fvmax = fv.iter().fold(0f64, |a, &f| a.max(f));
+        let max_edge = mv(
+            std::f64::consts::SQRT_2 * l + climb_loop + dive_loop,
+            2.0 * dz + std::f64::consts::SQRT_2 * l * (limits.tan_climb + limits.tan_dive),
+            fvmax,
+            ztop,
+        );
+        let mut queue = DijkstraQueue::new(min_edge, max_edge);
         self.cost[goal] = 0.0;
-        buckets[0].push(goal as u32);
+        queue.push(0.0, goal as u32);
         let mut settled = 0u64;
-        let mut k = 0;
         let mut done = vec![false; self.cost.len()];
-        while k < buckets.len() {
-            let Some(s) = buckets[k].pop() else {
-                k += 1;
-                continue;
-            };
+        while let Some(s) = queue.pop() {
             let s = s as usize;
             if done[s] {
                 continue; // stale: settled from an earlier (better) entry
@@ -359,11 +368,7 @@ impl AltitudeGuide {
                         let nd = (d + $c) as f32;
                         if nd < cost[p] {
                             cost[p] = nd;
-                            let kb = (f64::from(nd) * inv_width) as usize;
-                            if kb >= buckets.len() {
-                                buckets.resize_with(kb + 1, Vec::new);
-                            }
-                            buckets[kb].push(p as u32);
+                            queue.push(f64::from(nd), p as u32);
                         }
                     }
                 }};

@@ -47,9 +47,7 @@
 //! `D` slightly pessimistic right next to no-fly cells, where the continuous path squeezes past a
 //! corner; this is the one place the bound is not strict.)
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
+use crate::plan::bucket::DijkstraQueue;
 use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
 use crate::terrain::Terrain;
@@ -199,9 +197,8 @@ impl CostToGo {
 }
 
 /// The 16-connected Dijkstra from `g` over the per-metre `field` (see the module docs for the
-/// move set and the no-fly corner rules). Keys are the bit patterns of the non-negative f64
-/// distances, which order like the values, in a binary heap of `(u64, u32)` pairs; interior
-/// cells skip the bounds checks.
+/// move set and the no-fly corner rules), driven by a bucket queue (binary heap as fallback);
+/// interior cells skip the bounds checks.
 fn run_dijkstra(
     field: &[f64],
     w: usize,
@@ -248,15 +245,23 @@ fn run_dijkstra(
         })
         .collect();
     let valid: Vec<bool> = field.iter().map(|f| f.is_finite()).collect();
-    let mut heap: BinaryHeap<Reverse<(u64, u32)>> = BinaryHeap::with_capacity(4 * (w + h));
-    heap.push(Reverse((0f64.to_bits(), g as u32)));
+    // Edge costs lie in [cell · min f, √5 · cell · max f]: a bucket queue when that ratio is
+    // moderate (same labels as a heap, see `crate::plan::bucket`).
+    let (fmin, fmax) = field
+        .iter()
+        .filter(|f| f.is_finite())
+        .fold((f64::INFINITY, 0f64), |(a, b), &f| (a.min(f), b.max(f)));
+    let mut queue = DijkstraQueue::new(cell * fmin, 5f64.sqrt() * cell * fmax);
+    let mut done = vec![false; w * h];
+    queue.push(0.0, g as u32);
     let mut settled = 0u64;
-    while let Some(Reverse((bits, i))) = heap.pop() {
-        let d = f64::from_bits(bits);
+    while let Some(i) = queue.pop() {
         let i = i as usize;
-        if d > dist[i] {
+        if done[i] {
             continue;
         }
+        done[i] = true;
+        let d = dist[i];
         settled += 1;
         if settled % 65_536 == 0 {
             progress.advance(65_536);
@@ -293,7 +298,7 @@ fn run_dijkstra(
             let nd = d + len * fi.min(field[j]);
             if nd < dist[j] {
                 dist[j] = nd;
-                heap.push(Reverse((nd.to_bits(), j as u32)));
+                queue.push(nd, j as u32);
             }
         }
     }
