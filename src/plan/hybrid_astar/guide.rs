@@ -228,7 +228,8 @@ impl AltitudeGuide {
             let slack = 2.0 * l * per_m[gb].max(per_m[sb]);
             let limit = params.reach * dg[sb] + slack;
             for (f, (a, b)) in guide.floor.iter_mut().zip(dg.iter().zip(&ds)) {
-                if !(a + b <= limit) {
+                // Unreachable blocks (infinite or NaN sums) are outside too.
+                if a + b > limit || (a + b).is_nan() {
                     *f = f64::NAN;
                 }
             }
@@ -526,7 +527,7 @@ mod tests {
         assert!(near < far, "{near} {far}");
         // No valley points: 3 per metre (length + saturated valley term) over 1 km, up to the
         // block quantisation (240 m blocks).
-        assert!(far >= 3.0 * 750.0 && far <= 3.0 * 1250.0, "{far}");
+        assert!((3.0 * 750.0..=3.0 * 1250.0).contains(&far), "{far}");
         // Higher up costs more (altitude term and the descent).
         let high = g.at(200.0, 1200.0, 450.0).unwrap();
         assert!(high > far, "{high} {far}");

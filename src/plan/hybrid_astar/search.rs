@@ -11,7 +11,9 @@ use super::guide::{AltitudeGuide, GuideLimits};
 use super::heuristic::CostToGo;
 use super::primitives::{Primitives, world};
 use super::{HybridAStar, PaperWeights};
-use crate::plan::collision::{Clearance, check_spacing};
+use crate::plan::collision::{
+    CHORD_TOLERANCE_M, ChordBound, Clearance, check_spacing, chord_excess,
+};
 use crate::plan::{
     CostWeights, PlanError, Problem, Route, RouteSample, SearchStats, resolve_endpoint,
 };
@@ -104,6 +106,7 @@ pub(super) struct Ctx<'a> {
     weights: CostWeights,
     paper: PaperWeights,
     clearance: Clearance,
+    chord: ChordBound,
     prims: Primitives,
     ctg: CostToGo,
     guide: Option<AltitudeGuide>,
@@ -237,6 +240,7 @@ impl<'a> Ctx<'a> {
             weights: problem.weights,
             paper: params.paper,
             clearance,
+            chord: ChordBound::new(terrain, spacing),
             analytic_range: params
                 .analytic_range_m
                 .unwrap_or((8.0 * radius).max(8.0 * prims.step_m)),
@@ -335,6 +339,40 @@ impl<'a> Ctx<'a> {
             .h(node.sum_dev / n, node.sum_alt / n, remaining, dz, valley)
     }
 
+    /// True when the straight chord from `(x0, y0)` to `(x1, y1)`, whose ends are `c0` and `c1`
+    /// above the terrain (both already ≥ the margin), keeps the margin all along, up to
+    /// [`CHORD_TOLERANCE_M`]: the terrain
+    /// rises above the line joining its end values by at most [`chord_excess`], so the clearance
+    /// along the chord is at least `min(c0, c1) − excess`. The cheap [`ChordBound`] is tried
+    /// first; `cache` holds the exact excess of this chord once computed (NaN = not yet).
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn chord_clear(
+        &self,
+        x0: f64,
+        y0: f64,
+        c0: f64,
+        x1: f64,
+        y1: f64,
+        c1: f64,
+        cache: Option<&mut f64>,
+    ) -> bool {
+        let slack = c0.min(c1) - self.clearance.margin_m + CHORD_TOLERANCE_M;
+        if slack >= self.chord.at(x1, y1) {
+            return true;
+        }
+        let e = match cache {
+            Some(c) => {
+                if c.is_nan() {
+                    *c = chord_excess(self.terrain, (x0, y0), (x1, y1)).unwrap_or(f64::INFINITY);
+                }
+                *c
+            }
+            None => chord_excess(self.terrain, (x0, y0), (x1, y1)).unwrap_or(f64::INFINITY),
+        };
+        slack >= e
+    }
+
     /// Tries to connect `n` to the goal; `None` when every candidate collides or is too steep.
     fn analytic(&self, n: &Node) -> Option<Analytic> {
         let start = Pose {
@@ -373,16 +411,17 @@ impl<'a> Ctx<'a> {
             {
                 return None;
             }
+            let mut prev = (n.x, n.y, n.z - self.terrain.elevation_at(n.x, n.y)?);
             for i in 1..=k {
                 let p = path.sample(ds * i as f64);
                 let z = n.z + grad * ds * i as f64;
-                if self
-                    .clearance
-                    .check_point(self.terrain, p.x, p.y, z)
-                    .is_err()
-                {
+                let Ok(g) = self.clearance.check_point(self.terrain, p.x, p.y, z) else {
+                    continue 'cand;
+                };
+                if !self.chord_clear(prev.0, prev.1, prev.2, p.x, p.y, z - g, None) {
                     continue 'cand;
                 }
+                prev = (p.x, p.y, z - g);
                 let dv = self.valleys.distance_at(p.x, p.y);
                 cost += self.weights.element(ds, dz, dv, z, self.z_ref);
             }
@@ -460,6 +499,7 @@ impl<'a> Ctx<'a> {
         let mut ys = vec![0.0; n_s];
         let mut gs = vec![0.0; n_s];
         let mut dv = vec![0.0; n_s];
+        let mut ex = vec![f64::NAN; n_s];
         let margin = self.clearance.margin_m;
         let ceiling = self.clearance.ceiling_agl_m.unwrap_or(f64::INFINITY);
         let step = self.prims.step_m;
@@ -531,6 +571,11 @@ impl<'a> Ctx<'a> {
             }
             // Successors.
             let (sp, cp) = node.psi.sin_cos();
+            let node_clear = node.z
+                - self
+                    .terrain
+                    .elevation_at(node.x, node.y)
+                    .unwrap_or(f64::NEG_INFINITY); // (never: nodes are over valid terrain)
             'turn: for (ti, turn) in self.prims.turns.iter().enumerate() {
                 for (k, l) in turn.samples.iter().enumerate() {
                     let (x, y) = world(node.x, node.y, sp, cp, l);
@@ -555,6 +600,7 @@ impl<'a> Ctx<'a> {
                     }
                 }
                 let mut have_dv = false;
+                ex.fill(f64::NAN);
                 let psi_end = node.psi + turn.dpsi;
                 'pitch: for (pi, p) in self.prims.pitches.iter().enumerate() {
                     let z_end = node.z + step * p.tan;
@@ -566,6 +612,15 @@ impl<'a> Ctx<'a> {
                         if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling {
                             continue 'pitch;
                         }
+                    }
+                    // The chords between check points keep the margin too.
+                    let (mut px, mut py, mut pc) = (node.x, node.y, node_clear);
+                    for (k, l) in turn.samples.iter().enumerate() {
+                        let c = node.z + l.u * p.tan - gs[k];
+                        if !self.chord_clear(px, py, pc, xs[k], ys[k], c, Some(&mut ex[k])) {
+                            continue 'pitch;
+                        }
+                        (px, py, pc) = (xs[k], ys[k], c);
                     }
                     generated += 1;
                     if !have_dv {
