@@ -34,12 +34,11 @@
 //! checked every 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D
 //! planner this one ignores the turning radius, which the flyability checker reports.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use super::heap::{CoarseKeys, QuadHeap};
 use super::profile::{endpoints, route_from_path, segment_cost_2d, segment_flyable, z_ref};
 use super::{PlanError, Planner, Problem, Route, SearchStats};
 use crate::progress::Progress;
@@ -154,24 +153,55 @@ fn neighbours(conn: Connectivity) -> Vec<(isize, isize, f64)> {
 
 /// Passable cells: valid elevation in the cell and in its in-grid 8-neighbourhood.
 fn passable_cells(elev: &[f32], w: usize, h: usize) -> Vec<bool> {
+    if w == 0 || h == 0 || elev.len() != w * h {
+        return vec![false; elev.len()];
+    }
     let valid: Vec<bool> = elev.iter().map(|v| v.is_finite()).collect();
-    // Row-wise 3-max (here: 3-and), then column-wise.
+    // Row-wise 3-and, then column-wise; written as zips of shifted slices so both vectorise.
     let mut rows = vec![false; w * h];
-    for r in 0..h {
-        let row = &valid[r * w..(r + 1) * w];
-        for c in 0..w {
-            let lo = c.saturating_sub(1);
-            let hi = (c + 1).min(w - 1);
-            rows[r * w + c] = row[lo..=hi].iter().all(|&b| b);
+    for (src, dst) in valid.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        if w == 1 {
+            dst[0] = src[0];
+            continue;
+        }
+        dst[0] = src[0] & src[1];
+        dst[w - 1] = src[w - 2] & src[w - 1];
+        for (((d, &a), &b), &c) in dst[1..w - 1]
+            .iter_mut()
+            .zip(&src[..w - 2])
+            .zip(&src[1..w - 1])
+            .zip(&src[2..])
+        {
+            *d = a & b & c;
         }
     }
     let mut out = vec![false; w * h];
-    for r in 0..h {
-        let lo = r.saturating_sub(1);
-        let hi = (r + 1).min(h - 1);
-        for c in 0..w {
-            out[r * w + c] = (lo..=hi).all(|rr| rows[rr * w + c]);
+    for (r, dst) in out.chunks_exact_mut(w).enumerate() {
+        let (lo, hi) = (r.saturating_sub(1), (r + 1).min(h - 1));
+        let (a, b, c) = (
+            &rows[lo * w..][..w],
+            &rows[r * w..][..w],
+            &rows[hi * w..][..w],
+        );
+        for (((d, &x), &y), &z) in dst.iter_mut().zip(a).zip(b).zip(c) {
+            *d = x & y & z;
         }
+    }
+    out
+}
+
+/// Width of the impassable border of the search grids: the longest move (a knight move) spans
+/// two cells.
+const PAD: usize = 2;
+
+/// A `w` x `h` raster padded by [`PAD`] cells of `fill` on every side; `row(i0, out)` writes
+/// the row starting at unpadded index `i0` into `out` (`w` values).
+fn padded<T: Copy>(w: usize, h: usize, fill: T, mut row: impl FnMut(usize, &mut [T])) -> Vec<T> {
+    let pw = w + 2 * PAD;
+    let mut out = vec![fill; pw * (h + 2 * PAD)];
+    for r in 0..h {
+        let d = (r + PAD) * pw + PAD;
+        row(r * w, &mut out[d..d + w]);
     }
     out
 }
@@ -198,19 +228,30 @@ fn plan_grid(
     let passable = passable_cells(elev, w, h);
     let zr = z_ref(problem);
     let margin = problem.aircraft.safety_margin_m;
-    // Per-cell 2D cost for the valley objective.
-    let cell_cost: Vec<f64> = match objective {
-        Objective::Surface => Vec::new(),
+    // Search grids padded by two impassable cells on every side: neighbour indices are then
+    // plain offsets, with no bounds tests or divisions in the hot loop. Impassable and padding
+    // cells start at distance -inf, so the relaxation prefilter skips them before their
+    // (meaningless) edge cost is ever evaluated.
+    let mut dist = padded(w, h, f64::NEG_INFINITY, |i0, out| {
+        for (d, &p) in out.iter_mut().zip(&passable[i0..]) {
+            *d = if p { f64::INFINITY } else { f64::NEG_INFINITY };
+        }
+    });
+    // Surface: elevations. Valley: the per-cell 2D cost.
+    let (pelev, pcost) = match objective {
+        Objective::Surface => {
+            let pelev = padded(w, h, 0f32, |i0, out| out.copy_from_slice(&elev[i0..i0 + w]));
+            (pelev, Vec::new())
+        }
         Objective::Valley => {
-            let dist = problem.valleys.distance_grid().data();
-            elev.iter()
-                .zip(dist)
-                .map(|(&z, &d)| {
-                    problem
-                        .weights
-                        .cost_2d(f64::from(d), f64::from(z), margin, zr)
-                })
-                .collect()
+            let vd = problem.valleys.distance_grid().data();
+            let wts = &problem.weights;
+            let pcost = padded(w, h, 0f64, |i0, out| {
+                for ((c, &d), &z) in out.iter_mut().zip(&vd[i0..]).zip(&elev[i0..]) {
+                    *c = wts.cost_2d(f64::from(d), f64::from(z), margin, zr);
+                }
+            });
+            (Vec::new(), pcost)
         }
     };
     let preprocess = t0.elapsed().as_secs_f64();
@@ -267,59 +308,23 @@ fn plan_grid(
     let (s_idx, s_cost) = snap(start, "start").map_err(PlanError::InvalidStart)?;
     let (g_idx, g_cost) = snap(goal, "goal").map_err(PlanError::InvalidGoal)?;
 
-    // Search on a copy padded by two impassable cells on every side: neighbour indices are then
-    // plain offsets, with no bounds tests or divisions in the hot loop.
-    const PAD: usize = 2;
     let pw = w + 2 * PAD;
-    let ph = h + 2 * PAD;
     let to_p = |i: usize| (i / w + PAD) * pw + (i % w + PAD);
     let from_p = |p: usize| (p / pw - PAD) * w + (p % pw - PAD);
-    // Impassable and padding cells: NaN elevation (surface) or infinite cost (valley), so the
-    // relaxation test `nd < dist` fails for every edge into them.
-    let mut pelev = vec![f32::NAN; if cell_cost.is_empty() { pw * ph } else { 0 }];
-    let mut pcost = vec![f64::INFINITY; if cell_cost.is_empty() { 0 } else { pw * ph }];
-    for r in 0..h {
-        let (src, dst) = (r * w, (r + PAD) * pw + PAD);
-        let pass = &passable[src..src + w];
-        if cell_cost.is_empty() {
-            for ((d, &z), &p) in pelev[dst..dst + w]
-                .iter_mut()
-                .zip(&elev[src..src + w])
-                .zip(pass)
-            {
-                if p {
-                    *d = z;
-                }
-            }
-        } else {
-            for ((d, &k), &p) in pcost[dst..dst + w]
-                .iter_mut()
-                .zip(&cell_cost[src..src + w])
-                .zip(pass)
-            {
-                if p {
-                    *d = k;
-                }
-            }
-        }
-    }
-    let pn = pw * ph;
-    let offs: Vec<(isize, f64)> = neighbours(params.connectivity)
-        .into_iter()
-        .map(|(dc, dr, len)| (dr * pw as isize + dc, len))
-        .collect();
     let (ps, pg) = (to_p(s_idx), to_p(g_idx));
-    let result = match objective {
-        Objective::Surface => {
-            let cs2 = cell * cell;
-            search(pn, &offs, ps, pg, problem, progress, t1, |u, v, len| {
-                let dz = f64::from(pelev[v]) - f64::from(pelev[u]);
-                (len * len * cs2 + dz * dz).sqrt()
-            })?
+    let result = match (objective, params.connectivity) {
+        (Objective::Surface, Connectivity::Eight) => {
+            surface_search::<8>(&mut dist, &pelev, pw, cell, ps, pg, problem, progress, t1)?
         }
-        Objective::Valley => search(pn, &offs, ps, pg, problem, progress, t1, |u, v, len| {
-            0.5 * (pcost[u] + pcost[v]) * len * cell
-        })?,
+        (Objective::Surface, Connectivity::Sixteen) => {
+            surface_search::<16>(&mut dist, &pelev, pw, cell, ps, pg, problem, progress, t1)?
+        }
+        (Objective::Valley, Connectivity::Eight) => {
+            valley_search::<8>(&mut dist, &pcost, pw, cell, ps, pg, problem, progress, t1)?
+        }
+        (Objective::Valley, Connectivity::Sixteen) => {
+            valley_search::<16>(&mut dist, &pcost, pw, cell, ps, pg, problem, progress, t1)?
+        }
     };
     let mut path = Vec::with_capacity(result.cells.len() + 2);
     path.push([start[0], start[1]]);
@@ -339,6 +344,85 @@ fn plan_grid(
     route_from_path(problem, name, &path, stats, progress)
 }
 
+/// The first `N` neighbour offsets of [`neighbours`] on a padded grid of row length `pw`, and
+/// their horizontal lengths in cells.
+fn padded_offsets<const N: usize>(pw: usize) -> ([isize; N], [f64; N]) {
+    let all = neighbours(if N == 8 {
+        Connectivity::Eight
+    } else {
+        Connectivity::Sixteen
+    });
+    let mut offs = [0isize; N];
+    let mut lens = [0f64; N];
+    for (k, &(dc, dr, len)) in all.iter().take(N).enumerate() {
+        offs[k] = dr * pw as isize + dc;
+        lens[k] = len;
+    }
+    (offs, lens)
+}
+
+/// [`search`] with the surface edge `sqrt(ds² + dz²)`; `ds²` is a per-offset constant.
+#[allow(clippy::too_many_arguments)]
+fn surface_search<const N: usize>(
+    dist: &mut [f64],
+    pelev: &[f32],
+    pw: usize,
+    cell: f64,
+    s: usize,
+    g: usize,
+    problem: &Problem<'_>,
+    progress: &mut dyn Progress,
+    t0: Instant,
+) -> Result<GridPath, PlanError> {
+    let (offs, lens) = padded_offsets::<N>(pw);
+    let cs2 = cell * cell;
+    let ds2 = lens.map(|len| len * len * cs2);
+    let lower = ds2.map(f64::sqrt);
+    search(
+        dist,
+        &offs,
+        &lower,
+        s,
+        g,
+        problem,
+        progress,
+        t0,
+        |u, v, k| {
+            let dz = f64::from(pelev[v]) - f64::from(pelev[u]);
+            (ds2[k] + dz * dz).sqrt()
+        },
+    )
+}
+
+/// [`search`] with the valley edge: trapezoid rule on the per-cell 2D cost.
+#[allow(clippy::too_many_arguments)]
+fn valley_search<const N: usize>(
+    dist: &mut [f64],
+    pcost: &[f64],
+    pw: usize,
+    cell: f64,
+    s: usize,
+    g: usize,
+    problem: &Problem<'_>,
+    progress: &mut dyn Progress,
+    t0: Instant,
+) -> Result<GridPath, PlanError> {
+    let (offs, lens) = padded_offsets::<N>(pw);
+    let cmin = problem.weights.w_length;
+    let lower = lens.map(|len| 0.5 * (cmin + cmin) * len * cell);
+    search(
+        dist,
+        &offs,
+        &lower,
+        s,
+        g,
+        problem,
+        progress,
+        t0,
+        |u, v, k| 0.5 * (pcost[u] + pcost[v]) * lens[k] * cell,
+    )
+}
+
 struct GridPath {
     cells: Vec<usize>,
     cost: f64,
@@ -346,50 +430,53 @@ struct GridPath {
     generated: usize,
 }
 
-/// Dijkstra on a padded grid of `n` cells: `edge(u, v, len)` must be `NaN` or infinite when `v`
-/// is impassable, and impassable cells must form a border at least as wide as the longest
-/// offset, so `u + offset` of a settled cell never leaves the array.
+/// Dijkstra from `s` to `g` on a padded grid. `dist` holds `+inf` for passable cells and
+/// `-inf` for impassable ones, which must form a border at least as wide as the longest offset
+/// so that `u + offset` of a settled cell never leaves the array. `edge(u, v, k)` is the cost
+/// (> 0) of the move from `u` along offset `k` to `v`; it is only called for passable `v`.
 #[allow(clippy::too_many_arguments)]
-fn search(
-    n: usize,
-    offs: &[(isize, f64)],
-    s_idx: usize,
-    g_idx: usize,
+fn search<const N: usize>(
+    dist: &mut [f64],
+    offs: &[isize; N],
+    lower: &[f64; N],
+    s: usize,
+    g: usize,
     problem: &Problem<'_>,
     progress: &mut dyn Progress,
     t0: Instant,
-    edge: impl Fn(usize, usize, f64) -> f64,
+    edge: impl Fn(usize, usize, usize) -> f64,
 ) -> Result<GridPath, PlanError> {
     const CHECK_EVERY: usize = 16_384;
-    // (distance, parent) side by side: a relaxation touches one cache line.
-    let mut node = vec![(f64::INFINITY, u32::MAX); n];
-    let mut heap = BinaryHeap::new();
-    node[s_idx].0 = 0.0;
-    heap.push(Reverse((0f64.to_bits(), s_idx as u32)));
+    // Low bits: offset index of the move that last lowered the cell's distance (enough to walk
+    // the path back). High bit: the cell was expanded at its current distance, so a second
+    // queue entry with the same coarse key has nothing left to do.
+    const DONE: u8 = 0x80;
+    let mut via = vec![0u8; dist.len()];
+    let ck = CoarseKeys::for_len(dist.len());
+    let mut heap = QuadHeap::with_capacity(1 << 12);
+    dist[s] = 0.0;
+    heap.push(ck.pack(0.0, s));
     let mut expanded = 0usize;
     let mut generated = 1usize;
+    let mut reached = false;
     let budget = problem.budget;
-    while let Some(Reverse((key, u32_u))) = heap.pop() {
-        let u = u32_u as usize;
-        let du = f64::from_bits(key);
-        if du > node[u].0 {
+    while let Some(item) = heap.pop() {
+        let key = ck.key_of(item);
+        // Every cell that could still lower the goal's distance has a coarse key at most the
+        // goal's (see the module docs): once the queue is past it, the goal is final.
+        if reached && key > ck.key(dist[g]) {
+            break;
+        }
+        let u = ck.index_of(item);
+        let du = dist[u];
+        if key != ck.key(du) || via[u] & DONE != 0 {
             continue; // stale entry
         }
-        if u == g_idx {
-            let mut cells = vec![u];
-            let mut k = u;
-            while node[k].1 != u32::MAX {
-                k = node[k].1 as usize;
-                cells.push(k);
-            }
-            cells.reverse();
-            return Ok(GridPath {
-                cells,
-                cost: du,
-                expanded,
-                generated,
-            });
+        if u == g {
+            reached = true;
+            continue;
         }
+        via[u] |= DONE;
         expanded += 1;
         if expanded % CHECK_EVERY == 0 || expanded > budget.max_expansions {
             if progress.is_cancelled() {
@@ -407,16 +494,36 @@ fn search(
                 });
             }
         }
-        for &(off, len) in offs {
+        for (k, &off) in offs.iter().enumerate() {
             let v = (u as isize + off) as usize;
-            let nd = du + edge(u, v, len);
-            let nv = &mut node[v];
-            if nd < nv.0 {
-                *nv = (nd, u as u32);
-                heap.push(Reverse((nd.to_bits(), v as u32)));
+            let dv = dist[v];
+            // Impassable (-inf), settled, or already too low for the cheapest possible edge.
+            if du + lower[k] >= dv {
+                continue;
+            }
+            let nd = du + edge(u, v, k);
+            if nd < dv {
+                dist[v] = nd;
+                via[v] = k as u8;
+                heap.push(ck.pack(nd, v));
                 generated += 1;
             }
         }
+    }
+    if reached {
+        let mut cells = vec![g];
+        let mut k = g;
+        while k != s && cells.len() <= dist.len() {
+            k = (k as isize - offs[usize::from(via[k] & !DONE)]) as usize;
+            cells.push(k);
+        }
+        cells.reverse();
+        return Ok(GridPath {
+            cells,
+            cost: dist[g],
+            expanded,
+            generated,
+        });
     }
     Err(PlanError::NoRoute(format!(
         "the goal cannot be reached from the start: no-fly cells separate them ({expanded} \

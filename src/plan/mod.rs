@@ -9,6 +9,7 @@ pub mod apf;
 pub mod collision;
 pub mod cost;
 pub mod dijkstra;
+mod heap;
 pub mod hybrid_astar;
 pub mod profile;
 pub mod registry;

@@ -1,0 +1,289 @@
+//! A 4-ary implicit min-heap for the planners' priority queues.
+//!
+//! Same contract as `std::collections::BinaryHeap<Reverse<T>>`: `pop` returns the smallest item.
+//! With a total order on distinct items (Dijkstra packs `(cost bits, index)` into one `u128`,
+//! see [`pack`]), the pop sequence is a function of the pushed items alone, so swapping heaps
+//! does not change a search's tie-breaking.
+//!
+//! Why 4-ary: a pop sifts a hole down `log4 n` levels instead of `log2 n`, each level comparing
+//! four children that sit in one or two cache lines; on the grid Dijkstra of the `baselines`
+//! bench (a frontier of a few thousand entries, pops as frequent as pushes) this measured about
+//! twice as fast as `BinaryHeap` for pops. Pushes sift up, usually by a level or two, since new
+//! keys tend to be the largest in the queue.
+
+/// Packs a non-negative, non-NaN `f64` key and a `u32` payload into one `u128` whose integer
+/// order is `(key, payload)` lexicographic, exactly: the bit pattern of a non-negative IEEE 754
+/// double orders like the value.
+#[inline]
+#[allow(dead_code)] // exact variant, kept for callers that need exact pop order (and tested)
+pub(crate) fn pack(key: f64, payload: u32) -> u128 {
+    debug_assert!(key >= 0.0, "pack needs a non-negative key, got {key}");
+    (u128::from(key.to_bits()) << 32) | u128::from(payload)
+}
+
+/// Inverse of [`pack`].
+#[inline]
+#[allow(dead_code)]
+pub(crate) fn unpack(item: u128) -> (f64, u32) {
+    (f64::from_bits((item >> 32) as u64), item as u32)
+}
+
+/// Packs a non-negative `f64` key and an index below `2^index_bits` into one `u64`: the top
+/// `64 - index_bits` bits of the key's bit pattern (a truncation towards zero, so
+/// [`CoarseKeys::key`] is monotone non-decreasing in the key), then the index. Half the size of
+/// [`pack`], at the price of ties between keys closer than about `key · 2^(index_bits - 52)`,
+/// which pop in index order; users must tolerate that (the grid Dijkstra proves its result
+/// exact regardless, see its module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct CoarseKeys {
+    index_bits: u32,
+}
+
+impl CoarseKeys {
+    /// Packing for indices `0..n` (`n ≥ 1`, at most `2^32`).
+    pub(crate) fn for_len(n: usize) -> Self {
+        let max = n.saturating_sub(1) as u64;
+        Self {
+            index_bits: (64 - max.leading_zeros()).clamp(1, 32),
+        }
+    }
+
+    /// The coarse key of `key`: the value a packed item's [`Self::key_of`] is compared with.
+    #[inline]
+    pub(crate) fn key(self, key: f64) -> u64 {
+        debug_assert!(key >= 0.0, "coarse keys need a non-negative key, got {key}");
+        key.to_bits() >> self.index_bits
+    }
+
+    /// One heap item for `key` and `index`.
+    #[inline]
+    pub(crate) fn pack(self, key: f64, index: usize) -> u64 {
+        debug_assert!((index as u64) >> self.index_bits == 0);
+        (self.key(key) << self.index_bits) | index as u64
+    }
+
+    /// The coarse key of an item.
+    #[inline]
+    pub(crate) fn key_of(self, item: u64) -> u64 {
+        item >> self.index_bits
+    }
+
+    /// The index of an item.
+    #[inline]
+    pub(crate) fn index_of(self, item: u64) -> usize {
+        (item & ((1u64 << self.index_bits) - 1)) as usize
+    }
+}
+
+/// A min-heap with four children per node, stored implicitly in one `Vec`.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct QuadHeap<T> {
+    items: Vec<T>,
+}
+
+impl<T: Copy + Ord> QuadHeap<T> {
+    /// An empty heap with room for `cap` items.
+    pub(crate) fn with_capacity(cap: usize) -> Self {
+        Self {
+            items: Vec::with_capacity(cap),
+        }
+    }
+
+    /// Number of items.
+    #[allow(dead_code)] // part of the queue API; Dijkstra only pushes and pops
+    pub(crate) fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// True when the heap holds no item.
+    #[allow(dead_code)]
+    pub(crate) fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// The smallest item, without removing it.
+    #[allow(dead_code)]
+    pub(crate) fn peek(&self) -> Option<T> {
+        self.items.first().copied()
+    }
+
+    /// Removes every item, keeping the allocation.
+    #[allow(dead_code)]
+    pub(crate) fn clear(&mut self) {
+        self.items.clear();
+    }
+
+    /// Adds an item.
+    #[inline]
+    pub(crate) fn push(&mut self, item: T) {
+        let mut i = self.items.len();
+        self.items.push(item);
+        while i > 0 {
+            let p = (i - 1) / 4;
+            let parent = self.items[p];
+            if item >= parent {
+                break;
+            }
+            self.items[i] = parent;
+            i = p;
+        }
+        self.items[i] = item;
+    }
+
+    /// Removes and returns the smallest item.
+    #[inline]
+    pub(crate) fn pop(&mut self) -> Option<T> {
+        let last = self.items.pop()?;
+        let n = self.items.len();
+        if n == 0 {
+            return Some(last);
+        }
+        let top = self.items[0];
+        // Bottom-up (Floyd): move the hole at the root down to a leaf along the smaller
+        // children without comparing against `last` (no unpredictable exit branch), then sift
+        // `last` up from there; it is usually a large key, so that takes a level or none.
+        let mut i = 0;
+        loop {
+            let c = 4 * i + 1;
+            if c + 4 <= n {
+                let kids = &self.items[c..c + 4];
+                let (m01, v01) = if kids[1] < kids[0] {
+                    (1, kids[1])
+                } else {
+                    (0, kids[0])
+                };
+                let (m23, v23) = if kids[3] < kids[2] {
+                    (3, kids[3])
+                } else {
+                    (2, kids[2])
+                };
+                let (m, v) = if v23 < v01 { (m23, v23) } else { (m01, v01) };
+                self.items[i] = v;
+                i = c + m;
+            } else {
+                if c < n {
+                    let mut m = c;
+                    for k in c + 1..n {
+                        if self.items[k] < self.items[m] {
+                            m = k;
+                        }
+                    }
+                    self.items[i] = self.items[m];
+                    i = m;
+                }
+                break;
+            }
+        }
+        while i > 0 {
+            let p = (i - 1) / 4;
+            let parent = self.items[p];
+            if last >= parent {
+                break;
+            }
+            self.items[i] = parent;
+            i = p;
+        }
+        self.items[i] = last;
+        Some(top)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cmp::Reverse;
+    use std::collections::BinaryHeap;
+
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    #[test]
+    fn pops_in_order_like_binary_heap_under_random_interleaving() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for round in 0..50 {
+            let mut ours = QuadHeap::with_capacity(4);
+            let mut std_heap = BinaryHeap::new();
+            // Few distinct keys in some rounds, so ties (broken by payload) are exercised.
+            let key_range = if round % 2 == 0 { 8u64 } else { 1 << 40 };
+            for _ in 0..2000 {
+                if rng.random_range(0..3) < 2 {
+                    let x = (rng.random_range(0..key_range), rng.random_range(0..100u32));
+                    ours.push(x);
+                    std_heap.push(Reverse(x));
+                } else {
+                    assert_eq!(ours.pop(), std_heap.pop().map(|r| r.0));
+                }
+                assert_eq!(ours.len(), std_heap.len());
+                assert_eq!(ours.peek(), std_heap.peek().map(|r| r.0));
+            }
+            while let Some(Reverse(x)) = std_heap.pop() {
+                assert_eq!(ours.pop(), Some(x));
+            }
+            assert!(ours.is_empty() && ours.pop().is_none());
+        }
+    }
+
+    #[test]
+    fn packed_keys_order_like_key_then_payload() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let mut items: Vec<(f64, u32)> = (0..5000)
+            .map(|i| {
+                let k = match i % 4 {
+                    0 => 0.0,
+                    1 => rng.random_range(0.0..1e-300),
+                    2 => f64::from(rng.random_range(0..10u32)),
+                    _ => rng.random_range(0.0..1e9),
+                };
+                (k, rng.random_range(0..u32::MAX))
+            })
+            .collect();
+        items.push((f64::INFINITY, 3));
+        let mut heap = QuadHeap::with_capacity(items.len());
+        for &(k, p) in &items {
+            heap.push(pack(k, p));
+            assert_eq!(unpack(pack(k, p)), (k, p));
+        }
+        items.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        for &want in &items {
+            assert_eq!(heap.pop().map(unpack), Some(want));
+        }
+        heap.push(pack(1.0, 1));
+        heap.clear();
+        assert!(heap.is_empty());
+    }
+
+    #[test]
+    fn coarse_keys_are_monotone_and_keep_the_index() {
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        for n in [1usize, 2, 3, 1000, 1 << 21, (1 << 21) + 1, 1 << 32] {
+            let ck = CoarseKeys::for_len(n);
+            assert!(n == 1 || (n - 1) >> ck.index_bits == 0, "{n}");
+            let mut keys: Vec<f64> = (0..2000)
+                .map(|i| match i % 3 {
+                    0 => rng.random_range(0.0..1e6),
+                    1 => f64::from(rng.random_range(0..50u32)),
+                    _ => 1.0 + f64::from(rng.random_range(0..1000u32)) * f64::EPSILON,
+                })
+                .collect();
+            keys.push(0.0);
+            keys.push(f64::MAX);
+            keys.sort_by(f64::total_cmp);
+            let mut heap = QuadHeap::with_capacity(keys.len());
+            for (j, w) in keys.windows(2).enumerate() {
+                assert!(ck.key(w[0]) <= ck.key(w[1]), "{} {}", w[0], w[1]);
+                let i = rng.random_range(0..n);
+                let item = ck.pack(w[1], i);
+                assert_eq!((ck.key_of(item), ck.index_of(item)), (ck.key(w[1]), i));
+                heap.push((item, j));
+            }
+            // Pops come out by coarse key first, then index.
+            let mut last = (0u64, 0usize);
+            while let Some((item, _)) = heap.pop() {
+                let now = (ck.key_of(item), ck.index_of(item));
+                assert!(now >= last);
+                last = now;
+            }
+        }
+    }
+}
