@@ -24,21 +24,33 @@
 //! connectors are costed with the same objective along the straight segment.
 //!
 //! # Implementation
-//! A copy of the per-cell data padded by two cells, so neighbours are plain index offsets;
-//! impassable cells (padding included) carry an infinite cost (valley) or a `NaN` elevation
-//! (surface), so an edge into them never relaxes and the hot loop has no passability test. One
-//! flat array of `(distance, parent)` pairs, and a binary heap keyed by the bit pattern of
-//! non-negative `f64` costs (ordered as `u64`, ties by cell index) with lazy deletion, measured
-//! faster than a radix heap at this size (the frontier is small); an early exit when the goal
-//! cell is settled. The node budget and wall time are
-//! checked every 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D
-//! planner this one ignores the turning radius, which the flyability checker reports.
+//! Per-cell data is copied into grids padded by two cells, so neighbours are plain index
+//! offsets. One `f64` distance per cell (`-inf` marks impassable and padding cells) and one byte
+//! holding the offset index of the move that reached it (plus an "expanded" bit); no parent
+//! array. Before an edge is costed, a neighbour is skipped when `d(u) + lower ≥ d(v)`, `lower`
+//! being a floating-point lower bound of that move's cost (`ds` for the surface,
+//! `½(c_u + w_length)·ds` for the valley objective): this one test rejects impassable, settled
+//! and already well-labelled cells, and saves the surface objective's square roots (on the
+//! `baselines` bench only a fifth of the neighbours get past it).
+//!
+//! The priority queue is Dial's bucket queue with buckets half as wide as the cheapest edge
+//! (Dinitz 1978; Cherkassky, Goldberg & Radzik 1996): a cell cannot improve another cell of the
+//! same bucket, so each bucket is emptied in any order (last in, first out) and every popped
+//! cell is final, exactly as with a heap. Pushes and pops are O(1); a ring of `2^k` buckets
+//! spans the most expensive edge (bounded from the elevation span or the largest cell cost).
+//! When that ring would exceed 65 536 buckets (extreme cost ratios), the search falls back to a
+//! 4-ary heap ([`super::heap`]) on exact `(distance bits, cell)` keys. Both compute the same
+//! floating-point distances, bit for bit (a unit test compares them); ties between equal-cost
+//! paths may resolve differently. Stale queue entries are skipped when popped; the search stops
+//! when the goal cell is popped. The node budget, wall time and cancellation are checked every
+//! 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D planner this
+//! one ignores the turning radius, which the flyability checker reports.
 
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::heap::{CoarseKeys, QuadHeap};
+use super::heap::{QuadHeap, pack, unpack};
 use super::profile::{endpoints, route_from_path, segment_cost_2d, segment_flyable, z_ref};
 use super::{PlanError, Planner, Problem, Route, SearchStats};
 use crate::progress::Progress;
@@ -94,6 +106,7 @@ impl Planner for Dijkstra {
             Objective::Surface,
             self.name(),
             progress,
+            Queue::Auto,
         )
     }
 }
@@ -109,6 +122,7 @@ impl Planner for DijkstraValley {
             Objective::Valley,
             self.name(),
             progress,
+            Queue::Auto,
         )
     }
 }
@@ -190,6 +204,30 @@ fn passable_cells(elev: &[f32], w: usize, h: usize) -> Vec<bool> {
     out
 }
 
+/// Minimum and maximum of the finite values (`(inf, -inf)` when there are none), in eight
+/// independent lanes so that the loop vectorises.
+fn finite_range(z: &[f32]) -> (f32, f32) {
+    let mut lo = [f32::INFINITY; 8];
+    let mut hi = [f32::NEG_INFINITY; 8];
+    let chunks = z.chunks_exact(8);
+    let rest = chunks.remainder();
+    for c in chunks {
+        for l in 0..8 {
+            // Comparisons with NaN are false: no-fly cells are ignored.
+            lo[l] = if c[l] < lo[l] { c[l] } else { lo[l] };
+            hi[l] = if c[l] > hi[l] { c[l] } else { hi[l] };
+        }
+    }
+    for &v in rest {
+        lo[0] = if v < lo[0] { v } else { lo[0] };
+        hi[0] = if v > hi[0] { v } else { hi[0] };
+    }
+    (
+        lo.iter().copied().fold(f32::INFINITY, f32::min),
+        hi.iter().copied().fold(f32::NEG_INFINITY, f32::max),
+    )
+}
+
 /// Width of the impassable border of the search grids: the longest move (a knight move) spans
 /// two cells.
 const PAD: usize = 2;
@@ -212,6 +250,7 @@ fn plan_grid(
     objective: Objective,
     name: &'static str,
     progress: &mut dyn Progress,
+    queue: Queue,
 ) -> Result<Route, PlanError> {
     params.validate()?;
     let (start, goal) = endpoints(problem)?;
@@ -237,21 +276,25 @@ fn plan_grid(
             *d = if p { f64::INFINITY } else { f64::NEG_INFINITY };
         }
     });
-    // Surface: elevations. Valley: the per-cell 2D cost.
-    let (pelev, pcost) = match objective {
+    // Surface: elevations and their span. Valley: the per-cell 2D cost and its maximum. The
+    // extremes bound the edge costs for the bucket queue.
+    let (pelev, pcost, span) = match objective {
         Objective::Surface => {
             let pelev = padded(w, h, 0f32, |i0, out| out.copy_from_slice(&elev[i0..i0 + w]));
-            (pelev, Vec::new())
+            let (lo, hi) = finite_range(elev);
+            (pelev, Vec::new(), f64::from(hi) - f64::from(lo))
         }
         Objective::Valley => {
             let vd = problem.valleys.distance_grid().data();
             let wts = &problem.weights;
+            let mut c_max = f64::NEG_INFINITY;
             let pcost = padded(w, h, 0f64, |i0, out| {
                 for ((c, &d), &z) in out.iter_mut().zip(&vd[i0..]).zip(&elev[i0..]) {
                     *c = wts.cost_2d(f64::from(d), f64::from(z), margin, zr);
+                    c_max = c_max.max(*c);
                 }
             });
-            (Vec::new(), pcost)
+            (Vec::new(), pcost, c_max)
         }
     };
     let preprocess = t0.elapsed().as_secs_f64();
@@ -311,21 +354,39 @@ fn plan_grid(
     let pw = w + 2 * PAD;
     let to_p = |i: usize| (i / w + PAD) * pw + (i % w + PAD);
     let from_p = |p: usize| (p / pw - PAD) * w + (p % pw - PAD);
-    let (ps, pg) = (to_p(s_idx), to_p(g_idx));
-    let result = match (objective, params.connectivity) {
-        (Objective::Surface, Connectivity::Eight) => {
-            surface_search::<8>(&mut dist, &pelev, pw, cell, ps, pg, problem, progress, t1)?
-        }
-        (Objective::Surface, Connectivity::Sixteen) => {
-            surface_search::<16>(&mut dist, &pelev, pw, cell, ps, pg, problem, progress, t1)?
-        }
-        (Objective::Valley, Connectivity::Eight) => {
-            valley_search::<8>(&mut dist, &pcost, pw, cell, ps, pg, problem, progress, t1)?
-        }
-        (Objective::Valley, Connectivity::Sixteen) => {
-            valley_search::<16>(&mut dist, &pcost, pw, cell, ps, pg, problem, progress, t1)?
-        }
+    let task = Task {
+        s: to_p(s_idx),
+        g: to_p(g_idx),
+        problem,
+        t0: t1,
+        queue,
     };
+    let result = match (objective, params.connectivity) {
+        (Objective::Surface, Connectivity::Eight) => search(
+            &mut dist,
+            &Surface::<8>::new(&pelev, pw, cell, span),
+            task,
+            progress,
+        ),
+        (Objective::Surface, Connectivity::Sixteen) => search(
+            &mut dist,
+            &Surface::<16>::new(&pelev, pw, cell, span),
+            task,
+            progress,
+        ),
+        (Objective::Valley, Connectivity::Eight) => search(
+            &mut dist,
+            &Valley::<8>::new(problem, &pcost, pw, cell, span),
+            task,
+            progress,
+        ),
+        (Objective::Valley, Connectivity::Sixteen) => search(
+            &mut dist,
+            &Valley::<16>::new(problem, &pcost, pw, cell, span),
+            task,
+            progress,
+        ),
+    }?;
     let mut path = Vec::with_capacity(result.cells.len() + 2);
     path.push([start[0], start[1]]);
     for &pi in &result.cells {
@@ -361,66 +422,132 @@ fn padded_offsets<const N: usize>(pw: usize) -> ([isize; N], [f64; N]) {
     (offs, lens)
 }
 
-/// [`search`] with the surface edge `sqrt(ds² + dz²)`; `ds²` is a per-offset constant.
-#[allow(clippy::too_many_arguments)]
-fn surface_search<const N: usize>(
-    dist: &mut [f64],
-    pelev: &[f32],
-    pw: usize,
-    cell: f64,
-    s: usize,
-    g: usize,
-    problem: &Problem<'_>,
-    progress: &mut dyn Progress,
-    t0: Instant,
-) -> Result<GridPath, PlanError> {
-    let (offs, lens) = padded_offsets::<N>(pw);
-    let cs2 = cell * cell;
-    let ds2 = lens.map(|len| len * len * cs2);
-    let lower = ds2.map(f64::sqrt);
-    search(
-        dist,
-        &offs,
-        &lower,
-        s,
-        g,
-        problem,
-        progress,
-        t0,
-        |u, v, k| {
-            let dz = f64::from(pelev[v]) - f64::from(pelev[u]);
-            (ds2[k] + dz * dz).sqrt()
-        },
-    )
+/// The moves of one search: offsets on the padded grid, edge costs and their lower bounds.
+trait Moves<const N: usize> {
+    /// Neighbour offsets on the padded grid.
+    fn offsets(&self) -> &[isize; N];
+    /// For each offset `k`, a lower bound (in floating point, not just in exact arithmetic)
+    /// of `cost(u, u + offsets[k], k)` over every passable neighbour.
+    fn lower(&self, u: usize) -> [f64; N];
+    /// Cost (> 0) of the move from passable `u` along offset `k` to passable `v`.
+    fn cost(&self, u: usize, v: usize, k: usize) -> f64;
+    /// A lower bound of every move's cost.
+    fn min_cost(&self) -> f64;
+    /// An upper bound of every move's cost.
+    fn max_cost(&self) -> f64;
 }
 
-/// [`search`] with the valley edge: trapezoid rule on the per-cell 2D cost.
-#[allow(clippy::too_many_arguments)]
-fn valley_search<const N: usize>(
-    dist: &mut [f64],
-    pcost: &[f64],
-    pw: usize,
+/// Surface edges `sqrt(ds² + dz²)`, `ds²` a per-offset constant.
+struct Surface<'a, const N: usize> {
+    elev: &'a [f32],
+    offs: [isize; N],
+    ds2: [f64; N],
+    ds: [f64; N],
+    /// Largest elevation difference between two cells (m).
+    dz_max: f64,
+}
+
+impl<'a, const N: usize> Surface<'a, N> {
+    fn new(elev: &'a [f32], pw: usize, cell: f64, dz_max: f64) -> Self {
+        let (offs, lens) = padded_offsets::<N>(pw);
+        let cs2 = cell * cell;
+        let ds2 = lens.map(|len| len * len * cs2);
+        // sqrt and the addition are correctly rounded, hence monotone: ds2 + dz² ≥ ds2 gives
+        // sqrt(fl(ds2 + dz²)) ≥ sqrt(ds2) after rounding too.
+        let ds = ds2.map(f64::sqrt);
+        Self {
+            elev,
+            offs,
+            ds2,
+            ds,
+            dz_max,
+        }
+    }
+}
+
+impl<const N: usize> Moves<N> for Surface<'_, N> {
+    #[inline]
+    fn offsets(&self) -> &[isize; N] {
+        &self.offs
+    }
+    #[inline]
+    fn lower(&self, _u: usize) -> [f64; N] {
+        self.ds
+    }
+    #[inline]
+    fn cost(&self, u: usize, v: usize, k: usize) -> f64 {
+        let dz = f64::from(self.elev[v]) - f64::from(self.elev[u]);
+        (self.ds2[k] + dz * dz).sqrt()
+    }
+    fn min_cost(&self) -> f64 {
+        self.ds.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+    fn max_cost(&self) -> f64 {
+        let ds2 = self.ds2.iter().copied().fold(0.0, f64::max);
+        // Relative slack far above the few roundings of `cost`.
+        (ds2 + self.dz_max * self.dz_max).sqrt() * (1.0 + 1e-9)
+    }
+}
+
+/// Valley edges: trapezoid rule on the per-cell 2D cost, `0.5 (c_u + c_v) len cell`.
+struct Valley<'a, const N: usize> {
+    cost: &'a [f64],
+    offs: [isize; N],
+    lens: [f64; N],
     cell: f64,
+    /// A lower bound of every cell's cost: `cost_2d = w_length + (field ≥ 0)`.
+    c_min: f64,
+    /// The largest cell cost.
+    c_max: f64,
+}
+
+impl<'a, const N: usize> Valley<'a, N> {
+    fn new(problem: &Problem<'_>, cost: &'a [f64], pw: usize, cell: f64, c_max: f64) -> Self {
+        let (offs, lens) = padded_offsets::<N>(pw);
+        Self {
+            cost,
+            offs,
+            lens,
+            cell,
+            c_min: problem.weights.w_length,
+            c_max,
+        }
+    }
+}
+
+impl<const N: usize> Moves<N> for Valley<'_, N> {
+    #[inline]
+    fn offsets(&self) -> &[isize; N] {
+        &self.offs
+    }
+    #[inline]
+    fn lower(&self, u: usize) -> [f64; N] {
+        // The same operations as `cost` with c_v replaced by c_min ≤ c_v: rounding is
+        // monotone, so the bound holds in floating point.
+        let half = 0.5 * (self.cost[u] + self.c_min);
+        self.lens.map(|len| half * len * self.cell)
+    }
+    #[inline]
+    fn cost(&self, u: usize, v: usize, k: usize) -> f64 {
+        0.5 * (self.cost[u] + self.cost[v]) * self.lens[k] * self.cell
+    }
+    fn min_cost(&self) -> f64 {
+        let len = self.lens.iter().copied().fold(f64::INFINITY, f64::min);
+        0.5 * (self.c_min + self.c_min) * len * self.cell
+    }
+    fn max_cost(&self) -> f64 {
+        let len = self.lens.iter().copied().fold(0.0, f64::max);
+        0.5 * (self.c_max + self.c_max) * len * self.cell * (1.0 + 1e-9)
+    }
+}
+
+/// The endpoints (padded indices) and limits of one search.
+struct Task<'a, 'p> {
     s: usize,
     g: usize,
-    problem: &Problem<'_>,
-    progress: &mut dyn Progress,
+    problem: &'a Problem<'p>,
     t0: Instant,
-) -> Result<GridPath, PlanError> {
-    let (offs, lens) = padded_offsets::<N>(pw);
-    let cmin = problem.weights.w_length;
-    let lower = lens.map(|len| 0.5 * (cmin + cmin) * len * cell);
-    search(
-        dist,
-        &offs,
-        &lower,
-        s,
-        g,
-        problem,
-        progress,
-        t0,
-        |u, v, k| 0.5 * (pcost[u] + pcost[v]) * lens[k] * cell,
-    )
+    queue: Queue,
 }
 
 struct GridPath {
@@ -430,51 +557,192 @@ struct GridPath {
     generated: usize,
 }
 
-/// Dijkstra from `s` to `g` on a padded grid. `dist` holds `+inf` for passable cells and
-/// `-inf` for impassable ones, which must form a border at least as wide as the longest offset
-/// so that `u + offset` of a settled cell never leaves the array. `edge(u, v, k)` is the cost
-/// (> 0) of the move from `u` along offset `k` to `v`; it is only called for passable `v`.
-#[allow(clippy::too_many_arguments)]
+/// The priority queue of one search: the exact binary-free heap or, when the edge costs allow
+/// it, a bucket queue (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Queue {
+    /// Buckets when [`Buckets::new`] accepts the costs, else the heap.
+    Auto,
+    /// Always the heap (tests compare both).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Heap,
+}
+
+/// A monotone priority queue of cells keyed by their distance.
+trait Frontier {
+    /// Queues cell `v` at distance `d` (≥ every distance popped so far).
+    fn push(&mut self, d: f64, v: usize);
+    /// The next cell whose queue entry is still current (its distance has not been lowered
+    /// since, up to the queue's resolution); `None` when the queue is empty.
+    fn pop(&mut self, dist: &[f64]) -> Option<usize>;
+}
+
+/// The exact queue: a 4-ary heap on `(distance bits, cell)` packed in a `u128`; stale entries
+/// (the cell's distance has been lowered since) are skipped when popped.
+struct ExactHeap(QuadHeap<u128>);
+
+impl Frontier for ExactHeap {
+    #[inline]
+    fn push(&mut self, d: f64, v: usize) {
+        self.0.push(pack(d, v as u32));
+    }
+    #[inline]
+    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
+        loop {
+            let (d, u) = unpack(self.0.pop()?);
+            if d == dist[u as usize] {
+                return Some(u as usize);
+            }
+        }
+    }
+}
+
+/// Dial's bucket queue with buckets narrower than the cheapest edge (Dinitz 1978): cells whose
+/// distances share a bucket cannot improve one another, so a bucket's cells are settled in any
+/// order (here last in, first out) and the result is still exact. A ring of `2^k` buckets
+/// covers every live distance, which lies within the most expensive edge of the current one.
+struct Buckets {
+    ring: Vec<Vec<u32>>,
+    /// Ring size minus one.
+    mask: u64,
+    /// `1 / bucket width`.
+    inv_width: f64,
+    /// Absolute number of the bucket being emptied.
+    current: u64,
+    len: usize,
+}
+
+impl Buckets {
+    /// Largest ring accepted, in buckets.
+    const MAX_RING: usize = 1 << 16;
+
+    /// A queue for edges costing between `min_cost` and `max_cost` (both bounds valid in
+    /// floating point) on a graph of `n` cells; `None` when the ring would be too large or the
+    /// rounding of distances could reach the margin between bucket width and cheapest edge.
+    fn new(min_cost: f64, max_cost: f64, n: usize) -> Option<Self> {
+        if !(min_cost > 0.0 && max_cost.is_finite() && max_cost >= min_cost) {
+            return None;
+        }
+        // Half the cheapest edge: the other half absorbs rounding, which must stay far below it
+        // even at the largest possible distance (every cell on one path, each edge maximal).
+        let width = min_cost / 2.0;
+        let d_max = (n as f64 + 1.0) * max_cost;
+        if 8.0 * d_max * f64::EPSILON > width {
+            return None;
+        }
+        let span = (max_cost / width).ceil() + 3.0;
+        if span > Self::MAX_RING as f64 {
+            return None;
+        }
+        let size = (span as usize).next_power_of_two();
+        Some(Self {
+            ring: vec![Vec::new(); size],
+            mask: size as u64 - 1,
+            inv_width: 1.0 / width,
+            current: 0,
+            len: 0,
+        })
+    }
+
+    #[inline]
+    fn bucket(&self, d: f64) -> u64 {
+        (d * self.inv_width) as u64
+    }
+}
+
+impl Frontier for Buckets {
+    #[inline]
+    fn push(&mut self, d: f64, v: usize) {
+        let b = self.bucket(d);
+        debug_assert!(b >= self.current && b - self.current <= self.mask);
+        self.ring[(b & self.mask) as usize].push(v as u32);
+        self.len += 1;
+    }
+    #[inline]
+    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
+        while self.len > 0 {
+            let slot = (self.current & self.mask) as usize;
+            match self.ring[slot].pop() {
+                Some(u) => {
+                    self.len -= 1;
+                    // Stale when the cell has moved to an earlier bucket since.
+                    if self.bucket(dist[u as usize]) == self.current {
+                        return Some(u as usize);
+                    }
+                }
+                None => self.current += 1,
+            }
+        }
+        None
+    }
+}
+
+/// Dijkstra from `task.s` to `task.g` on a padded grid. `dist` holds `+inf` for passable cells
+/// and `-inf` for impassable ones, which must form a border at least as wide as the longest
+/// offset so that `u + offset` of a settled cell never leaves the array.
 fn search<const N: usize>(
     dist: &mut [f64],
-    offs: &[isize; N],
-    lower: &[f64; N],
-    s: usize,
-    g: usize,
-    problem: &Problem<'_>,
+    moves: &impl Moves<N>,
+    task: Task<'_, '_>,
     progress: &mut dyn Progress,
-    t0: Instant,
-    edge: impl Fn(usize, usize, usize) -> f64,
+) -> Result<GridPath, PlanError> {
+    let buckets = match task.queue {
+        Queue::Auto => Buckets::new(moves.min_cost(), moves.max_cost(), dist.len()),
+        Queue::Heap => None,
+    };
+    match buckets {
+        Some(b) => search_with(dist, moves, b, task, progress),
+        None => search_with(
+            dist,
+            moves,
+            ExactHeap(QuadHeap::with_capacity(1 << 12)),
+            task,
+            progress,
+        ),
+    }
+}
+
+fn search_with<const N: usize>(
+    dist: &mut [f64],
+    moves: &impl Moves<N>,
+    mut queue: impl Frontier,
+    task: Task<'_, '_>,
+    progress: &mut dyn Progress,
 ) -> Result<GridPath, PlanError> {
     const CHECK_EVERY: usize = 16_384;
+    let Task {
+        s, g, problem, t0, ..
+    } = task;
+    let offs = moves.offsets();
     // Low bits: offset index of the move that last lowered the cell's distance (enough to walk
     // the path back). High bit: the cell was expanded at its current distance, so a second
-    // queue entry with the same coarse key has nothing left to do.
+    // entry for it in the same bucket has nothing left to do.
     const DONE: u8 = 0x80;
     let mut via = vec![0u8; dist.len()];
-    let ck = CoarseKeys::for_len(dist.len());
-    let mut heap = QuadHeap::with_capacity(1 << 12);
     dist[s] = 0.0;
-    heap.push(ck.pack(0.0, s));
+    queue.push(0.0, s);
     let mut expanded = 0usize;
     let mut generated = 1usize;
-    let mut reached = false;
     let budget = problem.budget;
-    while let Some(item) = heap.pop() {
-        let key = ck.key_of(item);
-        // Every cell that could still lower the goal's distance has a coarse key at most the
-        // goal's (see the module docs): once the queue is past it, the goal is final.
-        if reached && key > ck.key(dist[g]) {
-            break;
-        }
-        let u = ck.index_of(item);
-        let du = dist[u];
-        if key != ck.key(du) || via[u] & DONE != 0 {
-            continue; // stale entry
-        }
-        if u == g {
-            reached = true;
+    while let Some(u) = queue.pop(dist) {
+        if via[u] & DONE != 0 {
             continue;
+        }
+        let du = dist[u];
+        if u == g {
+            let mut cells = vec![g];
+            let mut k = g;
+            while k != s && cells.len() <= dist.len() {
+                k = (k as isize - offs[usize::from(via[k] & !DONE)]) as usize;
+                cells.push(k);
+            }
+            cells.reverse();
+            return Ok(GridPath {
+                cells,
+                cost: du,
+                expanded,
+                generated,
+            });
         }
         via[u] |= DONE;
         expanded += 1;
@@ -494,6 +762,7 @@ fn search<const N: usize>(
                 });
             }
         }
+        let lower = moves.lower(u);
         for (k, &off) in offs.iter().enumerate() {
             let v = (u as isize + off) as usize;
             let dv = dist[v];
@@ -501,29 +770,14 @@ fn search<const N: usize>(
             if du + lower[k] >= dv {
                 continue;
             }
-            let nd = du + edge(u, v, k);
+            let nd = du + moves.cost(u, v, k);
             if nd < dv {
                 dist[v] = nd;
                 via[v] = k as u8;
-                heap.push(ck.pack(nd, v));
+                queue.push(nd, v);
                 generated += 1;
             }
         }
-    }
-    if reached {
-        let mut cells = vec![g];
-        let mut k = g;
-        while k != s && cells.len() <= dist.len() {
-            k = (k as isize - offs[usize::from(via[k] & !DONE)]) as usize;
-            cells.push(k);
-        }
-        cells.reverse();
-        return Ok(GridPath {
-            cells,
-            cost: dist[g],
-            expanded,
-            generated,
-        });
     }
     Err(PlanError::NoRoute(format!(
         "the goal cannot be reached from the start: no-fly cells separate them ({expanded} \
@@ -557,5 +811,74 @@ mod tests {
             n16.iter()
                 .any(|&(dc, dr, l)| dc == 2 && dr == 1 && (l - 5f64.sqrt()).abs() < 1e-12)
         );
+    }
+
+    #[test]
+    fn bucket_queue_matches_the_exact_heap() {
+        use crate::grid::Grid;
+        use crate::progress::NoProgress;
+        use crate::terrain::Terrain;
+        use crate::valley::ValleyMap;
+        use rand::{RngExt, SeedableRng};
+        use rand_chacha::ChaCha8Rng;
+
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let mut compared = 0;
+        for round in 0..12 {
+            let (w, h) = (rng.random_range(8..30usize), rng.random_range(8..30usize));
+            let cell = rng.random_range(5.0..100.0);
+            // Flat terrain in some rounds: many exactly equal costs.
+            let relief = if round % 3 == 0 {
+                0.0
+            } else {
+                rng.random_range(10.0..800.0)
+            };
+            let (fx, fy) = (rng.random_range(0.01..0.2), rng.random_range(0.01..0.2));
+            let t = Terrain::from_fn(w, h, cell, "random", |x, y| {
+                let (c, r) = (x / cell, y / cell);
+                if ((c * 0.9).sin() * (r * 1.3).cos()) > 0.9 {
+                    f64::NAN
+                } else {
+                    relief * ((c * fx).sin() + (r * fy).cos())
+                }
+            })
+            .unwrap();
+            let mask = Grid::from_fn(w, h, |c, r| (c + r) % 7 == 0);
+            let v = ValleyMap::from_mask(&t, mask, Grid::new(w, h, 0.0), "diagonals");
+            for _ in 0..4 {
+                let s = t.cell_center(rng.random_range(0..w), rng.random_range(0..h));
+                let g = t.cell_center(rng.random_range(0..w), rng.random_range(0..h));
+                let pb = Problem::new(&t, &v, s, g);
+                for connectivity in [Connectivity::Eight, Connectivity::Sixteen] {
+                    let params = DijkstraParams { connectivity };
+                    for objective in [Objective::Surface, Objective::Valley] {
+                        let run = |q| plan_grid(&pb, params, objective, "t", &mut NoProgress, q);
+                        match (run(Queue::Auto), run(Queue::Heap)) {
+                            (Ok(a), Ok(b)) => {
+                                // Both compute the same floating-point fixpoint.
+                                assert_eq!(a.stats.cost, b.stats.cost, "{objective:?}");
+                                compared += 1;
+                            }
+                            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+                            (a, b) => panic!("{objective:?}: {:?} vs {:?}", a.err(), b.err()),
+                        }
+                    }
+                }
+            }
+        }
+        assert!(compared >= 100, "only {compared} comparisons");
+    }
+
+    #[test]
+    fn bucket_queue_declines_costs_it_cannot_order_exactly() {
+        assert!(Buckets::new(85.0, 6000.0, 1 << 21).is_some());
+        // Ring too large.
+        assert!(Buckets::new(1.0, 1e6, 1000).is_none());
+        // Distances so large that rounding could reach the bucket margin (only possible beyond
+        // u32 cell indices, which the planner refuses anyway).
+        assert!(Buckets::new(1.0, 3e4, 1 << 30).is_some());
+        assert!(Buckets::new(1.0, 3e4, 1 << 40).is_none());
+        assert!(Buckets::new(0.0, 1.0, 10).is_none());
+        assert!(Buckets::new(1.0, f64::INFINITY, 10).is_none());
     }
 }

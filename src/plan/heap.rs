@@ -15,7 +15,6 @@
 /// order is `(key, payload)` lexicographic, exactly: the bit pattern of a non-negative IEEE 754
 /// double orders like the value.
 #[inline]
-#[allow(dead_code)] // exact variant, kept for callers that need exact pop order (and tested)
 pub(crate) fn pack(key: f64, payload: u32) -> u128 {
     debug_assert!(key >= 0.0, "pack needs a non-negative key, got {key}");
     (u128::from(key.to_bits()) << 32) | u128::from(payload)
@@ -23,56 +22,8 @@ pub(crate) fn pack(key: f64, payload: u32) -> u128 {
 
 /// Inverse of [`pack`].
 #[inline]
-#[allow(dead_code)]
 pub(crate) fn unpack(item: u128) -> (f64, u32) {
     (f64::from_bits((item >> 32) as u64), item as u32)
-}
-
-/// Packs a non-negative `f64` key and an index below `2^index_bits` into one `u64`: the top
-/// `64 - index_bits` bits of the key's bit pattern (a truncation towards zero, so
-/// [`CoarseKeys::key`] is monotone non-decreasing in the key), then the index. Half the size of
-/// [`pack`], at the price of ties between keys closer than about `key · 2^(index_bits - 52)`,
-/// which pop in index order; users must tolerate that (the grid Dijkstra proves its result
-/// exact regardless, see its module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub(crate) struct CoarseKeys {
-    index_bits: u32,
-}
-
-impl CoarseKeys {
-    /// Packing for indices `0..n` (`n ≥ 1`, at most `2^32`).
-    pub(crate) fn for_len(n: usize) -> Self {
-        let max = n.saturating_sub(1) as u64;
-        Self {
-            index_bits: (64 - max.leading_zeros()).clamp(1, 32),
-        }
-    }
-
-    /// The coarse key of `key`: the value a packed item's [`Self::key_of`] is compared with.
-    #[inline]
-    pub(crate) fn key(self, key: f64) -> u64 {
-        debug_assert!(key >= 0.0, "coarse keys need a non-negative key, got {key}");
-        key.to_bits() >> self.index_bits
-    }
-
-    /// One heap item for `key` and `index`.
-    #[inline]
-    pub(crate) fn pack(self, key: f64, index: usize) -> u64 {
-        debug_assert!((index as u64) >> self.index_bits == 0);
-        (self.key(key) << self.index_bits) | index as u64
-    }
-
-    /// The coarse key of an item.
-    #[inline]
-    pub(crate) fn key_of(self, item: u64) -> u64 {
-        item >> self.index_bits
-    }
-
-    /// The index of an item.
-    #[inline]
-    pub(crate) fn index_of(self, item: u64) -> usize {
-        (item & ((1u64 << self.index_bits) - 1)) as usize
-    }
 }
 
 /// A min-heap with four children per node, stored implicitly in one `Vec`.
@@ -251,39 +202,5 @@ mod tests {
         heap.push(pack(1.0, 1));
         heap.clear();
         assert!(heap.is_empty());
-    }
-
-    #[test]
-    fn coarse_keys_are_monotone_and_keep_the_index() {
-        let mut rng = ChaCha8Rng::seed_from_u64(13);
-        for n in [1usize, 2, 3, 1000, 1 << 21, (1 << 21) + 1, 1 << 32] {
-            let ck = CoarseKeys::for_len(n);
-            assert!(n == 1 || (n - 1) >> ck.index_bits == 0, "{n}");
-            let mut keys: Vec<f64> = (0..2000)
-                .map(|i| match i % 3 {
-                    0 => rng.random_range(0.0..1e6),
-                    1 => f64::from(rng.random_range(0..50u32)),
-                    _ => 1.0 + f64::from(rng.random_range(0..1000u32)) * f64::EPSILON,
-                })
-                .collect();
-            keys.push(0.0);
-            keys.push(f64::MAX);
-            keys.sort_by(f64::total_cmp);
-            let mut heap = QuadHeap::with_capacity(keys.len());
-            for (j, w) in keys.windows(2).enumerate() {
-                assert!(ck.key(w[0]) <= ck.key(w[1]), "{} {}", w[0], w[1]);
-                let i = rng.random_range(0..n);
-                let item = ck.pack(w[1], i);
-                assert_eq!((ck.key_of(item), ck.index_of(item)), (ck.key(w[1]), i));
-                heap.push((item, j));
-            }
-            // Pops come out by coarse key first, then index.
-            let mut last = (0u64, 0usize);
-            while let Some((item, _)) = heap.pop() {
-                let now = (ck.key_of(item), ck.index_of(item));
-                assert!(now >= last);
-                last = now;
-            }
-        }
     }
 }
