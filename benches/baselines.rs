@@ -126,8 +126,9 @@ fn benches(c: &mut Criterion) {
     ] {
         if let Ok(r) = planner.plan(&across, &mut NoProgress) {
             println!(
-                "dijkstra {name}: {} cells expanded of {}, plan {:.1} ms + preprocess {:.1} ms \
-                 ({:.1} M cells/s)",
+                "dijkstra {name}: cost {:.6}, {} cells expanded of {}, plan {:.1} ms + preprocess \
+                 {:.1} ms ({:.1} M cells/s)",
+                r.stats.cost,
                 r.stats.expanded,
                 t.width() * t.height(),
                 r.stats.plan_time_s * 1e3,

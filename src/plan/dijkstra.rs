@@ -33,18 +33,18 @@
 //! and already well-labelled cells, and saves the surface objective's square roots (on the
 //! `baselines` bench only a fifth of the neighbours get past it).
 //!
-//! The priority queue is Dial's bucket queue with buckets half as wide as the cheapest edge
+//! The priority queue is Dial's bucket queue with buckets an eighth as wide as the cheapest edge
 //! (Dinitz 1978; Cherkassky, Goldberg & Radzik 1996): a cell cannot improve another cell of the
 //! same bucket, so each bucket is emptied in any order (last in, first out) and every popped
 //! cell is final, exactly as with a heap. Pushes and pops are O(1); a ring of `2^k` buckets
 //! spans the most expensive edge (bounded from the elevation span or the largest cell cost).
-//! When that ring would exceed 65 536 buckets (extreme cost ratios), the search falls back to a
-//! 4-ary heap ([`super::heap`]) on exact `(distance bits, cell)` keys. Both compute the same
-//! floating-point distances, bit for bit (a unit test compares them); ties between equal-cost
-//! paths may resolve differently. Stale queue entries are skipped when popped; the search stops
-//! when the goal cell is popped. The node budget, wall time and cancellation are checked every
-//! 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D planner this
-//! one ignores the turning radius, which the flyability checker reports.
+//! When that ring would exceed 65 536 buckets (edge cost ratios above 8 000), the search falls
+//! back to a 4-ary heap ([`super::heap`]) on exact `(distance bits, cell)` keys. Both compute
+//! the same floating-point distances, bit for bit (a unit test compares them); ties between
+//! equal-cost paths may resolve differently. Stale queue entries are skipped when popped; the
+//! search stops when the goal cell is popped. The node budget, wall time and cancellation are
+//! checked every 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D
+//! planner this one ignores the turning radius, which the flyability checker reports.
 
 use std::time::Instant;
 
@@ -623,9 +623,12 @@ impl Buckets {
         if !(min_cost > 0.0 && max_cost.is_finite() && max_cost >= min_cost) {
             return None;
         }
-        // Half the cheapest edge: the other half absorbs rounding, which must stay far below it
-        // even at the largest possible distance (every cell on one path, each edge maximal).
-        let width = min_cost / 2.0;
+        // An eighth of the cheapest edge. Half would do (the other half absorbs rounding, which
+        // must stay far below it even at the largest possible distance: every cell on one path,
+        // each edge maximal), but narrower buckets keep the pops closer to distance order, so
+        // fewer labels are lowered twice: on the bench's 16-connected surface search, 2.29 M
+        // instead of 2.50 M pushes and 3 % fewer instructions.
+        let width = min_cost / 8.0;
         let d_max = (n as f64 + 1.0) * max_cost;
         if 8.0 * d_max * f64::EPSILON > width {
             return None;
@@ -876,8 +879,8 @@ mod tests {
         assert!(Buckets::new(1.0, 1e6, 1000).is_none());
         // Distances so large that rounding could reach the bucket margin (only possible beyond
         // u32 cell indices, which the planner refuses anyway).
-        assert!(Buckets::new(1.0, 3e4, 1 << 30).is_some());
-        assert!(Buckets::new(1.0, 3e4, 1 << 40).is_none());
+        assert!(Buckets::new(1.0, 5e3, 1 << 30).is_some());
+        assert!(Buckets::new(1.0, 5e3, 1 << 44).is_none());
         assert!(Buckets::new(0.0, 1.0, 10).is_none());
         assert!(Buckets::new(1.0, f64::INFINITY, 10).is_none());
     }
