@@ -5,11 +5,21 @@
 //! see [`pack`]), the pop sequence is a function of the pushed items alone, so swapping heaps
 //! does not change a search's tie-breaking.
 //!
-//! Why 4-ary: a pop sifts a hole down `log4 n` levels instead of `log2 n`, each level comparing
-//! four children that sit in one or two cache lines; on the grid Dijkstra of the `baselines`
-//! bench (a frontier of a few thousand entries, pops as frequent as pushes) this measured about
-//! twice as fast as `BinaryHeap` for pops. Pushes sift up, usually by a level or two, since new
-//! keys tend to be the largest in the queue.
+//! Why 4-ary: a pop sifts a hole down `log4 n` levels instead of `log2 n` (bottom-up: the hole
+//! goes to a leaf along the smaller children without comparing against the moved item, which
+//! then sifts up, usually not at all), each level reading four adjacent children. What it buys
+//! depends on the item size. Measured on the `baselines` bench's 8-connected surface Dijkstra
+//! (2.15 M pushes and pops, a queue of about 3 000 items; two-core machine shared with a
+//! compiling session, so only same-sitting ratios mean anything):
+//!
+//! - 16-byte `u128` items ([`pack`]): no faster than `BinaryHeap<Reverse<u128>>` (three
+//!   interleaved runs of each, 148–260 ms against 148–255 ms for the whole plan);
+//! - 8-byte `u64` items (distance bits truncated to make room for the index; an exact search
+//!   on such coarse keys must keep popping until the queue is past the goal's key, see commit
+//!   484bc59): 135–148 ms against 178–213 ms for `u128` items in the same sitting.
+//!
+//! So prefer 8-byte items where the key allows it. The grid Dijkstra itself now uses a bucket
+//! queue and keeps this heap, with exact `u128` items, as its fallback.
 
 /// Packs a non-negative, non-NaN `f64` key and a `u32` payload into one `u128` whose integer
 /// order is `(key, payload)` lexicographic, exactly: the bit pattern of a non-negative IEEE 754
