@@ -39,12 +39,22 @@
 //! cell is final, exactly as with a heap. Pushes and pops are O(1); a ring of `2^k` buckets
 //! spans the most expensive edge (bounded from the elevation span or the largest cell cost).
 //! When that ring would exceed 65 536 buckets (edge cost ratios above 8 000), the search falls
-//! back to a 4-ary heap ([`super::heap`]) on exact `(distance bits, cell)` keys. Both compute
+//! back to a 4-ary heap (`src/plan/heap.rs`) on exact `(distance bits, cell)` keys. Both compute
 //! the same floating-point distances, bit for bit (a unit test compares them); ties between
 //! equal-cost paths may resolve differently. Stale queue entries are skipped when popped; the
 //! search stops when the goal cell is popped. The node budget, wall time and cancellation are
 //! checked every 16 384 expansions. Altitude comes from [`crate::plan::profile`]; like every 2D
 //! planner this one ignores the turning radius, which the flyability checker reports.
+//!
+//! Measured on the `baselines` bench (corner to corner across S33W070, 1.42 M of 1.46 M cells
+//! settled; a two-core machine shared with a compiling session, so timings spread by 2x): the
+//! whole `plan` call for 8-connected surface went from 326–352 ms to 83–171 ms (criterion
+//! medians), 200 → 85 ms in one quiet same-sitting comparison. Of a 157 ms run under load: search
+//! 140 ms, distance array 10 ms (mostly first-touch page faults on its 11.7 MB), elevation copy
+//! 4 ms, route profile 2.5 ms, passable mask 2 ms (17 ms before its loops were vectorised). With
+//! everything else equal, the bucket queue took the plan from 148–260 ms (4-ary heap) or
+//! 148–255 ms (`BinaryHeap`) to 89–150 ms. Costs and routes are bit-identical to the former
+//! binary-heap implementation on all four bench cases.
 
 use std::time::Instant;
 
