@@ -567,7 +567,7 @@ struct GridPath {
     generated: usize,
 }
 
-/// The priority queue of one search: the exact binary-free heap or, when the edge costs allow
+/// The priority queue of one search: the exact 4-ary heap or, when the edge costs allow
 /// it, a bucket queue (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Queue {
