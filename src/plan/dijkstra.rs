@@ -60,8 +60,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
-use super::heap::{QuadHeap, pack, unpack};
 use super::profile::{endpoints, route_from_path, segment_cost_2d, segment_flyable, z_ref};
+use super::queue::{Buckets, ExactHeap, Frontier};
 use super::{PlanError, Planner, Problem, Route, SearchStats};
 use crate::progress::Progress;
 
@@ -578,118 +578,6 @@ enum Queue {
     Heap,
 }
 
-/// A monotone priority queue of cells keyed by their distance.
-trait Frontier {
-    /// Queues cell `v` at distance `d` (≥ every distance popped so far).
-    fn push(&mut self, d: f64, v: usize);
-    /// The next cell whose queue entry is still current (its distance has not been lowered
-    /// since, up to the queue's resolution); `None` when the queue is empty.
-    fn pop(&mut self, dist: &[f64]) -> Option<usize>;
-}
-
-/// The exact queue: a 4-ary heap on `(distance bits, cell)` packed in a `u128`; stale entries
-/// (the cell's distance has been lowered since) are skipped when popped.
-struct ExactHeap(QuadHeap<u128>);
-
-impl Frontier for ExactHeap {
-    #[inline]
-    fn push(&mut self, d: f64, v: usize) {
-        self.0.push(pack(d, v as u32));
-    }
-    #[inline]
-    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
-        loop {
-            let (d, u) = unpack(self.0.pop()?);
-            if d == dist[u as usize] {
-                return Some(u as usize);
-            }
-        }
-    }
-}
-
-/// Dial's bucket queue with buckets narrower than the cheapest edge (Dinitz 1978): cells whose
-/// distances share a bucket cannot improve one another, so a bucket's cells are settled in any
-/// order (here last in, first out) and the result is still exact. A ring of `2^k` buckets
-/// covers every live distance, which lies within the most expensive edge of the current one.
-struct Buckets {
-    ring: Vec<Vec<u32>>,
-    /// Ring size minus one.
-    mask: u64,
-    /// `1 / bucket width`.
-    inv_width: f64,
-    /// Absolute number of the bucket being emptied.
-    current: u64,
-    len: usize,
-}
-
-impl Buckets {
-    /// Largest ring accepted, in buckets.
-    const MAX_RING: usize = 1 << 16;
-
-    /// A queue for edges costing between `min_cost` and `max_cost` (both bounds valid in
-    /// floating point) on a graph of `n` cells; `None` when the ring would be too large or the
-    /// rounding of distances could reach the margin between bucket width and cheapest edge.
-    fn new(min_cost: f64, max_cost: f64, n: usize) -> Option<Self> {
-        if !(min_cost > 0.0 && max_cost.is_finite() && max_cost >= min_cost) {
-            return None;
-        }
-        // An eighth of the cheapest edge. Half would do (the other half absorbs rounding, which
-        // must stay far below it even at the largest possible distance: every cell on one path,
-        // each edge maximal), but narrower buckets keep the pops closer to distance order, so
-        // fewer labels are lowered twice: on the bench's 16-connected surface search, 2.29 M
-        // instead of 2.50 M pushes and 3 % fewer instructions.
-        let width = min_cost / 8.0;
-        let d_max = (n as f64 + 1.0) * max_cost;
-        if 8.0 * d_max * f64::EPSILON > width {
-            return None;
-        }
-        let span = (max_cost / width).ceil() + 3.0;
-        if span > Self::MAX_RING as f64 {
-            return None;
-        }
-        let size = (span as usize).next_power_of_two();
-        Some(Self {
-            ring: vec![Vec::new(); size],
-            mask: size as u64 - 1,
-            inv_width: 1.0 / width,
-            current: 0,
-            len: 0,
-        })
-    }
-
-    #[inline]
-    fn bucket(&self, d: f64) -> u64 {
-        (d * self.inv_width) as u64
-    }
-}
-
-impl Frontier for Buckets {
-    #[inline]
-    fn push(&mut self, d: f64, v: usize) {
-        let b = self.bucket(d);
-        debug_assert!(b >= self.current && b - self.current <= self.mask);
-        self.ring[(b & self.mask) as usize].push(v as u32);
-        self.len += 1;
-    }
-    #[inline]
-    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
-        while self.len > 0 {
-            let slot = (self.current & self.mask) as usize;
-            match self.ring[slot].pop() {
-                Some(u) => {
-                    self.len -= 1;
-                    // Stale when the cell has moved to an earlier bucket since.
-                    if self.bucket(dist[u as usize]) == self.current {
-                        return Some(u as usize);
-                    }
-                }
-                None => self.current += 1,
-            }
-        }
-        None
-    }
-}
-
 /// Dijkstra from `task.s` to `task.g` on a padded grid. `dist` holds `+inf` for passable cells
 /// and `-inf` for impassable ones, which must form a border at least as wide as the longest
 /// offset so that `u + offset` of a settled cell never leaves the array.
@@ -705,13 +593,7 @@ fn search<const N: usize>(
     };
     match buckets {
         Some(b) => search_with(dist, moves, b, task, progress),
-        None => search_with(
-            dist,
-            moves,
-            ExactHeap(QuadHeap::with_capacity(1 << 12)),
-            task,
-            progress,
-        ),
+        None => search_with(dist, moves, ExactHeap::new(), task, progress),
     }
 }
 

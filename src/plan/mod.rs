@@ -15,7 +15,7 @@ pub mod profile;
 pub mod registry;
 pub mod trrt;
 
-mod bucket;
+mod queue;
 
 pub use aircraft::{Aircraft, AircraftError};
 pub use cost::CostWeights;

@@ -48,7 +48,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::plan::bucket::DijkstraQueue;
+use crate::plan::queue::{AnyQueue, Frontier};
 use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
 use crate::terrain::Terrain;
@@ -120,7 +120,7 @@ pub struct AltitudeGuide {
     /// Floor altitude per block (m); NaN = no valid cell.
     floor: Vec<f64>,
     /// Cost-to-go per (block, level); INFINITY = no route in the model.
-    cost: Vec<f32>,
+    cost: Vec<f64>,
 }
 
 /// Limits of the aircraft the guidance needs.
@@ -202,7 +202,7 @@ impl AltitudeGuide {
             dz,
             levels,
             floor,
-            cost: vec![f32::INFINITY; nblocks * levels],
+            cost: vec![f64::INFINITY; nblocks * levels],
         };
         let Some(gb) = guide.block_of(goal.0, goal.1) else {
             return Ok(None);
@@ -268,8 +268,8 @@ impl AltitudeGuide {
         }
         let j0 = (j as usize).min(self.levels - 2);
         let t = j - j0 as f64;
-        let a = f64::from(self.cost[b * self.levels + j0]);
-        let c = f64::from(self.cost[b * self.levels + j0 + 1]);
+        let a = self.cost[b * self.levels + j0];
+        let c = self.cost[b * self.levels + j0 + 1];
         let v = match (a.is_finite(), c.is_finite()) {
             (true, true) => a + t * (c - a),
             (true, false) => a,
@@ -336,18 +336,12 @@ impl AltitudeGuide {
             fvmax,
             ztop,
         );
-        let mut queue = DijkstraQueue::new(min_edge, max_edge);
+        let mut queue = AnyQueue::new(min_edge, max_edge, self.cost.len());
         self.cost[goal] = 0.0;
-        queue.push(0.0, goal as u32);
+        queue.push(0.0, goal);
         let mut settled = 0u64;
-        let mut done = vec![false; self.cost.len()];
-        while let Some(s) = queue.pop() {
-            let s = s as usize;
-            if done[s] {
-                continue; // stale: settled from an earlier (better) entry
-            }
-            done[s] = true;
-            let d = f64::from(self.cost[s]);
+        while let Some(s) = queue.pop(&self.cost) {
+            let d = self.cost[s];
             settled += 1;
             if settled % 65_536 == 0 {
                 progress.advance(65_536);
@@ -365,11 +359,11 @@ impl AltitudeGuide {
             macro_rules! relax {
                 ($p:expr, $c:expr) => {{
                     let p = $p;
-                    if f64::from(cost[p]) > d {
-                        let nd = (d + $c) as f32;
+                    if cost[p] > d {
+                        let nd = d + $c;
                         if nd < cost[p] {
                             cost[p] = nd;
-                            queue.push(f64::from(nd), p as u32);
+                            queue.push(nd, p);
                         }
                     }
                 }};

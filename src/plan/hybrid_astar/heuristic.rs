@@ -47,7 +47,7 @@
 //! `D` slightly pessimistic right next to no-fly cells, where the continuous path squeezes past a
 //! corner; this is the one place the bound is not strict.)
 
-use crate::plan::bucket::DijkstraQueue;
+use crate::plan::queue::{AnyQueue, Frontier};
 use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
 use crate::terrain::Terrain;
@@ -90,31 +90,29 @@ impl CostToGo {
         let elev = terrain.elevation().data();
         let vd = valleys.distance_grid().data();
         let n = w * h;
-        // 3x3 minima of terrain and valley distance over valid cells.
+        // 3x3 minima of terrain and valley distance over valid cells, separably (rows, then
+        // columns); `f32::min` ignores NaN, so no-fly cells drop out of every minimum.
+        let vmasked: Vec<f32> = elev
+            .iter()
+            .zip(vd.iter().chain(std::iter::repeat(&f32::INFINITY)))
+            .map(|(&e, &v)| if e.is_nan() { f32::NAN } else { v })
+            .collect();
+        let tmin3 = min3x3(elev, w, h);
+        let dmin3 = min3x3(&vmasked, w, h);
         let mut field = vec![f64::INFINITY; n];
         let mut tmin_grid = vec![f64::NAN; n];
-        for r in 0..h {
-            for c in 0..w {
-                let i = r * w + c;
-                if elev[i].is_nan() {
-                    continue;
-                }
-                let mut tmin = f64::INFINITY;
-                let mut dmin = f64::INFINITY;
-                for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
-                    for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                        let j = rr * w + cc;
-                        let e = elev[j];
-                        if e.is_nan() {
-                            continue;
-                        }
-                        tmin = tmin.min(f64::from(e));
-                        dmin = dmin.min(f64::from(vd.get(j).copied().unwrap_or(f32::INFINITY)));
-                    }
-                }
-                field[i] = weights.cost_2d(dmin, tmin, margin, z_ref);
-                tmin_grid[i] = tmin;
+        for i in 0..n {
+            if elev[i].is_nan() {
+                continue;
             }
+            let tmin = f64::from(tmin3[i]);
+            let dmin = if dmin3[i].is_nan() {
+                f64::INFINITY
+            } else {
+                f64::from(dmin3[i])
+            };
+            field[i] = weights.cost_2d(dmin, tmin, margin, z_ref);
+            tmin_grid[i] = tmin;
         }
         let (gc, gr) = terrain
             .cell_of(goal.0, goal.1)
@@ -196,6 +194,31 @@ impl CostToGo {
     }
 }
 
+/// Minimum over the in-grid 3×3 neighbourhood of every cell, ignoring NaN (NaN only where the
+/// whole neighbourhood is NaN).
+fn min3x3(a: &[f32], w: usize, h: usize) -> Vec<f32> {
+    let mut rows = vec![f32::NAN; w * h];
+    for (src, dst) in a.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
+        for (c, d) in dst.iter_mut().enumerate() {
+            let lo = c.saturating_sub(1);
+            let hi = (c + 1).min(w - 1);
+            *d = src[lo..=hi].iter().fold(f32::NAN, |m, &v| m.min(v));
+        }
+    }
+    let mut out = vec![f32::NAN; w * h];
+    for r in 0..h {
+        let lo = r.saturating_sub(1);
+        let hi = (r + 1).min(h - 1);
+        let dst = &mut out[r * w..(r + 1) * w];
+        for rr in lo..=hi {
+            for (d, &v) in dst.iter_mut().zip(&rows[rr * w..(rr + 1) * w]) {
+                *d = d.min(v);
+            }
+        }
+    }
+    out
+}
+
 /// The 16-connected Dijkstra from `g` over the per-metre `field` (see the module docs for the
 /// move set and the no-fly corner rules), driven by a bucket queue (binary heap as fallback);
 /// interior cells skip the bounds checks.
@@ -208,60 +231,57 @@ fn run_dijkstra(
     dist: &mut [f64],
     progress: &mut dyn Progress,
 ) -> Result<(), PlanError> {
-    let s2 = std::f64::consts::SQRT_2;
-    let s5 = 5f64.sqrt();
-    let moves: [(isize, isize, f64); 16] = [
-        (1, 0, 1.0),
-        (-1, 0, 1.0),
-        (0, 1, 1.0),
-        (0, -1, 1.0),
-        (1, 1, s2),
-        (1, -1, s2),
-        (-1, 1, s2),
-        (-1, -1, s2),
-        (1, 2, s5),
-        (2, 1, s5),
-        (-1, 2, s5),
-        (-2, 1, s5),
-        (1, -2, s5),
-        (2, -1, s5),
-        (-1, -2, s5),
-        (-2, -1, s5),
-    ];
-    let wi = w as isize;
-    // Per move: index offset, metres, and the one or two side cells (offsets) that must be
-    // valid (`any` = one of them suffices, for diagonals).
-    let table: Vec<(isize, f64, isize, isize, bool)> = moves
-        .iter()
-        .map(|&(dc, dr, len)| {
-            let off = dr * wi + dc;
-            let (a, b, any) = match (dc.abs(), dr.abs()) {
-                (1, 1) => (dc, dr * wi, true),
-                (2, 1) => (dc / 2, dr * wi + dc / 2, false),
-                (1, 2) => (dr / 2 * wi, dr / 2 * wi + dc, false),
-                _ => (0, 0, false),
-            };
-            (off, len * cell, a, b, any)
-        })
-        .collect();
-    let valid: Vec<bool> = field.iter().map(|f| f.is_finite()).collect();
+    // A copy of the field padded by two no-fly (infinite) cells on every side: neighbours are
+    // plain offsets, and a move into or past no-fly cells fails its tests without bounds checks.
+    const PAD: usize = 2;
+    let pw = w + 2 * PAD;
+    let mut pf = vec![f64::INFINITY; pw * (h + 2 * PAD)];
+    for r in 0..h {
+        pf[(r + PAD) * pw + PAD..(r + PAD) * pw + PAD + w]
+            .copy_from_slice(&field[r * w..(r + 1) * w]);
+    }
+    let to_p = |i: usize| (i / w + PAD) * pw + i % w + PAD;
+    let pwi = pw as isize;
+    let s2 = std::f64::consts::SQRT_2 * cell;
+    let s5 = 5f64.sqrt() * cell;
+    // Axis moves: the target must be valid.
+    let axis: [isize; 4] = [1, -1, pwi, -pwi];
+    // Diagonals: target valid and one of the two side cells valid.
+    let diag: [(isize, isize, isize); 4] =
+        [(1, 1), (1, -1), (-1, 1), (-1, -1)].map(|(dc, dr)| (dr * pwi + dc, dc, dr * pwi));
+    // Knight moves: target and both cells the line crosses valid.
+    let knight: [(isize, isize, isize); 8] = [
+        (1, 2),
+        (2, 1),
+        (-1, 2),
+        (-2, 1),
+        (1, -2),
+        (2, -1),
+        (-1, -2),
+        (-2, -1),
+    ]
+    .map(|(dc, dr): (isize, isize)| {
+        let (a, b) = if dc.abs() == 2 {
+            (dc / 2, dr * pwi + dc / 2)
+        } else {
+            (dr / 2 * pwi, dr / 2 * pwi + dc)
+        };
+        (dr * pwi + dc, a, b)
+    });
     // Edge costs lie in [cell · min f, √5 · cell · max f]: a bucket queue when that ratio is
-    // moderate (same labels as a heap, see `crate::plan::bucket`).
+    // moderate (same labels as a heap, see `crate::plan::queue`).
     let (fmin, fmax) = field
         .iter()
         .filter(|f| f.is_finite())
         .fold((f64::INFINITY, 0f64), |(a, b), &f| (a.min(f), b.max(f)));
-    let mut queue = DijkstraQueue::new(cell * fmin, 5f64.sqrt() * cell * fmax);
-    let mut done = vec![false; w * h];
-    queue.push(0.0, g as u32);
+    let mut pd = vec![f64::INFINITY; pf.len()];
+    let mut queue = AnyQueue::new(cell * fmin, s5 * fmax, pf.len());
+    let pg = to_p(g);
+    pd[pg] = 0.0;
+    queue.push(0.0, pg);
     let mut settled = 0u64;
-    while let Some(i) = queue.pop() {
-        let i = i as usize;
-        if done[i] {
-            continue;
-        }
-        done[i] = true;
-        let d = dist[i];
+    while let Some(i) = queue.pop(&pd) {
+        let d = pd[i];
         settled += 1;
         if settled % 65_536 == 0 {
             progress.advance(65_536);
@@ -270,37 +290,38 @@ fn run_dijkstra(
                 return Err(PlanError::Cancelled);
             }
         }
-        let (c, r) = (i % w, i / w);
-        let fi = field[i];
-        let interior = c >= 2 && r >= 2 && c + 2 < w && r + 2 < h;
-        for (k, &(off, len, a, b, any)) in table.iter().enumerate() {
-            if !interior {
-                let (dc, dr, _) = moves[k];
-                let (cc, rr) = (c as isize + dc, r as isize + dr);
-                if cc < 0 || rr < 0 || cc >= wi || rr >= h as isize {
-                    continue;
-                }
+        let fi = pf[i];
+        let ii = i as isize;
+        let mut relax = |j: usize, len: f64| {
+            let fj = pf[j];
+            if !fj.is_finite() {
+                return; // no-fly target (min with fi would hide it)
             }
-            let j = (i as isize + off) as usize;
-            if !valid[j] {
-                continue;
+            let nd = d + len * fi.min(fj);
+            if nd < pd[j] {
+                pd[j] = nd;
+                queue.push(nd, j);
             }
-            // A flight cannot cut between no-fly cells: a diagonal needs one valid side
-            // cell, a knight move both cells its line crosses. (Side cells of an in-bounds
-            // move are in bounds.)
-            if a != 0 {
-                let va = valid[(i as isize + a) as usize];
-                let vb = valid[(i as isize + b) as usize];
-                if !(if any { va || vb } else { va && vb }) {
-                    continue;
-                }
-            }
-            let nd = d + len * fi.min(field[j]);
-            if nd < dist[j] {
-                dist[j] = nd;
-                queue.push(nd, j as u32);
+        };
+        for off in axis {
+            relax((ii + off) as usize, cell);
+        }
+        // A flight cannot cut between no-fly cells: a diagonal needs one valid side cell, a
+        // knight move both cells its line crosses.
+        for (off, a, b) in diag {
+            if pf[(ii + a) as usize].min(pf[(ii + b) as usize]).is_finite() {
+                relax((ii + off) as usize, s2);
             }
         }
+        for (off, a, b) in knight {
+            if pf[(ii + a) as usize].max(pf[(ii + b) as usize]).is_finite() {
+                relax((ii + off) as usize, s5);
+            }
+        }
+    }
+    for r in 0..h {
+        dist[r * w..(r + 1) * w]
+            .copy_from_slice(&pd[(r + PAD) * pw + PAD..(r + PAD) * pw + PAD + w]);
     }
     Ok(())
 }
@@ -321,22 +342,34 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
     if tmin[g].is_nan() {
         return out;
     }
-    let key = |i: usize| (tmin[i] + margin).floor();
     let lo = tmin
         .iter()
         .filter(|v| !v.is_nan())
         .fold(f64::INFINITY, |a, &v| a.min(v));
-    let hi = tmin
-        .iter()
-        .filter(|v| !v.is_nan())
-        .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
     let base = (lo + margin).floor();
-    let nb = ((hi + margin).floor() - base) as usize + 1;
+    // Bucket (whole metres above `base`) of every cell; u32::MAX = no-fly or already queued.
+    const OUT: u32 = u32::MAX;
+    let mut key: Vec<u32> = tmin
+        .iter()
+        .map(|&v| {
+            if v.is_nan() {
+                OUT
+            } else {
+                ((v + margin).floor() - base) as u32
+            }
+        })
+        .collect();
+    let nb = key
+        .iter()
+        .filter(|&&k| k != OUT)
+        .max()
+        .map_or(0, |&k| k as usize)
+        + 1;
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nb];
-    let mut seen = vec![false; n];
-    seen[g] = true;
-    out[g] = key(g) as f32;
-    buckets[(key(g) - base) as usize].push(g as u32);
+    let kg = key[g];
+    out[g] = (base + f64::from(kg)) as f32;
+    buckets[kg as usize].push(g as u32);
+    key[g] = OUT;
     let mut b = 0;
     while b < nb {
         let Some(i) = buckets[b].pop() else {
@@ -344,18 +377,18 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
             continue;
         };
         let i = i as usize;
-        let level = base + b as f64;
         let (c, r) = (i % w, i / w);
         for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
             for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
                 let j = rr * w + cc;
-                if seen[j] || tmin[j].is_nan() {
+                let kj = key[j];
+                if kj == OUT {
                     continue;
                 }
-                seen[j] = true;
-                let v = key(j).max(level);
-                out[j] = v as f32;
-                buckets[(v - base) as usize].push(j as u32);
+                key[j] = OUT;
+                let v = kj.max(b as u32);
+                out[j] = (base + f64::from(v)) as f32;
+                buckets[v as usize].push(j as u32);
             }
         }
     }
