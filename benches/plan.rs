@@ -2,7 +2,7 @@
 //! route lengths, ~5 km (San Gabriel, 30 m), 40–52 km (Karakoram, 83 m) and 80–83 km (S05W070,
 //! 92 m, a full 1201² tile). Workspaces and valley maps are built as `thalweg compare` builds
 //! them; `plan` is one whole `Planner::plan` call (cost-to-go preprocessing included) and
-//! `cost_to_go` is the preprocessing alone. Every route is checked flyable before timing.
+//! `cost_to_go` is the preprocessing alone (2D cost-to-go, altitude guide, chord bounds). Every route is checked flyable before timing.
 
 use std::path::PathBuf;
 

@@ -80,7 +80,7 @@ impl Default for GuideParams {
             enabled: true,
             block_m: 250.0,
             agl_span_m: 800.0,
-            reach: 1.3,
+            reach: 1.2,
             weight: 1.7,
             cap: 2.5,
         }
