@@ -571,11 +571,12 @@ impl<'a> Ctx<'a> {
             }
             // Successors.
             let (sp, cp) = node.psi.sin_cos();
+            // (Nodes are always over valid terrain; were one not, its chords would all fail.)
             let node_clear = node.z
                 - self
                     .terrain
                     .elevation_at(node.x, node.y)
-                    .unwrap_or(f64::NEG_INFINITY); // (never: nodes are over valid terrain)
+                    .unwrap_or(f64::INFINITY);
             'turn: for (ti, turn) in self.prims.turns.iter().enumerate() {
                 for (k, l) in turn.samples.iter().enumerate() {
                     let (x, y) = world(node.x, node.y, sp, cp, l);
