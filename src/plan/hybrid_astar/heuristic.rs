@@ -220,7 +220,8 @@ fn min3x3(a: &[f32], w: usize, h: usize) -> Vec<f32> {
 }
 
 /// The 16-connected Dijkstra from `g` over the per-metre `field` (see the module docs for the
-/// move set and the no-fly corner rules), driven by a bucket queue (binary heap as fallback);
+/// move set and the no-fly corner rules), driven by a bucket queue (exact heap as fallback,
+/// [`crate::plan::queue`]);
 /// interior cells skip the bounds checks.
 fn run_dijkstra(
     field: &[f64],
