@@ -11,6 +11,19 @@ pub mod crs;
 
 pub use crs::{Crs, CrsError};
 
+/// The 8-neighbourhood as `(dc, dr, length in cells)`: the four axis moves, then the four
+/// diagonals (√2).
+pub const EIGHT_MOVES: [(isize, isize, f64); 8] = [
+    (1, 0, 1.0),
+    (-1, 0, 1.0),
+    (0, 1, 1.0),
+    (0, -1, 1.0),
+    (1, 1, std::f64::consts::SQRT_2),
+    (1, -1, std::f64::consts::SQRT_2),
+    (-1, 1, std::f64::consts::SQRT_2),
+    (-1, -1, std::f64::consts::SQRT_2),
+];
+
 use serde::{Deserialize, Serialize};
 
 /// A dense row-major 2D raster of `T`.

@@ -145,19 +145,7 @@ enum Objective {
 
 /// Neighbour offsets `(dc, dr)` and their horizontal lengths in cells.
 fn neighbours(conn: Connectivity) -> Vec<(isize, isize, f64)> {
-    let mut v = vec![];
-    for (dc, dr) in [
-        (1, 0),
-        (-1, 0),
-        (0, 1),
-        (0, -1),
-        (1, 1),
-        (1, -1),
-        (-1, 1),
-        (-1, -1),
-    ] {
-        v.push((dc, dr, ((dc * dc + dr * dr) as f64).sqrt()));
-    }
+    let mut v = crate::grid::EIGHT_MOVES.to_vec();
     if conn == Connectivity::Sixteen {
         for (dc, dr) in [
             (1, 2),

@@ -48,6 +48,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::grid::EIGHT_MOVES;
 use crate::plan::queue::{AnyQueue, Frontier};
 use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
@@ -308,16 +309,6 @@ impl AltitudeGuide {
             .iter()
             .map(|&v| weights.w_valley * (v / weights.valley_scale_m).min(1.0))
             .collect();
-        let dirs: [(isize, isize, f64); 8] = [
-            (1, 0, 1.0),
-            (-1, 0, 1.0),
-            (0, 1, 1.0),
-            (0, -1, 1.0),
-            (1, 1, std::f64::consts::SQRT_2),
-            (1, -1, std::f64::consts::SQRT_2),
-            (-1, 1, std::f64::consts::SQRT_2),
-            (-1, -1, std::f64::consts::SQRT_2),
-        ];
         let climb_loop = dz / limits.tan_climb;
         let dive_loop = dz / limits.tan_dive;
         // Moves cost at least w_length × their horizontal length and at most the dearest move
@@ -377,7 +368,7 @@ impl AltitudeGuide {
             }
             // Moves from a neighbour block b1 into b2.
             let (c2, r2) = ((b2 % bw) as isize, (b2 / bw) as isize);
-            for &(dc, dr, kd) in &dirs {
+            for &(dc, dr, kd) in &EIGHT_MOVES {
                 let (c1, r1) = (c2 - dc, r2 - dr);
                 if c1 < 0 || r1 < 0 || c1 >= bw as isize || r1 >= bh as isize {
                     continue;
@@ -414,32 +405,27 @@ impl AltitudeGuide {
 /// 2D Dijkstra over the blocks (8-connected, cost `ds ×` the mean of the two blocks'
 /// per-metre cost) from block `src`; blocks with a NaN floor are impassable.
 fn block_dijkstra(floor: &[f64], per_m: &[f64], bw: usize, l: f64, src: usize) -> Vec<f64> {
-    use std::cmp::Reverse;
     let n = floor.len();
     let bh = n / bw;
     let mut dist = vec![f64::INFINITY; n];
     if floor[src].is_nan() {
         return dist;
     }
-    let mut heap = std::collections::BinaryHeap::new();
+    // Moves cost between l · min(per_m) and √2 · l · max(per_m).
+    let (lo, hi) = per_m
+        .iter()
+        .zip(floor)
+        .filter(|(_, f)| !f.is_nan())
+        .fold((f64::INFINITY, 0f64), |(a, b), (&p, _)| {
+            (a.min(p), b.max(p))
+        });
+    let mut queue = AnyQueue::new(l * lo, std::f64::consts::SQRT_2 * l * hi, n);
     dist[src] = 0.0;
-    heap.push(Reverse((0f64.to_bits(), src as u32)));
-    while let Some(Reverse((bits, b))) = heap.pop() {
-        let (d, b) = (f64::from_bits(bits), b as usize);
-        if d > dist[b] {
-            continue;
-        }
+    queue.push(0.0, src);
+    while let Some(b) = queue.pop(&dist) {
+        let d = dist[b];
         let (c, r) = ((b % bw) as isize, (b / bw) as isize);
-        for (dc, dr) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
+        for &(dc, dr, k) in &EIGHT_MOVES {
             let (c1, r1) = (c + dc, r + dr);
             if c1 < 0 || r1 < 0 || c1 >= bw as isize || r1 >= bh as isize {
                 continue;
@@ -448,15 +434,10 @@ fn block_dijkstra(floor: &[f64], per_m: &[f64], bw: usize, l: f64, src: usize) -
             if floor[b1].is_nan() {
                 continue;
             }
-            let ds = if dc != 0 && dr != 0 {
-                std::f64::consts::SQRT_2 * l
-            } else {
-                l
-            };
-            let nd = d + ds * 0.5 * (per_m[b] + per_m[b1]);
+            let nd = d + k * l * 0.5 * (per_m[b] + per_m[b1]);
             if nd < dist[b1] {
                 dist[b1] = nd;
-                heap.push(Reverse((nd.to_bits(), b1 as u32)));
+                queue.push(nd, b1);
             }
         }
     }
