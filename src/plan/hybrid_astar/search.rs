@@ -343,8 +343,9 @@ impl<'a> Ctx<'a> {
     /// above the terrain (both already ≥ the margin), keeps the margin all along, up to
     /// [`CHORD_TOLERANCE_M`]: the terrain
     /// rises above the line joining its end values by at most [`chord_excess`], so the clearance
-    /// along the chord is at least `min(c0, c1) − excess`. The cheap [`ChordBound`] is tried
-    /// first; `cache` holds the exact excess of this chord once computed (NaN = not yet).
+    /// along the chord is at least `min(c0, c1) − excess`. The cheap `bound` (the
+    /// [`ChordBound`] at `(x1, y1)`) is tried first; `cache` holds the exact excess of this
+    /// chord once computed (NaN = not yet).
     #[inline]
     #[allow(clippy::too_many_arguments)]
     fn chord_clear(
@@ -355,10 +356,11 @@ impl<'a> Ctx<'a> {
         x1: f64,
         y1: f64,
         c1: f64,
+        bound: f64,
         cache: Option<&mut f64>,
     ) -> bool {
         let slack = c0.min(c1) - self.clearance.margin_m + CHORD_TOLERANCE_M;
-        if slack >= self.chord.at(x1, y1) {
+        if slack >= bound {
             return true;
         }
         let e = match cache {
@@ -418,7 +420,8 @@ impl<'a> Ctx<'a> {
                 let Ok(g) = self.clearance.check_point(self.terrain, p.x, p.y, z) else {
                     continue 'cand;
                 };
-                if !self.chord_clear(prev.0, prev.1, prev.2, p.x, p.y, z - g, None) {
+                let bound = self.chord.at(p.x, p.y);
+                if !self.chord_clear(prev.0, prev.1, prev.2, p.x, p.y, z - g, bound, None) {
                     continue 'cand;
                 }
                 prev = (p.x, p.y, z - g);
@@ -500,6 +503,7 @@ impl<'a> Ctx<'a> {
         let mut gs = vec![0.0; n_s];
         let mut dv = vec![0.0; n_s];
         let mut ex = vec![f64::NAN; n_s];
+        let mut bs = vec![0.0; n_s];
         let margin = self.clearance.margin_m;
         let ceiling = self.clearance.ceiling_agl_m.unwrap_or(f64::INFINITY);
         let step = self.prims.step_m;
@@ -600,6 +604,10 @@ impl<'a> Ctx<'a> {
                         None => continue 'turn,
                     }
                 }
+                // Chord bounds depend on the turn only, not on the pitch.
+                for ((b, &x), &y) in bs.iter_mut().zip(&xs).zip(&ys) {
+                    *b = self.chord.at(x, y);
+                }
                 let mut have_dv = false;
                 ex.fill(f64::NAN);
                 let psi_end = node.psi + turn.dpsi;
@@ -618,7 +626,8 @@ impl<'a> Ctx<'a> {
                     let (mut px, mut py, mut pc) = (node.x, node.y, node_clear);
                     for (k, l) in turn.samples.iter().enumerate() {
                         let c = node.z + l.u * p.tan - gs[k];
-                        if !self.chord_clear(px, py, pc, xs[k], ys[k], c, Some(&mut ex[k])) {
+                        let (b, e) = (bs[k], Some(&mut ex[k]));
+                        if !self.chord_clear(px, py, pc, xs[k], ys[k], c, b, e) {
                             continue 'pitch;
                         }
                         (px, py, pc) = (xs[k], ys[k], c);
