@@ -51,25 +51,25 @@ impl<T: Copy + Ord> QuadHeap<T> {
     }
 
     /// Number of items.
-    #[allow(dead_code)] // part of the queue API; Dijkstra only pushes and pops
+    #[cfg(test)] // the searches only push and pop; the tests inspect
     pub(crate) fn len(&self) -> usize {
         self.items.len()
     }
 
     /// True when the heap holds no item.
-    #[allow(dead_code)]
+    #[cfg(test)]
     pub(crate) fn is_empty(&self) -> bool {
         self.items.is_empty()
     }
 
     /// The smallest item, without removing it.
-    #[allow(dead_code)]
+    #[cfg(test)]
     pub(crate) fn peek(&self) -> Option<T> {
         self.items.first().copied()
     }
 
     /// Removes every item, keeping the allocation.
-    #[allow(dead_code)]
+    #[cfg(test)]
     pub(crate) fn clear(&mut self) {
         self.items.clear();
     }
