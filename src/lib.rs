@@ -20,6 +20,7 @@
 //! | [`valley`] | valley detectors and the [`valley::ValleyMap`] |
 //! | [`plan`] | [`plan::Problem`], [`plan::Route`], the [`plan::Planner`] trait and planners |
 //! | [`metrics`] | the paper's metrics and the flyability checker |
+//! | [`mission`] | waypoint reduction with guarantees, the fly-by simulator |
 //! | [`export`] | route writers |
 //! | [`render`] | pictures |
 //! | [`experiment`] | scenario files and comparison tables |
@@ -67,6 +68,7 @@ pub mod experiment;
 pub mod export;
 pub mod grid;
 pub mod metrics;
+pub mod mission;
 pub mod plan;
 pub mod progress;
 pub mod render;

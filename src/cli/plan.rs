@@ -23,6 +23,15 @@ pub enum Objective {
     Paper,
 }
 
+/// Altitude frames of mission files on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MissionAltitude {
+    /// Metres above mean sea level.
+    Amsl,
+    /// Metres above the terrain under each waypoint.
+    Terrain,
+}
+
 /// Arguments of `thalweg plan`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -71,6 +80,18 @@ pub struct Args {
     /// .plan (QGroundControl). Repeat for several.
     #[arg(short, long = "output", value_name = "FILE", required = true)]
     pub output: Vec<PathBuf>,
+    /// Mission waypoint tolerance (m): the vehicle flying fly-by turns between the mission
+    /// waypoints stays this close to the planned route, horizontally and vertically
+    /// (default half the safety margin).
+    #[arg(long, value_name = "M")]
+    pub waypoint_tolerance: Option<f64>,
+    /// Largest number of mission waypoints (start and goal included).
+    #[arg(long, value_name = "N", default_value_t = thalweg::mission::reduce::DEFAULT_MAX_WAYPOINTS)]
+    pub max_waypoints: usize,
+    /// Altitude frame of the `.waypoints` mission: amsl (metres above mean sea level) or
+    /// terrain (metres above the terrain under each waypoint).
+    #[arg(long, value_enum, default_value = "amsl")]
+    pub mission_altitude: MissionAltitude,
     /// Also write pictures: <PREFIX>-map.png, <PREFIX>-3d.png, <PREFIX>-profile.png.
     #[arg(long, value_name = "PREFIX")]
     pub png: Option<PathBuf>,
@@ -184,6 +205,53 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
+    geo.altitude_frame = match args.mission_altitude {
+        MissionAltitude::Amsl => thalweg::export::waypoints::AltitudeFrame::Amsl,
+        MissionAltitude::Terrain => thalweg::export::waypoints::AltitudeFrame::Terrain,
+    };
+    let mut reduce_params = thalweg::mission::ReduceParams::for_aircraft(&aircraft);
+    if let Some(t) = args.waypoint_tolerance {
+        reduce_params.tolerance_m = t;
+    }
+    reduce_params.max_waypoints = args.max_waypoints;
+    match thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params) {
+        Ok(mission) => {
+            thalweg::mission::apply_to_geo(&mut geo, &mission, &terrain)?;
+            let r = &mission.report;
+            bar.note(&format!(
+                "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m",
+                r.waypoints,
+                r.waypoints_per_100km,
+                r.turn_radius_m,
+                r.max_horizontal_deviation_m,
+                r.max_vertical_deviation_m,
+                r.tolerance_m,
+                r.min_clearance_m
+            ));
+        }
+        Err(e) => {
+            let wants_mission = args.output.iter().any(|o| {
+                matches!(
+                    export::Format::from_path(o),
+                    Ok(export::Format::QgcPlan | export::Format::MavWaypoints)
+                )
+            });
+            let refuse = matches!(
+                e,
+                thalweg::mission::ReduceError::BadParameter(_)
+                    | thalweg::mission::ReduceError::TooMany { .. }
+            );
+            if wants_mission && refuse {
+                drop(bar);
+                eprintln!("error: no mission for this route: {e}");
+                return Ok(ExitCode::from(EXIT_ERROR));
+            }
+            bar.note(&format!(
+                "mission waypoints not reduced (no fly-by guarantee), the planner's {} are kept: {e}",
+                geo.waypoints.len()
+            ));
+        }
+    }
     for out in &args.output {
         export::write_route(out, &geo)?;
     }

@@ -68,6 +68,11 @@ pub struct GeoRoute {
     pub cruise_speed_mps: f64,
     /// The planner's search statistics (generated nodes, objective cost).
     pub stats: crate::plan::SearchStats,
+    /// Altitude reference of the mission waypoints in autopilot formats (default AMSL).
+    pub altitude_frame: super::waypoints::AltitudeFrame,
+    /// The reduced mission's verification, when `waypoints` are a reduced mission
+    /// ([`crate::mission::reduce`]).
+    pub mission: Option<crate::mission::MissionReport>,
 }
 
 /// Why a [`GeoRoute`] could not be built.
@@ -163,6 +168,8 @@ impl GeoRoute {
             metrics: *metrics,
             cruise_speed_mps: crate::plan::Aircraft::default().airspeed_mps,
             stats: route.stats,
+            altitude_frame: Default::default(),
+            mission: None,
         })
     }
 

@@ -10,6 +10,7 @@
 //! | `.gpx` | GPX 1.1 track, route and start/goal waypoints | [`gpx`] |
 //! | `.csv` | one row per dense sample, header row | [`csv`] |
 //! | `.plan` | QGroundControl mission, AMSL waypoints | [`qgc`] |
+//! | `.waypoints` | MAVLink waypoint file `QGC WPL 110` (Mission Planner, MAVProxy) | [`waypoints`] |
 //! | `.geojson`, `.json` | GeoJSON (QGIS) | `geojson` |
 
 pub mod csv;
@@ -18,6 +19,7 @@ pub mod georoute;
 pub mod gpx;
 pub mod kml;
 pub mod qgc;
+pub mod waypoints;
 
 pub use georoute::{GeoRoute, GeoRouteError, GeoSample, GeoWaypoint};
 
@@ -37,10 +39,12 @@ pub enum Format {
     Csv,
     /// QGroundControl mission plan (`.plan`).
     QgcPlan,
+    /// MAVLink waypoint file, `QGC WPL 110` (`.waypoints`).
+    MavWaypoints,
 }
 
 /// The extensions [`Format::from_path`] recognises, for messages.
-pub const SUPPORTED_EXTENSIONS: &str = ".geojson, .json, .kml, .gpx, .csv, .plan";
+pub const SUPPORTED_EXTENSIONS: &str = ".geojson, .json, .kml, .gpx, .csv, .plan, .waypoints";
 
 impl Format {
     /// The format for a file name's extension (case-insensitive).
@@ -55,6 +59,7 @@ impl Format {
             "gpx" => Ok(Format::Gpx),
             "csv" => Ok(Format::Csv),
             "plan" => Ok(Format::QgcPlan),
+            "waypoints" => Ok(Format::MavWaypoints),
             _ => Err(ExportError::UnknownFormat {
                 path: path.to_path_buf(),
                 extension: ext,
@@ -70,6 +75,7 @@ impl Format {
             Format::Gpx => "gpx",
             Format::Csv => "csv",
             Format::QgcPlan => "plan",
+            Format::MavWaypoints => "waypoints",
         }
     }
 }
@@ -118,6 +124,7 @@ pub fn write_route_to(
         Format::Gpx => gpx::write(out, route).map_err(io),
         Format::Csv => csv::write(out, route).map_err(io),
         Format::QgcPlan => qgc::write(out, route).map_err(io),
+        Format::MavWaypoints => waypoints::write(out, route, route.altitude_frame).map_err(io),
         Format::GeoJson => geojson::write(out, route).map_err(io),
     }
 }

@@ -1,0 +1,38 @@
+//! Missions: what a vehicle loads and flies, made from a planned [`crate::plan::Route`].
+//!
+//! - [`reduce`]: a small set of waypoints whose fly-by path stays within a tolerance of the route
+//!   and keeps the clearance ([`reduce::reduce`], checked by [`reduce::verify`]);
+//! - [`flyby`]: the simulator that re-expands waypoints into the flown path (straight legs,
+//!   fly-by turns at the aircraft's radius, altitude linear between waypoint passages).
+
+pub mod flyby;
+pub mod reduce;
+
+pub use flyby::{FlownPath, FlyByError, simulate};
+pub use reduce::{Mission, MissionReport, ReduceError, ReduceParams, Verification, reduce, verify};
+
+use crate::export::{GeoRoute, GeoWaypoint};
+use crate::grid::CrsError;
+use crate::terrain::Terrain;
+
+/// Replaces the waypoints of `geo` (the writers' route) by the reduced `mission`'s, converted to
+/// latitude/longitude, and records the mission's verification in `geo.mission`.
+pub fn apply_to_geo(
+    geo: &mut GeoRoute,
+    mission: &Mission,
+    terrain: &Terrain,
+) -> Result<(), CrsError> {
+    let mut out = Vec::with_capacity(mission.waypoints.len());
+    for w in &mission.waypoints {
+        let (lat, lon) = terrain.to_latlon(w[0], w[1])?;
+        out.push(GeoWaypoint {
+            lat_deg: lat,
+            lon_deg: lon,
+            alt_msl_m: w[2],
+            terrain_m: terrain.elevation_at(w[0], w[1]).unwrap_or(f64::NAN),
+        });
+    }
+    geo.waypoints = out;
+    geo.mission = Some(mission.report);
+    Ok(())
+}

@@ -1,0 +1,1073 @@
+//! Waypoint reduction with guarantees: a few mission waypoints whose fly-by path (see
+//! [`super::flyby`]) stays within a tolerance of the planned route and keeps the clearance.
+//!
+//! # Why the waypoints are not a subset of the route's samples
+//! A fly-by turn at radius R through the angle Δ starts R·tan(Δ/2) before its waypoint. For
+//! waypoints *on* an arc of radius R (the planners' tightest turns) the two turns of a leg
+//! need 2R·tan(Δ/2) but the chord between them is only 2R·sin(Δ/2): they never fit. The
+//! reducer therefore places each turn's waypoint at the intersection of two lines tangent to the
+//! route (at the route's samples), so the fly-by arc of radius R follows the route's own arc:
+//! the polygon is circumscribed, not inscribed. On an arc of exactly R consecutive turns then
+//! fit exactly, up to rounding; where they do not, the tangent line is moved outwards by the
+//! least amount that makes the turn fit (at most a quarter of the tolerance).
+//!
+//! # Construction
+//! Greedy and forward: from the current leg line (a point and a direction the flown path is
+//! known to follow), the farthest sample `b` whose tangent line gives a corner that is valid is
+//! found by doubling then bisection. A corner is valid when its turn fits on the leg behind it,
+//! the flown piece up to the end of its turn is within the tolerance of the planned samples (both
+//! ways), and the flown altitude since the previous waypoint's passage is within the tolerance
+//! of the planned altitude, keeps the safety margin (and the AGL ceiling) on the terrain at every
+//! point at most a quarter cell apart, and respects the climb, dive and h_max limits. On a
+//! straight stretch (tangent lines within [`STRAIGHT_DEG`]) a waypoint without a turn is put on
+//! the current line (for the altitude profile).
+//!
+//! # Guarantee
+//! The result is then re-expanded by [`super::flyby::simulate`] and checked as a whole by
+//! [`verify`]; only a mission that passes is returned (the construction is retried with a
+//! tighter internal tolerance otherwise). The verdict is therefore the simulator's, not the
+//! construction's.
+
+use serde::Serialize;
+
+use super::flyby::{self, FlownPath};
+use crate::metrics::{ANGLE_TOLERANCE_DEG, CLEARANCE_TOLERANCE_M};
+use crate::plan::collision::CHORD_TOLERANCE_M;
+use crate::plan::{Aircraft, Route};
+use crate::terrain::Terrain;
+
+/// Default tolerance as a fraction of the safety margin.
+pub const DEFAULT_TOLERANCE_FRACTION: f64 = 0.5;
+/// Default cap on the number of mission waypoints (PX4 on NuttX boards keeps 500 items).
+pub const DEFAULT_MAX_WAYPOINTS: usize = 500;
+/// Tangent lines closer than this (degrees) count as one straight line.
+pub const STRAIGHT_DEG: f64 = 0.25;
+/// The largest turn (degrees) the construction gives one waypoint.
+const CONSTRUCT_MAX_TURN_DEG: f64 = 120.0;
+
+/// Reduction parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReduceParams {
+    /// Largest horizontal and vertical distance (m) between the flown and the planned route.
+    pub tolerance_m: f64,
+    /// Largest number of waypoints (start and goal included).
+    pub max_waypoints: usize,
+}
+
+impl ReduceParams {
+    /// Defaults for `aircraft`: tolerance half the safety margin (at least 1 m), 500 waypoints.
+    pub fn for_aircraft(aircraft: &Aircraft) -> Self {
+        Self {
+            tolerance_m: (DEFAULT_TOLERANCE_FRACTION * aircraft.safety_margin_m).max(1.0),
+            max_waypoints: DEFAULT_MAX_WAYPOINTS,
+        }
+    }
+}
+
+/// What the re-expanded mission does, as measured by [`verify`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MissionReport {
+    /// Waypoints (start and goal included).
+    pub waypoints: usize,
+    /// Horizontal length of the planned route (m).
+    pub planned_length_m: f64,
+    /// Horizontal length of the flown path (m).
+    pub flown_length_m: f64,
+    /// Waypoints per 100 km of planned route.
+    pub waypoints_per_100km: f64,
+    /// Largest horizontal distance between flown and planned route, both ways (m).
+    pub max_horizontal_deviation_m: f64,
+    /// Largest |flown − planned| altitude at the nearest planned point (m).
+    pub max_vertical_deviation_m: f64,
+    /// Smallest height above terrain along the flown path (m).
+    pub min_clearance_m: f64,
+    /// Steepest climb between waypoint passages (degrees).
+    pub max_climb_deg: f64,
+    /// Steepest dive between waypoint passages (degrees, positive).
+    pub max_dive_deg: f64,
+    /// Largest altitude change between consecutive waypoints (m).
+    pub max_altitude_step_m: f64,
+    /// The tolerance checked (m).
+    pub tolerance_m: f64,
+    /// The fly-by turn radius (m).
+    pub turn_radius_m: f64,
+}
+
+/// The verdict of [`verify`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verification {
+    /// The measurements.
+    pub report: MissionReport,
+    /// The first limit broken, in words; `None` when the mission keeps every guarantee.
+    pub violation: Option<String>,
+}
+
+/// A reduced mission.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Mission {
+    /// Waypoints `[x, y, z]` (workspace metres, altitude MSL), start and goal included.
+    pub waypoints: Vec<[f64; 3]>,
+    /// The fly-by turn (degrees, signed, positive left) at each waypoint.
+    pub turns_deg: Vec<f64>,
+    /// The verification of the re-expanded mission.
+    pub report: MissionReport,
+}
+
+/// Why no reduced mission was produced.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReduceError {
+    /// A parameter is out of range.
+    #[error("invalid mission parameter: {0}")]
+    BadParameter(String),
+    /// The route has fewer than two distinct samples.
+    #[error("the route has fewer than two distinct samples")]
+    EmptyRoute,
+    /// No corner is valid from some point of the route (the route itself cannot be followed by
+    /// fly-by turns at the aircraft's radius within the tolerance, e.g. it is not flyable).
+    #[error(
+        "the route cannot be flown with fly-by turns of radius {radius_m:.0} m within {tolerance_m} m after {distance_m:.0} m: {why}"
+    )]
+    NotReducible {
+        /// Distance along the route (m) where the construction stopped.
+        distance_m: f64,
+        /// The turn radius (m).
+        radius_m: f64,
+        /// The tolerance (m).
+        tolerance_m: f64,
+        /// The last reason a corner was refused.
+        why: String,
+    },
+    /// More waypoints are needed than allowed.
+    #[error(
+        "the mission needs {needed} waypoints at a tolerance of {tolerance_m} m, more than the cap of {max}; raise --max-waypoints or --waypoint-tolerance"
+    )]
+    TooMany {
+        /// Waypoints needed.
+        needed: usize,
+        /// The cap.
+        max: usize,
+        /// The tolerance (m).
+        tolerance_m: f64,
+    },
+    /// The constructed mission failed the simulator's check (should not happen; reported
+    /// rather than hidden).
+    #[error("the reduced mission fails its check: {0}")]
+    Verification(String),
+}
+
+type P2 = (f64, f64);
+
+fn sub(a: P2, b: P2) -> P2 {
+    (a.0 - b.0, a.1 - b.1)
+}
+fn dot(a: P2, b: P2) -> f64 {
+    a.0 * b.0 + a.1 * b.1
+}
+fn cross(a: P2, b: P2) -> f64 {
+    a.0 * b.1 - a.1 * b.0
+}
+fn add_scaled(a: P2, u: P2, k: f64) -> P2 {
+    (a.0 + k * u.0, a.1 + k * u.1)
+}
+fn norm(a: P2) -> f64 {
+    a.0.hypot(a.1)
+}
+fn unit(a: P2) -> Option<P2> {
+    let l = norm(a);
+    (l > 1e-12).then(|| (a.0 / l, a.1 / l))
+}
+
+/// Distance from `p` to segment `a`–`b` and the segment parameter of the nearest point.
+fn seg_dist(p: P2, a: P2, b: P2) -> (f64, f64) {
+    let ab = sub(b, a);
+    let l2 = dot(ab, ab);
+    let t = if l2 > 0.0 {
+        (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (norm(sub(p, add_scaled(a, ab, t))), t)
+}
+
+/// The planned route as distinct 3D points.
+struct Planned {
+    p: Vec<[f64; 3]>,
+    s: Vec<f64>,
+    /// Unwrapped direction angle (rad, counter-clockwise from east) of each sample's tangent.
+    theta: Vec<f64>,
+}
+
+impl Planned {
+    fn new(route: &Route) -> Result<Self, ReduceError> {
+        let mut p: Vec<[f64; 3]> = Vec::with_capacity(route.samples.len());
+        for q in &route.samples {
+            if ![q.x, q.y, q.z].iter().all(|v| v.is_finite()) {
+                return Err(ReduceError::BadParameter(
+                    "the route has a non-finite sample".into(),
+                ));
+            }
+            match p.last() {
+                Some(l) if (q.x - l[0]).hypot(q.y - l[1]) < 1e-3 => {}
+                _ => p.push([q.x, q.y, q.z]),
+            }
+        }
+        if p.len() < 2 {
+            return Err(ReduceError::EmptyRoute);
+        }
+        let mut s = vec![0.0; p.len()];
+        for i in 1..p.len() {
+            s[i] = s[i - 1] + (p[i][0] - p[i - 1][0]).hypot(p[i][1] - p[i - 1][1]);
+        }
+        let mut me = Self {
+            p,
+            s,
+            theta: Vec::new(),
+        };
+        let mut theta = Vec::with_capacity(me.len());
+        for i in 0..me.len() {
+            let t = me.tangent(i);
+            let a = t.1.atan2(t.0);
+            let a = match theta.last() {
+                Some(&prev) => {
+                    let prev: f64 = prev;
+                    let d = (a - prev + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                        - std::f64::consts::PI;
+                    prev + d
+                }
+                None => a,
+            };
+            theta.push(a);
+        }
+        me.theta = theta;
+        Ok(me)
+    }
+    fn len(&self) -> usize {
+        self.p.len()
+    }
+    fn xy(&self, i: usize) -> P2 {
+        (self.p[i][0], self.p[i][1])
+    }
+    fn tangent(&self, i: usize) -> P2 {
+        let n = self.len();
+        let (a, b) = if i == 0 {
+            (0, 1)
+        } else if i == n - 1 {
+            (n - 2, n - 1)
+        } else {
+            (i - 1, i + 1)
+        };
+        unit(sub(self.xy(b), self.xy(a))).unwrap_or((0.0, 1.0))
+    }
+    /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude).
+    fn nearest(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
+        let hi = hi.min(self.len() - 1);
+        if lo >= hi {
+            let p = self.p[lo.min(hi)];
+            return (norm(sub(q, (p[0], p[1]))), p[2]);
+        }
+        let mut best = (f64::INFINITY, 0.0);
+        for j in lo..hi {
+            let (d, t) = seg_dist(q, self.xy(j), self.xy(j + 1));
+            if d < best.0 {
+                best = (d, self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]));
+            }
+        }
+        best
+    }
+}
+
+/// Distance from `q` to a polyline of 2D points.
+fn dist_to_polyline(pts: &[P2], q: P2) -> f64 {
+    match pts {
+        [] => f64::INFINITY,
+        [p] => norm(sub(q, *p)),
+        _ => pts
+            .windows(2)
+            .map(|w| seg_dist(q, w[0], w[1]).0)
+            .fold(f64::INFINITY, f64::min),
+    }
+}
+
+/// Construction state: the flown path is known up to `e` (the end of the last waypoint's turn)
+/// and follows the line through `p` along `u` from there.
+#[derive(Clone)]
+struct State {
+    p: P2,
+    u: P2,
+    /// Unwrapped angle of `u` (rad), continuous with the planned tangents' angles.
+    theta: f64,
+    c_prev: P2,
+    d_prev: f64,
+    /// Sample index of the current tangent point.
+    a: usize,
+    /// Sample index from which the planned window of the current vertical segment starts.
+    win_lo: usize,
+    e: P2,
+    s_e: f64,
+    sigma_prev: f64,
+    z_prev: f64,
+    /// Flown points `(x, y, s)` after the last passage, up to `e`.
+    pending: Vec<(f64, f64, f64)>,
+}
+
+struct Piece {
+    corner: [f64; 3],
+    /// The last waypoint, for a piece that reaches the goal.
+    goal_wp: [f64; 3],
+    turn: f64,
+    next: State,
+    goal: bool,
+}
+
+struct Ctx<'a> {
+    pl: &'a Planned,
+    terrain: &'a Terrain,
+    aircraft: &'a Aircraft,
+    radius: f64,
+    tol: f64,
+    step: f64,
+    eps: f64,
+}
+
+fn line_points(out: &mut Vec<(f64, f64, f64)>, from: P2, to: P2, s0: f64, step: f64) -> f64 {
+    let l = norm(sub(to, from));
+    if l > 1e-12 {
+        let k = (l / step).ceil().max(1.0) as usize;
+        for j in 1..=k {
+            let t = j as f64 / k as f64;
+            out.push((
+                from.0 + t * (to.0 - from.0),
+                from.1 + t * (to.1 - from.1),
+                s0 + t * l,
+            ));
+        }
+    }
+    s0 + l
+}
+
+impl Ctx<'_> {
+    fn try_piece(&self, st: &State, b: usize) -> Result<Piece, &'static str> {
+        let pl = self.pl;
+        let n = pl.len();
+        let goal = b == n - 1;
+        let pb = pl.xy(b);
+        let ub = pl.tangent(b);
+        // The heading change along the route, not modulo a full turn (routes may loop).
+        let delta = pl.theta[b] - st.theta;
+        let (corner, d, next_p, next_u) = if delta.abs() < STRAIGHT_DEG.to_radians() {
+            let lateral = cross(st.u, sub(pb, st.p));
+            let lim = if goal {
+                (self.tol / 2.0).min(0.5)
+            } else {
+                self.tol / 2.0
+            };
+            if lateral.abs() > lim {
+                return Err("parallel tangent lines too far apart");
+            }
+            let c = if goal {
+                pb
+            } else {
+                add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u))
+            };
+            (c, 0.0, c, st.u)
+        } else {
+            if delta.abs() > CONSTRUCT_MAX_TURN_DEG.to_radians() {
+                return Err("turn too sharp for one waypoint");
+            }
+            let d = self.radius * (delta.abs() / 2.0).tan();
+            let lambda = cross(sub(pb, st.p), ub) / cross(st.u, ub);
+            let mut c = add_scaled(st.p, st.u, lambda);
+            let mut q = pb;
+            // Turns on an arc of exactly R fit exactly (to rounding): move the tangent line
+            // outwards just enough for this turn to fit behind it (the corner moves forwards by
+            // shift / sin Δ), never more than a quarter of the tolerance.
+            let deficit = st.d_prev + d - dot(sub(c, st.c_prev), st.u);
+            if deficit > 0.0 && !goal {
+                let shift = (deficit + 1e-6 * self.radius) * delta.abs().sin();
+                if shift > self.eps {
+                    return Err("turns overlap on the leg");
+                }
+                q = add_scaled(pb, (-ub.1, ub.0), -delta.signum() * shift);
+                let lambda = cross(sub(q, st.p), ub) / cross(st.u, ub);
+                c = add_scaled(st.p, st.u, lambda);
+            }
+            (c, d, q, ub)
+        };
+        let delta = if d == 0.0 { 0.0 } else { delta };
+        // The turn must fit on the leg behind it (and, for the goal, before the goal).
+        let along = dot(sub(corner, st.c_prev), st.u);
+        if along < st.d_prev + d - 1e-9 || (d == 0.0 && along < st.d_prev + 1e-6 && !goal) {
+            return Err("turns overlap on the leg");
+        }
+        if goal && d > 0.0 && dot(sub(pb, corner), ub) < d {
+            return Err("last turn does not fit before the goal");
+        }
+        // Flown piece from e to the end of the turn (and on to the goal).
+        let mut pts: Vec<(f64, f64, f64)> = Vec::new();
+        let t1 = add_scaled(corner, st.u, -d);
+        let mut s = line_points(&mut pts, st.e, t1, st.s_e, self.step);
+        let t2 = add_scaled(corner, next_u, d);
+        let mut sigma_c = s;
+        if d > 0.0 {
+            let sgn = delta.signum();
+            let normal = (-st.u.1 * sgn, st.u.0 * sgn);
+            let c = add_scaled(t1, normal, self.radius);
+            let phi0 = (t1.1 - c.1).atan2(t1.0 - c.0);
+            let arc = self.radius * delta.abs();
+            let k = (arc / self.step).ceil().max(1.0) as usize;
+            for j in 1..=k {
+                let f = j as f64 / k as f64;
+                let phi = phi0 + f * delta;
+                pts.push((
+                    c.0 + self.radius * phi.cos(),
+                    c.1 + self.radius * phi.sin(),
+                    s + f * arc,
+                ));
+            }
+            if let Some(l) = pts.last_mut() {
+                l.0 = t2.0;
+                l.1 = t2.1;
+            }
+            sigma_c = s + arc / 2.0;
+            s += arc;
+        }
+        let mut s_end = s;
+        if goal {
+            s_end = line_points(
+                &mut pts,
+                if d > 0.0 { t2 } else { corner },
+                pb,
+                s,
+                self.step,
+            );
+        }
+        // Horizontal: flown piece near the planned window, including the straight along the
+        // new line up to the tangent point (the flown path follows it at least that far unless
+        // the next turn starts earlier).
+        let hi = b;
+        let mut ahead_pts = Vec::new();
+        if !goal {
+            let along_b = dot(sub(pb, t2), next_u);
+            if along_b > 0.0 {
+                line_points(
+                    &mut ahead_pts,
+                    t2,
+                    add_scaled(t2, next_u, along_b),
+                    0.0,
+                    self.step,
+                );
+            }
+        }
+        for &(x, y, _) in pts.iter().chain(&ahead_pts) {
+            if pl.nearest(st.win_lo, hi, (x, y)).0 > self.tol {
+                return Err("flown path leaves the tolerance");
+            }
+        }
+        // Planned samples near the flown path (pending + piece + the line ahead).
+        let mut poly: Vec<P2> = st.pending.iter().map(|p| (p.0, p.1)).collect();
+        poly.push(st.e);
+        poly.extend(pts.iter().map(|p| (p.0, p.1)));
+        if !goal {
+            let ahead = norm(sub(pb, t2)) + self.tol + 10.0;
+            poly.push(add_scaled(t2, next_u, ahead));
+        }
+        for j in st.a..=b {
+            if dist_to_polyline(&poly, pl.xy(j)) > self.tol {
+                return Err("planned route leaves the tolerance of the flown path");
+            }
+        }
+        // Vertical segment from the previous passage to this corner's (and on to the goal).
+        let z_c = if goal && d == 0.0 {
+            pl.p[b][2]
+        } else {
+            let m = if d > 0.0 {
+                pts.iter()
+                    .min_by(|p, q| (p.2 - sigma_c).abs().total_cmp(&(q.2 - sigma_c).abs()))
+                    .map_or(corner, |p| (p.0, p.1))
+            } else {
+                corner
+            };
+            // A little above the planned altitude: the flown path cuts corners over the valley
+            // sides, and the terrain under it can be higher than under the route.
+            // Tapered to nothing at the start and the goal (whose altitudes are fixed) so that
+            // climbs and dives at the limit stay within it.
+            let total = pl.s[n - 1];
+            let taper = (0.01 * pl.s[b].min(total - pl.s[b])).max(0.0);
+            pl.nearest(st.a.saturating_sub(1), b, m).1 + (self.tol / 3.0).min(taper)
+        };
+        let sigma_c = if goal && d == 0.0 { s_end } else { sigma_c };
+        // Raise the corner as far as the clearance of the segment since the last passage needs
+        // (the flown path cuts corners over terrain the planned route does not cross).
+        let mut z_c = z_c;
+        if !(goal && d == 0.0) {
+            let ds = sigma_c - st.sigma_prev;
+            let floor = self.aircraft.safety_margin_m + 0.05;
+            for &(x, y, sp) in st
+                .pending
+                .iter()
+                .chain(pts.iter().filter(|p| p.2 <= sigma_c))
+            {
+                let f = if ds > 1e-12 {
+                    (sp - st.sigma_prev) / ds
+                } else {
+                    1.0
+                };
+                if f > 1e-9 {
+                    if let Some(g) = self.terrain.elevation_at(x, y) {
+                        z_c = z_c.max(st.z_prev + (g + floor - st.z_prev) / f);
+                    }
+                }
+            }
+            // Keep the segment within the climb, dive and h_max limits: a corner-cutting path
+            // is shorter than the planned one, so a planned climb at the limit is steeper when
+            // flown; the altitude then lags (checked against the tolerance below).
+            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
+            let up = ((self.aircraft.max_climb_deg + slack).to_radians().tan() * ds)
+                .min(self.aircraft.max_altitude_step_m);
+            let down = ((self.aircraft.max_dive_deg + slack).to_radians().tan() * ds)
+                .min(self.aircraft.max_altitude_step_m);
+            // Stay where the goal remains reachable within the angles (with 5 % of the remaining
+            // distance kept back for corner cutting, and the goal waypoint raised by at most
+            // half the tolerance), and not below the planned profile by more than a tenth of it.
+            let rem = 0.95 * (pl.s[n - 1] - pl.s[b]);
+            let zp = pl.nearest(st.a.saturating_sub(1), b, corner).1;
+            let z_goal = pl.p[n - 1][2];
+            let lo = (st.z_prev - down)
+                .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
+                .max(zp - 0.1 * self.tol);
+            let hi = (st.z_prev + up)
+                .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
+                .min(zp + 0.8 * self.tol);
+            if lo > hi {
+                return Err("the altitude cannot follow the planned profile");
+            }
+            z_c = z_c.clamp(lo, hi);
+        }
+        let check_slope = |z0: f64, z1: f64, ds: f64| -> Result<(), &'static str> {
+            let ang = (z1 - z0).atan2(ds.max(1e-9)).to_degrees();
+            if ang > self.aircraft.max_climb_deg + ANGLE_TOLERANCE_DEG * 0.5
+                || -ang > self.aircraft.max_dive_deg + ANGLE_TOLERANCE_DEG * 0.5
+            {
+                return Err("leg steeper than the climb or dive limit");
+            }
+            if (z1 - z0).abs() > self.aircraft.max_altitude_step_m {
+                return Err("altitude change between waypoints exceeds h_max");
+            }
+            Ok(())
+        };
+        check_slope(st.z_prev, z_c, sigma_c - st.sigma_prev)?;
+        // The last waypoint may sit up to 0.8 tolerance above the planned goal altitude when
+        // the final segment needs it (clearance over convex terrain, or the dive limit after a
+        // corner that had to be raised).
+        let mut z_goal = pl.p[n - 1][2];
+        if goal && d > 0.0 {
+            let ds = s_end - sigma_c;
+            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
+            let mut need = z_c - (self.aircraft.max_dive_deg - slack).to_radians().tan() * ds;
+            let floor = self.aircraft.safety_margin_m + 0.05;
+            for &(x, y, sp) in pts.iter().filter(|p| p.2 > sigma_c) {
+                let f = if ds > 1e-12 { (sp - sigma_c) / ds } else { 1.0 };
+                if f > 1e-9 {
+                    if let Some(g) = self.terrain.elevation_at(x, y) {
+                        need = need.max(z_c + (g + floor - z_c) / f);
+                    }
+                }
+            }
+            z_goal = need.clamp(z_goal, z_goal + 0.8 * self.tol);
+            check_slope(z_c, z_goal, ds)?;
+        }
+        let z_at = |s: f64| -> f64 {
+            if s <= sigma_c {
+                let ds = sigma_c - st.sigma_prev;
+                let f = if ds > 1e-12 {
+                    ((s - st.sigma_prev) / ds).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                st.z_prev + f * (z_c - st.z_prev)
+            } else {
+                let ds = s_end - sigma_c;
+                let f = if ds > 1e-12 {
+                    ((s - sigma_c) / ds).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                };
+                z_c + f * (z_goal - z_c)
+            }
+        };
+        let check_z = |x: f64, y: f64, z: f64| -> Result<(), &'static str> {
+            let g = self
+                .terrain
+                .elevation_at(x, y)
+                .ok_or("flown path leaves the map or crosses no-fly cells")?;
+            if z - g < self.aircraft.safety_margin_m - CHORD_TOLERANCE_M {
+                return Err("flown path below the safety margin");
+            }
+            if let Some(c) = self.aircraft.max_agl_m {
+                if z - g > c {
+                    return Err("flown path above the AGL ceiling");
+                }
+            }
+            let zp = pl.nearest(st.win_lo, b, (x, y)).1;
+            if (z - zp).abs() > self.tol {
+                return Err("flown altitude leaves the tolerance");
+            }
+            Ok(())
+        };
+        for &(x, y, sp) in st.pending.iter() {
+            check_z(x, y, z_at(sp))?;
+        }
+        let mut pending = Vec::new();
+        for &(x, y, sp) in &pts {
+            if sp <= sigma_c || goal {
+                check_z(x, y, z_at(sp))?;
+            } else {
+                pending.push((x, y, sp));
+            }
+        }
+        let e = if d > 0.0 { t2 } else { corner };
+        Ok(Piece {
+            corner: [corner.0, corner.1, z_c],
+            goal_wp: [pb.0, pb.1, z_goal],
+            turn: delta,
+            goal,
+            next: State {
+                p: next_p,
+                u: next_u,
+                theta: if d == 0.0 { st.theta } else { pl.theta[b] },
+                c_prev: corner,
+                d_prev: d,
+                a: b,
+                // The next segment's flown path starts at this corner's turn, which may lie
+                // behind the current tangent point: its window starts at the corner's nearest
+                // planned sample.
+                win_lo: {
+                    let mut best = (f64::INFINITY, st.win_lo);
+                    for j in st.win_lo..=b {
+                        let dd = norm(sub(pl.xy(j), corner));
+                        if dd < best.0 {
+                            best = (dd, j);
+                        }
+                    }
+                    best.1.saturating_sub(2).min(st.a)
+                },
+                e,
+                s_e: s,
+                sigma_prev: sigma_c,
+                z_prev: z_c,
+                pending,
+            },
+        })
+    }
+
+    /// The farthest valid piece from `st` ending at a sample `≤ cap`: doubling (through early
+    /// failures, validity is not monotone for short pieces), then bisection between the last
+    /// success and the first failure after it, then a short linear scan if nothing was found.
+    fn search(&self, st: &State, cap: usize, why: &mut &'static str) -> Option<Piece> {
+        let a = st.a;
+        if cap <= a {
+            return None;
+        }
+        let mut best: Option<Piece> = None;
+        let mut best_b = a;
+        let mut fail: Option<usize> = None;
+        let mut k = 1usize;
+        loop {
+            let b = (a + k).min(cap);
+            match self.try_piece(st, b) {
+                Ok(p) => {
+                    best = Some(p);
+                    best_b = b;
+                    fail = None;
+                }
+                Err(w) => {
+                    *why = w;
+                    if fail.is_none() {
+                        fail = Some(b);
+                    }
+                    if best.is_some() || k >= 64 {
+                        break;
+                    }
+                }
+            }
+            if b == cap {
+                break;
+            }
+            k *= 2;
+        }
+        if let (Some(f), true) = (fail, best.is_some()) {
+            let (mut lo, mut hi) = (best_b, f);
+            while hi > lo + 1 {
+                let mid = (lo + hi) / 2;
+                match self.try_piece(st, mid) {
+                    Ok(p) => {
+                        lo = mid;
+                        best = Some(p);
+                    }
+                    Err(w) => {
+                        *why = w;
+                        hi = mid;
+                    }
+                }
+            }
+        }
+        if best.is_none() {
+            for b in a + 1..=(a + 64).min(cap) {
+                if let Ok(p) = self.try_piece(st, b) {
+                    return Some(p);
+                }
+            }
+        }
+        best
+    }
+
+    fn construct(&self) -> Result<(Vec<[f64; 3]>, Vec<f64>), ReduceError> {
+        let pl = self.pl;
+        let n = pl.len();
+        let p0 = pl.xy(0);
+        let mut st = State {
+            p: p0,
+            u: pl.tangent(0),
+            theta: pl.theta[0],
+            c_prev: p0,
+            d_prev: 0.0,
+            a: 0,
+            win_lo: 0,
+            e: p0,
+            s_e: 0.0,
+            sigma_prev: 0.0,
+            z_prev: pl.p[0][2],
+            pending: Vec::new(),
+        };
+        let mut wps = vec![pl.p[0]];
+        let mut turns = vec![0.0];
+        // Pieces taken: the state before each, and the sample it ended at (for backtracking).
+        let mut stack: Vec<(State, usize)> = Vec::new();
+        let mut cap = n - 1;
+        let mut backtracks = 0usize;
+        let mut why = "no sample ahead";
+        let mut furthest = 0usize;
+        // Bound: every step either advances at least one sample or backtracks (limited).
+        for _ in 0..(2 * n + MAX_BACKTRACKS) {
+            furthest = furthest.max(st.a);
+            match self.search(&st, cap, &mut why) {
+                Some(piece) if piece.goal => {
+                    if piece.turn != 0.0 {
+                        wps.push(piece.corner);
+                        turns.push(piece.turn.to_degrees());
+                    }
+                    wps.push(piece.goal_wp);
+                    turns.push(0.0);
+                    return Ok((wps, turns));
+                }
+                Some(piece) => {
+                    wps.push(piece.corner);
+                    turns.push(piece.turn.to_degrees());
+                    let next = piece.next;
+                    stack.push((std::mem::replace(&mut st, next), 0));
+                    let b = st.a;
+                    if let Some(top) = stack.last_mut() {
+                        top.1 = b;
+                    }
+                    cap = n - 1;
+                }
+                None => {
+                    // Backtrack: end the previous piece earlier.
+                    backtracks += 1;
+                    let Some((prev, b_prev)) = stack.pop().filter(|_| backtracks <= MAX_BACKTRACKS)
+                    else {
+                        break;
+                    };
+                    wps.pop();
+                    turns.pop();
+                    st = prev;
+                    cap = b_prev - 1;
+                }
+            }
+        }
+        Err(ReduceError::NotReducible {
+            distance_m: pl.s[furthest],
+            radius_m: self.radius,
+            tolerance_m: self.tol,
+            why: why.to_string(),
+        })
+    }
+}
+
+/// Backtracking steps the construction may take before giving up.
+const MAX_BACKTRACKS: usize = 200;
+
+fn check_params(terrain: &Terrain, aircraft: &Aircraft, tol: f64) -> Result<(), ReduceError> {
+    if !(tol.is_finite() && (0.1..=10_000.0).contains(&tol)) {
+        return Err(ReduceError::BadParameter(format!(
+            "the waypoint tolerance must be between 0.1 and 10000 m, got {tol}"
+        )));
+    }
+    aircraft
+        .validate()
+        .map_err(|e| ReduceError::BadParameter(e.to_string()))?;
+    if !(terrain.cell_size() > 0.0) {
+        return Err(ReduceError::BadParameter("terrain cell size".into()));
+    }
+    Ok(())
+}
+
+/// The spacing (m) at which flown paths are checked: a quarter cell, at most half the tolerance.
+pub fn check_step(terrain: &Terrain, tolerance_m: f64) -> f64 {
+    (terrain.cell_size() / 4.0).min(tolerance_m / 2.0).max(0.05)
+}
+
+/// Reduces `route` to a mission flown with fly-by turns at the aircraft's radius, within
+/// `params.tolerance_m` of the route and above the safety margin on `terrain` (see the module
+/// docs). The returned mission passed [`verify`].
+pub fn reduce(
+    route: &Route,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    params: &ReduceParams,
+) -> Result<Mission, ReduceError> {
+    check_params(terrain, aircraft, params.tolerance_m)?;
+    if params.max_waypoints < 2 {
+        return Err(ReduceError::BadParameter(format!(
+            "the waypoint cap must be at least 2 (start and goal), got {}",
+            params.max_waypoints
+        )));
+    }
+    let pl = Planned::new(route)?;
+    let radius = aircraft.turn_radius_m();
+    let mut last_error: Option<ReduceError> = None;
+    let mut factor = 1.0;
+    for _ in 0..4 {
+        let tol = params.tolerance_m * factor;
+        let ctx = Ctx {
+            pl: &pl,
+            terrain,
+            aircraft,
+            radius,
+            tol,
+            step: check_step(terrain, tol),
+            eps: tol / 4.0,
+        };
+        let (wps, turns) = match ctx.construct() {
+            Ok(w) => w,
+            Err(e) => {
+                last_error = Some(e);
+                factor *= 0.6;
+                continue;
+            }
+        };
+        let v = verify(route, &wps, terrain, aircraft, params.tolerance_m);
+        match v.violation {
+            None => {
+                if wps.len() > params.max_waypoints {
+                    return Err(ReduceError::TooMany {
+                        needed: wps.len(),
+                        max: params.max_waypoints,
+                        tolerance_m: params.tolerance_m,
+                    });
+                }
+                return Ok(Mission {
+                    waypoints: wps,
+                    turns_deg: turns,
+                    report: v.report,
+                });
+            }
+            Some(w) => last_error = Some(ReduceError::Verification(w)),
+        }
+        factor *= 0.6;
+    }
+    Err(last_error.unwrap_or_else(|| ReduceError::Verification("no attempt".into())))
+}
+
+/// Re-expands `waypoints` with fly-by turns at the aircraft's radius and checks the flown path
+/// against the planned `route` and `terrain`: horizontal distance to the route both ways and
+/// altitude difference at the nearest route point within `tolerance_m`, clearance at least the
+/// safety margin (less the checker's [`CLEARANCE_TOLERANCE_M`]) at every point at most a quarter
+/// cell apart, below the AGL ceiling if any, inside the map and off no-fly cells, climb and dive
+/// between passages within the aircraft's angles, and altitude steps within h_max.
+pub fn verify(
+    route: &Route,
+    waypoints: &[[f64; 3]],
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    tolerance_m: f64,
+) -> Verification {
+    let radius = aircraft.turn_radius_m();
+    let mut report = MissionReport {
+        waypoints: waypoints.len(),
+        planned_length_m: 0.0,
+        flown_length_m: 0.0,
+        waypoints_per_100km: f64::NAN,
+        max_horizontal_deviation_m: f64::INFINITY,
+        max_vertical_deviation_m: f64::INFINITY,
+        min_clearance_m: f64::NEG_INFINITY,
+        max_climb_deg: 0.0,
+        max_dive_deg: 0.0,
+        max_altitude_step_m: 0.0,
+        tolerance_m,
+        turn_radius_m: radius,
+    };
+    let fail = |report: MissionReport, why: String| Verification {
+        report,
+        violation: Some(why),
+    };
+    if let Err(e) = check_params(terrain, aircraft, tolerance_m) {
+        return fail(report, e.to_string());
+    }
+    let pl = match Planned::new(route) {
+        Ok(p) => p,
+        Err(e) => return fail(report, e.to_string()),
+    };
+    report.planned_length_m = pl.s[pl.len() - 1];
+    report.waypoints_per_100km = waypoints.len() as f64 / report.planned_length_m.max(1e-9) * 1e5;
+    let step = check_step(terrain, tolerance_m);
+    let flown: FlownPath = match flyby::simulate(waypoints, radius, step) {
+        Ok(f) => f,
+        Err(e) => return fail(report, e.to_string()),
+    };
+    report.flown_length_m = flown.length_m();
+    verify_flown(
+        &pl,
+        waypoints,
+        &flown,
+        terrain,
+        aircraft,
+        tolerance_m,
+        report,
+    )
+}
+
+fn verify_flown(
+    pl: &Planned,
+    waypoints: &[[f64; 3]],
+    flown: &FlownPath,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    tol: f64,
+    mut report: MissionReport,
+) -> Verification {
+    let n = pl.len();
+    let m = waypoints.len();
+    // Anchor of each waypoint: the nearest planned sample at or after the previous anchor.
+    let mut anchor = vec![0usize; m];
+    let mut from = 0usize;
+    for (i, w) in waypoints.iter().enumerate() {
+        let mut best = (f64::INFINITY, from);
+        // Only as far along the route as the flown distance since the previous waypoint
+        // allows (with room to spare), so that a route passing near itself is not skipped.
+        let reach = if i == 0 {
+            0.0
+        } else {
+            2.0 * (flown.passages[i] - flown.passages[i - 1]) + 4.0 * tol
+        };
+        let s_max = pl.s[from] + reach;
+        for j in from..n {
+            if pl.s[j] > s_max {
+                break;
+            }
+            let d = (pl.p[j][0] - w[0]).hypot(pl.p[j][1] - w[1]);
+            if d < best.0 {
+                best = (d, j);
+            }
+        }
+        anchor[i] = best.1;
+        from = best.1;
+    }
+    anchor[m - 1] = n - 1;
+    let mut violation: Option<String> = None;
+    let note = |v: &mut Option<String>, w: String| {
+        v.get_or_insert(w);
+    };
+    let mut hdev = 0.0f64;
+    let mut vdev = 0.0f64;
+    let mut minc = f64::INFINITY;
+    for p in &flown.points {
+        let lo = anchor[p.segment.saturating_sub(1)];
+        let hi = anchor[(p.segment + 2).min(m - 1)];
+        let (d, zp) = pl.nearest(lo, hi, (p.x, p.y));
+        hdev = hdev.max(d);
+        vdev = vdev.max((p.z - zp).abs());
+        match terrain.elevation_at(p.x, p.y) {
+            Some(g) => {
+                minc = minc.min(p.z - g);
+                if let Some(c) = aircraft.max_agl_m {
+                    if p.z - g > c + CLEARANCE_TOLERANCE_M {
+                        note(
+                            &mut violation,
+                            format!(
+                                "flown path {:.1} m above ground, over the AGL ceiling",
+                                p.z - g
+                            ),
+                        );
+                    }
+                }
+            }
+            None => note(
+                &mut violation,
+                format!(
+                    "flown path leaves the map or crosses no-fly cells at ({:.0} m, {:.0} m)",
+                    p.x, p.y
+                ),
+            ),
+        }
+    }
+    // Planned samples near the flown path.
+    let fpts: Vec<P2> = flown.points.iter().map(|p| (p.x, p.y)).collect();
+    for j in 0..n {
+        hdev = hdev.max(dist_to_polyline(&fpts, pl.xy(j)));
+    }
+    report.max_horizontal_deviation_m = hdev;
+    report.max_vertical_deviation_m = vdev;
+    report.min_clearance_m = minc;
+    for (i, pitch) in flown.segment_pitch(waypoints).into_iter().enumerate() {
+        let deg = pitch.to_degrees();
+        report.max_climb_deg = report.max_climb_deg.max(deg);
+        report.max_dive_deg = report.max_dive_deg.max(-deg);
+        report.max_altitude_step_m = report
+            .max_altitude_step_m
+            .max((waypoints[i + 1][2] - waypoints[i][2]).abs());
+    }
+    if hdev > tol + 1e-6 {
+        note(
+            &mut violation,
+            format!("flown path {hdev:.1} m from the planned route, over the {tol} m tolerance"),
+        );
+    }
+    if vdev > tol + 1e-6 {
+        note(
+            &mut violation,
+            format!("flown altitude {vdev:.1} m from the planned one, over the {tol} m tolerance"),
+        );
+    }
+    if minc < aircraft.safety_margin_m - CLEARANCE_TOLERANCE_M {
+        note(
+            &mut violation,
+            format!(
+                "flown clearance {minc:.1} m below the {} m safety margin",
+                aircraft.safety_margin_m
+            ),
+        );
+    }
+    if report.max_climb_deg > aircraft.max_climb_deg + ANGLE_TOLERANCE_DEG {
+        note(
+            &mut violation,
+            format!("climbs at {:.2}° between waypoints", report.max_climb_deg),
+        );
+    }
+    if report.max_dive_deg > aircraft.max_dive_deg + ANGLE_TOLERANCE_DEG {
+        note(
+            &mut violation,
+            format!("dives at {:.2}° between waypoints", report.max_dive_deg),
+        );
+    }
+    if report.max_altitude_step_m > aircraft.max_altitude_step_m + 1e-6 {
+        note(
+            &mut violation,
+            format!(
+                "altitude changes {:.1} m between waypoints, over h_max",
+                report.max_altitude_step_m
+            ),
+        );
+    }
+    Verification { report, violation }
+}

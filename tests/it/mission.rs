@@ -1,0 +1,431 @@
+//! Missions: waypoint reduction with guarantees (checked by re-expanding the mission with the
+//! fly-by simulator and measuring the flown path independently), and the `.waypoints` file
+//! parsed back by the crate's reader and by pymavlink's `mavwp` (a real MAVLink mission reader).
+
+use std::path::Path;
+
+use proptest::prelude::*;
+use thalweg::export::{self, GeoRoute, waypoints};
+use thalweg::metrics;
+use thalweg::mission::{self, ReduceParams};
+use thalweg::plan::{Aircraft, Problem, Route, RouteSample, SearchStats, registry};
+use thalweg::progress::NoProgress;
+use thalweg::terrain::Terrain;
+use thalweg::terrain::synthetic::{self, SyntheticParams};
+use thalweg::valley::{self, ValleyParams};
+
+/// Dense samples of a horizontal path given as (x, y) at ~`step` spacing, altitudes from `z(s)`.
+fn route_from_xy(xy: &[(f64, f64)], terrain: &Terrain, z: impl Fn(f64, f64) -> f64) -> Route {
+    let mut samples: Vec<RouteSample> = Vec::with_capacity(xy.len());
+    let mut s = 0.0;
+    for (i, &(x, y)) in xy.iter().enumerate() {
+        if i > 0 {
+            s += (x - xy[i - 1].0).hypot(y - xy[i - 1].1);
+        }
+        let g = terrain.elevation_at(x, y).unwrap();
+        let zz = z(s, g);
+        samples.push(RouteSample {
+            x,
+            y,
+            z: zz,
+            heading: 0.0,
+            pitch: 0.0,
+            terrain: g,
+            agl: zz - g,
+            s,
+        });
+    }
+    Route {
+        planner: "test".into(),
+        waypoints: vec![[xy[0].0, xy[0].1, samples[0].z], {
+            let l = samples.last().unwrap();
+            [l.x, l.y, l.z]
+        }],
+        samples,
+        stats: SearchStats::default(),
+    }
+}
+
+/// A horizontal path of straight pieces and arcs of radius at least `r_min`, from `(x0, y0)`
+/// heading `h0` (compass radians), sampled every `step` metres.
+fn dubins_like(
+    x0: f64,
+    y0: f64,
+    h0: f64,
+    pieces: &[(f64, f64)],
+    r_min: f64,
+    step: f64,
+) -> Vec<(f64, f64)> {
+    let (mut x, mut y, mut h) = (x0, y0, h0);
+    let mut out = vec![(x, y)];
+    for &(len, curv) in pieces {
+        // curv in [-1, 1] scales the curvature 1 / r_min.
+        let k = curv / r_min;
+        let n = (len / step).ceil().max(1.0) as usize;
+        let ds = len / n as f64;
+        for _ in 0..n {
+            if k.abs() < 1e-12 {
+                x += ds * h.sin();
+                y += ds * h.cos();
+            } else {
+                let dh = k * ds;
+                // exact arc step (compass heading: clockwise positive for k > 0)
+                let r = 1.0 / k;
+                x += r * ((h + dh).cos() * -1.0 + h.cos());
+                y += r * ((h + dh).sin() - h.sin());
+                h += dh;
+            }
+            out.push((x, y));
+        }
+    }
+    out
+}
+
+/// Independent check of a mission against the planned route: re-expand, then brute-force
+/// nearest distances (horizontal and vertical at the nearest point) and terrain clearance.
+fn independent_check(route: &Route, m: &mission::Mission, t: &Terrain, a: &Aircraft, tol: f64) {
+    let flown = mission::simulate(&m.waypoints, a.turn_radius_m(), 2.0).expect("the mission flies");
+    let seg = |p: (f64, f64), q: &RouteSample, r: &RouteSample| {
+        let (dx, dy) = (r.x - q.x, r.y - q.y);
+        let l2 = dx * dx + dy * dy;
+        let u = if l2 > 0.0 {
+            (((p.0 - q.x) * dx + (p.1 - q.y) * dy) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (nx, ny) = (q.x + u * dx, q.y + u * dy);
+        ((p.0 - nx).hypot(p.1 - ny), q.z + u * (r.z - q.z))
+    };
+    for p in &flown.points {
+        // Nearest planned point among those a similar distance along (routes may cross
+        // themselves at other altitudes).
+        let (d, zp) = route
+            .samples
+            .windows(2)
+            .filter(|w| (w[0].s - p.s).abs() <= 0.1 * p.s + 200.0)
+            .map(|w| seg((p.x, p.y), &w[0], &w[1]))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        assert!(
+            d <= tol + 0.05,
+            "flown point {:.1} m from the route (tolerance {tol})",
+            d
+        );
+        assert!(
+            (p.z - zp).abs() <= tol + 0.5,
+            "flown altitude {:.1} m off (tolerance {tol})",
+            p.z - zp
+        );
+        let g = t.elevation_at(p.x, p.y).expect("on the map");
+        assert!(
+            p.z - g >= a.safety_margin_m - 0.5,
+            "clearance {:.2} m",
+            p.z - g
+        );
+    }
+    // The whole planned route is covered.
+    for q in &route.samples {
+        let d = flown
+            .points
+            .iter()
+            .map(|p| (p.x - q.x).hypot(p.y - q.y))
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            d <= tol + 2.0,
+            "planned sample {:.1} m from the flown path",
+            d
+        );
+    }
+    // Climb limits between passages.
+    for (i, pitch) in flown.segment_pitch(&m.waypoints).iter().enumerate() {
+        assert!(
+            pitch.to_degrees() <= a.max_climb_deg + 0.05,
+            "leg {i} climbs {:.2}°",
+            pitch.to_degrees()
+        );
+        assert!(
+            -pitch.to_degrees() <= a.max_dive_deg + 0.05,
+            "leg {i} dives {:.2}°",
+            -pitch.to_degrees()
+        );
+    }
+}
+
+#[test]
+fn circle_at_the_minimum_radius_is_followed_exactly_by_circumscribed_corners() {
+    let t = Terrain::from_fn(200, 200, 20.0, "flat", |_, _| 100.0).unwrap();
+    let a = Aircraft::default();
+    // Straight, three-quarter turn at exactly R, straight.
+    let xy = dubins_like(
+        1000.0,
+        1000.0,
+        0.0,
+        &[(800.0, 0.0), (120.0 * 4.7, 1.0), (900.0, 0.0)],
+        120.0,
+        4.0,
+    );
+    let route = route_from_xy(&xy, &t, |_, g| g + 80.0);
+    let p = ReduceParams::for_aircraft(&a);
+    let m = mission::reduce(&route, &t, &a, &p).expect("reducible");
+    assert!(m.waypoints.len() <= 8, "{} waypoints", m.waypoints.len());
+    assert!(m.report.max_horizontal_deviation_m <= 5.0, "{:?}", m.report);
+    independent_check(&route, &m, &t, &a, p.tolerance_m);
+}
+
+#[test]
+fn bad_parameters_and_caps_are_reported() {
+    let t = Terrain::from_fn(100, 100, 20.0, "flat", |_, _| 100.0).unwrap();
+    let a = Aircraft::default();
+    let xy = dubins_like(
+        300.0,
+        300.0,
+        0.3,
+        &[(300.0, 0.0), (400.0, 0.8), (300.0, -0.7), (200.0, 0.0)],
+        120.0,
+        5.0,
+    );
+    let route = route_from_xy(&xy, &t, |_, g| g + 60.0);
+    let mut p = ReduceParams::for_aircraft(&a);
+    p.max_waypoints = 2;
+    let e = mission::reduce(&route, &t, &a, &p).unwrap_err().to_string();
+    assert!(e.contains("needs") && e.contains("cap of 2"), "{e}");
+    p.max_waypoints = 500;
+    p.tolerance_m = f64::NAN;
+    assert!(
+        mission::reduce(&route, &t, &a, &p)
+            .unwrap_err()
+            .to_string()
+            .contains("tolerance")
+    );
+    // A right-angle corner cannot be flown within 1 m by fly-by turns at 120 m.
+    let corner = route_from_xy(
+        &[(300.0, 300.0), (600.0, 300.0), (600.0, 600.0)],
+        &t,
+        |_, g| g + 60.0,
+    );
+    p.tolerance_m = 1.0;
+    let e = mission::reduce(&corner, &t, &a, &p)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("cannot be flown"), "{e}");
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// Random flyable routes (straights and arcs of radius ≥ R over rolling terrain, altitude
+    /// a smooth climb/descent above the margin): the reduced mission, re-expanded, stays within
+    /// the tolerance and the clearance, and uses far fewer waypoints than samples.
+    #[test]
+    fn reduced_missions_stay_within_tolerance_and_clearance(
+        pieces in prop::collection::vec((100.0f64..900.0, -1.0f64..1.0), 2..7),
+        h0 in 0.0f64..6.28,
+        tol in 8.0f64..40.0,
+        amp in 0.0f64..40.0,
+        climb in -0.05f64..0.08,
+    ) {
+        let t = Terrain::from_fn(400, 400, 25.0, "rolling", |x, y| {
+            200.0 + amp * ((x / 700.0).sin() + (y / 900.0).cos())
+        }).unwrap();
+        let a = Aircraft::default();
+        let xy = dubins_like(5000.0, 5000.0, h0, &pieces, 125.0, 6.0);
+        prop_assume!(xy.iter().all(|p| t.contains(p.0, p.1) && t.contains(p.0 + 200.0, p.1 + 200.0) && t.contains(p.0 - 200.0, p.1 - 200.0)));
+        // Altitude: at least terrain + margin + 10, plus a gentle ramp.
+        let route = route_from_xy(&xy, &t, |s, g| (g + 60.0).max(300.0 + climb * s.min(2000.0) + amp * 2.5));
+        let mut p = ReduceParams::for_aircraft(&a);
+        p.tolerance_m = tol;
+        match mission::reduce(&route, &t, &a, &p) {
+            Ok(m) => {
+                independent_check(&route, &m, &t, &a, tol);
+                prop_assert!(m.waypoints.len() < route.samples.len() / 3 + 3, "{} of {}", m.waypoints.len(), route.samples.len());
+            }
+            Err(e) => {
+                // Only the profile may be unflyable as a plain climb (our random altitude is
+                // not limited to the climb angle); the horizontal part is always reducible.
+                let msg = e.to_string();
+                prop_assert!(msg.contains("steeper") || msg.contains("h_max") || msg.contains("altitude"), "{msg}");
+            }
+        }
+    }
+}
+
+fn synthetic_route() -> (Terrain, thalweg::valley::ValleyMap, Route, Aircraft) {
+    let terrain = synthetic::generate(&SyntheticParams {
+        width: 128,
+        height: 128,
+        ..SyntheticParams::default()
+    })
+    .unwrap();
+    let valleys = valley::detect(&terrain, &ValleyParams::default(), &mut NoProgress).unwrap();
+    let (s, g) = thalweg::experiment::demo::pick_start_goal(&terrain, &valleys).unwrap();
+    let aircraft = Aircraft::default();
+    let route = {
+        let problem = Problem::new(&terrain, &valleys, s, g);
+        let planner = registry::by_name("hybrid-astar", None).unwrap();
+        planner.plan(&problem, &mut NoProgress).unwrap()
+    };
+    (terrain, valleys, route, aircraft)
+}
+
+#[test]
+fn planned_route_reduces_and_writes_a_waypoints_file_that_reads_back() {
+    let (t, vm, route, a) = synthetic_route();
+    let m = metrics::evaluate(&route, &t, &vm, &a);
+    assert!(m.flyability.flyable);
+    let p = ReduceParams::for_aircraft(&a);
+    let mis = mission::reduce(&route, &t, &a, &p).expect("a flyable route reduces");
+    independent_check(&route, &mis, &t, &a, p.tolerance_m);
+    assert!(
+        mis.waypoints.len() * 4 < route.samples.len(),
+        "{} waypoints, {} samples",
+        mis.waypoints.len(),
+        route.samples.len()
+    );
+    let mut geo = GeoRoute::new(&route, &t, &vm, &m).unwrap();
+    mission::apply_to_geo(&mut geo, &mis, &t).unwrap();
+    let text = waypoints::to_string(&geo, waypoints::AltitudeFrame::Amsl).unwrap();
+    let items = waypoints::parse(&text).unwrap();
+    assert_eq!(items.len(), mis.waypoints.len() + 1);
+    assert_eq!(items[0].current, 1);
+    assert_eq!(items[1].command, waypoints::MAV_CMD_NAV_TAKEOFF);
+    for (it, w) in items[1..].iter().zip(&mis.waypoints) {
+        let (lat, lon) = t.to_latlon(w[0], w[1]).unwrap();
+        assert!((it.lat_deg - lat).abs() < 1e-7 && (it.lon_deg - lon).abs() < 1e-7);
+        assert!((it.alt_m - w[2]).abs() < 1e-3);
+        assert_eq!(it.frame, waypoints::MAV_FRAME_GLOBAL);
+    }
+    let rel =
+        waypoints::parse(&waypoints::to_string(&geo, waypoints::AltitudeFrame::Terrain).unwrap())
+            .unwrap();
+    for (it, w) in rel[1..].iter().zip(&mis.waypoints) {
+        let g = t.elevation_at(w[0], w[1]).unwrap();
+        assert!((it.alt_m - (w[2] - g)).abs() < 1e-3);
+        assert_eq!(it.frame, waypoints::MAV_FRAME_GLOBAL_TERRAIN_ALT);
+    }
+    assert!(waypoints::parse("QGC WPL 100\n").is_err());
+    assert!(
+        waypoints::parse("QGC WPL 110\n0 1 0 16\n")
+            .unwrap_err()
+            .to_string()
+            .contains("line 2")
+    );
+
+    // The QGC plan carries the same reduced waypoints.
+    let plan: serde_json::Value = serde_json::from_str(&export::qgc::to_string(&geo)).unwrap();
+    assert_eq!(
+        plan["mission"]["items"].as_array().unwrap().len(),
+        mis.waypoints.len()
+    );
+
+    // pymavlink's mavwp as an oracle.
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.waypoints");
+    export::write_route(&path, &geo).unwrap();
+    if let Some(out) = mavwp_dump(&path) {
+        let rows: Vec<Vec<f64>> = out
+            .lines()
+            .map(|l| l.split_whitespace().map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), items.len(), "{out}");
+        for (r, it) in rows.iter().zip(&items) {
+            assert_eq!(r[0] as u32, it.seq);
+            assert_eq!(r[1] as u32, it.frame);
+            assert_eq!(r[2] as u32, it.command);
+            assert!((r[3] - it.lat_deg).abs() < 1e-6 && (r[4] - it.lon_deg).abs() < 1e-6);
+            assert!((r[5] - it.alt_m).abs() < 1e-2);
+        }
+    }
+}
+
+/// `seq frame command lat lon alt` per item as pymavlink reads the file; `None` (with the reason
+/// printed) when python3 or pymavlink is missing outside CI.
+fn mavwp_dump(path: &Path) -> Option<String> {
+    let script = "import sys\nfrom pymavlink import mavwp\nl = mavwp.MAVWPLoader()\nn = l.load(sys.argv[1])\nfor i in range(n):\n    w = l.wp(i)\n    print(w.seq, w.frame, w.command, w.x, w.y, w.z)\n";
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(path)
+        .output();
+    let ci = std::env::var("CI").is_ok_and(|v| v == "true");
+    match out {
+        Ok(o) if o.status.success() => Some(String::from_utf8(o.stdout).unwrap()),
+        Ok(o) => {
+            let err = String::from_utf8_lossy(&o.stderr).to_string();
+            if err.contains("No module named") && !ci {
+                eprintln!("skipping the pymavlink oracle: {err}");
+                return None;
+            }
+            panic!("pymavlink could not read the mission: {err}");
+        }
+        Err(e) => {
+            assert!(
+                !ci,
+                "python3 is needed for the pymavlink oracle under CI: {e}"
+            );
+            eprintln!("skipping the pymavlink oracle: python3: {e}");
+            None
+        }
+    }
+}
+
+#[test]
+fn plan_cli_writes_a_reduced_mission() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.waypoints");
+    let plan = dir.path().join("r.plan");
+    let dem = thalweg::data_dir().join("sangabriel_bigtujunga_srtm30m_utm11.tif");
+    if crate::it::common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif").is_none() {
+        return;
+    }
+    let o = crate::it::common::thalweg()
+        .args(["plan"])
+        .arg(&dem)
+        .args([
+            "--from",
+            "34.30642,-118.16110",
+            "--to",
+            "34.30745,-118.10863",
+            "--waypoint-tolerance",
+            "20",
+            "-o",
+        ])
+        .arg(&out)
+        .arg("-o")
+        .arg(&plan)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("mission:") && err.contains("waypoints"),
+        "{err}"
+    );
+    let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(
+        items.len() >= 3 && items.len() < 100,
+        "{} items",
+        items.len()
+    );
+    // The cap is honoured or the run says how many are needed (exit 2).
+    let o = crate::it::common::thalweg()
+        .args(["plan"])
+        .arg(&dem)
+        .args([
+            "--from",
+            "34.30642,-118.16110",
+            "--to",
+            "34.30745,-118.10863",
+            "--max-waypoints",
+            "2",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("needs") && err.contains("--max-waypoints"),
+        "{err}"
+    );
+}
