@@ -797,7 +797,7 @@ impl Ctx<'_> {
 /// Backtracking steps the construction may take before giving up.
 const MAX_BACKTRACKS: usize = 200;
 
-fn check_params(terrain: &Terrain, aircraft: &Aircraft, tol: f64) -> Result<(), ReduceError> {
+fn check_params(aircraft: &Aircraft, tol: f64) -> Result<(), ReduceError> {
     if !(tol.is_finite() && (0.1..=10_000.0).contains(&tol)) {
         return Err(ReduceError::BadParameter(format!(
             "the waypoint tolerance must be between 0.1 and 10000 m, got {tol}"
@@ -806,9 +806,6 @@ fn check_params(terrain: &Terrain, aircraft: &Aircraft, tol: f64) -> Result<(), 
     aircraft
         .validate()
         .map_err(|e| ReduceError::BadParameter(e.to_string()))?;
-    if !(terrain.cell_size() > 0.0) {
-        return Err(ReduceError::BadParameter("terrain cell size".into()));
-    }
     Ok(())
 }
 
@@ -826,7 +823,7 @@ pub fn reduce(
     aircraft: &Aircraft,
     params: &ReduceParams,
 ) -> Result<Mission, ReduceError> {
-    check_params(terrain, aircraft, params.tolerance_m)?;
+    check_params(aircraft, params.tolerance_m)?;
     if params.max_waypoints < 2 {
         return Err(ReduceError::BadParameter(format!(
             "the waypoint cap must be at least 2 (start and goal), got {}",
@@ -911,7 +908,7 @@ pub fn verify(
         report,
         violation: Some(why),
     };
-    if let Err(e) = check_params(terrain, aircraft, tolerance_m) {
+    if let Err(e) = check_params(aircraft, tolerance_m) {
         return fail(report, e.to_string());
     }
     let pl = match Planned::new(route) {

@@ -71,7 +71,7 @@ fn dubins_like(
                 let dh = k * ds;
                 // exact arc step (compass heading: clockwise positive for k > 0)
                 let r = 1.0 / k;
-                x += r * ((h + dh).cos() * -1.0 + h.cos());
+                x += r * (h.cos() - (h + dh).cos());
                 y += r * ((h + dh).sin() - h.sin());
                 h += dh;
             }
@@ -219,7 +219,7 @@ proptest! {
     #[test]
     fn reduced_missions_stay_within_tolerance_and_clearance(
         pieces in prop::collection::vec((100.0f64..900.0, -1.0f64..1.0), 2..7),
-        h0 in 0.0f64..6.28,
+        h0 in 0.0f64..std::f64::consts::TAU,
         tol in 8.0f64..40.0,
         amp in 0.0f64..40.0,
         climb in -0.05f64..0.08,
