@@ -52,9 +52,15 @@ pub struct Args {
     /// Planner parameters as TOML (fields of the planner's parameter struct).
     #[arg(long, value_name = "FILE")]
     pub planner_params: Option<PathBuf>,
-    /// Hybrid A* heuristic inflation ε ≥ 1 (route cost ≤ ε × optimum of the search graph).
+    /// Hybrid A* suboptimality bound ε ≥ 1 of the first search: route cost ≤ ε × the optimum
+    /// of the search graph (guide and 2D inflation are capped at ε; 1 = exact search).
     #[arg(long)]
     pub epsilon: Option<f64>,
+    /// Hybrid A* planning quality: fast (first inflated route), balanced (anytime improvement
+    /// worth half the first search's work; default) or best (improve down to ε = 1 within the
+    /// budget). See docs/OPTIMALITY.md.
+    #[arg(long, value_name = "fast|balanced|best")]
+    pub quality: Option<String>,
     /// Valley detector for the valley map.
     #[arg(long, value_enum, default_value = "curvature")]
     pub valleys: super::valleys::MethodArg,
@@ -141,6 +147,19 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
         table.insert("epsilon".into(), toml::Value::Float(eps));
     }
+    if let Some(q) = &args.quality {
+        if args.planner != "hybrid-astar" {
+            bail!("--quality applies to hybrid-astar only");
+        }
+        let Some(quality) = thalweg::plan::hybrid_astar::Quality::from_name(q) else {
+            bail!("--quality must be fast, balanced or best, got '{q}'");
+        };
+        let preset = thalweg::plan::HybridAStar::with_quality(quality);
+        let v = toml::Value::try_from(preset.anytime).context("--quality")?;
+        table.insert("anytime".into(), v);
+        let v = toml::Value::try_from(preset.optimize).context("--quality")?;
+        table.insert("optimize".into(), v);
+    }
     let planner = registry::by_name(&args.planner, Some(&table))?;
     let problem = Problem {
         terrain: &terrain,
@@ -201,6 +220,21 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 title: &title,
             },
         )?;
+    }
+    if let Some(q) = route.stats.suboptimality() {
+        let lattice = if route.stats.lattice_bound > 0.0 {
+            format!(
+                "; lattice bound {:.0} (ARA*, explored lattice): <= {:.3} of its optimum",
+                route.stats.lattice_bound,
+                route.stats.cost / route.stats.lattice_bound
+            )
+        } else {
+            String::new()
+        };
+        bar.note(&format!(
+            "cost {:.0}, bound {:.0} (lower bound on every flyable route): suboptimality <= {q:.3}{lattice}",
+            route.stats.cost, route.stats.bound
+        ));
     }
     if !m.flyability.flyable {
         bar.note(&format!(

@@ -14,6 +14,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::metrics::{self, Metrics};
+use crate::plan::bounds::LowerBounds;
+use crate::plan::hybrid_astar::route_cost;
 use crate::plan::{PlanError, Planner, Problem, Route};
 use crate::progress::Progress;
 
@@ -64,6 +66,12 @@ pub struct PlannerRun {
     pub preprocess_time_s: f64,
     /// Time cost of every run (s).
     pub times_s: Vec<f64>,
+    /// The route's default-objective cost recomputed from its samples
+    /// ([`crate::plan::hybrid_astar::route_cost`], the same measure for every planner).
+    pub cost: Option<f64>,
+    /// The planner's own bound on the optimum of its explored lattice
+    /// ([`crate::plan::SearchStats::lattice_bound`]), if it has one.
+    pub bound: Option<f64>,
 }
 
 impl PlannerRun {
@@ -93,6 +101,8 @@ pub struct PairResult {
     pub distance_m: f64,
     /// One entry per planner, in the order given.
     pub runs: Vec<PlannerRun>,
+    /// Lower bounds of the problem (default objective).
+    pub bounds: LowerBounds,
 }
 
 /// Why the matrix stopped.
@@ -198,7 +208,15 @@ pub fn run_pair(
             }
         }
         let outcome = first.expect("at least one run was made");
+        let route = match &outcome {
+            Outcome::Route { route, .. } => Some(route),
+            Outcome::Failed { .. } => None,
+        };
+        let cost = route.map(|r| route_cost(r, p));
+        let bound = route.map(|r| r.stats.lattice_bound).filter(|b| *b > 0.0);
         runs.push(PlannerRun {
+            cost,
+            bound,
             planner: planner.name().to_string(),
             runs: times.len(),
             time_s: median(&times),
@@ -211,6 +229,7 @@ pub fn run_pair(
         pair: problem.name.clone(),
         distance_m: problem.distance_m,
         runs,
+        bounds: LowerBounds::of(p),
     })
 }
 

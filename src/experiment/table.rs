@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::runner::{Outcome, PairResult};
+use crate::plan::bounds::LowerBounds;
 
 /// One row: one planner on one pair.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -37,6 +38,10 @@ pub struct Row {
     pub min_turn_radius_m: Option<f64>,
     /// Steepest climb (degrees).
     pub max_climb_deg: Option<f64>,
+    /// Default-objective cost of the route recomputed from its samples.
+    pub cost: Option<f64>,
+    /// The planner's bound on the optimum of its explored lattice, if any.
+    pub bound: Option<f64>,
 }
 
 /// The table of one pair.
@@ -52,6 +57,8 @@ pub struct PairTable {
     pub repeats: usize,
     /// One row per planner.
     pub rows: Vec<Row>,
+    /// Lower bounds of the pair's problem.
+    pub bounds: LowerBounds,
 }
 
 fn finite(v: f64) -> Option<f64> {
@@ -80,6 +87,8 @@ impl PairTable {
                         min_clearance_m: finite(f.min_clearance_m),
                         min_turn_radius_m: finite(f.min_turn_radius_m),
                         max_climb_deg: finite(f.max_climb_deg),
+                        cost: r.cost,
+                        bound: r.bound,
                     }
                 }
                 Outcome::Failed { message, .. } => Row {
@@ -95,6 +104,8 @@ impl PairTable {
                     min_clearance_m: None,
                     min_turn_radius_m: None,
                     max_climb_deg: None,
+                    cost: None,
+                    bound: None,
                 },
             })
             .collect();
@@ -104,6 +115,7 @@ impl PairTable {
             distance_m: result.distance_m,
             repeats,
             rows,
+            bounds: result.bounds,
         }
     }
 
@@ -117,16 +129,24 @@ impl PairTable {
             self.repeats,
             if self.repeats == 1 { "" } else { "s" }
         );
+        let (lb_h, lb_2d) = (self.bounds.heuristic, self.bounds.dijkstra_valley);
+        s.push_str(&format!(
+            "Lower bounds on the cost (default objective): admissible heuristic at the start \
+             **{}**; `dijkstra-valley` 2D optimum {} (no kinematics, a reference).\n\n",
+            fmt(lb_h, 0),
+            fmt(lb_2d, 0)
+        ));
         s.push_str(
             "| Method | Average Elevation (m) | Path Length (m) | Valley Point Deviation (m) \
              | Time Cost (s) | Preprocessing (s) | Flyable | Min Clearance (m) \
-             | Min Turn Radius (m) | Max Climb (°) |\n",
+             | Min Turn Radius (m) | Max Climb (°) | Cost | Cost / h(start) | Cost / 2D opt. \
+             | Cost / lattice bound |\n",
         );
-        s.push_str("|---|---:|---:|---:|---:|---:|---|---:|---:|---:|\n");
+        s.push_str("|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
         for r in &self.rows {
             if r.outcome != "ok" {
                 s.push_str(&format!(
-                    "| {} | {} | | | {} | | | | | |\n",
+                    "| {} | {} | | | {} | | | | | | | | | |\n",
                     md_escape(&r.method),
                     md_escape(&r.outcome),
                     fmt(r.time_s, 3)
@@ -143,8 +163,12 @@ impl PairTable {
                 Some(v) => format!("{v:.0}"),
                 None => "∞".to_string(),
             };
+            let ratio = |lb: Option<f64>| match (r.cost, lb) {
+                (Some(c), Some(b)) if b > 0.0 => format!("{:.3}", c / b),
+                _ => String::new(),
+            };
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 md_escape(&r.method),
                 fmt(r.avg_elevation_m, 1),
                 fmt(r.length_m, 0),
@@ -155,6 +179,10 @@ impl PairTable {
                 fmt(r.min_clearance_m, 1),
                 radius,
                 fmt(r.max_climb_deg, 1),
+                fmt(r.cost, 0),
+                ratio(lb_h),
+                ratio(lb_2d),
+                ratio(r.bound),
             ));
         }
         s
@@ -163,7 +191,7 @@ impl PairTable {
     /// CSV header row.
     pub const CSV_HEADER: &'static str = "scenario,pair,distance_m,method,outcome,avg_elevation_m,\
 length_m,valley_deviation_m,time_s,preprocess_s,flyable,violation,min_clearance_m,\
-min_turn_radius_m,max_climb_deg";
+min_turn_radius_m,max_climb_deg,cost,lattice_bound,lower_bound_heuristic,dijkstra_valley_cost";
 
     /// CSV rows without the header.
     pub fn csv_rows(&self) -> String {
@@ -185,6 +213,10 @@ min_turn_radius_m,max_climb_deg";
                 fmt(r.min_clearance_m, 3),
                 fmt(r.min_turn_radius_m, 3),
                 fmt(r.max_climb_deg, 3),
+                fmt(r.cost, 3),
+                fmt(r.bound, 3),
+                fmt(self.bounds.heuristic, 3),
+                fmt(self.bounds.dijkstra_valley, 3),
             ];
             s.push_str(&fields.join(","));
             s.push('\n');

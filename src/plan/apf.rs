@@ -375,6 +375,7 @@ impl Planner for Apf {
             plan_time_s: t1.elapsed().as_secs_f64(),
             preprocess_time_s: preprocess,
             cost,
+            ..SearchStats::default()
         };
         route_from_path(problem, self.name(), &path, stats, progress)
     }

@@ -399,6 +399,7 @@ fn plan_grid(
         plan_time_s: t1.elapsed().as_secs_f64(),
         preprocess_time_s: preprocess,
         cost: s_cost + result.cost + g_cost,
+        ..SearchStats::default()
     };
     route_from_path(problem, name, &path, stats, progress)
 }

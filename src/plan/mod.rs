@@ -6,11 +6,13 @@
 
 pub mod aircraft;
 pub mod apf;
+pub mod bounds;
 pub mod collision;
 pub mod cost;
 pub mod dijkstra;
 mod heap;
 pub mod hybrid_astar;
+pub mod optimize;
 pub mod profile;
 pub mod registry;
 pub mod trrt;
@@ -161,6 +163,24 @@ pub struct SearchStats {
     pub preprocess_time_s: f64,
     /// Objective cost of the route as the planner measured it (planner-specific units).
     pub cost: f64,
+    /// Proven lower bound on the cost of every flyable route of the problem, same units as
+    /// `cost` (0 = none): Hybrid A* reports its admissible heuristic at the start. `cost /
+    /// bound` bounds the route's suboptimality.
+    pub bound: f64,
+    /// Hybrid A*'s anytime (ARA*) bound on the optimum of the lattice it explored (0 = none):
+    /// tighter than `bound`, but relative to the cell-pruned lattice, which depends on the
+    /// expansion order (see [`hybrid_astar::anytime`]); a route found otherwise, or improved by
+    /// the optimiser, may cost less.
+    pub lattice_bound: f64,
+    /// Search iterations (anytime Hybrid A*; 0 for planners without iterations).
+    pub iterations: usize,
+}
+
+impl SearchStats {
+    /// `cost / bound`, the proven suboptimality factor; `None` without a positive bound.
+    pub fn suboptimality(&self) -> Option<f64> {
+        (self.bound > 0.0 && self.cost.is_finite()).then(|| self.cost / self.bound)
+    }
 }
 
 /// A planned route: dense samples (spacing ≤ half a cell) plus the planner's waypoints.

@@ -16,6 +16,7 @@ pub const PLANNERS: &[&str] = &[
     "apf",
     "trrt",
     "trrt-shortcut",
+    "trrt-opt",
 ];
 
 /// An unknown planner name or a bad parameter table.
@@ -74,6 +75,13 @@ pub fn by_name(
                 shortcut: true,
                 ..parse::<TrrtParams>(name, params)?
             },
+        }),
+        "trrt-opt" => Box::new(super::optimize::Optimized {
+            inner: Box::new(Trrt {
+                params: parse::<TrrtParams>(name, params)?,
+            }),
+            name: "trrt-opt",
+            params: super::optimize::OptimizeParams::default(),
         }),
         other => return Err(RegistryError::Unknown(other.to_string())),
     })

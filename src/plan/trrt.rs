@@ -432,6 +432,7 @@ impl Planner for Trrt {
             plan_time_s: t1.elapsed().as_secs_f64(),
             preprocess_time_s: preprocess,
             cost: final_cost,
+            ..SearchStats::default()
         };
         route_from_path(problem, self.name(), &path, stats, progress)
     }

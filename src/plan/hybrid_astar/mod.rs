@@ -30,6 +30,7 @@
 //!
 //! Units: metres, radians inside. Deterministic: no randomness, ties broken by insertion order.
 
+pub mod anytime;
 pub mod dubins;
 pub mod guide;
 pub mod heuristic;
@@ -37,6 +38,7 @@ pub mod paper;
 pub mod primitives;
 mod search;
 
+pub use anytime::{AnytimeParams, Quality};
 pub use guide::{AltitudeGuide, GuideParams};
 pub use heuristic::CostToGo;
 pub use paper::PaperWeights;
@@ -44,6 +46,7 @@ pub use primitives::Primitives;
 
 use serde::{Deserialize, Serialize};
 
+use crate::plan::optimize::OptimizeParams;
 use crate::plan::{ObjectiveKind, PlanError, Planner, Problem, Route};
 use crate::progress::Progress;
 
@@ -65,11 +68,23 @@ pub struct HybridAStar {
     pub step_m: Option<f64>,
     /// Altitude band of the closed-set key (m).
     pub altitude_band_m: f64,
-    /// Heuristic inflation ε ≥ 1 (default objective only): route cost ≤ ε × the optimum of the
-    /// search graph (≤ max(ε, guide.cap) × with the guide on). Default 1.8: on real 90 m tiles ε = 1 explores millions of
-    /// (cell, heading, altitude) states for a 45 km route, ε = 1.5–1.8 a few thousand (see
-    /// `benches/plan.rs`); larger values turn greedy and get slower again in rugged terrain.
+    /// Suboptimality bound ε ≥ 1 of the (first) search (default objective only): every priority
+    /// term lies in `[h, ε · h]` (`h` the admissible heuristic), so the route found costs at most
+    /// ε × the optimum of the search graph (weighted A*). The 2D part of the heuristic is
+    /// inflated by `min(inflation_2d, ε)` and the altitude guide is capped at
+    /// `min(guide.cap, ε)`: `ε = 1` is an exact A* whatever the other settings. Default 2.5
+    /// (= the guide's cap, the bound the pre-anytime planner had with its 2D inflation of 1.8).
     pub epsilon: f64,
+    /// Inflation of the 2D part of the heuristic (used as `min(inflation_2d, ε)`). Default 1.8:
+    /// on real 90 m tiles an exact search explores millions of (cell, heading, altitude) states
+    /// for a 45 km route, 1.5–1.8 a few thousand (see `benches/plan.rs`); larger values turn
+    /// greedy and get slower again in rugged terrain.
+    pub inflation_2d: f64,
+    /// Anytime improvement after the first route (ARA*-style, see [`anytime`]).
+    pub anytime: AnytimeParams,
+    /// The route optimiser applied to the search's route (default objective; see
+    /// [`crate::plan::optimize`]).
+    pub optimize: OptimizeParams,
     /// Horizontal distance to the goal (m) within which analytic expansion is tried;
     /// `None` = max(8 R, 8 steps).
     pub analytic_range_m: Option<f64>,
@@ -90,7 +105,10 @@ impl Default for HybridAStar {
             pitch_steps: 5,
             step_m: None,
             altitude_band_m: 20.0,
-            epsilon: 1.8,
+            epsilon: 2.5,
+            inflation_2d: 1.8,
+            anytime: AnytimeParams::default(),
+            optimize: OptimizeParams::default(),
             analytic_range_m: None,
             analytic_interval: 4,
             paper: PaperWeights::default(),
@@ -112,6 +130,14 @@ impl HybridAStar {
         if !(self.epsilon.is_finite() && self.epsilon >= 1.0) {
             return bad(format!("epsilon must be >= 1, got {}", self.epsilon));
         }
+        if !(self.inflation_2d.is_finite() && self.inflation_2d >= 1.0) {
+            return bad(format!(
+                "inflation_2d must be >= 1, got {}",
+                self.inflation_2d
+            ));
+        }
+        self.anytime.validate()?;
+        self.optimize.validate()?;
         if let Some(r) = self.analytic_range_m {
             if !(r.is_finite() && r > 0.0) {
                 return bad(format!("analytic_range_m must be > 0, got {r}"));
@@ -125,6 +151,41 @@ impl HybridAStar {
         }
         self.guide.validate()?;
         self.paper.validate().map_err(PlanError::InvalidParameter)
+    }
+
+    /// Plans like [`Planner::plan`] and also returns the iterations of the anytime search
+    /// (one per inflation tried, each with its incumbent cost and proven bound).
+    pub fn plan_anytime(
+        &self,
+        problem: &Problem<'_>,
+        progress: &mut dyn Progress,
+    ) -> Result<(Route, Vec<anytime::Iteration>), PlanError> {
+        self.validate()?;
+        let t0 = std::time::Instant::now();
+        let ctx = search::Ctx::new(self, problem, progress)?;
+        let pre = t0.elapsed().as_secs_f64();
+        let (mut route, its) =
+            ctx.search(progress, problem.objective == ObjectiveKind::Paper, t0)?;
+        route.stats.preprocess_time_s = pre;
+        if self.optimize.enabled && problem.objective == ObjectiveKind::Default {
+            let (mut out, report) = crate::plan::optimize::optimize(&route, problem, &self.optimize)?;
+            out.stats.plan_time_s += report.time_s;
+            route = out;
+        }
+        Ok((route, its))
+    }
+
+    /// The parameters of a quality level ([`Quality`]): the default parameters with that
+    /// level's anytime schedule.
+    pub fn with_quality(quality: Quality) -> Self {
+        Self {
+            anytime: quality.anytime(),
+            optimize: OptimizeParams {
+                enabled: quality != Quality::Fast,
+                ..OptimizeParams::default()
+            },
+            ..Self::default()
+        }
     }
 
     /// The admissible heuristic value at the start of `problem` (default objective), computed
@@ -142,13 +203,7 @@ impl Planner for HybridAStar {
     }
 
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
-        self.validate()?;
-        let t0 = std::time::Instant::now();
-        let ctx = search::Ctx::new(self, problem, progress)?;
-        let pre = t0.elapsed().as_secs_f64();
-        let mut route = ctx.search(progress, problem.objective == ObjectiveKind::Paper)?;
-        route.stats.preprocess_time_s = pre;
-        Ok(route)
+        self.plan_anytime(problem, progress).map(|(route, _)| route)
     }
 }
 

@@ -6,6 +6,7 @@ use std::collections::{BinaryHeap, HashMap};
 use std::hash::{BuildHasherDefault, Hasher};
 use std::time::Instant;
 
+use super::anytime::Iteration;
 use super::dubins::{self, DubinsPath, Pose};
 use super::guide::{AltitudeGuide, GuideLimits};
 use super::heuristic::CostToGo;
@@ -125,6 +126,9 @@ pub(super) struct Ctx<'a> {
     epsilon: f64,
     analytic_range: f64,
     budget: crate::plan::Budget,
+    /// Order the open list by `g` alone (Dijkstra over the same lattice): the brute-force
+    /// optimum the tests compare the bounds with.
+    zero_priority: bool,
 }
 
 impl<'a> Ctx<'a> {
@@ -261,6 +265,7 @@ impl<'a> Ctx<'a> {
             spacing,
             epsilon: params.epsilon,
             budget: problem.budget,
+            zero_priority: false,
         })
     }
 
@@ -296,18 +301,22 @@ impl<'a> Ctx<'a> {
     /// floors (measured on the Karakoram pairs: ~600 m higher on average, 2–4× fewer
     /// expansions), against the purpose of the objective.
     ///
-    /// With the altitude guide ([`super::guide`]) the term is `min(max(ε · h_2d + h_climb,
-    /// w · G), cap · h)`: states too low for the terrain ahead move back in the queue, and the
-    /// bound becomes `max(ε, cap)`.
+    /// With the altitude guide ([`super::guide`]) the term is `min(max(ε₂ · h_2d + h_climb,
+    /// w · G), cap · h)`: states too low for the terrain ahead move back in the queue. Here
+    /// `ε₂ = min(inflation_2d, eps)` and `cap = min(guide.cap, eps)`, so every term lies in
+    /// `[h, eps · h]` and `eps` is the weighted-A* bound of the search.
     #[inline]
-    fn inflated(&self, x: f64, y: f64, z: f64) -> (f64, f64) {
+    fn inflated(&self, x: f64, y: f64, z: f64, eps: f64) -> (f64, f64) {
         let (h2, hc) = self.heuristic_parts(x, y, z);
         let h = h2 + hc;
-        let top = self.epsilon * h2 + hc;
+        if self.zero_priority {
+            return (h, if h.is_finite() { 0.0 } else { h });
+        }
+        let top = self.params.inflation_2d.min(eps) * h2 + hc;
         if !top.is_finite() {
             return (h, top);
         }
-        let cap = self.params.guide.cap * h;
+        let cap = self.params.guide.cap.min(eps) * h;
         let p = match self.guide.as_ref().and_then(|g| g.at(x, y, z)) {
             Some(e) if e.is_finite() => (self.params.guide.weight * e).max(top).min(cap.max(top)),
             _ => top,
@@ -439,12 +448,29 @@ impl<'a> Ctx<'a> {
         None
     }
 
+    /// Runs the search (anytime when [`super::AnytimeParams::enabled`], default objective):
+    /// the best route found, with its proven bound in the stats, and the iterations. `t_call`
+    /// is the start of the whole planner call, against which the time budget is counted.
     pub(super) fn search(
         &self,
         progress: &mut dyn Progress,
         paper_mode: bool,
-    ) -> Result<Route, PlanError> {
+        t_call: Instant,
+    ) -> Result<(Route, Vec<Iteration>), PlanError> {
         let t0 = Instant::now();
+        let anytime = self.params.anytime;
+        let mut eps = self.epsilon;
+        let h_start = if paper_mode {
+            0.0
+        } else {
+            self.heuristic(self.start.0, self.start.1, self.start.2)
+        };
+        // Lower bound on the optimum of the explored lattice (see `super::anytime`).
+        let mut bound = h_start;
+        let mut iterations: Vec<Iteration> = Vec::new();
+        // Keys closed in this iteration but reached more cheaply since (ARA*'s INCONS).
+        let mut incons: Vec<u32> = Vec::new();
+        let mut improve_limit = usize::MAX;
         let mut nodes: Vec<Node> = Vec::with_capacity(1 << 14);
         let mut map: KeyMap<Slot> = KeyMap::default();
         let mut open: BinaryHeap<Open> = BinaryHeap::with_capacity(1 << 14);
@@ -478,7 +504,7 @@ impl<'a> Ctx<'a> {
             let f = if paper_mode {
                 h
             } else {
-                self.inflated(sx, sy, sz).1
+                self.inflated(sx, sy, sz, eps).1
             };
             let idx = nodes.len() as u32;
             nodes.push(node);
@@ -510,12 +536,16 @@ impl<'a> Ctx<'a> {
         let ds = step / n_s as f64;
         let exhausted = |expanded: usize, detail: String| PlanError::BudgetExhausted {
             expanded,
-            elapsed_s: t0.elapsed().as_secs_f64(),
+            elapsed_s: t_call.elapsed().as_secs_f64(),
             detail,
         };
+        // An improving iteration stopped by a budget ends the search with the incumbent.
+        let mut interrupted = false;
+        'iterations: loop {
         while let Some(top) = open.pop() {
             if let Some((c, _, _)) = &best {
                 if !paper_mode && *c <= top.f {
+                    open.push(top);
                     break;
                 }
             }
@@ -526,13 +556,22 @@ impl<'a> Ctx<'a> {
                 _ => continue,
             }
             expanded += 1;
+            if !iterations.is_empty()
+                && (expanded > improve_limit
+                    || expanded > self.budget.max_expansions
+                    || (expanded % 256 == 0
+                        && t_call.elapsed().as_secs_f64() > self.budget.max_time_s))
+            {
+                interrupted = true;
+                break 'iterations;
+            }
             if expanded % 256 == 0 {
                 progress.advance(256);
                 if progress.is_cancelled() {
                     progress.finish();
                     return Err(PlanError::Cancelled);
                 }
-                if t0.elapsed().as_secs_f64() > self.budget.max_time_s {
+                if t_call.elapsed().as_secs_f64() > self.budget.max_time_s {
                     progress.finish();
                     return Err(exhausted(
                         expanded,
@@ -667,7 +706,7 @@ impl<'a> Ctx<'a> {
                             let z = node.z + l.u * p.tan;
                             cost += self.weights.element(ds, dz, d, z, self.z_ref);
                         }
-                        let (h, h_inf) = self.inflated(x, y, z_end);
+                        let (h, h_inf) = self.inflated(x, y, z_end, eps);
                         if !h.is_finite() {
                             continue;
                         }
@@ -690,11 +729,13 @@ impl<'a> Ctx<'a> {
                     }
                     let key = self.key(x, y, z_end, child.psi);
                     let idx = nodes.len() as u32;
+                    let mut set_aside = false;
                     match map.get_mut(&key) {
-                        Some(s) if s.closed || s.cost <= g_new => continue,
+                        Some(s) if s.cost <= g_new || (s.closed && paper_mode) => continue,
                         Some(s) => {
                             s.cost = g_new;
                             s.node = idx;
+                            set_aside = s.closed;
                         }
                         None => {
                             map.insert(
@@ -708,15 +749,93 @@ impl<'a> Ctx<'a> {
                         }
                     }
                     nodes.push(child);
-                    open.push(Open {
-                        f: f_new,
-                        h: h_new,
-                        node: idx,
-                    });
+                    if set_aside {
+                        incons.push(idx);
+                    } else {
+                        open.push(Open {
+                            f: f_new,
+                            h: h_new,
+                            node: idx,
+                        });
+                    }
                 }
             }
         }
+            // The iteration is complete: the open list is empty or its smallest priority has
+            // reached the incumbent.
+            let Some((c, _, _)) = &best else { break };
+            if paper_mode {
+                break;
+            }
+            let c = *c;
+            let live = |i: u32| {
+                let n = &nodes[i as usize];
+                map.get(&self.key(n.x, n.y, n.z, n.psi))
+                    .is_some_and(|s| s.node == i)
+            };
+            let lb = open
+                .iter()
+                .map(|o| o.node)
+                .chain(incons.iter().copied())
+                .filter(|&i| live(i))
+                .map(|i| {
+                    let n = &nodes[i as usize];
+                    n.g + self.heuristic(n.x, n.y, n.z)
+                })
+                .fold(f64::INFINITY, f64::min);
+            bound = bound.max((c / eps).max(lb).min(c));
+            iterations.push(Iteration {
+                epsilon: eps,
+                cost: c,
+                bound,
+                expanded,
+                elapsed_s: t0.elapsed().as_secs_f64(),
+                complete: true,
+            });
+            if !anytime.enabled || eps <= anytime.final_epsilon || bound >= c {
+                break;
+            }
+            if iterations.len() == 1 {
+                improve_limit = anytime.improve_limit(expanded);
+            }
+            eps = anytime.next_epsilon(eps);
+            // Next iteration: clear the closed set, reopen the set-aside states, and order the
+            // open list by the new inflation.
+            let mut reopen: Vec<u32> = open
+                .drain()
+                .map(|o| o.node)
+                .chain(incons.drain(..))
+                .filter(|&i| live(i))
+                .collect();
+            reopen.sort_unstable();
+            reopen.dedup();
+            for slot in map.values_mut() {
+                slot.closed = false;
+            }
+            for i in reopen {
+                let n = &nodes[i as usize];
+                let (h, p) = self.inflated(n.x, n.y, n.z, eps);
+                open.push(Open {
+                    f: n.g + p,
+                    h,
+                    node: i,
+                });
+            }
+            since_try = self.params.analytic_interval;
+        }
         progress.finish();
+        if interrupted {
+            if let Some((c, _, _)) = &best {
+                iterations.push(Iteration {
+                    epsilon: eps,
+                    cost: *c,
+                    bound,
+                    expanded,
+                    elapsed_s: t0.elapsed().as_secs_f64(),
+                    complete: false,
+                });
+            }
+        }
         let Some((cost, last, analytic)) = best else {
             return Err(PlanError::NoRoute(format!(
                 "search space exhausted after {expanded} expansions without a flyable connection to the goal"
@@ -729,8 +848,11 @@ impl<'a> Ctx<'a> {
             plan_time_s: t0.elapsed().as_secs_f64(),
             preprocess_time_s: 0.0,
             cost,
+            bound: h_start.min(cost),
+            lattice_bound: if paper_mode { 0.0 } else { bound.min(cost) },
+            iterations: iterations.len(),
         };
-        Ok(route)
+        Ok((route, iterations))
     }
 
     fn sample(&self, x: f64, y: f64, z: f64, heading: f64, pitch: f64, s: f64) -> RouteSample {
@@ -822,6 +944,85 @@ impl<'a> Ctx<'a> {
             samples,
             waypoints,
             stats: SearchStats::default(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::Grid;
+    use crate::progress::NoProgress;
+
+    /// A small valley with a knoll: 36 x 28 cells of 30 m.
+    fn small() -> (Terrain, ValleyMap) {
+        let (w, h) = (36, 28);
+        let floor = |x: f64| 420.0 + 120.0 * (x / 260.0).sin();
+        let t = Terrain::from_fn(w, h, 30.0, "small", |x, y| {
+            let d = (y - floor(x)).abs();
+            let knoll = 60.0 * (-((x - 540.0).powi(2) + (y - 420.0).powi(2)) / 9000.0).exp();
+            100.0 + 0.03 * x + 0.35 * d.min(500.0) + knoll
+        })
+        .unwrap();
+        let mask = Grid::from_fn(w, h, |c, r| {
+            let (x, y) = t.cell_center(c, r);
+            (y - floor(x)).abs() <= 15.0
+        });
+        let vm = ValleyMap::from_mask(&t, mask, Grid::new(w, h, 0.0), "line");
+        (t, vm)
+    }
+
+    fn brute_force(params: &HybridAStar, problem: &Problem<'_>) -> f64 {
+        let mut ctx = Ctx::new(params, problem, &mut NoProgress).unwrap();
+        ctx.zero_priority = true;
+        let (route, _) = ctx.search(&mut NoProgress, false, Instant::now()).unwrap();
+        route.stats.cost
+    }
+
+    /// The proven bound never exceeds the brute-force optimum of the lattice (Dijkstra over
+    /// the same states, every in-range node tried for a goal connection); the lattice bound
+    /// exceeds it by at most 1 % (cell pruning makes the lattice depend on the expansion order,
+    /// see `super::anytime`), and the route never costs less than either, for every ε and with
+    /// or without the anytime schedule.
+    #[test]
+    fn bound_is_respected_against_the_brute_force_optimum() {
+        let (t, vm) = small();
+        for (s, g) in [
+            ((60.0, 420.0), (1010.0, 500.0)),
+            ((90.0, 300.0), (980.0, 640.0)),
+        ] {
+            let mut problem = Problem::new(&t, &vm, s, g);
+            problem.budget.max_expansions = 2_000_000;
+            let base = HybridAStar {
+                analytic_interval: 1,
+                ..HybridAStar::default()
+            };
+            let opt = brute_force(&base, &problem);
+            for eps in [1.0, 1.3, 1.8, 2.5, 4.0] {
+                for any in [false, true] {
+                    let mut p = HybridAStar {
+                        epsilon: eps,
+                        ..base
+                    };
+                    p.anytime.enabled = any;
+                    let ctx = Ctx::new(&p, &problem, &mut NoProgress).unwrap();
+                    let (r, its) = ctx.search(&mut NoProgress, false, Instant::now()).unwrap();
+                    let (c, b, lb) = (r.stats.cost, r.stats.bound, r.stats.lattice_bound);
+                    assert!(b <= opt * (1.0 + 1e-9), "eps {eps}: bound {b} > optimum {opt}");
+                    assert!(lb <= opt * 1.01, "eps {eps}: lattice bound {lb} vs {opt}");
+                    assert!(c >= lb && lb >= b && b > 0.0, "eps {eps}: {c} {lb} {b}");
+                    assert!(c <= eps * opt * 1.01, "eps {eps}: {c} > eps x {opt}");
+                    eprintln!("eps {eps} anytime {any}: cost {c:.1} lattice bound {lb:.1} bound {b:.1} brute force {opt:.1}");
+                    for w in its.windows(2) {
+                        assert!(w[1].cost <= w[0].cost && w[1].bound >= w[0].bound);
+                    }
+                    if eps == 1.0 {
+                        // Cell pruning makes the lattice depend on the expansion order: exact
+                        // A* and Dijkstra keep different representatives of a few keys.
+                        assert!((c - opt).abs() <= 0.01 * opt, "exact search {c} vs {opt}");
+                    }
+                }
+            }
         }
     }
 }
