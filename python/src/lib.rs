@@ -67,7 +67,9 @@ where
     let user: Value =
         serde_json::from_str(user).map_err(|e| bad(format!("{what}: not valid JSON: {e}")))?;
     let Value::Object(user) = user else {
-        return Err(bad(format!("{what}: expected a mapping of names to values")));
+        return Err(bad(format!(
+            "{what}: expected a mapping of names to values"
+        )));
     };
     let Value::Object(obj) = &mut base else {
         return Err(bad(format!("{what}: internal: defaults are not an object")));
@@ -477,7 +479,10 @@ impl Workspace {
             }
             table.insert("epsilon".into(), toml::Value::Float(eps));
         }
-        for (h, what) in [(start_heading, "start_heading"), (goal_heading, "goal_heading")] {
+        for (h, what) in [
+            (start_heading, "start_heading"),
+            (goal_heading, "goal_heading"),
+        ] {
             if h.is_some_and(|h| !h.is_finite()) {
                 return Err(bad(format!("{what} must be a finite number of degrees")));
             }
@@ -545,7 +550,9 @@ impl Workspace {
 /// Lat/lon → workspace metres, with messages in the user's terms (and a hint when swapped).
 fn latlon_to_ws(terrain: &Terrain, lat: f64, lon: f64, what: &str) -> PyResult<(f64, f64)> {
     if !lat.is_finite() || !lon.is_finite() {
-        return Err(bad(format!("{what} ({lat}, {lon}): coordinates must be finite")));
+        return Err(bad(format!(
+            "{what} ({lat}, {lon}): coordinates must be finite"
+        )));
     }
     if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
         return Err(bad(format!(
@@ -574,8 +581,7 @@ fn latlon_to_ws(terrain: &Terrain, lat: f64, lon: f64, what: &str) -> PyResult<(
 }
 
 fn json_to_toml_table(j: &str) -> PyResult<toml::Table> {
-    let v: Value =
-        serde_json::from_str(j).map_err(|e| bad(format!("planner parameters: {e}")))?;
+    let v: Value = serde_json::from_str(j).map_err(|e| bad(format!("planner parameters: {e}")))?;
     fn conv(v: &Value) -> Result<toml::Value, String> {
         Ok(match v {
             Value::Bool(b) => toml::Value::Boolean(*b),
