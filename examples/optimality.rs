@@ -46,7 +46,12 @@ fn main() {
     let mut max_time = None;
     while let Some(a) = args.next() {
         match a.as_str() {
-            "--repeat" => repeat = args.next().and_then(|v| v.parse().ok()).expect("--repeat N"),
+            "--repeat" => {
+                repeat = args
+                    .next()
+                    .and_then(|v| v.parse().ok())
+                    .expect("--repeat N")
+            }
             "--planner" => planner_name = args.next().expect("--planner NAME"),
             "--max-time" => max_time = args.next().and_then(|v| v.parse::<f64>().ok()),
             "--param" => {
@@ -61,7 +66,11 @@ fn main() {
         }
     }
     if files.is_empty() {
-        files = vec!["ws1-sangabriel".into(), "ws2-baltoro".into(), "ws3-amazon".into()];
+        files = vec![
+            "ws1-sangabriel".into(),
+            "ws2-baltoro".into(),
+            "ws3-amazon".into(),
+        ];
     }
     let data = thalweg::data_dir();
     if !data.is_dir() {
@@ -124,4 +133,3 @@ fn main() {
         }
     }
 }
-

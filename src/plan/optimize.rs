@@ -374,11 +374,7 @@ pub fn optimize(
     let xy: Vec<(f64, f64)> = pts.iter().map(|p| (p.x, p.y)).collect();
     let (z0, z1) = (pts[0].z, pts[pts.len() - 1].z);
     if let Some(z) = ctx.profile(&xy, z0, z1) {
-        let cand: Vec<Pt> = pts
-            .iter()
-            .zip(&z)
-            .map(|(p, &z)| Pt { z, ..*p })
-            .collect();
+        let cand: Vec<Pt> = pts.iter().zip(&z).map(|(p, &z)| Pt { z, ..*p }).collect();
         if ctx.cost(&cand) < ctx.cost(&pts) {
             pts = cand;
             report.reprofiled = true;
@@ -429,14 +425,18 @@ fn shortcut(
     budget: &mut usize,
     report: &mut OptimizeReport,
 ) {
-    let mut i = 0;
-    while i + 2 < pts.len() && *budget > 0 {
-        let cum = cumulative(pts);
-        // Prefix sums of the element costs.
+    let prefix = |pts: &[Pt]| {
         let mut pre = vec![0.0; pts.len()];
         for k in 1..pts.len() {
             pre[k] = pre[k - 1] + ctx.element(&pts[k - 1], &pts[k]);
         }
+        pre
+    };
+    let mut cum = cumulative(pts);
+    // Prefix sums of the element costs (recomputed after each accepted shortcut).
+    let mut pre = prefix(pts);
+    let mut i = 0;
+    while i + 2 < pts.len() && *budget > 0 {
         let far = reach(&cum, i, params.max_span_m);
         let mut span = far.saturating_sub(i);
         let mut accepted = None;
@@ -454,6 +454,8 @@ fn shortcut(
             Some((j, piece)) => {
                 let len = piece.len();
                 pts.splice(i + 1..=j, piece);
+                cum = cumulative(pts);
+                pre = prefix(pts);
                 report.shortcuts += 1;
                 i += len.max(1);
             }

@@ -190,13 +190,6 @@ mod tests {
         assert_eq!(a.improve_limit(100), 4100);
         assert_eq!(a.improve_limit(100_000), 150_000);
         assert_eq!(Quality::Best.anytime().improve_limit(10), usize::MAX);
-        assert!(
-            AnytimeParams {
-                decay: 1.0,
-                ..a
-            }
-            .validate()
-            .is_err()
-        );
+        assert!(AnytimeParams { decay: 1.0, ..a }.validate().is_err());
     }
 }

@@ -21,11 +21,13 @@
 //!   lowest peak altitude of any flight to the goal), which is admissible. The open list is
 //!   ordered by `g + ε · h_2d + h_climb` (the climb part is not inflated, so the search is not
 //!   rewarded for climbing early), raised where the altitude-aware [`guide`] finds the state
-//!   too low for the terrain ahead, never above `cap · h`. Goal connections found by analytic
-//!   expansion are kept as candidates and the search stops when the smallest priority in the
-//!   open list reaches the best candidate. With `ε = 1` and the guide off the route is optimal
-//!   for the search graph (cell-pruned lattice + analytic connections); otherwise its cost is
-//!   at most `max(ε, cap) ×` that optimum (weighted A*).
+//!   too low for the terrain ahead, never above `min(cap, ε) · h`. Goal connections found by
+//!   analytic expansion are kept as candidates and the search stops when the smallest priority
+//!   in the open list reaches the best candidate. Every priority term lies in `[h, ε · h]`: with
+//!   `ε = 1` the search is exact for the search graph (cell-pruned lattice + analytic
+//!   connections) whatever the guide; otherwise the route costs at most `ε ×` that optimum
+//!   (weighted A*). The [`anytime`] schedule then lowers ε while the budget lasts, and the
+//!   route optimiser ([`crate::plan::optimize`]) smooths the result.
 //! - [`ObjectiveKind::Paper`]: Eq. 10–18 literally (see [`paper`]), first connection wins.
 //!
 //! Units: metres, radians inside. Deterministic: no randomness, ties broken by insertion order.
@@ -168,7 +170,8 @@ impl HybridAStar {
             ctx.search(progress, problem.objective == ObjectiveKind::Paper, t0)?;
         route.stats.preprocess_time_s = pre;
         if self.optimize.enabled && problem.objective == ObjectiveKind::Default {
-            let (mut out, report) = crate::plan::optimize::optimize(&route, problem, &self.optimize)?;
+            let (mut out, report) =
+                crate::plan::optimize::optimize(&route, problem, &self.optimize)?;
             out.stats.plan_time_s += report.time_s;
             route = out;
         }

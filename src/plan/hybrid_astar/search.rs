@@ -542,225 +542,225 @@ impl<'a> Ctx<'a> {
         // An improving iteration stopped by a budget ends the search with the incumbent.
         let mut interrupted = false;
         'iterations: loop {
-        while let Some(top) = open.pop() {
-            if let Some((c, _, _)) = &best {
-                if !paper_mode && *c <= top.f {
-                    open.push(top);
-                    break;
+            while let Some(top) = open.pop() {
+                if let Some((c, _, _)) = &best {
+                    if !paper_mode && *c <= top.f {
+                        open.push(top);
+                        break;
+                    }
                 }
-            }
-            let node = nodes[top.node as usize];
-            let key = self.key(node.x, node.y, node.z, node.psi);
-            match map.get_mut(&key) {
-                Some(s) if s.node == top.node && !s.closed => s.closed = true,
-                _ => continue,
-            }
-            expanded += 1;
-            if !iterations.is_empty()
-                && (expanded > improve_limit
-                    || expanded > self.budget.max_expansions
-                    || (expanded % 256 == 0
-                        && t_call.elapsed().as_secs_f64() > self.budget.max_time_s))
-            {
-                interrupted = true;
-                break 'iterations;
-            }
-            if expanded % 256 == 0 {
-                progress.advance(256);
-                if progress.is_cancelled() {
-                    progress.finish();
-                    return Err(PlanError::Cancelled);
+                let node = nodes[top.node as usize];
+                let key = self.key(node.x, node.y, node.z, node.psi);
+                match map.get_mut(&key) {
+                    Some(s) if s.node == top.node && !s.closed => s.closed = true,
+                    _ => continue,
                 }
-                if t_call.elapsed().as_secs_f64() > self.budget.max_time_s {
+                expanded += 1;
+                if !iterations.is_empty()
+                    && (expanded > improve_limit
+                        || expanded > self.budget.max_expansions
+                        || (expanded % 256 == 0
+                            && t_call.elapsed().as_secs_f64() > self.budget.max_time_s))
+                {
+                    interrupted = true;
+                    break 'iterations;
+                }
+                if expanded % 256 == 0 {
+                    progress.advance(256);
+                    if progress.is_cancelled() {
+                        progress.finish();
+                        return Err(PlanError::Cancelled);
+                    }
+                    if t_call.elapsed().as_secs_f64() > self.budget.max_time_s {
+                        progress.finish();
+                        return Err(exhausted(
+                            expanded,
+                            format!(
+                                "time budget of {} s (raise it, or use epsilon > 1)",
+                                self.budget.max_time_s
+                            ),
+                        ));
+                    }
+                }
+                if expanded > self.budget.max_expansions {
                     progress.finish();
                     return Err(exhausted(
-                        expanded,
-                        format!(
-                            "time budget of {} s (raise it, or use epsilon > 1)",
-                            self.budget.max_time_s
-                        ),
+                        expanded - 1,
+                        format!("expansion budget of {}", self.budget.max_expansions),
                     ));
                 }
-            }
-            if expanded > self.budget.max_expansions {
-                progress.finish();
-                return Err(exhausted(
-                    expanded - 1,
-                    format!("expansion budget of {}", self.budget.max_expansions),
-                ));
-            }
-            // Analytic expansion toward the goal.
-            let d2 = (self.goal.0 - node.x).hypot(self.goal.1 - node.y);
-            if d2 <= self.analytic_range {
-                since_try += 1;
-                let promising = !paper_mode
-                    && best
-                        .as_ref()
-                        .is_none_or(|(c, _, _)| node.g + self.weights.w_length * d2 < *c);
-                if (since_try >= self.params.analytic_interval || d2 <= 3.0 * step)
-                    && (paper_mode || promising)
-                {
-                    since_try = 0;
-                    if let Some(a) = self.analytic(&node) {
-                        let total = node.g + if paper_mode { a.len3d } else { a.cost };
-                        if best.as_ref().is_none_or(|(c, _, _)| total < *c) {
-                            best = Some((total, top.node, a));
-                        }
-                        if paper_mode {
-                            break;
+                // Analytic expansion toward the goal.
+                let d2 = (self.goal.0 - node.x).hypot(self.goal.1 - node.y);
+                if d2 <= self.analytic_range {
+                    since_try += 1;
+                    let promising = !paper_mode
+                        && best
+                            .as_ref()
+                            .is_none_or(|(c, _, _)| node.g + self.weights.w_length * d2 < *c);
+                    if (since_try >= self.params.analytic_interval || d2 <= 3.0 * step)
+                        && (paper_mode || promising)
+                    {
+                        since_try = 0;
+                        if let Some(a) = self.analytic(&node) {
+                            let total = node.g + if paper_mode { a.len3d } else { a.cost };
+                            if best.as_ref().is_none_or(|(c, _, _)| total < *c) {
+                                best = Some((total, top.node, a));
+                            }
+                            if paper_mode {
+                                break;
+                            }
                         }
                     }
                 }
-            }
-            // Successors.
-            let (sp, cp) = node.psi.sin_cos();
-            // (Nodes are always over valid terrain; were one not, its chords would all fail.)
-            let node_clear = node.z
-                - self
-                    .terrain
-                    .elevation_at(node.x, node.y)
-                    .unwrap_or(f64::INFINITY);
-            'turn: for (ti, turn) in self.prims.turns.iter().enumerate() {
-                for (k, l) in turn.samples.iter().enumerate() {
-                    let (x, y) = world(node.x, node.y, sp, cp, l);
-                    if !self.terrain.contains(x, y) {
-                        continue 'turn;
-                    }
-                    xs[k] = x;
-                    ys[k] = y;
-                }
-                // End point first: most rejections happen there.
-                let last = n_s - 1;
-                let top_z =
-                    node.z + step * self.prims.pitches.iter().map(|p| p.tan).fold(0.0, f64::max);
-                match self.terrain.elevation_at(xs[last], ys[last]) {
-                    Some(g) if top_z + 1e-6 >= g + margin => gs[last] = g,
-                    _ => continue 'turn,
-                }
-                for k in 0..last {
-                    match self.terrain.elevation_at(xs[k], ys[k]) {
-                        Some(g) => gs[k] = g,
-                        None => continue 'turn,
-                    }
-                }
-                // Chord bounds depend on the turn only, not on the pitch.
-                for ((b, &x), &y) in bs.iter_mut().zip(&xs).zip(&ys) {
-                    *b = self.chord.at(x, y);
-                }
-                let mut have_dv = false;
-                ex.fill(f64::NAN);
-                let psi_end = node.psi + turn.dpsi;
-                'pitch: for (pi, p) in self.prims.pitches.iter().enumerate() {
-                    let z_end = node.z + step * p.tan;
-                    if z_end + 1e-6 < gs[last] + margin || z_end - 1e-6 > gs[last] + ceiling {
-                        continue;
-                    }
-                    for (l, &g) in turn.samples[..last].iter().zip(&gs[..last]) {
-                        let z = node.z + l.u * p.tan;
-                        if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling {
-                            continue 'pitch;
-                        }
-                    }
-                    // The chords between check points keep the margin too.
-                    let (mut px, mut py, mut pc) = (node.x, node.y, node_clear);
+                // Successors.
+                let (sp, cp) = node.psi.sin_cos();
+                // (Nodes are always over valid terrain; were one not, its chords would all fail.)
+                let node_clear = node.z
+                    - self
+                        .terrain
+                        .elevation_at(node.x, node.y)
+                        .unwrap_or(f64::INFINITY);
+                'turn: for (ti, turn) in self.prims.turns.iter().enumerate() {
                     for (k, l) in turn.samples.iter().enumerate() {
-                        let c = node.z + l.u * p.tan - gs[k];
-                        let (b, e) = (bs[k], Some(&mut ex[k]));
-                        if !self.chord_clear(px, py, pc, xs[k], ys[k], c, b, e) {
-                            continue 'pitch;
+                        let (x, y) = world(node.x, node.y, sp, cp, l);
+                        if !self.terrain.contains(x, y) {
+                            continue 'turn;
                         }
-                        (px, py, pc) = (xs[k], ys[k], c);
+                        xs[k] = x;
+                        ys[k] = y;
                     }
-                    generated += 1;
-                    if !have_dv {
-                        for ((d, &x), &y) in dv.iter_mut().zip(&xs).zip(&ys) {
-                            *d = self.valleys.distance_at(x, y);
-                        }
-                        have_dv = true;
+                    // End point first: most rejections happen there.
+                    let last = n_s - 1;
+                    let top_z = node.z
+                        + step * self.prims.pitches.iter().map(|p| p.tan).fold(0.0, f64::max);
+                    match self.terrain.elevation_at(xs[last], ys[last]) {
+                        Some(g) if top_z + 1e-6 >= g + margin => gs[last] = g,
+                        _ => continue 'turn,
                     }
-                    let (x, y) = (xs[last], ys[last]);
-                    let dz = ds * p.tan;
-                    let (g_new, f_new, h_new, child);
-                    if paper_mode {
-                        let c = Node {
-                            x,
-                            y,
-                            z: z_end,
-                            psi: dubins::wrap_tau(psi_end),
-                            g: node.g + step * (1.0 + p.tan * p.tan).sqrt(),
-                            parent: top.node,
-                            turn: ti as u8,
-                            pitch: pi as u8,
-                            sum_dev: node.sum_dev + dv[last],
-                            sum_alt: node.sum_alt + z_end,
-                            count: node.count + 1,
-                        };
-                        let h = self.paper_h(x, y, z_end, c.psi, step * p.tan, &c);
-                        g_new = c.g + h;
-                        f_new = g_new;
-                        h_new = h;
-                        child = c;
-                    } else {
-                        let mut cost = 0.0;
-                        for (l, &d) in turn.samples.iter().zip(&dv) {
-                            let z = node.z + l.u * p.tan;
-                            cost += self.weights.element(ds, dz, d, z, self.z_ref);
+                    for k in 0..last {
+                        match self.terrain.elevation_at(xs[k], ys[k]) {
+                            Some(g) => gs[k] = g,
+                            None => continue 'turn,
                         }
-                        let (h, h_inf) = self.inflated(x, y, z_end, eps);
-                        if !h.is_finite() {
+                    }
+                    // Chord bounds depend on the turn only, not on the pitch.
+                    for ((b, &x), &y) in bs.iter_mut().zip(&xs).zip(&ys) {
+                        *b = self.chord.at(x, y);
+                    }
+                    let mut have_dv = false;
+                    ex.fill(f64::NAN);
+                    let psi_end = node.psi + turn.dpsi;
+                    'pitch: for (pi, p) in self.prims.pitches.iter().enumerate() {
+                        let z_end = node.z + step * p.tan;
+                        if z_end + 1e-6 < gs[last] + margin || z_end - 1e-6 > gs[last] + ceiling {
                             continue;
                         }
-                        g_new = node.g + cost;
-                        f_new = g_new + h_inf;
-                        h_new = h;
-                        child = Node {
-                            x,
-                            y,
-                            z: z_end,
-                            psi: dubins::wrap_tau(psi_end),
-                            g: g_new,
-                            parent: top.node,
-                            turn: ti as u8,
-                            pitch: pi as u8,
-                            sum_dev: 0.0,
-                            sum_alt: 0.0,
-                            count: 0,
-                        };
-                    }
-                    let key = self.key(x, y, z_end, child.psi);
-                    let idx = nodes.len() as u32;
-                    let mut set_aside = false;
-                    match map.get_mut(&key) {
-                        Some(s) if s.cost <= g_new || (s.closed && paper_mode) => continue,
-                        Some(s) => {
-                            s.cost = g_new;
-                            s.node = idx;
-                            set_aside = s.closed;
+                        for (l, &g) in turn.samples[..last].iter().zip(&gs[..last]) {
+                            let z = node.z + l.u * p.tan;
+                            if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling {
+                                continue 'pitch;
+                            }
                         }
-                        None => {
-                            map.insert(
-                                key,
-                                Slot {
-                                    cost: g_new,
-                                    node: idx,
-                                    closed: false,
-                                },
-                            );
+                        // The chords between check points keep the margin too.
+                        let (mut px, mut py, mut pc) = (node.x, node.y, node_clear);
+                        for (k, l) in turn.samples.iter().enumerate() {
+                            let c = node.z + l.u * p.tan - gs[k];
+                            let (b, e) = (bs[k], Some(&mut ex[k]));
+                            if !self.chord_clear(px, py, pc, xs[k], ys[k], c, b, e) {
+                                continue 'pitch;
+                            }
+                            (px, py, pc) = (xs[k], ys[k], c);
                         }
-                    }
-                    nodes.push(child);
-                    if set_aside {
-                        incons.push(idx);
-                    } else {
-                        open.push(Open {
-                            f: f_new,
-                            h: h_new,
-                            node: idx,
-                        });
+                        generated += 1;
+                        if !have_dv {
+                            for ((d, &x), &y) in dv.iter_mut().zip(&xs).zip(&ys) {
+                                *d = self.valleys.distance_at(x, y);
+                            }
+                            have_dv = true;
+                        }
+                        let (x, y) = (xs[last], ys[last]);
+                        let dz = ds * p.tan;
+                        let (g_new, f_new, h_new, child);
+                        if paper_mode {
+                            let c = Node {
+                                x,
+                                y,
+                                z: z_end,
+                                psi: dubins::wrap_tau(psi_end),
+                                g: node.g + step * (1.0 + p.tan * p.tan).sqrt(),
+                                parent: top.node,
+                                turn: ti as u8,
+                                pitch: pi as u8,
+                                sum_dev: node.sum_dev + dv[last],
+                                sum_alt: node.sum_alt + z_end,
+                                count: node.count + 1,
+                            };
+                            let h = self.paper_h(x, y, z_end, c.psi, step * p.tan, &c);
+                            g_new = c.g + h;
+                            f_new = g_new;
+                            h_new = h;
+                            child = c;
+                        } else {
+                            let mut cost = 0.0;
+                            for (l, &d) in turn.samples.iter().zip(&dv) {
+                                let z = node.z + l.u * p.tan;
+                                cost += self.weights.element(ds, dz, d, z, self.z_ref);
+                            }
+                            let (h, h_inf) = self.inflated(x, y, z_end, eps);
+                            if !h.is_finite() {
+                                continue;
+                            }
+                            g_new = node.g + cost;
+                            f_new = g_new + h_inf;
+                            h_new = h;
+                            child = Node {
+                                x,
+                                y,
+                                z: z_end,
+                                psi: dubins::wrap_tau(psi_end),
+                                g: g_new,
+                                parent: top.node,
+                                turn: ti as u8,
+                                pitch: pi as u8,
+                                sum_dev: 0.0,
+                                sum_alt: 0.0,
+                                count: 0,
+                            };
+                        }
+                        let key = self.key(x, y, z_end, child.psi);
+                        let idx = nodes.len() as u32;
+                        let mut set_aside = false;
+                        match map.get_mut(&key) {
+                            Some(s) if s.cost <= g_new || (s.closed && paper_mode) => continue,
+                            Some(s) => {
+                                s.cost = g_new;
+                                s.node = idx;
+                                set_aside = s.closed;
+                            }
+                            None => {
+                                map.insert(
+                                    key,
+                                    Slot {
+                                        cost: g_new,
+                                        node: idx,
+                                        closed: false,
+                                    },
+                                );
+                            }
+                        }
+                        nodes.push(child);
+                        if set_aside {
+                            incons.push(idx);
+                        } else {
+                            open.push(Open {
+                                f: f_new,
+                                h: h_new,
+                                node: idx,
+                            });
+                        }
                     }
                 }
             }
-        }
             // The iteration is complete: the open list is empty or its smallest priority has
             // reached the incumbent.
             let Some((c, _, _)) = &best else { break };
@@ -1008,11 +1008,16 @@ mod tests {
                     let ctx = Ctx::new(&p, &problem, &mut NoProgress).unwrap();
                     let (r, its) = ctx.search(&mut NoProgress, false, Instant::now()).unwrap();
                     let (c, b, lb) = (r.stats.cost, r.stats.bound, r.stats.lattice_bound);
-                    assert!(b <= opt * (1.0 + 1e-9), "eps {eps}: bound {b} > optimum {opt}");
+                    assert!(
+                        b <= opt * (1.0 + 1e-9),
+                        "eps {eps}: bound {b} > optimum {opt}"
+                    );
                     assert!(lb <= opt * 1.01, "eps {eps}: lattice bound {lb} vs {opt}");
                     assert!(c >= lb && lb >= b && b > 0.0, "eps {eps}: {c} {lb} {b}");
                     assert!(c <= eps * opt * 1.01, "eps {eps}: {c} > eps x {opt}");
-                    eprintln!("eps {eps} anytime {any}: cost {c:.1} lattice bound {lb:.1} bound {b:.1} brute force {opt:.1}");
+                    eprintln!(
+                        "eps {eps} anytime {any}: cost {c:.1} lattice bound {lb:.1} bound {b:.1} brute force {opt:.1}"
+                    );
                     for w in its.windows(2) {
                         assert!(w[1].cost <= w[0].cost && w[1].bound >= w[0].bound);
                     }

@@ -1,0 +1,151 @@
+//! The route optimiser (`plan::optimize`) and the anytime search: never worse, never breaks a
+//! constraint, monotone in the budget, honest bounds.
+
+use proptest::prelude::*;
+use thalweg::grid::Grid;
+use thalweg::metrics::check_flyability;
+use thalweg::plan::hybrid_astar::{HybridAStar, Quality, route_cost};
+use thalweg::plan::optimize::{OptimizeParams, optimize};
+use thalweg::plan::{Planner, Problem, registry};
+use thalweg::progress::NoProgress;
+use thalweg::terrain::Terrain;
+use thalweg::valley::ValleyMap;
+
+/// A meandering valley between walls, with a knoll on its floor (2.7 km x 1.5 km, 30 m cells).
+fn valley() -> (Terrain, ValleyMap) {
+    let (w, h) = (90, 50);
+    let floor = |x: f64| 750.0 + 220.0 * (x / 520.0).sin();
+    let t = Terrain::from_fn(w, h, 30.0, "valley", |x, y| {
+        let d = (y - floor(x)).abs();
+        let knoll = 70.0 * (-((x - 1300.0).powi(2) + (y - floor(1300.0)).powi(2)) / 20000.0).exp();
+        200.0 + 0.04 * x + 0.45 * d.min(600.0) + knoll
+    })
+    .unwrap();
+    let mask = Grid::from_fn(w, h, |c, r| {
+        let (x, y) = t.cell_center(c, r);
+        (y - floor(x)).abs() <= 15.0
+    });
+    let vm = ValleyMap::from_mask(&t, mask, Grid::new(w, h, 0.0), "line");
+    (t, vm)
+}
+
+fn fast() -> HybridAStar {
+    HybridAStar::with_quality(Quality::Fast)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 8, ..ProptestConfig::default() })]
+
+    /// The optimiser never makes a flyable route worse and never makes it unflyable; T-RRT's
+    /// route comes back flyable (repaired) or unchanged.
+    #[test]
+    fn optimiser_never_worse_never_unflyable(
+        sx in 100.0f64..2600.0, sy in 300.0f64..1200.0,
+        gx in 100.0f64..2600.0, gy in 300.0f64..1200.0,
+        seed in 0u64..4,
+    ) {
+        prop_assume!((gx - sx).hypot(gy - sy) > 600.0);
+        let (t, vm) = valley();
+        let mut p = Problem::new(&t, &vm, (sx, sy), (gx, gy));
+        p.seed = seed;
+        p.budget.max_expansions = 300_000;
+        if let Ok(route) = fast().plan(&p, &mut NoProgress) {
+            let before = route_cost(&route, &p);
+            prop_assert!(check_flyability(&route, &t, &p.aircraft).flyable);
+            let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
+            let f = check_flyability(&out, &t, &p.aircraft);
+            prop_assert!(f.flyable, "{f:?}");
+            let after = route_cost(&out, &p);
+            prop_assert!(after <= before, "{after} > {before}");
+            prop_assert!((rep.cost_after - after).abs() < 1e-6 * before);
+            let first = out.samples[0];
+            let last = out.samples[out.samples.len() - 1];
+            let r0 = route.samples[0];
+            let r1 = route.samples[route.samples.len() - 1];
+            prop_assert!((first.x - r0.x).abs() < 1e-9 && (first.z - r0.z).abs() < 1e-9);
+            prop_assert!((last.x - r1.x).abs() < 1e-9 && (last.z - r1.z).abs() < 1e-9);
+            for w in out.samples.windows(2) {
+                let d = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
+                prop_assert!(d <= t.cell_size() / 2.0 + 1e-6, "samples {d} m apart");
+            }
+        }
+        let trrt = registry::by_name("trrt", None).unwrap();
+        if let Ok(route) = trrt.plan(&p, &mut NoProgress) {
+            let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
+            if rep.repaired {
+                let f = check_flyability(&out, &t, &p.aircraft);
+                prop_assert!(f.flyable, "{f:?}");
+            } else {
+                prop_assert_eq!(out.samples.len(), route.samples.len());
+            }
+        }
+    }
+}
+
+/// More expansions never give a worse route (anytime search, optimiser off), and the bounds
+/// never exceed the cost.
+#[test]
+fn anytime_is_monotone_in_the_budget() {
+    let (t, vm) = valley();
+    let mut p = Problem::new(&t, &vm, (150.0, 750.0), (2550.0, 900.0));
+    let mut planner = HybridAStar::with_quality(Quality::Best);
+    planner.optimize.enabled = false;
+    let first = fast().plan(&p, &mut NoProgress).unwrap();
+    let mut last = f64::INFINITY;
+    for extra in [0usize, 200, 800, 3000, 12_000, 50_000] {
+        p.budget.max_expansions = first.stats.expanded + extra;
+        let r = planner.plan(&p, &mut NoProgress).unwrap();
+        let s = r.stats;
+        assert!(s.cost <= last + 1e-9, "{extra}: {} > {last}", s.cost);
+        assert!(s.bound > 0.0 && s.bound <= s.lattice_bound && s.lattice_bound <= s.cost);
+        assert!(s.cost <= first.stats.cost + 1e-9);
+        last = s.cost;
+    }
+    assert!(
+        last < first.stats.cost,
+        "no improvement over the first route"
+    );
+}
+
+/// `--epsilon 1` is an exact search whatever the guide: its route is the cheapest of the
+/// single-shot searches, and the lattice bound certifies it.
+#[test]
+fn epsilon_one_is_exact_with_the_guide_on() {
+    let (t, vm) = valley();
+    let p = Problem::new(&t, &vm, (150.0, 750.0), (2550.0, 900.0));
+    let exact = HybridAStar {
+        epsilon: 1.0,
+        ..fast()
+    };
+    assert!(exact.guide.enabled);
+    let r = exact.plan(&p, &mut NoProgress).unwrap();
+    assert!((r.stats.lattice_bound - r.stats.cost).abs() <= 1e-9 * r.stats.cost);
+    for eps in [1.5, 2.5] {
+        let q = HybridAStar {
+            epsilon: eps,
+            ..fast()
+        }
+        .plan(&p, &mut NoProgress)
+        .unwrap();
+        assert!(q.stats.cost + 1e-9 >= r.stats.cost * 0.99, "{eps}");
+        assert!(q.stats.cost <= eps * r.stats.cost * 1.01, "{eps}");
+    }
+}
+
+/// `trrt-opt` is T-RRT followed by the optimiser: flyable where the repair succeeds.
+#[test]
+fn trrt_opt_is_registered_and_flyable_when_repaired() {
+    let (t, vm) = valley();
+    let p = Problem::new(&t, &vm, (150.0, 750.0), (2550.0, 900.0));
+    let planner = registry::by_name("trrt-opt", None).unwrap();
+    assert_eq!(planner.name(), "trrt-opt");
+    let r = planner.plan(&p, &mut NoProgress).unwrap();
+    assert_eq!(r.planner, "trrt-opt");
+    let raw = registry::by_name("trrt", None)
+        .unwrap()
+        .plan(&p, &mut NoProgress)
+        .unwrap();
+    if r.samples != raw.samples {
+        assert!(check_flyability(&r, &t, &p.aircraft).flyable);
+    }
+}
