@@ -1,12 +1,13 @@
-//! Picture rendering on a full-tile-sized (1201 x 1201, 90 m) synthetic terrain: the 2D map,
-//! the 3D view and the profile, each with two routes.
+//! Picture rendering on a full-tile-sized (1201 x 1201, 90 m) synthetic terrain with two
+//! routes: building each figure (map, 3D view, profile), drawing it as PNG (tiny-skia) and
+//! writing it as SVG, and the whole set of a pair (all three, both backends).
 
 use std::time::Duration;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use thalweg::plan::{Route, RouteSample, SearchStats};
 use thalweg::render::{
-    MapStyle, ProfileStyle, View3dStyle, render_map, render_profile, render_view3d,
+    MapStyle, ProfileStyle, Scene, View3dStyle, figures, map_figure, profile_figure, view3d_figure,
 };
 use thalweg::terrain::Terrain;
 
@@ -48,17 +49,37 @@ fn benches(c: &mut Criterion) {
     let a = straight(&t, s, g, 100.0);
     let b = straight(&t, s, (0.5 * w, 0.9 * h), 150.0);
     let routes = [("a", &a), ("b", &b)];
+    let scene = Scene::new(&t, &routes, s, g, "bench");
     let mut group = c.benchmark_group("render_1201");
     group.sample_size(10);
-    group.measurement_time(Duration::from_secs(4));
-    group.bench_function("map2d", |bch| {
-        bch.iter(|| render_map(&t, None, &routes, s, g, &MapStyle::default()).unwrap())
+    group.measurement_time(Duration::from_secs(6));
+    group.bench_function("map_png", |bch| {
+        bch.iter(|| map_figure(&scene, &MapStyle::default()).unwrap().to_image())
     });
-    group.bench_function("view3d", |bch| {
-        bch.iter(|| render_view3d(&t, None, &routes, s, g, &View3dStyle::default()).unwrap())
+    group.bench_function("view3d_png", |bch| {
+        bch.iter(|| {
+            view3d_figure(&scene, &View3dStyle::default())
+                .unwrap()
+                .to_image()
+        })
     });
-    group.bench_function("profile", |bch| {
-        bch.iter(|| render_profile(&routes, &ProfileStyle::default()).unwrap())
+    group.bench_function("profile_png", |bch| {
+        bch.iter(|| {
+            profile_figure(&routes, &ProfileStyle::default())
+                .unwrap()
+                .to_image()
+        })
+    });
+    group.bench_function("map_svg", |bch| {
+        bch.iter(|| map_figure(&scene, &MapStyle::default()).unwrap().to_svg())
+    });
+    group.bench_function("pair_set_png_svg", |bch| {
+        bch.iter(|| {
+            for (_, f) in figures(&scene).unwrap() {
+                let _ = f.to_image().encode_png().unwrap();
+                let _ = f.to_svg();
+            }
+        })
     });
     group.finish();
 }

@@ -8,6 +8,7 @@ mod common;
 mod compare;
 mod demo;
 mod info;
+mod pictures;
 mod plan;
 pub mod progress;
 mod valleys;

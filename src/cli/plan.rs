@@ -74,6 +74,12 @@ pub struct Args {
     /// Also write pictures: <PREFIX>-map.png, <PREFIX>-3d.png, <PREFIX>-profile.png.
     #[arg(long, value_name = "PREFIX")]
     pub png: Option<PathBuf>,
+    /// Also write the pictures as SVG: <PREFIX>-map.svg, <PREFIX>-3d.svg, <PREFIX>-profile.svg.
+    #[arg(long, value_name = "PREFIX")]
+    pub svg: Option<PathBuf>,
+    /// Map and 3D framing: the route with context, or the whole workspace.
+    #[arg(long, value_enum, default_value = "route")]
+    pub frame: super::pictures::FrameArg,
 }
 
 /// Parses `LAT,LON[,ALT]`.
@@ -187,20 +193,14 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     for out in &args.output {
         export::write_route(out, &geo)?;
     }
-    if let Some(prefix) = &args.png {
+    if args.png.is_some() || args.svg.is_some() {
         let title = format!("{} — {}", terrain.name, route.planner);
-        thalweg::render::save_set(
-            prefix,
-            &thalweg::render::Scene {
-                terrain: &terrain,
-                valleys: Some(&valleys),
-                routes: &[(route.planner.as_str(), &route)],
-                start: (x0, y0),
-                goal: (x1, y1),
-                safety_margin_m: aircraft.safety_margin_m,
-                title: &title,
-            },
-        )?;
+        let routes = [(route.planner.as_str(), &route)];
+        let mut scene = thalweg::render::Scene::new(&terrain, &routes, (x0, y0), (x1, y1), &title);
+        scene.valleys = Some(&valleys);
+        scene.safety_margin_m = aircraft.safety_margin_m;
+        scene.framing = args.frame.framing();
+        super::pictures::write_pictures(&scene, args.png.as_deref(), args.svg.as_deref())?;
     }
     if !m.flyability.flyable {
         bar.note(&format!(

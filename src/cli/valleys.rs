@@ -6,8 +6,8 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use thalweg::progress::Progress;
-use thalweg::render::image::Image;
-use thalweg::terrain::{self, Terrain};
+use thalweg::render::Figure;
+use thalweg::terrain::Terrain;
 use thalweg::valley::curvature::CurvatureParams;
 use thalweg::valley::flow::FlowParams;
 use thalweg::valley::obstruction::ObstructionParams;
@@ -82,9 +82,12 @@ pub struct Args {
     /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]).
     #[arg(short = 'o', long, value_name = "FILE")]
     output: PathBuf,
-    /// Also write a PNG: hillshade with valley points in red.
+    /// Also write a PNG: shaded relief with the valley cells in red, legend, graticule.
     #[arg(long, value_name = "FILE")]
     png: Option<PathBuf>,
+    /// Also write the same picture as SVG.
+    #[arg(long, value_name = "FILE")]
+    svg: Option<PathBuf>,
     /// Also write the valley raster, georeferenced: `.tif` (GeoTIFF float32) or `.asc`.
     /// Values: detector score in valley cells, 0 elsewhere, nodata over no-fly cells.
     #[arg(long, value_name = "FILE")]
@@ -157,10 +160,16 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
         write_raster(path, &terrain, &d)?;
     }
-    if let Some(png) = &args.png {
-        valley_png(&terrain, &map)
-            .save_png(png)
-            .with_context(|| format!("{}: writing the PNG", png.display()))?;
+    if args.png.is_some() || args.svg.is_some() {
+        let fig = valley_figure(&terrain, &map)?;
+        if let Some(png) = &args.png {
+            fig.save_png(png)
+                .with_context(|| format!("{}: writing the PNG", png.display()))?;
+        }
+        if let Some(svg) = &args.svg {
+            fig.save_svg(svg)
+                .with_context(|| format!("{}: writing the SVG", svg.display()))?;
+        }
     }
     bar.note(&format!(
         "{} valley points ({}) written to {}",
@@ -242,26 +251,15 @@ fn round7(v: f64) -> f64 {
     (v * 1e7).round() / 1e7
 }
 
-/// Grey hillshade with valley cells in red; no-fly cells dark blue.
-pub fn valley_png(terrain: &Terrain, map: &ValleyMap) -> Image {
-    let shade = terrain::hillshade(terrain, 315.0, 45.0, 1.0);
-    let (w, h) = (terrain.width(), terrain.height());
-    let mut img = Image::new(w, h, [0, 0, 0]);
-    for r in 0..h {
-        for c in 0..w {
-            let s = *shade.at(c, r);
-            let px = if *map.mask().at(c, r) {
-                [230, 20, 20]
-            } else if s.is_nan() {
-                [20, 30, 70]
-            } else {
-                let g = (40.0 + 200.0 * s).round() as u8;
-                [g, g, g]
-            };
-            img.put(c as i64, r as i64, px);
-        }
-    }
-    img
+/// The valley picture: shaded relief with the valley cells in red, and a legend.
+pub fn valley_figure(terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<Figure> {
+    let title = format!("Valleys of {} ({})", terrain.name, map.method);
+    Ok(thalweg::render::valleys_figure(
+        terrain,
+        map,
+        &title,
+        &thalweg::render::Theme::default(),
+    )?)
 }
 
 #[cfg(test)]
@@ -291,9 +289,13 @@ mod tests {
         let lon = coords[0][0].as_f64().unwrap();
         let lat = coords[0][1].as_f64().unwrap();
         assert!((lon - 3.0).abs() < 0.1 && lat.abs() < 0.1, "{lon} {lat}");
-        let img = valley_png(&t, &map);
-        let red = img.pixels().iter().filter(|p| **p == [230, 20, 20]).count();
-        assert_eq!(red, map.len());
-        img.save_png(dir.path().join("v.png")).unwrap();
+        let fig = valley_figure(&t, &map).unwrap();
+        assert!(
+            fig.texts()
+                .iter()
+                .any(|t| t.text.starts_with("Valley cells"))
+        );
+        fig.save_png(&dir.path().join("v.png")).unwrap();
+        fig.save_svg(&dir.path().join("v.svg")).unwrap();
     }
 }

@@ -210,19 +210,11 @@ pub fn run_demo(
         .filter_map(|r| r.route().map(|route| (r.planner.as_str(), route)))
         .collect();
     let title = format!("thalweg demo: synthetic terrain (seed {seed})");
-    let written = render::save_set(
-        &out.join("demo"),
-        &Scene {
-            terrain: &terrain,
-            valleys: Some(&valleys),
-            routes: &routes,
-            start,
-            goal,
-            safety_margin_m: aircraft.safety_margin_m,
-            title: &title,
-        },
-    )
-    .map_err(stage("pictures"))?;
+    let mut scene = Scene::new(&terrain, &routes, start, goal, &title);
+    scene.valleys = Some(&valleys);
+    scene.safety_margin_m = aircraft.safety_margin_m;
+    let written = render::save_set(&out.join("demo"), &scene, render::Formats::BOTH)
+        .map_err(stage("pictures"))?;
     files.extend(written.iter().map(|p| rel(out, p)));
     std::fs::create_dir_all(out.join("routes")).map_err(stage("routes folder"))?;
     for run in &result.runs {

@@ -1,6 +1,5 @@
-//! A plain RGB8 canvas with PNG output.
+//! A plain RGB8 image (what the PNG backend produces, and simple rasters) with PNG output.
 
-use std::io::BufWriter;
 use std::path::Path;
 
 /// An sRGB colour.
@@ -64,17 +63,35 @@ impl Image {
         &self.pixels
     }
 
-    /// Writes the image as an 8-bit RGB PNG.
+    /// An image from row-major pixels; `None` when the count is not `width * height`.
+    pub fn from_pixels(width: usize, height: usize, pixels: Vec<Rgb>) -> Option<Self> {
+        (pixels.len() == width * height).then_some(Self {
+            width,
+            height,
+            pixels,
+        })
+    }
+
+    /// The image as an 8-bit RGB PNG in memory.
+    pub fn encode_png(&self) -> Result<Vec<u8>, png::EncodingError> {
+        let mut buf = Vec::new();
+        {
+            let mut enc = png::Encoder::new(&mut buf, self.width as u32, self.height as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            enc.set_compression(png::Compression::Fast);
+            let mut w = enc.write_header()?;
+            let flat: Vec<u8> = self.pixels.iter().flatten().copied().collect();
+            w.write_image_data(&flat)?;
+            w.finish()?;
+        }
+        Ok(buf)
+    }
+
+    /// Writes the image as an 8-bit RGB PNG, atomically (temporary file, sync, rename).
     pub fn save_png(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
-        let file = std::fs::File::create(path.as_ref())?;
-        let mut enc =
-            png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(std::io::Error::other)?;
-        let flat: Vec<u8> = self.pixels.iter().flatten().copied().collect();
-        w.write_image_data(&flat).map_err(std::io::Error::other)?;
-        w.finish().map_err(std::io::Error::other)
+        let bytes = self.encode_png().map_err(std::io::Error::other)?;
+        super::figure::write_atomic(path.as_ref(), &bytes).map_err(std::io::Error::other)
     }
 }
 

@@ -1,24 +1,28 @@
 //! The elevation profile: for each route, the terrain under it, the clearance band (terrain up
-//! to terrain + safety margin) and the flight altitude, against distance along the route.
+//! to terrain + safety margin), the flight altitude and any extra bands (exposure,
+//! constraints), against distance along the route.
 //!
 //! # Method
 //! One panel per route, stacked, sharing the distance axis (km) and the altitude axis (m MSL)
-//! so routes compare at a glance. Terrain and altitude are read from the route's dense samples
-//! ([`crate::plan::RouteSample::terrain`], `z`, `s`) and linearly interpolated per pixel column.
-//! The terrain is filled with the same hypsometric ramp as the map (each pixel coloured by its own
-//! elevation), the clearance band is a translucent fill bounded by a dashed minimum-safe-altitude
-//! line, and the flight altitude is drawn in the planner's colour. Each panel is labelled with
-//! the planner, the route length and its minimum and mean height above ground.
+//! so routes compare at a glance. Terrain and altitude come from the route's dense samples
+//! ([`crate::plan::RouteSample::terrain`], `z`, `s`) as vector polylines; the terrain is filled
+//! with the ramp colour of the mean elevation under the routes (stretched over the same range
+//! as the map), the clearance band is a translucent polygon bounded by a dashed
+//! minimum-safe-altitude line, extra [`super::ProfileBand`]s shade their distance ranges over
+//! the panel's height, and the flight altitude is drawn in the planner's colour. Each panel is
+//! labelled with the planner, the route length and its minimum and mean height above ground.
+//! The title is fitted to the width (wrapped, then shrunk; never clipped).
 //!
 //! Units: metres; distance axis in kilometres.
 
 use super::colormap::scale;
-use super::draw::{self, Stroke};
-use super::image::{Image, Rgb};
-use super::legend::{self, LegendItem, Symbol, format_number, nice_step, nice_ticks};
+use super::figure::{Anchor, Color, Figure, Stroke, Text, VAlign};
+use super::font::{self, FontWeight};
+use super::furniture::{self, LegendItem, format_number, nice_step, nice_ticks};
+use super::image::Rgb;
+use super::scene::ProfileBand;
 use super::style::{RenderError, Theme, check_size};
-use super::text::{self, Anchor, TextStyle};
-use crate::plan::{Route, RouteSample};
+use crate::plan::Route;
 
 /// Options of the profile picture.
 #[derive(Debug, Clone, PartialEq)]
@@ -35,10 +39,12 @@ pub struct ProfileStyle {
     pub panel_height_px: usize,
     /// Safety margin above the terrain (m): the top of the clearance band.
     pub safety_margin_m: f64,
-    /// Elevation range `(low, high)` in metres the terrain colours are stretched over; pass the
-    /// workspace's [`crate::terrain::Terrain::elevation_range`] so the colours match the map.
+    /// Elevation range `(low, high)` in metres the terrain colour is taken from; pass the
+    /// workspace's [`crate::terrain::Terrain::elevation_range`] so colours match the map.
     /// `None` uses the range of the terrain under the routes.
     pub elevation_range: Option<(f64, f64)>,
+    /// Extra shaded distance ranges (exposure, constraints).
+    pub bands: Vec<ProfileBand>,
 }
 
 impl Default for ProfileStyle {
@@ -51,12 +57,13 @@ impl Default for ProfileStyle {
             panel_height_px: 230,
             safety_margin_m: 50.0,
             elevation_range: None,
+            bands: Vec::new(),
         }
     }
 }
 
 impl ProfileStyle {
-    /// Checks sizes, the margin and the theme.
+    /// Checks sizes, the margin, the bands and the theme.
     pub fn validate(&self) -> Result<(), RenderError> {
         self.theme.validate()?;
         check_size("the profile", self.width_px, self.panel_height_px.max(64))?;
@@ -79,45 +86,44 @@ impl ProfileStyle {
                 "elevation_range must be finite with high > low, got ({lo}, {hi})"
             )));
         }
+        for b in &self.bands {
+            if b.spans
+                .iter()
+                .any(|(a, z)| !(a.is_finite() && z.is_finite()))
+            {
+                return Err(RenderError::InvalidParameter(format!(
+                    "profile band '{}' has non-finite distances",
+                    b.label
+                )));
+            }
+        }
         Ok(())
     }
 }
 
-/// Linear interpolation of `(terrain, z)` at distance `s` along sorted samples.
-fn sample_at(samples: &[RouteSample], s: f64) -> (f64, f64) {
-    let i = samples.partition_point(|p| p.s < s);
-    if i == 0 {
-        return (samples[0].terrain, samples[0].z);
-    }
-    if i >= samples.len() {
-        let l = samples[samples.len() - 1];
-        return (l.terrain, l.z);
-    }
-    let (a, b) = (samples[i - 1], samples[i]);
-    let t = if b.s > a.s {
-        (s - a.s) / (b.s - a.s)
-    } else {
-        0.0
-    };
-    (
-        a.terrain + t * (b.terrain - a.terrain),
-        a.z + t * (b.z - a.z),
-    )
-}
-
 const CLEARANCE: Rgb = [255, 120, 40];
 const MSA: Rgb = [200, 60, 20];
+const GROUND_LINE: Rgb = [92, 70, 50];
+
+/// Most panels one profile stacks (more routes make an unreadable picture).
+pub const MAX_PANELS: usize = 16;
 
 /// Draws the elevation profiles of `routes`, one panel each.
-pub fn render_profile(
+pub fn profile_figure(
     routes: &[(&str, &Route)],
     style: &ProfileStyle,
-) -> Result<Image, RenderError> {
+) -> Result<Figure, RenderError> {
     style.validate()?;
     if routes.is_empty() {
         return Err(RenderError::NoRoutes(
             "an elevation profile needs at least one route".into(),
         ));
+    }
+    if routes.len() > MAX_PANELS {
+        return Err(RenderError::InvalidParameter(format!(
+            "a profile stacks at most {MAX_PANELS} routes, got {}",
+            routes.len()
+        )));
     }
     for (name, r) in routes {
         if r.samples.is_empty() {
@@ -134,6 +140,7 @@ pub fn render_profile(
     }
     let theme = &style.theme;
     let margin = style.safety_margin_m;
+    let (ls, ts) = (theme.label_size as f32, theme.tick_size as f32);
 
     // Shared axes.
     let (mut zlo, mut zhi, mut smax) = (f64::MAX, f64::MIN, 0f64);
@@ -144,13 +151,13 @@ pub fn render_profile(
             smax = smax.max(p.s);
         }
     }
-    // Headroom above the data for the panel label.
     let span = (zhi - zlo).max(10.0);
-    let ph = style.panel_height_px as f64;
-    let label_px = text::text_height(theme.label_scale) + 20.0;
+    let ph = style.panel_height_px as f32;
+    let label_px = font::line_height(ls, FontWeight::Bold) + 14.0;
     let ylo = zlo - 0.06 * span;
     let data_top = zhi + 0.04 * span;
-    let yhi = data_top + (data_top - ylo) * label_px / (ph - label_px).max(1.0);
+    let yhi =
+        data_top + (data_top - ylo) * f64::from(label_px) / f64::from((ph - label_px).max(1.0));
     let smax_km = (smax / 1000.0).max(1e-3);
     let ystep = nice_step(yhi - ylo, 5);
     let yticks = nice_ticks(ylo, yhi, 5);
@@ -158,65 +165,7 @@ pub fn render_profile(
     let xticks = nice_ticks(0.0, smax_km, 10);
 
     // Legend.
-    let mut items = legend::route_items(routes, theme);
-    items.push(LegendItem::new(
-        "Terrain",
-        Symbol::Patch {
-            color: theme.ramp.at(0.35),
-            alpha: 1.0,
-        },
-    ));
-    items.push(LegendItem::new(
-        format!("Clearance band ({margin:.0} m)"),
-        Symbol::Patch {
-            color: CLEARANCE,
-            alpha: 0.35,
-        },
-    ));
-    items.push(LegendItem::new(
-        "Min. safe altitude",
-        Symbol::Line {
-            color: MSA,
-            width_px: 1.5,
-            dash: Some((6.0, 4.0)),
-        },
-    ));
-    let (leg_w, leg_h) = legend::legend_size(&items, None, theme);
-
-    // Layout.
-    let m = theme.margin_px as f64;
-    let header = legend::title_height(theme, true) as f64;
-    let tick_w = yticks
-        .iter()
-        .map(|v| text::text_width(&format_number(*v, ystep), theme.tick_scale))
-        .fold(0.0, f64::max);
-    let axis_title_h = text::text_height(theme.label_scale);
-    let px0 = m + axis_title_h + 10.0 + tick_w + 8.0;
-    let pw = (style.width_px as f64 - px0 - 24.0 - leg_w as f64 - m).max(100.0);
-    let gap = 14.0;
-    let n = routes.len() as f64;
-    let xaxis_h = text::text_height(theme.tick_scale) + axis_title_h + 26.0;
-    let plots_h = n * ph + (n - 1.0) * gap;
-    let height = (header + plots_h.max(leg_h as f64) + xaxis_h + m).ceil() as usize;
-    let width = style.width_px;
-    let mut img = Image::new(width, height, theme.background);
-
-    let title = style
-        .title
-        .clone()
-        .unwrap_or_else(|| "Elevation profile".to_string());
-    let subtitle = style.subtitle.clone().unwrap_or_else(|| {
-        format!(
-            "Terrain under each route, flight altitude and the {margin:.0} m clearance band, against distance"
-        )
-    });
-    legend::draw_title(&mut img, &title, Some(&subtitle), theme);
-
-    let tick = TextStyle::new(theme.tick_scale, theme.muted_text);
-    let lut = theme.ramp.table(1024);
-    let (tlo, thi) = if let Some(r) = style.elevation_range {
-        r
-    } else {
+    let (tlo, thi) = style.elevation_range.unwrap_or_else(|| {
         let mut lo = f64::MAX;
         let mut hi = f64::MIN;
         for (_, r) in routes {
@@ -226,155 +175,199 @@ pub fn render_profile(
             }
         }
         (lo, hi.max(lo + 1e-9))
+    });
+    let mean_t = {
+        let (mut s, mut n) = (0.0, 0.0);
+        for (_, r) in routes {
+            for p in &r.samples {
+                s += p.terrain;
+                n += 1.0;
+            }
+        }
+        s / n
     };
+    let ground = theme
+        .ramp
+        .at(((mean_t - tlo) / (thi - tlo)).clamp(0.0, 1.0));
+    let mut items = furniture::route_items(routes, theme);
+    items.push(LegendItem::patch(
+        "Terrain",
+        ground.into(),
+        Some(GROUND_LINE),
+    ));
+    items.push(LegendItem::patch(
+        format!("Clearance band ({margin:.0} m)"),
+        Color::rgba(CLEARANCE, 0.35),
+        None,
+    ));
+    items.push(LegendItem::line(
+        "Min. safe altitude",
+        MSA,
+        1.5,
+        Some((6.0, 4.0)),
+    ));
+    for b in &style.bands {
+        items.push(LegendItem::patch(&b.label, Color::rgba(b.color, 0.3), None));
+    }
+    let (leg_w, leg_h) = furniture::legend_size(&items, None, theme);
+
+    // Layout.
+    let m = theme.margin_px as f32;
+    let width = style.width_px as f32;
+    let title = style
+        .title
+        .clone()
+        .unwrap_or_else(|| "Elevation profile".to_string());
+    let subtitle = style.subtitle.clone().unwrap_or_else(|| {
+        format!("Terrain under each route, flight altitude and the {margin:.0} m clearance band, against distance")
+    });
+    let mut fig = Figure::new(style.width_px as u32, 10, theme.background);
+    let header = furniture::title_block(&mut fig, &title, Some(&subtitle), width, theme);
+    let tick_w = yticks
+        .iter()
+        .map(|v| font::text_width(&format_number(*v, ystep), ts, FontWeight::Regular))
+        .fold(0.0, f32::max);
+    let axis_title_h = font::line_height(ls, FontWeight::Regular);
+    let px0 = m + axis_title_h + 10.0 + tick_w + 8.0;
+    let pw = (width - px0 - 24.0 - leg_w - m).max(100.0);
+    let gap = 14.0;
+    let n = routes.len() as f32;
+    let xaxis_h = font::line_height(ts, FontWeight::Regular) + axis_title_h + 22.0;
+    let plots_h = n * ph + (n - 1.0) * gap;
+    let height = header + plots_h.max(leg_h) + xaxis_h + m;
+    fig.height = (height.ceil() as u32).clamp(1, super::figure::MAX_SIDE);
+    let width = (px0 + pw + 24.0 + leg_w + m).max(width);
+    fig.width = (width.ceil() as u32).clamp(1, super::figure::MAX_SIDE);
+
+    let to_x = |s_m: f64| px0 + (s_m / 1000.0 / smax_km) as f32 * pw;
     for (ri, (name, route)) in routes.iter().enumerate() {
-        let py0 = header + ri as f64 * (ph + gap);
-        let to_y = |z: f64| py0 + (yhi - z) / (yhi - ylo) * ph;
-        let to_x = |s_m: f64| px0 + s_m / 1000.0 / smax_km * pw;
-        let (xi, yi, wi, hi) = (
-            px0.round() as i64,
-            py0.round() as i64,
-            pw.round() as i64,
-            ph.round() as i64,
-        );
-        draw::fill_rect(&mut img, xi, yi, wi, hi, [250, 250, 252], 1.0);
+        let py0 = header + ri as f32 * (ph + gap);
+        let to_y = |z: f64| py0 + ((yhi - z) / (yhi - ylo)) as f32 * ph;
+        fig.rect(px0, py0, pw, ph, Some([250, 250, 252].into()), None);
+        for b in style
+            .bands
+            .iter()
+            .filter(|b| b.route.is_none_or(|k| k == ri))
+        {
+            for &(a, z) in &b.spans {
+                let (xa, xb) = (to_x(a.min(z).max(0.0)), to_x(a.max(z).min(smax)));
+                if xb > xa {
+                    fig.rect(xa, py0, xb - xa, ph, Some(Color::rgba(b.color, 0.22)), None);
+                }
+            }
+        }
         for &v in &yticks {
-            let y = to_y(v).round() as i64;
-            draw::fill_rect(&mut img, xi, y, wi, 1, theme.grid, 1.0);
-            draw::fill_rect(&mut img, xi - 5, y, 5, 1, theme.frame, 1.0);
-            text::draw_text(
-                &mut img,
-                px0 - 9.0,
-                y as f64 + 0.5,
-                &format_number(v, ystep),
-                &tick,
-                Anchor::MiddleRight,
+            let y = to_y(v);
+            fig.line(vec![(px0, y), (px0 + pw, y)], Stroke::new(theme.grid, 1.0));
+            fig.line(
+                vec![(px0 - 5.0, y), (px0, y)],
+                Stroke::new(theme.frame, 1.0),
+            );
+            fig.text(
+                Text::new(format_number(v, ystep), px0 - 8.0, y, ts, theme.muted_text)
+                    .anchored(Anchor::End, VAlign::Middle),
             );
         }
         for &v in &xticks {
-            let x = to_x(v * 1000.0).round() as i64;
-            draw::fill_rect(&mut img, x, yi, 1, hi, theme.grid, 1.0);
+            let x = to_x(v * 1000.0);
+            fig.line(vec![(x, py0), (x, py0 + ph)], Stroke::new(theme.grid, 1.0));
         }
         let samples = &route.samples;
-        let s_end = samples[samples.len() - 1].s;
-        let col_end = to_x(s_end).ceil() as i64;
-        let bottom = yi + hi;
-        let mut terrain_line = Vec::new();
-        let mut msa_line = Vec::new();
-        let mut air_line = Vec::new();
-        for x in xi..col_end.min(xi + wi) {
-            let s = ((x as f64 + 0.5 - px0) / pw * smax_km * 1000.0).clamp(0.0, s_end);
-            let (t, _) = sample_at(samples, s);
-            let yt = to_y(t);
-            let ym = to_y(t + margin);
-            // Terrain: each pixel tinted by its own elevation, darkened with depth.
-            for y in (yt.floor() as i64).max(yi)..bottom {
-                let z = ylo + (py0 + ph - (y as f64 + 0.5)) / ph * (yhi - ylo);
-                let tt = ((z - tlo) / (thi - tlo)).clamp(0.0, 1.0);
-                let depth = ((y as f64 - yt) / ph).clamp(0.0, 1.0);
-                let c = scale(lut[(tt * 1023.0).round() as usize], 1.0 - 0.35 * depth);
-                let cover = (y as f64 + 1.0 - yt).clamp(0.0, 1.0);
-                img.blend(x, y, c, cover);
-            }
-            // Clearance band.
-            for y in (ym.floor() as i64).max(yi)..(yt.ceil() as i64).min(bottom) {
-                let top = (y as f64 + 1.0 - ym).clamp(0.0, 1.0);
-                let bot = (yt - y as f64).clamp(0.0, 1.0);
-                img.blend(x, y, CLEARANCE, 0.35 * top.min(bot));
-            }
-        }
-        for p in samples {
-            terrain_line.push((to_x(p.s), to_y(p.terrain)));
-            msa_line.push((to_x(p.s), to_y(p.terrain + margin)));
-            air_line.push((to_x(p.s), to_y(p.z)));
-        }
-        draw::polyline(&mut img, &terrain_line, &Stroke::solid([92, 70, 50], 1.5));
-        draw::polyline(
-            &mut img,
-            &msa_line,
-            &Stroke::solid(MSA, 1.5).dashed(6.0, 4.0),
+        let bottom = py0 + ph;
+        let terrain: Vec<(f32, f32)> = samples
+            .iter()
+            .map(|p| (to_x(p.s), to_y(p.terrain)))
+            .collect();
+        let msa: Vec<(f32, f32)> = samples
+            .iter()
+            .map(|p| (to_x(p.s), to_y(p.terrain + margin)))
+            .collect();
+        let air: Vec<(f32, f32)> = samples.iter().map(|p| (to_x(p.s), to_y(p.z))).collect();
+        let mut band = msa.clone();
+        band.extend(terrain.iter().rev().copied());
+        fig.polygon(band, Some(Color::rgba(CLEARANCE, 0.35)), None);
+        let mut ground_poly = terrain.clone();
+        ground_poly.push((terrain[terrain.len() - 1].0, bottom));
+        ground_poly.push((terrain[0].0, bottom));
+        fig.polygon(ground_poly, Some(ground.into()), None);
+        fig.line(terrain, Stroke::new(GROUND_LINE, 1.5));
+        fig.line(msa, Stroke::new(MSA, 1.5).dashed(6.0, 4.0));
+        let rw = theme.route_width_px as f32;
+        fig.line(
+            air.clone(),
+            Stroke::new(Color::rgba(theme.route_halo, 0.85), rw + 2.0),
         );
-        let color = theme.route_color(ri);
-        draw::polyline(
-            &mut img,
-            &air_line,
-            &Stroke::solid(theme.route_halo, theme.route_width_px + 2.0).with_alpha(0.85),
-        );
-        draw::polyline(
-            &mut img,
-            &air_line,
-            &Stroke::solid(color, theme.route_width_px),
-        );
-        draw::rect_outline(&mut img, xi, yi, wi + 1, hi + 1, theme.frame);
+        fig.line(air, Stroke::new(theme.route_color(ri), rw));
+        fig.rect(px0, py0, pw, ph, None, Some(Stroke::new(theme.frame, 1.0)));
 
-        // Panel label.
         let agl_min = samples
             .iter()
             .map(|p| p.z - p.terrain)
             .fold(f64::MAX, f64::min);
         let agl_mean = samples.iter().map(|p| p.z - p.terrain).sum::<f64>() / samples.len() as f64;
+        let s_end = samples[samples.len() - 1].s;
         let label = format!(
             "{name}: {}, height above ground min {:.0} m, mean {:.0} m",
-            legend::distance_label((s_end / 100.0).round() * 100.0),
+            furniture::distance_label((s_end / 100.0).round() * 100.0),
             agl_min,
             agl_mean
         );
-        text::draw_text(
-            &mut img,
-            px0 + 10.0,
-            py0 + 8.0,
-            &label,
-            &TextStyle::new(theme.label_scale, scale(color, 0.8)).with_halo(theme.background, 2),
-            Anchor::TopLeft,
+        let (lsz, lines) = font::fit(&label, ls, FontWeight::Bold, pw - 20.0, 1);
+        fig.text(
+            Text::new(
+                lines.join(" "),
+                px0 + 10.0,
+                py0 + 7.0,
+                lsz,
+                scale(theme.route_color(ri), 0.75),
+            )
+            .bold()
+            .halo(theme.background, 2.0),
         );
     }
 
     // Axes: x ticks under the last panel, titles.
     let ybot = header + plots_h;
     for &v in &xticks {
-        let x = px0 + v / smax_km * pw;
-        draw::fill_rect(
-            &mut img,
-            x.round() as i64,
-            ybot.round() as i64 + 1,
-            1,
-            5,
-            theme.frame,
-            1.0,
+        let x = to_x(v * 1000.0);
+        fig.line(
+            vec![(x, ybot), (x, ybot + 5.0)],
+            Stroke::new(theme.frame, 1.0),
         );
-        text::draw_text(
-            &mut img,
-            x,
-            ybot + 9.0,
-            &format_number(v, xstep),
-            &tick,
-            Anchor::TopCenter,
+        fig.text(
+            Text::new(format_number(v, xstep), x, ybot + 7.0, ts, theme.muted_text)
+                .anchored(Anchor::Middle, VAlign::Top),
         );
     }
-    let lab = TextStyle::new(theme.label_scale, theme.text);
-    text::draw_text(
-        &mut img,
-        px0 + pw / 2.0,
-        ybot + 14.0 + text::text_height(theme.tick_scale),
-        "Distance along route (km)",
-        &lab,
-        Anchor::TopCenter,
+    fig.text(
+        Text::new(
+            "Distance along route (km)",
+            px0 + pw / 2.0,
+            ybot + 12.0 + font::line_height(ts, FontWeight::Regular),
+            ls,
+            theme.text,
+        )
+        .anchored(Anchor::Middle, VAlign::Top),
     );
-    text::draw_text(
-        &mut img,
-        m,
-        header + plots_h / 2.0,
-        "Altitude MSL (m)",
-        &lab.rotated(),
-        Anchor::MiddleLeft,
+    fig.text(
+        Text::new(
+            "Altitude MSL (m)",
+            m,
+            header + plots_h / 2.0,
+            ls,
+            theme.text,
+        )
+        .anchored(Anchor::Middle, VAlign::Top)
+        .vertical(),
     );
-    legend::draw_legend(&mut img, px0 + pw + 24.0, header, &items, None, theme);
-    Ok(img)
+    furniture::legend(&mut fig, px0 + pw + 24.0, header, &items, None, theme);
+    Ok(fig)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::RouteSample;
 
     fn s(s: f64, terrain: f64, z: f64) -> RouteSample {
         RouteSample {
@@ -390,18 +383,10 @@ mod tests {
     }
 
     #[test]
-    fn interpolates_between_samples() {
-        let v = vec![s(0.0, 100.0, 200.0), s(10.0, 200.0, 300.0)];
-        assert_eq!(sample_at(&v, 5.0), (150.0, 250.0));
-        assert_eq!(sample_at(&v, -1.0), (100.0, 200.0));
-        assert_eq!(sample_at(&v, 99.0), (200.0, 300.0));
-    }
-
-    #[test]
     fn empty_inputs_are_errors() {
         let st = ProfileStyle::default();
         assert!(matches!(
-            render_profile(&[], &st),
+            profile_figure(&[], &st),
             Err(RenderError::NoRoutes(_))
         ));
         let r = Route {
@@ -411,8 +396,39 @@ mod tests {
             stats: Default::default(),
         };
         assert!(matches!(
-            render_profile(&[("x", &r)], &st),
+            profile_figure(&[("x", &r)], &st),
             Err(RenderError::EmptyRoute(_))
         ));
+    }
+
+    #[test]
+    fn long_titles_fit_and_bands_are_in_the_legend() {
+        let r = Route {
+            planner: "x".into(),
+            samples: vec![s(0.0, 100.0, 200.0), s(5000.0, 300.0, 400.0)],
+            waypoints: vec![],
+            stats: Default::default(),
+        };
+        let st = ProfileStyle {
+            title: Some("San Gabriel Mountains, Big Tujunga Canyon (SRTM 30 m, UTM 11N) — hybrid-astar — elevation profile".into()),
+            width_px: 500,
+            bands: vec![ProfileBand {
+                label: "Exposed".into(),
+                color: [200, 0, 0],
+                route: None,
+                spans: vec![(1000.0, 2000.0)],
+            }],
+            ..ProfileStyle::default()
+        };
+        let f = profile_figure(&[("x", &r)], &st).unwrap();
+        for t in f.texts() {
+            let (x0, y0, x1, y1) = t.extent();
+            assert!(
+                x0 >= 0.0 && y0 >= 0.0 && x1 <= f.width as f32 && y1 <= f.height as f32,
+                "{}",
+                t.text
+            );
+        }
+        assert!(f.texts().iter().any(|t| t.text == "Exposed"));
     }
 }

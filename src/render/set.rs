@@ -1,84 +1,102 @@
-//! The standard picture set of a planning run — map, 3D view and profile in one look — written
-//! next to each other as `<prefix>-map.png`, `<prefix>-3d.png`, `<prefix>-profile.png`.
+//! The standard picture set of a run — map, 3D view and profile in one look — written next to
+//! each other as `<prefix>-map`, `<prefix>-3d`, `<prefix>-profile` in each requested format
+//! (`.png`, `.svg`), each file atomically.
 
 use std::path::{Path, PathBuf};
 
+use super::figure::Figure;
 use super::{
-    MapStyle, ProfileStyle, RenderError, View3dStyle, render_map, render_profile, render_view3d,
+    MapStyle, ProfileStyle, RenderError, Scene, View3dStyle, map_figure, profile_figure,
+    view3d_figure,
 };
-use crate::plan::Route;
-use crate::terrain::Terrain;
-use crate::valley::ValleyMap;
 
-/// What to draw: the workspace, its valleys, the routes (label, route), start and goal.
-#[derive(Debug, Clone, Copy)]
-pub struct Scene<'a> {
-    /// The workspace.
-    pub terrain: &'a Terrain,
-    /// Its valley map (valley points are drawn in red).
-    pub valleys: Option<&'a ValleyMap>,
-    /// Routes with their legend labels.
-    pub routes: &'a [(&'a str, &'a Route)],
-    /// Start in workspace metres.
-    pub start: (f64, f64),
-    /// Goal in workspace metres.
-    pub goal: (f64, f64),
-    /// Safety margin drawn as the clearance band of the profile (m).
-    pub safety_margin_m: f64,
-    /// Title shared by the three pictures.
-    pub title: &'a str,
+/// Which files [`save_set`] writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Formats {
+    /// Write `.png` files.
+    pub png: bool,
+    /// Write `.svg` files.
+    pub svg: bool,
 }
 
-/// Renders the three pictures and writes them; returns the paths written.
-pub fn save_set(prefix: &Path, scene: &Scene<'_>) -> Result<Vec<PathBuf>, RenderError> {
-    let s = scene;
-    let map = render_map(
-        s.terrain,
-        s.valleys,
-        s.routes,
-        s.start,
-        s.goal,
+impl Formats {
+    /// PNG only.
+    pub const PNG: Self = Self {
+        png: true,
+        svg: false,
+    };
+    /// SVG only.
+    pub const SVG: Self = Self {
+        png: false,
+        svg: true,
+    };
+    /// Both.
+    pub const BOTH: Self = Self {
+        png: true,
+        svg: true,
+    };
+}
+
+/// The pictures of `scene`: `("map", map)`, `("3d", view)` and, when there are routes,
+/// `("profile", profile)`.
+pub fn figures(scene: &Scene<'_>) -> Result<Vec<(&'static str, Figure)>, RenderError> {
+    let map = map_figure(
+        scene,
         &MapStyle {
-            title: Some(s.title.to_string()),
+            title: Some(scene.title.to_string()),
             ..MapStyle::default()
         },
     )?;
-    let view = render_view3d(
-        s.terrain,
-        s.valleys,
-        s.routes,
-        s.start,
-        s.goal,
+    let view = view3d_figure(
+        scene,
         &View3dStyle {
-            title: Some(s.title.to_string()),
+            title: Some(format!("{} — 3D view", scene.title)),
             ..View3dStyle::default()
         },
     )?;
-    let mut out = vec![with_suffix(prefix, "map"), with_suffix(prefix, "3d")];
-    let mut images = vec![map, view];
-    if !s.routes.is_empty() {
-        images.push(render_profile(
-            s.routes,
-            &ProfileStyle {
-                title: Some(format!("{} — elevation profile", s.title)),
-                safety_margin_m: s.safety_margin_m,
-                elevation_range: Some(s.terrain.elevation_range()),
-                ..ProfileStyle::default()
-            },
-        )?);
-        out.push(with_suffix(prefix, "profile"));
-    }
-    for (img, path) in images.iter().zip(&out) {
-        img.save_png(path).map_err(|e| RenderError::Io {
-            path: path.clone(),
-            reason: e.to_string(),
-        })?;
+    let mut out = vec![("map", map), ("3d", view)];
+    if !scene.routes.is_empty() {
+        out.push((
+            "profile",
+            profile_figure(
+                scene.routes,
+                &ProfileStyle {
+                    title: Some(format!("{} — elevation profile", scene.title)),
+                    safety_margin_m: scene.safety_margin_m,
+                    elevation_range: Some(scene.terrain.elevation_range()),
+                    bands: scene.overlays.profile_bands.clone(),
+                    ..ProfileStyle::default()
+                },
+            )?,
+        ));
     }
     Ok(out)
 }
 
-/// `dir/name` + `-suffix.png`.
-fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {
+/// Renders the pictures of `scene` and writes them in `formats`; returns the paths written.
+pub fn save_set(
+    prefix: &Path,
+    scene: &Scene<'_>,
+    formats: Formats,
+) -> Result<Vec<PathBuf>, RenderError> {
+    let mut written = Vec::new();
+    for (name, fig) in figures(scene)? {
+        if formats.png {
+            let p = with_suffix(prefix, name, "png");
+            fig.save_png(&p)?;
+            written.push(p);
+        }
+        if formats.svg {
+            let p = with_suffix(prefix, name, "svg");
+            fig.save_svg(&p)?;
+            written.push(p);
+        }
+    }
+    Ok(written)
+}
+
+/// `dir/name` + `-suffix.ext`.
+pub fn with_suffix(prefix: &Path, suffix: &str, ext: &str) -> PathBuf {
     let name = prefix
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
@@ -88,5 +106,5 @@ fn with_suffix(prefix: &Path, suffix: &str) -> PathBuf {
     } else {
         name
     };
-    prefix.with_file_name(format!("{name}-{suffix}.png"))
+    prefix.with_file_name(format!("{name}-{suffix}.{ext}"))
 }

@@ -22,20 +22,30 @@ pub struct Theme {
     pub panel: Rgb,
     /// Opacity of legend boxes over a picture.
     pub panel_alpha: f64,
-    /// Title text scale (image pixels per font pixel; lines are `8 * scale` px).
-    pub title_scale: f64,
-    /// Label text scale (legend entries, axis titles).
-    pub label_scale: f64,
-    /// Tick-label text scale.
-    pub tick_scale: f64,
+    /// Title font size (em, pixels).
+    pub title_size: f64,
+    /// Label font size (legend entries, axis titles, subtitles).
+    pub label_size: f64,
+    /// Tick-label font size.
+    pub tick_size: f64,
     /// Outer margin in pixels.
     pub margin_px: usize,
     /// Route line width in pixels.
     pub route_width_px: f64,
     /// Colour of the thin halo under route lines (contrast on any terrain).
     pub route_halo: Rgb,
-    /// Valley points.
+    /// Valley lines and cells.
     pub valley: Rgb,
+    /// Opacity of valley lines on the map (thin and translucent so routes dominate).
+    pub valley_alpha: f64,
+    /// Via-points.
+    pub via: Rgb,
+    /// Threats (positions and their danger circles).
+    pub threat: Rgb,
+    /// No-fly zones given by the mission (polygons).
+    pub no_fly_zone: Rgb,
+    /// Graticule lines.
+    pub graticule: Rgb,
     /// Start marker fill.
     pub start: Rgb,
     /// Goal marker fill.
@@ -64,13 +74,18 @@ impl Default for Theme {
             grid: [226, 226, 230],
             panel: [255, 255, 255],
             panel_alpha: 0.9,
-            title_scale: 2.5,
-            label_scale: 1.75,
-            tick_scale: 1.5,
+            title_size: 19.0,
+            label_size: 13.0,
+            tick_size: 11.0,
             margin_px: 24,
-            route_width_px: 3.0,
+            route_width_px: 3.5,
             route_halo: [255, 255, 255],
-            valley: [215, 25, 28],
+            valley: [30, 90, 200],
+            valley_alpha: 0.35,
+            via: [255, 255, 255],
+            threat: [200, 20, 60],
+            no_fly_zone: [200, 30, 30],
+            graticule: [255, 255, 255],
             start: [40, 200, 80],
             goal: [255, 205, 0],
             no_fly: [205, 205, 212],
@@ -96,14 +111,14 @@ impl Theme {
     /// Checks sizes and ranges.
     pub fn validate(&self) -> Result<(), RenderError> {
         for (name, v) in [
-            ("title_scale", self.title_scale),
-            ("label_scale", self.label_scale),
-            ("tick_scale", self.tick_scale),
+            ("title_size", self.title_size),
+            ("label_size", self.label_size),
+            ("tick_size", self.tick_size),
             ("route_width_px", self.route_width_px),
         ] {
-            if !(v.is_finite() && v > 0.0 && v <= 16.0) {
+            if !(v.is_finite() && v > 0.0 && v <= 128.0) {
                 return Err(RenderError::InvalidParameter(format!(
-                    "theme.{name} must be in (0, 16], got {v}"
+                    "theme.{name} must be in (0, 128], got {v}"
                 )));
             }
         }
@@ -126,6 +141,12 @@ impl Theme {
             return Err(RenderError::InvalidParameter(format!(
                 "theme.relief_strength must be in [0, 1], got {}",
                 self.relief_strength
+            )));
+        }
+        if !(0.0..=1.0).contains(&self.valley_alpha) {
+            return Err(RenderError::InvalidParameter(format!(
+                "theme.valley_alpha must be in [0, 1], got {}",
+                self.valley_alpha
             )));
         }
         if !(0.0..=1.0).contains(&self.panel_alpha) {
@@ -167,14 +188,10 @@ pub enum RenderError {
 }
 
 /// Checks what the map and the 3D view draw: a valley map of the terrain's size, finite start
-/// and goal.
-pub(crate) fn check_scene(
-    terrain: &crate::terrain::Terrain,
-    valleys: Option<&crate::valley::ValleyMap>,
-    start: (f64, f64),
-    goal: (f64, f64),
-) -> Result<(), RenderError> {
-    if let Some(v) = valleys
+/// and goal, routes with finite samples.
+pub(crate) fn check_scene(scene: &super::Scene<'_>) -> Result<(), RenderError> {
+    let terrain = scene.terrain;
+    if let Some(v) = scene.valleys
         && (v.mask().width() != terrain.width() || v.mask().height() != terrain.height())
     {
         return Err(RenderError::InvalidParameter(format!(
@@ -185,12 +202,31 @@ pub(crate) fn check_scene(
             terrain.height()
         )));
     }
-    for (p, what) in [(start, "start"), (goal, "goal")] {
+    for (p, what) in [(scene.start, "start"), (scene.goal, "goal")] {
         if !(p.0.is_finite() && p.1.is_finite()) {
             return Err(RenderError::InvalidParameter(format!(
                 "{what} position must be finite, got {p:?}"
             )));
         }
+    }
+    for (name, r) in scene.routes {
+        if r.samples.iter().any(|p| {
+            !(p.x.is_finite()
+                && p.y.is_finite()
+                && p.z.is_finite()
+                && p.s.is_finite()
+                && p.terrain.is_finite())
+        }) {
+            return Err(RenderError::InvalidParameter(format!(
+                "route '{name}' has samples with non-finite position, altitude, terrain or distance"
+            )));
+        }
+    }
+    if !(scene.safety_margin_m.is_finite() && scene.safety_margin_m >= 0.0) {
+        return Err(RenderError::InvalidParameter(format!(
+            "safety margin must be a non-negative number of metres, got {}",
+            scene.safety_margin_m
+        )));
     }
     Ok(())
 }

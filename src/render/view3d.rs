@@ -1,32 +1,42 @@
-//! The 3D perspective view: the terrain as a shaded block diagram with the routes flown above
-//! it, altitude drop lines and ground tracks (cf. the paper's Figures 9–15 (b)).
+//! The 3D perspective view (cf. the paper's Figures 9–15 (b)): the terrain of the map's window
+//! as a shaded block diagram, the routes flown above it with their ground shadows and altitude
+//! drop lines, parts hidden by terrain drawn dashed and faint; the camera is chosen to see the
+//! routes and the vertical exaggeration is stated.
 //!
 //! # Method
-//! A small software rasteriser. The terrain is subsampled to at most
-//! [`View3dStyle::max_quads`] quads per side (every k-th cell, so a 1201² tile becomes about
-//! 300² quads) and lifted by a vertical exaggeration (automatic by default: relief shown as about
-//! a seventh of the horizontal extent, clamped to 1–8; no-fly vertices are filled from
-//! their neighbours and drawn grey). Vertices are lit by Lambert's law on the
-//! exaggerated mesh normals with the theme's sun and coloured by the hypsometric ramp
-//! (valley vertices tinted red), then triangles are filled with Gouraud colours and a z-buffer.
-//! Skirts down to a base plane close the block. The camera sits at
-//! [`View3dStyle::view_azimuth_deg`] (compass bearing from the terrain centre to the camera;
-//! the default 202.5° is SSW) and [`View3dStyle::view_elevation_deg`] above the horizon, at
-//! 1.8 horizontal diagonals, with a pinhole projection fitted to the viewport.
-//! Routes are 3D polylines depth-tested against the z-buffer (a small tolerance keeps lines
-//! lying on the surface visible); hidden parts are drawn faint and dashed. Drop lines from the
-//! route to the ground every few hundred metres show the flight height.
+//! The terrain inside [`Scene::window`] is subsampled to at most [`View3dStyle::max_quads`]
+//! quads per side and lifted by a vertical exaggeration (automatic by default: the window's
+//! relief shown as about a seventh of its horizontal extent, clamped to 1–8; no-fly vertices
+//! are filled from their neighbours and drawn grey). Vertices are lit by Lambert's law on the
+//! exaggerated mesh normals and coloured by the hypsometric ramp (valley vertices lightly
+//! tinted), and triangles are filled with Gouraud colours into a z-buffer: this small
+//! rasteriser is the domain part (tiny-skia has no depth test); its image goes into the
+//! [`Figure`] as a raster and everything on top is vector.
+//!
+//! Camera: unless [`View3dStyle::view_azimuth_deg`] is given, twelve bearings (every 30°) are
+//! tried on a coarse z-buffer and the one hiding the least of the routes wins, with a small
+//! preference for looking across the start–goal line (the route spans the picture) and for the
+//! default south-south-west (slopes lit by the north-west sun face the camera). The camera
+//! sits at 1.8 window diagonals; the pinhole projection is fitted to the viewport.
+//!
+//! Routes: each route is resampled every ~2 pixels on screen and each point is depth-tested
+//! against the z-buffer (a small tolerance keeps lines lying on the surface visible); runs of
+//! visible points become solid lines over a white halo, hidden runs dashed faint lines. The
+//! ground shadow (the route's track on the terrain) and drop lines every few hundred metres
+//! show the height above ground.
 //!
 //! Units: workspace metres; altitudes MSL in metres; angles in degrees at the interface.
 
+use std::sync::Arc;
+
 use super::colormap::{mix, scale, shade};
-use super::draw::{self, MarkerShape, Stroke};
-use super::image::{Image, Rgb};
-use super::legend::{self, LegendItem, Symbol};
+use super::figure::{Anchor, Color, Element, Figure, Raster, Stroke, Text, VAlign};
+use super::furniture::{self, LegendItem, MarkerShape};
+use super::image::Rgb;
+use super::map2d::window_cells;
+use super::scene::Scene;
 use super::style::{RenderError, Theme, check_size};
-use crate::plan::Route;
 use crate::terrain::Terrain;
-use crate::valley::ValleyMap;
 
 /// Options of the 3D view.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,8 +51,9 @@ pub struct View3dStyle {
     pub width_px: usize,
     /// Picture height in pixels.
     pub height_px: usize,
-    /// Compass bearing (degrees) from the terrain centre to the camera (202.5 = SSW).
-    pub view_azimuth_deg: f64,
+    /// Compass bearing (degrees) from the terrain centre to the camera; `None` chooses the
+    /// bearing that sees the routes best.
+    pub view_azimuth_deg: Option<f64>,
     /// Camera elevation above the horizon (degrees).
     pub view_elevation_deg: f64,
     /// Vertical exaggeration; `None` chooses one from the relief.
@@ -63,7 +74,7 @@ impl Default for View3dStyle {
             subtitle: None,
             width_px: 1200,
             height_px: 800,
-            view_azimuth_deg: 202.5,
+            view_azimuth_deg: None,
             view_elevation_deg: 35.0,
             vertical_exaggeration: None,
             max_quads: 300,
@@ -78,19 +89,18 @@ impl View3dStyle {
     pub fn validate(&self) -> Result<(), RenderError> {
         self.theme.validate()?;
         check_size("the 3D view", self.width_px, self.height_px)?;
-        if !(self.view_elevation_deg.is_finite()
-            && self.view_elevation_deg >= 5.0
-            && self.view_elevation_deg <= 89.0)
+        if !(self.view_elevation_deg.is_finite() && (5.0..=89.0).contains(&self.view_elevation_deg))
         {
             return Err(RenderError::InvalidParameter(format!(
                 "view_elevation_deg must be in [5, 89], got {}",
                 self.view_elevation_deg
             )));
         }
-        if !self.view_azimuth_deg.is_finite() {
+        if let Some(a) = self.view_azimuth_deg
+            && !a.is_finite()
+        {
             return Err(RenderError::InvalidParameter(format!(
-                "view_azimuth_deg must be finite, got {}",
-                self.view_azimuth_deg
+                "view_azimuth_deg must be finite, got {a}"
             )));
         }
         if let Some(e) = self.vertical_exaggeration
@@ -117,7 +127,7 @@ impl View3dStyle {
 }
 
 /// The 16-point compass name of a bearing in degrees.
-fn compass_name(deg: f64) -> &'static str {
+pub fn compass_name(deg: f64) -> &'static str {
     const N: [&str; 16] = [
         "N", "NNE", "NE", "ENE", "E", "ESE", "SE", "SSE", "S", "SSW", "SW", "WSW", "W", "WNW",
         "NW", "NNW",
@@ -125,15 +135,13 @@ fn compass_name(deg: f64) -> &'static str {
     N[((deg.rem_euclid(360.0) / 22.5).round() as usize) % 16]
 }
 
-/// The automatic vertical exaggeration for `terrain`.
-pub fn auto_exaggeration(terrain: &Terrain) -> f64 {
-    let (lo, hi) = terrain.elevation_range();
-    let (ew, eh) = terrain.extent();
-    let relief = hi - lo;
-    if relief.is_nan() || relief <= 1.0 {
+/// The automatic vertical exaggeration for relief `relief_m` over a horizontal extent
+/// `extent_m`: relief shown as about 0.15 of the extent, clamped to 1–8.
+pub fn auto_exaggeration(relief_m: f64, extent_m: f64) -> f64 {
+    if relief_m.is_nan() || relief_m <= 1.0 {
         return 1.0;
     }
-    (0.15 * ew.max(eh) / relief).clamp(1.0, 8.0)
+    (0.15 * extent_m / relief_m).clamp(1.0, 8.0)
 }
 
 type V3 = [f64; 3];
@@ -171,14 +179,34 @@ struct Camera {
     fwd: V3,
     right: V3,
     up: V3,
-    // screen = (ox + k * u, oy - k * v)
     k: f64,
     ox: f64,
     oy: f64,
 }
 
 impl Camera {
-    /// `(u, v, depth)` before the screen fit.
+    fn looking(az_deg: f64, el_deg: f64, target: V3, dist: f64) -> Self {
+        let (az, el) = (az_deg.to_radians(), el_deg.to_radians());
+        let to_cam = [el.cos() * az.sin(), el.cos() * az.cos(), el.sin()];
+        let eye = [
+            target[0] + dist * to_cam[0],
+            target[1] + dist * to_cam[1],
+            target[2] + dist * to_cam[2],
+        ];
+        let fwd = norm([-to_cam[0], -to_cam[1], -to_cam[2]]);
+        let right = norm(cross(fwd, [0.0, 0.0, 1.0]));
+        let up = cross(right, fwd);
+        Self {
+            eye,
+            fwd,
+            right,
+            up,
+            k: 1.0,
+            ox: 0.0,
+            oy: 0.0,
+        }
+    }
+
     #[inline]
     fn view(&self, p: V3) -> (f64, f64, f64) {
         let d = sub(p, self.eye);
@@ -186,362 +214,521 @@ impl Camera {
         (dot(d, self.right) / depth, dot(d, self.up) / depth, depth)
     }
 
-    /// Screen `(x, y, depth)`.
     #[inline]
     fn project(&self, p: V3) -> (f64, f64, f64) {
         let (u, v, d) = self.view(p);
         (self.ox + self.k * u, self.oy - self.k * v, d)
     }
+
+    /// Fits the projections of `pts` into the viewport `(x, y, w, h)`.
+    fn fit(&mut self, pts: impl Iterator<Item = V3>, vp: (f64, f64, f64, f64)) {
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for p in pts.filter(|p| p.iter().all(|c| c.is_finite())) {
+            let (u, v, _) = self.view(p);
+            u0 = u0.min(u);
+            u1 = u1.max(u);
+            v0 = v0.min(v);
+            v1 = v1.max(v);
+        }
+        if u0 > u1 {
+            return;
+        }
+        self.k = ((vp.2 - 8.0) / (u1 - u0).max(1e-12)).min((vp.3 - 8.0) / (v1 - v0).max(1e-12));
+        self.ox = vp.0 + vp.2 / 2.0 - self.k * (u0 + u1) / 2.0;
+        self.oy = vp.1 + vp.3 / 2.0 + self.k * (v0 + v1) / 2.0;
+    }
 }
 
-/// Depth buffer the size of the picture.
-struct ZBuffer {
+/// A colour buffer with its depth buffer.
+struct Canvas {
     w: usize,
     h: usize,
+    color: Vec<Rgb>,
     z: Vec<f32>,
 }
 
-impl ZBuffer {
+impl Canvas {
+    fn new(w: usize, h: usize, bg: Rgb) -> Self {
+        Self {
+            w,
+            h,
+            color: vec![bg; w * h],
+            z: vec![f32::INFINITY; w * h],
+        }
+    }
+
     #[inline]
-    fn at(&self, x: i64, y: i64) -> f32 {
-        if x < 0 || y < 0 || x as usize >= self.w || y as usize >= self.h {
+    fn depth(&self, x: f64, y: f64) -> f32 {
+        if !(x >= 0.0 && y >= 0.0) || x as usize >= self.w || y as usize >= self.h {
             f32::INFINITY
         } else {
             self.z[y as usize * self.w + x as usize]
         }
     }
-}
 
-/// Fills a Gouraud-shaded triangle with a depth test.
-fn fill_triangle(img: &mut Image, zb: &mut ZBuffer, p: [(f64, f64, f64); 3], c: [Rgb; 3]) {
-    let (x0, y0, x1, y1) = (
-        p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
-        p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
-        p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
-        p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
-    );
-    let bx0 = (x0.floor().max(0.0)) as i64;
-    let by0 = (y0.floor().max(0.0)) as i64;
-    let bx1 = (x1.ceil().min(zb.w as f64 - 1.0)) as i64;
-    let by1 = (y1.ceil().min(zb.h as f64 - 1.0)) as i64;
-    let area = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
-    if area.abs() < 1e-12 {
-        return;
-    }
-    let inv = 1.0 / area;
-    for y in by0..=by1 {
-        let fy = y as f64 + 0.5;
-        for x in bx0..=bx1 {
-            let fx = x as f64 + 0.5;
-            let w0 = ((p[1].0 - fx) * (p[2].1 - fy) - (p[2].0 - fx) * (p[1].1 - fy)) * inv;
-            let w1 = ((p[2].0 - fx) * (p[0].1 - fy) - (p[0].0 - fx) * (p[2].1 - fy)) * inv;
-            let w2 = 1.0 - w0 - w1;
-            if w0 < -1e-9 || w1 < -1e-9 || w2 < -1e-9 {
-                continue;
-            }
-            let d = (w0 * p[0].2 + w1 * p[1].2 + w2 * p[2].2) as f32;
-            let k = y as usize * zb.w + x as usize;
-            if d < zb.z[k] {
-                zb.z[k] = d;
-                let mut col = [0u8; 3];
-                for (ch, out) in col.iter_mut().enumerate() {
-                    *out = (w0 * f64::from(c[0][ch])
-                        + w1 * f64::from(c[1][ch])
-                        + w2 * f64::from(c[2][ch]))
-                    .round()
-                    .clamp(0.0, 255.0) as u8;
+    /// Fills a Gouraud-shaded triangle with a depth test.
+    fn triangle(&mut self, p: [(f64, f64, f64); 3], c: [Rgb; 3]) {
+        let (x0, y0, x1, y1) = (
+            p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
+            p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
+            p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
+            p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
+        );
+        if !(x0.is_finite() && y0.is_finite() && x1.is_finite() && y1.is_finite()) {
+            return;
+        }
+        let bx0 = x0.floor().max(0.0) as i64;
+        let by0 = y0.floor().max(0.0) as i64;
+        let bx1 = x1.ceil().min(self.w as f64 - 1.0) as i64;
+        let by1 = y1.ceil().min(self.h as f64 - 1.0) as i64;
+        let area = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
+        if area.abs() < 1e-12 {
+            return;
+        }
+        let inv = 1.0 / area;
+        for y in by0..=by1 {
+            let fy = y as f64 + 0.5;
+            for x in bx0..=bx1 {
+                let fx = x as f64 + 0.5;
+                let w0 = ((p[1].0 - fx) * (p[2].1 - fy) - (p[2].0 - fx) * (p[1].1 - fy)) * inv;
+                let w1 = ((p[2].0 - fx) * (p[0].1 - fy) - (p[0].0 - fx) * (p[2].1 - fy)) * inv;
+                let w2 = 1.0 - w0 - w1;
+                if w0 < -1e-9 || w1 < -1e-9 || w2 < -1e-9 {
+                    continue;
                 }
-                img.put(x, y, col);
+                let d = (w0 * p[0].2 + w1 * p[1].2 + w2 * p[2].2) as f32;
+                let k = y as usize * self.w + x as usize;
+                if d < self.z[k] {
+                    self.z[k] = d;
+                    let mut col = [0u8; 3];
+                    for (ch, out) in col.iter_mut().enumerate() {
+                        *out = (w0 * f64::from(c[0][ch])
+                            + w1 * f64::from(c[1][ch])
+                            + w2 * f64::from(c[2][ch]))
+                        .round()
+                        .clamp(0.0, 255.0) as u8;
+                    }
+                    self.color[k] = col;
+                }
             }
         }
     }
 }
 
-/// Draws the 3D view of `routes` over `terrain`.
-pub fn render_view3d(
-    terrain: &Terrain,
-    valleys: Option<&ValleyMap>,
-    routes: &[(&str, &Route)],
-    start: (f64, f64),
-    goal: (f64, f64),
-    style: &View3dStyle,
-) -> Result<Image, RenderError> {
-    style.validate()?;
-    super::style::check_scene(terrain, valleys, start, goal)?;
-    let theme = &style.theme;
-    let (lo, hi) = terrain.elevation_range();
-    let relief = (hi - lo).max(1.0);
-    let exag = style
-        .vertical_exaggeration
-        .unwrap_or_else(|| auto_exaggeration(terrain));
-    let (ew, eh) = terrain.extent();
-    let (cxm, cym) = (ew / 2.0, eh / 2.0);
-    let world = |x: f64, y: f64, z: f64| -> V3 { [x - cxm, y - cym, (z - lo) * exag] };
-    let base_z = -0.12 * relief * exag;
+/// The subsampled terrain lattice of the window.
+struct Mesh {
+    cols: Vec<usize>,
+    rows: Vec<usize>,
+    pos: Vec<V3>,
+    void: Vec<bool>,
+    step: usize,
+}
 
-    // Subsampled lattice: columns/rows at multiples of k, plus the last one.
-    let (gw, gh) = (terrain.width(), terrain.height());
-    let k = gw.max(gh).div_ceil(style.max_quads).max(1);
-    let lattice = |n: usize| -> Vec<usize> {
-        let mut v: Vec<usize> = (0..n).step_by(k).collect();
-        if *v.last().unwrap_or(&0) != n - 1 {
-            v.push(n - 1);
+impl Mesh {
+    fn build(
+        terrain: &Terrain,
+        cells: (usize, usize, usize, usize),
+        max_quads: usize,
+        world: &dyn Fn(f64, f64, f64) -> V3,
+    ) -> Self {
+        let (c0, r0, c1, r1) = cells;
+        let k = (c1 - c0).max(r1 - r0).div_ceil(max_quads).max(1);
+        let lattice = |a: usize, b: usize| -> Vec<usize> {
+            let mut v: Vec<usize> = (a..b).step_by(k).collect();
+            if *v.last().unwrap_or(&a) != b - 1 {
+                v.push(b - 1);
+            }
+            v
+        };
+        let cols = lattice(c0, c1);
+        let rows = lattice(r0, r1);
+        let (nc, nr) = (cols.len(), rows.len());
+        let elev = terrain.elevation();
+        let mut pos = vec![[f64::NAN; 3]; nc * nr];
+        for (j, &r) in rows.iter().enumerate() {
+            for (i, &c) in cols.iter().enumerate() {
+                let (x, y) = terrain.cell_center(c, r);
+                pos[j * nc + i] = world(x, y, f64::from(*elev.at(c, r)));
+            }
         }
-        v
-    };
-    let cols = lattice(gw);
-    let rows = lattice(gh);
-    let (nc, nr) = (cols.len(), rows.len());
-    let elev = terrain.elevation();
-    let mut pos = vec![[f64::NAN; 3]; nc * nr];
-    for (j, &r) in rows.iter().enumerate() {
-        for (i, &c) in cols.iter().enumerate() {
-            let z = f64::from(*elev.at(c, r));
-            let (x, y) = terrain.cell_center(c, r);
-            pos[j * nc + i] = world(x, y, z);
-        }
-    }
-
-    // No-fly vertices: fill their height from valid neighbours (a few diffusion passes, then the
-    // lowest elevation) so the block has no holes; they keep the no-fly colour.
-    let void: Vec<bool> = pos.iter().map(|p| !p[2].is_finite()).collect();
-    if void.iter().any(|&v| v) {
-        for _ in 0..64 {
-            let mut changed = false;
-            let snapshot: Vec<f64> = pos.iter().map(|p| p[2]).collect();
-            for j in 0..nr {
-                for i in 0..nc {
-                    let q = j * nc + i;
-                    if snapshot[q].is_finite() {
-                        continue;
-                    }
-                    let mut sum = 0.0;
-                    let mut n = 0.0;
-                    for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
-                        let (ii, jj) = (i as i64 + di, j as i64 + dj);
-                        if ii >= 0 && jj >= 0 && (ii as usize) < nc && (jj as usize) < nr {
-                            let z = snapshot[jj as usize * nc + ii as usize];
-                            if z.is_finite() {
-                                sum += z;
-                                n += 1.0;
+        let void: Vec<bool> = pos.iter().map(|p| !p[2].is_finite()).collect();
+        if void.iter().any(|&v| v) {
+            // Fill no-fly heights from valid neighbours, then the base.
+            for _ in 0..64 {
+                let snap: Vec<f64> = pos.iter().map(|p| p[2]).collect();
+                let mut changed = false;
+                for j in 0..nr {
+                    for i in 0..nc {
+                        let q = j * nc + i;
+                        if snap[q].is_finite() {
+                            continue;
+                        }
+                        let (mut s, mut n) = (0.0, 0.0);
+                        for (di, dj) in [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)] {
+                            let (ii, jj) = (i as i64 + di, j as i64 + dj);
+                            if ii >= 0 && jj >= 0 && (ii as usize) < nc && (jj as usize) < nr {
+                                let z = snap[jj as usize * nc + ii as usize];
+                                if z.is_finite() {
+                                    s += z;
+                                    n += 1.0;
+                                }
                             }
                         }
-                    }
-                    if n > 0.0 {
-                        pos[q][2] = sum / n;
-                        changed = true;
+                        if n > 0.0 {
+                            pos[q][2] = s / n;
+                            changed = true;
+                        }
                     }
                 }
+                if !changed {
+                    break;
+                }
             }
-            if !changed {
-                break;
+            for p in pos.iter_mut().filter(|p| !p[2].is_finite()) {
+                p[2] = 0.0;
             }
         }
-        for p in pos.iter_mut().filter(|p| !p[2].is_finite()) {
-            p[2] = 0.0;
+        Self {
+            cols,
+            rows,
+            pos,
+            void,
+            step: k,
         }
     }
 
-    // Camera.
-    let az = style.view_azimuth_deg.to_radians();
-    let el = style.view_elevation_deg.to_radians();
-    let to_cam = [el.cos() * az.sin(), el.cos() * az.cos(), el.sin()];
+    fn nc(&self) -> usize {
+        self.cols.len()
+    }
+    fn nr(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Rasterises the mesh (and its skirts down to `base_z`) with per-vertex `colors`.
+    fn draw(&self, cam: &Camera, canvas: &mut Canvas, colors: &[Rgb], base_z: f64, sun: V3) {
+        let (nc, nr) = (self.nc(), self.nr());
+        let proj: Vec<(f64, f64, f64)> = self.pos.iter().map(|p| cam.project(*p)).collect();
+        for j in 0..nr.saturating_sub(1) {
+            for i in 0..nc.saturating_sub(1) {
+                let a = j * nc + i;
+                let (b, c, d) = (a + 1, a + nc, a + nc + 1);
+                for t in [[a, b, c], [b, d, c]] {
+                    canvas.triangle(
+                        [proj[t[0]], proj[t[1]], proj[t[2]]],
+                        [colors[t[0]], colors[t[1]], colors[t[2]]],
+                    );
+                }
+            }
+        }
+        let skirt = [172, 150, 124];
+        let sides: [(Vec<usize>, V3); 4] = [
+            ((0..nc).collect(), [0.0, 1.0, 0.0]),
+            (((nr - 1) * nc..nr * nc).collect(), [0.0, -1.0, 0.0]),
+            ((0..nr).map(|j| j * nc).collect(), [-1.0, 0.0, 0.0]),
+            ((0..nr).map(|j| j * nc + nc - 1).collect(), [1.0, 0.0, 0.0]),
+        ];
+        for (idx, n) in sides {
+            let c = scale(skirt, 0.7 + 0.3 * dot(n, sun).max(0.0));
+            for w2 in idx.windows(2) {
+                let (p, q) = (self.pos[w2[0]], self.pos[w2[1]]);
+                let pb = cam.project([p[0], p[1], base_z]);
+                let qb = cam.project([q[0], q[1], base_z]);
+                let (pt, qt) = (proj[w2[0]], proj[w2[1]]);
+                canvas.triangle([pt, qt, pb], [c, c, c]);
+                canvas.triangle([qt, qb, pb], [c, c, c]);
+            }
+        }
+    }
+}
+
+/// Route points (x, y, z MSL) of every route, at most `n` per route.
+fn route_points(scene: &Scene<'_>, n: usize) -> Vec<(f64, f64, f64)> {
+    let mut v = Vec::new();
+    for (_, r) in scene.routes {
+        let k = r.samples.len().div_ceil(n.max(1)).max(1);
+        v.extend(r.samples.iter().step_by(k).map(|s| (s.x, s.y, s.z)));
+    }
+    v
+}
+
+/// Splits a screen polyline (x, y, depth) into runs, each `(visible, points)`, resampled every
+/// ~2 px and depth-tested against `canvas` with tolerance `tol`.
+fn visibility_runs(
+    pts: &[(f64, f64, f64)],
+    canvas: &Canvas,
+    tol: f32,
+) -> Vec<(bool, Vec<(f32, f32)>)> {
+    let mut runs: Vec<(bool, Vec<(f32, f32)>)> = Vec::new();
+    let mut push = |vis: bool, p: (f64, f64)| {
+        let q = (p.0 as f32, p.1 as f32);
+        match runs.last_mut() {
+            Some((v, line)) if *v == vis => line.push(q),
+            Some((_, line)) => {
+                let last = *line.last().expect("runs are never empty");
+                runs.push((vis, vec![last, q]));
+            }
+            None => runs.push((vis, vec![q])),
+        }
+    };
+    for w in pts.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let n = (len / 2.0).ceil().clamp(1.0, 4096.0) as usize;
+        for i in 0..n {
+            let t = i as f64 / n as f64;
+            let (x, y, d) = (
+                a.0 + t * (b.0 - a.0),
+                a.1 + t * (b.1 - a.1),
+                a.2 + t * (b.2 - a.2),
+            );
+            push(d as f32 <= canvas.depth(x, y) + tol, (x, y));
+        }
+    }
+    if let Some(&l) = pts.last() {
+        push(l.2 as f32 <= canvas.depth(l.0, l.1) + tol, (l.0, l.1));
+    }
+    runs
+}
+
+/// Chooses the camera bearing that hides the least of the routes (see the module docs).
+fn choose_azimuth(
+    scene: &Scene<'_>,
+    cells: (usize, usize, usize, usize),
+    el: f64,
+    world: &dyn Fn(f64, f64, f64) -> V3,
+    target: V3,
+    dist: f64,
+    base_z: f64,
+) -> f64 {
+    let pts = route_points(scene, 150);
+    let mesh = Mesh::build(scene.terrain, cells, 48, world);
+    let colors = vec![[0, 0, 0]; mesh.pos.len()];
+    let (dx, dy) = (scene.goal.0 - scene.start.0, scene.goal.1 - scene.start.1);
+    let bearing = dx.atan2(dy);
+    let mut best = (f64::MAX, 202.5);
+    for k in 0..12 {
+        let az = (202.5 + 30.0 * f64::from(k)).rem_euclid(360.0);
+        let mut cam = Camera::looking(az, el, target, dist);
+        cam.fit(mesh.pos.iter().copied(), (0.0, 0.0, 240.0, 160.0));
+        let mut canvas = Canvas::new(240, 160, [0, 0, 0]);
+        mesh.draw(&cam, &mut canvas, &colors, base_z, [0.0, 0.0, 1.0]);
+        let tol = (dist * 0.004) as f32;
+        let hidden = if pts.is_empty() {
+            0.0
+        } else {
+            pts.iter()
+                .filter(|p| {
+                    let (x, y, d) = cam.project(world(p.0, p.1, p.2));
+                    d as f32 > canvas.depth(x, y) + tol
+                })
+                .count() as f64
+                / pts.len() as f64
+        };
+        let across = (az.to_radians() - bearing).cos().abs();
+        let pref = (1.0 - (az - 202.5).to_radians().cos()) / 2.0;
+        let score = hidden + 0.2 * across + 0.08 * pref;
+        if score < best.0 {
+            best = (score, az);
+        }
+    }
+    best.1
+}
+
+/// Draws the 3D view of `scene`.
+pub fn view3d_figure(scene: &Scene<'_>, style: &View3dStyle) -> Result<Figure, RenderError> {
+    style.validate()?;
+    super::style::check_scene(scene)?;
+    let theme = &style.theme;
+    let terrain = scene.terrain;
+    let win = scene.window();
+    let cells = window_cells(terrain, win);
+    let (lo_ws, hi_ws) = terrain.elevation_range();
+    // Relief of the window.
+    let (mut lo, mut hi) = (f64::MAX, f64::MIN);
+    for r in cells.1..cells.3 {
+        for c in cells.0..cells.2 {
+            let z = f64::from(*terrain.elevation().at(c, r));
+            if z.is_finite() {
+                lo = lo.min(z);
+                hi = hi.max(z);
+            }
+        }
+    }
+    if lo > hi {
+        (lo, hi) = (lo_ws, hi_ws);
+    }
+    let relief = (hi - lo).max(1.0);
+    let (ew, eh) = (win.2 - win.0, win.3 - win.1);
+    let exag = style
+        .vertical_exaggeration
+        .unwrap_or_else(|| auto_exaggeration(hi - lo, ew.max(eh)));
+    let (cxm, cym) = ((win.0 + win.2) / 2.0, (win.1 + win.3) / 2.0);
+    let world = move |x: f64, y: f64, z: f64| -> V3 { [x - cxm, y - cym, (z - lo) * exag] };
+    let base_z = -0.12 * relief * exag;
     let diag = ew.hypot(eh);
     let target = [0.0, 0.0, 0.35 * relief * exag];
-    let eye = [
-        target[0] + 1.8 * diag * to_cam[0],
-        target[1] + 1.8 * diag * to_cam[1],
-        target[2] + 1.8 * diag * to_cam[2],
-    ];
-    let fwd = norm([-to_cam[0], -to_cam[1], -to_cam[2]]);
-    let right = norm(cross(fwd, [0.0, 0.0, 1.0]));
-    let up = cross(right, fwd);
-    let mut cam = Camera {
-        eye,
-        fwd,
-        right,
-        up,
-        k: 1.0,
-        ox: 0.0,
-        oy: 0.0,
+    let dist = 1.8 * diag;
+    let az = match style.view_azimuth_deg {
+        Some(a) => a,
+        None => choose_azimuth(
+            scene,
+            cells,
+            style.view_elevation_deg,
+            &world,
+            target,
+            dist,
+            base_z,
+        ),
     };
+    let mesh = Mesh::build(terrain, cells, style.max_quads, &world);
+    let mut cam = Camera::looking(az, style.view_elevation_deg, target, dist);
 
     // Layout: title, viewport on the left, colour bar and legend on the right.
-    let show_valleys = style.show_valleys && valleys.is_some();
-    let mut items = legend::route_items(routes, theme);
-    if style.drop_lines > 0 && !routes.is_empty() {
-        items.push(LegendItem::new(
-            "Height above ground",
-            Symbol::Line {
-                color: theme.muted_text,
-                width_px: 1.0,
-                dash: None,
-            },
+    let show_valleys = style.show_valleys && scene.valleys.is_some();
+    let rw = theme.route_width_px as f32;
+    let mut items = furniture::route_items(scene.routes, theme);
+    if !scene.routes.is_empty() {
+        items.push(LegendItem::line(
+            "Ground shadow",
+            Color::rgba([20, 20, 20], 0.5),
+            rw,
+            None,
         ));
-        items.push(LegendItem::new(
+        if style.drop_lines > 0 {
+            items.push(LegendItem::line(
+                "Height above ground",
+                scale(theme.muted_text, 0.8),
+                1.0,
+                None,
+            ));
+        }
+        items.push(LegendItem::line(
             "Hidden by terrain",
-            Symbol::Line {
-                color: theme.muted_text,
-                width_px: 2.0,
-                dash: Some((6.0, 4.0)),
-            },
+            Color::rgba(theme.muted_text, 0.8),
+            2.0,
+            Some((6.0, 4.0)),
         ));
     }
-    items.extend(legend::endpoint_items(theme));
+    items.extend(furniture::endpoint_items(theme));
     if show_valleys {
-        items.push(LegendItem::new("Valley cells", Symbol::Dots(theme.valley)));
+        items.push(LegendItem::patch(
+            "Valley cells",
+            Color::rgba(theme.valley, 0.5),
+            None,
+        ));
     }
-    let (leg_w, leg_h) = legend::legend_size(&items, None, theme);
-    let cb_w = legend::colorbar_width(lo, hi, 18, "Elevation", theme);
-    let panel_w = leg_w.max(cb_w) as f64;
-    let m = theme.margin_px as f64;
-    let header = legend::title_height(theme, true) as f64;
+    let (leg_w, leg_h) = furniture::legend_size(&items, None, theme);
+    let cb_w = furniture::colorbar_width(lo_ws, hi_ws, 16.0, "Elevation (m)", theme);
+    let panel_w = f64::from(leg_w.max(cb_w));
+    let m = f64::from(theme.margin_px as u32);
     let (w, h) = (style.width_px, style.height_px);
+    let title = style
+        .title
+        .clone()
+        .unwrap_or_else(|| format!("3D view of {}", terrain.name));
+    let subtitle = style.subtitle.clone().unwrap_or_else(|| {
+        format!(
+            "Seen from the {} at {:.0}° elevation; vertical exaggeration ×{:.1}; {:.1} × {:.1} km",
+            compass_name(az),
+            style.view_elevation_deg,
+            exag,
+            ew / 1000.0,
+            eh / 1000.0
+        )
+    });
+    let mut fig = Figure::new(w as u32, h as u32, theme.background);
+    let header = f64::from(furniture::title_block(
+        &mut fig,
+        &title,
+        Some(&subtitle),
+        w as f32,
+        theme,
+    ));
     let vp = (
         m,
         header,
         (w as f64 - 2.0 * m - 24.0 - panel_w).max(32.0),
         (h as f64 - header - m).max(32.0),
     );
+    let route_world: Vec<V3> = route_points(scene, 400)
+        .into_iter()
+        .map(|p| world(p.0, p.1, p.2))
+        .collect();
+    let corners = [
+        (win.0, win.1),
+        (win.2, win.1),
+        (win.0, win.3),
+        (win.2, win.3),
+    ]
+    .map(|(x, y)| [x - cxm, y - cym, base_z]);
+    cam.fit(
+        mesh.pos.iter().copied().chain(corners).chain(route_world),
+        vp,
+    );
 
-    // Fit the projection of the block (terrain, base corners, routes) into the viewport.
-    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    let mut fit = |p: V3| {
-        if p.iter().all(|c| c.is_finite()) {
-            let (u, v, _) = cam.view(p);
-            u0 = u0.min(u);
-            u1 = u1.max(u);
-            v0 = v0.min(v);
-            v1 = v1.max(v);
-        }
-    };
-    for p in &pos {
-        fit(*p);
-    }
-    for (x, y) in [(0.0, 0.0), (ew, 0.0), (0.0, eh), (ew, eh)] {
-        fit([x - cxm, y - cym, base_z]);
-    }
-    for (_, r) in routes {
-        for s in &r.samples {
-            fit(world(s.x, s.y, s.z));
-        }
-    }
-    cam.k = ((vp.2 - 8.0) / (u1 - u0).max(1e-12)).min((vp.3 - 8.0) / (v1 - v0).max(1e-12));
-    cam.ox = vp.0 + vp.2 / 2.0 - cam.k * (u0 + u1) / 2.0;
-    cam.oy = vp.1 + vp.3 / 2.0 + cam.k * (v0 + v1) / 2.0;
-
-    let mut img = Image::new(w, h, theme.background);
-    // A soft sky gradient behind the block.
-    for y in vp.1 as i64..(vp.1 + vp.3) as i64 {
+    // Terrain raster.
+    let mut canvas = Canvas::new(w, h, theme.background);
+    for y in vp.1 as usize..((vp.1 + vp.3) as usize).min(h) {
         let t = (y as f64 - vp.1) / vp.3;
         let c = mix([214, 228, 242], theme.background, t.clamp(0.0, 1.0));
-        draw::fill_rect(&mut img, vp.0 as i64, y, vp.2 as i64, 1, c, 1.0);
+        for x in vp.0 as usize..((vp.0 + vp.2) as usize).min(w) {
+            canvas.color[y * w + x] = c;
+        }
     }
-    let mut zb = ZBuffer {
-        w,
-        h,
-        z: vec![f32::INFINITY; w * h],
-    };
-
-    // Vertex colours: ramp x Lambert on the exaggerated mesh, valley tint.
-    let sun_az = theme.sun_azimuth_deg.to_radians();
-    let sun_el = theme.sun_altitude_deg.to_radians();
-    let sun = [
-        sun_el.cos() * sun_az.sin(),
-        sun_el.cos() * sun_az.cos(),
-        sun_el.sin(),
-    ];
-    let flat = sun_el.sin();
+    let (sa, se) = (
+        theme.sun_azimuth_deg.to_radians(),
+        theme.sun_altitude_deg.to_radians(),
+    );
+    let sun = [se.cos() * sa.sin(), se.cos() * sa.cos(), se.sin()];
+    let flat = se.sin();
     let lut = theme.ramp.table(1024);
-    let valley_block = |i: usize, j: usize| -> bool {
-        let Some(v) = valleys.filter(|_| show_valleys) else {
+    let (nc, nr) = (mesh.nc(), mesh.nr());
+    let (gw, gh) = (terrain.width(), terrain.height());
+    let valley_at = |i: usize, j: usize| -> bool {
+        let Some(v) = scene.valleys.filter(|_| show_valleys) else {
             return false;
         };
-        let mask = v.mask();
-        let (c, r) = (cols[i], rows[j]);
-        let half = k / 2;
-        for rr in r.saturating_sub(half)..(r + half + 1).min(gh) {
-            for cc in c.saturating_sub(half)..(c + half + 1).min(gw) {
-                if *mask.at(cc, rr) {
-                    return true;
-                }
-            }
-        }
-        false
+        let (c, r) = (mesh.cols[i], mesh.rows[j]);
+        let half = mesh.step / 2;
+        (r.saturating_sub(half)..(r + half + 1).min(gh)).any(|rr| {
+            (c.saturating_sub(half)..(c + half + 1).min(gw)).any(|cc| *v.mask().at(cc, rr))
+        })
     };
     let mut colors = vec![theme.no_fly; nc * nr];
     for j in 0..nr {
         for i in 0..nc {
-            let p = pos[j * nc + i];
-            if void[j * nc + i] {
+            let q = j * nc + i;
+            if mesh.void[q] {
                 continue;
             }
-            let at = |ii: usize, jj: usize| {
-                let q = pos[jj * nc + ii];
-                if q[2].is_finite() { q } else { p }
-            };
+            let p = mesh.pos[q];
+            let at = |ii: usize, jj: usize| mesh.pos[jj * nc + ii];
             let (il, ir) = (i.saturating_sub(1), (i + 1).min(nc - 1));
             let (jn, js) = (j.saturating_sub(1), (j + 1).min(nr - 1));
-            let dx = sub(at(ir, j), at(il, j));
-            let dy = sub(at(i, jn), at(i, js));
-            let n = norm(cross(dx, dy));
+            let n = norm(cross(sub(at(ir, j), at(il, j)), sub(at(i, jn), at(i, js))));
             let lit = dot(n, sun).max(0.0);
-            let t = ((p[2] / exag) / relief).clamp(0.0, 1.0);
+            let z = p[2] / exag + lo;
+            let t = ((z - lo_ws) / (hi_ws - lo_ws).max(1e-9)).clamp(0.0, 1.0);
             let mut c = shade(
                 lut[(t * 1023.0).round() as usize],
                 lit,
                 flat,
                 theme.relief_strength,
             );
-            if valley_block(i, j) {
-                c = mix(c, theme.valley, 0.75);
+            if valley_at(i, j) {
+                c = mix(c, theme.valley, 0.3);
             }
-            colors[j * nc + i] = c;
+            colors[q] = c;
         }
     }
-    let proj: Vec<(f64, f64, f64)> = pos.iter().map(|p| cam.project(*p)).collect();
-    for j in 0..nr - 1 {
-        for i in 0..nc - 1 {
-            let a = j * nc + i;
-            let (b, c, d) = (a + 1, a + nc, a + nc + 1);
-            for tri in [[a, b, c], [b, d, c]] {
-                if tri.iter().all(|&q| pos[q][2].is_finite()) {
-                    fill_triangle(
-                        &mut img,
-                        &mut zb,
-                        [proj[tri[0]], proj[tri[1]], proj[tri[2]]],
-                        [colors[tri[0]], colors[tri[1]], colors[tri[2]]],
-                    );
-                }
-            }
-        }
-    }
-    // Skirts around the block, lit by their outward normals.
-    let skirt = [172, 150, 124];
-    let sides: [(Vec<usize>, V3); 4] = [
-        ((0..nc).collect(), [0.0, 1.0, 0.0]), // north edge
-        (((nr - 1) * nc..nr * nc).collect(), [0.0, -1.0, 0.0]), // south
-        ((0..nr).map(|j| j * nc).collect(), [-1.0, 0.0, 0.0]), // west
-        ((0..nr).map(|j| j * nc + nc - 1).collect(), [1.0, 0.0, 0.0]), // east
-    ];
-    for (idx, n) in sides {
-        let c = scale(skirt, 0.7 + 0.3 * dot(n, sun).max(0.0));
-        for w2 in idx.windows(2) {
-            let (p, q) = (pos[w2[0]], pos[w2[1]]);
-            if !(p[2].is_finite() && q[2].is_finite()) {
-                continue;
-            }
-            let pb = cam.project([p[0], p[1], base_z]);
-            let qb = cam.project([q[0], q[1], base_z]);
-            let (pt, qt) = (proj[w2[0]], proj[w2[1]]);
-            fill_triangle(&mut img, &mut zb, [pt, qt, pb], [c, c, c]);
-            fill_triangle(&mut img, &mut zb, [qt, qb, pb], [c, c, c]);
-        }
-    }
+    mesh.draw(&cam, &mut canvas, &colors, base_z, sun);
+    let tol = (dist * 0.004) as f32;
 
-    // Routes: hidden parts faint and dashed, then ground tracks, drop lines, visible lines.
-    let tol = (1.8 * diag * 0.004) as f32;
-    for (ri, (_, route)) in routes.iter().enumerate().rev() {
+    // Vector layers over the raster: hidden parts, shadows, drop lines, visible routes.
+    let mut vectors = Figure::new(1, 1, theme.background);
+    let mut on_top = Figure::new(1, 1, theme.background);
+    let hidden_stroke = |c: Rgb| Stroke::new(Color::rgba(c, 0.6), 2.0).dashed(6.0, 4.0);
+    for (ri, (_, route)) in scene.routes.iter().enumerate().rev() {
         if route.samples.is_empty() {
             continue;
         }
@@ -559,25 +746,11 @@ pub fn render_view3d(
                 cam.project(world(s.x, s.y, z))
             })
             .collect();
-        let xy =
-            |v: &[(f64, f64, f64)]| -> Vec<(f64, f64)> { v.iter().map(|p| (p.0, p.1)).collect() };
-        let depth_at = |v: &[(f64, f64, f64)], seg: usize, t: f64| -> f32 {
-            let b = (seg + 1).min(v.len() - 1);
-            (v[seg].2 * (1.0 - t) + v[b].2 * t) as f32
-        };
-        let (air_xy, ground_xy) = (xy(&air), xy(&ground));
-        draw::polyline_where(
-            &mut img,
-            &air_xy,
-            &Stroke::solid(color, 2.0).with_alpha(0.55).dashed(6.0, 4.0),
-            |x, y, seg, t| depth_at(&air, seg, t) > zb.at(x, y) + tol,
-        );
-        draw::polyline_where(
-            &mut img,
-            &ground_xy,
-            &Stroke::solid([40, 40, 40], 1.5).with_alpha(0.45),
-            |x, y, seg, t| depth_at(&ground, seg, t) <= zb.at(x, y) + tol,
-        );
+        for (vis, line) in visibility_runs(&ground, &canvas, tol) {
+            if vis {
+                vectors.line(line, Stroke::new(Color::rgba([20, 20, 20], 0.5), rw));
+            }
+        }
         if style.drop_lines > 0 {
             let len = route.samples.last().map_or(0.0, |s| s.s);
             let spacing = (len / style.drop_lines as f64).max(1e-9);
@@ -587,39 +760,50 @@ pub fn render_view3d(
                     continue;
                 }
                 next = s.s + spacing;
-                let (a, b) = (air[i], ground[i]);
-                draw::polyline_where(
-                    &mut img,
-                    &[(a.0, a.1), (b.0, b.1)],
-                    &Stroke::solid(scale(color, 0.6), 1.0).with_alpha(0.8),
-                    |x, y, _, t| ((a.2 * (1.0 - t) + b.2 * t) as f32) <= zb.at(x, y) + tol,
-                );
+                for (vis, line) in visibility_runs(&[air[i], ground[i]], &canvas, tol) {
+                    if vis {
+                        vectors.line(line, Stroke::new(Color::rgba(scale(color, 0.6), 0.8), 1.0));
+                    }
+                }
             }
         }
-        let visible =
-            |x: i64, y: i64, seg: usize, t: f64| depth_at(&air, seg, t) <= zb.at(x, y) + tol;
-        draw::polyline_where(
-            &mut img,
-            &air_xy,
-            &Stroke::solid(theme.route_halo, theme.route_width_px + 2.0).with_alpha(0.85),
-            visible,
-        );
-        draw::polyline_where(
-            &mut img,
-            &air_xy,
-            &Stroke::solid(color, theme.route_width_px),
-            visible,
-        );
+        for (vis, line) in visibility_runs(&air, &canvas, tol) {
+            if vis {
+                on_top.line(
+                    line.clone(),
+                    Stroke::new(Color::rgba(theme.route_halo, 0.9), rw + 3.0),
+                );
+                on_top.line(line, Stroke::new(color, rw));
+            } else {
+                vectors.line(line, hidden_stroke(color));
+            }
+        }
     }
+    fig.push(Element::Raster {
+        x: 0.0,
+        y: 0.0,
+        scale: 1.0,
+        image: Arc::new(Raster {
+            width: w,
+            height: h,
+            pixels: canvas.color,
+        }),
+    });
+    // The title was drawn before the raster: move its text to the end.
+    let mut titles: Vec<Element> = fig.elements.drain(..fig.elements.len() - 1).collect();
+    fig.elements.append(&mut vectors.elements);
+    fig.elements.append(&mut on_top.elements);
+    fig.elements.append(&mut titles);
 
-    // Start and goal on the ground, with a pin up to the first/last route point.
+    // Start and goal on the ground, with a pin up to the first route's first/last point.
     for (p, shape, fill, end) in [
-        (start, MarkerShape::Circle, theme.start, false),
-        (goal, MarkerShape::Star, theme.goal, true),
+        (scene.start, MarkerShape::Circle, theme.start, false),
+        (scene.goal, MarkerShape::Star, theme.goal, true),
     ] {
         let gz = terrain.elevation_at(p.0, p.1).unwrap_or(lo);
         let (gx, gy, _) = cam.project(world(p.0, p.1, gz));
-        let top_z = routes
+        let top_z = scene
+            .routes
             .first()
             .and_then(|(_, r)| {
                 if end {
@@ -630,50 +814,87 @@ pub fn render_view3d(
             })
             .map_or(gz, |s| s.z.max(gz));
         let (tx, ty, _) = cam.project(world(p.0, p.1, top_z));
-        draw::line(
-            &mut img,
-            (gx, gy),
-            (tx, ty),
-            &Stroke::solid(theme.text, 1.5),
+        fig.line(
+            vec![(gx as f32, gy as f32), (tx as f32, ty as f32)],
+            Stroke::new(theme.text, 1.5),
         );
-        let r = if shape == MarkerShape::Star { 9.0 } else { 7.0 };
-        draw::marker(&mut img, shape, tx, ty, r, fill, theme.text);
+        let r = if shape == MarkerShape::Star { 8.5 } else { 7.0 };
+        furniture::marker(&mut fig, shape, tx as f32, ty as f32, r, fill, theme.text);
     }
-
-    // Title, colour bar, legend.
-    let title = style
-        .title
-        .clone()
-        .unwrap_or_else(|| format!("3D view of {}", terrain.name));
-    let subtitle = style.subtitle.clone().unwrap_or_else(|| {
-        format!(
-            "Seen from the {} at {:.0}° elevation, vertical exaggeration ×{:.1}",
-            compass_name(style.view_azimuth_deg),
-            style.view_elevation_deg,
-            exag
+    for (i, v) in scene.overlays.via_points.iter().enumerate() {
+        let gz = terrain.elevation_at(v.0, v.1).unwrap_or(lo);
+        let (x, y, _) = cam.project(world(v.0, v.1, gz));
+        furniture::marker(
+            &mut fig,
+            MarkerShape::Diamond,
+            x as f32,
+            y as f32,
+            6.0,
+            theme.via,
+            theme.text,
+        );
+        fig.text(
+            Text::new(
+                format!("{}", i + 1),
+                x as f32 + 8.0,
+                y as f32 - 6.0,
+                theme.tick_size as f32,
+                theme.text,
+            )
+            .bold()
+            .halo(theme.background, 2.0)
+            .anchored(Anchor::Start, VAlign::Middle),
+        );
+    }
+    for t in &scene.overlays.threats {
+        let gz = terrain.elevation_at(t.x, t.y).unwrap_or(lo);
+        let (x, y, _) = cam.project(world(t.x, t.y, gz));
+        furniture::marker(
+            &mut fig,
+            MarkerShape::Triangle,
+            x as f32,
+            y as f32,
+            6.0,
+            theme.threat,
+            theme.text,
+        );
+    }
+    fig.text(
+        Text::new(
+            format!("Vertical exaggeration ×{exag:.1}"),
+            (vp.0 + 8.0) as f32,
+            (vp.1 + vp.3 - 6.0) as f32,
+            theme.tick_size as f32,
+            theme.text,
         )
-    });
-    legend::draw_title(&mut img, &title, Some(&subtitle), theme);
-    let px = vp.0 + vp.2 + 24.0;
-    let bar_h = (vp.3 * 0.4).clamp(100.0, 280.0);
-    legend::draw_colorbar(
-        &mut img,
+        .anchored(Anchor::Start, VAlign::Bottom)
+        .halo(theme.background, 2.0),
+    );
+
+    // Colour bar and legend.
+    let px = (vp.0 + vp.2 + 24.0) as f32;
+    let bar_h = (vp.3 * 0.35).clamp(90.0, 260.0) as f32;
+    let ramp = |t: f64| theme.ramp.at(t);
+    furniture::colorbar(
+        &mut fig,
         px,
-        vp.1,
-        18,
-        bar_h as usize,
-        lo,
-        hi,
-        "Elevation",
+        vp.1 as f32,
+        16.0,
+        bar_h,
+        lo_ws,
+        hi_ws,
+        "Elevation (m)",
+        ramp,
         theme,
     );
-    let cb_h = bar_h + super::text::text_height(theme.label_scale) + 16.0;
-    if vp.1 + cb_h + 24.0 + leg_h as f64 <= h as f64 {
-        legend::draw_legend(&mut img, px, vp.1 + cb_h + 24.0, &items, None, theme);
+    let cb_h = furniture::colorbar_heading_height(theme) + bar_h;
+    let ly = if vp.1 as f32 + cb_h + 24.0 + leg_h <= h as f32 {
+        vp.1 as f32 + cb_h + 24.0
     } else {
-        legend::draw_legend(&mut img, px, vp.1, &items, None, theme);
-    }
-    Ok(img)
+        vp.1 as f32
+    };
+    furniture::legend(&mut fig, px, ly, &items, None, theme);
+    Ok(fig)
 }
 
 #[cfg(test)]
@@ -690,25 +911,36 @@ mod tests {
 
     #[test]
     fn triangles_respect_depth() {
-        let mut img = Image::new(20, 20, [0, 0, 0]);
-        let mut zb = ZBuffer {
-            w: 20,
-            h: 20,
-            z: vec![f32::INFINITY; 400],
-        };
-        let near = [(0.0, 0.0, 1.0), (20.0, 0.0, 1.0), (0.0, 20.0, 1.0)];
-        let far = [(0.0, 0.0, 2.0), (20.0, 0.0, 2.0), (0.0, 20.0, 2.0)];
-        fill_triangle(&mut img, &mut zb, near, [[255, 0, 0]; 3]);
-        fill_triangle(&mut img, &mut zb, far, [[0, 255, 0]; 3]);
-        assert_eq!(img.get(3, 3), Some([255, 0, 0]));
-        assert_eq!(img.get(18, 18), Some([0, 0, 0]));
+        let mut c = Canvas::new(20, 20, [0, 0, 0]);
+        c.triangle(
+            [(0.0, 0.0, 1.0), (20.0, 0.0, 1.0), (0.0, 20.0, 1.0)],
+            [[255, 0, 0]; 3],
+        );
+        c.triangle(
+            [(0.0, 0.0, 2.0), (20.0, 0.0, 2.0), (0.0, 20.0, 2.0)],
+            [[0, 255, 0]; 3],
+        );
+        assert_eq!(c.color[3 * 20 + 3], [255, 0, 0]);
+        assert_eq!(c.color[18 * 20 + 18], [0, 0, 0]);
     }
 
     #[test]
     fn exaggeration_follows_relief() {
-        let flat = Terrain::from_fn(50, 50, 100.0, "f", |x, _| x * 0.01).unwrap();
-        let steep = Terrain::from_fn(50, 50, 100.0, "s", |x, _| x * 0.5).unwrap();
-        assert!(auto_exaggeration(&flat) > auto_exaggeration(&steep));
-        assert!(auto_exaggeration(&steep) >= 1.0);
+        assert!(auto_exaggeration(100.0, 10_000.0) > auto_exaggeration(2000.0, 10_000.0));
+        assert!(auto_exaggeration(5000.0, 10_000.0) >= 1.0);
+        assert_eq!(auto_exaggeration(0.5, 10_000.0), 1.0);
+    }
+
+    #[test]
+    fn runs_split_where_the_depth_test_fails() {
+        let mut c = Canvas::new(40, 10, [0, 0, 0]);
+        for x in 20..40 {
+            for y in 0..10 {
+                c.z[y * 40 + x] = 1.0;
+            }
+        }
+        let runs = visibility_runs(&[(0.0, 5.0, 5.0), (39.0, 5.0, 5.0)], &c, 0.1);
+        assert_eq!(runs.len(), 2);
+        assert!(runs[0].0 && !runs[1].0);
     }
 }

@@ -1,15 +1,20 @@
-//! Pictures: the map, the 3D view and the profile come out at the expected size, are not blank,
-//! and show the routes, the legend text and the markers where they belong.
+//! Pictures: content, not just size. Every text of the SVG (parsed back, measured with the
+//! embedded font) lies inside the picture and is drawn in the PNG where the SVG puts it; the
+//! legend lists what is drawn; routes change the pixels along their path and not far from it;
+//! the 3D camera finds the side that sees the route; small golden images match with a tolerance.
 //!
-//! Set `THALWEG_RENDER_SAMPLES=/some/dir` to also keep the PNGs for a look.
+//! Set `THALWEG_RENDER_SAMPLES=/some/dir` to also keep the pictures for a look, and
+//! `THALWEG_UPDATE_GOLDEN=1` to rewrite the golden images in `tests/golden/`.
 
-use std::collections::HashSet;
+use std::path::PathBuf;
 
 use thalweg::grid::Grid;
 use thalweg::plan::{Route, RouteSample, SearchStats};
+use thalweg::render::figure::{Element, Figure};
+use thalweg::render::font::{self, FontWeight};
 use thalweg::render::{
-    Image, MapStyle, ProfileStyle, RenderError, Rgb, Theme, View3dStyle, map_frame, render_map,
-    render_profile, render_view3d,
+    Framing, Image, MapStyle, ProfileBand, ProfileStyle, Rgb, Scene, Theme, ThreatMark,
+    View3dStyle, map_figure, profile_figure, view3d_figure,
 };
 use thalweg::terrain::Terrain;
 use thalweg::valley::ValleyMap;
@@ -46,6 +51,19 @@ fn route(t: &Terrain, name: &str, pts: &[(f64, f64)], agl: f64) -> Route {
     let step = t.cell_size() / 2.0;
     let mut samples: Vec<RouteSample> = Vec::new();
     let mut s = 0.0;
+    let mut push = |x: f64, y: f64, s: f64, heading: f64| {
+        let ground = t.elevation_at(x, y).unwrap();
+        samples.push(RouteSample {
+            x,
+            y,
+            z: ground + agl,
+            heading,
+            pitch: 0.0,
+            terrain: ground,
+            agl,
+            s,
+        });
+    };
     for w in pts.windows(2) {
         let (a, b) = (w[0], w[1]);
         let len = (b.0 - a.0).hypot(b.1 - a.1);
@@ -53,34 +71,17 @@ fn route(t: &Terrain, name: &str, pts: &[(f64, f64)], agl: f64) -> Route {
         let heading = (b.0 - a.0).atan2(b.1 - a.1);
         for i in 0..n {
             let f = i as f64 / n as f64;
-            let (x, y) = (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1));
-            let ground = t.elevation_at(x, y).unwrap();
-            samples.push(RouteSample {
-                x,
-                y,
-                z: ground + agl,
+            push(
+                a.0 + f * (b.0 - a.0),
+                a.1 + f * (b.1 - a.1),
+                s + f * len,
                 heading,
-                pitch: 0.0,
-                terrain: ground,
-                agl,
-                s: s + f * len,
-            });
+            );
         }
         s += len;
     }
     let &(x, y) = pts.last().unwrap();
-    let ground = t.elevation_at(x, y).unwrap();
-    let heading = samples.last().map_or(0.0, |p| p.heading);
-    samples.push(RouteSample {
-        x,
-        y,
-        z: ground + agl,
-        heading,
-        pitch: 0.0,
-        terrain: ground,
-        agl,
-        s,
-    });
+    push(x, y, s, 0.0);
     Route {
         planner: name.to_string(),
         waypoints: pts.iter().map(|p| [p.0, p.1, 0.0]).collect(),
@@ -89,11 +90,10 @@ fn route(t: &Terrain, name: &str, pts: &[(f64, f64)], agl: f64) -> Route {
     }
 }
 
-/// Two routes: one along the valley floor, one straight over the ridges.
+/// Two routes: one along the valley floor, one over the ridges.
 fn two_routes(t: &Terrain) -> (Route, Route, (f64, f64), (f64, f64)) {
     let size = t.extent().0;
-    let x0 = 0.08 * size;
-    let x1 = 0.92 * size;
+    let (x0, x1) = (0.08 * size, 0.92 * size);
     let start = (x0, valley_y(x0, size));
     let goal = (x1, valley_y(x1, size));
     let valley: Vec<(f64, f64)> = (0..=40)
@@ -112,287 +112,548 @@ fn two_routes(t: &Terrain) -> (Route, Route, (f64, f64), (f64, f64)) {
     (a, b, start, goal)
 }
 
-fn distinct_colours(img: &Image) -> usize {
-    img.pixels().iter().copied().collect::<HashSet<Rgb>>().len()
+fn keep(fig: &Figure, name: &str) {
+    if let Some(dir) = std::env::var_os("THALWEG_RENDER_SAMPLES") {
+        let dir = PathBuf::from(dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        fig.save_png(&dir.join(format!("{name}.png"))).unwrap();
+        fig.save_svg(&dir.join(format!("{name}.svg"))).unwrap();
+    }
 }
 
-fn count(img: &Image, c: Rgb) -> usize {
-    img.pixels().iter().filter(|p| **p == c).count()
+/// A `<text>` of the SVG with its measured box.
+#[derive(Debug)]
+struct SvgText {
+    text: String,
+    bbox: (f32, f32, f32, f32),
 }
 
-/// Dark (text-like) pixels inside a box.
-fn dark_in(img: &Image, x0: usize, y0: usize, x1: usize, y1: usize) -> usize {
-    let mut n = 0;
-    for y in y0..y1.min(img.height()) {
-        for x in x0..x1.min(img.width()) {
-            let p = img.get(x, y).unwrap();
-            if p.iter().all(|&v| v < 90) {
-                n += 1;
+/// Parses the SVG back and measures every `<text>` with the embedded font.
+fn svg_texts(svg: &str) -> (f32, f32, Vec<SvgText>) {
+    use quick_xml::events::Event;
+    let mut r = quick_xml::Reader::from_str(svg);
+    let (mut w, mut h) = (0.0, 0.0);
+    let mut out = Vec::new();
+    let mut cur: Option<(f32, f32, f32, FontWeight, bool, String)> = None;
+    let finish = |c: (f32, f32, f32, FontWeight, bool, String)| {
+        let (x, y, size, weight, rotated, text) = c;
+        let m = font::metrics(size, weight);
+        let tw = font::text_width(&text, size, weight);
+        let bbox = if rotated {
+            (x - m.ascent, y - tw, x - m.descent, y)
+        } else {
+            (x, y - m.ascent, x + tw, y - m.descent)
+        };
+        SvgText { text, bbox }
+    };
+    loop {
+        match r.read_event().unwrap() {
+            Event::Start(e) if e.name().0 == "svg" || e.name().0 == "text" => {
+                let attr = |k: &str| {
+                    e.attributes().flatten().find(|a| a.key.0 == k).map(|a| {
+                        a.normalized_value(quick_xml::XmlVersion::default())
+                            .unwrap()
+                            .into_owned()
+                    })
+                };
+                let f = |k: &str| attr(k).unwrap().parse::<f32>().unwrap();
+                if e.name().0 == "svg" {
+                    (w, h) = (f("width"), f("height"));
+                } else {
+                    let weight = if attr("font-weight").as_deref() == Some("bold") {
+                        FontWeight::Bold
+                    } else {
+                        FontWeight::Regular
+                    };
+                    cur = Some((
+                        f("x"),
+                        f("y"),
+                        f("font-size"),
+                        weight,
+                        attr("transform").is_some(),
+                        String::new(),
+                    ));
+                }
+            }
+            Event::Text(t) => {
+                if let Some(c) = cur.as_mut() {
+                    c.5.push_str(&t.xml10_content());
+                }
+            }
+            Event::GeneralRef(g) => {
+                if let Some(c) = cur.as_mut() {
+                    c.5.push_str(match &*g {
+                        "lt" => "<",
+                        "gt" => ">",
+                        "amp" => "&",
+                        "quot" => "\"",
+                        "apos" => "'",
+                        other => panic!("unexpected entity {other}"),
+                    });
+                }
+            }
+            Event::End(e) if e.name().0 == "text" => {
+                if let Some(c) = cur.take() {
+                    out.push(finish(c));
+                }
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    (w, h, out)
+}
+
+/// Checks every text of `fig`: inside the picture (from the SVG), and drawn in the PNG inside
+/// its box (some pixels there differ from the picture under it). Returns the texts.
+fn check_texts(fig: &Figure) -> Vec<String> {
+    let svg = fig.to_svg();
+    let (w, h, texts) = svg_texts(&svg);
+    assert_eq!((w, h), (fig.width as f32, fig.height as f32));
+    assert_eq!(
+        texts.len(),
+        fig.texts().len(),
+        "every text element is SVG text"
+    );
+    let with = fig.to_image();
+    let mut bare = fig.clone();
+    strip_texts(&mut bare.elements);
+    let without = bare.to_image();
+    for t in &texts {
+        let (x0, y0, x1, y1) = t.bbox;
+        assert!(
+            x0 >= -0.5 && y0 >= -0.5 && x1 <= w + 0.5 && y1 <= h + 0.5,
+            "'{}' at {:?} leaves the {w} x {h} picture",
+            t.text,
+            t.bbox
+        );
+        if t.text.trim().is_empty() {
+            continue;
+        }
+        let mut changed = 0;
+        for y in y0.max(0.0) as usize..(y1.ceil() as usize).min(h as usize) {
+            for x in x0.max(0.0) as usize..(x1.ceil() as usize).min(w as usize) {
+                if diff(with.get(x, y).unwrap(), without.get(x, y).unwrap()) > 60 {
+                    changed += 1;
+                }
             }
         }
+        assert!(
+            changed >= 3,
+            "'{}' is not drawn inside its SVG box {:?}",
+            t.text,
+            t.bbox
+        );
     }
-    n
+    texts.into_iter().map(|t| t.text).collect()
 }
 
-fn keep(img: &Image, name: &str) {
-    if let Some(dir) = std::env::var_os("THALWEG_RENDER_SAMPLES") {
-        let dir = std::path::PathBuf::from(dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        img.save_png(dir.join(name)).unwrap();
+fn strip_texts(es: &mut Vec<Element>) {
+    es.retain(|e| !matches!(e, Element::Text(_)));
+    for e in es {
+        if let Element::Clip { children, .. } = e {
+            strip_texts(children);
+        }
     }
+}
+
+fn diff(a: Rgb, b: Rgb) -> u32 {
+    (0..3)
+        .map(|k| (i32::from(a[k]) - i32::from(b[k])).unsigned_abs())
+        .sum()
+}
+
+/// The map raster's placement in a map figure: (x0, y0, px_per_m).
+fn raster_frame(fig: &Figure, scene: &Scene<'_>) -> (f64, f64, f64) {
+    let win = scene.window();
+    for e in &fig.elements {
+        if let Element::Raster { x, y, image, .. } = e
+            && image.width > 100
+        {
+            return (
+                f64::from(*x),
+                f64::from(*y),
+                image.width as f64 / (win.2 - win.0),
+            );
+        }
+    }
+    panic!("no map raster");
 }
 
 #[test]
-fn map_shows_relief_routes_valleys_markers_and_legend() {
+fn map_texts_fit_legend_lists_layers_and_routes_show() {
     let t = landscape(160, 30.0);
     let v = valleys(&t);
     let (a, b, start, goal) = two_routes(&t);
-    let style = MapStyle::default();
-    let img = render_map(
+    let routes = [("hybrid-astar", &a), ("dijkstra", &b)];
+    let mut scene = Scene::new(
         &t,
-        Some(&v),
-        &[("hybrid-astar", &a), ("dijkstra", &b)],
+        &routes,
         start,
         goal,
-        &style,
-    )
-    .unwrap();
-    keep(&img, "map.png");
-    let frame = map_frame(&t, &style);
-    // Size: the map raster fits the limit and the picture adds the side panel and margins.
-    assert_eq!(frame.width_px, 900);
-    assert_eq!(frame.height_px, 900);
-    assert!(
-        img.width() > 900 + 150 && img.width() <= 1300,
-        "{}",
-        img.width()
+        "Two routes over a synthetic valley",
     );
-    assert!(
-        img.height() > 900 && img.height() <= 1050,
-        "{}",
-        img.height()
-    );
-    assert!(distinct_colours(&img) > 2000, "{}", distinct_colours(&img));
-    let theme = Theme::default();
-    // Route pixels sit at the projected route positions (the first route is drawn on top).
-    let mut hits = 0;
-    let mut checked = 0;
-    for p in a.samples.iter().step_by(10).skip(2) {
-        let (px, py) = frame.to_px(p.x, p.y);
-        checked += 1;
-        if img.get(px as usize, py as usize) == Some(theme.route_color(0)) {
-            hits += 1;
-        }
+    scene.valleys = Some(&v);
+    let fig = map_figure(&scene, &MapStyle::default()).unwrap();
+    keep(&fig, "map");
+    let texts = check_texts(&fig);
+    for want in [
+        "hybrid-astar",
+        "dijkstra",
+        "Start",
+        "Goal",
+        "Valley lines",
+        "Elevation (m)",
+        "N",
+    ] {
+        assert!(
+            texts.iter().any(|t| t == want),
+            "legend/furniture lacks '{want}': {texts:?}"
+        );
     }
     assert!(
-        hits * 10 >= checked * 8,
-        "{hits}/{checked} route samples coloured"
+        texts.iter().any(|t| t.ends_with('E'))
+            && texts.iter().any(|t| t.ends_with('N') && t.contains('°')),
+        "graticule labels: {texts:?}"
     );
-    assert!(count(&img, theme.route_color(1)) > 500);
-    // Valley points, start and goal markers.
-    let red = img
-        .pixels()
-        .iter()
-        .filter(|p| p[0] > 180 && p[1] < 70 && p[2] < 70)
-        .count();
-    assert!(red > 300, "{red} valley pixels");
-    assert!(count(&img, theme.start) > 40);
-    assert!(count(&img, theme.goal) > 40);
-    // Title and legend text.
-    assert!(dark_in(&img, 0, 0, img.width(), frame.y0 as usize) > 300);
-    let panel_x = (frame.x0 + frame.width_px as f64) as usize + 10;
-    assert!(dark_in(&img, panel_x, frame.y0 as usize, img.width(), img.height()) > 500);
-    // Outside the map and panel the page stays white.
-    assert_eq!(img.get(2, img.height() - 2), Some(theme.background));
-    // The PNG round-trips with the expected size.
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("map.png");
-    img.save_png(&path).unwrap();
-    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&path).unwrap()));
-    let r = dec.read_info().unwrap();
-    assert_eq!(
-        (r.info().width as usize, r.info().height as usize),
-        (img.width(), img.height())
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.ends_with(" km") || t.ends_with(" m")),
+        "scale bar label"
+    );
+
+    // Route pixels: along the first route, the picture differs from the same map without
+    // routes; 25 px to the side of the valley route (away from the other route) it does not.
+    let none: [(&str, &Route); 0] = [];
+    let mut bare_scene = scene.clone();
+    bare_scene.routes = &none;
+    bare_scene.framing = Framing::Route;
+    let bare_style = MapStyle::default();
+    // The window depends on the routes: frame both on the whole workspace to compare.
+    scene.framing = Framing::Workspace;
+    bare_scene.framing = Framing::Workspace;
+    let with = map_figure(&scene, &MapStyle::default()).unwrap();
+    let without = map_figure(&bare_scene, &bare_style).unwrap();
+    let (x0, y0, s) = raster_frame(&with, &scene);
+    let (img_a, img_b) = (with.to_image(), without.to_image());
+    let (mut on, mut on_n, mut off, mut off_n) = (0u32, 0u32, 0u32, 0u32);
+    let win = scene.window();
+    for p in a.samples.iter().step_by(7).skip(6).take(40) {
+        let (px, py) = (x0 + (p.x - win.0) * s, y0 + (win.3 - p.y) * s);
+        on += diff(
+            img_a.get(px as usize, py as usize).unwrap(),
+            img_b.get(px as usize, py as usize).unwrap(),
+        );
+        on_n += 1;
+        let qy = py + 25.0;
+        off += diff(
+            img_a.get(px as usize, qy as usize).unwrap(),
+            img_b.get(px as usize, qy as usize).unwrap(),
+        );
+        off_n += 1;
+    }
+    let (on, off) = (on / on_n, off / off_n);
+    assert!(
+        on > 150 && off < 20,
+        "route contrast {on}, off-route change {off}"
     );
 }
 
 #[test]
-fn map_of_a_small_terrain_is_scaled_up_and_small_routes_still_show() {
-    let t = landscape(40, 50.0);
+fn default_framing_zooms_on_a_short_route() {
+    let t = landscape(400, 90.0); // 36 km
+    let size = t.extent().0;
+    let r = route(
+        &t,
+        "short",
+        &[(0.4 * size, 0.5 * size), (0.42 * size, 0.55 * size)],
+        80.0,
+    );
+    let routes = [("short", &r)];
+    let scene = Scene::new(
+        &t,
+        &routes,
+        (0.4 * size, 0.5 * size),
+        (0.42 * size, 0.55 * size),
+        "short",
+    );
+    let win = scene.window();
+    assert!(
+        win.2 - win.0 < 0.3 * size && win.3 - win.1 < 0.3 * size,
+        "{win:?}"
+    );
+    assert!(win.0 <= 0.4 * size && win.2 >= 0.42 * size);
+    let mut whole = scene.clone();
+    whole.framing = Framing::Workspace;
+    assert_eq!(whole.window(), (0.0, 0.0, size, size));
+    // The route spans a good part of the map.
+    let fig = map_figure(&scene, &MapStyle::default()).unwrap();
+    let (_, _, s) = raster_frame(&fig, &scene);
+    let len_px = r.samples.last().unwrap().s * s;
+    assert!(len_px > 250.0, "{len_px}");
+}
+
+#[test]
+fn overlays_are_drawn_and_listed() {
+    let t = landscape(120, 30.0);
     let (a, _, start, goal) = two_routes(&t);
-    let style = MapStyle {
-        max_map_width_px: 600,
-        max_map_height_px: 400,
-        ..MapStyle::default()
-    };
-    let img = render_map(&t, None, &[("only", &a)], start, goal, &style).unwrap();
-    let frame = map_frame(&t, &style);
-    assert_eq!((frame.width_px, frame.height_px), (400, 400));
-    assert!((frame.px_per_cell - 10.0).abs() < 1e-9);
-    let (px, py) = frame.to_px(a.samples[20].x, a.samples[20].y);
-    assert_eq!(
-        img.get(px as usize, py as usize),
-        Some(Theme::default().route_color(0))
-    );
-}
-
-#[test]
-fn view3d_has_the_requested_size_terrain_routes_and_legend() {
-    let t = landscape(160, 30.0);
-    let v = valleys(&t);
-    let (a, b, start, goal) = two_routes(&t);
-    let style = View3dStyle::default();
-    let img = render_view3d(
-        &t,
-        Some(&v),
-        &[("hybrid-astar", &a), ("dijkstra", &b)],
-        start,
-        goal,
-        &style,
-    )
-    .unwrap();
-    keep(&img, "view3d.png");
-    assert_eq!((img.width(), img.height()), (1200, 800));
-    assert!(distinct_colours(&img) > 2000, "{}", distinct_colours(&img));
-    let theme = Theme::default();
-    assert!(count(&img, theme.route_color(0)) > 300);
-    assert!(count(&img, theme.route_color(1)) > 200);
-    assert!(count(&img, theme.goal) > 20);
-    // Title and legend text.
-    assert!(dark_in(&img, 0, 0, 1200, 70) > 300);
-    assert!(dark_in(&img, 900, 70, 1200, 800) > 400);
-    // Terrain occupies the viewport centre; the top-left sky is not terrain.
-    let c = img.get(450, 450).unwrap();
-    assert_ne!(c, theme.background);
-}
-
-#[test]
-fn view3d_hides_a_route_behind_a_ridge() {
-    // A high wall across the middle, a route at low altitude behind it as seen from the south.
-    let t = Terrain::from_fn(100, 100, 30.0, "wall", |_, y| {
-        if (1200.0..1500.0).contains(&y) {
-            900.0
-        } else {
-            100.0
-        }
-    })
-    .unwrap();
-    let behind = route(&t, "behind", &[(600.0, 2400.0), (2400.0, 2400.0)], 20.0);
-    let style = View3dStyle {
-        view_azimuth_deg: 180.0,
-        view_elevation_deg: 10.0,
-        vertical_exaggeration: Some(1.0),
-        drop_lines: 0,
-        ..View3dStyle::default()
-    };
-    let seen = render_view3d(
-        &t,
-        None,
-        &[("behind", &behind)],
-        (600.0, 2400.0),
-        (2400.0, 2400.0),
-        &style,
-    )
-    .unwrap();
-    let open_style = View3dStyle {
-        view_elevation_deg: 60.0,
-        ..style.clone()
-    };
-    let open = render_view3d(
-        &t,
-        None,
-        &[("behind", &behind)],
-        (600.0, 2400.0),
-        (2400.0, 2400.0),
-        &open_style,
-    )
-    .unwrap();
-    let blue = Theme::default().route_color(0);
+    let routes = [("hybrid-astar", &a)];
+    let size = t.extent().0;
+    let mut scene = Scene::new(&t, &routes, start, goal, "Overlays");
+    scene.overlays.via_points = vec![(0.5 * size, valley_y(0.5 * size, size))];
+    scene.overlays.no_fly_zones = vec![vec![
+        (0.3 * size, 0.1 * size),
+        (0.4 * size, 0.1 * size),
+        (0.35 * size, 0.2 * size),
+    ]];
+    scene.overlays.threats = vec![ThreatMark {
+        x: 0.7 * size,
+        y: 0.3 * size,
+        radius_m: Some(400.0),
+        label: "SAM-1".into(),
+    }];
+    scene.overlays.profile_bands = vec![ProfileBand {
+        label: "Exposed to threats".into(),
+        color: [200, 20, 60],
+        route: None,
+        spans: vec![(500.0, 1200.0)],
+    }];
+    let fig = map_figure(&scene, &MapStyle::default()).unwrap();
+    keep(&fig, "map_overlays");
+    let texts = check_texts(&fig);
+    for want in ["Via-point", "No-fly zone", "Threat", "SAM-1", "1"] {
+        assert!(texts.iter().any(|t| t == want), "lacks '{want}': {texts:?}");
+    }
+    let sets = thalweg::render::figures(&scene).unwrap();
+    let profile = &sets.iter().find(|(n, _)| *n == "profile").unwrap().1;
     assert!(
-        count(&open, blue) > 5 * count(&seen, blue).max(1),
-        "{} vs {}",
-        count(&open, blue),
-        count(&seen, blue)
+        check_texts(profile)
+            .iter()
+            .any(|t| t == "Exposed to threats")
     );
 }
 
 #[test]
-fn profile_stacks_one_panel_per_route_with_axes_and_legend() {
+fn profile_titles_fit_and_the_legend_explains_the_bands() {
     let t = landscape(160, 30.0);
     let (a, b, _, _) = two_routes(&t);
     let style = ProfileStyle {
-        elevation_range: Some(t.elevation_range()),
+        title: Some(
+            "San Gabriel Mountains — Big Tujunga Canyon, SRTM 1″ resampled to 30 m, UTM zone 11N — hybrid-astar and dijkstra — elevation profile".into(),
+        ),
+        width_px: 900,
+        safety_margin_m: 50.0,
         ..ProfileStyle::default()
     };
-    let one = render_profile(&[("hybrid-astar", &a)], &style).unwrap();
-    let img = render_profile(&[("hybrid-astar", &a), ("dijkstra", &b)], &style).unwrap();
-    keep(&img, "profile.png");
-    assert_eq!(img.width(), 1200);
-    assert_eq!(one.width(), 1200);
-    assert!(img.height() > one.height() + style.panel_height_px);
-    assert!(distinct_colours(&img) > 500, "{}", distinct_colours(&img));
-    let theme = Theme::default();
-    assert!(count(&img, theme.route_color(0)) > 500);
-    assert!(count(&img, theme.route_color(1)) > 500);
-    // Clearance band: orange-tinted pixels.
-    let band = img
-        .pixels()
-        .iter()
-        .filter(|p| p[0] > 200 && p[1] > 100 && p[1] < 200 && p[2] < 140)
-        .count();
-    assert!(band > 1000, "{band}");
-    // Legend text on the right, tick labels on the left.
-    assert!(dark_in(&img, 950, 60, 1200, 300) > 300);
-    assert!(dark_in(&img, 0, 60, 100, img.height()) > 100);
+    let fig = profile_figure(&[("hybrid-astar", &a), ("dijkstra", &b)], &style).unwrap();
+    keep(&fig, "profile");
+    let texts = check_texts(&fig);
+    for want in [
+        "Terrain",
+        "Clearance band (50 m)",
+        "Min. safe altitude",
+        "Distance along route (km)",
+        "Altitude MSL (m)",
+    ] {
+        assert!(texts.iter().any(|t| t == want), "lacks '{want}': {texts:?}");
+    }
+    // The title is all there (wrapped), none of it cut.
+    let joined = texts.join(" ");
+    assert!(joined.contains("elevation profile") && joined.contains("San Gabriel"));
+    assert!(texts.iter().any(|t| t.starts_with("hybrid-astar: ")));
+}
+
+#[test]
+fn view3d_shows_routes_states_exaggeration_and_sees_past_the_ridge() {
+    let t = landscape(160, 30.0);
+    let v = valleys(&t);
+    let (a, b, start, goal) = two_routes(&t);
+    let routes = [("hybrid-astar", &a), ("dijkstra", &b)];
+    let mut scene = Scene::new(&t, &routes, start, goal, "3D");
+    scene.valleys = Some(&v);
+    let fig = view3d_figure(&scene, &View3dStyle::default()).unwrap();
+    keep(&fig, "view3d");
+    let texts = check_texts(&fig);
+    assert!(
+        texts
+            .iter()
+            .any(|t| t.starts_with("Vertical exaggeration ×"))
+    );
+    for want in [
+        "hybrid-astar",
+        "dijkstra",
+        "Ground shadow",
+        "Hidden by terrain",
+        "Start",
+        "Goal",
+    ] {
+        assert!(texts.iter().any(|t| t == want), "lacks '{want}'");
+    }
+    // Hidden (dashed) length with the chosen camera is at most that of a low camera from the
+    // north, where the ridge hides the valley route.
+    let dashed = |f: &Figure| -> f32 {
+        f.elements
+            .iter()
+            .filter_map(|e| match e {
+                Element::Path {
+                    points,
+                    stroke: Some(s),
+                    ..
+                } if s.dash.is_some() => Some(
+                    points
+                        .windows(2)
+                        .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+                        .sum::<f32>(),
+                ),
+                _ => None,
+            })
+            .sum()
+    };
+    let low_north = View3dStyle {
+        view_azimuth_deg: Some(0.0),
+        view_elevation_deg: 12.0,
+        ..View3dStyle::default()
+    };
+    let auto_low = View3dStyle {
+        view_elevation_deg: 12.0,
+        ..View3dStyle::default()
+    };
+    let f_north = view3d_figure(&scene, &low_north).unwrap();
+    let f_auto = view3d_figure(&scene, &auto_low).unwrap();
+    assert!(
+        dashed(&f_auto) <= dashed(&f_north),
+        "auto {} vs north {}",
+        dashed(&f_auto),
+        dashed(&f_north)
+    );
+    // Route pixels in the route colour exist.
+    let c = Theme::default().route_color(0);
+    let img = fig.to_image();
+    let n = img.pixels().iter().filter(|p| diff(**p, c) < 30).count();
+    assert!(n > 300, "{n}");
 }
 
 #[test]
 fn bad_input_is_a_typed_error() {
     let t = landscape(40, 30.0);
+    let (a, _, start, goal) = two_routes(&t);
+    let routes = [("a", &a)];
+    let scene = Scene::new(&t, &routes, (f64::NAN, 0.0), goal, "x");
+    assert!(map_figure(&scene, &MapStyle::default()).is_err());
+    assert!(view3d_figure(&scene, &View3dStyle::default()).is_err());
     let other = landscape(30, 30.0);
-    let (a, _, s, g) = two_routes(&t);
-    let err = render_map(&t, Some(&valleys(&other)), &[], s, g, &MapStyle::default());
-    assert!(matches!(err, Err(RenderError::InvalidParameter(_))));
-    let bad = MapStyle {
-        max_map_width_px: 0,
+    let v = valleys(&other);
+    let mut s2 = Scene::new(&t, &routes, start, goal, "x");
+    s2.valleys = Some(&v);
+    assert!(map_figure(&s2, &MapStyle::default()).is_err());
+    let s3 = Scene::new(&t, &routes, start, goal, "x");
+    let st = MapStyle {
+        max_map_width_px: 10,
         ..MapStyle::default()
     };
-    assert!(render_map(&t, None, &[], s, g, &bad).is_err());
-    let bad3 = View3dStyle {
-        vertical_exaggeration: Some(-1.0),
+    assert!(map_figure(&s3, &st).is_err());
+    let v3 = View3dStyle {
+        view_azimuth_deg: Some(f64::INFINITY),
         ..View3dStyle::default()
     };
-    assert!(render_view3d(&t, None, &[("a", &a)], s, g, &bad3).is_err());
-    let nan = render_view3d(&t, None, &[], (f64::NAN, 0.0), g, &View3dStyle::default());
-    assert!(matches!(nan, Err(RenderError::InvalidParameter(_))));
-    let bad_p = ProfileStyle {
-        safety_margin_m: f64::NAN,
+    assert!(view3d_figure(&s3, &v3).is_err());
+    let p = ProfileStyle {
+        safety_margin_m: -1.0,
         ..ProfileStyle::default()
     };
-    assert!(render_profile(&[("a", &a)], &bad_p).is_err());
+    assert!(profile_figure(&routes, &p).is_err());
+}
+
+/// Compares `img` with `tests/golden/<name>.png`: at most 1 % of pixels may differ by more
+/// than 48 (sum over channels) and the mean difference must stay under 3.
+fn golden(img: &Image, name: &str) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/golden")
+        .join(format!("{name}.png"));
+    if std::env::var("THALWEG_UPDATE_GOLDEN").is_ok_and(|v| v == "1") {
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        img.save_png(&path).unwrap();
+        return;
+    }
+    let dec = png::Decoder::new(std::io::BufReader::new(
+        std::fs::File::open(&path).unwrap_or_else(|e| {
+            panic!(
+                "{}: {e} (THALWEG_UPDATE_GOLDEN=1 writes it)",
+                path.display()
+            )
+        }),
+    ));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(
+        (info.width as usize, info.height as usize),
+        (img.width(), img.height()),
+        "{name}: size"
+    );
+    let (mut big, mut total) = (0usize, 0u64);
+    for (i, p) in img.pixels().iter().enumerate() {
+        let g = [buf[3 * i], buf[3 * i + 1], buf[3 * i + 2]];
+        let d = diff(*p, g);
+        total += u64::from(d);
+        if d > 48 {
+            big += 1;
+        }
+    }
+    let n = img.pixels().len();
+    let mean = total as f64 / n as f64;
+    assert!(
+        big * 100 <= n && mean < 3.0,
+        "{name}: {big} of {n} pixels differ, mean {mean:.2}"
+    );
 }
 
 #[test]
-fn full_tile_sized_terrain_renders_with_bounded_work() {
-    // A 1201 x 1201 tile at 90 m: the map resamples to 900 px and the 3D view subsamples to
-    // ~300 quads per side, so each picture touches about a million pixels.
-    let t = landscape(1201, 90.0);
+fn small_pictures_match_their_goldens() {
+    let t = landscape(48, 50.0);
+    let v = valleys(&t);
     let (a, b, start, goal) = two_routes(&t);
     let routes = [("hybrid-astar", &a), ("dijkstra", &b)];
-    let map = render_map(&t, None, &routes, start, goal, &MapStyle::default()).unwrap();
-    assert_eq!(map_frame(&t, &MapStyle::default()).width_px, 900);
-    assert!(map.width() <= 1300);
-    let v3 = render_view3d(&t, None, &routes, start, goal, &View3dStyle::default()).unwrap();
-    assert_eq!((v3.width(), v3.height()), (1200, 800));
-    keep(&v3, "view3d_tile.png");
-    let pr = render_profile(&routes, &ProfileStyle::default()).unwrap();
-    assert_eq!(pr.width(), 1200);
+    let mut scene = Scene::new(&t, &routes, start, goal, "Golden");
+    scene.valleys = Some(&v);
+    let theme = Theme::default();
+    let map = map_figure(
+        &scene,
+        &MapStyle {
+            theme: theme.clone(),
+            max_map_width_px: 240,
+            max_map_height_px: 240,
+            ..MapStyle::default()
+        },
+    )
+    .unwrap();
+    golden(&map.to_image(), "map");
+    let v3 = view3d_figure(
+        &scene,
+        &View3dStyle {
+            width_px: 480,
+            height_px: 320,
+            max_quads: 48,
+            ..View3dStyle::default()
+        },
+    )
+    .unwrap();
+    golden(&v3.to_image(), "view3d");
+    let pr = profile_figure(
+        &routes,
+        &ProfileStyle {
+            width_px: 480,
+            panel_height_px: 100,
+            ..ProfileStyle::default()
+        },
+    )
+    .unwrap();
+    golden(&pr.to_image(), "profile");
 }
 
 #[test]
-fn real_tile_pictures_are_not_blank() {
-    // The Andes SRTM3 tile (1201 x 1201, geographic). For pictures only, its grid is wrapped as a
-    // metric workspace of ~90 m cells (close to the real 92 m x 78 m spacing at 33°S).
+fn real_tile_pictures_show_the_route() {
     let Some(path) = crate::it::common::dem("S33W070.hgt") else {
         return;
     };
@@ -408,24 +669,20 @@ fn real_tile_pictures_are_not_blank() {
     .unwrap();
     let (w, h) = t.extent();
     let pts = [
-        (0.15 * w, 0.3 * h),
-        (0.45 * w, 0.55 * h),
-        (0.85 * w, 0.7 * h),
+        (0.35 * w, 0.4 * h),
+        (0.42 * w, 0.45 * h),
+        (0.5 * w, 0.43 * h),
     ];
     let r = route(&t, "straight", &pts, 150.0);
     let routes = [("straight", &r)];
-    let map = render_map(&t, None, &routes, pts[0], pts[2], &MapStyle::default()).unwrap();
-    keep(&map, "real_map.png");
-    assert!(distinct_colours(&map) > 5000);
-    let v3 = render_view3d(&t, None, &routes, pts[0], pts[2], &View3dStyle::default()).unwrap();
-    keep(&v3, "real_view3d.png");
-    assert!(distinct_colours(&v3) > 5000);
-    assert!(count(&v3, Theme::default().route_color(0)) > 200);
-    let pstyle = ProfileStyle {
-        elevation_range: Some(t.elevation_range()),
-        ..ProfileStyle::default()
-    };
-    let pr = render_profile(&routes, &pstyle).unwrap();
-    keep(&pr, "real_profile.png");
-    assert!(count(&pr, Theme::default().route_color(0)) > 500);
+    let scene = Scene::new(&t, &routes, pts[0], pts[2], "Andes S33W070 — straight");
+    for (name, fig) in thalweg::render::figures(&scene).unwrap() {
+        keep(&fig, &format!("real_{name}"));
+        let texts = check_texts(&fig);
+        assert!(texts.iter().any(|t| t == "straight"), "{name}");
+        let img = fig.to_image();
+        let c = Theme::default().route_color(0);
+        let n = img.pixels().iter().filter(|p| diff(**p, c) < 30).count();
+        assert!(n > 300, "{name}: {n} route pixels");
+    }
 }
