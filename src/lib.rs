@@ -65,6 +65,7 @@
 pub mod dem;
 pub mod experiment;
 pub mod export;
+pub mod fuzzing;
 pub mod grid;
 pub mod metrics;
 pub mod plan;

@@ -157,6 +157,16 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
             100.0 * s.nodata_cells as f64 / total.max(1.0)
         ),
     );
+    if s.implausible_cells > 0 {
+        line(
+            "implausible",
+            format!(
+                "{} cells outside -500..9000 m or non-finite, taken as nodata (an undeclared \
+                 nodata value?)",
+                s.implausible_cells
+            ),
+        );
+    }
     print!("{out}");
     Ok(ExitCode::SUCCESS)
 }

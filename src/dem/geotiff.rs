@@ -299,7 +299,24 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
                 o.saturating_add(c)
             )));
         }
-        stored = stored.saturating_add(c);
+    }
+    // Bytes the chunks can hold: the union of their ranges, so chunks sharing (or overlapping)
+    // one range of the file count it once (1,600 tile offsets pointing at one tile must not
+    // pass for 1,600 tiles of data).
+    let mut ranges: Vec<(u64, u64)> = offsets
+        .iter()
+        .zip(&counts)
+        .filter(|&(_, &c)| c > 0)
+        .map(|(&o, &c)| (o, o + c))
+        .collect();
+    ranges.sort_unstable();
+    let mut end = 0u64;
+    for (a, b) in ranges {
+        let a = a.max(end);
+        if b > a {
+            stored += b - a;
+            end = b;
+        }
     }
     let bands_read = if planar { 1 } else { u64::from(samples) };
     let needed = cells * bands_read * u64::from(bits / 8);

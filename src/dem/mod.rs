@@ -186,7 +186,7 @@ pub mod asc;
 pub mod geotiff;
 pub mod hgt;
 pub mod npz;
-mod read;
+pub(crate) mod read;
 mod summary;
 pub mod write;
 

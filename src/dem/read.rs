@@ -5,6 +5,9 @@ use std::path::Path;
 use super::{CrsSource, Dem, DemError, DemFormat, OpenOptions};
 use crate::grid::Crs;
 
+/// The largest DEM file read, in bytes (8 GiB: an ASCII grid of [`super::MAX_CELLS`] cells).
+pub(crate) const MAX_FILE_BYTES: u64 = 8 << 30;
+
 /// Detects the format from the first bytes, then from the extension.
 pub(crate) fn detect(path: &Path, head: &[u8]) -> Option<DemFormat> {
     if head.len() >= 4
@@ -63,6 +66,33 @@ pub(crate) enum FileCrs {
 pub(crate) type ReadResult = Result<(Dem, FileCrs), DemError>;
 
 pub(crate) fn open_with(path: &Path, options: &OpenOptions) -> Result<(Dem, CrsSource), DemError> {
+    // Regular files only, of known size: a FIFO would block, `/dev/zero` never ends, a folder
+    // cannot be read; each gets a clear error before anything is read.
+    let meta = std::fs::metadata(path).map_err(|source| DemError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if !meta.is_file() {
+        let what = if meta.is_dir() {
+            "a directory"
+        } else {
+            "not a regular file (a device, FIFO or socket)"
+        };
+        return Err(DemError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!("is {what}; a DEM must be a regular file"),
+        });
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(DemError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!(
+                "is {} bytes, beyond the reader's limit of {MAX_FILE_BYTES} bytes; crop it first \
+                 (e.g. gdal_translate -projwin)",
+                meta.len()
+            ),
+        });
+    }
     let bytes = std::fs::read(path).map_err(|source| DemError::Io {
         path: path.to_path_buf(),
         source,
@@ -111,10 +141,75 @@ pub(crate) fn open_with(path: &Path, options: &OpenOptions) -> Result<(Dem, CrsS
             FileCrs::Unresolved(e) => return Err(e),
         }
     };
+    check_georeference(&dem).map_err(|reason| DemError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    })?;
     if !dem.elevation.data().iter().any(|v| !v.is_nan()) {
         return Err(DemError::AllNodata {
             path: path.to_path_buf(),
         });
     }
+    if !dem
+        .elevation
+        .data()
+        .iter()
+        .any(|&v| crate::terrain::nodata::is_plausible(v))
+    {
+        return Err(DemError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!(
+                "no plausible elevation: all {} cells with a value lie outside -500..9000 m or \
+                 are non-finite (an undeclared nodata value, or a wrong vertical unit?)",
+                crate::terrain::nodata::count_implausible(dem.elevation.data())
+            ),
+        });
+    }
     Ok((dem, source))
+}
+
+/// Rejects georeferences no real raster has: non-finite or singular (zero-size cells)
+/// transforms, and geographic rasters reaching beyond the poles or far beyond ±180°.
+pub(crate) fn check_georeference(dem: &Dem) -> Result<(), String> {
+    let t = &dem.transform;
+    if t.0.iter().any(|v| !v.is_finite()) {
+        return Err(format!(
+            "impossible georeference: the geotransform {:?} has a non-finite term",
+            t.0
+        ));
+    }
+    let det = t.0[1] * t.0[5] - t.0[2] * t.0[4];
+    if det == 0.0 || !det.is_finite() {
+        return Err(format!(
+            "impossible georeference: zero-size (or degenerate) cells, geotransform {:?}",
+            t.0
+        ));
+    }
+    let (w, h) = (dem.elevation.width(), dem.elevation.height());
+    let b = t.bounds(w, h);
+    if ![b.0, b.1, b.2, b.3].iter().all(|v| v.is_finite()) {
+        return Err("impossible georeference: the raster's bounds are not finite".into());
+    }
+    if dem.crs.as_ref().is_some_and(|c| c.is_geographic()) {
+        // Half a cell of slack for pixel-is-point grids whose samples sit on the poles.
+        let slack_y = t.0[5].abs().max(t.0[4].abs()) + 1e-9;
+        if b.1 < -90.0 - slack_y || b.3 > 90.0 + slack_y {
+            return Err(format!(
+                "impossible georeference: latitudes {:.6} .. {:.6} reach beyond the poles",
+                b.1, b.3
+            ));
+        }
+        if b.0 < -540.0 || b.2 > 540.0 {
+            return Err(format!(
+                "impossible georeference: longitudes {:.6} .. {:.6} are beyond ±540°",
+                b.0, b.2
+            ));
+        }
+    } else if b.0.abs().max(b.1.abs()).max(b.2.abs()).max(b.3.abs()) > 1e9 {
+        return Err(format!(
+            "impossible georeference: coordinates up to {:.3e} CRS units (beyond 1e9)",
+            b.0.abs().max(b.1.abs()).max(b.2.abs()).max(b.3.abs())
+        ));
+    }
+    Ok(())
 }

@@ -13,6 +13,7 @@ use serde::Serialize;
 
 use super::{Dem, DemError};
 use crate::grid::Crs;
+use crate::terrain::nodata::is_plausible;
 
 /// Bounds `(min_x, min_y, max_x, max_y)`.
 pub type Bounds = (f64, f64, f64, f64);
@@ -34,8 +35,11 @@ pub struct Summary {
     pub cell_size_m: Option<(f64, f64)>,
     /// Cells holding an elevation.
     pub valid_cells: u64,
-    /// Nodata (`NaN`) cells.
+    /// Nodata cells: declared nodata (`NaN`) plus implausible values.
     pub nodata_cells: u64,
+    /// Cells holding an implausible elevation (non-finite or outside −500..9000 m, e.g. an
+    /// undeclared `-3.4e38` fill value): counted as nodata, left out of the statistics.
+    pub implausible_cells: u64,
     /// Lowest elevation (m), `None` if every cell is nodata.
     pub min_m: Option<f64>,
     /// Highest elevation (m).
@@ -134,10 +138,12 @@ impl Dem {
 
     /// The full summary (one pass over the cells).
     pub fn summary(&self) -> Result<Summary, DemError> {
-        let (mut min, mut max, mut sum, mut valid) =
-            (f32::INFINITY, f32::NEG_INFINITY, 0.0f64, 0u64);
+        let (mut min, mut max, mut sum, mut valid, mut implausible) =
+            (f32::INFINITY, f32::NEG_INFINITY, 0.0f64, 0u64, 0u64);
         for &v in self.elevation.data() {
-            if !v.is_nan() {
+            if !v.is_nan() && !is_plausible(v) {
+                implausible += 1;
+            } else if !v.is_nan() {
                 min = min.min(v);
                 max = max.max(v);
                 sum += f64::from(v);
@@ -154,6 +160,7 @@ impl Dem {
             cell_size_m: self.cell_size_m()?,
             valid_cells: valid,
             nodata_cells: self.elevation.len() as u64 - valid,
+            implausible_cells: implausible,
             min_m: some(f64::from(min)),
             max_m: some(f64::from(max)),
             mean_m: some(sum / valid.max(1) as f64),
@@ -169,7 +176,8 @@ mod tests {
 
     fn dem(crs: Option<Crs>, t: GeoTransform) -> Dem {
         Dem {
-            elevation: Grid::from_vec(2, 2, vec![1.0, f32::NAN, 3.0, 8.0]).unwrap(),
+            elevation: Grid::from_vec(3, 2, vec![1.0, f32::NAN, 3.0, 8.0, -3.4e38, f32::INFINITY])
+                .unwrap(),
             transform: t,
             crs,
             nodata: None,
@@ -187,7 +195,10 @@ mod tests {
             GeoTransform::north_up(10.0, 1.0, 1.0 / 1200.0, 1.0 / 1200.0),
         );
         let s = d.summary().unwrap();
-        assert_eq!((s.valid_cells, s.nodata_cells), (3, 1));
+        assert_eq!(
+            (s.valid_cells, s.nodata_cells, s.implausible_cells),
+            (3, 3, 2)
+        );
         assert_eq!(
             (s.min_m, s.max_m, s.mean_m),
             (Some(1.0), Some(8.0), Some(4.0))

@@ -38,7 +38,7 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::nodata::{fill_small_voids, small_region_bbox};
+use super::nodata::{count_implausible, fill_small_voids, mask_implausible, small_region_bbox};
 use super::utm::{Utm, radii_of_curvature};
 use super::{NodataReport, Terrain, TerrainError};
 use crate::dem::{Dem, MAX_CELLS};
@@ -500,8 +500,23 @@ impl Terrain {
         // 3. Nodata on the native window.
         progress.start("nodata", 0);
         let max_fill = params.nodata.max_fill_cells;
-        let (work, forced) = grow_window_for_voids(&dem.elevation, need, max_fill);
-        let mut grid = copy_window(&dem.elevation, work);
+        // Implausible values (undeclared nodata such as -3.4e38, ±inf) become nodata first, on
+        // a copy, so the void policy measures them like declared ones.
+        let implausible = count_implausible(dem.elevation.data());
+        let masked;
+        let src_elev = if implausible > 0 {
+            let mut g = dem.elevation.clone();
+            mask_implausible(g.data_mut());
+            if g.data().iter().all(|v| v.is_nan()) {
+                return Err(TerrainError::NoPlausibleElevation(implausible));
+            }
+            masked = g;
+            &masked
+        } else {
+            &dem.elevation
+        };
+        let (work, forced) = grow_window_for_voids(src_elev, need, max_fill);
+        let mut grid = copy_window(src_elev, work);
         let forced_local: Vec<usize> = forced
             .iter()
             .map(|&i| {
@@ -564,7 +579,14 @@ impl Terrain {
             filled_cells: stats.filled_cells,
             no_fly_cells: no_fly,
             outside_cells: outside,
+            implausible_cells: implausible,
         };
+        if implausible > 0 {
+            progress.note(&format!(
+                "nodata: {implausible} source cells hold implausible elevations (outside \
+                 -500..9000 m or non-finite) and are taken as nodata"
+            ));
+        }
         if stats.nodata_cells > 0 {
             progress.note(&format!(
                 "nodata: {} source cells in {} voids, {} filled, {} workspace cells no-fly",

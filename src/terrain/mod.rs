@@ -45,6 +45,9 @@ pub struct NodataReport {
     /// Workspace cells whose source position lies outside the DEM (part of `no_fly_cells`;
     /// e.g. the thin wedges where a lon/lat tile does not fill its UTM bounding box).
     pub outside_cells: usize,
+    /// Source cells holding an implausible elevation (non-finite, or outside −500..9000 m, e.g.
+    /// an undeclared `-3.4e38` fill value), taken as nodata (part of `source_nodata_cells`).
+    pub implausible_cells: usize,
 }
 
 /// The metric terrain workspace. Elevation `NaN` marks no-fly cells.
@@ -81,6 +84,12 @@ pub enum TerrainError {
     /// Every cell of the workspace is nodata.
     #[error("the workspace has no valid elevation (all nodata)")]
     AllNodata,
+    /// Every cell is nodata once implausible elevations are removed.
+    #[error(
+        "no plausible elevation remains: {0} cells hold values outside -500..9000 m (or non-finite), \
+         taken as undeclared nodata; is the nodata value or the vertical unit wrong?"
+    )]
+    NoPlausibleElevation(usize),
     /// The caller's [`crate::progress::Progress`] asked to stop.
     #[error("cancelled")]
     Cancelled,
@@ -89,7 +98,7 @@ pub enum TerrainError {
 impl Terrain {
     /// Wraps a metric grid. `origin_e`, `origin_n` are the CRS coordinates of the SW outer corner.
     pub fn from_grid(
-        elevation: Grid<f32>,
+        mut elevation: Grid<f32>,
         cell_size: f64,
         origin_e: f64,
         origin_n: f64,
@@ -111,6 +120,7 @@ impl Terrain {
         if crs.is_geographic() {
             return Err(TerrainError::GeographicCrs(crs.to_string()));
         }
+        let implausible_cells = nodata::mask_implausible(elevation.data_mut());
         if elevation.data().iter().all(|v| v.is_nan()) {
             return Err(TerrainError::AllNodata);
         }
@@ -126,6 +136,7 @@ impl Terrain {
             nodata: NodataReport {
                 source_nodata_cells,
                 no_fly_cells: source_nodata_cells,
+                implausible_cells,
                 ..NodataReport::default()
             },
             name: name.into(),

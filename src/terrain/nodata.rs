@@ -37,6 +37,39 @@ use rayon::prelude::*;
 
 use crate::grid::Grid;
 
+/// Lowest plausible terrain elevation (m): below the Dead Sea shore (−430 m) with room for
+/// datum offsets. Lower values are taken as undeclared nodata (e.g. `-3.4e38` fill values).
+pub const MIN_PLAUSIBLE_M: f32 = -500.0;
+/// Highest plausible terrain elevation (m): above Everest (8849 m). Higher values (e.g.
+/// `+3.4e38`, `u32::MAX`) are taken as undeclared nodata.
+pub const MAX_PLAUSIBLE_M: f32 = 9000.0;
+
+/// True when `v` is an elevation a workspace accepts: finite and within
+/// [`MIN_PLAUSIBLE_M`]`..=`[`MAX_PLAUSIBLE_M`]. `NaN` (declared nodata) is not plausible.
+#[inline]
+pub fn is_plausible(v: f32) -> bool {
+    (MIN_PLAUSIBLE_M..=MAX_PLAUSIBLE_M).contains(&v)
+}
+
+/// Cells holding a value that is neither nodata (`NaN`) nor a plausible elevation
+/// (`±inf`, `-3.4e38`, integer extremes, anything outside −500..9000 m).
+pub fn count_implausible(data: &[f32]) -> usize {
+    data.iter().filter(|&&v| !v.is_nan() && !is_plausible(v)).count()
+}
+
+/// Turns every implausible value (see [`is_plausible`]) into nodata (`NaN`); returns how many
+/// cells changed. Elevations must already be in metres.
+pub fn mask_implausible(data: &mut [f32]) -> usize {
+    let mut n = 0;
+    for v in data.iter_mut() {
+        if !v.is_nan() && !is_plausible(*v) {
+            *v = f32::NAN;
+            n += 1;
+        }
+    }
+    n
+}
+
 /// What [`fill_small_voids`] found and did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct VoidStats {
@@ -275,6 +308,28 @@ mod tests {
 
     fn plane(w: usize, h: usize) -> Grid<f32> {
         Grid::from_fn(w, h, |c, r| 100.0 + 2.0 * c as f32 - 3.0 * r as f32)
+    }
+
+    #[test]
+    fn implausible_values_become_nodata() {
+        let mut d = vec![
+            100.0,
+            f32::NAN,
+            -3.4e38,
+            3.4e38,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            4_294_967_300.0,
+            -32768.0,
+            -500.0,
+            9000.0,
+            9000.5,
+        ];
+        assert_eq!(count_implausible(&d), 6);
+        assert_eq!(mask_implausible(&mut d), 6);
+        assert_eq!(count_implausible(&d), 0);
+        assert_eq!(d.iter().filter(|v| v.is_nan()).count(), 7);
+        assert_eq!((d[0], d[8], d[9]), (100.0, -500.0, 9000.0));
     }
 
     #[test]

@@ -311,6 +311,23 @@ pub fn detect(
 ) -> Result<Detection, ValleyError> {
     params.validate()?;
     let (w, h) = (terrain.width(), terrain.height());
+    // The kernel spans ±3σ: beyond the map it smooths everything flat and its cost grows
+    // with σ, so σ is bounded by the map's larger side.
+    let side = terrain.extent().0.max(terrain.extent().1);
+    if params.sigma_m > side {
+        return Err(ValleyError::InvalidParameter(format!(
+            "curvature smoothing sigma {} m is larger than the map ({side:.0} m); choose at \
+             most {side:.0} m",
+            params.sigma_m
+        )));
+    }
+    if params.sigma_m < terrain.cell_size() / 100.0 {
+        return Err(ValleyError::InvalidParameter(format!(
+            "curvature smoothing sigma {} m is below 1/100 of the {} m cells",
+            params.sigma_m,
+            terrain.cell_size()
+        )));
+    }
     if w < 3 || h < 3 {
         return Ok(Detection::empty(w, h));
     }

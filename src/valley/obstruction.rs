@@ -39,6 +39,11 @@ use crate::grid::Grid;
 use crate::progress::Progress;
 use crate::terrain::Terrain;
 
+/// Most probes per side of a cross-section (`radius_m / step_m`).
+pub const MAX_PROBES: usize = 10_000;
+/// Finest probe step as a fraction of the cell size.
+pub const MAX_PROBES_PER_CELL: f64 = 16.0;
+
 /// Parameters of the obstruction detector.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -90,6 +95,15 @@ impl ObstructionParams {
                     self.radius_m
                 ));
             }
+            if self.radius_m / s > MAX_PROBES as f64 {
+                return bad(format!(
+                    "obstruction probe step {s} m gives {:.0} probes per side over the {} m \
+                     radius, beyond the limit of {MAX_PROBES}; use a step of at least {} m",
+                    self.radius_m / s,
+                    self.radius_m,
+                    self.radius_m / MAX_PROBES as f64
+                ));
+            }
         }
         if self.headings == 0 {
             return bad("obstruction needs at least one heading, got 0".into());
@@ -103,9 +117,20 @@ impl ObstructionParams {
         Ok(())
     }
 
-    /// Checks the parameters against a workspace (radius not larger than the map).
+    /// Checks the parameters against a workspace (radius not larger than the map, probes not
+    /// much finer than the cells, whose bilinear surface has nothing finer to show).
     pub fn validate_for(&self, terrain: &Terrain) -> Result<(), ValleyError> {
         self.validate()?;
+        let cs = terrain.cell_size();
+        if let Some(s) = self.step_m {
+            if s < cs / MAX_PROBES_PER_CELL {
+                return Err(ValleyError::InvalidParameter(format!(
+                    "obstruction probe step {s} m is finer than 1/{MAX_PROBES_PER_CELL} of the \
+                     {cs} m cells; use a step of at least {} m",
+                    cs / MAX_PROBES_PER_CELL
+                )));
+            }
+        }
         let (wm, hm) = terrain.extent();
         if self.radius_m > wm.max(hm) {
             return Err(ValleyError::InvalidParameter(format!(

@@ -55,6 +55,11 @@ use crate::progress::Progress;
 use crate::terrain::Terrain;
 use crate::valley::ValleyMap;
 
+/// Most altitude levels per block the guidance models (more: no guidance).
+pub const MAX_LEVELS: usize = 4096;
+/// Most (block, level) states the guidance allocates (8 bytes each; more: no guidance).
+pub const MAX_STATES: usize = 1 << 25;
+
 /// Parameters of the altitude-aware guidance.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -193,7 +198,13 @@ impl AltitudeGuide {
                 (a.min(f), b.max(f))
             });
         let span = params.agl_span_m.min((fhi - flo).max(0.0) + dz);
-        let levels = ((span / dz).ceil() as usize).max(1) + 1;
+        // Bounded before allocating: a tiny climb limit (e.g. 0.001°) would ask for millions of
+        // levels; the guidance is then left out (the 2D priority stands, the bound holds).
+        let levels_f = (span / dz).ceil().max(1.0) + 1.0;
+        if !(levels_f <= MAX_LEVELS as f64 && levels_f * nblocks as f64 <= MAX_STATES as f64) {
+            return Ok(None);
+        }
+        let levels = levels_f as usize;
         let mut guide = Self {
             block,
             cell,

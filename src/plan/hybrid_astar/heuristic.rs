@@ -347,8 +347,19 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
         .iter()
         .filter(|v| !v.is_nan())
         .fold(f64::INFINITY, |a, &v| a.min(v));
+    let hi = tmin
+        .iter()
+        .filter(|v| !v.is_nan())
+        .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+    if !(lo.is_finite() && hi.is_finite()) {
+        return out; // a workspace holds finite elevations only; no bound rather than a panic
+    }
     let base = (lo + margin).floor();
-    // Bucket (whole metres above `base`) of every cell; u32::MAX = no-fly or already queued.
+    // Bucket width: whole metres, widened so the bucket count stays bounded whatever the
+    // elevation range (flooring to a coarser step only lowers the bound).
+    const MAX_BUCKETS: f64 = (1u32 << 20) as f64;
+    let step = ((hi - lo + 2.0) / MAX_BUCKETS).ceil().max(1.0);
+    // Bucket (steps above `base`) of every cell; u32::MAX = no-fly or already queued.
     const OUT: u32 = u32::MAX;
     let mut key: Vec<u32> = tmin
         .iter()
@@ -356,7 +367,7 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
             if v.is_nan() {
                 OUT
             } else {
-                ((v + margin).floor() - base) as u32
+                (((v + margin - base) / step).floor() as u32).min(MAX_BUCKETS as u32)
             }
         })
         .collect();
@@ -368,7 +379,7 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
         + 1;
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nb];
     let kg = key[g];
-    out[g] = (base + f64::from(kg)) as f32;
+    out[g] = (base + step * f64::from(kg)) as f32;
     buckets[kg as usize].push(g as u32);
     key[g] = OUT;
     let mut b = 0;
@@ -388,7 +399,7 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
                 }
                 key[j] = OUT;
                 let v = kj.max(b as u32);
-                out[j] = (base + f64::from(v)) as f32;
+                out[j] = (base + step * f64::from(v)) as f32;
                 buckets[v as usize].push(j as u32);
             }
         }

@@ -1,0 +1,233 @@
+//! Robustness: the regression inputs of issue 10 and the fuzz corpus replayed through the
+//! readers and the whole pipeline (never a panic), implausible elevations, bounded
+//! allocations, files that are not regular files, and DEM values of every kind (property test).
+
+use std::path::{Path, PathBuf};
+
+use proptest::prelude::*;
+use thalweg::fuzzing::{self, Outcome};
+use thalweg::grid::{Crs, Grid};
+use thalweg::terrain::Terrain;
+
+use super::common::thalweg;
+
+fn fuzz_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fuzz")
+}
+
+fn regression(name: &str) -> PathBuf {
+    fuzz_dir().join("regressions").join(name)
+}
+
+/// Every file under `fuzz/regressions` and `fuzz/corpus/*`.
+fn replay_files() -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut dirs = vec![fuzz_dir().join("regressions")];
+    if let Ok(rd) = std::fs::read_dir(fuzz_dir().join("corpus")) {
+        dirs.extend(rd.flatten().map(|e| e.path()).filter(|p| p.is_dir()));
+    }
+    for d in dirs {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_file() && p.extension().is_none_or(|x| x != "md") {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn regression_corpus_replays_without_panics() {
+    let files = replay_files();
+    assert!(files.len() >= 9, "regression corpus missing: {files:?}");
+    for f in &files {
+        let bytes = std::fs::read(f).unwrap();
+        let name = f.file_name().unwrap().to_string_lossy().into_owned();
+        // Every reader on every file (what the reader targets do), then the pipeline.
+        for format in [
+            thalweg::dem::DemFormat::GeoTiff,
+            thalweg::dem::DemFormat::Hgt,
+            thalweg::dem::DemFormat::EsriAscii,
+            thalweg::dem::DemFormat::Npz,
+        ] {
+            let _ = fuzzing::read_dem(format, &name, &bytes);
+        }
+        let _ = fuzzing::pipeline(&name, &bytes);
+    }
+}
+
+#[test]
+fn undeclared_nodata_plans_or_says_no_route() {
+    for name in [
+        "undeclared_nodata.asc",
+        "big_positive.asc",
+        "uint32_max.tif",
+        "float_neg_max.tif",
+    ] {
+        let bytes = std::fs::read(regression(name)).unwrap();
+        let dem = fuzzing::read_any(name, &bytes).unwrap();
+        let o = fuzzing::pipeline_dem(&dem);
+        assert_ne!(o, Outcome::Refused, "{name}");
+    }
+    let bytes = std::fs::read(regression("all_implausible.asc")).unwrap();
+    assert_eq!(
+        fuzzing::pipeline("all_implausible.asc", &bytes),
+        Outcome::Refused
+    );
+}
+
+#[test]
+fn implausible_cells_are_counted_by_info_and_plan() {
+    let out = thalweg()
+        .args(["info", "--json"])
+        .arg(regression("undeclared_nodata.asc"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["implausible_cells"], 4);
+    assert_eq!(j["max_m"], 1376.0);
+    // Nothing plausible: exit 2 with the reason.
+    let out = thalweg()
+        .arg("info")
+        .arg(regression("all_implausible.asc"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no plausible elevation"));
+}
+
+#[test]
+fn impossible_georeferences_and_shared_tiles_are_refused() {
+    for (name, extra, want) in [
+        ("lat_1e20.asc", Some("EPSG:4326"), "beyond the poles"),
+        ("zero_cell.asc", None, "cell size"),
+        ("same_tile_offsets.tif", None, "hold only 512 bytes"),
+    ] {
+        let mut cmd = thalweg();
+        cmd.arg("info").arg(regression(name));
+        if let Some(c) = extra {
+            cmd.args(["--crs", c]);
+        }
+        let out = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(want), "{name}: {err}");
+    }
+}
+
+#[test]
+fn info_refuses_what_is_not_a_regular_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let fifo = dir.path().join("pipe");
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success());
+    let mut paths = vec![dir.path().to_path_buf()];
+    if Path::new("/dev/zero").exists() {
+        paths.push("/dev/zero".into());
+    }
+    if made {
+        paths.push(fifo);
+    }
+    for p in paths {
+        let out = thalweg().arg("info").arg(&p).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{}: {err}", p.display());
+        assert!(err.contains("regular file"), "{}: {err}", p.display());
+    }
+}
+
+#[test]
+fn detector_parameters_that_would_explode_are_refused() {
+    let dem = regression("undeclared_nodata.asc");
+    for (flags, want) in [
+        (vec!["--method", "obstruction", "--step-m", "1e-6"], "step"),
+        (vec!["--sigma-m", "1e6"], "sigma"),
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let out = thalweg()
+            .arg("valleys")
+            .arg(&dem)
+            .args(&flags)
+            .arg("-o")
+            .arg(dir.path().join("v.geojson"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {err}");
+        assert!(err.contains(want), "{flags:?}: {err}");
+        assert!(!dir.path().join("v.geojson").exists());
+    }
+}
+
+#[test]
+fn tiny_climb_limit_is_bounded() {
+    // max_climb_deg = 0.001 once made the altitude guide allocate gigabytes; now the guide is
+    // left out and the planner ends within its budget (or with a clean outcome).
+    let dir = tempfile::tempdir().unwrap();
+    let ac = dir.path().join("ac.toml");
+    std::fs::write(&ac, "max_climb_deg = 0.001\n").unwrap();
+    let out = thalweg()
+        .arg("plan")
+        .arg(regression("undeclared_nodata.asc"))
+        .args(["--from", "46.005,8.005", "--to", "46.035,8.035", "--max-time", "20"])
+        .arg("--aircraft")
+        .arg(&ac)
+        .arg("-o")
+        .arg(dir.path().join("r.geojson"))
+        .output()
+        .unwrap();
+    let code = out.status.code();
+    assert!(
+        matches!(code, Some(0..=2)),
+        "{code:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Elevations of every awkward kind.
+fn any_value() -> impl Strategy<Value = f32> {
+    prop_oneof![
+        4 => -100.0f32..3000.0,
+        1 => Just(f32::NAN),
+        1 => Just(f32::INFINITY),
+        1 => Just(f32::NEG_INFINITY),
+        1 => Just(-3.4e38f32),
+        1 => Just(3.4e38f32),
+        1 => Just(f32::MAX),
+        1 => Just(f32::MIN_POSITIVE),
+        1 => Just(i16::MIN as f32),
+        1 => Just(i32::MAX as f32),
+        1 => Just(u32::MAX as f32),
+        1 => Just(-9999.0f32),
+        1 => Just(9000.1f32),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(48))]
+
+    /// Any DEM values: the pipeline ends with a route, no route or a clean refusal; never a
+    /// panic (the test would fail).
+    #[test]
+    fn any_dem_values_end_cleanly(
+        (w, h, vals) in (3usize..14, 3usize..14).prop_flat_map(|(w, h)| {
+            (Just(w), Just(h), proptest::collection::vec(any_value(), w * h))
+        }),
+        cell in prop_oneof![Just(30.0f64), Just(90.0), Just(1.0)],
+    ) {
+        let grid = Grid::from_vec(w, h, vals).unwrap();
+        match Terrain::from_grid(grid, cell, 500_000.0, 0.0, Crs::utm(31, true).unwrap(), "p") {
+            Ok(t) => {
+                prop_assert!(t.elevation().data().iter().all(|v| v.is_nan()
+                    || thalweg::terrain::nodata::is_plausible(*v)));
+                let _ = fuzzing::pipeline_terrain(&t);
+            }
+            Err(e) => prop_assert!(!e.to_string().is_empty()),
+        }
+    }
+}
