@@ -54,7 +54,9 @@ pub fn is_plausible(v: f32) -> bool {
 /// Cells holding a value that is neither nodata (`NaN`) nor a plausible elevation
 /// (`±inf`, `-3.4e38`, integer extremes, anything outside −500..9000 m).
 pub fn count_implausible(data: &[f32]) -> usize {
-    data.iter().filter(|&&v| !v.is_nan() && !is_plausible(v)).count()
+    data.iter()
+        .filter(|&&v| !v.is_nan() && !is_plausible(v))
+        .count()
 }
 
 /// Turns every implausible value (see [`is_plausible`]) into nodata (`NaN`); returns how many

@@ -85,7 +85,11 @@ fn implausible_cells_are_counted_by_info_and_plan() {
         .arg(regression("undeclared_nodata.asc"))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(j["implausible_cells"], 4);
     assert_eq!(j["max_m"], 1376.0);
@@ -174,7 +178,14 @@ fn tiny_climb_limit_is_bounded() {
     let out = thalweg()
         .arg("plan")
         .arg(regression("undeclared_nodata.asc"))
-        .args(["--from", "46.005,8.005", "--to", "46.035,8.035", "--max-time", "20"])
+        .args([
+            "--from",
+            "46.005,8.005",
+            "--to",
+            "46.035,8.035",
+            "--max-time",
+            "20",
+        ])
         .arg("--aircraft")
         .arg(&ac)
         .arg("-o")
