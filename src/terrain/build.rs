@@ -952,7 +952,7 @@ mod tests {
     fn projected_dem_keeps_its_grid_and_crops_to_whole_cells() {
         let crs = Crs::utm(11, true).unwrap();
         let t = GeoTransform::north_up(376_313.655, 3_807_917.828, 30.0, 30.0);
-        let g = Grid::from_fn(200, 100, |c, r| (c + 1000 * r) as f32);
+        let g = Grid::from_fn(200, 100, |c, r| (c + 40 * r) as f32);
         let dem = Dem {
             elevation: g,
             transform: t,

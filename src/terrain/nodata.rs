@@ -327,10 +327,10 @@ mod tests {
             9000.0,
             9000.5,
         ];
-        assert_eq!(count_implausible(&d), 6);
-        assert_eq!(mask_implausible(&mut d), 6);
+        assert_eq!(count_implausible(&d), 7);
+        assert_eq!(mask_implausible(&mut d), 7);
         assert_eq!(count_implausible(&d), 0);
-        assert_eq!(d.iter().filter(|v| v.is_nan()).count(), 7);
+        assert_eq!(d.iter().filter(|v| v.is_nan()).count(), 8);
         assert_eq!((d[0], d[8], d[9]), (100.0, -500.0, 9000.0));
     }
 
