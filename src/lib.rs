@@ -66,6 +66,7 @@
 pub mod dem;
 pub mod experiment;
 pub mod export;
+pub mod fuzzing;
 pub mod grid;
 pub mod metrics;
 pub mod mission;

@@ -8,6 +8,8 @@ pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
 pub mod mission;
+pub mod optimize;
 pub mod render;
+pub mod robust;
 pub mod terrain;
 pub mod valley;
