@@ -24,6 +24,7 @@
 //! | [`render`] | pictures |
 //! | [`experiment`] | scenario files and comparison tables |
 //! | [`progress`] | the [`progress::Progress`] trait (libraries never print) |
+//! | [`visibility`] | line of sight, masking altitude fields, route exposure |
 //!
 //! # Example
 //!
@@ -72,6 +73,7 @@ pub mod progress;
 pub mod render;
 pub mod terrain;
 pub mod valley;
+pub mod visibility;
 
 use std::path::PathBuf;
 

@@ -11,6 +11,7 @@ mod info;
 mod plan;
 pub mod progress;
 mod valleys;
+mod viewshed;
 
 /// Low, valley-following aircraft routes over real DEMs.
 #[derive(Debug, Parser)]
@@ -36,6 +37,8 @@ enum Command {
     Plan(plan::Args),
     /// Run every planner on every start-goal pair of a scenario and write comparison tables.
     Compare(compare::Args),
+    /// Terrain masking: the lowest altitude at which each cell is seen by the given threats.
+    Viewshed(viewshed::Args),
 }
 
 /// Shared settings for every command.
@@ -68,6 +71,7 @@ pub fn main() -> ExitCode {
         Command::Valleys(a) => valleys::run(a, ctx),
         Command::Plan(a) => plan::run(a, ctx),
         Command::Compare(a) => compare::run(a, ctx),
+        Command::Viewshed(a) => viewshed::run(a, ctx),
     };
     match result {
         Ok(code) => code,

@@ -10,3 +10,4 @@ pub mod hybrid_astar;
 pub mod render;
 pub mod terrain;
 pub mod valley;
+pub mod visibility;

@@ -1,0 +1,253 @@
+//! What a route shows to the threats, and a masking metric that needs no known threats.
+//!
+//! Routes are measured on their samples resampled every [`crate::metrics::RESAMPLE_M`] metres:
+//! a segment counts as exposed to a threat when its end point is seen (as the planners charge
+//! a flight element with the field at its end point). Lengths are 3D.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use super::{Masking, Site, SweepParams, VisibilityError};
+use crate::metrics::{RESAMPLE_M, resample};
+use crate::plan::Route;
+use crate::progress::NoProgress;
+use crate::terrain::Terrain;
+
+/// Exposure of one route to one threat (or to all of them: "seen by any").
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ThreatExposure {
+    /// The threat's name (`all` for the total).
+    pub name: String,
+    /// Length flown while seen (m).
+    pub exposed_length_m: f64,
+    /// Exposed length / route length.
+    pub exposed_fraction: f64,
+    /// Longest continuous exposure (m).
+    pub longest_exposure_m: f64,
+    /// Longest continuous exposure (s) at the aircraft's airspeed.
+    pub longest_exposure_s: f64,
+}
+
+/// Exposure of a route to every threat, and in total.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RouteExposure {
+    /// Per threat, in the order of the [`Masking`].
+    pub per_threat: Vec<ThreatExposure>,
+    /// Seen by at least one threat.
+    pub total: ThreatExposure,
+}
+
+fn summarise(name: &str, seg_len: &[f64], seen: &[bool], airspeed: f64) -> ThreatExposure {
+    let total: f64 = seg_len.iter().sum();
+    let (mut exposed, mut run, mut longest) = (0.0, 0.0, 0.0f64);
+    for (&l, &s) in seg_len.iter().zip(seen) {
+        if s {
+            exposed += l;
+            run += l;
+            longest = longest.max(run);
+        } else {
+            run = 0.0;
+        }
+    }
+    ThreatExposure {
+        name: name.to_string(),
+        exposed_length_m: exposed,
+        exposed_fraction: if total > 0.0 { exposed / total } else { 0.0 },
+        longest_exposure_m: longest,
+        longest_exposure_s: if airspeed > 0.0 {
+            longest / airspeed
+        } else {
+            f64::NAN
+        },
+    }
+}
+
+/// The resampled route: points and the 3D length of the segment ending at each point
+/// (0 for the first).
+fn points(route: &Route) -> (Vec<[f64; 3]>, Vec<f64>) {
+    let p = resample(route, RESAMPLE_M);
+    let mut len = vec![0.0; p.len()];
+    for i in 1..p.len() {
+        let (a, b) = (p[i - 1], p[i]);
+        len[i] = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+    }
+    (p, len)
+}
+
+/// Exposure of `route` to every threat of `masking` (`airspeed_mps` turns lengths into times).
+pub fn evaluate(route: &Route, masking: &Masking, airspeed_mps: f64) -> RouteExposure {
+    let (p, len) = points(route);
+    let mut any = vec![false; p.len()];
+    let mut per_threat = Vec::with_capacity(masking.len());
+    for f in masking.fields() {
+        let seen: Vec<bool> = p.iter().map(|q| f.sees(q[0], q[1], q[2])).collect();
+        for (a, &s) in any.iter_mut().zip(&seen) {
+            *a |= s;
+        }
+        per_threat.push(summarise(&f.site().name, &len, &seen, airspeed_mps));
+    }
+    RouteExposure {
+        per_threat,
+        total: summarise("all", &len, &any, airspeed_mps),
+    }
+}
+
+/// Per dense route sample, how many threats see it (for the CSV's `seen_by` column).
+pub fn seen_by_per_sample(route: &Route, masking: &Masking) -> Vec<usize> {
+    route
+        .samples
+        .iter()
+        .map(|s| masking.seen_count(s.x, s.y, s.z))
+        .collect()
+}
+
+/// Random ground observers for the threat-free masking metric: `count` sites drawn uniformly
+/// (seeded ChaCha8) over valid terrain within `radius_m` of the start–goal segment, each
+/// `height_agl_m` above the ground and seeing `radius_m` far. The same start, goal and seed
+/// always give the same observers, so every planner of a pair faces the same ones.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RandomObservers {
+    /// Number of observers.
+    pub count: usize,
+    /// Eye height above ground (m).
+    pub height_agl_m: f64,
+    /// Placement radius around the start–goal segment, and each observer's range (m).
+    pub radius_m: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Default for RandomObservers {
+    fn default() -> Self {
+        Self {
+            count: 32,
+            height_agl_m: 10.0,
+            radius_m: 20_000.0,
+            seed: 13,
+        }
+    }
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+fn segment_distance(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let l2 = dx * dx + dy * dy;
+    let t = if l2 > 0.0 {
+        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
+}
+
+impl RandomObservers {
+    /// Checks the parameters (count ≤ 1024, positive radius, height in range).
+    pub fn validate(&self) -> Result<(), VisibilityError> {
+        if !(1..=1024).contains(&self.count) {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "random observers: count must be in 1..=1024, got {}",
+                self.count
+            )));
+        }
+        if !(self.radius_m.is_finite() && self.radius_m > 0.0 && self.radius_m <= 1e6) {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "random observers: radius must be in (0, 1000] km, got {} m",
+                self.radius_m
+            )));
+        }
+        if !(self.height_agl_m.is_finite() && (0.0..=20_000.0).contains(&self.height_agl_m)) {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "random observers: height must be in [0, 20000] m, got {}",
+                self.height_agl_m
+            )));
+        }
+        Ok(())
+    }
+
+    /// Draws the observers for the pair `start`–`goal`. Fewer than `count` come back only
+    /// when valid terrain near the segment is too rare to find by rejection sampling.
+    pub fn sites(
+        &self,
+        terrain: &Terrain,
+        start: (f64, f64),
+        goal: (f64, f64),
+    ) -> Result<Vec<Site>, VisibilityError> {
+        self.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let (w, h) = terrain.extent();
+        let x0 = (start.0.min(goal.0) - self.radius_m).max(0.0);
+        let x1 = (start.0.max(goal.0) + self.radius_m).min(w);
+        let y0 = (start.1.min(goal.1) - self.radius_m).max(0.0);
+        let y1 = (start.1.max(goal.1) + self.radius_m).min(h);
+        let mut out = Vec::with_capacity(self.count);
+        let mut tries = 0usize;
+        while out.len() < self.count && tries < 200 * self.count {
+            tries += 1;
+            let x = x0 + rng.random::<f64>() * (x1 - x0);
+            let y = y0 + rng.random::<f64>() * (y1 - y0);
+            if segment_distance((x, y), start, goal) > self.radius_m {
+                continue;
+            }
+            let name = format!("O{}", out.len() + 1);
+            if let Ok(s) = Site::new(terrain, &name, x, y, self.height_agl_m, self.radius_m, 1.0) {
+                out.push(s);
+            }
+        }
+        Ok(out)
+    }
+
+    /// The observers' masking fields for the pair (one sweep each).
+    pub fn masking(
+        &self,
+        terrain: &Terrain,
+        start: (f64, f64),
+        goal: (f64, f64),
+    ) -> Result<Masking, VisibilityError> {
+        let sites = self.sites(terrain, start, goal)?;
+        Masking::compute(terrain, &sites, &SweepParams::default(), &mut NoProgress)
+    }
+}
+
+/// The threat-free masking metric: the mean over the observers of `masking` of the fraction of
+/// `route` each one sees (0 = hidden from all, 1 = seen everywhere by every observer). `NaN`
+/// without observers.
+pub fn mean_seen_fraction(route: &Route, masking: &Masking) -> f64 {
+    if masking.is_empty() {
+        return f64::NAN;
+    }
+    let e = evaluate(route, masking, 1.0);
+    e.per_threat.iter().map(|t| t.exposed_fraction).sum::<f64>() / masking.len() as f64
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn runs_and_fractions() {
+        let len = [0.0, 10.0, 10.0, 10.0, 10.0, 10.0];
+        let seen = [false, true, true, false, true, false];
+        let e = summarise("t", &len, &seen, 5.0);
+        assert_eq!(e.exposed_length_m, 30.0);
+        assert!((e.exposed_fraction - 0.6).abs() < 1e-12);
+        assert_eq!(e.longest_exposure_m, 20.0);
+        assert_eq!(e.longest_exposure_s, 4.0);
+    }
+
+    #[test]
+    fn observers_are_seeded_and_near_the_segment() {
+        let t = Terrain::from_fn(200, 200, 100.0, "flat", |_, _| 10.0).unwrap();
+        let o = RandomObservers {
+            radius_m: 3000.0,
+            ..RandomObservers::default()
+        };
+        let a = o.sites(&t, (5000.0, 5000.0), (15000.0, 5000.0)).unwrap();
+        let b = o.sites(&t, (5000.0, 5000.0), (15000.0, 5000.0)).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.len(), 32);
+        for s in &a {
+            assert!(segment_distance((s.x, s.y), (5000.0, 5000.0), (15000.0, 5000.0)) <= 3000.0);
+        }
+    }
+}
