@@ -79,8 +79,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     if args.raster.is_none() && args.png.is_none() {
         bail!("nothing to write: give --raster FILE and/or --png FILE");
     }
-    let threats = args.threats.threats()?;
-    if threats.is_empty() {
+    if args.threats.threats()?.is_empty() {
         bail!("no threats: give --threat LAT,LON[,HEIGHT_AGL_M[,RANGE_KM]] or --threats FILE");
     }
     let params = SweepParams {
@@ -90,10 +89,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     params.validate()?;
     let mut bar = Bar::new(ctx.progress);
     let terrain = load_workspace(&args.workspace, &mut bar)?;
-    let sites = threats
-        .iter()
-        .map(|t| t.site(&terrain))
-        .collect::<Result<Vec<_>, _>>()?;
+    let sites = args.threats.sites(&terrain)?;
     let t0 = std::time::Instant::now();
     let masking = Masking::compute(&terrain, &sites, &params, &mut bar)?;
     let secs = t0.elapsed().as_secs_f64();

@@ -249,7 +249,7 @@ impl Site {
             name: name.to_string(),
             reason,
         };
-        if !(x.is_finite() && y.is_finite()) || !terrain.contains(x, y) {
+        if !(x.is_finite() && y.is_finite() && terrain.contains(x, y)) {
             let (w, h) = terrain.extent();
             return Err(place(format!(
                 "is off the map ({x:.0} m, {y:.0} m; the workspace is {w:.0} m x {h:.0} m)"
