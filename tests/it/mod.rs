@@ -13,3 +13,4 @@ pub mod render;
 pub mod robust;
 pub mod terrain;
 pub mod valley;
+pub mod visibility;
