@@ -71,7 +71,7 @@ pub struct GeoRoute {
     /// Altitude reference of the mission waypoints in autopilot formats (default AMSL).
     pub altitude_frame: super::waypoints::AltitudeFrame,
     /// The reduced mission's verification, when `waypoints` are a reduced mission
-    /// ([`crate::mission::reduce`]).
+    /// ([`crate::mission::reduce()`]).
     pub mission: Option<crate::mission::MissionReport>,
 }
 

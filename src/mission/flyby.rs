@@ -1,7 +1,7 @@
 //! Fly-by simulator: re-expands a list of mission waypoints into the path a fixed-wing vehicle
 //! flies through them.
 //!
-//! The model (the one the reducer in [`super::reduce`] guarantees against):
+//! The model (the one the reducer in [`mod@super::reduce`] guarantees against):
 //!
 //! - **Horizontal**: straight legs between consecutive waypoints; at every interior waypoint a
 //!   *fly-by* turn, a circular arc of the given radius tangent to the incoming and the outgoing

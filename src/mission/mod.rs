@@ -1,6 +1,6 @@
 //! Missions: what a vehicle loads and flies, made from a planned [`crate::plan::Route`].
 //!
-//! - [`reduce`]: a small set of waypoints whose fly-by path stays within a tolerance of the route
+//! - [`mod@reduce`]: a small set of waypoints whose fly-by path stays within a tolerance of the route
 //!   and keeps the clearance ([`reduce::reduce`], checked by [`reduce::verify`]);
 //! - [`flyby`]: the simulator that re-expands waypoints into the flown path (straight legs,
 //!   fly-by turns at the aircraft's radius, altitude linear between waypoint passages).
