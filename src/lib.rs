@@ -24,6 +24,7 @@
 //! | [`render`] | pictures |
 //! | [`experiment`] | scenario files and comparison tables |
 //! | [`progress`] | the [`progress::Progress`] trait (libraries never print) |
+//! | `serve` | `thalweg serve`: HTTP planner, map tiles and the map page (feature `serve`) |
 //!
 //! # Example
 //!
@@ -70,6 +71,8 @@ pub mod metrics;
 pub mod plan;
 pub mod progress;
 pub mod render;
+#[cfg(feature = "serve")]
+pub mod serve;
 pub mod terrain;
 pub mod valley;
 

@@ -10,6 +10,8 @@ mod demo;
 mod info;
 mod plan;
 pub mod progress;
+#[cfg(feature = "serve")]
+mod serve;
 mod valleys;
 
 /// Low, valley-following aircraft routes over real DEMs.
@@ -36,6 +38,9 @@ enum Command {
     Plan(plan::Args),
     /// Run every planner on every start-goal pair of a scenario and write comparison tables.
     Compare(compare::Args),
+    /// Serve the interactive planner (map page + JSON API) on the sources given.
+    #[cfg(feature = "serve")]
+    Serve(serve::Args),
 }
 
 /// Shared settings for every command.
@@ -68,6 +73,8 @@ pub fn main() -> ExitCode {
         Command::Valleys(a) => valleys::run(a, ctx),
         Command::Plan(a) => plan::run(a, ctx),
         Command::Compare(a) => compare::run(a, ctx),
+        #[cfg(feature = "serve")]
+        Command::Serve(a) => serve::run(a, ctx),
     };
     match result {
         Ok(code) => code,

@@ -8,5 +8,6 @@ pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
 pub mod render;
+pub mod serve;
 pub mod terrain;
 pub mod valley;

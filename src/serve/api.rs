@@ -1,0 +1,1095 @@
+//! The JSON API: plan, route outputs (exports, profile), terrain profile, valleys, status.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use axum::Json;
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use super::AppState;
+use super::workspace::{LatLonBox, Workspace};
+use crate::export::{self, Format, GeoRoute};
+use crate::grid::Grid;
+use crate::metrics;
+use crate::plan::{Aircraft, Budget, Endpoint, ObjectiveKind, PlanError, Problem, Route, registry};
+use crate::progress::Progress;
+use crate::terrain::{Crop, Terrain};
+
+/// An error answer: status, a machine-readable kind and the message shown to the user.
+#[derive(Debug)]
+pub(crate) struct ApiError {
+    pub(crate) status: StatusCode,
+    kind: &'static str,
+    message: String,
+    retry_after_s: Option<u64>,
+}
+
+impl ApiError {
+    pub(crate) fn bad_request(message: impl Into<String>) -> Self {
+        Self {
+            status: StatusCode::BAD_REQUEST,
+            kind: "bad_request",
+            message: message.into(),
+            retry_after_s: None,
+        }
+    }
+    pub(crate) fn not_found(message: impl Into<String>) -> Self {
+        Self {
+            status: StatusCode::NOT_FOUND,
+            kind: "not_found",
+            message: message.into(),
+            retry_after_s: None,
+        }
+    }
+    fn no_route(message: impl Into<String>) -> Self {
+        Self {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            kind: "no_route",
+            message: message.into(),
+            retry_after_s: None,
+        }
+    }
+    pub(crate) fn busy(message: String, retry_after_s: u64) -> Self {
+        Self {
+            status: StatusCode::SERVICE_UNAVAILABLE,
+            kind: "busy",
+            message,
+            retry_after_s: Some(retry_after_s),
+        }
+    }
+    pub(crate) fn rate_limited(message: String, retry_after_s: u64) -> Self {
+        Self {
+            status: StatusCode::TOO_MANY_REQUESTS,
+            kind: "rate_limited",
+            message,
+            retry_after_s: Some(retry_after_s),
+        }
+    }
+    fn internal(message: impl Into<String>) -> Self {
+        Self {
+            status: StatusCode::INTERNAL_SERVER_ERROR,
+            kind: "internal",
+            message: message.into(),
+            retry_after_s: None,
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        let body = json!({
+            "error": self.message,
+            "kind": self.kind,
+            "status": self.status.as_u16(),
+        });
+        let mut r = (self.status, Json(body)).into_response();
+        if let Some(s) = self.retry_after_s {
+            r.headers_mut()
+                .insert(header::RETRY_AFTER, HeaderValue::from(s));
+        }
+        r
+    }
+}
+
+/// A JSON body rejected by axum (malformed, wrong types, too large, wrong content type).
+fn json_rejection(e: JsonRejection) -> ApiError {
+    let status = e.status();
+    let mut err = ApiError::bad_request(format!("invalid request body: {}", e.body_text()));
+    match status {
+        StatusCode::PAYLOAD_TOO_LARGE => {
+            err.status = status;
+            err.kind = "too_large";
+        }
+        StatusCode::UNSUPPORTED_MEDIA_TYPE => {
+            err.status = status;
+            err.kind = "unsupported_media_type";
+        }
+        _ => {}
+    }
+    err
+}
+
+/// Request counters for `/api/status`.
+#[derive(Debug, Default)]
+pub(crate) struct Counters {
+    plans_ok: AtomicU64,
+    plans_no_route: AtomicU64,
+    plans_bad: AtomicU64,
+}
+
+/// A route kept for export and profile requests.
+pub(crate) struct StoredRoute {
+    geo: GeoRoute,
+    safety_margin_m: f64,
+}
+
+/// The last planned routes, by id (oldest dropped first).
+pub(crate) struct RouteStore {
+    inner: Mutex<(u64, VecDeque<(u64, Arc<StoredRoute>)>)>,
+    capacity: usize,
+}
+
+impl RouteStore {
+    pub(crate) fn new(capacity: usize) -> Self {
+        Self {
+            inner: Mutex::new((0, VecDeque::new())),
+            capacity: capacity.max(1),
+        }
+    }
+    fn insert(&self, r: StoredRoute) -> u64 {
+        let mut g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        g.0 += 1;
+        let id = g.0;
+        g.1.push_back((id, Arc::new(r)));
+        while g.1.len() > self.capacity {
+            g.1.pop_front();
+        }
+        id
+    }
+    fn get(&self, id: u64) -> Option<Arc<StoredRoute>> {
+        let g = self.inner.lock().unwrap_or_else(|p| p.into_inner());
+        g.1.iter().find(|(i, _)| *i == id).map(|(_, r)| r.clone())
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Request parsing
+
+/// `[lat, lon]` or `[lat, lon, alt_msl_m]`.
+fn point(v: &[f64], what: &str) -> Result<(f64, f64, Option<f64>), ApiError> {
+    if !(2..=3).contains(&v.len()) {
+        return Err(ApiError::bad_request(format!(
+            "{what} must be [lat, lon] or [lat, lon, alt], got {} numbers",
+            v.len()
+        )));
+    }
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(ApiError::bad_request(format!(
+            "{what}: coordinates must be finite"
+        )));
+    }
+    let (lat, lon) = (v[0], v[1]);
+    if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
+        return Err(ApiError::bad_request(format!(
+            "{what}: latitude {lat} / longitude {lon} out of range"
+        )));
+    }
+    Ok((lat, lon, v.get(2).copied()))
+}
+
+/// Objective names, as on the command line.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum ObjectiveArg {
+    Default,
+    Paper,
+}
+
+/// Search limits a request may tighten (never loosen past the server's).
+#[derive(Debug, Clone, Copy, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Constraints {
+    max_expansions: Option<u64>,
+    max_time_s: Option<f64>,
+}
+
+/// The body of `POST /api/plan`. Optional fields default as in `thalweg plan`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct PlanRequest {
+    start: Vec<f64>,
+    goal: Vec<f64>,
+    #[serde(default)]
+    start_heading_deg: Option<f64>,
+    #[serde(default)]
+    goal_heading_deg: Option<f64>,
+    /// Intermediate points, flown in order (`[lat, lon]` or `[lat, lon, alt]`).
+    #[serde(default)]
+    via: Vec<Vec<f64>>,
+    /// No-fly polygons: rings of `[lat, lon]` (closed or not).
+    #[serde(default)]
+    no_fly: Vec<Vec<Vec<f64>>>,
+    #[serde(default)]
+    aircraft: Option<Aircraft>,
+    #[serde(default)]
+    planner: Option<String>,
+    #[serde(default)]
+    planner_params: Option<serde_json::Map<String, Value>>,
+    #[serde(default)]
+    epsilon: Option<f64>,
+    #[serde(default)]
+    objective: Option<ObjectiveArg>,
+    #[serde(default)]
+    constraints: Constraints,
+    #[serde(default)]
+    seed: Option<u64>,
+}
+
+/// Most vertices over all no-fly polygons of one request.
+const MAX_NO_FLY_VERTICES: usize = 10_000;
+
+/// A checked plan request.
+struct PlanJob {
+    /// Start, via-points, goal: `(lat, lon, alt)`.
+    points: Vec<(f64, f64, Option<f64>)>,
+    start_heading: Option<f64>,
+    goal_heading: Option<f64>,
+    no_fly: Vec<Vec<(f64, f64)>>,
+    aircraft: Aircraft,
+    planner: String,
+    table: toml::Table,
+    objective: ObjectiveKind,
+    budget: Budget,
+    seed: u64,
+}
+
+fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> {
+    let mut points = vec![point(&req.start, "start")?];
+    if req.via.len() > limits.max_via {
+        return Err(ApiError::bad_request(format!(
+            "too many via-points: {} (limit {})",
+            req.via.len(),
+            limits.max_via
+        )));
+    }
+    for (i, v) in req.via.iter().enumerate() {
+        points.push(point(v, &format!("via[{i}]"))?);
+    }
+    points.push(point(&req.goal, "goal")?);
+    for h in [req.start_heading_deg, req.goal_heading_deg]
+        .into_iter()
+        .flatten()
+    {
+        if !h.is_finite() {
+            return Err(ApiError::bad_request(
+                "headings must be finite numbers of degrees",
+            ));
+        }
+    }
+    let vertices: usize = req.no_fly.iter().map(Vec::len).sum();
+    if vertices > MAX_NO_FLY_VERTICES {
+        return Err(ApiError::bad_request(format!(
+            "no-fly polygons have {vertices} vertices in all (limit {MAX_NO_FLY_VERTICES})"
+        )));
+    }
+    let mut no_fly = Vec::with_capacity(req.no_fly.len());
+    for (i, ring) in req.no_fly.iter().enumerate() {
+        if ring.len() < 3 {
+            return Err(ApiError::bad_request(format!(
+                "no_fly[{i}] needs at least 3 vertices, got {}",
+                ring.len()
+            )));
+        }
+        let mut r = Vec::with_capacity(ring.len());
+        for (j, v) in ring.iter().enumerate() {
+            let (lat, lon, _) = point(v, &format!("no_fly[{i}][{j}]"))?;
+            r.push((lat, lon));
+        }
+        no_fly.push(r);
+    }
+    let aircraft = req.aircraft.unwrap_or_default();
+    aircraft
+        .validate()
+        .map_err(|e| ApiError::bad_request(format!("aircraft: {e}")))?;
+    let planner = req.planner.unwrap_or_else(|| "hybrid-astar".into());
+    let mut table = match req.planner_params {
+        None => toml::Table::new(),
+        Some(m) => match toml::Value::try_from(Value::Object(m)) {
+            Ok(toml::Value::Table(t)) => t,
+            Ok(_) | Err(_) => {
+                return Err(ApiError::bad_request(
+                    "planner_params must be an object of numbers, booleans and strings (no nulls)",
+                ));
+            }
+        },
+    };
+    if let Some(eps) = req.epsilon {
+        if planner != "hybrid-astar" {
+            return Err(ApiError::bad_request(
+                "epsilon applies to hybrid-astar only",
+            ));
+        }
+        table.insert("epsilon".into(), toml::Value::Float(eps));
+    }
+    let max_exp = limits.max_expansions as u64;
+    let max_expansions = match req.constraints.max_expansions {
+        None => max_exp,
+        Some(n) if (1..=max_exp).contains(&n) => n,
+        Some(n) => {
+            return Err(ApiError::bad_request(format!(
+                "constraints.max_expansions must be in 1..={max_exp}, got {n}"
+            )));
+        }
+    };
+    let max_time_s = match req.constraints.max_time_s {
+        None => limits.max_plan_time_s,
+        Some(t) if t.is_finite() && t > 0.0 && t <= limits.max_plan_time_s => t,
+        Some(t) => {
+            return Err(ApiError::bad_request(format!(
+                "constraints.max_time_s must be in (0, {}] seconds, got {t}",
+                limits.max_plan_time_s
+            )));
+        }
+    };
+    Ok(PlanJob {
+        points,
+        start_heading: req.start_heading_deg.map(f64::to_radians),
+        goal_heading: req.goal_heading_deg.map(f64::to_radians),
+        no_fly,
+        aircraft,
+        planner,
+        table,
+        objective: match req.objective.unwrap_or(ObjectiveArg::Default) {
+            ObjectiveArg::Default => ObjectiveKind::Default,
+            ObjectiveArg::Paper => ObjectiveKind::Paper,
+        },
+        budget: Budget {
+            max_expansions: max_expansions as usize,
+            max_time_s,
+        },
+        seed: req.seed.unwrap_or(0),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Planning
+
+/// Cancels library work when the request is dropped or its deadline passes.
+struct Cancel {
+    flag: Arc<AtomicBool>,
+    deadline: Instant,
+}
+
+impl Progress for Cancel {
+    fn is_cancelled(&self) -> bool {
+        self.flag.load(Ordering::Relaxed) || Instant::now() > self.deadline
+    }
+}
+
+/// Sets the flag when dropped while armed (the client went away before the plan finished).
+struct CancelOnDrop(Option<Arc<AtomicBool>>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        if let Some(f) = self.0.take() {
+            f.store(true, Ordering::Relaxed);
+        }
+    }
+}
+
+fn plan_error(e: PlanError, budget: &Budget) -> ApiError {
+    match e {
+        PlanError::Cancelled => ApiError::no_route(format!(
+            "no route: the plan was stopped at its time budget of {} s",
+            budget.max_time_s
+        )),
+        e if e.is_outcome() => {
+            let m = e.to_string();
+            ApiError::no_route(if m.starts_with("no route") {
+                m
+            } else {
+                format!("no route: {m}")
+            })
+        }
+        e => ApiError::bad_request(e.to_string()),
+    }
+}
+
+/// Where each point lies, or which one is outside every source.
+fn locate_all(state: &AppState, points: &[(f64, f64, Option<f64>)]) -> Result<usize, ApiError> {
+    let pts: Vec<(f64, f64)> = points.iter().map(|p| (p.0, p.1)).collect();
+    if let Some(s) = state.sources.find(&pts) {
+        return Ok(s);
+    }
+    let n = points.len();
+    let name = |i: usize| {
+        if i == 0 {
+            "start".to_string()
+        } else if i + 1 == n {
+            "goal".to_string()
+        } else {
+            format!("via[{}]", i - 1)
+        }
+    };
+    let cover: Vec<String> = state
+        .sources
+        .list
+        .iter()
+        .map(|s| {
+            format!(
+                "{}: lat {:.4}..{:.4}, lon {:.4}..{:.4}",
+                s.name, s.bounds.south, s.bounds.north, s.bounds.west, s.bounds.east
+            )
+        })
+        .collect();
+    for (i, &(lat, lon)) in pts.iter().enumerate() {
+        if !state.sources.list.iter().any(|s| s.locate(lat, lon).is_some()) {
+            return Err(ApiError::bad_request(format!(
+                "{} ({lat}, {lon}) is off the map (served terrain: {})",
+                name(i),
+                cover.join("; ")
+            )));
+        }
+    }
+    Err(ApiError::bad_request(format!(
+        "the points are not all on one source (served terrain: {})",
+        cover.join("; ")
+    )))
+}
+
+/// Even-odd point-in-polygon test in workspace metres.
+fn inside(poly: &[(f64, f64)], x: f64, y: f64) -> bool {
+    let mut c = false;
+    let n = poly.len();
+    let mut j = n - 1;
+    for i in 0..n {
+        let (xi, yi) = poly[i];
+        let (xj, yj) = poly[j];
+        if (yi > y) != (yj > y) && x < (xj - xi) * (y - yi) / (yj - yi) + xi {
+            c = !c;
+        }
+        j = i;
+    }
+    c
+}
+
+/// A copy of `terrain` with the cells whose centres lie in a polygon marked no-fly (`NaN`).
+fn with_no_fly(terrain: &Terrain, polys: &[Vec<(f64, f64)>]) -> Result<Terrain, ApiError> {
+    let mut g: Grid<f32> = terrain.elevation().clone();
+    for poly in polys {
+        let mut ws = Vec::with_capacity(poly.len());
+        for &(lat, lon) in poly {
+            ws.push(
+                terrain
+                    .from_latlon(lat, lon)
+                    .map_err(|e| ApiError::bad_request(format!("no_fly: {e}")))?,
+            );
+        }
+        let cs = terrain.cell_size();
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for &(x, y) in &ws {
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x);
+            y1 = y1.max(y);
+        }
+        let (w, h) = (terrain.width(), terrain.height());
+        let c0 = ((x0 / cs).floor().max(0.0) as usize).min(w);
+        let c1 = ((x1 / cs).ceil().max(0.0) as usize).min(w);
+        let r0 = ((h as f64 - y1 / cs).floor().max(0.0) as usize).min(h);
+        let r1 = ((h as f64 - y0 / cs).ceil().max(0.0) as usize).min(h);
+        for r in r0..r1 {
+            for c in c0..c1 {
+                let (x, y) = terrain.cell_center(c, r);
+                if inside(&ws, x, y) {
+                    *g.at_mut(c, r) = f32::NAN;
+                }
+            }
+        }
+    }
+    let mut t = Terrain::from_grid(
+        g,
+        terrain.cell_size(),
+        terrain.origin().0,
+        terrain.origin().1,
+        terrain.crs().clone(),
+        terrain.name.clone(),
+    )
+    .map_err(|e| ApiError::bad_request(format!("no_fly: {e}")))?;
+    t.nodata = terrain.nodata;
+    Ok(t)
+}
+
+/// Plans leg by leg through the via-points and joins the legs into one route.
+fn plan_legs(
+    job: &PlanJob,
+    terrain: &Terrain,
+    ws: &Workspace,
+    progress: &mut Cancel,
+) -> Result<Route, ApiError> {
+    let planner = registry::by_name(&job.planner, Some(&job.table))
+        .map_err(|e| ApiError::bad_request(e.to_string()))?;
+    let mut xy = Vec::with_capacity(job.points.len());
+    for (i, &(lat, lon, alt)) in job.points.iter().enumerate() {
+        let (x, y) = terrain
+            .from_latlon(lat, lon)
+            .map_err(|e| ApiError::bad_request(format!("point {i}: {e}")))?;
+        xy.push((x, y, alt));
+    }
+    let t0 = Instant::now();
+    let mut joined: Option<Route> = None;
+    let legs = xy.len() - 1;
+    for leg in 0..legs {
+        let (a, b) = (xy[leg], xy[leg + 1]);
+        let spent = t0.elapsed().as_secs_f64();
+        let mut problem = Problem::new(terrain, &ws.valleys, (a.0, a.1), (b.0, b.1));
+        problem.aircraft = job.aircraft;
+        problem.objective = job.objective;
+        problem.seed = job.seed;
+        problem.budget = Budget {
+            max_expansions: job.budget.max_expansions,
+            max_time_s: (job.budget.max_time_s - spent).max(1e-3),
+        };
+        problem.start = Endpoint {
+            x: a.0,
+            y: a.1,
+            z: match &joined {
+                Some(r) => r.samples.last().map(|s| s.z),
+                None => a.2,
+            },
+            heading: match &joined {
+                Some(r) => r.samples.last().map(|s| s.heading),
+                None => job.start_heading,
+            },
+        };
+        problem.goal = Endpoint {
+            x: b.0,
+            y: b.1,
+            z: b.2,
+            heading: if leg + 1 == legs {
+                job.goal_heading
+            } else {
+                None
+            },
+        };
+        // A leg starts with the previous leg's final heading (a smooth joint); when no route
+        // leaves the via-point that way, the leg is planned again with a free heading and the
+        // flyability checker judges the joint.
+        let first = planner.plan(&problem, progress);
+        let retry = leg > 0 && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
+        let result = if retry {
+            problem.start.heading = None;
+            problem.budget.max_time_s = (job.budget.max_time_s - t0.elapsed().as_secs_f64()).max(1e-3);
+            planner.plan(&problem, progress)
+        } else {
+            first
+        };
+        let route = result.map_err(|e| {
+            let e = plan_error(e, &job.budget);
+            if legs > 1 {
+                ApiError {
+                    message: format!("leg {} of {legs}: {}", leg + 1, e.message),
+                    ..e
+                }
+            } else {
+                e
+            }
+        })?;
+        joined = Some(match joined {
+            None => route,
+            Some(mut acc) => {
+                let s0 = acc.samples.last().map(|s| s.s).unwrap_or(0.0);
+                acc.samples
+                    .extend(route.samples.iter().skip(1).map(|s| crate::plan::RouteSample {
+                        s: s.s + s0,
+                        ..*s
+                    }));
+                acc.waypoints.extend(route.waypoints.iter().skip(1));
+                acc.stats.expanded += route.stats.expanded;
+                acc.stats.generated += route.stats.generated;
+                acc.stats.plan_time_s += route.stats.plan_time_s;
+                acc.stats.preprocess_time_s += route.stats.preprocess_time_s;
+                acc.stats.cost += route.stats.cost;
+                acc
+            }
+        });
+    }
+    joined.ok_or_else(|| ApiError::internal("no legs planned"))
+}
+
+struct Planned {
+    id: u64,
+    body: Value,
+    cached: bool,
+    total_ms: f64,
+}
+
+fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<Planned, ApiError> {
+    let t0 = Instant::now();
+    let mut progress = Cancel {
+        flag: cancel,
+        deadline: t0 + std::time::Duration::from_secs_f64(job.budget.max_time_s + 1.0),
+    };
+    let src = locate_all(state, &job.points)?;
+    let pts: Vec<(f64, f64)> = job.points.iter().map(|p| (p.0, p.1)).collect();
+    let (ws, cached) = state
+        .sources
+        .workspace_for(src, &pts, &mut progress)
+        .map_err(|m| {
+            if progress.is_cancelled() {
+                ApiError::no_route(format!(
+                    "no route: the plan was stopped at its time budget of {} s",
+                    job.budget.max_time_s
+                ))
+            } else {
+                ApiError::bad_request(m)
+            }
+        })?;
+    let masked;
+    let terrain = if job.no_fly.is_empty() {
+        &ws.terrain
+    } else {
+        masked = with_no_fly(&ws.terrain, &job.no_fly)?;
+        &masked
+    };
+    let route = plan_legs(&job, terrain, &ws, &mut progress)?;
+    let m = metrics::evaluate(&route, terrain, &ws.valleys, &job.aircraft);
+    let mut geo = GeoRoute::new(&route, terrain, &ws.valleys, &m)
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    geo.cruise_speed_mps = job.aircraft.airspeed_mps;
+    let body = export::geojson::to_value(&geo);
+    let id = state.routes.insert(StoredRoute {
+        geo,
+        safety_margin_m: job.aircraft.safety_margin_m,
+    });
+    Ok(Planned {
+        id,
+        body,
+        cached,
+        total_ms: t0.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// `POST /api/plan`.
+pub(crate) async fn plan(
+    State(state): State<Arc<AppState>>,
+    body: Result<Json<PlanRequest>, JsonRejection>,
+) -> Result<Response, ApiError> {
+    let counted = |r: Result<Response, ApiError>| {
+        let c = &state.counters;
+        match &r {
+            Ok(_) => c.plans_ok.fetch_add(1, Ordering::Relaxed),
+            Err(e) if e.kind == "no_route" => c.plans_no_route.fetch_add(1, Ordering::Relaxed),
+            Err(_) => c.plans_bad.fetch_add(1, Ordering::Relaxed),
+        };
+        r
+    };
+    let Json(req) = match body {
+        Ok(b) => b,
+        Err(e) => return counted(Err(json_rejection(e))),
+    };
+    let job = match check(req, &state.limits) {
+        Ok(j) => j,
+        Err(e) => return counted(Err(e)),
+    };
+    let ticket = state.gate.enter().await?;
+    let cancel = Arc::new(AtomicBool::new(false));
+    let mut guard = CancelOnDrop(Some(cancel.clone()));
+    let st = state.clone();
+    let joined = tokio::task::spawn_blocking(move || {
+        let _ticket = ticket;
+        run_plan(&st, job, cancel)
+    })
+    .await;
+    guard.0 = None;
+    let planned = match joined {
+        Ok(r) => r,
+        Err(e) => Err(ApiError::internal(format!("the planner failed: {e}"))),
+    };
+    counted(planned.map(|p| {
+        let mut h = HeaderMap::new();
+        h.insert("x-route-id", HeaderValue::from(p.id));
+        h.insert(
+            header::LOCATION,
+            HeaderValue::from_str(&format!("/api/routes/{}/geojson", p.id))
+                .unwrap_or(HeaderValue::from_static("/")),
+        );
+        h.insert(
+            "x-workspace",
+            HeaderValue::from_static(if p.cached { "cached" } else { "built" }),
+        );
+        if let Ok(v) = HeaderValue::from_str(&format!("{:.3}", p.total_ms)) {
+            h.insert("x-plan-ms", v);
+        }
+        h.insert(
+            header::CONTENT_TYPE,
+            HeaderValue::from_static("application/geo+json"),
+        );
+        (h, serde_json::to_vec(&p.body).unwrap_or_default()).into_response()
+    }))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Route outputs
+
+/// `GET /api/routes/{id}/{what}`: an export (`geojson`, `json`, `kml`, `gpx`, `csv`, `plan`)
+/// or `profile`.
+pub(crate) async fn route_output(
+    State(state): State<Arc<AppState>>,
+    Path((id, what)): Path<(String, String)>,
+) -> Result<Response, ApiError> {
+    let id: u64 = id
+        .parse()
+        .map_err(|_| ApiError::bad_request(format!("route id '{id}' is not a number")))?;
+    let r = state.routes.get(id).ok_or_else(|| {
+        ApiError::not_found(format!(
+            "route {id} is not kept (the server keeps the last {}); plan it again",
+            state.limits.route_store
+        ))
+    })?;
+    if what == "profile" {
+        return Ok(Json(route_profile(id, &r, state.limits.max_profile_samples)).into_response());
+    }
+    let format = Format::from_path(std::path::Path::new(&format!("route.{what}"))).map_err(|_| {
+        ApiError::bad_request(format!(
+            "unknown route format '{what}'; supported: geojson, json, kml, gpx, csv, plan, profile"
+        ))
+    })?;
+    let mut buf = Vec::new();
+    export::write_route_to(&mut buf, format, &r.geo)
+        .map_err(|e| ApiError::internal(e.to_string()))?;
+    let ctype = match format {
+        Format::GeoJson => "application/geo+json",
+        Format::Kml => "application/vnd.google-earth.kml+xml",
+        Format::Gpx => "application/gpx+xml",
+        Format::Csv => "text/csv; charset=utf-8",
+        Format::QgcPlan => "application/json",
+    };
+    let disp = format!(
+        "attachment; filename=\"thalweg-route-{id}.{}\"",
+        format.extension()
+    );
+    let mut h = HeaderMap::new();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(ctype));
+    if let Ok(v) = HeaderValue::from_str(&disp) {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
+    Ok((h, buf).into_response())
+}
+
+fn r1(v: f64) -> Value {
+    if v.is_finite() {
+        json!((v * 10.0).round() / 10.0)
+    } else {
+        Value::Null
+    }
+}
+
+fn r7(v: f64) -> Value {
+    json!((v * 1e7).round() / 1e7)
+}
+
+fn route_profile(id: u64, r: &StoredRoute, max: usize) -> Value {
+    let n = r.geo.samples.len();
+    let step = n.div_ceil(max.max(2)).max(1);
+    let samples: Vec<Value> = r
+        .geo
+        .samples
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % step == 0 || *i + 1 == n)
+        .map(|(_, s)| {
+            json!({
+                "s_m": r1(s.s_m), "lat": r7(s.lat_deg), "lon": r7(s.lon_deg),
+                "alt_msl_m": r1(s.alt_msl_m), "terrain_m": r1(s.terrain_m), "agl_m": r1(s.agl_m),
+            })
+        })
+        .collect();
+    json!({
+        "route_id": id,
+        "planner": r.geo.planner,
+        "safety_margin_m": r.safety_margin_m,
+        "length_m": r1(r.geo.samples.last().map(|s| s.s_m).unwrap_or(0.0)),
+        "min_clearance_m": r1(r.geo.metrics.flyability.min_clearance_m),
+        "samples": samples,
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// Terrain profile of a polyline
+
+/// The body of `POST /api/profile`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct ProfileRequest {
+    line: Vec<Vec<f64>>,
+    #[serde(default)]
+    step_m: Option<f64>,
+}
+
+/// `POST /api/profile`: terrain (and altitude, when every vertex has one) along a polyline.
+pub(crate) async fn profile(
+    State(state): State<Arc<AppState>>,
+    body: Result<Json<ProfileRequest>, JsonRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Json(req) = body.map_err(json_rejection)?;
+    let lim = &state.limits;
+    if req.line.len() < 2 || req.line.len() > lim.max_profile_vertices {
+        return Err(ApiError::bad_request(format!(
+            "line needs 2..={} vertices, got {}",
+            lim.max_profile_vertices,
+            req.line.len()
+        )));
+    }
+    let mut pts = Vec::with_capacity(req.line.len());
+    for (i, v) in req.line.iter().enumerate() {
+        pts.push(point(v, &format!("line[{i}]"))?);
+    }
+    if let Some(s) = req.step_m
+        && !(s.is_finite() && s > 0.0)
+    {
+        return Err(ApiError::bad_request(format!(
+            "step_m must be a positive number of metres, got {s}"
+        )));
+    }
+    let src = state
+        .sources
+        .list
+        .iter()
+        .find(|s| s.locate(pts[0].0, pts[0].1).is_some())
+        .ok_or_else(|| {
+            ApiError::bad_request(format!(
+                "line[0] ({}, {}) is off the map",
+                pts[0].0, pts[0].1
+            ))
+        })?;
+    let t = &src.base.terrain;
+    let with_alt = pts.iter().all(|p| p.2.is_some());
+    let mut xy = Vec::with_capacity(pts.len());
+    for (i, p) in pts.iter().enumerate() {
+        let (x, y) = t
+            .from_latlon(p.0, p.1)
+            .map_err(|e| ApiError::bad_request(format!("line[{i}]: {e}")))?;
+        xy.push((x, y, p.2.unwrap_or(f64::NAN)));
+    }
+    let total: f64 = xy
+        .windows(2)
+        .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1))
+        .sum();
+    let step = req
+        .step_m
+        .unwrap_or(t.cell_size())
+        .max(total / lim.max_profile_samples.max(2) as f64)
+        .max(1e-3);
+    let mut samples = Vec::new();
+    let mut s_acc = 0.0;
+    let push = |x: f64, y: f64, z: f64, s: f64, samples: &mut Vec<Value>| {
+        let ground = t.elevation_at(x, y);
+        let (lat, lon) = t.to_latlon(x, y).unwrap_or((f64::NAN, f64::NAN));
+        let mut o = json!({
+            "s_m": r1(s), "lat": r7(lat), "lon": r7(lon),
+            "terrain_m": ground.map(r1).unwrap_or(Value::Null),
+        });
+        if with_alt {
+            o["alt_msl_m"] = r1(z);
+            o["agl_m"] = ground.map(|g| r1(z - g)).unwrap_or(Value::Null);
+        }
+        samples.push(o);
+    };
+    for w in xy.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let len = (b.0 - a.0).hypot(b.1 - a.1);
+        let n = ((len / step).ceil() as usize).max(1);
+        for k in 0..n {
+            let f = k as f64 / n as f64;
+            push(
+                a.0 + f * (b.0 - a.0),
+                a.1 + f * (b.1 - a.1),
+                a.2 + f * (b.2 - a.2),
+                s_acc + f * len,
+                &mut samples,
+            );
+        }
+        s_acc += len;
+    }
+    let last = xy[xy.len() - 1];
+    push(last.0, last.1, last.2, s_acc, &mut samples);
+    Ok(Json(json!({
+        "source": src.name,
+        "length_m": r1(total),
+        "step_m": step,
+        "samples": samples,
+    })))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Valleys
+
+/// Query of `GET /api/valleys`.
+#[derive(Debug, Deserialize)]
+pub(crate) struct ValleysQuery {
+    bbox: Option<String>,
+}
+
+/// `GET /api/valleys?bbox=S,W,N,E`: the valley points of every source in the box, as GeoJSON
+/// (one `MultiPoint` feature per source).
+pub(crate) async fn valleys(
+    State(state): State<Arc<AppState>>,
+    q: Result<Query<ValleysQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Query(q) = q.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let b = match &q.bbox {
+        None => None,
+        Some(s) => {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(|p| p.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| {
+                    ApiError::bad_request(format!(
+                        "bbox '{s}': expected 4 comma-separated numbers"
+                    ))
+                })?;
+            if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
+                return Err(ApiError::bad_request(format!(
+                    "bbox '{s}': expected 4 comma-separated finite numbers"
+                )));
+            }
+            let crop = Crop::BBox {
+                south: v[0],
+                west: v[1],
+                north: v[2],
+                east: v[3],
+            };
+            crop.validate()
+                .map_err(|e| ApiError::bad_request(format!("bbox: {e}")))?;
+            Some(LatLonBox {
+                south: v[0],
+                west: v[1],
+                north: v[2],
+                east: v[3],
+            })
+        }
+    };
+    let mut features = Vec::new();
+    let mut count = 0usize;
+    for s in &state.sources.list {
+        if let Some(b) = &b
+            && !s.bounds.intersects(b)
+        {
+            continue;
+        }
+        let t = &s.base.terrain;
+        let mut coords = Vec::new();
+        for p in s.base.valleys.points() {
+            let Ok((lat, lon)) = t.to_latlon(p[0], p[1]) else {
+                continue;
+            };
+            if let Some(b) = &b
+                && !(lat >= b.south && lat <= b.north && lon >= b.west && lon <= b.east)
+            {
+                continue;
+            }
+            count += 1;
+            if count > state.limits.max_valley_points {
+                return Err(ApiError::bad_request(format!(
+                    "the box holds more than {} valley points; ask for a smaller bbox",
+                    state.limits.max_valley_points
+                )));
+            }
+            coords.push(json!([r7(lon), r7(lat)]));
+        }
+        features.push(json!({
+            "type": "Feature",
+            "geometry": { "type": "MultiPoint", "coordinates": coords },
+            "properties": {
+                "kind": "valleys",
+                "source": s.name,
+                "method": s.base.valleys.method,
+                "cell_size_m": t.cell_size(),
+                "points": coords.len(),
+            }
+        }));
+    }
+    Ok(Json(
+        json!({ "type": "FeatureCollection", "features": features }),
+    ))
+}
+
+// ---------------------------------------------------------------------------------------------
+// Status
+
+/// `GET /api/status`.
+pub(crate) async fn status(State(state): State<Arc<AppState>>) -> Json<Value> {
+    let sources: Vec<Value> = state
+        .sources
+        .list
+        .iter()
+        .map(|s| {
+            let t = &s.base.terrain;
+            let (lo, hi) = t.elevation_range();
+            json!({
+                "name": s.name,
+                "kind": s.kind,
+                "bounds": [s.bounds.south, s.bounds.west, s.bounds.north, s.bounds.east],
+                "size": [t.width(), t.height()],
+                "cell_size_m": t.cell_size(),
+                "native_cell_size_m": s.native_cell_m,
+                "full_resolution": s.base_is_native,
+                "elevation_m": [lo, hi],
+                "valley_points": s.base.valleys.len(),
+                "crs": t.crs().to_string(),
+                "prepare_s": s.base.build_s,
+                "suggested": s.suggested.map(|[a, b]| json!({"start": a, "goal": b})),
+            })
+        })
+        .collect();
+    let l = &state.limits;
+    let (tiles, tile_bytes, hits, misses) = state.tiles.stats();
+    let c = &state.counters;
+    Json(json!({
+        "name": "thalweg",
+        "version": env!("CARGO_PKG_VERSION"),
+        "uptime_s": state.started.elapsed().as_secs_f64(),
+        "sources": sources,
+        "planners": registry::PLANNERS,
+        "formats": ["geojson", "kml", "gpx", "csv", "plan"],
+        "limits": {
+            "plan_slots": l.plan_slots,
+            "plan_queue": l.plan_queue,
+            "max_plan_time_s": l.max_plan_time_s,
+            "max_expansions": l.max_expansions,
+            "max_body_bytes": l.max_body_bytes,
+            "max_workspace_cells": l.max_workspace_cells,
+            "max_via": l.max_via,
+            "rate_per_s": l.rate_per_s,
+            "rate_burst": l.rate_burst,
+        },
+        "plans": {
+            "in_flight": state.gate.in_flight(),
+            "ok": c.plans_ok.load(Ordering::Relaxed),
+            "no_route": c.plans_no_route.load(Ordering::Relaxed),
+            "rejected": c.plans_bad.load(Ordering::Relaxed),
+        },
+        "workspaces": {
+            "cached": state.sources.cached(),
+            "built": state.sources.builds.load(Ordering::Relaxed),
+        },
+        "tiles": { "cached": tiles, "bytes": tile_bytes, "hits": hits, "misses": misses },
+    }))
+}
+
+/// Fallback: a JSON 404.
+pub(crate) async fn not_found(uri: axum::http::Uri) -> ApiError {
+    ApiError::not_found(format!("no such resource: {}", uri.path()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn points_are_checked() {
+        assert!(point(&[1.0, 2.0], "start").is_ok());
+        assert_eq!(point(&[1.0, 2.0, 300.0], "goal").unwrap().2, Some(300.0));
+        let e = point(&[1.0], "start").unwrap_err();
+        assert!(e.message.contains("[lat, lon]"), "{}", e.message);
+        let e = point(&[91.0, 0.0], "goal").unwrap_err();
+        assert!(e.message.contains("out of range"), "{}", e.message);
+    }
+
+    #[test]
+    fn polygon_membership() {
+        let sq = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
+        assert!(inside(&sq, 5.0, 5.0));
+        assert!(!inside(&sq, 15.0, 5.0));
+        assert!(!inside(&sq, -1.0, -1.0));
+    }
+}

@@ -1,0 +1,458 @@
+//! The server's sources and their prepared workspaces.
+//!
+//! Each source (a DEM file, or the embedded synthetic demo terrain) is read once at start and
+//! given a *base* workspace: the whole source at its native cell size when that fits
+//! [`Limits::max_workspace_cells`](super::Limits::max_workspace_cells), else a coarser overview
+//! (used for tiles, profiles and valleys only). Plans on a base at native resolution use it
+//! directly; plans on a larger source get a workspace cropped around their points at the native
+//! cell size, kept in an LRU of [`Limits::workspace_cache`](super::Limits::workspace_cache)
+//! entries and reused by every later plan whose points it contains with a margin. Every
+//! workspace carries its valley map, so a re-plan in a loaded area is a search only.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use crate::dem::{self, Dem, OpenOptions};
+use crate::grid::{Crs, Grid};
+use crate::progress::Progress;
+use crate::terrain::synthetic::{self, SyntheticParams};
+use crate::terrain::{Crop, Terrain, TerrainParams, hillshade};
+use crate::valley::{self, ValleyMap, ValleyParams};
+
+use super::{Limits, ServeError};
+
+/// One source the server plans on, fixed at start.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SourceSpec {
+    /// The embedded synthetic terrain of `thalweg demo` with this seed.
+    Demo {
+        /// Terrain seed.
+        seed: u64,
+    },
+    /// A DEM file (GeoTIFF, `.hgt`, `.asc`, `.npz`).
+    File {
+        /// The file.
+        path: PathBuf,
+        /// CRS for a raster that carries none (e.g. `EPSG:21781`).
+        crs: Option<String>,
+    },
+}
+
+impl SourceSpec {
+    /// The demo terrain with the demo's default seed.
+    pub fn demo() -> Self {
+        SourceSpec::Demo {
+            seed: SyntheticParams::default().seed,
+        }
+    }
+
+    fn label(&self) -> String {
+        match self {
+            SourceSpec::Demo { seed } => format!("demo (seed {seed})"),
+            SourceSpec::File { path, .. } => path.display().to_string(),
+        }
+    }
+}
+
+/// A terrain workspace with its valley map.
+#[derive(Debug)]
+pub(crate) struct Workspace {
+    pub(crate) terrain: Terrain,
+    pub(crate) valleys: ValleyMap,
+    /// Wall time to build terrain + valleys (s).
+    pub(crate) build_s: f64,
+}
+
+impl Workspace {
+    fn prepare(terrain: Terrain, progress: &mut dyn Progress) -> Result<Self, String> {
+        let t = Instant::now();
+        let valleys = valley::detect(&terrain, &ValleyParams::default(), progress)
+            .map_err(|e| format!("detecting valleys: {e}"))?;
+        Ok(Self {
+            terrain,
+            valleys,
+            build_s: t.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+/// A latitude/longitude box (degrees).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LatLonBox {
+    pub(crate) south: f64,
+    pub(crate) west: f64,
+    pub(crate) north: f64,
+    pub(crate) east: f64,
+}
+
+impl LatLonBox {
+    pub(crate) fn intersects(&self, o: &LatLonBox) -> bool {
+        self.south <= o.north && o.south <= self.north && self.west <= o.east && o.west <= self.east
+    }
+}
+
+/// A loaded source.
+pub(crate) struct Source {
+    pub(crate) name: String,
+    pub(crate) kind: &'static str,
+    /// The raster, kept for cropped workspaces (`None` for the demo, whose base is complete).
+    dem: Option<Dem>,
+    /// The base workspace (whole source).
+    pub(crate) base: Arc<Workspace>,
+    /// True when the base is at native resolution (plans use it directly).
+    pub(crate) base_is_native: bool,
+    /// Native cell size (m).
+    pub(crate) native_cell_m: f64,
+    /// Shaded relief of the base (tint × shading), for `relief` tiles.
+    pub(crate) relief: Grid<[u8; 3]>,
+    /// Grey hillshade of the base, for `hillshade` tiles.
+    pub(crate) shade: Grid<[u8; 3]>,
+    /// Outline of the base in lat/lon.
+    pub(crate) bounds: LatLonBox,
+    /// A start and goal along the valleys (`[lat, lon]`), as the demo picks them.
+    pub(crate) suggested: Option<[[f64; 2]; 2]>,
+}
+
+impl Source {
+    /// Workspace `(x, y)` of a lat/lon in the base, when inside its extent.
+    pub(crate) fn locate(&self, lat: f64, lon: f64) -> Option<(f64, f64)> {
+        let t = &self.base.terrain;
+        let (x, y) = t.from_latlon(lat, lon).ok()?;
+        t.contains(x, y).then_some((x, y))
+    }
+}
+
+/// Every source plus the LRU of cropped workspaces.
+pub(crate) struct Sources {
+    pub(crate) list: Vec<Source>,
+    cache: Mutex<Vec<(usize, Arc<Workspace>)>>,
+    capacity: usize,
+    max_cells: usize,
+    pub(crate) builds: std::sync::atomic::AtomicUsize,
+}
+
+fn outline_bounds(t: &Terrain) -> Result<LatLonBox, String> {
+    let (w, h) = t.extent();
+    let n = 32;
+    let mut b = LatLonBox {
+        south: f64::INFINITY,
+        west: f64::INFINITY,
+        north: f64::NEG_INFINITY,
+        east: f64::NEG_INFINITY,
+    };
+    for i in 0..=n {
+        let f = i as f64 / n as f64;
+        for (x, y) in [(f * w, 0.0), (f * w, h), (0.0, f * h), (w, f * h)] {
+            let (lat, lon) = t.to_latlon(x, y).map_err(|e| e.to_string())?;
+            b.south = b.south.min(lat);
+            b.north = b.north.max(lat);
+            b.west = b.west.min(lon);
+            b.east = b.east.max(lon);
+        }
+    }
+    Ok(b)
+}
+
+impl Sources {
+    pub(crate) fn load(
+        specs: &[SourceSpec],
+        limits: &Limits,
+        progress: &mut dyn Progress,
+    ) -> Result<Self, ServeError> {
+        let demo = [SourceSpec::demo()];
+        let specs = if specs.is_empty() { &demo[..] } else { specs };
+        let mut list = Vec::with_capacity(specs.len());
+        for spec in specs {
+            let err = |message: String| ServeError::Source {
+                name: spec.label(),
+                message,
+            };
+            list.push(load_one(spec, limits, progress).map_err(err)?);
+        }
+        Ok(Self {
+            list,
+            cache: Mutex::new(Vec::new()),
+            capacity: limits.workspace_cache,
+            max_cells: limits.max_workspace_cells,
+            builds: Default::default(),
+        })
+    }
+
+    /// One line per source for the start-up message.
+    pub(crate) fn describe(&self) -> Vec<String> {
+        self.list
+            .iter()
+            .map(|s| {
+                let t = &s.base.terrain;
+                format!(
+                    "{}: {} x {} cells of {:.0} m{}, {} valley points, lat {:.4}..{:.4}, lon {:.4}..{:.4}",
+                    s.name,
+                    t.width(),
+                    t.height(),
+                    t.cell_size(),
+                    if s.base_is_native { "" } else { " (overview)" },
+                    s.base.valleys.len(),
+                    s.bounds.south,
+                    s.bounds.north,
+                    s.bounds.west,
+                    s.bounds.east
+                )
+            })
+            .collect()
+    }
+
+    /// Cropped workspaces held in the LRU.
+    pub(crate) fn cached(&self) -> usize {
+        self.cache.lock().map(|c| c.len()).unwrap_or(0)
+    }
+
+    /// The first source whose base contains every point, with the points' workspace coordinates.
+    pub(crate) fn find(&self, pts: &[(f64, f64)]) -> Option<usize> {
+        self.list
+            .iter()
+            .position(|s| pts.iter().all(|&(lat, lon)| s.locate(lat, lon).is_some()))
+    }
+
+    /// The workspace to plan `pts` (lat/lon) on in source `src`, and whether it was ready.
+    /// Builds (and caches) a cropped workspace for sources too large for one.
+    pub(crate) fn workspace_for(
+        &self,
+        src: usize,
+        pts: &[(f64, f64)],
+        progress: &mut dyn Progress,
+    ) -> Result<(Arc<Workspace>, bool), String> {
+        let source = &self.list[src];
+        if source.base_is_native {
+            return Ok((source.base.clone(), true));
+        }
+        let margin_m = 2_000.0_f64;
+        let inside = |w: &Workspace| {
+            pts.iter().all(|&(lat, lon)| match w.terrain.from_latlon(lat, lon) {
+                Ok((x, y)) => {
+                    let (ew, eh) = w.terrain.extent();
+                    x >= margin_m.min(ew / 4.0)
+                        && y >= margin_m.min(eh / 4.0)
+                        && x <= ew - margin_m.min(ew / 4.0)
+                        && y <= eh - margin_m.min(eh / 4.0)
+                }
+                Err(_) => false,
+            })
+        };
+        if let Ok(mut cache) = self.cache.lock()
+            && let Some(i) = cache.iter().position(|(s, w)| *s == src && inside(w))
+        {
+            let entry = cache.remove(i);
+            let ws = entry.1.clone();
+            cache.insert(0, entry);
+            return Ok((ws, true));
+        }
+        let crop = crop_around(pts, source.native_cell_m);
+        let (lat_span_m, lon_span_m) = match crop {
+            Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            } => {
+                let clat = (0.5 * (south + north)).to_radians().cos().max(0.01);
+                ((north - south) * 111_320.0, (east - west) * 111_320.0 * clat)
+            }
+            Crop::Center { radius_m, .. } => (2.0 * radius_m, 2.0 * radius_m),
+        };
+        let cells = (lat_span_m / source.native_cell_m) * (lon_span_m / source.native_cell_m);
+        if cells > self.max_cells as f64 {
+            return Err(format!(
+                "the route area ({:.0} km x {:.0} km, about {:.0} cells of {:.0} m) exceeds the server's workspace limit of {} cells",
+                lon_span_m / 1e3,
+                lat_span_m / 1e3,
+                cells,
+                source.native_cell_m,
+                self.max_cells
+            ));
+        }
+        let dem = source
+            .dem
+            .as_ref()
+            .ok_or_else(|| "this source cannot be cropped".to_string())?;
+        let params = TerrainParams {
+            crop: Some(crop),
+            ..TerrainParams::default()
+        };
+        let terrain = Terrain::from_dem(dem, &params, progress)
+            .map_err(|e| format!("building the workspace: {e}"))?;
+        if terrain.width() * terrain.height() > self.max_cells {
+            return Err(format!(
+                "the route area needs {} x {} cells, over the server's workspace limit of {} cells",
+                terrain.width(),
+                terrain.height(),
+                self.max_cells
+            ));
+        }
+        let ws = Arc::new(Workspace::prepare(terrain, progress)?);
+        self.builds
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        if self.capacity > 0
+            && let Ok(mut cache) = self.cache.lock()
+        {
+            cache.insert(0, (src, ws.clone()));
+            cache.truncate(self.capacity);
+        }
+        Ok((ws, false))
+    }
+}
+
+/// A lat/lon box around `pts` with a margin of a quarter of the span (at least 5 km), snapped
+/// outwards to 0.05° so nearby requests share workspaces.
+fn crop_around(pts: &[(f64, f64)], cell_m: f64) -> Crop {
+    let (mut s, mut w, mut n, mut e) = (90.0_f64, 180.0_f64, -90.0_f64, -180.0_f64);
+    for &(lat, lon) in pts {
+        s = s.min(lat);
+        n = n.max(lat);
+        w = w.min(lon);
+        e = e.max(lon);
+    }
+    let clat = (0.5 * (s + n)).to_radians().cos().max(0.01);
+    let span_m = ((n - s) * 111_320.0).max((e - w) * 111_320.0 * clat);
+    let margin_m = (0.25 * span_m).max(5_000.0).max(50.0 * cell_m);
+    let dlat = margin_m / 111_320.0;
+    let dlon = margin_m / (111_320.0 * clat);
+    let snap_down = |v: f64| (v / 0.05).floor() * 0.05;
+    let snap_up = |v: f64| (v / 0.05).ceil() * 0.05;
+    Crop::BBox {
+        south: snap_down(s - dlat).max(-89.9),
+        west: snap_down(w - dlon).max(-180.0),
+        north: snap_up(n + dlat).min(89.9),
+        east: snap_up(e + dlon).min(180.0),
+    }
+}
+
+fn load_one(
+    spec: &SourceSpec,
+    limits: &Limits,
+    progress: &mut dyn Progress,
+) -> Result<Source, String> {
+    let (name, kind, dem, terrain, native, base_is_native) = match spec {
+        SourceSpec::Demo { seed } => {
+            let params = SyntheticParams {
+                seed: *seed,
+                ..SyntheticParams::default()
+            };
+            let t = synthetic::generate(&params).map_err(|e| e.to_string())?;
+            let cs = t.cell_size();
+            ("demo".to_string(), "demo", None, t, cs, true)
+        }
+        SourceSpec::File { path, crs } => {
+            let crs = crs
+                .as_deref()
+                .map(Crs::parse)
+                .transpose()
+                .map_err(|e| format!("--crs: {e}"))?;
+            let dem = dem::open_with(path, &OpenOptions { crs }).map_err(|e| e.to_string())?;
+            let name = path
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "dem".into());
+            let src_cells = dem.elevation.width() * dem.elevation.height();
+            // The native workspace cell size, from a small crop at the centre.
+            let probe_cell = || -> Result<f64, String> {
+                let (cw, ch) = (
+                    dem.elevation.width() as f64 / 2.0,
+                    dem.elevation.height() as f64 / 2.0,
+                );
+                let (e, n) = dem.transform.apply(cw, ch);
+                let (lon, lat) = dem
+                    .crs
+                    .as_ref()
+                    .ok_or("the DEM has no CRS; name one (e.g. --crs EPSG:21781)")?
+                    .to_lonlat(e, n)
+                    .map_err(|e| e.to_string())?;
+                let p = TerrainParams {
+                    crop: Some(Crop::Center {
+                        lat,
+                        lon,
+                        radius_m: 500.0,
+                    }),
+                    ..TerrainParams::default()
+                };
+                let t = Terrain::from_dem(&dem, &p, &mut crate::progress::NoProgress)
+                    .map_err(|e| e.to_string())?;
+                Ok(t.cell_size())
+            };
+            let native = probe_cell()?;
+            // Roughly as many workspace cells as source cells (resampling keeps the spacing).
+            let (params, is_native) = if src_cells <= limits.max_workspace_cells {
+                (TerrainParams::default(), true)
+            } else {
+                let f = (src_cells as f64 / limits.max_workspace_cells as f64).sqrt() * 1.05;
+                (
+                    TerrainParams {
+                        cell_size_m: Some((native * f).ceil()),
+                        ..TerrainParams::default()
+                    },
+                    false,
+                )
+            };
+            let mut t = Terrain::from_dem(&dem, &params, progress).map_err(|e| e.to_string())?;
+            if t.width() * t.height() > limits.max_workspace_cells {
+                return Err(format!(
+                    "its workspace of {} x {} cells exceeds the limit of {} cells",
+                    t.width(),
+                    t.height(),
+                    limits.max_workspace_cells
+                ));
+            }
+            t.name = name.clone();
+            let keep = (!is_native).then_some(dem);
+            (name, "file", keep, t, native, is_native)
+        }
+    };
+    let bounds = outline_bounds(&terrain)?;
+    let relief = hillshade::shaded_relief(&terrain, 1.5);
+    let shade = hillshade::hillshade(&terrain, 315.0, 45.0, 1.5).map(|&v| {
+        let g = if v.is_nan() { 0 } else { (40.0 + 215.0 * v).round() as u8 };
+        [g, g, g]
+    });
+    let base = Workspace::prepare(terrain, progress)?;
+    let suggested = crate::experiment::demo::pick_start_goal(&base.terrain, &base.valleys)
+        .and_then(|(a, b)| {
+            let a = base.terrain.to_latlon(a.0, a.1).ok()?;
+            let b = base.terrain.to_latlon(b.0, b.1).ok()?;
+            Some([[a.0, a.1], [b.0, b.1]])
+        });
+    Ok(Source {
+        name,
+        kind,
+        dem,
+        base: Arc::new(base),
+        base_is_native,
+        native_cell_m: native,
+        relief,
+        shade,
+        bounds,
+        suggested,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crops_snap_and_keep_a_margin() {
+        let Crop::BBox {
+            south,
+            west,
+            north,
+            east,
+        } = crop_around(&[(-32.6, -69.8), (-32.4, -69.5)], 90.0)
+        else {
+            panic!("bbox expected")
+        };
+        assert!(south < -32.6 - 0.04 && north > -32.4 + 0.04, "{south} {north}");
+        assert!(west < -69.8 - 0.05 && east > -69.5 + 0.05, "{west} {east}");
+        for v in [south, west, north, east] {
+            assert!(((v / 0.05).round() * 0.05 - v).abs() < 1e-9, "{v}");
+        }
+    }
+}

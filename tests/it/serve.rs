@@ -1,0 +1,794 @@
+//! `thalweg serve`: HTTP tests of every endpoint against a server started in-process on an
+//! ephemeral loopback port, with responses checked against the served OpenAPI document.
+#![cfg(feature = "serve")]
+
+use std::io::{Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use serde_json::{Value, json};
+use thalweg::progress::NoProgress;
+use thalweg::serve::{Limits, ServeConfig, Server, SourceSpec};
+
+// ------------------------------------------------------------------------------------------
+// A minimal HTTP/1.1 client (one request per connection).
+
+pub struct Resp {
+    pub status: u16,
+    pub headers: Vec<(String, String)>,
+    pub body: Vec<u8>,
+}
+
+impl Resp {
+    pub fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(k, _)| k.eq_ignore_ascii_case(name))
+            .map(|(_, v)| v.as_str())
+    }
+    pub fn json(&self) -> Value {
+        serde_json::from_slice(&self.body).unwrap_or_else(|e| {
+            panic!(
+                "status {}: body is not JSON ({e}): {}",
+                self.status,
+                String::from_utf8_lossy(&self.body)
+            )
+        })
+    }
+    pub fn text(&self) -> String {
+        String::from_utf8_lossy(&self.body).into_owned()
+    }
+}
+
+fn dechunk(mut b: &[u8]) -> Vec<u8> {
+    let mut out = Vec::new();
+    loop {
+        let Some(nl) = b.windows(2).position(|w| w == b"\r\n") else {
+            break;
+        };
+        let size_line = std::str::from_utf8(&b[..nl]).unwrap_or("0");
+        let size = usize::from_str_radix(size_line.split(';').next().unwrap().trim(), 16).unwrap_or(0);
+        if size == 0 {
+            break;
+        }
+        b = &b[nl + 2..];
+        out.extend_from_slice(&b[..size.min(b.len())]);
+        b = &b[(size + 2).min(b.len())..];
+    }
+    out
+}
+
+pub fn request(addr: SocketAddr, method: &str, path: &str, ctype: Option<&str>, body: &[u8]) -> Resp {
+    let mut s = TcpStream::connect(addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(120))).unwrap();
+    let mut head = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
+    if let Some(c) = ctype {
+        head.push_str(&format!("Content-Type: {c}\r\n"));
+    }
+    if method == "POST" {
+        head.push_str(&format!("Content-Length: {}\r\n", body.len()));
+    }
+    head.push_str("\r\n");
+    s.write_all(head.as_bytes()).unwrap();
+    // A server may answer (e.g. 413) and close before reading a large body: ignore write errors.
+    let _ = s.write_all(body);
+    let mut raw = Vec::new();
+    let _ = s.read_to_end(&mut raw);
+    let end = raw
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .unwrap_or_else(|| panic!("no HTTP head in {:?}", String::from_utf8_lossy(&raw)));
+    let head = String::from_utf8_lossy(&raw[..end]).into_owned();
+    let mut lines = head.split("\r\n");
+    let status: u16 = lines.next().unwrap().split(' ').nth(1).unwrap().parse().unwrap();
+    let headers: Vec<(String, String)> = lines
+        .filter_map(|l| l.split_once(':'))
+        .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+        .collect();
+    let mut body = raw[end + 4..].to_vec();
+    if headers
+        .iter()
+        .any(|(k, v)| k.eq_ignore_ascii_case("transfer-encoding") && v.contains("chunked"))
+    {
+        body = dechunk(&body);
+    }
+    Resp { status, headers, body }
+}
+
+pub fn get(addr: SocketAddr, path: &str) -> Resp {
+    request(addr, "GET", path, None, b"")
+}
+
+pub fn post_json(addr: SocketAddr, path: &str, v: &Value) -> Resp {
+    request(addr, "POST", path, Some("application/json"), v.to_string().as_bytes())
+}
+
+// ------------------------------------------------------------------------------------------
+// A small OpenAPI 3 schema checker (the subset the spec uses).
+
+fn resolve<'a>(spec: &'a Value, schema: &'a Value) -> &'a Value {
+    match schema.get("$ref").and_then(Value::as_str) {
+        Some(r) => {
+            let ptr = r.trim_start_matches('#');
+            resolve(spec, spec.pointer(ptr).unwrap_or_else(|| panic!("bad $ref {r}")))
+        }
+        None => schema,
+    }
+}
+
+pub fn check_schema(spec: &Value, schema: &Value, v: &Value, at: &str) -> Result<(), String> {
+    let s = resolve(spec, schema);
+    if v.is_null() {
+        return if s.get("nullable") == Some(&Value::Bool(true)) || s.get("type").is_none() {
+            Ok(())
+        } else {
+            Err(format!("{at}: null where {s} expected"))
+        };
+    }
+    if let Some(t) = s.get("type").and_then(Value::as_str) {
+        let ok = match t {
+            "object" => v.is_object(),
+            "array" => v.is_array(),
+            "string" => v.is_string(),
+            "number" => v.is_number(),
+            "integer" => v.is_i64() || v.is_u64(),
+            "boolean" => v.is_boolean(),
+            _ => true,
+        };
+        if !ok {
+            return Err(format!("{at}: expected {t}, got {v}"));
+        }
+    }
+    if let Some(e) = s.get("enum").and_then(Value::as_array)
+        && !e.contains(v)
+    {
+        return Err(format!("{at}: {v} not in {e:?}"));
+    }
+    if let Some(req) = s.get("required").and_then(Value::as_array) {
+        for r in req {
+            let k = r.as_str().unwrap();
+            if v.get(k).is_none() {
+                return Err(format!("{at}: missing required '{k}'"));
+            }
+        }
+    }
+    if let (Some(props), Some(obj)) = (s.get("properties").and_then(Value::as_object), v.as_object()) {
+        for (k, sub) in props {
+            if let Some(x) = obj.get(k) {
+                check_schema(spec, sub, x, &format!("{at}.{k}"))?;
+            }
+        }
+        if s.get("additionalProperties") == Some(&Value::Bool(false)) {
+            for k in obj.keys() {
+                if !props.contains_key(k) {
+                    return Err(format!("{at}: unexpected property '{k}'"));
+                }
+            }
+        }
+    }
+    if let Some(a) = v.as_array() {
+        if let Some(n) = s.get("minItems").and_then(Value::as_u64)
+            && (a.len() as u64) < n
+        {
+            return Err(format!("{at}: fewer than {n} items"));
+        }
+        if let Some(n) = s.get("maxItems").and_then(Value::as_u64)
+            && (a.len() as u64) > n
+        {
+            return Err(format!("{at}: more than {n} items"));
+        }
+        if let Some(items) = s.get("items") {
+            for (i, x) in a.iter().enumerate() {
+                check_schema(spec, items, x, &format!("{at}[{i}]"))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+fn spec() -> &'static Value {
+    static SPEC: OnceLock<Value> = OnceLock::new();
+    SPEC.get_or_init(|| serde_json::from_str(thalweg::serve::openapi::SPEC).expect("spec is JSON"))
+}
+
+/// Checks `v` against the response schema the spec gives for `path`, `method`, `status`.
+pub fn conforms(path: &str, method: &str, status: u16, ctype: &str, v: &Value) {
+    let s = spec();
+    let op = &s["paths"][path][method];
+    assert!(op.is_object(), "spec has no {method} {path}");
+    let resp = resolve(s, &op["responses"][status.to_string()]);
+    assert!(resp.is_object(), "spec has no {status} response for {method} {path}");
+    let schema = &resp["content"][ctype]["schema"];
+    assert!(schema.is_object(), "spec has no {ctype} schema for {status} {method} {path}");
+    if let Err(e) = check_schema(s, schema, v, "$") {
+        panic!("{method} {path} {status} does not match the spec: {e}");
+    }
+}
+
+/// Checks an error answer: status, spec conformance, kind, and that the message says `needle`.
+fn expect_error(r: &Resp, path: &str, method: &str, status: u16, kind: &str, needle: &str) {
+    assert_eq!(r.status, status, "{}", r.text());
+    let v = r.json();
+    conforms(path, method, status, "application/json", &v);
+    assert_eq!(v["kind"], kind, "{v}");
+    let msg = v["error"].as_str().unwrap();
+    assert!(msg.contains(needle), "'{msg}' should mention '{needle}'");
+}
+
+// ------------------------------------------------------------------------------------------
+// Servers
+
+fn start(sources: Vec<SourceSpec>, limits: Limits) -> Server {
+    let config = ServeConfig {
+        sources,
+        bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+        limits,
+    };
+    Server::start(config, &mut NoProgress).expect("server starts")
+}
+
+fn no_rate_limit() -> Limits {
+    Limits {
+        rate_per_s: 0.0,
+        ..Limits::default()
+    }
+}
+
+/// The shared demo-terrain server most tests use.
+fn demo() -> SocketAddr {
+    static S: OnceLock<Server> = OnceLock::new();
+    S.get_or_init(|| start(Vec::new(), no_rate_limit())).addr()
+}
+
+/// The demo's suggested start and goal (`[lat, lon]` each).
+fn suggested(addr: SocketAddr) -> (Value, Value) {
+    let st = get(addr, "/api/status").json();
+    let s = &st["sources"][0]["suggested"];
+    (s["start"].clone(), s["goal"].clone())
+}
+
+fn route_props(fc: &Value) -> &Value {
+    &fc["features"][0]["properties"]
+}
+
+// ------------------------------------------------------------------------------------------
+// Tests
+
+#[test]
+fn page_assets_status_and_spec() {
+    let a = demo();
+    let r = get(a, "/");
+    assert_eq!(r.status, 200);
+    assert!(r.header("content-type").unwrap().starts_with("text/html"));
+    let html = r.text();
+    assert!(html.contains("/assets/maplibre-gl.js") && html.contains("/assets/app.js"));
+    for (asset, ctype) in [
+        ("app.js", "text/javascript"),
+        ("app.css", "text/css"),
+        ("maplibre-gl.js", "text/javascript"),
+        ("maplibre-gl.css", "text/css"),
+        ("maplibre-gl-LICENSE.txt", "text/plain"),
+    ] {
+        let r = get(a, &format!("/assets/{asset}"));
+        assert_eq!(r.status, 200, "{asset}");
+        assert!(r.header("content-type").unwrap().starts_with(ctype), "{asset}");
+        assert!(r.body.len() > 100, "{asset}");
+    }
+    assert_eq!(get(a, "/assets/secret.txt").status, 404);
+    assert_eq!(get(a, "/assets/..%2FCargo.toml").status, 404);
+    let nf = get(a, "/nothing/here");
+    assert_eq!(nf.status, 404);
+    assert_eq!(nf.json()["kind"], "not_found");
+
+    let st = get(a, "/api/status");
+    assert_eq!(st.status, 200);
+    let v = st.json();
+    conforms("/api/status", "get", 200, "application/json", &v);
+    assert_eq!(v["sources"][0]["kind"], "demo");
+    assert!(v["sources"][0]["valley_points"].as_u64().unwrap() > 100);
+    assert!(v["planners"].as_array().unwrap().len() >= 6);
+
+    let sp = get(a, "/api/openapi.json");
+    assert_eq!(sp.status, 200);
+    let doc = sp.json();
+    assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
+    for p in ["/api/plan", "/api/status", "/api/profile", "/api/valleys", "/api/routes/{id}/{format}"] {
+        assert!(doc["paths"][p].is_object(), "{p} documented");
+    }
+}
+
+#[test]
+fn plan_returns_the_cli_geojson_and_every_export() {
+    use thalweg::export::{self, GeoRoute};
+    use thalweg::plan::{Problem, registry};
+    use thalweg::terrain::synthetic::{self, SyntheticParams};
+    use thalweg::valley::{self, ValleyParams};
+
+    let a = demo();
+    let (start, goal) = suggested(a);
+    let r = post_json(a, "/api/plan", &json!({ "start": start, "goal": goal }));
+    assert_eq!(r.status, 200, "{}", r.text());
+    assert_eq!(r.header("content-type"), Some("application/geo+json"));
+    let fc = r.json();
+    conforms("/api/plan", "post", 200, "application/geo+json", &fc);
+    let p = route_props(&fc);
+    assert_eq!(p["kind"], "route");
+    assert_eq!(p["planner"], "hybrid-astar");
+    assert_eq!(p["flyable"], true, "{p}");
+
+    // The same route through the library's own export (what `plan -o r.geojson` writes).
+    let terrain = synthetic::generate(&SyntheticParams::default()).unwrap();
+    let valleys = valley::detect(&terrain, &ValleyParams::default(), &mut NoProgress).unwrap();
+    let ll = |v: &Value| (v[0].as_f64().unwrap(), v[1].as_f64().unwrap());
+    let (s, g) = (ll(&start), ll(&goal));
+    let s = terrain.from_latlon(s.0, s.1).unwrap();
+    let g = terrain.from_latlon(g.0, g.1).unwrap();
+    let problem = Problem::new(&terrain, &valleys, s, g);
+    let route = registry::by_name("hybrid-astar", None)
+        .unwrap()
+        .plan(&problem, &mut NoProgress)
+        .unwrap();
+    let m = thalweg::metrics::evaluate(&route, &terrain, &valleys, &problem.aircraft);
+    let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m).unwrap();
+    geo.cruise_speed_mps = problem.aircraft.airspeed_mps;
+    // Through the same JSON text round trip as the response (serde_json's float parsing).
+    let mut want: Value = serde_json::from_str(&export::geojson::to_value(&geo).to_string()).unwrap();
+    let mut got = fc.clone();
+    for v in [&mut want, &mut got] {
+        let props = v["features"][0]["properties"].as_object_mut().unwrap();
+        props.remove("plan_time_s");
+        props.remove("preprocess_time_s");
+    }
+    if got != want {
+        let dir = std::env::temp_dir();
+        std::fs::write(dir.join("serve-got.json"), got.to_string()).unwrap();
+        std::fs::write(dir.join("serve-want.json"), want.to_string()).unwrap();
+        panic!(
+            "the server's GeoJSON differs from the library export of the same plan: got {} want {} (both in {})",
+            got["features"][0]["properties"],
+            want["features"][0]["properties"],
+            dir.display()
+        );
+    }
+
+    // Every export format of `plan -o`, and the profile.
+    let id = r.header("x-route-id").unwrap().to_string();
+    assert_eq!(r.header("location"), Some(format!("/api/routes/{id}/geojson").as_str()));
+    let gj = get(a, &format!("/api/routes/{id}/geojson"));
+    assert_eq!(gj.status, 200);
+    assert!(gj.header("content-disposition").unwrap().contains(".geojson"));
+    assert_eq!(gj.json()["features"], fc["features"]);
+    for (fmt, ctype, marker) in [
+        ("kml", "application/vnd.google-earth.kml+xml", "<kml"),
+        ("gpx", "application/gpx+xml", "<gpx"),
+        ("csv", "text/csv", "lat"),
+        ("plan", "application/json", "\"fileType\""),
+        ("json", "application/geo+json", "FeatureCollection"),
+    ] {
+        let e = get(a, &format!("/api/routes/{id}/{fmt}"));
+        assert_eq!(e.status, 200, "{fmt}: {}", e.text());
+        assert!(e.header("content-type").unwrap().starts_with(ctype), "{fmt}");
+        assert!(e.text().contains(marker), "{fmt}: {}", &e.text()[..200.min(e.body.len())]);
+        let want = {
+            let mut b = Vec::new();
+            let f = export::Format::from_path(std::path::Path::new(&format!("x.{fmt}"))).unwrap();
+            export::write_route_to(&mut b, f, &geo).unwrap();
+            b
+        };
+        if matches!(fmt, "kml" | "gpx" | "plan") {
+            // Same writer, same route: the same file (these formats carry no timings).
+            assert_eq!(e.text(), String::from_utf8(want).unwrap(), "{fmt}");
+        }
+    }
+    let pr = get(a, &format!("/api/routes/{id}/profile"));
+    assert_eq!(pr.status, 200);
+    let prof = pr.json();
+    conforms("/api/routes/{id}/{format}", "get", 200, "application/json", &prof);
+    let samples = prof["samples"].as_array().unwrap();
+    assert!(samples.len() > 10);
+    for s in samples {
+        let (alt, ter, agl) = (
+            s["alt_msl_m"].as_f64().unwrap(),
+            s["terrain_m"].as_f64().unwrap(),
+            s["agl_m"].as_f64().unwrap(),
+        );
+        assert!((alt - ter - agl).abs() < 0.2, "{s}");
+    }
+    assert!((prof["length_m"].as_f64().unwrap() - samples.last().unwrap()["s_m"].as_f64().unwrap()).abs() < 0.2);
+
+    expect_error(&get(a, "/api/routes/999999/kml"), "/api/routes/{id}/{format}", "get", 404, "not_found", "plan it again");
+    expect_error(&get(a, &format!("/api/routes/{id}/shp")), "/api/routes/{id}/{format}", "get", 400, "bad_request", "unknown route format 'shp'");
+    expect_error(&get(a, "/api/routes/abc/kml"), "/api/routes/{id}/{format}", "get", 400, "bad_request", "not a number");
+}
+
+#[test]
+fn bad_plan_requests_are_4xx_with_clear_messages() {
+    let a = demo();
+    let (start, goal) = suggested(a);
+    let p = "/api/plan";
+    let raw = |body: &str, ctype: Option<&str>| request(a, "POST", p, ctype, body.as_bytes());
+    expect_error(&raw("{\"start\": [1, 2", Some("application/json")), p, "post", 400, "bad_request", "invalid request body");
+    expect_error(&raw("{}", Some("text/plain")), p, "post", 415, "unsupported_media_type", "Content-Type");
+    expect_error(&raw("{\"start\": [0, 0]}", Some("application/json")), p, "post", 400, "bad_request", "goal");
+    expect_error(&raw("[1, 2, 3]", Some("application/json")), p, "post", 400, "bad_request", "invalid request body");
+    let with = |extra: Value| {
+        let mut b = json!({ "start": start, "goal": goal });
+        for (k, v) in extra.as_object().unwrap() {
+            b[k] = v.clone();
+        }
+        post_json(a, p, &b)
+    };
+    expect_error(&with(json!({"start": [95.0, 0.0]})), p, "post", 400, "bad_request", "out of range");
+    expect_error(&with(json!({"start": [1.0]})), p, "post", 400, "bad_request", "[lat, lon]");
+    expect_error(&with(json!({"goal": [45.0, 7.0]})), p, "post", 400, "bad_request", "goal (45, 7) is off the map");
+    expect_error(&with(json!({"planner": "teleport"})), p, "post", 400, "bad_request", "unknown planner 'teleport'");
+    expect_error(&with(json!({"planner": "dijkstra", "epsilon": 1.5})), p, "post", 400, "bad_request", "epsilon applies to hybrid-astar only");
+    expect_error(&with(json!({"planner_params": {"no_such_field": 1}})), p, "post", 400, "bad_request", "parameters of planner 'hybrid-astar'");
+    expect_error(&with(json!({"aircraft": {"airspeed_mps": -3.0}})), p, "post", 400, "bad_request", "airspeed_mps");
+    expect_error(&with(json!({"aircraft": {"wings": 2}})), p, "post", 400, "bad_request", "wings");
+    expect_error(&with(json!({"constraints": {"max_time_s": 1e9}})), p, "post", 400, "bad_request", "max_time_s");
+    expect_error(&with(json!({"constraints": {"max_expansions": 0}})), p, "post", 400, "bad_request", "max_expansions");
+    expect_error(&with(json!({"constraints": {"max_expansions": 1e30}})), p, "post", 400, "bad_request", "invalid request body");
+    expect_error(&with(json!({"objective": "fastest"})), p, "post", 400, "bad_request", "invalid request body");
+    expect_error(&with(json!({"colour": "red"})), p, "post", 400, "bad_request", "colour");
+    expect_error(&with(json!({"start": [start[0], start[1], -5000.0]})), p, "post", 400, "bad_request", "below terrain");
+    expect_error(&with(json!({"via": vec![start.clone(); 40]})), p, "post", 400, "bad_request", "too many via-points");
+    expect_error(&with(json!({"no_fly": [[start, goal]]})), p, "post", 400, "bad_request", "at least 3 vertices");
+    expect_error(&with(json!({"start_heading_deg": "north"})), p, "post", 400, "bad_request", "invalid request body");
+
+    // A huge body is refused before it is parsed.
+    let big = format!("{{\"start\": [0, 0], \"goal\": [0, 0], \"via\": [{}]}}", vec!["[0.0, 0.0]"; 200_000].join(","));
+    let r = raw(&big, Some("application/json"));
+    assert_eq!(r.status, 413, "{}", r.text());
+    assert_eq!(r.json()["kind"], "too_large");
+    let st = get(a, "/api/status").json();
+    assert!(st["plans"]["rejected"].as_u64().unwrap() >= 15);
+}
+
+#[test]
+fn no_route_is_a_422_with_a_clear_body() {
+    let a = demo();
+    let (start, goal) = suggested(a);
+    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "constraints": {"max_expansions": 3}}));
+    expect_error(&r, "/api/plan", "post", 422, "no_route", "no route: search budget exhausted");
+    // A no-fly box around the goal leaves it unreachable (the goal itself is no-fly).
+    let (gl, gn) = (goal[0].as_f64().unwrap(), goal[1].as_f64().unwrap());
+    let d = 0.01;
+    let boxed = json!([[gl - d, gn - d], [gl - d, gn + d], [gl + d, gn + d], [gl + d, gn - d]]);
+    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "no_fly": [boxed]}));
+    assert!(r.status == 400 || r.status == 422, "{}", r.text());
+    assert!(r.json()["error"].as_str().unwrap().contains("goal"), "{}", r.text());
+}
+
+#[test]
+fn via_points_and_no_fly_areas_shape_the_route() {
+    let a = demo();
+    let st = get(a, "/api/status").json();
+    let b = &st["sources"][0]["bounds"];
+    let (s, w, n, e) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap(), b[2].as_f64().unwrap(), b[3].as_f64().unwrap());
+    let (dl, dn) = (n - s, e - w);
+    let start = json!([s + 0.2 * dl, w + 0.2 * dn]);
+    let goal = json!([s + 0.8 * dl, w + 0.8 * dn]);
+    // The via-point: the valley point nearest to the off-line spot (0.6, 0.35) of the box.
+    let valleys = get(a, "/api/valleys").json();
+    let target = (s + 0.6 * dl, w + 0.35 * dn);
+    let via = valleys["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| (c[1].as_f64().unwrap(), c[0].as_f64().unwrap()))
+        .min_by(|p, q| {
+            let d = |p: &(f64, f64)| (p.0 - target.0).hypot(p.1 - target.1);
+            d(p).total_cmp(&d(q))
+        })
+        .unwrap();
+    let via = json!([via.0, via.1]);
+    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "via": [via]}));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let fc = r.json();
+    let coords = fc["features"][0]["geometry"]["coordinates"].as_array().unwrap().clone();
+    let near = coords.iter().any(|c| {
+        (c[1].as_f64().unwrap() - via[0].as_f64().unwrap()).abs() < 1e-3
+            && (c[0].as_f64().unwrap() - via[1].as_f64().unwrap()).abs() < 1e-3
+    });
+    assert!(near, "the route passes the via-point");
+    // The checker judges the joined route (a free-heading joint at the via-point may be flagged).
+    let p = route_props(&fc);
+    assert!(p["flyable"] == true || p["worst_violation"].is_string(), "{p}");
+
+    // A no-fly square on the straight line: no route sample inside it.
+    let (cl, cn) = (s + 0.5 * dl, w + 0.5 * dn);
+    let h = 0.08 * dl.min(dn);
+    let square = json!([[cl - h, cn - h], [cl - h, cn + h], [cl + h, cn + h], [cl + h, cn - h]]);
+    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "no_fly": [square]}));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let fc = r.json();
+    for c in fc["features"][0]["geometry"]["coordinates"].as_array().unwrap() {
+        let (lon, lat) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+        assert!(!((lat - cl).abs() < h * 0.9 && (lon - cn).abs() < h * 0.9), "sample {c} inside the no-fly square");
+    }
+}
+
+fn decode_png(b: &[u8]) -> (u32, u32, Vec<u8>) {
+    let dec = png::Decoder::new(std::io::Cursor::new(b));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.color_type, png::ColorType::Rgba);
+    buf.truncate(info.buffer_size());
+    (info.width, info.height, buf)
+}
+
+fn lonlat_to_tile(lon: f64, lat: f64, z: u32) -> (f64, f64) {
+    let n = f64::from(1u32 << z);
+    let x = (lon + 180.0) / 360.0 * n;
+    let lr = lat.to_radians();
+    let y = (1.0 - (lr.tan() + 1.0 / lr.cos()).ln() / std::f64::consts::PI) / 2.0 * n;
+    (x, y)
+}
+
+#[test]
+fn tiles_encode_the_dem() {
+    use thalweg::terrain::synthetic::{self, SyntheticParams};
+    let a = demo();
+    let terrain = synthetic::generate(&SyntheticParams::default()).unwrap();
+    let (w, h) = terrain.extent();
+    let (lat, lon) = terrain.to_latlon(w * 0.4, h * 0.6).unwrap();
+    let z = 13;
+    let (tx, ty) = lonlat_to_tile(lon, lat, z);
+    let (x, y) = (tx.floor() as u32, ty.floor() as u32);
+    let r = get(a, &format!("/tiles/terrain/{z}/{x}/{y}.png"));
+    assert_eq!(r.status, 200);
+    assert_eq!(r.header("content-type"), Some("image/png"));
+    let first_terrain = r.body.clone();
+    let (pw, ph, px) = decode_png(&r.body);
+    assert_eq!((pw, ph), (256, 256));
+    // Terrarium at a few pixels matches the terrain there.
+    let mut checked = 0;
+    for (fx, fy) in [(0.1, 0.1), (0.5, 0.5), (0.9, 0.3), (0.3, 0.8)] {
+        let (col, row) = ((fx * 256.0) as usize, (fy * 256.0) as usize);
+        let n = f64::from(1u32 << z);
+        let plon = (f64::from(x) + (col as f64 + 0.5) / 256.0) / n * 360.0 - 180.0;
+        let t = std::f64::consts::PI * (1.0 - 2.0 * (f64::from(y) + (row as f64 + 0.5) / 256.0) / n);
+        let plat = t.sinh().atan().to_degrees();
+        let (wx, wy) = terrain.from_latlon(plat, plon).unwrap();
+        let Some(want) = terrain.elevation_at(wx, wy) else { continue };
+        let k = (row * 256 + col) * 4;
+        let got = f64::from(px[k]) * 256.0 + f64::from(px[k + 1]) + f64::from(px[k + 2]) / 256.0 - 32768.0;
+        assert!((got - want).abs() < 0.5, "pixel ({col}, {row}): {got} vs {want}");
+        checked += 1;
+    }
+    assert!(checked >= 3);
+    for kind in ["hillshade", "relief"] {
+        let r = get(a, &format!("/tiles/{kind}/{z}/{x}/{y}.png"));
+        assert_eq!(r.status, 200, "{kind}");
+        let (_, _, px) = decode_png(&r.body);
+        let opaque = px.chunks(4).filter(|p| p[3] == 255).count();
+        assert!(opaque > 256 * 256 / 2, "{kind}: {opaque} opaque pixels");
+        let distinct: std::collections::HashSet<_> = px.chunks(4).map(|p| [p[0], p[1], p[2]]).collect();
+        assert!(distinct.len() > 20, "{kind}: shading varies");
+    }
+    // Far from the terrain: transparent.
+    let r = get(a, "/tiles/hillshade/5/3/3.png");
+    assert_eq!(r.status, 200);
+    assert!(decode_png(&r.body).2.chunks(4).all(|p| p[3] == 0));
+    // The cache answers the second time.
+    let before = get(a, "/api/status").json()["tiles"]["hits"].as_u64().unwrap();
+    let again = get(a, &format!("/tiles/terrain/{z}/{x}/{y}.png"));
+    assert_eq!(again.body, first_terrain);
+    let after = get(a, "/api/status").json()["tiles"]["hits"].as_u64().unwrap();
+    assert!(after > before);
+    let tp = "/tiles/{kind}/{z}/{x}/{y}.png";
+    expect_error(&get(a, "/tiles/satellite/1/0/0.png"), tp, "get", 400, "bad_request", "unknown tile kind");
+    expect_error(&get(a, "/tiles/terrain/23/0/0.png"), tp, "get", 400, "bad_request", "deepest served zoom");
+    expect_error(&get(a, "/tiles/terrain/2/4/0.png"), tp, "get", 400, "bad_request", "does not exist");
+    expect_error(&get(a, "/tiles/terrain/2/1/x.png"), tp, "get", 400, "bad_request", "not a non-negative integer");
+    expect_error(&get(a, "/tiles/terrain/2/1/1.jpg"), tp, "get", 400, "bad_request", "PNG");
+}
+
+#[test]
+fn valleys_and_profiles() {
+    let a = demo();
+    let all = get(a, "/api/valleys");
+    assert_eq!(all.status, 200);
+    let v = all.json();
+    conforms("/api/valleys", "get", 200, "application/json", &v);
+    let n_all = v["features"][0]["properties"]["points"].as_u64().unwrap();
+    assert!(n_all > 100);
+    let st = get(a, "/api/status").json();
+    let b = &st["sources"][0]["bounds"];
+    let (s, w, n, e) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap(), b[2].as_f64().unwrap(), b[3].as_f64().unwrap());
+    let half = get(a, &format!("/api/valleys?bbox={s},{w},{},{e}", (s + n) / 2.0)).json();
+    let n_half = half["features"][0]["properties"]["points"].as_u64().unwrap();
+    assert!(n_half > 0 && n_half < n_all, "{n_half} of {n_all}");
+    for c in half["features"][0]["geometry"]["coordinates"].as_array().unwrap() {
+        assert!(c[1].as_f64().unwrap() <= (s + n) / 2.0 + 1e-6);
+    }
+    let far = get(a, "/api/valleys?bbox=40,10,41,11").json();
+    assert_eq!(far["features"].as_array().unwrap().len(), 0);
+    let vp = "/api/valleys";
+    expect_error(&get(a, "/api/valleys?bbox=1,2,3"), vp, "get", 400, "bad_request", "expected 4");
+    expect_error(&get(a, "/api/valleys?bbox=3,2,1,4"), vp, "get", 400, "bad_request", "bbox");
+
+    let line = json!([[s + 0.2 * (n - s), w + 0.2 * (e - w), 900.0], [s + 0.7 * (n - s), w + 0.6 * (e - w), 1200.0]]);
+    let r = post_json(a, "/api/profile", &json!({ "line": line }));
+    assert_eq!(r.status, 200, "{}", r.text());
+    let p = r.json();
+    conforms("/api/profile", "post", 200, "application/json", &p);
+    let samples = p["samples"].as_array().unwrap();
+    assert!(samples.len() > 20);
+    let first = &samples[0];
+    assert_eq!(first["alt_msl_m"].as_f64().unwrap(), 900.0);
+    let last = samples.last().unwrap();
+    assert!((last["s_m"].as_f64().unwrap() - p["length_m"].as_f64().unwrap()).abs() < 0.2);
+    let r = post_json(a, "/api/profile", &json!({ "line": line, "step_m": 1e-9 }));
+    assert_eq!(r.status, 200);
+    assert!(r.json()["samples"].as_array().unwrap().len() <= 20_001, "sample count is bounded");
+    let pp = "/api/profile";
+    expect_error(&post_json(a, pp, &json!({"line": [[s, w]]})), pp, "post", 400, "bad_request", "2..=");
+    expect_error(&post_json(a, pp, &json!({"line": line, "step_m": -1})), pp, "post", 400, "bad_request", "step_m");
+    expect_error(&post_json(a, pp, &json!({"line": [[40, 10], [41, 11]]})), pp, "post", 400, "bad_request", "off the map");
+}
+
+#[test]
+fn concurrent_plans_queue_or_get_503() {
+    // One slot, no queue: of simultaneous plans, the excess is refused with Retry-After.
+    let srv = start(Vec::new(), Limits { plan_slots: 1, plan_queue: 0, ..no_rate_limit() });
+    let a = srv.addr();
+    let (start_p, goal_p) = suggested(a);
+    let body = json!({"start": start_p, "goal": goal_p, "planner": "dijkstra-valley"});
+    let results: Vec<(u16, Option<String>)> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..6)
+            .map(|_| s.spawn(|| {
+                let r = post_json(a, "/api/plan", &body);
+                (r.status, r.header("retry-after").map(str::to_string))
+            }))
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(results.iter().any(|r| r.0 == 200), "{results:?}");
+    for (status, retry) in &results {
+        assert!(*status == 200 || *status == 503, "{results:?}");
+        if *status == 503 {
+            assert!(retry.is_some(), "503 carries Retry-After");
+        }
+    }
+    // With a queue, every one of 8 simultaneous plans is served.
+    let srv2 = start(Vec::new(), Limits { plan_slots: 2, plan_queue: 16, ..no_rate_limit() });
+    let b = srv2.addr();
+    let codes: Vec<u16> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..8).map(|_| s.spawn(|| post_json(b, "/api/plan", &body).status)).collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(codes.iter().all(|&c| c == 200), "{codes:?}");
+    let st = get(b, "/api/status").json();
+    assert_eq!(st["plans"]["ok"], 8);
+    assert_eq!(st["plans"]["in_flight"], 0);
+    srv.shutdown().unwrap();
+    srv2.shutdown().unwrap();
+}
+
+#[test]
+fn rate_limit_answers_429() {
+    let srv = start(Vec::new(), Limits { rate_per_s: 0.5, rate_burst: 3.0, ..Limits::default() });
+    let a = srv.addr();
+    let codes: Vec<u16> = (0..6).map(|_| get(a, "/api/status").status).collect();
+    assert_eq!(&codes[..3], &[200, 200, 200], "{codes:?}");
+    let r = get(a, "/api/status");
+    expect_error(&r, "/api/plan", "post", 429, "rate_limited", "too many requests");
+    assert!(r.header("retry-after").unwrap().parse::<u64>().unwrap() >= 1);
+    // Tiles and the page are not rate limited.
+    assert_eq!(get(a, "/").status, 200);
+}
+
+#[test]
+fn graceful_shutdown_finishes_running_plans() {
+    let srv = start(Vec::new(), no_rate_limit());
+    let a = srv.addr();
+    let (s, g) = suggested(a);
+    let body = json!({"start": s, "goal": g, "planner": "dijkstra-valley"});
+    let h = std::thread::spawn(move || post_json(a, "/api/plan", &body).status);
+    let t = Instant::now();
+    // Wait until the plan is running, then stop the server.
+    while get(a, "/api/status").json()["plans"]["in_flight"] == 0 && t.elapsed() < Duration::from_secs(20) {
+        if h.is_finished() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    srv.shutdown().unwrap();
+    assert_eq!(h.join().unwrap(), 200, "the running plan finished");
+    assert!(TcpStream::connect(a).is_err(), "the listener is closed");
+}
+
+#[test]
+fn real_dem_replans_reuse_the_workspace() {
+    let Some(path) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    // A small workspace limit forces a coarse overview plus cropped planning workspaces (LRU).
+    let srv = start(
+        vec![SourceSpec::File { path, crs: None }],
+        Limits { max_workspace_cells: 200_000, ..no_rate_limit() },
+    );
+    let a = srv.addr();
+    let st = get(a, "/api/status").json();
+    conforms("/api/status", "get", 200, "application/json", &st);
+    assert_eq!(st["sources"][0]["full_resolution"], false);
+    let body = json!({"start": [35.65750, 76.09333], "goal": [35.66917, 76.30000]});
+    let r1 = post_json(a, "/api/plan", &body);
+    assert_eq!(r1.status, 200, "{}", r1.text());
+    assert_eq!(r1.header("x-workspace"), Some("built"));
+    let p = route_props(&r1.json()).clone();
+    assert_eq!(p["flyable"], true, "{p}");
+    let body2 = json!({"start": [35.65900, 76.10000], "goal": [35.66917, 76.30000]});
+    let r2 = post_json(a, "/api/plan", &body2);
+    assert_eq!(r2.status, 200, "{}", r2.text());
+    assert_eq!(r2.header("x-workspace"), Some("cached"), "a re-plan in the loaded area reuses it");
+    let st = get(a, "/api/status").json();
+    assert_eq!(st["workspaces"]["built"], 1);
+    // Too large an area for the limit is a clear 400.
+    let far = json!({"start": [35.58, 76.06], "goal": [35.92, 76.75]});
+    expect_error(&post_json(a, "/api/plan", &far), "/api/plan", "post", 400, "bad_request", "exceeds the server's workspace limit");
+    srv.shutdown().unwrap();
+}
+
+/// The load test: a bounded burst of plan requests on loopback. Run with
+/// `cargo test --release --test tests serve::load_burst -- --ignored --nocapture`.
+#[test]
+#[ignore = "load test: run explicitly in release mode"]
+fn load_burst() {
+    let total: usize = std::env::var("THALWEG_LOAD_REQUESTS").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+    let conc: usize = std::env::var("THALWEG_LOAD_CONCURRENCY").ok().and_then(|v| v.parse().ok()).unwrap_or(8);
+    let srv = start(Vec::new(), Limits { plan_queue: 64, ..no_rate_limit() });
+    let a = srv.addr();
+    let (s, g) = suggested(a);
+    let st = get(a, "/api/status").json();
+    let b = &st["sources"][0]["bounds"];
+    let (bs, bw, bn, be) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap(), b[2].as_f64().unwrap(), b[3].as_f64().unwrap());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let t0 = Instant::now();
+    let lat: Vec<(u16, f64)> = std::thread::scope(|sc| {
+        let hs: Vec<_> = (0..conc)
+            .map(|_| sc.spawn(|| {
+                let mut out = Vec::new();
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= total {
+                        break;
+                    }
+                    // Vary the start a little along the valley network: every plan is a search.
+                    let f = (i % 10) as f64 / 10.0;
+                    let start = if i % 2 == 0 { s.clone() } else { json!([bs + (0.25 + 0.3 * f) * (bn - bs), bw + 0.3 * (be - bw)]) };
+                    let t = Instant::now();
+                    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": g}));
+                    out.push((r.status, t.elapsed().as_secs_f64() * 1e3));
+                }
+                out
+            }))
+            .collect();
+        hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    let wall = t0.elapsed().as_secs_f64();
+    let mut ms: Vec<f64> = lat.iter().map(|l| l.1).collect();
+    ms.sort_by(f64::total_cmp);
+    let q = |p: f64| ms[((ms.len() - 1) as f64 * p).round() as usize];
+    let ok = lat.iter().filter(|l| l.0 == 200).count();
+    let no_route = lat.iter().filter(|l| l.0 == 422).count();
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let mem = |k: &str| status.lines().find(|l| l.starts_with(k)).unwrap_or("").to_string();
+    println!(
+        "load: {total} plans, {conc} concurrent: {ok} ok, {no_route} no route, {} other; p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms; {:.1} plans/s; {} / {}",
+        total - ok - no_route,
+        q(0.5),
+        q(0.9),
+        q(0.99),
+        ms[ms.len() - 1],
+        total as f64 / wall,
+        mem("VmHWM"),
+        mem("VmRSS")
+    );
+    assert_eq!(ok + no_route, total, "no failures under the burst");
+    srv.shutdown().unwrap();
+}

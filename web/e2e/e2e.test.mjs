@@ -1,0 +1,122 @@
+// End-to-end test of the `thalweg serve` page in a real browser: Debian's Chromium, headless,
+// driven by playwright-core. Starts the server on the demo terrain (THALWEG_BIN, default the
+// debug build), clicks a start and a goal, waits for the route, checks the route layer, the
+// profile and the metrics, downloads the GeoJSON and parses it, and keeps screenshots in
+// artifacts/.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import fs from 'node:fs';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const root = path.resolve(here, '..', '..');
+const bin = process.env.THALWEG_BIN || path.join(root, 'target', 'debug', 'thalweg');
+const artifacts = path.join(here, 'artifacts');
+fs.mkdirSync(artifacts, { recursive: true });
+
+function startServer() {
+  return new Promise((resolve, reject) => {
+    const p = spawn(bin, ['serve', '--bind', '127.0.0.1:0', '--quiet'], { stdio: ['ignore', 'ignore', 'pipe'] });
+    let err = '';
+    const timer = setTimeout(() => reject(new Error('server did not start in 120 s:\n' + err)), 120000);
+    p.stderr.on('data', (d) => {
+      err += d;
+      const m = err.match(/open (http:\/\/[^/\s]+)\//);
+      if (m) { clearTimeout(timer); resolve({ proc: p, url: m[1] }); }
+    });
+    p.on('exit', (code) => { clearTimeout(timer); reject(new Error('server exited with ' + code + ':\n' + err)); });
+  });
+}
+
+test('plan a route on the demo terrain in the browser', { timeout: 240000 }, async () => {
+  const { proc, url } = await startServer();
+  const browser = await chromium.launch({
+    executablePath: process.env.CHROMIUM || '/usr/bin/chromium',
+    args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--enable-unsafe-swiftshader', '--use-angle=swiftshader'],
+  });
+  try {
+    const context = await browser.newContext({ viewport: { width: 1400, height: 900 }, acceptDownloads: true });
+    const page = await context.newPage();
+    const logs = [];
+    page.on('console', (m) => logs.push(m.type() + ': ' + m.text()));
+    page.on('pageerror', (e) => logs.push('pageerror: ' + e.message));
+    const t0 = Date.now();
+    await page.goto(url + '/');
+    await page.waitForFunction(() => document.body.dataset.ready === '1', null, { timeout: 60000 });
+    await page.waitForFunction(() => window.thalwegMap.loaded() && window.thalwegMap.areTilesLoaded(), null, { timeout: 60000 });
+    const tReady = Date.now();
+    const status = await (await fetch(url + '/api/status')).json();
+    const sug = status.sources[0].suggested;
+    assert.ok(sug, 'the demo suggests a start and a goal');
+    const px = (ll) => page.evaluate(([lat, lon]) => {
+      const p = window.thalwegMap.project([lon, lat]);
+      const r = document.getElementById('map').getBoundingClientRect();
+      return { x: r.left + p.x, y: r.top + p.y };
+    }, ll);
+    const a = await px(sug.start), b = await px(sug.goal);
+    await page.mouse.click(a.x, a.y);
+    await page.mouse.click(b.x, b.y);
+    await page.waitForFunction(() => window.thalweg.routes.length > 0 && !window.thalweg.planning, null, { timeout: 60000 });
+    const tRoute = Date.now();
+    const shown = await page.evaluate(() => {
+      const st = window.thalweg, map = window.thalwegMap, r = st.routes[st.selected];
+      return {
+        error: r.error || null,
+        layer: !!map.getLayer('route'),
+        segments: r.profile ? r.profile.samples.length - 1 : 0,
+        samples: Number(document.getElementById('profile').dataset.samples),
+        rows: [...document.querySelectorAll('#metrics tbody tr')].map((tr) => tr.innerText),
+        metricsVisible: !document.getElementById('metrics').hidden,
+        downloads: !document.getElementById('downloads').hidden,
+      };
+    });
+    assert.equal(shown.error, null, 'route planned');
+    assert.ok(shown.layer, 'route layer present');
+    assert.ok(shown.segments > 10, 'route drawn in segments coloured by height above ground');
+    assert.ok(shown.samples > 10, 'profile drawn');
+    assert.ok(shown.metricsVisible && shown.rows.length === 1 && /hybrid-astar/.test(shown.rows[0]) && /yes/.test(shown.rows[0]), 'metrics row: ' + shown.rows);
+    assert.ok(shown.downloads, 'download links shown');
+    // The route is rendered on the map (WebGL, software-rendered here).
+    await page.waitForFunction(() => window.thalwegMap.queryRenderedFeatures({ layers: ['route'] }).length > 0, null, { timeout: 30000 });
+    // The profile canvas has ink.
+    const ink = await page.evaluate(() => {
+      const c = document.getElementById('profile');
+      const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+      let n = 0;
+      for (let i = 3; i < d.length; i += 4) if (d[i] > 0) n++;
+      return n;
+    });
+    assert.ok(ink > 1000, 'profile canvas drawn (' + ink + ' pixels)');
+    // Hover on the profile shows the point on the map.
+    const box = await page.locator('#profile').boundingBox();
+    await page.mouse.move(box.x + box.width * 0.5, box.y + box.height * 0.5);
+    await page.waitForSelector('.marker.hover', { timeout: 5000 });
+    await page.screenshot({ path: path.join(artifacts, 'page.png') });
+    // Download the GeoJSON and parse it.
+    const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#downloads a[data-format=geojson]')]);
+    const file = await dl.path();
+    const gj = JSON.parse(fs.readFileSync(file, 'utf8'));
+    assert.equal(gj.type, 'FeatureCollection');
+    const route = gj.features.find((f) => f.properties.kind === 'route');
+    assert.equal(route.geometry.type, 'LineString');
+    assert.ok(route.geometry.coordinates.length > 10);
+    assert.equal(route.properties.flyable, true);
+    fs.copyFileSync(file, path.join(artifacts, 'route.geojson'));
+    // 3D terrain view with the route.
+    await page.click('#view3d');
+    await page.waitForTimeout(1500);
+    await page.waitForFunction(() => window.thalwegMap.areTilesLoaded(), null, { timeout: 30000 });
+    await page.screenshot({ path: path.join(artifacts, 'page-3d.png') });
+    const timing = { page_ready_ms: tReady - t0, first_route_ms: tRoute - t0, plan_after_clicks_ms: tRoute - tReady };
+    fs.writeFileSync(path.join(artifacts, 'timing.json'), JSON.stringify(timing, null, 2) + '\n');
+    console.log('e2e timing: ' + JSON.stringify(timing));
+    const errors = logs.filter((l) => l.startsWith('error') || l.startsWith('pageerror'));
+    assert.deepEqual(errors, [], 'no errors in the page console');
+  } finally {
+    await browser.close();
+    proc.kill('SIGTERM');
+  }
+});
