@@ -210,6 +210,7 @@ fn router(state: Arc<AppState>) -> Router {
         .route("/tiles/{kind}/{z}/{x}/{y}", get(tiles::tile))
         .route("/", get(web::index))
         .route("/assets/{file}", get(web::asset))
+        .route("/favicon.ico", get(web::favicon))
         .fallback(api::not_found)
         .layer(DefaultBodyLimit::max(body_limit))
         .with_state(state)

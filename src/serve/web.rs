@@ -49,6 +49,11 @@ pub(crate) async fn index() -> Response {
     (h, INDEX).into_response()
 }
 
+/// `GET /favicon.ico`: none (204), so browsers log no error.
+pub(crate) async fn favicon() -> axum::http::StatusCode {
+    axum::http::StatusCode::NO_CONTENT
+}
+
 /// `GET /assets/{file}`.
 pub(crate) async fn asset(Path(file): Path<String>) -> Result<Response, ApiError> {
     let (_, ctype, body) = ASSETS
