@@ -77,7 +77,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 ready.addr
             );
         }
-        eprintln!("thalweg serve: open http://{}/ (Ctrl-C to stop)", ready.addr);
+        eprintln!(
+            "thalweg serve: open http://{}/ (Ctrl-C to stop)",
+            ready.addr
+        );
     })
     .context("thalweg serve")?;
     eprintln!("thalweg serve: stopped");

@@ -430,7 +430,12 @@ fn locate_all(state: &AppState, points: &[(f64, f64, Option<f64>)]) -> Result<us
         })
         .collect();
     for (i, &(lat, lon)) in pts.iter().enumerate() {
-        if !state.sources.list.iter().any(|s| s.locate(lat, lon).is_some()) {
+        if !state
+            .sources
+            .list
+            .iter()
+            .any(|s| s.locate(lat, lon).is_some())
+        {
             return Err(ApiError::bad_request(format!(
                 "{} ({lat}, {lon}) is off the map (served terrain: {})",
                 name(i),
@@ -563,10 +568,12 @@ fn plan_legs(
         // leaves the via-point that way, the leg is planned again with a free heading and the
         // flyability checker judges the joint.
         let first = planner.plan(&problem, progress);
-        let retry = leg > 0 && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
+        let retry =
+            leg > 0 && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
         let result = if retry {
             problem.start.heading = None;
-            problem.budget.max_time_s = (job.budget.max_time_s - t0.elapsed().as_secs_f64()).max(1e-3);
+            problem.budget.max_time_s =
+                (job.budget.max_time_s - t0.elapsed().as_secs_f64()).max(1e-3);
             planner.plan(&problem, progress)
         } else {
             first
@@ -586,11 +593,13 @@ fn plan_legs(
             None => route,
             Some(mut acc) => {
                 let s0 = acc.samples.last().map(|s| s.s).unwrap_or(0.0);
-                acc.samples
-                    .extend(route.samples.iter().skip(1).map(|s| crate::plan::RouteSample {
-                        s: s.s + s0,
-                        ..*s
-                    }));
+                acc.samples.extend(
+                    route
+                        .samples
+                        .iter()
+                        .skip(1)
+                        .map(|s| crate::plan::RouteSample { s: s.s + s0, ..*s }),
+                );
                 acc.waypoints.extend(route.waypoints.iter().skip(1));
                 acc.stats.expanded += route.stats.expanded;
                 acc.stats.generated += route.stats.generated;
@@ -933,9 +942,7 @@ pub(crate) async fn valleys(
                 .map(|p| p.trim().parse::<f64>())
                 .collect::<Result<_, _>>()
                 .map_err(|_| {
-                    ApiError::bad_request(format!(
-                        "bbox '{s}': expected 4 comma-separated numbers"
-                    ))
+                    ApiError::bad_request(format!("bbox '{s}': expected 4 comma-separated numbers"))
                 })?;
             if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
                 return Err(ApiError::bad_request(format!(

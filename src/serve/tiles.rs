@@ -120,13 +120,19 @@ pub(crate) fn render(sources: &[Source], kind: Kind, z: u32, x: u32, y: u32) -> 
             }
         }
         for row in 0..TILE {
-            let (j, fy) = ((row / BLOCK).min(n - 2), (row % BLOCK) as f64 / BLOCK as f64);
+            let (j, fy) = (
+                (row / BLOCK).min(n - 2),
+                (row % BLOCK) as f64 / BLOCK as f64,
+            );
             for col in 0..TILE {
                 let k = row * TILE + col;
                 if done[k] {
                     continue;
                 }
-                let (i, fx) = ((col / BLOCK).min(n - 2), (col % BLOCK) as f64 / BLOCK as f64);
+                let (i, fx) = (
+                    (col / BLOCK).min(n - 2),
+                    (col % BLOCK) as f64 / BLOCK as f64,
+                );
                 let q = |a: usize, b: usize| lattice[b * n + a];
                 let (p00, p10, p01, p11) = (q(i, j), q(i + 1, j), q(i, j + 1), q(i + 1, j + 1));
                 let lerp = |a: f64, b: f64, c: f64, d: f64| {
@@ -339,7 +345,10 @@ mod tests {
         c.put((Kind::Terrain, 2, 0, 0), Bytes::from(vec![0u8; 40]));
         let (n, bytes, _, _) = c.stats();
         assert!(bytes <= 100 && n == 2, "{n} {bytes}");
-        assert!(c.get(&(Kind::Terrain, 0, 0, 0)).is_some(), "recently used kept");
+        assert!(
+            c.get(&(Kind::Terrain, 0, 0, 0)).is_some(),
+            "recently used kept"
+        );
         assert!(c.get(&(Kind::Terrain, 1, 0, 0)).is_none(), "oldest evicted");
     }
 }

@@ -228,16 +228,17 @@ impl Sources {
         }
         let margin_m = 2_000.0_f64;
         let inside = |w: &Workspace| {
-            pts.iter().all(|&(lat, lon)| match w.terrain.from_latlon(lat, lon) {
-                Ok((x, y)) => {
-                    let (ew, eh) = w.terrain.extent();
-                    x >= margin_m.min(ew / 4.0)
-                        && y >= margin_m.min(eh / 4.0)
-                        && x <= ew - margin_m.min(ew / 4.0)
-                        && y <= eh - margin_m.min(eh / 4.0)
-                }
-                Err(_) => false,
-            })
+            pts.iter()
+                .all(|&(lat, lon)| match w.terrain.from_latlon(lat, lon) {
+                    Ok((x, y)) => {
+                        let (ew, eh) = w.terrain.extent();
+                        x >= margin_m.min(ew / 4.0)
+                            && y >= margin_m.min(eh / 4.0)
+                            && x <= ew - margin_m.min(ew / 4.0)
+                            && y <= eh - margin_m.min(eh / 4.0)
+                    }
+                    Err(_) => false,
+                })
         };
         if let Ok(mut cache) = self.cache.lock()
             && let Some(i) = cache.iter().position(|(s, w)| *s == src && inside(w))
@@ -256,7 +257,10 @@ impl Sources {
                 east,
             } => {
                 let clat = (0.5 * (south + north)).to_radians().cos().max(0.01);
-                ((north - south) * 111_320.0, (east - west) * 111_320.0 * clat)
+                (
+                    (north - south) * 111_320.0,
+                    (east - west) * 111_320.0 * clat,
+                )
             }
             Crop::Center { radius_m, .. } => (2.0 * radius_m, 2.0 * radius_m),
         };
@@ -410,7 +414,11 @@ fn load_one(
     let bounds = outline_bounds(&terrain)?;
     let relief = hillshade::shaded_relief(&terrain, 1.5);
     let shade = hillshade::hillshade(&terrain, 315.0, 45.0, 1.5).map(|&v| {
-        let g = if v.is_nan() { 0 } else { (40.0 + 215.0 * v).round() as u8 };
+        let g = if v.is_nan() {
+            0
+        } else {
+            (40.0 + 215.0 * v).round() as u8
+        };
         [g, g, g]
     });
     let base = Workspace::prepare(terrain, progress)?;
@@ -449,7 +457,10 @@ mod tests {
         else {
             panic!("bbox expected")
         };
-        assert!(south < -32.6 - 0.04 && north > -32.4 + 0.04, "{south} {north}");
+        assert!(
+            south < -32.6 - 0.04 && north > -32.4 + 0.04,
+            "{south} {north}"
+        );
         assert!(west < -69.8 - 0.05 && east > -69.5 + 0.05, "{west} {east}");
         for v in [south, west, north, east] {
             assert!(((v / 0.05).round() * 0.05 - v).abs() < 1e-9, "{v}");

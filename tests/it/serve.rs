@@ -48,7 +48,8 @@ fn dechunk(mut b: &[u8]) -> Vec<u8> {
             break;
         };
         let size_line = std::str::from_utf8(&b[..nl]).unwrap_or("0");
-        let size = usize::from_str_radix(size_line.split(';').next().unwrap().trim(), 16).unwrap_or(0);
+        let size =
+            usize::from_str_radix(size_line.split(';').next().unwrap().trim(), 16).unwrap_or(0);
         if size == 0 {
             break;
         }
@@ -59,7 +60,13 @@ fn dechunk(mut b: &[u8]) -> Vec<u8> {
     out
 }
 
-pub fn request(addr: SocketAddr, method: &str, path: &str, ctype: Option<&str>, body: &[u8]) -> Resp {
+pub fn request(
+    addr: SocketAddr,
+    method: &str,
+    path: &str,
+    ctype: Option<&str>,
+    body: &[u8],
+) -> Resp {
     let mut s = TcpStream::connect(addr).expect("connect");
     s.set_read_timeout(Some(Duration::from_secs(120))).unwrap();
     let mut head = format!("{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n");
@@ -81,7 +88,14 @@ pub fn request(addr: SocketAddr, method: &str, path: &str, ctype: Option<&str>, 
         .unwrap_or_else(|| panic!("no HTTP head in {:?}", String::from_utf8_lossy(&raw)));
     let head = String::from_utf8_lossy(&raw[..end]).into_owned();
     let mut lines = head.split("\r\n");
-    let status: u16 = lines.next().unwrap().split(' ').nth(1).unwrap().parse().unwrap();
+    let status: u16 = lines
+        .next()
+        .unwrap()
+        .split(' ')
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
     let headers: Vec<(String, String)> = lines
         .filter_map(|l| l.split_once(':'))
         .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
@@ -93,7 +107,11 @@ pub fn request(addr: SocketAddr, method: &str, path: &str, ctype: Option<&str>, 
     {
         body = dechunk(&body);
     }
-    Resp { status, headers, body }
+    Resp {
+        status,
+        headers,
+        body,
+    }
 }
 
 pub fn get(addr: SocketAddr, path: &str) -> Resp {
@@ -101,7 +119,13 @@ pub fn get(addr: SocketAddr, path: &str) -> Resp {
 }
 
 pub fn post_json(addr: SocketAddr, path: &str, v: &Value) -> Resp {
-    request(addr, "POST", path, Some("application/json"), v.to_string().as_bytes())
+    request(
+        addr,
+        "POST",
+        path,
+        Some("application/json"),
+        v.to_string().as_bytes(),
+    )
 }
 
 // ------------------------------------------------------------------------------------------
@@ -111,7 +135,10 @@ fn resolve<'a>(spec: &'a Value, schema: &'a Value) -> &'a Value {
     match schema.get("$ref").and_then(Value::as_str) {
         Some(r) => {
             let ptr = r.trim_start_matches('#');
-            resolve(spec, spec.pointer(ptr).unwrap_or_else(|| panic!("bad $ref {r}")))
+            resolve(
+                spec,
+                spec.pointer(ptr).unwrap_or_else(|| panic!("bad $ref {r}")),
+            )
         }
         None => schema,
     }
@@ -153,7 +180,10 @@ pub fn check_schema(spec: &Value, schema: &Value, v: &Value, at: &str) -> Result
             }
         }
     }
-    if let (Some(props), Some(obj)) = (s.get("properties").and_then(Value::as_object), v.as_object()) {
+    if let (Some(props), Some(obj)) = (
+        s.get("properties").and_then(Value::as_object),
+        v.as_object(),
+    ) {
         for (k, sub) in props {
             if let Some(x) = obj.get(k) {
                 check_schema(spec, sub, x, &format!("{at}.{k}"))?;
@@ -198,9 +228,15 @@ pub fn conforms(path: &str, method: &str, status: u16, ctype: &str, v: &Value) {
     let op = &s["paths"][path][method];
     assert!(op.is_object(), "spec has no {method} {path}");
     let resp = resolve(s, &op["responses"][status.to_string()]);
-    assert!(resp.is_object(), "spec has no {status} response for {method} {path}");
+    assert!(
+        resp.is_object(),
+        "spec has no {status} response for {method} {path}"
+    );
     let schema = &resp["content"][ctype]["schema"];
-    assert!(schema.is_object(), "spec has no {ctype} schema for {status} {method} {path}");
+    assert!(
+        schema.is_object(),
+        "spec has no {ctype} schema for {status} {method} {path}"
+    );
     if let Err(e) = check_schema(s, schema, v, "$") {
         panic!("{method} {path} {status} does not match the spec: {e}");
     }
@@ -272,7 +308,10 @@ fn page_assets_status_and_spec() {
     ] {
         let r = get(a, &format!("/assets/{asset}"));
         assert_eq!(r.status, 200, "{asset}");
-        assert!(r.header("content-type").unwrap().starts_with(ctype), "{asset}");
+        assert!(
+            r.header("content-type").unwrap().starts_with(ctype),
+            "{asset}"
+        );
         assert!(r.body.len() > 100, "{asset}");
     }
     assert_eq!(get(a, "/assets/secret.txt").status, 404);
@@ -293,7 +332,13 @@ fn page_assets_status_and_spec() {
     assert_eq!(sp.status, 200);
     let doc = sp.json();
     assert!(doc["openapi"].as_str().unwrap().starts_with("3."));
-    for p in ["/api/plan", "/api/status", "/api/profile", "/api/valleys", "/api/routes/{id}/{format}"] {
+    for p in [
+        "/api/plan",
+        "/api/status",
+        "/api/profile",
+        "/api/valleys",
+        "/api/routes/{id}/{format}",
+    ] {
         assert!(doc["paths"][p].is_object(), "{p} documented");
     }
 }
@@ -333,7 +378,8 @@ fn plan_returns_the_cli_geojson_and_every_export() {
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m).unwrap();
     geo.cruise_speed_mps = problem.aircraft.airspeed_mps;
     // Through the same JSON text round trip as the response (serde_json's float parsing).
-    let mut want: Value = serde_json::from_str(&export::geojson::to_value(&geo).to_string()).unwrap();
+    let mut want: Value =
+        serde_json::from_str(&export::geojson::to_value(&geo).to_string()).unwrap();
     let mut got = fc.clone();
     for v in [&mut want, &mut got] {
         let props = v["features"][0]["properties"].as_object_mut().unwrap();
@@ -354,10 +400,17 @@ fn plan_returns_the_cli_geojson_and_every_export() {
 
     // Every export format of `plan -o`, and the profile.
     let id = r.header("x-route-id").unwrap().to_string();
-    assert_eq!(r.header("location"), Some(format!("/api/routes/{id}/geojson").as_str()));
+    assert_eq!(
+        r.header("location"),
+        Some(format!("/api/routes/{id}/geojson").as_str())
+    );
     let gj = get(a, &format!("/api/routes/{id}/geojson"));
     assert_eq!(gj.status, 200);
-    assert!(gj.header("content-disposition").unwrap().contains(".geojson"));
+    assert!(
+        gj.header("content-disposition")
+            .unwrap()
+            .contains(".geojson")
+    );
     assert_eq!(gj.json()["features"], fc["features"]);
     for (fmt, ctype, marker) in [
         ("kml", "application/vnd.google-earth.kml+xml", "<kml"),
@@ -368,8 +421,15 @@ fn plan_returns_the_cli_geojson_and_every_export() {
     ] {
         let e = get(a, &format!("/api/routes/{id}/{fmt}"));
         assert_eq!(e.status, 200, "{fmt}: {}", e.text());
-        assert!(e.header("content-type").unwrap().starts_with(ctype), "{fmt}");
-        assert!(e.text().contains(marker), "{fmt}: {}", &e.text()[..200.min(e.body.len())]);
+        assert!(
+            e.header("content-type").unwrap().starts_with(ctype),
+            "{fmt}"
+        );
+        assert!(
+            e.text().contains(marker),
+            "{fmt}: {}",
+            &e.text()[..200.min(e.body.len())]
+        );
         let want = {
             let mut b = Vec::new();
             let f = export::Format::from_path(std::path::Path::new(&format!("x.{fmt}"))).unwrap();
@@ -384,7 +444,13 @@ fn plan_returns_the_cli_geojson_and_every_export() {
     let pr = get(a, &format!("/api/routes/{id}/profile"));
     assert_eq!(pr.status, 200);
     let prof = pr.json();
-    conforms("/api/routes/{id}/{format}", "get", 200, "application/json", &prof);
+    conforms(
+        "/api/routes/{id}/{format}",
+        "get",
+        200,
+        "application/json",
+        &prof,
+    );
     let samples = prof["samples"].as_array().unwrap();
     assert!(samples.len() > 10);
     for s in samples {
@@ -395,11 +461,36 @@ fn plan_returns_the_cli_geojson_and_every_export() {
         );
         assert!((alt - ter - agl).abs() < 0.2, "{s}");
     }
-    assert!((prof["length_m"].as_f64().unwrap() - samples.last().unwrap()["s_m"].as_f64().unwrap()).abs() < 0.2);
+    assert!(
+        (prof["length_m"].as_f64().unwrap() - samples.last().unwrap()["s_m"].as_f64().unwrap())
+            .abs()
+            < 0.2
+    );
 
-    expect_error(&get(a, "/api/routes/999999/kml"), "/api/routes/{id}/{format}", "get", 404, "not_found", "plan it again");
-    expect_error(&get(a, &format!("/api/routes/{id}/shp")), "/api/routes/{id}/{format}", "get", 400, "bad_request", "unknown route format 'shp'");
-    expect_error(&get(a, "/api/routes/abc/kml"), "/api/routes/{id}/{format}", "get", 400, "bad_request", "not a number");
+    expect_error(
+        &get(a, "/api/routes/999999/kml"),
+        "/api/routes/{id}/{format}",
+        "get",
+        404,
+        "not_found",
+        "plan it again",
+    );
+    expect_error(
+        &get(a, &format!("/api/routes/{id}/shp")),
+        "/api/routes/{id}/{format}",
+        "get",
+        400,
+        "bad_request",
+        "unknown route format 'shp'",
+    );
+    expect_error(
+        &get(a, "/api/routes/abc/kml"),
+        "/api/routes/{id}/{format}",
+        "get",
+        400,
+        "bad_request",
+        "not a number",
+    );
 }
 
 #[test]
@@ -408,10 +499,38 @@ fn bad_plan_requests_are_4xx_with_clear_messages() {
     let (start, goal) = suggested(a);
     let p = "/api/plan";
     let raw = |body: &str, ctype: Option<&str>| request(a, "POST", p, ctype, body.as_bytes());
-    expect_error(&raw("{\"start\": [1, 2", Some("application/json")), p, "post", 400, "bad_request", "invalid request body");
-    expect_error(&raw("{}", Some("text/plain")), p, "post", 415, "unsupported_media_type", "Content-Type");
-    expect_error(&raw("{\"start\": [0, 0]}", Some("application/json")), p, "post", 400, "bad_request", "goal");
-    expect_error(&raw("[1, 2, 3]", Some("application/json")), p, "post", 400, "bad_request", "invalid request body");
+    expect_error(
+        &raw("{\"start\": [1, 2", Some("application/json")),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "invalid request body",
+    );
+    expect_error(
+        &raw("{}", Some("text/plain")),
+        p,
+        "post",
+        415,
+        "unsupported_media_type",
+        "Content-Type",
+    );
+    expect_error(
+        &raw("{\"start\": [0, 0]}", Some("application/json")),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "goal",
+    );
+    expect_error(
+        &raw("[1, 2, 3]", Some("application/json")),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "invalid request body",
+    );
     let with = |extra: Value| {
         let mut b = json!({ "start": start, "goal": goal });
         for (k, v) in extra.as_object().unwrap() {
@@ -419,26 +538,148 @@ fn bad_plan_requests_are_4xx_with_clear_messages() {
         }
         post_json(a, p, &b)
     };
-    expect_error(&with(json!({"start": [95.0, 0.0]})), p, "post", 400, "bad_request", "out of range");
-    expect_error(&with(json!({"start": [1.0]})), p, "post", 400, "bad_request", "[lat, lon]");
-    expect_error(&with(json!({"goal": [45.0, 7.0]})), p, "post", 400, "bad_request", "goal (45, 7) is off the map");
-    expect_error(&with(json!({"planner": "teleport"})), p, "post", 400, "bad_request", "unknown planner 'teleport'");
-    expect_error(&with(json!({"planner": "dijkstra", "epsilon": 1.5})), p, "post", 400, "bad_request", "epsilon applies to hybrid-astar only");
-    expect_error(&with(json!({"planner_params": {"no_such_field": 1}})), p, "post", 400, "bad_request", "parameters of planner 'hybrid-astar'");
-    expect_error(&with(json!({"aircraft": {"airspeed_mps": -3.0}})), p, "post", 400, "bad_request", "airspeed_mps");
-    expect_error(&with(json!({"aircraft": {"wings": 2}})), p, "post", 400, "bad_request", "wings");
-    expect_error(&with(json!({"constraints": {"max_time_s": 1e9}})), p, "post", 400, "bad_request", "max_time_s");
-    expect_error(&with(json!({"constraints": {"max_expansions": 0}})), p, "post", 400, "bad_request", "max_expansions");
-    expect_error(&with(json!({"constraints": {"max_expansions": 1e30}})), p, "post", 400, "bad_request", "invalid request body");
-    expect_error(&with(json!({"objective": "fastest"})), p, "post", 400, "bad_request", "invalid request body");
-    expect_error(&with(json!({"colour": "red"})), p, "post", 400, "bad_request", "colour");
-    expect_error(&with(json!({"start": [start[0], start[1], -5000.0]})), p, "post", 400, "bad_request", "below terrain");
-    expect_error(&with(json!({"via": vec![start.clone(); 40]})), p, "post", 400, "bad_request", "too many via-points");
-    expect_error(&with(json!({"no_fly": [[start, goal]]})), p, "post", 400, "bad_request", "at least 3 vertices");
-    expect_error(&with(json!({"start_heading_deg": "north"})), p, "post", 400, "bad_request", "invalid request body");
+    expect_error(
+        &with(json!({"start": [95.0, 0.0]})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "out of range",
+    );
+    expect_error(
+        &with(json!({"start": [1.0]})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "[lat, lon]",
+    );
+    expect_error(
+        &with(json!({"goal": [45.0, 7.0]})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "goal (45, 7) is off the map",
+    );
+    expect_error(
+        &with(json!({"planner": "teleport"})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "unknown planner 'teleport'",
+    );
+    expect_error(
+        &with(json!({"planner": "dijkstra", "epsilon": 1.5})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "epsilon applies to hybrid-astar only",
+    );
+    expect_error(
+        &with(json!({"planner_params": {"no_such_field": 1}})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "parameters of planner 'hybrid-astar'",
+    );
+    expect_error(
+        &with(json!({"aircraft": {"airspeed_mps": -3.0}})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "airspeed_mps",
+    );
+    expect_error(
+        &with(json!({"aircraft": {"wings": 2}})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "wings",
+    );
+    expect_error(
+        &with(json!({"constraints": {"max_time_s": 1e9}})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "max_time_s",
+    );
+    expect_error(
+        &with(json!({"constraints": {"max_expansions": 0}})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "max_expansions",
+    );
+    expect_error(
+        &with(json!({"constraints": {"max_expansions": 1e30}})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "invalid request body",
+    );
+    expect_error(
+        &with(json!({"objective": "fastest"})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "invalid request body",
+    );
+    expect_error(
+        &with(json!({"colour": "red"})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "colour",
+    );
+    expect_error(
+        &with(json!({"start": [start[0], start[1], -5000.0]})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "below terrain",
+    );
+    expect_error(
+        &with(json!({"via": vec![start.clone(); 40]})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "too many via-points",
+    );
+    expect_error(
+        &with(json!({"no_fly": [[start, goal]]})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "at least 3 vertices",
+    );
+    expect_error(
+        &with(json!({"start_heading_deg": "north"})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "invalid request body",
+    );
 
     // A huge body is refused before it is parsed.
-    let big = format!("{{\"start\": [0, 0], \"goal\": [0, 0], \"via\": [{}]}}", vec!["[0.0, 0.0]"; 200_000].join(","));
+    let big = format!(
+        "{{\"start\": [0, 0], \"goal\": [0, 0], \"via\": [{}]}}",
+        vec!["[0.0, 0.0]"; 200_000].join(",")
+    );
     let r = raw(&big, Some("application/json"));
     assert_eq!(r.status, 413, "{}", r.text());
     assert_eq!(r.json()["kind"], "too_large");
@@ -450,15 +691,39 @@ fn bad_plan_requests_are_4xx_with_clear_messages() {
 fn no_route_is_a_422_with_a_clear_body() {
     let a = demo();
     let (start, goal) = suggested(a);
-    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "constraints": {"max_expansions": 3}}));
-    expect_error(&r, "/api/plan", "post", 422, "no_route", "no route: search budget exhausted");
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "constraints": {"max_expansions": 3}}),
+    );
+    expect_error(
+        &r,
+        "/api/plan",
+        "post",
+        422,
+        "no_route",
+        "no route: search budget exhausted",
+    );
     // A no-fly box around the goal leaves it unreachable (the goal itself is no-fly).
     let (gl, gn) = (goal[0].as_f64().unwrap(), goal[1].as_f64().unwrap());
     let d = 0.01;
-    let boxed = json!([[gl - d, gn - d], [gl - d, gn + d], [gl + d, gn + d], [gl + d, gn - d]]);
-    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "no_fly": [boxed]}));
+    let boxed = json!([
+        [gl - d, gn - d],
+        [gl - d, gn + d],
+        [gl + d, gn + d],
+        [gl + d, gn - d]
+    ]);
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "no_fly": [boxed]}),
+    );
     assert!(r.status == 400 || r.status == 422, "{}", r.text());
-    assert!(r.json()["error"].as_str().unwrap().contains("goal"), "{}", r.text());
+    assert!(
+        r.json()["error"].as_str().unwrap().contains("goal"),
+        "{}",
+        r.text()
+    );
 }
 
 #[test]
@@ -466,7 +731,12 @@ fn via_points_and_no_fly_areas_shape_the_route() {
     let a = demo();
     let st = get(a, "/api/status").json();
     let b = &st["sources"][0]["bounds"];
-    let (s, w, n, e) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap(), b[2].as_f64().unwrap(), b[3].as_f64().unwrap());
+    let (s, w, n, e) = (
+        b[0].as_f64().unwrap(),
+        b[1].as_f64().unwrap(),
+        b[2].as_f64().unwrap(),
+        b[3].as_f64().unwrap(),
+    );
     let (dl, dn) = (n - s, e - w);
     let start = json!([s + 0.2 * dl, w + 0.2 * dn]);
     let goal = json!([s + 0.8 * dl, w + 0.8 * dn]);
@@ -484,10 +754,17 @@ fn via_points_and_no_fly_areas_shape_the_route() {
         })
         .unwrap();
     let via = json!([via.0, via.1]);
-    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "via": [via]}));
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "via": [via]}),
+    );
     assert_eq!(r.status, 200, "{}", r.text());
     let fc = r.json();
-    let coords = fc["features"][0]["geometry"]["coordinates"].as_array().unwrap().clone();
+    let coords = fc["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap()
+        .clone();
     let near = coords.iter().any(|c| {
         (c[1].as_f64().unwrap() - via[0].as_f64().unwrap()).abs() < 1e-3
             && (c[0].as_f64().unwrap() - via[1].as_f64().unwrap()).abs() < 1e-3
@@ -495,18 +772,36 @@ fn via_points_and_no_fly_areas_shape_the_route() {
     assert!(near, "the route passes the via-point");
     // The checker judges the joined route (a free-heading joint at the via-point may be flagged).
     let p = route_props(&fc);
-    assert!(p["flyable"] == true || p["worst_violation"].is_string(), "{p}");
+    assert!(
+        p["flyable"] == true || p["worst_violation"].is_string(),
+        "{p}"
+    );
 
     // A no-fly square on the straight line: no route sample inside it.
     let (cl, cn) = (s + 0.5 * dl, w + 0.5 * dn);
     let h = 0.08 * dl.min(dn);
-    let square = json!([[cl - h, cn - h], [cl - h, cn + h], [cl + h, cn + h], [cl + h, cn - h]]);
-    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": goal, "no_fly": [square]}));
+    let square = json!([
+        [cl - h, cn - h],
+        [cl - h, cn + h],
+        [cl + h, cn + h],
+        [cl + h, cn - h]
+    ]);
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "no_fly": [square]}),
+    );
     assert_eq!(r.status, 200, "{}", r.text());
     let fc = r.json();
-    for c in fc["features"][0]["geometry"]["coordinates"].as_array().unwrap() {
+    for c in fc["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap()
+    {
         let (lon, lat) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
-        assert!(!((lat - cl).abs() < h * 0.9 && (lon - cn).abs() < h * 0.9), "sample {c} inside the no-fly square");
+        assert!(
+            !((lat - cl).abs() < h * 0.9 && (lon - cn).abs() < h * 0.9),
+            "sample {c} inside the no-fly square"
+        );
     }
 }
 
@@ -550,13 +845,20 @@ fn tiles_encode_the_dem() {
         let (col, row) = ((fx * 256.0) as usize, (fy * 256.0) as usize);
         let n = f64::from(1u32 << z);
         let plon = (f64::from(x) + (col as f64 + 0.5) / 256.0) / n * 360.0 - 180.0;
-        let t = std::f64::consts::PI * (1.0 - 2.0 * (f64::from(y) + (row as f64 + 0.5) / 256.0) / n);
+        let t =
+            std::f64::consts::PI * (1.0 - 2.0 * (f64::from(y) + (row as f64 + 0.5) / 256.0) / n);
         let plat = t.sinh().atan().to_degrees();
         let (wx, wy) = terrain.from_latlon(plat, plon).unwrap();
-        let Some(want) = terrain.elevation_at(wx, wy) else { continue };
+        let Some(want) = terrain.elevation_at(wx, wy) else {
+            continue;
+        };
         let k = (row * 256 + col) * 4;
-        let got = f64::from(px[k]) * 256.0 + f64::from(px[k + 1]) + f64::from(px[k + 2]) / 256.0 - 32768.0;
-        assert!((got - want).abs() < 0.5, "pixel ({col}, {row}): {got} vs {want}");
+        let got = f64::from(px[k]) * 256.0 + f64::from(px[k + 1]) + f64::from(px[k + 2]) / 256.0
+            - 32768.0;
+        assert!(
+            (got - want).abs() < 0.5,
+            "pixel ({col}, {row}): {got} vs {want}"
+        );
         checked += 1;
     }
     assert!(checked >= 3);
@@ -566,7 +868,8 @@ fn tiles_encode_the_dem() {
         let (_, _, px) = decode_png(&r.body);
         let opaque = px.chunks(4).filter(|p| p[3] == 255).count();
         assert!(opaque > 256 * 256 / 2, "{kind}: {opaque} opaque pixels");
-        let distinct: std::collections::HashSet<_> = px.chunks(4).map(|p| [p[0], p[1], p[2]]).collect();
+        let distinct: std::collections::HashSet<_> =
+            px.chunks(4).map(|p| [p[0], p[1], p[2]]).collect();
         assert!(distinct.len() > 20, "{kind}: shading varies");
     }
     // Far from the terrain: transparent.
@@ -574,17 +877,56 @@ fn tiles_encode_the_dem() {
     assert_eq!(r.status, 200);
     assert!(decode_png(&r.body).2.chunks(4).all(|p| p[3] == 0));
     // The cache answers the second time.
-    let before = get(a, "/api/status").json()["tiles"]["hits"].as_u64().unwrap();
+    let before = get(a, "/api/status").json()["tiles"]["hits"]
+        .as_u64()
+        .unwrap();
     let again = get(a, &format!("/tiles/terrain/{z}/{x}/{y}.png"));
     assert_eq!(again.body, first_terrain);
-    let after = get(a, "/api/status").json()["tiles"]["hits"].as_u64().unwrap();
+    let after = get(a, "/api/status").json()["tiles"]["hits"]
+        .as_u64()
+        .unwrap();
     assert!(after > before);
     let tp = "/tiles/{kind}/{z}/{x}/{y}.png";
-    expect_error(&get(a, "/tiles/satellite/1/0/0.png"), tp, "get", 400, "bad_request", "unknown tile kind");
-    expect_error(&get(a, "/tiles/terrain/23/0/0.png"), tp, "get", 400, "bad_request", "deepest served zoom");
-    expect_error(&get(a, "/tiles/terrain/2/4/0.png"), tp, "get", 400, "bad_request", "does not exist");
-    expect_error(&get(a, "/tiles/terrain/2/1/x.png"), tp, "get", 400, "bad_request", "not a non-negative integer");
-    expect_error(&get(a, "/tiles/terrain/2/1/1.jpg"), tp, "get", 400, "bad_request", "PNG");
+    expect_error(
+        &get(a, "/tiles/satellite/1/0/0.png"),
+        tp,
+        "get",
+        400,
+        "bad_request",
+        "unknown tile kind",
+    );
+    expect_error(
+        &get(a, "/tiles/terrain/23/0/0.png"),
+        tp,
+        "get",
+        400,
+        "bad_request",
+        "deepest served zoom",
+    );
+    expect_error(
+        &get(a, "/tiles/terrain/2/4/0.png"),
+        tp,
+        "get",
+        400,
+        "bad_request",
+        "does not exist",
+    );
+    expect_error(
+        &get(a, "/tiles/terrain/2/1/x.png"),
+        tp,
+        "get",
+        400,
+        "bad_request",
+        "not a non-negative integer",
+    );
+    expect_error(
+        &get(a, "/tiles/terrain/2/1/1.jpg"),
+        tp,
+        "get",
+        400,
+        "bad_request",
+        "PNG",
+    );
 }
 
 #[test]
@@ -598,20 +940,51 @@ fn valleys_and_profiles() {
     assert!(n_all > 100);
     let st = get(a, "/api/status").json();
     let b = &st["sources"][0]["bounds"];
-    let (s, w, n, e) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap(), b[2].as_f64().unwrap(), b[3].as_f64().unwrap());
-    let half = get(a, &format!("/api/valleys?bbox={s},{w},{},{e}", (s + n) / 2.0)).json();
-    let n_half = half["features"][0]["properties"]["points"].as_u64().unwrap();
+    let (s, w, n, e) = (
+        b[0].as_f64().unwrap(),
+        b[1].as_f64().unwrap(),
+        b[2].as_f64().unwrap(),
+        b[3].as_f64().unwrap(),
+    );
+    let half = get(
+        a,
+        &format!("/api/valleys?bbox={s},{w},{},{e}", (s + n) / 2.0),
+    )
+    .json();
+    let n_half = half["features"][0]["properties"]["points"]
+        .as_u64()
+        .unwrap();
     assert!(n_half > 0 && n_half < n_all, "{n_half} of {n_all}");
-    for c in half["features"][0]["geometry"]["coordinates"].as_array().unwrap() {
+    for c in half["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap()
+    {
         assert!(c[1].as_f64().unwrap() <= (s + n) / 2.0 + 1e-6);
     }
     let far = get(a, "/api/valleys?bbox=40,10,41,11").json();
     assert_eq!(far["features"].as_array().unwrap().len(), 0);
     let vp = "/api/valleys";
-    expect_error(&get(a, "/api/valleys?bbox=1,2,3"), vp, "get", 400, "bad_request", "expected 4");
-    expect_error(&get(a, "/api/valleys?bbox=3,2,1,4"), vp, "get", 400, "bad_request", "bbox");
+    expect_error(
+        &get(a, "/api/valleys?bbox=1,2,3"),
+        vp,
+        "get",
+        400,
+        "bad_request",
+        "expected 4",
+    );
+    expect_error(
+        &get(a, "/api/valleys?bbox=3,2,1,4"),
+        vp,
+        "get",
+        400,
+        "bad_request",
+        "bbox",
+    );
 
-    let line = json!([[s + 0.2 * (n - s), w + 0.2 * (e - w), 900.0], [s + 0.7 * (n - s), w + 0.6 * (e - w), 1200.0]]);
+    let line = json!([
+        [s + 0.2 * (n - s), w + 0.2 * (e - w), 900.0],
+        [s + 0.7 * (n - s), w + 0.6 * (e - w), 1200.0]
+    ]);
     let r = post_json(a, "/api/profile", &json!({ "line": line }));
     assert_eq!(r.status, 200, "{}", r.text());
     let p = r.json();
@@ -624,26 +997,59 @@ fn valleys_and_profiles() {
     assert!((last["s_m"].as_f64().unwrap() - p["length_m"].as_f64().unwrap()).abs() < 0.2);
     let r = post_json(a, "/api/profile", &json!({ "line": line, "step_m": 1e-9 }));
     assert_eq!(r.status, 200);
-    assert!(r.json()["samples"].as_array().unwrap().len() <= 20_001, "sample count is bounded");
+    assert!(
+        r.json()["samples"].as_array().unwrap().len() <= 20_001,
+        "sample count is bounded"
+    );
     let pp = "/api/profile";
-    expect_error(&post_json(a, pp, &json!({"line": [[s, w]]})), pp, "post", 400, "bad_request", "2..=");
-    expect_error(&post_json(a, pp, &json!({"line": line, "step_m": -1})), pp, "post", 400, "bad_request", "step_m");
-    expect_error(&post_json(a, pp, &json!({"line": [[40, 10], [41, 11]]})), pp, "post", 400, "bad_request", "off the map");
+    expect_error(
+        &post_json(a, pp, &json!({"line": [[s, w]]})),
+        pp,
+        "post",
+        400,
+        "bad_request",
+        "2..=",
+    );
+    expect_error(
+        &post_json(a, pp, &json!({"line": line, "step_m": -1})),
+        pp,
+        "post",
+        400,
+        "bad_request",
+        "step_m",
+    );
+    expect_error(
+        &post_json(a, pp, &json!({"line": [[40, 10], [41, 11]]})),
+        pp,
+        "post",
+        400,
+        "bad_request",
+        "off the map",
+    );
 }
 
 #[test]
 fn concurrent_plans_queue_or_get_503() {
     // One slot, no queue: of simultaneous plans, the excess is refused with Retry-After.
-    let srv = start(Vec::new(), Limits { plan_slots: 1, plan_queue: 0, ..no_rate_limit() });
+    let srv = start(
+        Vec::new(),
+        Limits {
+            plan_slots: 1,
+            plan_queue: 0,
+            ..no_rate_limit()
+        },
+    );
     let a = srv.addr();
     let (start_p, goal_p) = suggested(a);
     let body = json!({"start": start_p, "goal": goal_p, "planner": "dijkstra-valley"});
     let results: Vec<(u16, Option<String>)> = std::thread::scope(|s| {
         let hs: Vec<_> = (0..6)
-            .map(|_| s.spawn(|| {
-                let r = post_json(a, "/api/plan", &body);
-                (r.status, r.header("retry-after").map(str::to_string))
-            }))
+            .map(|_| {
+                s.spawn(|| {
+                    let r = post_json(a, "/api/plan", &body);
+                    (r.status, r.header("retry-after").map(str::to_string))
+                })
+            })
             .collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
@@ -655,10 +1061,19 @@ fn concurrent_plans_queue_or_get_503() {
         }
     }
     // With a queue, every one of 8 simultaneous plans is served.
-    let srv2 = start(Vec::new(), Limits { plan_slots: 2, plan_queue: 16, ..no_rate_limit() });
+    let srv2 = start(
+        Vec::new(),
+        Limits {
+            plan_slots: 2,
+            plan_queue: 16,
+            ..no_rate_limit()
+        },
+    );
     let b = srv2.addr();
     let codes: Vec<u16> = std::thread::scope(|s| {
-        let hs: Vec<_> = (0..8).map(|_| s.spawn(|| post_json(b, "/api/plan", &body).status)).collect();
+        let hs: Vec<_> = (0..8)
+            .map(|_| s.spawn(|| post_json(b, "/api/plan", &body).status))
+            .collect();
         hs.into_iter().map(|h| h.join().unwrap()).collect()
     });
     assert!(codes.iter().all(|&c| c == 200), "{codes:?}");
@@ -671,12 +1086,26 @@ fn concurrent_plans_queue_or_get_503() {
 
 #[test]
 fn rate_limit_answers_429() {
-    let srv = start(Vec::new(), Limits { rate_per_s: 0.5, rate_burst: 3.0, ..Limits::default() });
+    let srv = start(
+        Vec::new(),
+        Limits {
+            rate_per_s: 0.5,
+            rate_burst: 3.0,
+            ..Limits::default()
+        },
+    );
     let a = srv.addr();
     let codes: Vec<u16> = (0..6).map(|_| get(a, "/api/status").status).collect();
     assert_eq!(&codes[..3], &[200, 200, 200], "{codes:?}");
     let r = get(a, "/api/status");
-    expect_error(&r, "/api/plan", "post", 429, "rate_limited", "too many requests");
+    expect_error(
+        &r,
+        "/api/plan",
+        "post",
+        429,
+        "rate_limited",
+        "too many requests",
+    );
     assert!(r.header("retry-after").unwrap().parse::<u64>().unwrap() >= 1);
     // Tiles and the page are not rate limited.
     assert_eq!(get(a, "/").status, 200);
@@ -691,7 +1120,9 @@ fn graceful_shutdown_finishes_running_plans() {
     let h = std::thread::spawn(move || post_json(a, "/api/plan", &body).status);
     let t = Instant::now();
     // Wait until the plan is running, then stop the server.
-    while get(a, "/api/status").json()["plans"]["in_flight"] == 0 && t.elapsed() < Duration::from_secs(20) {
+    while get(a, "/api/status").json()["plans"]["in_flight"] == 0
+        && t.elapsed() < Duration::from_secs(20)
+    {
         if h.is_finished() {
             break;
         }
@@ -710,7 +1141,10 @@ fn real_dem_replans_reuse_the_workspace() {
     // A small workspace limit forces a coarse overview plus cropped planning workspaces (LRU).
     let srv = start(
         vec![SourceSpec::File { path, crs: None }],
-        Limits { max_workspace_cells: 200_000, ..no_rate_limit() },
+        Limits {
+            max_workspace_cells: 200_000,
+            ..no_rate_limit()
+        },
     );
     let a = srv.addr();
     let st = get(a, "/api/status").json();
@@ -725,12 +1159,23 @@ fn real_dem_replans_reuse_the_workspace() {
     let body2 = json!({"start": [35.65900, 76.10000], "goal": [35.66917, 76.30000]});
     let r2 = post_json(a, "/api/plan", &body2);
     assert_eq!(r2.status, 200, "{}", r2.text());
-    assert_eq!(r2.header("x-workspace"), Some("cached"), "a re-plan in the loaded area reuses it");
+    assert_eq!(
+        r2.header("x-workspace"),
+        Some("cached"),
+        "a re-plan in the loaded area reuses it"
+    );
     let st = get(a, "/api/status").json();
     assert_eq!(st["workspaces"]["built"], 1);
     // Too large an area for the limit is a clear 400.
     let far = json!({"start": [35.58, 76.06], "goal": [35.92, 76.75]});
-    expect_error(&post_json(a, "/api/plan", &far), "/api/plan", "post", 400, "bad_request", "exceeds the server's workspace limit");
+    expect_error(
+        &post_json(a, "/api/plan", &far),
+        "/api/plan",
+        "post",
+        400,
+        "bad_request",
+        "exceeds the server's workspace limit",
+    );
     srv.shutdown().unwrap();
 }
 
@@ -739,34 +1184,57 @@ fn real_dem_replans_reuse_the_workspace() {
 #[test]
 #[ignore = "load test: run explicitly in release mode"]
 fn load_burst() {
-    let total: usize = std::env::var("THALWEG_LOAD_REQUESTS").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
-    let conc: usize = std::env::var("THALWEG_LOAD_CONCURRENCY").ok().and_then(|v| v.parse().ok()).unwrap_or(8);
-    let srv = start(Vec::new(), Limits { plan_queue: 64, ..no_rate_limit() });
+    let total: usize = std::env::var("THALWEG_LOAD_REQUESTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    let conc: usize = std::env::var("THALWEG_LOAD_CONCURRENCY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8);
+    let srv = start(
+        Vec::new(),
+        Limits {
+            plan_queue: 64,
+            ..no_rate_limit()
+        },
+    );
     let a = srv.addr();
     let (s, g) = suggested(a);
     let st = get(a, "/api/status").json();
     let b = &st["sources"][0]["bounds"];
-    let (bs, bw, bn, be) = (b[0].as_f64().unwrap(), b[1].as_f64().unwrap(), b[2].as_f64().unwrap(), b[3].as_f64().unwrap());
+    let (bs, bw, bn, be) = (
+        b[0].as_f64().unwrap(),
+        b[1].as_f64().unwrap(),
+        b[2].as_f64().unwrap(),
+        b[3].as_f64().unwrap(),
+    );
     let next = std::sync::atomic::AtomicUsize::new(0);
     let t0 = Instant::now();
     let lat: Vec<(u16, f64)> = std::thread::scope(|sc| {
         let hs: Vec<_> = (0..conc)
-            .map(|_| sc.spawn(|| {
-                let mut out = Vec::new();
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    if i >= total {
-                        break;
+            .map(|_| {
+                sc.spawn(|| {
+                    let mut out = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        if i >= total {
+                            break;
+                        }
+                        // Vary the start a little along the valley network: every plan is a search.
+                        let f = (i % 10) as f64 / 10.0;
+                        let start = if i % 2 == 0 {
+                            s.clone()
+                        } else {
+                            json!([bs + (0.25 + 0.3 * f) * (bn - bs), bw + 0.3 * (be - bw)])
+                        };
+                        let t = Instant::now();
+                        let r = post_json(a, "/api/plan", &json!({"start": start, "goal": g}));
+                        out.push((r.status, t.elapsed().as_secs_f64() * 1e3));
                     }
-                    // Vary the start a little along the valley network: every plan is a search.
-                    let f = (i % 10) as f64 / 10.0;
-                    let start = if i % 2 == 0 { s.clone() } else { json!([bs + (0.25 + 0.3 * f) * (bn - bs), bw + 0.3 * (be - bw)]) };
-                    let t = Instant::now();
-                    let r = post_json(a, "/api/plan", &json!({"start": start, "goal": g}));
-                    out.push((r.status, t.elapsed().as_secs_f64() * 1e3));
-                }
-                out
-            }))
+                    out
+                })
+            })
             .collect();
         hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
     });
@@ -777,7 +1245,13 @@ fn load_burst() {
     let ok = lat.iter().filter(|l| l.0 == 200).count();
     let no_route = lat.iter().filter(|l| l.0 == 422).count();
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let mem = |k: &str| status.lines().find(|l| l.starts_with(k)).unwrap_or("").to_string();
+    let mem = |k: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(k))
+            .unwrap_or("")
+            .to_string()
+    };
     println!(
         "load: {total} plans, {conc} concurrent: {ok} ok, {no_route} no route, {} other; p50 {:.1} ms, p90 {:.1} ms, p99 {:.1} ms, max {:.1} ms; {:.1} plans/s; {} / {}",
         total - ok - no_route,
