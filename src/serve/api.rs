@@ -130,9 +130,12 @@ pub(crate) struct StoredRoute {
     safety_margin_m: f64,
 }
 
+/// The last id handed out and the kept routes, oldest first.
+type RouteList = (u64, VecDeque<(u64, Arc<StoredRoute>)>);
+
 /// The last planned routes, by id (oldest dropped first).
 pub(crate) struct RouteStore {
-    inner: Mutex<(u64, VecDeque<(u64, Arc<StoredRoute>)>)>,
+    inner: Mutex<RouteList>,
     capacity: usize,
 }
 

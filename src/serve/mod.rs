@@ -115,9 +115,9 @@ impl Limits {
         if self.max_expansions == 0 || self.max_body_bytes == 0 || self.max_workspace_cells < 4 {
             return bad("the expansion, body and workspace limits must be positive");
         }
-        if !(self.rate_per_s.is_finite() && self.rate_per_s >= 0.0)
-            || !(self.rate_burst.is_finite() && self.rate_burst >= 1.0)
-        {
+        let rate_ok = self.rate_per_s.is_finite() && self.rate_per_s >= 0.0;
+        let burst_ok = self.rate_burst.is_finite() && self.rate_burst >= 1.0;
+        if !(rate_ok && burst_ok) {
             return bad("the rate limit must be >= 0 per second with a burst >= 1");
         }
         Ok(())

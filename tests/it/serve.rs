@@ -43,10 +43,7 @@ impl Resp {
 
 fn dechunk(mut b: &[u8]) -> Vec<u8> {
     let mut out = Vec::new();
-    loop {
-        let Some(nl) = b.windows(2).position(|w| w == b"\r\n") else {
-            break;
-        };
+    while let Some(nl) = b.windows(2).position(|w| w == b"\r\n") {
         let size_line = std::str::from_utf8(&b[..nl]).unwrap_or("0");
         let size =
             usize::from_str_radix(size_line.split(';').next().unwrap().trim(), 16).unwrap_or(0);
@@ -1264,5 +1261,116 @@ fn load_burst() {
         mem("VmRSS")
     );
     assert_eq!(ok + no_route, total, "no failures under the burst");
+    srv.shutdown().unwrap();
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Re-plan latency in a loaded area (Baltoro, ~40 and ~52 km routes) and tile latency, cold and
+/// warm. Run with `cargo test --release --test tests serve::latency -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement: run explicitly in release mode"]
+fn latency() {
+    let Some(path) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    let srv = start(vec![SourceSpec::File { path, crs: None }], no_rate_limit());
+    let a = srv.addr();
+    let reps = 11;
+    for (name, start, goal) in [
+        ("baltoro-trunk", [35.65750, 76.09333], [35.73833, 76.51917]),
+        (
+            "across-the-divide",
+            [35.71250, 76.20833],
+            [35.86917, 76.74917],
+        ),
+    ] {
+        let mut client = Vec::new();
+        let mut server = Vec::new();
+        let mut length = 0.0;
+        for i in 0..reps {
+            // Nudge the start by up to ~100 m so every request is a new search.
+            let d = 0.0002 * (i % 5) as f64;
+            let body = json!({"start": [start[0] + d, start[1]], "goal": goal});
+            let t = Instant::now();
+            let r = post_json(a, "/api/plan", &body);
+            client.push(t.elapsed().as_secs_f64() * 1e3);
+            assert_eq!(r.status, 200, "{}", r.text());
+            assert_eq!(r.header("x-workspace"), Some("cached"));
+            server.push(r.header("x-plan-ms").unwrap().parse::<f64>().unwrap());
+            let v = r.json();
+            length = route_props(&v)["length_m"].as_f64().unwrap();
+            let p = route_props(&v);
+            if i == 0 {
+                println!(
+                    "{name}: {:.1} km flown, search {:.1} ms + preprocessing {:.1} ms (planner's own timers)",
+                    length / 1e3,
+                    p["plan_time_s"].as_f64().unwrap() * 1e3,
+                    p["preprocess_time_s"].as_f64().unwrap() * 1e3
+                );
+            }
+        }
+        println!(
+            "{name}: re-plan ({reps} runs, {:.1} km): client p50 {:.1} ms (min {:.1}), server p50 {:.1} ms",
+            length / 1e3,
+            median(&mut client),
+            client.iter().cloned().fold(f64::INFINITY, f64::min),
+            median(&mut server)
+        );
+    }
+    // Tiles: 64 distinct z11..z13 tiles over the workspace, cold then warm (cached).
+    let st = get(a, "/api/status").json();
+    let b = &st["sources"][0]["bounds"];
+    let (s, w, n, e) = (
+        b[0].as_f64().unwrap(),
+        b[1].as_f64().unwrap(),
+        b[2].as_f64().unwrap(),
+        b[3].as_f64().unwrap(),
+    );
+    let mut tiles = Vec::new();
+    for z in [11u32, 12, 13] {
+        let (x0, y0) = lonlat_to_tile(w, n, z);
+        let (x1, y1) = lonlat_to_tile(e, s, z);
+        for x in x0 as u32..=x1 as u32 {
+            for y in y0 as u32..=y1 as u32 {
+                for kind in ["relief", "terrain"] {
+                    if tiles.len() < 64 {
+                        tiles.push(format!("/tiles/{kind}/{z}/{x}/{y}.png"));
+                    }
+                }
+            }
+        }
+    }
+    let mut cold = Vec::new();
+    for t in &tiles {
+        let t0 = Instant::now();
+        assert_eq!(get(a, t).status, 200);
+        cold.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let mut warm = Vec::new();
+    for _ in 0..5 {
+        for t in &tiles {
+            let t0 = Instant::now();
+            assert_eq!(get(a, t).status, 200);
+            warm.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    println!(
+        "tiles ({} distinct): cold p50 {:.1} ms p90 {:.1} ms; warm ({} requests) p50 {:.2} ms p99 {:.2} ms",
+        tiles.len(),
+        quantile(&mut cold, 0.5),
+        quantile(&mut cold, 0.9),
+        warm.len(),
+        quantile(&mut warm, 0.5),
+        quantile(&mut warm, 0.99)
+    );
     srv.shutdown().unwrap();
 }
