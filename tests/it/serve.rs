@@ -1176,6 +1176,18 @@ fn real_dem_replans_reuse_the_workspace() {
     srv.shutdown().unwrap();
 }
 
+/// A server for the measurements: the one at `THALWEG_SERVE_ADDR` (e.g. a release build of
+/// `thalweg serve`), else one started in-process.
+fn measured_server(sources: Vec<SourceSpec>, limits: Limits) -> (SocketAddr, Option<Server>) {
+    match std::env::var("THALWEG_SERVE_ADDR") {
+        Ok(a) if !a.is_empty() => (a.parse().expect("THALWEG_SERVE_ADDR is HOST:PORT"), None),
+        _ => {
+            let s = start(sources, limits);
+            (s.addr(), Some(s))
+        }
+    }
+}
+
 /// The load test: a bounded burst of plan requests on loopback. Run with
 /// `cargo test --release --test tests serve::load_burst -- --ignored --nocapture`.
 #[test]
@@ -1189,14 +1201,13 @@ fn load_burst() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(8);
-    let srv = start(
+    let (a, srv) = measured_server(
         Vec::new(),
         Limits {
             plan_queue: 64,
             ..no_rate_limit()
         },
     );
-    let a = srv.addr();
     let (s, g) = suggested(a);
     let st = get(a, "/api/status").json();
     let b = &st["sources"][0]["bounds"];
@@ -1261,7 +1272,9 @@ fn load_burst() {
         mem("VmRSS")
     );
     assert_eq!(ok + no_route, total, "no failures under the burst");
-    srv.shutdown().unwrap();
+    if let Some(srv) = srv {
+        srv.shutdown().unwrap();
+    }
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -1282,8 +1295,7 @@ fn latency() {
     let Some(path) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
         return;
     };
-    let srv = start(vec![SourceSpec::File { path, crs: None }], no_rate_limit());
-    let a = srv.addr();
+    let (a, srv) = measured_server(vec![SourceSpec::File { path, crs: None }], no_rate_limit());
     let reps = 11;
     for (name, start, goal) in [
         ("baltoro-trunk", [35.65750, 76.09333], [35.73833, 76.51917]),
@@ -1372,5 +1384,7 @@ fn latency() {
         quantile(&mut warm, 0.5),
         quantile(&mut warm, 0.99)
     );
-    srv.shutdown().unwrap();
+    if let Some(srv) = srv {
+        srv.shutdown().unwrap();
+    }
 }
