@@ -23,9 +23,13 @@
 //! last completed one.
 //!
 //! # Budget
-//! The improving iterations may spend `improve_ratio ×` the expansions of the first iteration,
-//! and at least `min_improve_expansions` (the first search is cheap next to the preprocessing
-//! on short routes); counting expansions instead of seconds keeps the result deterministic.
+//! The improving iterations may spend `improve_ratio × (E₁ + cells / cells_per_expansion)`
+//! expansions, `E₁` being the first iteration's and `cells / cells_per_expansion` the
+//! preprocessing of the workspace's cells (2D cost-to-go, guide, chord bounds) counted in
+//! expansions of about the same time (measured: one expansion ≈ 64 cells of preprocessing on
+//! the scenario workspaces), and at least `min_improve_expansions`. So the whole call takes
+//! about `1 + improve_ratio` times the first route's whole call plus the optimiser; counting
+//! expansions instead of seconds keeps the result deterministic.
 //! The problem's `--max-time` and `--max-expansions` bound the whole call.
 
 use serde::{Deserialize, Serialize};
@@ -47,6 +51,8 @@ pub struct AnytimeParams {
     pub improve_ratio: f64,
     /// Expansions the improving iterations may spend at least.
     pub min_improve_expansions: usize,
+    /// Workspace cells whose preprocessing takes about as long as one expansion.
+    pub cells_per_expansion: f64,
 }
 
 impl Default for AnytimeParams {
@@ -71,6 +77,12 @@ impl AnytimeParams {
                 self.decay
             ));
         }
+        if !(self.cells_per_expansion.is_finite() && self.cells_per_expansion > 0.0) {
+            return bad(format!(
+                "anytime.cells_per_expansion must be > 0, got {}",
+                self.cells_per_expansion
+            ));
+        }
         if self.improve_ratio.is_nan() || self.improve_ratio < 0.0 {
             return bad(format!(
                 "anytime.improve_ratio must be >= 0, got {}",
@@ -92,9 +104,10 @@ impl AnytimeParams {
     }
 
     /// Expansion limit of the improving iterations after a first iteration of `first`
-    /// expansions (saturating).
-    pub fn improve_limit(&self, first: usize) -> usize {
-        let extra = (self.improve_ratio * first as f64).max(self.min_improve_expansions as f64);
+    /// expansions on a workspace of `cells` cells (saturating).
+    pub fn improve_limit(&self, first: usize, cells: usize) -> usize {
+        let work = first as f64 + cells as f64 / self.cells_per_expansion;
+        let extra = (self.improve_ratio * work).max(self.min_improve_expansions as f64);
         if extra >= usize::MAX as f64 {
             usize::MAX
         } else {
@@ -110,8 +123,8 @@ impl AnytimeParams {
 pub enum Quality {
     /// The first inflated route (ε = 2.5), no improvement: the planner before anytime search.
     Fast,
-    /// The first route, improving iterations worth half its expansions (at least 4000), then
-    /// the route optimiser. The default.
+    /// The first route, improving iterations worth 0.3 of its whole call's work, then the
+    /// route optimiser. The default.
     #[default]
     Balanced,
     /// Improving iterations down to ε = 1 within the problem's budget, then the optimiser.
@@ -125,8 +138,9 @@ impl Quality {
             enabled: true,
             final_epsilon: 1.0,
             decay: 0.5,
-            improve_ratio: 0.5,
-            min_improve_expansions: 4000,
+            improve_ratio: 0.3,
+            min_improve_expansions: 0,
+            cells_per_expansion: 64.0,
         };
         match self {
             Quality::Fast => AnytimeParams {
@@ -187,9 +201,9 @@ mod tests {
         }
         assert_eq!(*seen.last().unwrap(), 1.0);
         assert!(seen.len() < 12, "{seen:?}");
-        assert_eq!(a.improve_limit(100), 4100);
-        assert_eq!(a.improve_limit(100_000), 150_000);
-        assert_eq!(Quality::Best.anytime().improve_limit(10), usize::MAX);
+        assert_eq!(a.improve_limit(100, 64_000), 100 + 330);
+        assert_eq!(a.improve_limit(100_000, 0), 130_000);
+        assert_eq!(Quality::Best.anytime().improve_limit(10, 10), usize::MAX);
         assert!(AnytimeParams { decay: 1.0, ..a }.validate().is_err());
     }
 }

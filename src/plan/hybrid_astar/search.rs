@@ -796,7 +796,8 @@ impl<'a> Ctx<'a> {
                 break;
             }
             if iterations.len() == 1 {
-                improve_limit = anytime.improve_limit(expanded);
+                let cells = self.terrain.width() * self.terrain.height();
+                improve_limit = anytime.improve_limit(expanded, cells);
             }
             eps = anytime.next_epsilon(eps);
             // Next iteration: clear the closed set, reopen the set-aside states, and order the
