@@ -25,6 +25,7 @@
 //! | [`experiment`] | scenario files and comparison tables |
 //! | [`progress`] | the [`progress::Progress`] trait (libraries never print) |
 //! | `serve` | `thalweg serve`: HTTP planner, map tiles and the map page (feature `serve`) |
+//! | [`visibility`] | line of sight, masking altitude fields, route exposure |
 //!
 //! # Example
 //!
@@ -76,6 +77,7 @@ pub mod render;
 pub mod serve;
 pub mod terrain;
 pub mod valley;
+pub mod visibility;
 
 use std::path::PathBuf;
 

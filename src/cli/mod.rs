@@ -14,6 +14,7 @@ pub mod progress;
 #[cfg(feature = "serve")]
 mod serve;
 mod valleys;
+mod viewshed;
 
 /// Low, valley-following aircraft routes over real DEMs.
 #[derive(Debug, Parser)]
@@ -42,6 +43,8 @@ enum Command {
     /// Serve the interactive planner (map page + JSON API) on the sources given.
     #[cfg(feature = "serve")]
     Serve(serve::Args),
+    /// Terrain masking: the lowest altitude at which each cell is seen by the given threats.
+    Viewshed(viewshed::Args),
 }
 
 /// Shared settings for every command.
@@ -76,6 +79,7 @@ pub fn main() -> ExitCode {
         Command::Compare(a) => compare::run(a, ctx),
         #[cfg(feature = "serve")]
         Command::Serve(a) => serve::run(a, ctx),
+        Command::Viewshed(a) => viewshed::run(a, ctx),
     };
     match result {
         Ok(code) => code,

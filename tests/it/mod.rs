@@ -13,3 +13,4 @@ pub mod robust;
 pub mod serve;
 pub mod terrain;
 pub mod valley;
+pub mod visibility;
