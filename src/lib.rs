@@ -25,6 +25,7 @@
 //! | [`render`] | pictures |
 //! | [`experiment`] | scenario files and comparison tables |
 //! | [`progress`] | the [`progress::Progress`] trait (libraries never print) |
+//! | `serve` | `thalweg serve`: HTTP planner, map tiles and the map page (feature `serve`) |
 //! | [`visibility`] | line of sight, masking altitude fields, route exposure |
 //!
 //! # Example
@@ -74,6 +75,8 @@ pub mod mission;
 pub mod plan;
 pub mod progress;
 pub mod render;
+#[cfg(feature = "serve")]
+pub mod serve;
 pub mod terrain;
 pub mod valley;
 pub mod visibility;
