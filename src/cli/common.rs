@@ -100,19 +100,24 @@ impl WorkspaceArgs {
     }
 }
 
-/// Opens the DEM and builds its workspace.
-pub fn load_workspace(
-    args: &WorkspaceArgs,
-    progress: &mut dyn Progress,
-) -> anyhow::Result<Terrain> {
-    let params = args.terrain_params()?;
+/// Opens the DEM (with the `--crs` override).
+pub fn open_dem(args: &WorkspaceArgs) -> anyhow::Result<dem::Dem> {
     let crs = args
         .crs
         .as_deref()
         .map(Crs::parse)
         .transpose()
         .context("--crs")?;
-    let dem = dem::open_with(&args.dem, &OpenOptions { crs })?;
+    Ok(dem::open_with(&args.dem, &OpenOptions { crs })?)
+}
+
+/// Opens the DEM and builds its workspace.
+pub fn load_workspace(
+    args: &WorkspaceArgs,
+    progress: &mut dyn Progress,
+) -> anyhow::Result<Terrain> {
+    let params = args.terrain_params()?;
+    let dem = open_dem(args)?;
     let terrain = Terrain::from_dem(&dem, &params, progress)
         .with_context(|| format!("{}: building the workspace", args.dem.display()))?;
     Ok(terrain)

@@ -7,9 +7,12 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use thalweg::export::{self, GeoRoute};
 use thalweg::metrics;
+use thalweg::plan::hybrid_astar::GuideParams;
 use thalweg::plan::{Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Problem, registry};
 use thalweg::progress::Progress;
-use thalweg::valley::ValleyParams;
+use thalweg::terrain::Terrain;
+use thalweg::terrain::corridor::{self, CorridorParams};
+use thalweg::valley::{ValleyMap, ValleyParams};
 
 use super::common::{WorkspaceArgs, load_workspace};
 use super::{Ctx, EXIT_ERROR, EXIT_NO_ROUTE};
@@ -74,6 +77,16 @@ pub struct Args {
     /// Also write pictures: <PREFIX>-map.png, <PREFIX>-3d.png, <PREFIX>-profile.png.
     #[arg(long, value_name = "PREFIX")]
     pub png: Option<PathBuf>,
+    /// Build and search the whole DEM instead of a corridor around start and goal (a
+    /// --bbox or --center crop also turns the corridor off).
+    #[arg(long)]
+    pub no_corridor: bool,
+    /// Corridor margin around the start–goal box, as a fraction of their distance.
+    #[arg(long, value_name = "FRAC", default_value_t = CorridorParams::default().margin_frac)]
+    pub corridor_margin: f64,
+    /// Smallest corridor margin in kilometres.
+    #[arg(long, value_name = "KM", default_value_t = CorridorParams::default().min_margin_m / 1e3)]
+    pub corridor_min_km: f64,
 }
 
 /// Parses `LAT,LON[,ALT]`.
@@ -100,6 +113,45 @@ fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
     Ok((lat, lon, alt))
 }
 
+/// The problem on one workspace; `ends` are the workspace `(x0, y0, x1, y1)`.
+fn problem<'a>(
+    args: &Args,
+    aircraft: Aircraft,
+    (alt0, alt1): (Option<f64>, Option<f64>),
+    weights: CostWeights,
+    terrain: &'a Terrain,
+    valleys: &'a ValleyMap,
+    (x0, y0, x1, y1): (f64, f64, f64, f64),
+) -> Problem<'a> {
+    Problem {
+        terrain,
+        valleys,
+        aircraft,
+        start: Endpoint {
+            x: x0,
+            y: y0,
+            z: alt0,
+            heading: args.heading.map(f64::to_radians),
+        },
+        goal: Endpoint {
+            x: x1,
+            y: y1,
+            z: alt1,
+            heading: args.goal_heading.map(f64::to_radians),
+        },
+        objective: match args.objective {
+            Objective::Default => ObjectiveKind::Default,
+            Objective::Paper => ObjectiveKind::Paper,
+        },
+        weights,
+        budget: Budget {
+            max_expansions: args.max_expansions,
+            max_time_s: args.max_time,
+        },
+        seed: args.seed,
+    }
+}
+
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let mut bar = super::progress::Bar::new(ctx.progress);
@@ -118,15 +170,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             bail!("headings must be finite numbers of degrees");
         }
     }
-    let terrain = load_workspace(&args.workspace, &mut bar)?;
-    let (x0, y0) = terrain.from_latlon(lat0, lon0).context("--from")?;
-    let (x1, y1) = terrain.from_latlon(lat1, lon1).context("--to")?;
     let valley_params = ValleyParams {
         method: args.valleys.method(),
         ..ValleyParams::default()
     };
-    let valleys =
-        thalweg::valley::detect(&terrain, &valley_params, &mut bar).context("detecting valleys")?;
     let mut table = match &args.planner_params {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -142,34 +189,98 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         table.insert("epsilon".into(), toml::Value::Float(eps));
     }
     let planner = registry::by_name(&args.planner, Some(&table))?;
-    let problem = Problem {
-        terrain: &terrain,
-        valleys: &valleys,
-        aircraft,
-        start: Endpoint {
-            x: x0,
-            y: y0,
-            z: alt0,
-            heading: args.heading.map(f64::to_radians),
-        },
-        goal: Endpoint {
-            x: x1,
-            y: y1,
-            z: alt1,
-            heading: args.goal_heading.map(f64::to_radians),
-        },
-        objective: match args.objective {
-            Objective::Default => ObjectiveKind::Default,
-            Objective::Paper => ObjectiveKind::Paper,
-        },
-        weights: CostWeights::default(),
-        budget: Budget {
-            max_expansions: args.max_expansions,
-            max_time_s: args.max_time,
-        },
-        seed: args.seed,
+    let weights = CostWeights::default();
+    let ends_of = |terrain: &Terrain| -> anyhow::Result<(f64, f64, f64, f64)> {
+        let (x0, y0) = terrain.from_latlon(lat0, lon0).context("--from")?;
+        let (x1, y1) = terrain.from_latlon(lat1, lon1).context("--to")?;
+        Ok((x0, y0, x1, y1))
     };
-    let route = match planner.plan(&problem, &mut bar) {
+    let forced_area = args.workspace.crop()?.is_some();
+    let corridor_params = CorridorParams {
+        margin_frac: args.corridor_margin,
+        min_margin_m: args.corridor_min_km * 1e3,
+    };
+    corridor_params
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--corridor-margin/--corridor-min-km: {e}"))?;
+    let global_valleys =
+        corridor::halo_m(&valley_params, &weights, 1.0).is_none() && !args.no_corridor;
+    if global_valleys && !forced_area {
+        bar.note(&format!(
+            "the {} valley detector is global: planning on the whole DEM, not a corridor",
+            valley_params.method.name()
+        ));
+    }
+    let (terrain, valleys, result) = if args.no_corridor || forced_area || global_valleys {
+        let terrain = load_workspace(&args.workspace, &mut bar)?;
+        let ends = ends_of(&terrain)?;
+        let valleys = thalweg::valley::detect(&terrain, &valley_params, &mut bar)
+            .context("detecting valleys")?;
+        let result = planner.plan(
+            &problem(
+                &args,
+                aircraft,
+                (alt0, alt1),
+                weights,
+                &terrain,
+                &valleys,
+                ends,
+            ),
+            &mut bar,
+        );
+        (terrain, valleys, result)
+    } else {
+        let params = args.workspace.terrain_params()?;
+        let dem = super::common::open_dem(&args.workspace)?;
+        // The altitude guide's block size, for the corridor's alignment.
+        let block_m = table
+            .get("guide")
+            .and_then(|g| g.get("block_m"))
+            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+            .unwrap_or(GuideParams::default().block_m);
+        let mut failure = None;
+        let out = corridor::plan(
+            &dem,
+            &params,
+            (lat0, lon0),
+            (lat1, lon1),
+            &corridor_params,
+            &valley_params,
+            &weights,
+            block_m,
+            &mut bar,
+            &mut |terrain, valleys, progress| {
+                let ends = match ends_of(terrain) {
+                    Ok(e) => e,
+                    Err(e) => {
+                        failure = Some(e);
+                        return Err(thalweg::plan::PlanError::InvalidParameter(
+                            "endpoints".into(),
+                        ));
+                    }
+                };
+                planner.plan(
+                    &problem(
+                        &args,
+                        aircraft,
+                        (alt0, alt1),
+                        weights,
+                        terrain,
+                        valleys,
+                        ends,
+                    ),
+                    progress,
+                )
+            },
+        )
+        .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        (out.terrain, out.valleys, out.result)
+    };
+    let (x0, y0, x1, y1) = ends_of(&terrain)?;
+    let route = match result {
         Ok(r) => r,
         Err(e) => {
             drop(bar);

@@ -153,7 +153,7 @@ pub fn endpoints(problem: &Problem<'_>) -> Result<([f64; 3], [f64; 3]), PlanErro
 
 /// The reference altitude of the valley objective: lowest valid terrain + safety margin.
 pub fn z_ref(problem: &Problem<'_>) -> f64 {
-    problem.terrain.elevation_range().0 + problem.aircraft.safety_margin_m
+    problem.terrain.reference_range().0 + problem.aircraft.safety_margin_m
 }
 
 /// The valley objective's 2D cost field ([`crate::plan::CostWeights::cost_2d`], per horizontal

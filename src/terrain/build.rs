@@ -284,295 +284,511 @@ impl Terrain {
         params: &TerrainParams,
         progress: &mut dyn Progress,
     ) -> Result<Terrain, TerrainError> {
-        params.validate()?;
-        let src_crs = dem.crs.clone().ok_or_else(|| {
-            TerrainError::InvalidParameter(
-                "the DEM has no CRS; name one (e.g. --crs EPSG:21781)".into(),
-            )
-        })?;
-        let (sw, sh) = (dem.elevation.width(), dem.elevation.height());
-        if sw < 2 || sh < 2 {
+        build(dem, params, Sub::Whole, progress).map(|b| b.expect("a terrain"))
+    }
+
+    /// The grid [`Terrain::from_dem`] would build with `params` (size, cell size, CRS, origin),
+    /// computed from the DEM's header alone: no sample is read or resampled.
+    pub fn frame_of(dem: &Dem, params: &TerrainParams) -> Result<Frame, TerrainError> {
+        let mut frame = None;
+        build(
+            dem,
+            params,
+            Sub::FrameOnly(&mut frame),
+            &mut crate::progress::NoProgress,
+        )?;
+        frame.ok_or_else(|| TerrainError::InvalidParameter("no frame".into()))
+    }
+
+    /// A window of the workspace [`Terrain::from_dem`] would build: the cells `window` of
+    /// [`Terrain::frame_of`]'s grid, built from the part of the DEM they need only. Cell for
+    /// cell the values equal the whole workspace's when `window.c0` and `window.r0` are
+    /// multiples of [`LATTICE_STEP`] (the resampling lattice is then shared) — every sum is
+    /// taken in the same order on the same inputs; the nodata policy already treats voids as in
+    /// the full raster. The window is clamped to the frame.
+    pub fn from_dem_window(
+        dem: &Dem,
+        params: &TerrainParams,
+        window: CellWindow,
+        progress: &mut dyn Progress,
+    ) -> Result<Terrain, TerrainError> {
+        build(dem, params, Sub::Window(window), progress).map(|b| b.expect("a terrain"))
+    }
+}
+
+/// A rectangle of whole cells `[c0, c1) × [r0, r1)` of a workspace grid (row 0 north).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct CellWindow {
+    /// First column.
+    pub c0: usize,
+    /// First row (north).
+    pub r0: usize,
+    /// One past the last column.
+    pub c1: usize,
+    /// One past the last row.
+    pub r1: usize,
+}
+
+impl CellWindow {
+    /// Columns.
+    pub fn width(&self) -> usize {
+        self.c1.saturating_sub(self.c0)
+    }
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.r1.saturating_sub(self.r0)
+    }
+    /// Cells.
+    pub fn cells(&self) -> usize {
+        self.width() * self.height()
+    }
+}
+
+/// The grid of a workspace before any sample is read (see [`Terrain::frame_of`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Cell size (m).
+    pub cell_size: f64,
+    /// CRS coordinates of the SW outer corner.
+    pub origin_e: f64,
+    /// CRS coordinates of the SW outer corner.
+    pub origin_n: f64,
+    /// The workspace CRS.
+    pub crs: Crs,
+}
+
+impl Frame {
+    /// The whole grid as a window.
+    pub fn full(&self) -> CellWindow {
+        CellWindow {
+            c0: 0,
+            r0: 0,
+            c1: self.width,
+            r1: self.height,
+        }
+    }
+}
+
+/// What [`build`] makes.
+enum Sub<'a> {
+    Whole,
+    Window(CellWindow),
+    FrameOnly(&'a mut Option<Frame>),
+}
+
+fn build(
+    dem: &Dem,
+    params: &TerrainParams,
+    mut sub: Sub<'_>,
+    progress: &mut dyn Progress,
+) -> Result<Option<Terrain>, TerrainError> {
+    params.validate()?;
+    let src_crs = dem.crs.clone().ok_or_else(|| {
+        TerrainError::InvalidParameter(
+            "the DEM has no CRS; name one (e.g. --crs EPSG:21781)".into(),
+        )
+    })?;
+    let (sw, sh) = (dem.elevation.width(), dem.elevation.height());
+    if sw < 2 || sh < 2 {
+        return Err(TerrainError::InvalidParameter(format!(
+            "the DEM must be at least 2x2 cells, got {sw}x{sh}"
+        )));
+    }
+    let t = dem.transform;
+    if t.invert(0.0, 0.0).is_none() {
+        return Err(TerrainError::InvalidParameter(
+            "the DEM's geotransform is singular".into(),
+        ));
+    }
+    let name = dem
+        .path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "dem".into());
+    let src_bounds = t.bounds(sw, sh);
+    let crop_desc = || {
+        params
+            .crop
+            .map(|c| c.to_string())
+            .unwrap_or_else(|| "(none)".into())
+    };
+
+    // 1. Target CRS, mapping, rectangle and cell size.
+    let (dst_crs, mapping, target, cell, keep_grid) = if src_crs.is_geographic() {
+        let (clon, clat) = match &params.crop {
+            Some(c) => c.center_lonlat(),
+            None => {
+                let (x, y) = t.apply(sw as f64 / 2.0, sh as f64 / 2.0);
+                (x, y)
+            }
+        };
+        if !(-89.0..=89.0).contains(&clat) {
             return Err(TerrainError::InvalidParameter(format!(
-                "the DEM must be at least 2x2 cells, got {sw}x{sh}"
+                "centre latitude {clat:.3} is too close to a pole for a UTM workspace"
             )));
         }
-        let t = dem.transform;
-        if t.invert(0.0, 0.0).is_none() {
-            return Err(TerrainError::InvalidParameter(
-                "the DEM's geotransform is singular".into(),
-            ));
-        }
-        let name = dem
-            .path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "dem".into());
-        let src_bounds = t.bounds(sw, sh);
-        let crop_desc = || {
-            params
-                .crop
-                .map(|c| c.to_string())
-                .unwrap_or_else(|| "(none)".into())
-        };
-
-        // 1. Target CRS, mapping, rectangle and cell size.
-        let (dst_crs, mapping, target, cell, keep_grid) = if src_crs.is_geographic() {
-            let (clon, clat) = match &params.crop {
-                Some(c) => c.center_lonlat(),
-                None => {
-                    let (x, y) = t.apply(sw as f64 / 2.0, sh as f64 / 2.0);
-                    (x, y)
-                }
-            };
-            if !(-89.0..=89.0).contains(&clat) {
-                return Err(TerrainError::InvalidParameter(format!(
-                    "centre latitude {clat:.3} is too close to a pole for a UTM workspace"
-                )));
+        let utm = Utm::for_lonlat(clon, clat);
+        let lon_ref = t.apply(sw as f64 / 2.0, sh as f64 / 2.0).0;
+        let shift = |lon: f64| lon + 360.0 * ((lon_ref - lon) / 360.0).round();
+        // The lon/lat region of interest: DEM bounds, intersected with the crop's.
+        let crop_ll = match params.crop {
+            None => None,
+            Some(Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            }) => Some((shift(west), south, shift(west) + (east - west), north)),
+            Some(Crop::Center { lat, lon, radius_m }) => {
+                let (e, n) = utm.forward(lon, lat);
+                let sq = (e - radius_m, n - radius_m, e + radius_m, n + radius_m);
+                bbox_of(outline(sq, 16).into_iter().map(|(x, y)| {
+                    let (lo, la) = utm.inverse(x, y);
+                    (shift(lo), la)
+                }))
             }
-            let utm = Utm::for_lonlat(clon, clat);
-            let lon_ref = t.apply(sw as f64 / 2.0, sh as f64 / 2.0).0;
-            let shift = |lon: f64| lon + 360.0 * ((lon_ref - lon) / 360.0).round();
-            // The lon/lat region of interest: DEM bounds, intersected with the crop's.
-            let crop_ll = match params.crop {
-                None => None,
-                Some(Crop::BBox {
-                    south,
-                    west,
-                    north,
-                    east,
-                }) => Some((shift(west), south, shift(west) + (east - west), north)),
-                Some(Crop::Center { lat, lon, radius_m }) => {
-                    let (e, n) = utm.forward(lon, lat);
-                    let sq = (e - radius_m, n - radius_m, e + radius_m, n + radius_m);
-                    bbox_of(outline(sq, 16).into_iter().map(|(x, y)| {
-                        let (lo, la) = utm.inverse(x, y);
-                        (shift(lo), la)
-                    }))
-                }
-            };
-            let ll_bounds = (src_bounds.0, src_bounds.1, src_bounds.2, src_bounds.3);
-            let roi = match crop_ll {
-                Some(c) => {
-                    intersect(ll_bounds, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
-                }
-                None => ll_bounds,
-            };
-            let cm = utm.central_meridian_deg();
-            let off = |l: f64| ((l - cm + 180.0).rem_euclid(360.0) - 180.0).abs();
-            let dlon_max = off(roi.0).max(off(roi.2));
-            if (roi.2 - roi.0) > 24.0 || dlon_max > 15.0 || roi.1 < -89.5 || roi.3 > 89.5 {
-                return Err(TerrainError::InvalidParameter(format!(
-                    "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one UTM zone \
+        };
+        let ll_bounds = (src_bounds.0, src_bounds.1, src_bounds.2, src_bounds.3);
+        let roi = match crop_ll {
+            Some(c) => {
+                intersect(ll_bounds, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
+            }
+            None => ll_bounds,
+        };
+        let cm = utm.central_meridian_deg();
+        let off = |l: f64| ((l - cm + 180.0).rem_euclid(360.0) - 180.0).abs();
+        let dlon_max = off(roi.0).max(off(roi.2));
+        if (roi.2 - roi.0) > 24.0 || dlon_max > 15.0 || roi.1 < -89.5 || roi.3 > 89.5 {
+            return Err(TerrainError::InvalidParameter(format!(
+                "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one UTM zone \
                      workspace; crop it (e.g. --bbox or --center/--radius-km)",
-                    roi.0, roi.2, roi.1, roi.3
-                )));
+                roi.0, roi.2, roi.1, roi.3
+            )));
+        }
+        let footprint = bbox_of(
+            outline(roi, 64)
+                .into_iter()
+                .map(|(lo, la)| utm.forward(lo, la)),
+        )
+        .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?;
+        let target = match params.crop {
+            Some(Crop::Center { lat, lon, radius_m }) => {
+                let (e, n) = utm.forward(lon, lat);
+                intersect(
+                    footprint,
+                    (e - radius_m, n - radius_m, e + radius_m, n + radius_m),
+                )
+                .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
             }
-            let footprint = bbox_of(
-                outline(roi, 64)
-                    .into_iter()
-                    .map(|(lo, la)| utm.forward(lo, la)),
-            )
-            .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?;
-            let target = match params.crop {
-                Some(Crop::Center { lat, lon, radius_m }) => {
-                    let (e, n) = utm.forward(lon, lat);
-                    intersect(
-                        footprint,
-                        (e - radius_m, n - radius_m, e + radius_m, n + radius_m),
-                    )
-                    .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
-                }
-                _ => footprint,
-            };
-            let cell = match params.cell_size_m {
-                Some(c) => c,
-                None => {
-                    let (m, nrad) = radii_of_curvature(clat);
-                    let (dlon, dlat) = if t.is_north_up() {
-                        t.pixel_size()
-                    } else {
-                        let c = &t.0;
-                        let s = (c[1] * c[5] - c[2] * c[4]).abs().sqrt();
-                        (s, s)
-                    };
-                    let dx = dlon.to_radians() * nrad * clat.to_radians().cos();
-                    let dy = dlat.to_radians() * m;
-                    (dx * dy).sqrt().round().max(1.0)
-                }
-            };
-            let crs = Crs::utm(utm.zone(), utm.is_north())?;
-            (
-                crs,
-                Mapping::InverseUtm { utm, lon_ref },
-                target,
-                cell,
-                false,
-            )
-        } else {
-            if !metric_units(&src_crs) {
-                return Err(TerrainError::InvalidParameter(format!(
-                    "the DEM's CRS {src_crs} is not in metres; a workspace needs metric units"
-                )));
-            }
-            let crop_rect = match params.crop {
-                None => None,
-                Some(Crop::BBox {
-                    south,
-                    west,
-                    north,
-                    east,
-                }) => {
-                    let mut pts = Vec::new();
-                    for (lo, la) in outline((west, south, east, north), 16) {
-                        pts.push(src_crs.from_lonlat(lo, la)?);
-                    }
-                    bbox_of(pts)
-                }
-                Some(Crop::Center { lat, lon, radius_m }) => {
-                    let (e, n) = src_crs.from_lonlat(lon, lat)?;
-                    Some((e - radius_m, n - radius_m, e + radius_m, n + radius_m))
-                }
-            };
-            let target = match crop_rect {
-                Some(c) => {
-                    intersect(src_bounds, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
-                }
-                None => src_bounds,
-            };
-            let (dx, dy) = t.pixel_size();
-            let square_north_up = t.is_north_up() && (dx - dy).abs() <= 1e-9 * dx;
-            let keep = square_north_up
-                && params
-                    .cell_size_m
-                    .is_none_or(|c| (c - dx).abs() <= 1e-9 * dx);
-            let cell = match params.cell_size_m {
-                Some(c) => c,
-                None if t.is_north_up() => (dx * dy).sqrt(),
-                None => {
+            _ => footprint,
+        };
+        let cell = match params.cell_size_m {
+            Some(c) => c,
+            None => {
+                let (m, nrad) = radii_of_curvature(clat);
+                let (dlon, dlat) = if t.is_north_up() {
+                    t.pixel_size()
+                } else {
                     let c = &t.0;
-                    (c[1] * c[5] - c[2] * c[4]).abs().sqrt()
-                }
-            };
-            (src_crs.clone(), Mapping::Identity, target, cell, keep)
-        };
-
-        // 2. Source window (pixel coordinates of the target outline, plus a margin).
-        let to_px = |e: f64, n: f64| {
-            let (sx, sy) = mapping.source_of(e, n);
-            t.invert(sx, sy).unwrap_or((f64::NAN, f64::NAN))
-        };
-        let need = if keep_grid {
-            // Whole native cells overlapping the target rectangle.
-            let (a, b) = (to_px(target.0, target.3), to_px(target.2, target.1));
-            let eps = 1e-3;
-            Window {
-                c0: (a.0 + eps).floor().clamp(0.0, sw as f64) as usize,
-                r0: (a.1 + eps).floor().clamp(0.0, sh as f64) as usize,
-                c1: (b.0 - eps).ceil().clamp(0.0, sw as f64) as usize,
-                r1: (b.1 - eps).ceil().clamp(0.0, sh as f64) as usize,
+                    let s = (c[1] * c[5] - c[2] * c[4]).abs().sqrt();
+                    (s, s)
+                };
+                let dx = dlon.to_radians() * nrad * clat.to_radians().cos();
+                let dy = dlat.to_radians() * m;
+                (dx * dy).sqrt().round().max(1.0)
             }
-        } else {
+        };
+        let crs = Crs::utm(utm.zone(), utm.is_north())?;
+        (
+            crs,
+            Mapping::InverseUtm { utm, lon_ref },
+            target,
+            cell,
+            false,
+        )
+    } else {
+        if !metric_units(&src_crs) {
+            return Err(TerrainError::InvalidParameter(format!(
+                "the DEM's CRS {src_crs} is not in metres; a workspace needs metric units"
+            )));
+        }
+        let crop_rect = match params.crop {
+            None => None,
+            Some(Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            }) => {
+                let mut pts = Vec::new();
+                for (lo, la) in outline((west, south, east, north), 16) {
+                    pts.push(src_crs.from_lonlat(lo, la)?);
+                }
+                bbox_of(pts)
+            }
+            Some(Crop::Center { lat, lon, radius_m }) => {
+                let (e, n) = src_crs.from_lonlat(lon, lat)?;
+                Some((e - radius_m, n - radius_m, e + radius_m, n + radius_m))
+            }
+        };
+        let target = match crop_rect {
+            Some(c) => {
+                intersect(src_bounds, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
+            }
+            None => src_bounds,
+        };
+        let (dx, dy) = t.pixel_size();
+        let square_north_up = t.is_north_up() && (dx - dy).abs() <= 1e-9 * dx;
+        let keep = square_north_up
+            && params
+                .cell_size_m
+                .is_none_or(|c| (c - dx).abs() <= 1e-9 * dx);
+        let cell = match params.cell_size_m {
+            Some(c) => c,
+            None if t.is_north_up() => (dx * dy).sqrt(),
+            None => {
+                let c = &t.0;
+                (c[1] * c[5] - c[2] * c[4]).abs().sqrt()
+            }
+        };
+        (src_crs.clone(), Mapping::Identity, target, cell, keep)
+    };
+
+    // 2. Source window (pixel coordinates of the target outline, plus a margin).
+    let to_px = |e: f64, n: f64| {
+        let (sx, sy) = mapping.source_of(e, n);
+        t.invert(sx, sy).unwrap_or((f64::NAN, f64::NAN))
+    };
+    // The window of the frame to build, clamped (at least 2x2 cells).
+    let clamp_sub = |w: CellWindow, fw: usize, fh: usize| -> Result<CellWindow, TerrainError> {
+        let c = CellWindow {
+            c0: w.c0.min(fw),
+            r0: w.r0.min(fh),
+            c1: w.c1.min(fw),
+            r1: w.r1.min(fh),
+        };
+        if c.width() < 2 || c.height() < 2 {
+            return Err(TerrainError::InvalidParameter(format!(
+                "window {w:?} leaves fewer than 2x2 cells of the {fw}x{fh} workspace"
+            )));
+        }
+        Ok(c)
+    };
+    let mut geom = None;
+    let whole_need;
+    let need = if keep_grid {
+        // Whole native cells overlapping the target rectangle.
+        let (a, b) = (to_px(target.0, target.3), to_px(target.2, target.1));
+        let eps = 1e-3;
+        let whole = Window {
+            c0: (a.0 + eps).floor().clamp(0.0, sw as f64) as usize,
+            r0: (a.1 + eps).floor().clamp(0.0, sh as f64) as usize,
+            c1: (b.0 - eps).ceil().clamp(0.0, sw as f64) as usize,
+            r1: (b.1 - eps).ceil().clamp(0.0, sh as f64) as usize,
+        };
+        whole_need = whole;
+        match &mut sub {
+            Sub::Whole => whole,
+            Sub::FrameOnly(f) => {
+                let (e, n) = t.apply(whole.c0 as f64, whole.r1 as f64);
+                **f = Some(Frame {
+                    width: whole.width(),
+                    height: whole.height(),
+                    cell_size: t.pixel_size().0,
+                    origin_e: e,
+                    origin_n: n,
+                    crs: dst_crs.clone(),
+                });
+                return Ok(None);
+            }
+            Sub::Window(w) => {
+                let w = clamp_sub(*w, whole.width(), whole.height())?;
+                Window {
+                    c0: whole.c0 + w.c0,
+                    r0: whole.r0 + w.r0,
+                    c1: whole.c0 + w.c1,
+                    r1: whole.r0 + w.r1,
+                }
+            }
+        }
+    } else {
+        // The output grid: whole multiples of the cell size in the target CRS.
+        let x0 = (target.0 / cell).floor() * cell;
+        let y0 = (target.1 / cell).floor() * cell;
+        let w_out = ((target.2 - x0) / cell).ceil().max(2.0);
+        let h_out = ((target.3 - y0) / cell).ceil().max(2.0);
+        let too_many = |w: f64, h: f64| {
+            TerrainError::InvalidParameter(format!(
+                "a {cell} m cell size gives {w} x {h} cells, beyond the limit of \
+                     {MAX_CELLS}; choose a larger cell size or a smaller crop"
+            ))
+        };
+        let y_top = y0 + h_out * cell;
+        let g = match &mut sub {
+            Sub::Whole => {
+                if w_out * h_out > MAX_CELLS as f64 {
+                    return Err(too_many(w_out, h_out));
+                }
+                OutGrid {
+                    x0,
+                    y_top,
+                    cell,
+                    width: w_out as usize,
+                    height: h_out as usize,
+                }
+            }
+            Sub::FrameOnly(f) => {
+                // A frame may be larger than one workspace (only windows of it are built),
+                // but its cell counts must stay representable.
+                if w_out * h_out > 1e15 {
+                    return Err(too_many(w_out, h_out));
+                }
+                **f = Some(Frame {
+                    width: w_out as usize,
+                    height: h_out as usize,
+                    cell_size: cell,
+                    origin_e: x0,
+                    origin_n: y0,
+                    crs: dst_crs.clone(),
+                });
+                return Ok(None);
+            }
+            Sub::Window(w) => {
+                if w_out * h_out > 1e15 {
+                    return Err(too_many(w_out, h_out));
+                }
+                let w = clamp_sub(*w, w_out as usize, h_out as usize)?;
+                if w.cells() as u64 > MAX_CELLS {
+                    return Err(too_many(w.width() as f64, w.height() as f64));
+                }
+                OutGrid {
+                    x0: x0 + w.c0 as f64 * cell,
+                    y_top: y_top - w.r0 as f64 * cell,
+                    cell,
+                    width: w.width(),
+                    height: w.height(),
+                }
+            }
+        };
+        // The source window covers the grid actually built.
+        let source_window = |tgt: Rect| -> Result<Window, TerrainError> {
             let px = bbox_of(
-                outline(target, 64)
+                outline(tgt, 64)
                     .into_iter()
                     .map(|(e, n)| to_px(e, n))
                     .chain(std::iter::once(to_px(
-                        (target.0 + target.2) / 2.0,
-                        (target.1 + target.3) / 2.0,
+                        (tgt.0 + tgt.2) / 2.0,
+                        (tgt.1 + tgt.3) / 2.0,
                     ))),
             )
             .ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?;
             let m = MARGIN_CELLS as f64;
-            Window {
+            Ok(Window {
                 c0: (px.0 - m).floor().clamp(0.0, sw as f64) as usize,
                 r0: (px.1 - m).floor().clamp(0.0, sh as f64) as usize,
                 c1: (px.2 + m).ceil().clamp(0.0, sw as f64) as usize,
                 r1: (px.3 + m).ceil().clamp(0.0, sh as f64) as usize,
-            }
-        };
-        if need.c1 < need.c0 + 2 || need.r1 < need.r0 + 2 {
-            return Err(TerrainError::EmptyCrop(format!(
-                "{} (fewer than 2x2 source cells)",
-                crop_desc()
-            )));
-        }
-
-        // 3. Nodata on the native window.
-        progress.start("nodata", 0);
-        let max_fill = params.nodata.max_fill_cells;
-        let (work, forced) = grow_window_for_voids(&dem.elevation, need, max_fill);
-        let mut grid = copy_window(&dem.elevation, work);
-        let forced_local: Vec<usize> = forced
-            .iter()
-            .map(|&i| {
-                let (c, r) = (i % sw, i / sw);
-                (r - work.r0) * work.width() + (c - work.c0)
             })
-            .collect();
-        let stats = fill_small_voids(&mut grid, max_fill, &forced_local);
-        progress.finish();
-        if progress.is_cancelled() {
-            return Err(TerrainError::Cancelled);
-        }
-
-        // 4./5. Output grid.
-        let (out, origin_e, origin_n, cell, outside) = if keep_grid {
-            let sub = Window {
-                c0: need.c0 - work.c0,
-                r0: need.r0 - work.r0,
-                c1: need.c1 - work.c0,
-                r1: need.r1 - work.r0,
-            };
-            let g = copy_window(&grid, sub);
-            let (x0, y0) = t.apply(need.c0 as f64, need.r1 as f64);
-            (g, x0, y0, t.pixel_size().0, 0)
-        } else {
-            let x0 = (target.0 / cell).floor() * cell;
-            let y0 = (target.1 / cell).floor() * cell;
-            let w_out = ((target.2 - x0) / cell).ceil().max(2.0);
-            let h_out = ((target.3 - y0) / cell).ceil().max(2.0);
-            if w_out * h_out > MAX_CELLS as f64 {
-                return Err(TerrainError::InvalidParameter(format!(
-                    "a {cell} m cell size gives {w_out} x {h_out} cells, beyond the limit of \
-                     {MAX_CELLS}; choose a larger cell size or a smaller crop"
-                )));
+        };
+        whole_need = source_window(target)?;
+        let need = match sub {
+            Sub::Whole => whole_need,
+            _ => source_window((
+                g.x0,
+                g.y_top - g.height as f64 * cell,
+                g.x0 + g.width as f64 * cell,
+                g.y_top,
+            ))?,
+        };
+        geom = Some(g);
+        need
+    };
+    // The objective's reference range: that of the source samples the whole workspace is
+    // built from, the same for the whole workspace and for every window of it.
+    let reference = {
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for r in whole_need.r0..whole_need.r1 {
+            for &v in &dem.elevation.row(r)[whole_need.c0..whole_need.c1] {
+                if v.is_finite() {
+                    lo = lo.min(v);
+                    hi = hi.max(v);
+                }
             }
-            let (w_out, h_out) = (w_out as usize, h_out as usize);
-            progress.start("resample", h_out as u64);
-            let geom = OutGrid {
-                x0,
-                y_top: y0 + h_out as f64 * cell,
-                cell,
-                width: w_out,
-                height: h_out,
-            };
-            let (g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom);
-            progress.advance(h_out as u64);
-            progress.finish();
-            (g, x0, y0, cell, outside)
-        };
-        let mut terrain = Terrain::from_grid(out, cell, origin_e, origin_n, dst_crs, name)?;
-        let no_fly = terrain
-            .elevation()
-            .data()
-            .iter()
-            .filter(|v| v.is_nan())
-            .count();
-        terrain.nodata = NodataReport {
-            source_nodata_cells: stats.nodata_cells,
-            void_regions: stats.regions,
-            filled_cells: stats.filled_cells,
-            no_fly_cells: no_fly,
-            outside_cells: outside,
-        };
-        if stats.nodata_cells > 0 {
-            progress.note(&format!(
-                "nodata: {} source cells in {} voids, {} filled, {} workspace cells no-fly",
-                stats.nodata_cells, stats.regions, stats.filled_cells, no_fly
-            ));
         }
-        Ok(terrain)
+        (f64::from(lo), f64::from(hi))
+    };
+    if need.c1 < need.c0 + 2 || need.r1 < need.r0 + 2 {
+        return Err(TerrainError::EmptyCrop(format!(
+            "{} (fewer than 2x2 source cells)",
+            crop_desc()
+        )));
     }
+
+    // 3. Nodata on the native window.
+    progress.start("nodata", 0);
+    let max_fill = params.nodata.max_fill_cells;
+    let (work, forced) = grow_window_for_voids(&dem.elevation, need, max_fill);
+    let mut grid = copy_window(&dem.elevation, work);
+    let forced_local: Vec<usize> = forced
+        .iter()
+        .map(|&i| {
+            let (c, r) = (i % sw, i / sw);
+            (r - work.r0) * work.width() + (c - work.c0)
+        })
+        .collect();
+    let stats = fill_small_voids(&mut grid, max_fill, &forced_local);
+    progress.finish();
+    if progress.is_cancelled() {
+        return Err(TerrainError::Cancelled);
+    }
+
+    // 4./5. Output grid.
+    let (out, origin_e, origin_n, cell, outside) = if keep_grid {
+        let sub = Window {
+            c0: need.c0 - work.c0,
+            r0: need.r0 - work.r0,
+            c1: need.c1 - work.c0,
+            r1: need.r1 - work.r0,
+        };
+        let g = copy_window(&grid, sub);
+        let (x0, y0) = t.apply(need.c0 as f64, need.r1 as f64);
+        (g, x0, y0, t.pixel_size().0, 0)
+    } else {
+        let geom = geom.expect("output grid of a resampled workspace");
+        let (x0, y0) = (geom.x0, geom.y_top - geom.height as f64 * geom.cell);
+        progress.start("resample", geom.height as u64);
+        let (g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom);
+        progress.advance(geom.height as u64);
+        progress.finish();
+        (g, x0, y0, cell, outside)
+    };
+    let mut terrain = Terrain::from_grid(out, cell, origin_e, origin_n, dst_crs, name)?;
+    let no_fly = terrain
+        .elevation()
+        .data()
+        .iter()
+        .filter(|v| v.is_nan())
+        .count();
+    let (lo, hi) = terrain.elevation_range();
+    terrain.set_reference_range(Some((reference.0.min(lo), reference.1.max(hi))))?;
+    terrain.nodata = NodataReport {
+        source_nodata_cells: stats.nodata_cells,
+        void_regions: stats.regions,
+        filled_cells: stats.filled_cells,
+        no_fly_cells: no_fly,
+        outside_cells: outside,
+    };
+    if stats.nodata_cells > 0 {
+        progress.note(&format!(
+            "nodata: {} source cells in {} voids, {} filled, {} workspace cells no-fly",
+            stats.nodata_cells, stats.regions, stats.filled_cells, no_fly
+        ));
+    }
+    Ok(Some(terrain))
 }
 
 /// Grows `need` until no small void is cut by its edge; returns the window and the source
@@ -683,13 +899,11 @@ fn resample(
     let (nx, _ny, nodes) = lattice(t, mapping, g);
     let b = LATTICE_STEP;
     let inv_b = 1.0 / b as f64;
-    let (ww, wh) = (src.width(), src.height());
+    let ww = src.width();
     let data = src.data();
-    // Outside test on the full raster, in window-relative centre-lattice coordinates.
-    let lo_c = -0.5 - win.c0 as f64;
-    let hi_c = full.0 as f64 - 0.5 - win.c0 as f64;
-    let lo_r = -0.5 - win.r0 as f64;
-    let hi_r = full.1 as f64 - 0.5 - win.r0 as f64;
+    // Outside test on the full raster, in its centre-lattice coordinates.
+    let (lo_c, hi_c) = (-0.5, full.0 as f64 - 0.5);
+    let (lo_r, hi_r) = (-0.5, full.1 as f64 - 0.5);
     let mut out = vec![f32::NAN; g.width * g.height];
     let outside: usize = out
         .par_chunks_mut(g.width)
@@ -711,26 +925,27 @@ fn resample(
                 let (a, q) = (line[i], line[i + 1]);
                 let sx = a.0 + tx * (q.0 - a.0);
                 let sy = a.1 + tx * (q.1 - a.1);
-                // Centre lattice, window-relative.
-                let fc = sx - 0.5 - win.c0 as f64;
-                let fr = sy - 0.5 - win.r0 as f64;
+                // Centre lattice of the full raster: the weights do not depend on the window
+                // read, so a window of a workspace gets the very values of the whole one.
+                let fc = sx - 0.5;
+                let fr = sy - 0.5;
                 if !(fc >= lo_c && fc <= hi_c && fr >= lo_r && fr <= hi_r) {
                     outside += 1;
                     continue;
                 }
-                if !(fc >= -0.5 && fc <= ww as f64 - 0.5 && fr >= -0.5 && fr <= wh as f64 - 0.5) {
+                let fc = fc.clamp(0.0, (full.0 - 1) as f64);
+                let fr = fr.clamp(0.0, (full.1 - 1) as f64);
+                let c0 = (fc as usize).min(full.0 - 2);
+                let r0 = (fr as usize).min(full.1 - 2);
+                let ax = fc - c0 as f64;
+                let ay = fr - r0 as f64;
+                if c0 < win.c0 || r0 < win.r0 || c0 + 2 > win.c1 || r0 + 2 > win.r1 {
                     // Inside the DEM but outside the window read: cannot happen with the
                     // margin; stay safe.
                     outside += 1;
                     continue;
                 }
-                let fc = fc.clamp(0.0, (ww - 1) as f64);
-                let fr = fr.clamp(0.0, (wh - 1) as f64);
-                let c0 = (fc as usize).min(ww - 2);
-                let r0 = (fr as usize).min(wh - 2);
-                let ax = fc - c0 as f64;
-                let ay = fr - r0 as f64;
-                let q = r0 * ww + c0;
+                let q = (r0 - win.r0) * ww + (c0 - win.c0);
                 let (a, bb, cc, d) = (data[q], data[q + 1], data[q + ww], data[q + ww + 1]);
                 let v = (1.0 - ay) * ((1.0 - ax) * f64::from(a) + ax * f64::from(bb))
                     + ay * ((1.0 - ax) * f64::from(cc) + ax * f64::from(d));

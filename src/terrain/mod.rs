@@ -17,12 +17,13 @@
 //! - [`hillshade`](mod@hillshade): hillshade and shaded relief.
 
 pub mod build;
+pub mod corridor;
 pub mod hillshade;
 pub mod nodata;
 pub mod synthetic;
 pub mod utm;
 
-pub use build::{Crop, NodataPolicy, TerrainParams};
+pub use build::{CellWindow, Crop, Frame, NodataPolicy, TerrainParams};
 
 pub use hillshade::hillshade;
 
@@ -59,6 +60,9 @@ pub struct Terrain {
     utm: Option<Utm>,
     /// What the nodata policy did.
     pub nodata: NodataReport,
+    /// The elevation range the objective refers to when this workspace stands for a larger
+    /// one (a corridor of a source): see [`Terrain::reference_range`].
+    reference: Option<(f64, f64)>,
     /// A short name for reports (usually the DEM file stem).
     pub name: String,
 }
@@ -123,6 +127,7 @@ impl Terrain {
             origin_n,
             crs,
             utm,
+            reference: None,
             nodata: NodataReport {
                 source_nodata_cells,
                 no_fly_cells: source_nodata_cells,
@@ -293,6 +298,31 @@ impl Terrain {
             self.cell_size,
             self.cell_size,
         )
+    }
+
+    /// The elevation range `(low, high)` the planners' objective refers to (its altitude
+    /// reference `z_ref = low + margin`, its altitude bands): the workspace's own
+    /// [`Terrain::elevation_range`], unless the workspace is a corridor standing for a larger
+    /// area ([`corridor`]), whose range it then carries so that the objective, and hence the
+    /// route, does not depend on how much of the area was loaded.
+    pub fn reference_range(&self) -> (f64, f64) {
+        self.reference.unwrap_or_else(|| self.elevation_range())
+    }
+
+    /// Sets the range [`Terrain::reference_range`] returns (`None`: the workspace's own).
+    /// Errors unless `low <= high`, both finite, and the range contains every valid elevation.
+    pub fn set_reference_range(&mut self, range: Option<(f64, f64)>) -> Result<(), TerrainError> {
+        if let Some((lo, hi)) = range {
+            let (a, b) = self.elevation_range();
+            if !(lo.is_finite() && hi.is_finite() && lo <= a && b <= hi) {
+                return Err(TerrainError::InvalidParameter(format!(
+                    "reference range {lo}..{hi} must be finite and contain the workspace's \
+                     elevations {a}..{b}"
+                )));
+            }
+        }
+        self.reference = range;
+        Ok(())
     }
 
     /// Minimum and maximum valid elevation.

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
+pub mod regions;
 pub mod render;
 pub mod terrain;
 pub mod valley;

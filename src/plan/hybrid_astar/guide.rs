@@ -184,15 +184,11 @@ impl AltitudeGuide {
         if !(dz > 0.0 && limits.tan_dive > 0.0) {
             return Ok(None);
         }
-        // Levels above the block floor up to the span, and no higher than the workspace's
-        // relief needs (flat workspaces get few).
-        let (flo, fhi) = floor
-            .iter()
-            .filter(|f| !f.is_nan())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &f| {
-                (a.min(f), b.max(f))
-            });
-        let span = params.agl_span_m.min((fhi - flo).max(0.0) + dz);
+        // Levels above the block floor up to the span, and no higher than the relief needs
+        // (flat workspaces get few): the relief of the reference range, so that a corridor
+        // workspace gets the levels of the area it stands for.
+        let (rlo, rhi) = terrain.reference_range();
+        let span = params.agl_span_m.min((rhi - rlo).max(0.0) + dz);
         let levels = ((span / dz).ceil() as usize).max(1) + 1;
         let mut guide = Self {
             block,

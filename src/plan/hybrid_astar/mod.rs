@@ -156,7 +156,7 @@ impl Planner for HybridAStar {
 /// field at its end point, as the planner does). Arcs are measured by chords, so the result is
 /// slightly below the planner's own [`crate::plan::SearchStats::cost`] on turns.
 pub fn route_cost(route: &Route, problem: &Problem<'_>) -> f64 {
-    let z_ref = problem.terrain.elevation_range().0 + problem.aircraft.safety_margin_m;
+    let z_ref = problem.terrain.reference_range().0 + problem.aircraft.safety_margin_m;
     route
         .samples
         .windows(2)

@@ -189,7 +189,7 @@ impl<'a> Ctx<'a> {
             params.pitch_steps,
             params.step_m,
         )?;
-        let (lo, hi) = terrain.elevation_range();
+        let (lo, hi) = terrain.reference_range();
         let margin = a.safety_margin_m;
         let z_ref = lo + margin;
         let ctg = CostToGo::compute(

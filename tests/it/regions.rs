@@ -1,0 +1,156 @@
+//! Corridor workspaces against whole-area runs on the real scenario pairs: the same valley mask
+//! inside the trusted window, the same Hybrid A* route.
+
+use std::path::PathBuf;
+
+use serde::Deserialize;
+use thalweg::dem::{self, OpenOptions};
+use thalweg::experiment::Scenario;
+use thalweg::plan::hybrid_astar::GuideParams;
+use thalweg::plan::{HybridAStar, Planner};
+use thalweg::progress::NoProgress;
+use thalweg::terrain::Terrain;
+use thalweg::terrain::corridor::{self, CorridorParams};
+use thalweg::valley::{self, ValleyParams};
+
+use super::common;
+
+fn scenario(name: &str) -> Scenario {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    Scenario::load(root.join(format!("{name}.toml"))).expect("scenario")
+}
+
+/// Whole area vs corridor for every pair of a scenario.
+fn corridor_equals_whole(name: &str) {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let sc = scenario(name);
+    let dem = dem::open_with(
+        sc.dem_path(&data),
+        &OpenOptions {
+            crs: sc.crs().expect("crs"),
+        },
+    )
+    .expect("dem");
+    let params = sc.terrain_params();
+    let whole = Terrain::from_dem(&dem, &params, &mut NoProgress).expect("terrain");
+    let vp = ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley");
+    let wv = valley::detect(&whole, &vp, &mut NoProgress).expect("valleys");
+    let frame = Terrain::frame_of(&dem, &params).expect("frame");
+    assert_eq!((frame.width, frame.height), (whole.width(), whole.height()));
+    let planner = HybridAStar::default();
+    for pair in &sc.pairs {
+        let problem = sc.problem(pair, &whole, &wv).expect("problem");
+        let expect = planner
+            .plan(&problem, &mut NoProgress)
+            .expect("whole route");
+        let out = corridor::plan(
+            &dem,
+            &params,
+            (pair.start.lat, pair.start.lon),
+            (pair.goal.lat, pair.goal.lon),
+            &CorridorParams::default(),
+            &vp,
+            &sc.weights,
+            GuideParams::default().block_m,
+            &mut NoProgress,
+            &mut |t, v, p| {
+                let pr = sc.problem(pair, t, v).expect("problem");
+                planner.plan(&pr, p)
+            },
+        )
+        .expect("corridor");
+        let k = &out.corridor;
+        assert!(
+            k.window.cells() < whole.width() * whole.height(),
+            "{name}/{}: the corridor is the whole area",
+            pair.name
+        );
+        // Terrain: every corridor cell is the whole workspace's cell.
+        let (t, v) = (&out.terrain, &out.valleys);
+        assert_eq!(t.reference_range(), whole.reference_range());
+        let mut differ = 0usize;
+        for r in 0..t.height() {
+            for c in 0..t.width() {
+                let (a, b) = (
+                    *t.elevation().at(c, r),
+                    *whole.elevation().at(c + k.window.c0, r + k.window.r0),
+                );
+                if a.to_bits() != b.to_bits() {
+                    differ += 1;
+                }
+            }
+        }
+        assert_eq!(differ, 0, "{name}/{}: terrain cells differ", pair.name);
+        // Valley mask: identical in the trusted inner window.
+        let mut inner = 0usize;
+        for r in k.inner.r0..k.inner.r1 {
+            for c in k.inner.c0..k.inner.c1 {
+                let a = *v.mask().at(c - k.window.c0, r - k.window.r0);
+                let b = *wv.mask().at(c, r);
+                assert_eq!(a, b, "{name}/{}: valley mask differs at {c},{r}", pair.name);
+                inner += 1;
+            }
+        }
+        assert!(inner > 0);
+        // Route: the same samples, shifted by the corridor's origin.
+        let route = out.result.expect("corridor route");
+        let (dx, dy) = (
+            t.origin().0 - whole.origin().0,
+            t.origin().1 - whole.origin().1,
+        );
+        assert_eq!(
+            route.samples.len(),
+            expect.samples.len(),
+            "{name}/{}: {} vs {} samples ({} vs {} expansions)",
+            pair.name,
+            route.samples.len(),
+            expect.samples.len(),
+            route.stats.expanded,
+            expect.stats.expanded
+        );
+        let worst = route
+            .samples
+            .iter()
+            .zip(&expect.samples)
+            .map(|(a, b)| {
+                (a.x + dx - b.x)
+                    .abs()
+                    .max((a.y + dy - b.y).abs())
+                    .max((a.z - b.z).abs())
+            })
+            .fold(0f64, f64::max);
+        assert!(
+            worst < 1e-6,
+            "{name}/{}: routes differ by {worst} m",
+            pair.name
+        );
+        assert_eq!(route.stats.expanded, expect.stats.expanded);
+        eprintln!(
+            "{name}/{}: corridor {}x{} of {}x{} cells, grown {}x, same route ({} expansions)",
+            pair.name,
+            k.window.width(),
+            k.window.height(),
+            whole.width(),
+            whole.height(),
+            out.grown,
+            route.stats.expanded
+        );
+    }
+}
+
+#[test]
+fn corridor_equals_whole_area_san_gabriel() {
+    corridor_equals_whole("ws1-sangabriel");
+}
+
+#[test]
+fn corridor_equals_whole_area_karakoram() {
+    corridor_equals_whole("ws2-baltoro");
+}
+
+#[test]
+fn corridor_equals_whole_area_amazon() {
+    corridor_equals_whole("ws3-amazon");
+}
