@@ -3,6 +3,9 @@
 //! 92 m, a full 1201² tile). Workspaces and valley maps are built as `thalweg compare` builds
 //! them; `plan` is one whole `Planner::plan` call (cost-to-go preprocessing included) and
 //! `cost_to_go` is the preprocessing alone (2D cost-to-go, altitude guide, chord bounds). Every route is checked flyable before timing.
+//! `corridor/plan` is the same call on the pair's corridor workspace (`terrain::corridor`, the
+//! default of `thalweg plan`), and `corridor/pipeline` builds that workspace from the DEM in
+//! memory (window resampling, nodata, valley detection) and plans: the whole per-pair work.
 
 use std::path::PathBuf;
 
@@ -13,7 +16,9 @@ use thalweg::experiment::Scenario;
 use thalweg::metrics;
 use thalweg::plan::{HybridAStar, Planner};
 use thalweg::progress::NoProgress;
+use thalweg::plan::hybrid_astar::GuideParams;
 use thalweg::terrain::Terrain;
+use thalweg::terrain::corridor::{self, CorridorParams};
 use thalweg::valley::{self, ValleyParams};
 
 fn benches(c: &mut Criterion) {
@@ -65,6 +70,43 @@ fn benches(c: &mut Criterion) {
             });
             g.bench_function(format!("{file}/{}/cost_to_go", pair.name), |b| {
                 b.iter(|| planner.start_heuristic(&problem).expect("heuristic"))
+            });
+            let params = sc.terrain_params();
+            let run = || {
+                corridor::plan(
+                    &dem,
+                    &params,
+                    (pair.start.lat, pair.start.lon),
+                    (pair.goal.lat, pair.goal.lon),
+                    &CorridorParams::default(),
+                    &vp,
+                    &sc.weights,
+                    GuideParams::default().block_m,
+                    &mut NoProgress,
+                    &mut |t, v, p| planner.plan(&sc.problem(pair, t, v).expect("problem"), p),
+                )
+                .expect("corridor")
+            };
+            let out = run();
+            let croute = out.result.as_ref().expect("corridor route");
+            eprintln!(
+                "{file}/{}: corridor {}x{} cells of {}x{}, grown {}x, {} expansions",
+                pair.name,
+                out.terrain.width(),
+                out.terrain.height(),
+                terrain.width(),
+                terrain.height(),
+                out.grown,
+                croute.stats.expanded
+            );
+            let cproblem = sc
+                .problem(pair, &out.terrain, &out.valleys)
+                .expect("problem");
+            g.bench_function(format!("{file}/{}/corridor/plan", pair.name), |b| {
+                b.iter(|| planner.plan(&cproblem, &mut NoProgress).expect("route"))
+            });
+            g.bench_function(format!("{file}/{}/corridor/pipeline", pair.name), |b| {
+                b.iter(run)
             });
         }
     }

@@ -46,6 +46,42 @@
 //! connected as reality: an infinite `D` proves the goal unreachable. (The knight rule can make
 //! `D` slightly pessimistic right next to no-fly cells, where the continuous path squeezes past a
 //! corner; this is the one place the bound is not strict.)
+//!
+//! # Bounded preprocessing
+//! The Dijkstra does not run over the whole grid up front. Its queue is ordered by the key
+//! `D(C) + π(C)` with the start-directed potential `π(C) = ρ · f_min · |C − start|` (cell
+//! centres, metres; `ρ = 0.5`, `f_min` the smallest field value), minus the goal's potential so
+//! that keys start at 0 — an A* from the goal towards the search's start — and it stops as soon
+//! as the start's cell is settled. Every later [`CostToGo::at`] of a cell not settled yet
+//! resumes it until that cell is settled. Only the cells the search actually asks about, and
+//! those with smaller keys, are ever settled (7–75 % of the grid on the scenario pairs).
+//!
+//! *The values are those of the complete Dijkstra, bit for bit.* Every edge `(u, v)` of length
+//! `ℓ` costs `w ≥ ℓ · f_min`, and `|π(u) − π(v)| ≤ ρ · f_min · ℓ`, so its reduced cost
+//! `w − π(u) + π(v) ≥ (1 − ρ) · ℓ · f_min > 0`: the potential is consistent with a margin of
+//! half the cheapest edge, far above floating-point rounding of the keys. Hence (i) a popped
+//! cell's label is final (A* with a consistent potential); (ii) the predecessor `u` that gives
+//! a cell `v` its Dijkstra label has a key smaller than `v`'s by at least that margin, so it is
+//! settled and has relaxed `v` before `v` is popped, with the same sum `D(u) + w` as in the
+//! plain Dijkstra; (iii) a neighbour settled *after* `v` offers `D(u) + w ≥ key(u) − π(v) + margin
+//! > D(v)`, so it cannot lower the minimum either. The label of `v` is then the same minimum
+//! over the same sums (`tests::lazy_start_directed_labels_equal_the_complete_dijkstra`). Keys
+//! stay ≥ 0 because `D(C) ≥ f_min · |C − goal| ≥ π(goal) − π(C)`. The reduced costs lie in
+//! `[(1 − ρ) · cell · f_min, √5 · cell · f_max + 3 ρ f_min cell]`, so the bucket queue of
+//! [`crate::plan::queue`] applies unchanged.
+//!
+//! *If one stopped instead of resuming*, a cell `C` not settled when the queue's smallest key
+//! is `K` has `D(C) + π(C) ≥ K`, so `max(D_settled, K − π(C))` would still be a lower bound of
+//! `D(C)` (the "stop value"): every key still queued or to be queued is at least `K` (keys are
+//! popped in non-decreasing order since reduced costs are ≥ 0). Resuming costs no more than the
+//! search needs and keeps the values, and so the routes, exactly those of the whole Dijkstra.
+//! The O(cells) passes before it (3×3 minima, the field) run in parallel (rayon) on whole rows;
+//! each cell depends only on its inputs, so results are identical for any thread count. (The
+//! pass field below is one sequential bucket flood.)
+
+use std::cell::RefCell;
+
+use rayon::prelude::*;
 
 use crate::plan::queue::{AnyQueue, Frontier};
 use crate::plan::{CostWeights, PlanError};
@@ -56,25 +92,161 @@ use crate::valley::ValleyMap;
 /// Worst-case length ratio of a 16-connected grid path to a straight line.
 pub const KAPPA_16: f64 = 1.027_5;
 
-/// The 2D cost-to-go field from one goal.
-#[derive(Debug, Clone)]
+/// The 2D cost-to-go field from one goal, settled lazily (see the module docs, "Bounded
+/// preprocessing").
+#[derive(Debug)]
 pub struct CostToGo {
     width: usize,
     height: usize,
     cell: f64,
-    /// Dijkstra cost from each cell centre to the goal cell centre (INFINITY = unreachable).
-    dist: Vec<f64>,
-    /// Min-filtered per-metre lower bound per cell (INFINITY for no-fly cells).
-    field: Vec<f64>,
+    /// The Dijkstra state over the padded grid; advanced on demand by [`CostToGo::at`].
+    lazy: RefCell<Lazy>,
     goal_allowance: f64,
     /// Lowest possible peak altitude (m, floored) of a flight from each cell to the goal cell:
     /// the minimax over 8-connected cell paths of `3×3-min terrain + margin` (NaN = unreachable).
     pass_m: Vec<f32>,
 }
 
+/// Padding (no-fly cells) around the grid of the lazy Dijkstra.
+const PAD: usize = 2;
+
+/// Weight of the start-directed potential `ρ · f_min · |p − start|` (see the module docs).
+const RHO: f64 = 0.5;
+
+/// A resumable 16-connected Dijkstra from the goal, ordered by label + potential (A* towards
+/// the start with a consistent potential: the labels are the plain Dijkstra's).
+struct Lazy {
+    /// Padded width.
+    pw: usize,
+    /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding).
+    pf: Vec<f64>,
+    /// Label per padded cell (INFINITY = not reached yet).
+    pd: Vec<f64>,
+    /// Queue key (label + potential) per padded cell.
+    pk: Vec<f64>,
+    /// Settled (final) cells.
+    done: Vec<bool>,
+    queue: AnyQueue,
+    /// Potential per cell of distance to the start: `ρ · f_min · cell`.
+    slope: f64,
+    /// The start's padded cell-lattice coordinates.
+    start_cr: (f64, f64),
+    /// The goal's potential, subtracted from every key so that keys start at 0 (and stay
+    /// ≥ 0: a label is at least `f_min ·` the distance to the goal).
+    base: f64,
+    cell: f64,
+    /// Cells settled so far.
+    settled: usize,
+}
+
+impl std::fmt::Debug for Lazy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Lazy")
+            .field("cells", &self.pf.len())
+            .field("settled", &self.settled)
+            .finish()
+    }
+}
+
+impl Lazy {
+    #[inline]
+    fn potential(&self, j: usize) -> f64 {
+        let (c, r) = ((j % self.pw) as f64, (j / self.pw) as f64);
+        self.slope * (c - self.start_cr.0).hypot(r - self.start_cr.1) - self.base
+    }
+
+    /// Settles cells until `target` is settled or the queue runs dry; `tick` is called with
+    /// the count after each settlement and stops the run by returning `false`.
+    fn run(&mut self, target: usize, tick: &mut dyn FnMut(usize) -> bool) {
+        let pw = self.pw as isize;
+        let cell = self.cell;
+        let s2 = std::f64::consts::SQRT_2 * cell;
+        let s5 = 5f64.sqrt() * cell;
+        // Axis moves: the target must be valid.
+        let axis: [isize; 4] = [1, -1, pw, -pw];
+        // Diagonals: target valid and one of the two side cells valid.
+        let diag: [(isize, isize, isize); 4] =
+            [(1, 1), (1, -1), (-1, 1), (-1, -1)].map(|(dc, dr)| (dr * pw + dc, dc, dr * pw));
+        // Knight moves: target and both cells the line crosses valid.
+        let knight: [(isize, isize, isize); 8] = [
+            (1, 2),
+            (2, 1),
+            (-1, 2),
+            (-2, 1),
+            (1, -2),
+            (2, -1),
+            (-1, -2),
+            (-2, -1),
+        ]
+        .map(|(dc, dr): (isize, isize)| {
+            let (a, b) = if dc.abs() == 2 {
+                (dc / 2, dr * pw + dc / 2)
+            } else {
+                (dr / 2 * pw, dr / 2 * pw + dc)
+            };
+            (dr * pw + dc, a, b)
+        });
+        let (slope, base) = (self.slope, self.base);
+        let (sc, sr) = self.start_cr;
+        let pwu = self.pw;
+        while !self.done[target] {
+            let Some(i) = self.queue.pop(&self.pk) else {
+                return;
+            };
+            if self.done[i] {
+                continue;
+            }
+            self.done[i] = true;
+            self.settled += 1;
+            if !tick(self.settled) {
+                return;
+            }
+            let d = self.pd[i];
+            let fi = self.pf[i];
+            let ii = i as isize;
+            let Self {
+                pf, pd, pk, queue, ..
+            } = self;
+            let mut relax = |j: usize, len: f64| {
+                let fj = pf[j];
+                if !fj.is_finite() {
+                    return; // no-fly target (min with fi would hide it)
+                }
+                let nd = d + len * fi.min(fj);
+                if nd < pd[j] {
+                    pd[j] = nd;
+                    let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
+                    let k = nd + (slope * (c - sc).hypot(r - sr) - base);
+                    pk[j] = k;
+                    queue.push(k, j);
+                }
+            };
+            for off in axis {
+                relax((ii + off) as usize, cell);
+            }
+            // A flight cannot cut between no-fly cells: a diagonal needs one valid side cell, a
+            // knight move both cells its line crosses.
+            for (off, a, b) in diag {
+                if pf[(ii + a) as usize].min(pf[(ii + b) as usize]).is_finite() {
+                    relax((ii + off) as usize, s2);
+                }
+            }
+            for (off, a, b) in knight {
+                if pf[(ii + a) as usize].max(pf[(ii + b) as usize]).is_finite() {
+                    relax((ii + off) as usize, s5);
+                }
+            }
+        }
+    }
+}
+
 impl CostToGo {
-    /// Runs the Dijkstra from the goal `(gx, gy)` (workspace metres). `margin` is H_safe and
-    /// `z_ref` the altitude reference of the default objective.
+    /// Sets up the Dijkstra from the goal `(gx, gy)` (workspace metres) and, given the search's
+    /// `start`, runs it until the start's cell is settled; every other cell is settled on
+    /// demand by [`CostToGo::at`]. `margin` is H_safe and `z_ref` the altitude reference of the
+    /// default objective. `start` only steers the order (`None`: plain Dijkstra order, nothing
+    /// settled up front); the values never depend on it.
+    #[allow(clippy::too_many_arguments)]
     pub fn compute(
         terrain: &Terrain,
         valleys: &ValleyMap,
@@ -82,6 +254,7 @@ impl CostToGo {
         margin: f64,
         z_ref: f64,
         goal: (f64, f64),
+        start: Option<(f64, f64)>,
         progress: &mut dyn Progress,
     ) -> Result<Self, PlanError> {
         let w = terrain.width();
@@ -93,53 +266,146 @@ impl CostToGo {
         // 3x3 minima of terrain and valley distance over valid cells, separably (rows, then
         // columns); `f32::min` ignores NaN, so no-fly cells drop out of every minimum.
         let vmasked: Vec<f32> = elev
-            .iter()
-            .zip(vd.iter().chain(std::iter::repeat(&f32::INFINITY)))
-            .map(|(&e, &v)| if e.is_nan() { f32::NAN } else { v })
+            .par_iter()
+            .enumerate()
+            .map(|(i, &e)| {
+                if e.is_nan() {
+                    f32::NAN
+                } else {
+                    vd.get(i).copied().unwrap_or(f32::INFINITY)
+                }
+            })
             .collect();
         let tmin3 = min3x3(elev, w, h);
         let dmin3 = min3x3(&vmasked, w, h);
-        let mut field = vec![f64::INFINITY; n];
-        let mut tmin_grid = vec![f64::NAN; n];
-        for i in 0..n {
-            if elev[i].is_nan() {
-                continue;
-            }
-            let tmin = f64::from(tmin3[i]);
-            let dmin = if dmin3[i].is_nan() {
-                f64::INFINITY
-            } else {
-                f64::from(dmin3[i])
-            };
-            field[i] = weights.cost_2d(dmin, tmin, margin, z_ref);
-            tmin_grid[i] = tmin;
-        }
+        drop(vmasked);
+        // The field, padded by two no-fly (infinite) cells on every side: neighbours are plain
+        // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
+        let pw = w + 2 * PAD;
+        let ph = h + 2 * PAD;
+        let mut pf = vec![f64::INFINITY; pw * ph];
+        pf.par_chunks_mut(pw)
+            .skip(PAD)
+            .take(h)
+            .enumerate()
+            .for_each(|(r, row)| {
+                for c in 0..w {
+                    let i = r * w + c;
+                    if elev[i].is_nan() {
+                        continue;
+                    }
+                    let dmin = if dmin3[i].is_nan() {
+                        f64::INFINITY
+                    } else {
+                        f64::from(dmin3[i])
+                    };
+                    row[c + PAD] = weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref);
+                }
+            });
+        drop(dmin3);
+        let tmin_grid: Vec<f64> = tmin3
+            .par_iter()
+            .zip(elev.par_iter())
+            .map(|(&t, &e)| if e.is_nan() { f64::NAN } else { f64::from(t) })
+            .collect();
+        drop(tmin3);
         let (gc, gr) = terrain
             .cell_of(goal.0, goal.1)
             .ok_or_else(|| PlanError::InvalidGoal("goal is outside the workspace".to_string()))?;
         let g = gr * w + gc;
-        let mut dist = vec![f64::INFINITY; n];
+        let pg = (gr + PAD) * pw + gc + PAD;
+        // Edge costs lie in [cell · min f, √5 · cell · max f]; the potential changes by at
+        // most ρ · f_min per metre, so reduced edge costs are at least (1 − ρ) · cell · f_min
+        // and keys stay within the dearest edge plus the potential's span of the current
+        // one: a bucket queue when that ratio is moderate (same labels as a heap, see
+        // `crate::plan::queue`).
+        let (fmin, fmax) = pf
+            .par_iter()
+            .filter(|f| f.is_finite())
+            .fold(|| (f64::INFINITY, 0f64), |(a, b), &f| (a.min(f), b.max(f)))
+            .reduce(
+                || (f64::INFINITY, 0f64),
+                |x, y| (x.0.min(y.0), x.1.max(y.1)),
+            );
+        let (slope, start_cr) = match start {
+            Some((sx, sy)) if fmin.is_finite() => (
+                RHO * fmin * cell,
+                (
+                    sx / cell - 0.5 + PAD as f64,
+                    h as f64 - 0.5 - sy / cell + PAD as f64,
+                ),
+            ),
+            _ => (0.0, (0.0, 0.0)),
+        };
+        let queue = AnyQueue::new(
+            (1.0 - RHO) * cell * fmin,
+            s5_cost(cell, fmax) + 3.0 * slope,
+            pw * ph,
+        );
+        let field_g = pf[pg];
+        let mut lazy = Lazy {
+            pw,
+            pd: vec![f64::INFINITY; pf.len()],
+            pk: vec![f64::INFINITY; pf.len()],
+            done: vec![false; pf.len()],
+            pf,
+            queue,
+            slope,
+            start_cr,
+            base: 0.0,
+            cell,
+            settled: 0,
+        };
+        lazy.base = lazy.potential(pg);
         progress.start("cost-to-go", n as u64);
-        if field[g].is_finite() {
-            dist[g] = 0.0;
-            run_dijkstra(&field, w, h, cell, g, &mut dist, progress)?;
+        if field_g.is_finite() {
+            lazy.pd[pg] = 0.0;
+            let k = lazy.potential(pg);
+            lazy.pk[pg] = k;
+            lazy.queue.push(k, pg);
         }
         let pass_m = pass_field(&tmin_grid, w, h, margin, g);
+        drop(tmin_grid);
+        // Settle up to the start now (the search needs it first; cancellable).
+        let mut cancelled = false;
+        if let Some((sc, sr)) = start.and_then(|(sx, sy)| terrain.cell_of(sx, sy)) {
+            let ps = (sr + PAD) * pw + sc + PAD;
+            let mut last = 0usize;
+            let mut tick = |settled: usize| {
+                if settled - last >= 65_536 {
+                    progress.advance((settled - last) as u64);
+                    last = settled;
+                    if progress.is_cancelled() {
+                        cancelled = true;
+                        return false;
+                    }
+                }
+                true
+            };
+            lazy.run(ps, &mut tick);
+        }
         progress.finish();
+        if cancelled {
+            return Err(PlanError::Cancelled);
+        }
         let r = std::f64::consts::FRAC_1_SQRT_2 * cell;
         Ok(Self {
             pass_m,
             width: w,
             height: h,
             cell,
-            dist,
-            goal_allowance: if field[g].is_finite() {
-                field[g] * r
+            goal_allowance: if field_g.is_finite() {
+                field_g * r
             } else {
                 0.0
             },
-            field,
+            lazy: RefCell::new(lazy),
         })
+    }
+
+    /// Cells settled so far by the lazy Dijkstra (for reports and tests).
+    pub fn settled_cells(&self) -> usize {
+        self.lazy.borrow().settled
     }
 
     #[inline]
@@ -157,22 +423,30 @@ impl CostToGo {
     }
 
     /// Admissible lower bound (cost units) of the cost from `(x, y)` to the goal;
-    /// `f64::INFINITY` when unreachable or outside.
+    /// `f64::INFINITY` when unreachable or outside. Advances the Dijkstra to this cell when it
+    /// has not settled it yet (the value is the one a complete Dijkstra gives).
     #[inline]
     pub fn at(&self, x: f64, y: f64) -> f64 {
-        match self.index(x, y) {
-            Some(i) => {
-                let d = self.dist[i];
-                if d.is_finite() {
-                    (d / KAPPA_16
-                        - self.field[i] * std::f64::consts::FRAC_1_SQRT_2 * self.cell
-                        - self.goal_allowance)
-                        .max(0.0)
-                } else {
-                    f64::INFINITY
-                }
+        let Some(i) = self.index(x, y) else {
+            return f64::INFINITY;
+        };
+        let p = (i / self.width + PAD) * (self.width + 2 * PAD) + i % self.width + PAD;
+        let (d, f) = {
+            let l = self.lazy.borrow();
+            if l.done[p] || !l.pf[p].is_finite() {
+                (l.pd[p], l.pf[p])
+            } else {
+                drop(l);
+                let mut l = self.lazy.borrow_mut();
+                l.run(p, &mut |_| true);
+                (l.pd[p], l.pf[p])
             }
-            None => f64::INFINITY,
+        };
+        if d.is_finite() {
+            (d / KAPPA_16 - f * std::f64::consts::FRAC_1_SQRT_2 * self.cell - self.goal_allowance)
+                .max(0.0)
+        } else {
+            f64::INFINITY
         }
     }
 
@@ -198,133 +472,31 @@ impl CostToGo {
 /// whole neighbourhood is NaN).
 fn min3x3(a: &[f32], w: usize, h: usize) -> Vec<f32> {
     let mut rows = vec![f32::NAN; w * h];
-    for (src, dst) in a.chunks_exact(w).zip(rows.chunks_exact_mut(w)) {
-        for (c, d) in dst.iter_mut().enumerate() {
-            let lo = c.saturating_sub(1);
-            let hi = (c + 1).min(w - 1);
-            *d = src[lo..=hi].iter().fold(f32::NAN, |m, &v| m.min(v));
-        }
-    }
+    a.par_chunks_exact(w)
+        .zip(rows.par_chunks_exact_mut(w))
+        .for_each(|(src, dst)| {
+            for (c, d) in dst.iter_mut().enumerate() {
+                let lo = c.saturating_sub(1);
+                let hi = (c + 1).min(w - 1);
+                *d = src[lo..=hi].iter().fold(f32::NAN, |m, &v| m.min(v));
+            }
+        });
     let mut out = vec![f32::NAN; w * h];
-    for r in 0..h {
+    out.par_chunks_exact_mut(w).enumerate().for_each(|(r, dst)| {
         let lo = r.saturating_sub(1);
         let hi = (r + 1).min(h - 1);
-        let dst = &mut out[r * w..(r + 1) * w];
         for rr in lo..=hi {
             for (d, &v) in dst.iter_mut().zip(&rows[rr * w..(rr + 1) * w]) {
                 *d = d.min(v);
             }
         }
-    }
+    });
     out
 }
 
-/// The 16-connected Dijkstra from `g` over the per-metre `field` (see the module docs for the
-/// move set and the no-fly corner rules), driven by a bucket queue (exact heap as fallback,
-/// [`crate::plan::queue`]);
-/// interior cells skip the bounds checks.
-fn run_dijkstra(
-    field: &[f64],
-    w: usize,
-    h: usize,
-    cell: f64,
-    g: usize,
-    dist: &mut [f64],
-    progress: &mut dyn Progress,
-) -> Result<(), PlanError> {
-    // A copy of the field padded by two no-fly (infinite) cells on every side: neighbours are
-    // plain offsets, and a move into or past no-fly cells fails its tests without bounds checks.
-    const PAD: usize = 2;
-    let pw = w + 2 * PAD;
-    let mut pf = vec![f64::INFINITY; pw * (h + 2 * PAD)];
-    for r in 0..h {
-        pf[(r + PAD) * pw + PAD..(r + PAD) * pw + PAD + w]
-            .copy_from_slice(&field[r * w..(r + 1) * w]);
-    }
-    let to_p = |i: usize| (i / w + PAD) * pw + i % w + PAD;
-    let pwi = pw as isize;
-    let s2 = std::f64::consts::SQRT_2 * cell;
-    let s5 = 5f64.sqrt() * cell;
-    // Axis moves: the target must be valid.
-    let axis: [isize; 4] = [1, -1, pwi, -pwi];
-    // Diagonals: target valid and one of the two side cells valid.
-    let diag: [(isize, isize, isize); 4] =
-        [(1, 1), (1, -1), (-1, 1), (-1, -1)].map(|(dc, dr)| (dr * pwi + dc, dc, dr * pwi));
-    // Knight moves: target and both cells the line crosses valid.
-    let knight: [(isize, isize, isize); 8] = [
-        (1, 2),
-        (2, 1),
-        (-1, 2),
-        (-2, 1),
-        (1, -2),
-        (2, -1),
-        (-1, -2),
-        (-2, -1),
-    ]
-    .map(|(dc, dr): (isize, isize)| {
-        let (a, b) = if dc.abs() == 2 {
-            (dc / 2, dr * pwi + dc / 2)
-        } else {
-            (dr / 2 * pwi, dr / 2 * pwi + dc)
-        };
-        (dr * pwi + dc, a, b)
-    });
-    // Edge costs lie in [cell · min f, √5 · cell · max f]: a bucket queue when that ratio is
-    // moderate (same labels as a heap, see `crate::plan::queue`).
-    let (fmin, fmax) = field
-        .iter()
-        .filter(|f| f.is_finite())
-        .fold((f64::INFINITY, 0f64), |(a, b), &f| (a.min(f), b.max(f)));
-    let mut pd = vec![f64::INFINITY; pf.len()];
-    let mut queue = AnyQueue::new(cell * fmin, s5 * fmax, pf.len());
-    let pg = to_p(g);
-    pd[pg] = 0.0;
-    queue.push(0.0, pg);
-    let mut settled = 0u64;
-    while let Some(i) = queue.pop(&pd) {
-        let d = pd[i];
-        settled += 1;
-        if settled % 65_536 == 0 {
-            progress.advance(65_536);
-            if progress.is_cancelled() {
-                progress.finish();
-                return Err(PlanError::Cancelled);
-            }
-        }
-        let fi = pf[i];
-        let ii = i as isize;
-        let mut relax = |j: usize, len: f64| {
-            let fj = pf[j];
-            if !fj.is_finite() {
-                return; // no-fly target (min with fi would hide it)
-            }
-            let nd = d + len * fi.min(fj);
-            if nd < pd[j] {
-                pd[j] = nd;
-                queue.push(nd, j);
-            }
-        };
-        for off in axis {
-            relax((ii + off) as usize, cell);
-        }
-        // A flight cannot cut between no-fly cells: a diagonal needs one valid side cell, a
-        // knight move both cells its line crosses.
-        for (off, a, b) in diag {
-            if pf[(ii + a) as usize].min(pf[(ii + b) as usize]).is_finite() {
-                relax((ii + off) as usize, s2);
-            }
-        }
-        for (off, a, b) in knight {
-            if pf[(ii + a) as usize].max(pf[(ii + b) as usize]).is_finite() {
-                relax((ii + off) as usize, s5);
-            }
-        }
-    }
-    for r in 0..h {
-        dist[r * w..(r + 1) * w]
-            .copy_from_slice(&pd[(r + PAD) * pw + PAD..(r + PAD) * pw + PAD + w]);
-    }
-    Ok(())
+/// The dearest edge: a knight move at the dearest field.
+fn s5_cost(cell: f64, fmax: f64) -> f64 {
+    5f64.sqrt() * cell * fmax
 }
 
 /// Minimax ("bottleneck") field from the goal cell `g`: for every cell, the smallest possible
@@ -414,7 +586,7 @@ mod tests {
         let margin = 50.0;
         let z_ref = t.elevation_range().0 + margin;
         let goal = (1234.0, 987.0);
-        let h = CostToGo::compute(&t, &vm, &w, margin, z_ref, goal, &mut NoProgress).unwrap();
+        let h = CostToGo::compute(&t, &vm, &w, margin, z_ref, goal, None, &mut NoProgress).unwrap();
         let step = t.cell_size() / 4.0;
         let mut seed = 11u64;
         let mut rnd = || {
@@ -445,6 +617,58 @@ mod tests {
     }
 
     #[test]
+    fn lazy_start_directed_labels_equal_the_complete_dijkstra() {
+        // Hills, a no-fly lake and valley lines: the start-directed lazy search settles far
+        // fewer cells for the start, and every value it gives later equals, bit for bit, the
+        // value of a plain Dijkstra over the whole grid.
+        let t = {
+            let mut t = Terrain::from_fn(90, 70, 30.0, "hills", |x, y| {
+                300.0 + 120.0 * (x / 210.0).sin() * (y / 260.0).cos() + 0.1 * y
+            })
+            .unwrap();
+            for r in 20..35 {
+                for c in 40..52 {
+                    *t.elevation_mut().at_mut(c, r) = f32::NAN;
+                }
+            }
+            t
+        };
+        let mask = Grid::from_fn(90, 70, |c, r| c == 20 || r == 50 || c + r == 100);
+        let vm = ValleyMap::from_mask(&t, mask, Grid::new(90, 70, 0.0), "t");
+        let w = CostWeights::default();
+        let (margin, z_ref) = (50.0, 150.0);
+        let goal = (2500.0, 1800.0);
+        let start = (2000.0, 1500.0);
+        let full =
+            CostToGo::compute(&t, &vm, &w, margin, z_ref, goal, None, &mut NoProgress).unwrap();
+        let lazy = CostToGo::compute(
+            &t,
+            &vm,
+            &w,
+            margin,
+            z_ref,
+            goal,
+            Some(start),
+            &mut NoProgress,
+        )
+        .unwrap();
+        let early = lazy.settled_cells();
+        assert!(early > 0 && early < 90 * 70 / 2, "{early}");
+        let cells: Vec<(f64, f64)> = (0..70)
+            .flat_map(|r| (0..90).map(move |c| (c, r)))
+            .map(|(c, r)| t.cell_center(c, r))
+            .collect();
+        // Query in a scrambled order for the lazy one.
+        let mut order: Vec<usize> = (0..cells.len()).collect();
+        order.sort_by_key(|&i| (i * 7919) % cells.len());
+        for &i in &order {
+            let (x, y) = cells[i];
+            assert_eq!(lazy.at(x, y).to_bits(), full.at(x, y).to_bits(), "cell {i}");
+        }
+        assert!(!lazy.reachable(1400.0, 1200.0) || t.is_flyable(1400.0, 1200.0));
+    }
+
+    #[test]
     fn pass_bounds_the_ridge_between_start_and_goal() {
         // A north-south ridge at x = 900 m rising to 400 m, with a saddle at 250 m.
         let t = Terrain::from_fn(60, 40, 30.0, "ridge", |x, y| {
@@ -466,6 +690,7 @@ mod tests {
             margin,
             150.0,
             (1500.0, 600.0),
+            None,
             &mut NoProgress,
         )
         .unwrap();
@@ -498,6 +723,7 @@ mod tests {
             50.0,
             150.0,
             (450.0, 450.0),
+            Some((50.0, 50.0)),
             &mut NoProgress,
         )
         .unwrap();

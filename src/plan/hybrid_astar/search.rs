@@ -199,6 +199,7 @@ impl<'a> Ctx<'a> {
             margin,
             z_ref,
             (goal.0, goal.1),
+            Some((start.0, start.1)),
             progress,
         )?;
         let guide = if params.guide.enabled {
