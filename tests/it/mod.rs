@@ -9,5 +9,6 @@ pub mod export;
 pub mod hybrid_astar;
 pub mod regions;
 pub mod render;
+pub mod robust;
 pub mod terrain;
 pub mod valley;
