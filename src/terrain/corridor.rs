@@ -65,6 +65,11 @@ pub fn build(
     Ok((terrain, valleys))
 }
 
+/// The planner [`plan`] calls on each corridor: terrain and valley map in, the planner's answer
+/// out.
+pub type PlanFn<'a> =
+    dyn FnMut(&Terrain, &ValleyMap, &mut dyn Progress) -> Result<Route, PlanError> + 'a;
+
 /// A route planned in a corridor, with the workspace it was planned in.
 #[derive(Debug)]
 pub struct CorridorPlan {
@@ -96,7 +101,7 @@ pub fn plan(
     weights: &CostWeights,
     block_m: f64,
     progress: &mut dyn Progress,
-    plan: &mut dyn FnMut(&Terrain, &ValleyMap, &mut dyn Progress) -> Result<Route, PlanError>,
+    plan: &mut PlanFn<'_>,
 ) -> Result<CorridorPlan, CorridorError> {
     corridor.validate().map_err(CorridorError::Invalid)?;
     let frame = Terrain::frame_of(dem, params)?;
