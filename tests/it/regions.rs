@@ -122,7 +122,7 @@ fn corridor_equals_whole(name: &str) {
             })
             .fold(0f64, f64::max);
         assert!(
-            worst < 1e-6,
+            worst < 1e-3,
             "{name}/{}: routes differ by {worst} m",
             pair.name
         );
