@@ -11,6 +11,7 @@ pub mod optimize;
 pub mod regions;
 pub mod render;
 pub mod robust;
+pub mod serve;
 pub mod terrain;
 pub mod valley;
 pub mod visibility;
