@@ -9,6 +9,7 @@ pub mod export;
 pub mod hybrid_astar;
 pub mod mission;
 pub mod optimize;
+pub mod regions;
 pub mod render;
 pub mod robust;
 pub mod serve;

@@ -193,7 +193,7 @@ impl<'a> Ctx<'a> {
             params.pitch_steps,
             params.step_m,
         )?;
-        let (lo, hi) = terrain.elevation_range();
+        let (lo, hi) = terrain.reference_range();
         let margin = a.safety_margin_m;
         let z_ref = lo + margin;
         let ctg = CostToGo::compute(
@@ -203,6 +203,7 @@ impl<'a> Ctx<'a> {
             margin,
             z_ref,
             (goal.0, goal.1),
+            Some((start.0, start.1)),
             progress,
         )?;
         let guide = if params.guide.enabled {
