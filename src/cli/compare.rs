@@ -1,7 +1,9 @@
 //! `thalweg compare SCENARIO [--repeat N] [--out DIR] [--planners a,b,c]`: runs every planner
 //! on every start–goal pair of a scenario and writes, into DIR, per pair a table
 //! (`<pair>.md`, `.csv`, `.json`), each route (`routes/<pair>-<planner>.kml` and `.csv`) and a
-//! combined summary (`summary.md`, `summary.csv`, `summary.json`).
+//! combined summary (`summary.md`, `summary.csv`, `summary.json`), and per pair the paper's
+//! figure set with every planner's route (`figures/<pair>-map`, `-3d`, `-profile`, as `.png`
+//! and `.svg` by default; `--pictures` chooses).
 //!
 //! Two functions connect the command to the planners and the valley detector:
 //! [`planners_by_name`] and [`build_valleys`].
@@ -41,6 +43,18 @@ pub struct Args {
     /// Folder with the DEM tiles (default: $THALWEG_DATA, else ../shared/dem).
     #[arg(long, value_name = "DIR")]
     pub data_dir: Option<PathBuf>,
+    /// Picture formats per pair (`figures/<pair>-{map,3d,profile}.<ext>`), comma-separated:
+    /// png, svg; `none` writes no pictures.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "png,svg",
+        default_value = "png,svg"
+    )]
+    pub pictures: Vec<String>,
+    /// Map and 3D framing of the pictures: the routes with context, or the whole workspace.
+    #[arg(long, value_enum, default_value = "route")]
+    pub frame: super::pictures::FrameArg,
 }
 
 /// The planners to run, by CLI name, with their scenario parameter tables.
@@ -95,6 +109,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     scenario
         .validate()
         .context("after applying the command-line options")?;
+    let (want_png, want_svg) = super::pictures::parse_formats(&args.pictures)?;
     // Planners first: a typo should not cost a DEM load.
     let planners = planners_by_name(&scenario.planners, &scenario.planner_params)?;
     let data_dir = args.data_dir.clone().unwrap_or_else(thalweg::data_dir);
@@ -142,7 +157,37 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let routes_dir = out.join("routes");
     std::fs::create_dir_all(&routes_dir)
         .with_context(|| format!("{}: cannot create", routes_dir.display()))?;
-    for r in &results {
+    let figures_dir = out.join("figures");
+    if want_png || want_svg {
+        std::fs::create_dir_all(&figures_dir)
+            .with_context(|| format!("{}: cannot create", figures_dir.display()))?;
+    }
+    for (r, named) in results.iter().zip(&problems) {
+        if want_png || want_svg {
+            let routes: Vec<(&str, &thalweg::plan::Route)> = r
+                .runs
+                .iter()
+                .filter_map(|run| run.route().map(|route| (run.planner.as_str(), route)))
+                .collect();
+            let title = format!("{} — {}", scenario.name, r.pair);
+            let p = &named.problem;
+            let mut scene = thalweg::render::Scene::new(
+                &terrain,
+                &routes,
+                (p.start.x, p.start.y),
+                (p.goal.x, p.goal.y),
+                &title,
+            );
+            scene.valleys = Some(&valleys);
+            scene.safety_margin_m = scenario.aircraft.safety_margin_m;
+            scene.framing = args.frame.framing();
+            let prefix = figures_dir.join(&r.pair);
+            super::pictures::write_pictures(
+                &scene,
+                want_png.then_some(prefix.as_path()),
+                want_svg.then_some(prefix.as_path()),
+            )?;
+        }
         tables.push(PairTable::from_result(&scenario.name, scenario.repeats, r));
         every_pair_has_a_route &= r.runs.iter().any(|p| p.route().is_some());
         for run in &r.runs {
@@ -171,7 +216,15 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("{}: cannot write the tables", out.display()))?;
     let md = summary.to_markdown();
     print!("{md}");
-    println!("Wrote tables and routes to {}", out.display());
+    println!(
+        "Wrote tables, routes{} to {}",
+        if want_png || want_svg {
+            " and figures"
+        } else {
+            ""
+        },
+        out.display()
+    );
     Ok(if every_pair_has_a_route {
         ExitCode::SUCCESS
     } else {

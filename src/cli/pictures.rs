@@ -25,6 +25,20 @@ impl FrameArg {
     }
 }
 
+/// `--pictures png,svg` (or `none`) as `(png, svg)`.
+pub fn parse_formats(list: &[String]) -> anyhow::Result<(bool, bool)> {
+    let (mut png, mut svg) = (false, false);
+    for f in list {
+        match f.trim().to_ascii_lowercase().as_str() {
+            "png" => png = true,
+            "svg" => svg = true,
+            "none" | "" => {}
+            other => anyhow::bail!("--pictures: unknown format '{other}' (use png, svg or none)"),
+        }
+    }
+    Ok((png, svg))
+}
+
 /// Writes `<png>-{map,3d,profile}.png` and `<svg>-{map,3d,profile}.svg` for the prefixes
 /// given (each picture is built once); returns the files written.
 pub fn write_pictures(

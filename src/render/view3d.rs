@@ -16,7 +16,8 @@
 //! Camera: unless [`View3dStyle::view_azimuth_deg`] is given, twelve bearings (every 30°) are
 //! tried on a coarse z-buffer and the one hiding the least of the routes wins, with a small
 //! preference for looking across the start–goal line (the route spans the picture) and for the
-//! default south-south-west (slopes lit by the north-west sun face the camera). The camera
+//! default south-south-west (slopes lit by the north-west sun face the camera). When more
+//! than 5 % of the routes stay hidden, steeper elevations (50°, 65°) are tried as well. The camera
 //! sits at 1.8 window diagonals; the pinhole projection is fitted to the viewport.
 //!
 //! Routes: each route is resampled every ~2 pixels on screen and each point is depth-tested
@@ -51,11 +52,16 @@ pub struct View3dStyle {
     pub width_px: usize,
     /// Picture height in pixels.
     pub height_px: usize,
-    /// Compass bearing (degrees) from the terrain centre to the camera; `None` chooses the
-    /// bearing that sees the routes best.
+    /// Compass bearing (degrees) from the terrain centre to the camera; `None` lets
+    /// [`View3dStyle::auto_camera`] choose it (202.5° = SSW without).
     pub view_azimuth_deg: Option<f64>,
-    /// Camera elevation above the horizon (degrees).
+    /// Camera elevation above the horizon (degrees); with [`View3dStyle::auto_camera`] the
+    /// lowest one tried (steeper ones are tried when the routes stay hidden).
     pub view_elevation_deg: f64,
+    /// Choose the camera to see the routes: the bearing unless [`View3dStyle::view_azimuth_deg`]
+    /// is given, and a steeper elevation when needed. Without it the camera is fixed (bearing
+    /// 202.5° unless given).
+    pub auto_camera: bool,
     /// Vertical exaggeration; `None` chooses one from the relief.
     pub vertical_exaggeration: Option<f64>,
     /// Largest number of terrain quads per side (the grid is subsampled to fit).
@@ -76,6 +82,7 @@ impl Default for View3dStyle {
             height_px: 800,
             view_azimuth_deg: None,
             view_elevation_deg: 35.0,
+            auto_camera: true,
             vertical_exaggeration: None,
             max_quads: 300,
             drop_lines: 40,
@@ -490,48 +497,71 @@ fn visibility_runs(
     runs
 }
 
-/// Chooses the camera bearing that hides the least of the routes (see the module docs).
-fn choose_azimuth(
+/// Chooses the camera bearing (and, when the routes stay hidden, a steeper elevation) that
+/// hides the least of the routes (see the module docs). Returns `(azimuth, elevation)`.
+#[allow(clippy::too_many_arguments)]
+fn choose_camera(
     scene: &Scene<'_>,
     cells: (usize, usize, usize, usize),
     el: f64,
+    fixed_az: Option<f64>,
     world: &dyn Fn(f64, f64, f64) -> V3,
     target: V3,
     dist: f64,
     base_z: f64,
-) -> f64 {
+) -> (f64, f64) {
     let pts = route_points(scene, 150);
-    let mesh = Mesh::build(scene.terrain, cells, 48, world);
+    let mesh = Mesh::build(scene.terrain, cells, 120, world);
     let colors = vec![[0, 0, 0]; mesh.pos.len()];
     let (dx, dy) = (scene.goal.0 - scene.start.0, scene.goal.1 - scene.start.1);
     let bearing = dx.atan2(dy);
-    let mut best = (f64::MAX, 202.5);
-    for k in 0..12 {
-        let az = (202.5 + 30.0 * f64::from(k)).rem_euclid(360.0);
-        let mut cam = Camera::looking(az, el, target, dist);
-        cam.fit(mesh.pos.iter().copied(), (0.0, 0.0, 240.0, 160.0));
-        let mut canvas = Canvas::new(240, 160, [0, 0, 0]);
-        mesh.draw(&cam, &mut canvas, &colors, base_z, [0.0, 0.0, 1.0]);
-        let tol = (dist * 0.004) as f32;
-        let hidden = if pts.is_empty() {
-            0.0
-        } else {
-            pts.iter()
-                .filter(|p| {
-                    let (x, y, d) = cam.project(world(p.0, p.1, p.2));
-                    d as f32 > canvas.depth(x, y) + tol
-                })
-                .count() as f64
-                / pts.len() as f64
-        };
-        let across = (az.to_radians() - bearing).cos().abs();
-        let pref = (1.0 - (az - 202.5).to_radians().cos()) / 2.0;
-        let score = hidden + 0.2 * across + 0.08 * pref;
-        if score < best.0 {
-            best = (score, az);
+    let mut best = (f64::MAX, fixed_az.unwrap_or(202.5), el);
+    let mut best_hidden = 1.0;
+    let azimuths: Vec<f64> = match fixed_az {
+        Some(a) => vec![a],
+        None => (0..12)
+            .map(|k| (202.5 + 30.0 * f64::from(k)).rem_euclid(360.0))
+            .collect(),
+    };
+    let mut elevations = vec![el];
+    for e in [50.0, 65.0] {
+        if e > el + 1.0 {
+            elevations.push(e);
         }
     }
-    best.1
+    for (ei, &e) in elevations.iter().enumerate() {
+        for &az in &azimuths {
+            let mut cam = Camera::looking(az, e, target, dist);
+            cam.fit(mesh.pos.iter().copied(), (0.0, 0.0, 360.0, 240.0));
+            let mut canvas = Canvas::new(360, 240, [0, 0, 0]);
+            mesh.draw(&cam, &mut canvas, &colors, base_z, [0.0, 0.0, 1.0]);
+            let tol = (dist * 0.004) as f32;
+            let hidden = if pts.is_empty() {
+                0.0
+            } else {
+                pts.iter()
+                    .filter(|p| {
+                        let (x, y, d) = cam.project(world(p.0, p.1, p.2));
+                        d as f32 > canvas.depth(x, y) + tol
+                    })
+                    .count() as f64
+                    / pts.len() as f64
+            };
+            let across = (az.to_radians() - bearing).cos().abs();
+            let pref = (1.0 - (az - 202.5).to_radians().cos()) / 2.0;
+            let steeper = 0.06 * ei as f64;
+            let score = hidden + 0.2 * across + 0.08 * pref + steeper;
+            if score < best.0 {
+                best = (score, az, e);
+                best_hidden = hidden;
+            }
+        }
+        // A view that hides at most 5 % needs no steeper camera.
+        if best_hidden <= 0.05 {
+            break;
+        }
+    }
+    (best.1, best.2)
 }
 
 /// Draws the 3D view of `scene`.
@@ -568,20 +598,25 @@ pub fn view3d_figure(scene: &Scene<'_>, style: &View3dStyle) -> Result<Figure, R
     let diag = ew.hypot(eh);
     let target = [0.0, 0.0, 0.35 * relief * exag];
     let dist = 1.8 * diag;
-    let az = match style.view_azimuth_deg {
-        Some(a) => a,
-        None => choose_azimuth(
+    let (az, el) = if style.auto_camera {
+        choose_camera(
             scene,
             cells,
             style.view_elevation_deg,
+            style.view_azimuth_deg,
             &world,
             target,
             dist,
             base_z,
-        ),
+        )
+    } else {
+        (
+            style.view_azimuth_deg.unwrap_or(202.5),
+            style.view_elevation_deg,
+        )
     };
     let mesh = Mesh::build(terrain, cells, style.max_quads, &world);
-    let mut cam = Camera::looking(az, style.view_elevation_deg, target, dist);
+    let mut cam = Camera::looking(az, el, target, dist);
 
     // Layout: title, viewport on the left, colour bar and legend on the right.
     let show_valleys = style.show_valleys && scene.valleys.is_some();
@@ -630,7 +665,7 @@ pub fn view3d_figure(scene: &Scene<'_>, style: &View3dStyle) -> Result<Figure, R
         format!(
             "Seen from the {} at {:.0}° elevation; vertical exaggeration ×{:.1}; {:.1} × {:.1} km",
             compass_name(az),
-            style.view_elevation_deg,
+            el,
             exag,
             ew / 1000.0,
             eh / 1000.0

@@ -513,6 +513,7 @@ fn view3d_shows_routes_states_exaggeration_and_sees_past_the_ridge() {
     let low_north = View3dStyle {
         view_azimuth_deg: Some(0.0),
         view_elevation_deg: 12.0,
+        auto_camera: false,
         ..View3dStyle::default()
     };
     let auto_low = View3dStyle {
