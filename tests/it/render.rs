@@ -687,3 +687,58 @@ fn real_tile_pictures_show_the_route() {
         assert!(n > 300, "{name}: {n} route pixels");
     }
 }
+
+#[test]
+fn compare_writes_the_figure_set_per_pair() {
+    if crate::it::common::data_dir().is_none() {
+        return;
+    }
+    let scenario = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios/ws1-sangabriel.toml");
+    let dir = tempfile::tempdir().unwrap();
+    let out = crate::it::common::thalweg()
+        .args(["--quiet", "compare"])
+        .arg(&scenario)
+        .args([
+            "--planners",
+            "dijkstra,dijkstra-valley",
+            "--repeat",
+            "1",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for pair in ["upper-canyon", "lower-canyon"] {
+        for kind in ["map", "3d", "profile"] {
+            let png = dir.path().join(format!("figures/{pair}-{kind}.png"));
+            assert!(
+                std::fs::metadata(&png).unwrap().len() > 10_000,
+                "{}",
+                png.display()
+            );
+            let svg =
+                std::fs::read_to_string(dir.path().join(format!("figures/{pair}-{kind}.svg")))
+                    .unwrap();
+            let (_, _, texts) = svg_texts(&svg);
+            for want in ["dijkstra", "dijkstra-valley"] {
+                assert!(
+                    texts.iter().any(|t| t.text == want),
+                    "{pair}-{kind} lacks '{want}'"
+                );
+            }
+        }
+    }
+    let bad = crate::it::common::thalweg()
+        .args(["--quiet", "compare"])
+        .arg(&scenario)
+        .args(["--pictures", "jpeg"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("jpeg"));
+}
