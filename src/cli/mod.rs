@@ -11,6 +11,8 @@ mod info;
 mod pictures;
 mod plan;
 pub mod progress;
+#[cfg(feature = "serve")]
+mod serve;
 mod valleys;
 mod viewshed;
 
@@ -38,6 +40,9 @@ enum Command {
     Plan(plan::Args),
     /// Run every planner on every start-goal pair of a scenario and write comparison tables.
     Compare(compare::Args),
+    /// Serve the interactive planner (map page + JSON API) on the sources given.
+    #[cfg(feature = "serve")]
+    Serve(serve::Args),
     /// Terrain masking: the lowest altitude at which each cell is seen by the given threats.
     Viewshed(viewshed::Args),
 }
@@ -72,6 +77,8 @@ pub fn main() -> ExitCode {
         Command::Valleys(a) => valleys::run(a, ctx),
         Command::Plan(a) => plan::run(a, ctx),
         Command::Compare(a) => compare::run(a, ctx),
+        #[cfg(feature = "serve")]
+        Command::Serve(a) => serve::run(a, ctx),
         Command::Viewshed(a) => viewshed::run(a, ctx),
     };
     match result {
