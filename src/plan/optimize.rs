@@ -349,7 +349,7 @@ pub fn optimize(
         tan_climb: a.max_climb_rad().tan(),
         tan_dive: a.max_dive_rad().tan(),
         spacing: check_spacing(terrain),
-        z_ref: terrain.elevation_range().0 + a.safety_margin_m,
+        z_ref: terrain.reference_range().0 + a.safety_margin_m,
     };
     let input_flyable = check_flyability(route, terrain, a).flyable;
     let mut pts = points(route);

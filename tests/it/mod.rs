@@ -8,6 +8,7 @@ pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
 pub mod optimize;
+pub mod regions;
 pub mod render;
 pub mod robust;
 pub mod serve;
