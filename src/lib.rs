@@ -52,6 +52,7 @@
 //!     weights: CostWeights::default(),
 //!     budget: Budget::default(),
 //!     seed: 1,
+//!     exposure: None,
 //! };
 //! let planner = registry::by_name("hybrid-astar", None)?;
 //! let route = planner.plan(&problem, &mut NoProgress)?;

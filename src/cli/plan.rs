@@ -77,6 +77,14 @@ pub struct Args {
     /// .plan (QGroundControl). Repeat for several.
     #[arg(short, long = "output", value_name = "FILE", required = true)]
     pub output: Vec<PathBuf>,
+    #[command(flatten)]
+    pub threats: super::viewshed::ThreatArgs,
+    /// Never be seen by a threat (hard constraint); "no route" with the reason when impossible.
+    #[arg(long)]
+    pub avoid_detection: bool,
+    /// Objective cost per metre flown while seen, per unit of threat weight.
+    #[arg(long, value_name = "W", default_value_t = thalweg::visibility::exposure::DEFAULT_W_EXPOSURE)]
+    pub w_exposure: f64,
     /// Also write pictures: <PREFIX>-map.png, <PREFIX>-3d.png, <PREFIX>-profile.png.
     #[arg(long, value_name = "PREFIX")]
     pub png: Option<PathBuf>,
@@ -133,6 +141,28 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let terrain = load_workspace(&args.workspace, &mut bar)?;
     let (x0, y0) = terrain.from_latlon(lat0, lon0).context("--from")?;
     let (x1, y1) = terrain.from_latlon(lat1, lon1).context("--to")?;
+    let sites = args.threats.sites(&terrain)?;
+    if args.avoid_detection && sites.is_empty() {
+        bail!("--avoid-detection needs threats: give --threat LAT,LON[,H[,KM]] or --threats FILE");
+    }
+    let masking = if sites.is_empty() {
+        None
+    } else {
+        Some(thalweg::visibility::Masking::compute(
+            &terrain,
+            &sites,
+            &thalweg::visibility::SweepParams::default(),
+            &mut bar,
+        )?)
+    };
+    let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+        masking: m,
+        w_exposure: args.w_exposure,
+        avoid: args.avoid_detection,
+    });
+    if let Some(e) = &exposure {
+        e.validate().context("--w-exposure")?;
+    }
     let valley_params = ValleyParams {
         method: args.valleys.method(),
         ..ValleyParams::default()
@@ -193,6 +223,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             max_time_s: args.max_time,
         },
         seed: args.seed,
+        exposure,
     };
     let route = match planner.plan(&problem, &mut bar) {
         Ok(r) => r,
@@ -209,6 +240,17 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
+    if let Some(mk) = &masking {
+        let ex = thalweg::visibility::exposure::evaluate(&route, mk, aircraft.airspeed_mps);
+        bar.note(&format!(
+            "exposure: seen over {:.0} m ({:.1} % of the route), longest continuous exposure {:.0} s",
+            ex.total.exposed_length_m,
+            100.0 * ex.total.exposed_fraction,
+            ex.total.longest_exposure_s
+        ));
+        geo.seen_by = thalweg::visibility::exposure::seen_by_per_sample(&route, mk);
+        geo.exposure = Some(ex);
+    }
     for out in &args.output {
         export::write_route(out, &geo)?;
     }

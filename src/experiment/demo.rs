@@ -169,6 +169,7 @@ pub fn run_demo(
             max_time_s: 20.0,
         },
         seed,
+        exposure: None,
     };
     let distance_m = (goal.0 - start.0).hypot(goal.1 - start.1);
     let planners = registry::PLANNERS

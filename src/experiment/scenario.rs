@@ -546,6 +546,7 @@ impl Scenario {
             weights: self.weights,
             budget: self.budget(),
             seed: self.search.seed,
+            exposure: None,
         })
     }
 }

@@ -22,11 +22,17 @@ fn num(v: f64, decimals: usize) -> String {
     }
 }
 
-/// Writes `route` as CSV.
+/// Writes `route` as CSV. Routes planned against threats get one more column, `seen_by`:
+/// how many threats see the sample.
 pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
-    writeln!(w, "{HEADER}")?;
-    for p in &route.samples {
-        writeln!(
+    let threats = route.seen_by.len() == route.samples.len() && route.exposure.is_some();
+    if threats {
+        writeln!(w, "{HEADER},seen_by")?;
+    } else {
+        writeln!(w, "{HEADER}")?;
+    }
+    for (i, p) in route.samples.iter().enumerate() {
+        write!(
             w,
             "{},{},{},{},{},{},{},{},{}",
             num(p.s_m, 2),
@@ -39,6 +45,10 @@ pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
             num(p.pitch_deg, 3),
             num(p.valley_distance_m, 2)
         )?;
+        if threats {
+            write!(w, ",{}", route.seen_by[i])?;
+        }
+        writeln!(w)?;
     }
     Ok(())
 }

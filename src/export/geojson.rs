@@ -64,6 +64,16 @@ pub fn to_value(route: &GeoRoute) -> Value {
             "max_altitude_step_m": finite(f.max_altitude_step_m),
             "samples": route.samples.len(),
             "waypoints": route.waypoints.len(),
+            "exposure": route.exposure.as_ref().map_or(Value::Null, |e| {
+                let one = |t: &crate::visibility::ThreatExposure| json!({
+                    "threat": t.name,
+                    "exposed_length_m": finite(t.exposed_length_m),
+                    "exposed_fraction": finite(t.exposed_fraction),
+                    "longest_exposure_m": finite(t.longest_exposure_m),
+                    "longest_exposure_s": finite(t.longest_exposure_s),
+                });
+                json!({ "total": one(&e.total), "per_threat": e.per_threat.iter().map(one).collect::<Vec<_>>() })
+            }),
         }
     })];
     for (i, w) in route.waypoints.iter().enumerate() {

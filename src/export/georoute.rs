@@ -68,6 +68,10 @@ pub struct GeoRoute {
     pub cruise_speed_mps: f64,
     /// The planner's search statistics (generated nodes, objective cost).
     pub stats: crate::plan::SearchStats,
+    /// Exposure to the problem's threats, if it had any.
+    pub exposure: Option<crate::visibility::RouteExposure>,
+    /// Per dense sample, how many threats see it (empty without threats).
+    pub seen_by: Vec<usize>,
 }
 
 /// Why a [`GeoRoute`] could not be built.
@@ -163,6 +167,8 @@ impl GeoRoute {
             metrics: *metrics,
             cruise_speed_mps: crate::plan::Aircraft::default().airspeed_mps,
             stats: route.stats,
+            exposure: None,
+            seen_by: Vec::new(),
         })
     }
 

@@ -391,6 +391,7 @@ mod tests {
     fn problem<'a>(t: &'a Terrain, v: &'a ValleyMap, s: (f64, f64), g: (f64, f64)) -> Problem<'a> {
         Problem {
             seed: 1,
+            exposure: None,
             ..Problem::new(t, v, s, g)
         }
     }

@@ -262,9 +262,27 @@ fn plan_grid(
     }
     let cell = terrain.cell_size();
     let elev = terrain.elevation().data();
-    let passable = passable_cells(elev, w, h);
+    let mut passable = passable_cells(elev, w, h);
     let zr = z_ref(problem);
     let margin = problem.aircraft.safety_margin_m;
+    // Threats (valley objective only): the exposure at terrain + margin, the altitude the
+    // 2D path is planned for; `--avoid-detection` closes the cells seen there.
+    let exposure = problem.exposure.filter(|_| objective == Objective::Valley);
+    let exposure_rate = |c: usize, r: usize| -> f64 {
+        let Some(e) = exposure else { return 0.0 };
+        let (x, y) = terrain.cell_center(c, r);
+        let z = f64::from(elev[r * w + c]) + margin;
+        e.element(x, y, z, 1.0).unwrap_or(0.0)
+    };
+    if let Some(e) = exposure.filter(|e| e.avoid) {
+        for (i, p) in passable.iter_mut().enumerate() {
+            let (c, r) = (i % w, i / w);
+            let (x, y) = terrain.cell_center(c, r);
+            if *p && e.element(x, y, f64::from(elev[i]) + margin, 1.0).is_none() {
+                *p = false;
+            }
+        }
+    }
     // Search grids padded by two impassable cells on every side: neighbour indices are then
     // plain offsets, with no bounds tests or divisions in the hot loop. Impassable and padding
     // cells start at distance -inf, so the relaxation prefilter skips them before their
@@ -287,8 +305,11 @@ fn plan_grid(
             let wts = &problem.weights;
             let mut c_max = f64::NEG_INFINITY;
             let pcost = padded(w, h, 0f64, |i0, out| {
-                for ((c, &d), &z) in out.iter_mut().zip(&vd[i0..]).zip(&elev[i0..]) {
-                    *c = wts.cost_2d(f64::from(d), f64::from(z), margin, zr);
+                for (k, ((c, &d), &z)) in out.iter_mut().zip(&vd[i0..]).zip(&elev[i0..]).enumerate()
+                {
+                    let i = i0 + k;
+                    *c = wts.cost_2d(f64::from(d), f64::from(z), margin, zr)
+                        + exposure_rate(i % w, i / w);
                     c_max = c_max.max(*c);
                 }
             });

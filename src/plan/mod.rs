@@ -104,6 +104,9 @@ pub struct Problem<'a> {
     pub budget: Budget,
     /// Seed for randomised planners.
     pub seed: u64,
+    /// Threats: the exposure term of the default objective and the optional
+    /// `--avoid-detection` constraint (`None`: no threats).
+    pub exposure: Option<crate::visibility::ExposureTerm<'a>>,
 }
 
 impl<'a> Problem<'a> {
@@ -125,6 +128,7 @@ impl<'a> Problem<'a> {
             weights: CostWeights::default(),
             budget: Budget::default(),
             seed: 0,
+            exposure: None,
         }
     }
 }

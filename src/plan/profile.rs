@@ -162,11 +162,13 @@ pub fn z_ref(problem: &Problem<'_>) -> f64 {
 pub fn cost_2d_at(problem: &Problem<'_>, z_ref: f64, x: f64, y: f64) -> Option<f64> {
     let g = problem.terrain.elevation_at(x, y)?;
     let d = problem.valleys.distance_at(x, y);
-    Some(
-        problem
-            .weights
-            .cost_2d(d, g, problem.aircraft.safety_margin_m, z_ref),
-    )
+    let margin = problem.aircraft.safety_margin_m;
+    // Threats: exposure at terrain + margin (0 under `--avoid-detection`, a constraint).
+    let e = problem
+        .exposure
+        .and_then(|e| e.element(x, y, g + margin, 1.0))
+        .unwrap_or(0.0);
+    Some(problem.weights.cost_2d(d, g, margin, z_ref) + e)
 }
 
 /// The valley objective's 2D cost of a polyline: ∫ cost_2d ds, trapezoid rule over samples at

@@ -10,7 +10,7 @@ use serde::Serialize;
 
 use super::{Masking, Site, SweepParams, VisibilityError};
 use crate::metrics::{RESAMPLE_M, resample};
-use crate::plan::Route;
+use crate::plan::{PlanError, Problem, Route};
 use crate::progress::NoProgress;
 use crate::terrain::Terrain;
 
@@ -218,6 +218,169 @@ pub fn mean_seen_fraction(route: &Route, masking: &Masking) -> f64 {
     }
     let e = evaluate(route, masking, 1.0);
     e.per_threat.iter().map(|t| t.exposed_fraction).sum::<f64>() / masking.len() as f64
+}
+
+/// Default cost per metre flown while seen, per unit of threat weight (equivalent metres).
+pub const DEFAULT_W_EXPOSURE: f64 = 20.0;
+
+/// Under `--avoid-detection` a point counts as seen from this far (m) below the masking
+/// altitude: a margin for the lookup's tolerance against the oracle (see `docs/MASKING.md`).
+pub const AVOID_MARGIN_M: f64 = 10.0;
+
+/// The planners' shared start/goal checks under threats: the weight is valid, and under
+/// `--avoid-detection` neither endpoint is seen and a hidden corridor joins them (else
+/// [`PlanError::NoRoute`] naming the reason).
+pub fn check_endpoints(
+    problem: &Problem<'_>,
+    start: (f64, f64, f64),
+    goal: (f64, f64, f64),
+) -> Result<(), PlanError> {
+    let Some(e) = problem.exposure else {
+        return Ok(());
+    };
+    e.validate()
+        .map_err(|x| PlanError::InvalidParameter(x.to_string()))?;
+    if !e.avoid {
+        return Ok(());
+    }
+    for (p, what) in [(start, "start"), (goal, "goal")] {
+        if let Some(why) = e.endpoint_violation(p.0, p.1, p.2) {
+            return Err(PlanError::NoRoute(format!(
+                "detection cannot be avoided: the {what} {why}"
+            )));
+        }
+    }
+    let margin = problem.aircraft.safety_margin_m;
+    if !e.hidden_corridor(
+        problem.terrain,
+        margin,
+        (start.0, start.1),
+        (goal.0, goal.1),
+    ) {
+        return Err(PlanError::NoRoute(format!(
+            "detection cannot be avoided: every way from the start to the goal crosses ground that a threat sees even {margin:.0} m above the terrain (the safety margin)"
+        )));
+    }
+    Ok(())
+}
+
+/// The threats of a planning problem: the exposure term of the default objective and the
+/// optional hard constraint.
+///
+/// The term adds `w_exposure · Σ weight(t)` over the threats `t` that see the position, per
+/// metre flown (horizontal), to the default objective. It is ≥ 0, so the 2D cost-to-go
+/// (which ignores it) stays a lower bound and the heuristic stays admissible.
+#[derive(Debug, Clone, Copy)]
+pub struct ExposureTerm<'a> {
+    /// The threats' masking fields.
+    pub masking: &'a Masking,
+    /// Cost per metre flown while seen, per unit of threat weight (≥ 0).
+    pub w_exposure: f64,
+    /// Hard constraint: no position of the route may be seen (`--avoid-detection`).
+    pub avoid: bool,
+}
+
+impl<'a> ExposureTerm<'a> {
+    /// The exposure term with the default weight and no hard constraint.
+    pub fn new(masking: &'a Masking) -> Self {
+        Self {
+            masking,
+            w_exposure: DEFAULT_W_EXPOSURE,
+            avoid: false,
+        }
+    }
+
+    /// Checks the weight.
+    pub fn validate(&self) -> Result<(), VisibilityError> {
+        if !(self.w_exposure.is_finite() && self.w_exposure >= 0.0) {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "w_exposure must be finite and >= 0, got {}",
+                self.w_exposure
+            )));
+        }
+        Ok(())
+    }
+
+    /// Cost of flying `ds` horizontal metres at `(x, y, z)`; `None` when the position is seen
+    /// and detection must be avoided.
+    #[inline]
+    pub fn element(&self, x: f64, y: f64, z: f64, ds: f64) -> Option<f64> {
+        if self.avoid {
+            return (!self.masking.any_sees(x, y, z + AVOID_MARGIN_M)).then_some(0.0);
+        }
+        if self.w_exposure == 0.0 {
+            return Some(0.0);
+        }
+        Some(self.w_exposure * self.masking.seen_weight(x, y, z) * ds)
+    }
+
+    /// Why `(x, y, z)` may not be used as an endpoint under the hard constraint (the names of
+    /// the threats that see it), or `None`.
+    pub fn endpoint_violation(&self, x: f64, y: f64, z: f64) -> Option<String> {
+        if !self.avoid {
+            return None;
+        }
+        let names: Vec<&str> = self
+            .masking
+            .fields()
+            .iter()
+            .filter(|f| f.sees(x, y, z + AVOID_MARGIN_M))
+            .map(|f| f.site().name.as_str())
+            .collect();
+        (!names.is_empty()).then(|| format!("it is seen by {}", names.join(", ")))
+    }
+
+    /// Under the hard constraint, whether `start` and `goal` are joined through cells whose
+    /// lowest flyable altitude (terrain + `margin`) is hidden from every threat (8-connected
+    /// flood fill over the cell centres). Since a threat that sees an altitude sees everything
+    /// above it, `false` means no hidden route exists (at cell resolution).
+    pub fn hidden_corridor(
+        &self,
+        terrain: &Terrain,
+        margin: f64,
+        start: (f64, f64),
+        goal: (f64, f64),
+    ) -> bool {
+        let (w, h) = (terrain.width(), terrain.height());
+        let (Some(s), Some(g)) = (
+            terrain.cell_of(start.0, start.1),
+            terrain.cell_of(goal.0, goal.1),
+        ) else {
+            return false;
+        };
+        // A cell is open when the lowest flyable altitude there is hidden from every threat:
+        // below every field's mask (or out of its range).
+        let open = |c: usize, r: usize| -> bool {
+            let z = f64::from(*terrain.elevation().at(c, r));
+            if !z.is_finite() {
+                return false;
+            }
+            let (x, y) = terrain.cell_center(c, r);
+            !self.masking.any_sees(x, y, z + margin + AVOID_MARGIN_M)
+        };
+        let mut seen = vec![false; w * h];
+        let mut stack = vec![s];
+        seen[s.1 * w + s.0] = true;
+        while let Some((c, r)) = stack.pop() {
+            if (c, r) == g {
+                return true;
+            }
+            for dr in -1i64..=1 {
+                for dc in -1i64..=1 {
+                    let (cc, rr) = (c as i64 + dc, r as i64 + dr);
+                    if cc < 0 || rr < 0 || cc >= w as i64 || rr >= h as i64 {
+                        continue;
+                    }
+                    let (cu, ru) = (cc as usize, rr as usize);
+                    if !seen[ru * w + cu] && ((cu, ru) == g || open(cu, ru)) {
+                        seen[ru * w + cu] = true;
+                        stack.push((cu, ru));
+                    }
+                }
+            }
+        }
+        false
+    }
 }
 
 #[cfg(test)]

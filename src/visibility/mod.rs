@@ -29,7 +29,7 @@ pub mod field;
 pub mod los;
 pub mod threat;
 
-pub use exposure::{RouteExposure, ThreatExposure};
+pub use exposure::{ExposureTerm, RouteExposure, ThreatExposure};
 pub use field::{Masking, MaskingField, SweepParams};
 pub use threat::{Site, Threat};
 

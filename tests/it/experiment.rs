@@ -296,6 +296,7 @@ fn problem<'a>(t: &'a Terrain, vm: &'a ValleyMap, a: (f64, f64), b: (f64, f64)) 
         weights: CostWeights::default(),
         budget: Budget::default(),
         seed: 1,
+        exposure: None,
     }
 }
 

@@ -49,6 +49,7 @@ fn problem<'a>(t: &'a Terrain, vm: &'a ValleyMap, start: Endpoint, goal: Endpoin
             max_time_s: 30.0,
         },
         seed: 0,
+        exposure: None,
     }
 }
 

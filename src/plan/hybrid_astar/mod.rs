@@ -222,7 +222,11 @@ pub fn route_cost(route: &Route, problem: &Problem<'_>) -> f64 {
             let ds = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
             let dz = w[1].z - w[0].z;
             let dv = problem.valleys.distance_at(w[1].x, w[1].y);
-            problem.weights.element(ds, dz, dv, w[1].z, z_ref)
+            let e = problem
+                .exposure
+                .and_then(|e| e.element(w[1].x, w[1].y, w[1].z, ds))
+                .unwrap_or(0.0);
+            problem.weights.element(ds, dz, dv, w[1].z, z_ref) + e
         })
         .sum()
 }

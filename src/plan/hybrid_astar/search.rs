@@ -126,6 +126,8 @@ pub(super) struct Ctx<'a> {
     epsilon: f64,
     analytic_range: f64,
     budget: crate::plan::Budget,
+    /// Threats (exposure term, `--avoid-detection`), if any.
+    exposure: Option<crate::visibility::ExposureTerm<'a>>,
     /// Order the open list by `g` alone (Dijkstra over the same lattice): the brute-force
     /// optimum the tests compare the bounds with.
     zero_priority: bool,
@@ -157,6 +159,7 @@ impl<'a> Ctx<'a> {
             .map_err(PlanError::InvalidStart)?;
         let goal =
             resolve_endpoint(terrain, a, &problem.goal, "goal").map_err(PlanError::InvalidGoal)?;
+        crate::visibility::exposure::check_endpoints(problem, start, goal)?;
         let clearance = Clearance::of(a);
         for (p, what) in [(start, "start"), (goal, "goal")] {
             let g = terrain.elevation_at(p.0, p.1).unwrap_or(f64::NAN);
@@ -265,6 +268,7 @@ impl<'a> Ctx<'a> {
             spacing,
             epsilon: params.epsilon,
             budget: problem.budget,
+            exposure: problem.exposure,
             zero_priority: false,
         })
     }
@@ -434,8 +438,11 @@ impl<'a> Ctx<'a> {
                     continue 'cand;
                 }
                 prev = (p.x, p.y, z - g);
+                let Some(e) = self.exposure_cost(p.x, p.y, z, ds) else {
+                    continue 'cand;
+                };
                 let dv = self.valleys.distance_at(p.x, p.y);
-                cost += self.weights.element(ds, dz, dv, z, self.z_ref);
+                cost += self.weights.element(ds, dz, dv, z, self.z_ref) + e;
             }
             return Some(Analytic {
                 path,
@@ -451,6 +458,16 @@ impl<'a> Ctx<'a> {
     /// Runs the search (anytime when [`super::AnytimeParams::enabled`], default objective):
     /// the best route found, with its proven bound in the stats, and the iterations. `t_call`
     /// is the start of the whole planner call, against which the time budget is counted.
+    /// Exposure cost of `ds` metres at `(x, y, z)` (0 without threats); `None` when the point
+    /// is seen and detection must be avoided.
+    #[inline]
+    fn exposure_cost(&self, x: f64, y: f64, z: f64, ds: f64) -> Option<f64> {
+        match &self.exposure {
+            None => Some(0.0),
+            Some(e) => e.element(x, y, z, ds),
+        }
+    }
+
     pub(super) fn search(
         &self,
         progress: &mut dyn Progress,
@@ -671,6 +688,13 @@ impl<'a> Ctx<'a> {
                             }
                             (px, py, pc) = (xs[k], ys[k], c);
                         }
+                        let mut exposure = 0.0;
+                        for (k, l) in turn.samples.iter().enumerate() {
+                            match self.exposure_cost(xs[k], ys[k], node.z + l.u * p.tan, ds) {
+                                Some(e) => exposure += e,
+                                None => continue 'pitch,
+                            }
+                        }
                         generated += 1;
                         if !have_dv {
                             for ((d, &x), &y) in dv.iter_mut().zip(&xs).zip(&ys) {
@@ -701,7 +725,7 @@ impl<'a> Ctx<'a> {
                             h_new = h;
                             child = c;
                         } else {
-                            let mut cost = 0.0;
+                            let mut cost = exposure;
                             for (l, &d) in turn.samples.iter().zip(&dv) {
                                 let z = node.z + l.u * p.tan;
                                 cost += self.weights.element(ds, dz, d, z, self.z_ref);
