@@ -101,6 +101,14 @@ pub struct Args {
     /// terrain (metres above the terrain under each waypoint).
     #[arg(long, value_enum, default_value = "amsl")]
     pub mission_altitude: MissionAltitude,
+    #[command(flatten)]
+    pub threats: super::viewshed::ThreatArgs,
+    /// Never be seen by a threat (hard constraint); "no route" with the reason when impossible.
+    #[arg(long)]
+    pub avoid_detection: bool,
+    /// Objective cost per metre flown while seen, per unit of threat weight.
+    #[arg(long, value_name = "W", default_value_t = thalweg::visibility::exposure::DEFAULT_W_EXPOSURE)]
+    pub w_exposure: f64,
     /// Also write pictures: <PREFIX>-map.png, <PREFIX>-3d.png, <PREFIX>-profile.png.
     #[arg(long, value_name = "PREFIX")]
     pub png: Option<PathBuf>,
@@ -182,6 +190,7 @@ fn problem<'a>(
             max_time_s: args.max_time,
         },
         seed: args.seed,
+        exposure: None,
     }
 }
 
@@ -202,6 +211,13 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         if !h.is_finite() {
             bail!("headings must be finite numbers of degrees");
         }
+    }
+    let threat_list = args.threats.threats()?;
+    if args.avoid_detection && threat_list.is_empty() {
+        bail!("--avoid-detection needs threats: give --threat LAT,LON[,H[,KM]] or --threats FILE");
+    }
+    if !(args.w_exposure.is_finite() && args.w_exposure >= 0.0) {
+        bail!("--w-exposure must be a finite number >= 0, got {}", args.w_exposure);
     }
     let valley_params = ValleyParams {
         method: args.valleys.method(),
@@ -257,24 +273,53 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             valley_params.method.name()
         ));
     }
-    let (terrain, valleys, result) = if args.no_corridor || forced_area || global_valleys {
+    // Threats see from beyond any corridor: their masking field needs the terrain between them
+    // and the route, so planning with threats uses the whole DEM (or the forced area).
+    let with_threats = !threat_list.is_empty();
+    if with_threats && !forced_area && !args.no_corridor {
+        bar.note("threats are given: planning on the whole DEM, not a corridor");
+    }
+    let (terrain, valleys, masking, result) = if args.no_corridor
+        || forced_area
+        || global_valleys
+        || with_threats
+    {
         let terrain = load_workspace(&args.workspace, &mut bar)?;
         let ends = ends_of(&terrain)?;
         let valleys = thalweg::valley::detect(&terrain, &valley_params, &mut bar)
             .context("detecting valleys")?;
-        let result = planner.plan(
-            &problem(
-                &args,
-                aircraft,
-                (alt0, alt1),
-                weights,
+        let sites = args.threats.sites(&terrain)?;
+        let masking = if sites.is_empty() {
+            None
+        } else {
+            Some(thalweg::visibility::Masking::compute(
                 &terrain,
-                &valleys,
-                ends,
-            ),
-            &mut bar,
+                &sites,
+                &thalweg::visibility::SweepParams::default(),
+                &mut bar,
+            )?)
+        };
+        let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+            masking: m,
+            w_exposure: args.w_exposure,
+            avoid: args.avoid_detection,
+        });
+        if let Some(e) = &exposure {
+            e.validate().context("--w-exposure")?;
+        }
+        let mut prob = problem(
+            &args,
+            aircraft,
+            (alt0, alt1),
+            weights,
+            &terrain,
+            &valleys,
+            ends,
         );
-        (terrain, valleys, result)
+        prob.exposure = exposure;
+        let result = planner.plan(&prob, &mut bar);
+        drop(prob);
+        (terrain, valleys, masking, result)
     } else {
         let params = args.workspace.terrain_params()?;
         let dem = super::common::open_dem(&args.workspace)?;
@@ -323,7 +368,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         if let Some(e) = failure {
             return Err(e);
         }
-        (out.terrain, out.valleys, out.result)
+        (out.terrain, out.valleys, None, out.result)
     };
     let (x0, y0, x1, y1) = ends_of(&terrain)?;
     let route = match result {
@@ -387,6 +432,17 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 geo.waypoints.len()
             ));
         }
+    }
+    if let Some(mk) = &masking {
+        let ex = thalweg::visibility::exposure::evaluate(&route, mk, aircraft.airspeed_mps);
+        bar.note(&format!(
+            "exposure: seen over {:.0} m ({:.1} % of the route), longest continuous exposure {:.0} s",
+            ex.total.exposed_length_m,
+            100.0 * ex.total.exposed_fraction,
+            ex.total.longest_exposure_s
+        ));
+        geo.seen_by = thalweg::visibility::exposure::seen_by_per_sample(&route, mk);
+        geo.exposure = Some(ex);
     }
     for out in &args.output {
         export::write_route(out, &geo)?;

@@ -73,6 +73,10 @@ pub struct GeoRoute {
     /// The reduced mission's verification, when `waypoints` are a reduced mission
     /// ([`crate::mission::reduce()`]).
     pub mission: Option<crate::mission::MissionReport>,
+    /// Exposure to the problem's threats, if it had any.
+    pub exposure: Option<crate::visibility::RouteExposure>,
+    /// Per dense sample, how many threats see it (empty without threats).
+    pub seen_by: Vec<usize>,
 }
 
 /// Why a [`GeoRoute`] could not be built.
@@ -170,6 +174,8 @@ impl GeoRoute {
             stats: route.stats,
             altitude_frame: Default::default(),
             mission: None,
+            exposure: None,
+            seen_by: Vec::new(),
         })
     }
 
