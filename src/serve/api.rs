@@ -763,6 +763,7 @@ pub(crate) async fn route_output(
         Format::Gpx => "application/gpx+xml",
         Format::Csv => "text/csv; charset=utf-8",
         Format::QgcPlan => "application/json",
+        Format::MavWaypoints => "text/plain; charset=utf-8",
     };
     let disp = format!(
         "attachment; filename=\"thalweg-route-{id}.{}\"",
