@@ -23,7 +23,8 @@ def slope(r, c):
     return 1000 + 5 * r + 3 * c
 
 
-def tiff(name, width, height, sample_fmt, bits, chunks, tile=None, offsets_same=False):
+def tiff(name, width, height, sample_fmt, bits, chunks, tile=None, offsets_same=False,
+         origin=(8.0, 47.0), scale=1 / 1200):
     """Little-endian classic TIFF, EPSG:4326, pixel scale 1/1200 deg. `chunks` is the list of
     strip/tile payloads (uncompressed)."""
     entries = []
@@ -57,8 +58,8 @@ def tiff(name, width, height, sample_fmt, bits, chunks, tile=None, offsets_same=
         off_tag, cnt_tag = 273, 279
     add(off_tag, 4, n_chunks, None)  # filled later
     add(cnt_tag, 4, n_chunks, b"".join(struct.pack("<I", len(c)) for c in chunks))
-    add(33550, 12, 3, struct.pack("<ddd", 1 / 1200, 1 / 1200, 0.0))
-    add(33922, 12, 6, struct.pack("<dddddd", 0, 0, 0, 8.0, 47.0, 0))
+    add(33550, 12, 3, struct.pack("<ddd", scale, scale, 0.0))
+    add(33922, 12, 6, struct.pack("<dddddd", 0, 0, 0, origin[0], origin[1], 0))
     add(34735, 3, 16, struct.pack("<16H", 1, 1, 0, 3, 1024, 0, 1, 2, 1025, 0, 1, 1, 2048, 0, 1, 4326))
     entries.sort(key=lambda e: e[0])
     ifd_size = 2 + 12 * len(entries) + 4

@@ -102,6 +102,19 @@ fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
 
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
+    // Every output path and format is checked before any work, so a bad one (say `.shp`
+    // after a good `.geojson`) leaves every file untouched.
+    for out in &args.output {
+        thalweg::atomic::check_output_path(out)?;
+        export::Format::from_path(out)?;
+    }
+    if let Some(prefix) = &args.png {
+        for suffix in ["map", "3d", "profile"] {
+            let mut name = prefix.as_os_str().to_owned();
+            name.push(format!("-{suffix}.png"));
+            thalweg::atomic::check_output_path(std::path::Path::new(&name)).context("--png")?;
+        }
+    }
     let mut bar = super::progress::Bar::new(ctx.progress);
     let aircraft = match &args.aircraft {
         Some(p) => {

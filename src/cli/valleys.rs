@@ -139,6 +139,7 @@ impl Args {
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let params = args.params();
     params.validate()?;
+    check_outputs(&args)?;
     let mut bar = Bar::new(ctx.progress);
     let terrain = load_workspace(&args.workspace, &mut bar)?;
     let map = valley::detect(&terrain, &params, &mut bar)
@@ -171,6 +172,48 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Lower-case extension of `path`.
+fn ext_of(path: &std::path::Path) -> Option<String> {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+}
+
+/// Every output path and format checked before any work: nothing is written when one is bad.
+fn check_outputs(args: &Args) -> anyhow::Result<()> {
+    let check = |p: &std::path::Path, exts: &[&str], what: &str| -> anyhow::Result<()> {
+        thalweg::atomic::check_output_path(p)?;
+        match ext_of(p) {
+            Some(e) if exts.contains(&e.as_str()) => Ok(()),
+            e => anyhow::bail!(
+                "{}: {what} must end in {} (got {})",
+                p.display(),
+                exts.iter()
+                    .map(|x| format!(".{x}"))
+                    .collect::<Vec<_>>()
+                    .join(" or "),
+                e.map_or("no extension".into(), |e| format!("'.{e}'"))
+            ),
+        }
+    };
+    check(
+        &args.output,
+        &["geojson", "json"],
+        "the valley points (-o, GeoJSON)",
+    )?;
+    for p in [&args.raster, &args.distance_raster].into_iter().flatten() {
+        check(
+            p,
+            &["tif", "tiff", "asc"],
+            "a raster (.tif GeoTIFF or .asc ESRI ASCII)",
+        )?;
+    }
+    if let Some(p) = &args.png {
+        check(p, &["png"], "the picture (--png)")?;
+    }
+    Ok(())
+}
+
 /// Writes the valley points as a GeoJSON FeatureCollection with one MultiPoint `[lon, lat]`.
 fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
     let coords: Vec<[f64; 2]> = map
@@ -192,9 +235,10 @@ fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::
             }
         }]
     });
-    let file = std::fs::File::create(path).with_context(|| format!("{}", path.display()))?;
-    serde_json::to_writer(std::io::BufWriter::new(file), &doc)
-        .with_context(|| format!("{}: writing GeoJSON", path.display()))?;
+    thalweg::atomic::write_with(path, |out| {
+        serde_json::to_writer(out, &doc).map_err(std::io::Error::other)
+    })
+    .with_context(|| format!("{}: writing GeoJSON", path.display()))?;
     Ok(())
 }
 

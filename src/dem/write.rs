@@ -12,8 +12,6 @@
 //! non-square cells), `NODATA_value`; values in shortest round-trip form. The CRS's WKT goes
 //! into a `.prj` beside it. The grid must be north-up.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::path::Path;
 
 use tiff::encoder::{Compression, DeflateLevel, TiffEncoder, colortype::Gray32Float};
@@ -45,8 +43,9 @@ pub fn write_geotiff(
         (Ok(a), Ok(b)) if a > 0 && b > 0 => (a, b),
         _ => return Err(werr(path, format!("cannot write a {w} x {h} raster"))),
     };
-    let file = File::create(path).map_err(|e| werr(path, e))?;
-    let mut out = BufWriter::new(file);
+    crate::atomic::check_output_path(path).map_err(|e| werr(path, e))?;
+    // Encoded in memory (the encoder seeks), then written atomically.
+    let mut out = std::io::Cursor::new(Vec::new());
     let e = |e: tiff::TiffError| werr(path, e);
     let mut enc = TiffEncoder::new(&mut out)
         .map_err(e)?
@@ -103,8 +102,7 @@ pub fn write_geotiff(
         }
         _ => img.write_data(grid.data()).map_err(e)?,
     }
-    out.flush().map_err(|x| werr(path, x))?;
-    Ok(())
+    crate::atomic::write(path, out.into_inner()).map_err(|x| werr(path, x))
 }
 
 /// Writes `grid` as an ESRI ASCII grid, plus a `.prj` with the CRS's WKT when known.
@@ -133,8 +131,6 @@ pub fn write_asc(
         _ if has_nan => Some(DEFAULT_ASC_NODATA),
         _ => None,
     };
-    let file = File::create(path).map_err(|e| werr(path, e))?;
-    let mut out = BufWriter::new(file);
     let mut header = format!(
         "ncols {w}\nnrows {h}\nxllcorner {}\nyllcorner {}\n",
         c[0],
@@ -149,30 +145,33 @@ pub fn write_asc(
         header += &format!("NODATA_value {v}\n");
     }
     let io = |e: std::io::Error| werr(path, e);
-    out.write_all(header.as_bytes()).map_err(io)?;
     let nd_text = nodata.map(|v| format!("{v}"));
     let mut line = String::new();
-    for r in 0..h {
-        line.clear();
-        for (i, &v) in grid.row(r).iter().enumerate() {
-            if i > 0 {
-                line.push(' ');
-            }
-            match (&nd_text, v.is_nan()) {
-                (Some(t), true) => line.push_str(t),
-                _ => {
-                    use std::fmt::Write as _;
-                    let _ = write!(line, "{v}");
+    crate::atomic::write_with(path, |out| {
+        out.write_all(header.as_bytes())?;
+        for r in 0..h {
+            line.clear();
+            for (i, &v) in grid.row(r).iter().enumerate() {
+                if i > 0 {
+                    line.push(' ');
+                }
+                match (&nd_text, v.is_nan()) {
+                    (Some(t), true) => line.push_str(t),
+                    _ => {
+                        use std::fmt::Write as _;
+                        let _ = write!(line, "{v}");
+                    }
                 }
             }
+            line.push('\n');
+            out.write_all(line.as_bytes())?;
         }
-        line.push('\n');
-        out.write_all(line.as_bytes()).map_err(io)?;
-    }
-    out.flush().map_err(io)?;
+        Ok(())
+    })
+    .map_err(io)?;
     if let Some(wkt) = crs.and_then(Crs::wkt) {
         let prj = path.with_extension("prj");
-        std::fs::write(&prj, wkt).map_err(|e| werr(&prj, e))?;
+        crate::atomic::write(&prj, wkt).map_err(|e| werr(&prj, e))?;
     }
     Ok(())
 }

@@ -201,7 +201,7 @@ pub fn run_demo(
         ("table.csv", table.to_csv()),
         ("table.json", table.to_json()),
     ] {
-        std::fs::write(out.join(name), text).map_err(stage("writing the table"))?;
+        crate::atomic::write(&out.join(name), text).map_err(stage("writing the table"))?;
         files.push(name.into());
     }
     let routes: Vec<(&str, &crate::plan::Route)> = result
@@ -292,7 +292,7 @@ pub fn run_demo(
         files,
     };
     let json = serde_json::to_string_pretty(&summary).map_err(stage("summary"))?;
-    std::fs::write(out.join("summary.json"), json + "\n").map_err(stage("summary"))?;
+    crate::atomic::write(&out.join("summary.json"), json + "\n").map_err(stage("summary"))?;
     Ok(summary)
 }
 

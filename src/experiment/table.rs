@@ -268,7 +268,7 @@ impl Summary {
         let mut files = Vec::with_capacity(3 * self.tables.len() + 3);
         let mut put = |name: String, text: String| -> std::io::Result<()> {
             let p = dir.join(name);
-            std::fs::write(&p, text)?;
+            crate::atomic::write(&p, text)?;
             files.push(p);
             Ok(())
         };

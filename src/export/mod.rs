@@ -129,7 +129,7 @@ pub fn write_route(path: impl AsRef<Path>, route: &GeoRoute) -> Result<Format, E
     // Render in memory first so a failing writer leaves no half-written file.
     let mut buf = Vec::new();
     write_route_to(&mut buf, format, route)?;
-    std::fs::write(path, buf).map_err(|source| ExportError::Io {
+    crate::atomic::write(path, buf).map_err(|source| ExportError::Io {
         path: path.to_path_buf(),
         source,
     })?;

@@ -1,6 +1,5 @@
 //! A plain RGB8 canvas with PNG output.
 
-use std::io::BufWriter;
 use std::path::Path;
 
 /// An sRGB colour.
@@ -66,15 +65,15 @@ impl Image {
 
     /// Writes the image as an 8-bit RGB PNG.
     pub fn save_png(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
-        let file = std::fs::File::create(path.as_ref())?;
-        let mut enc =
-            png::Encoder::new(BufWriter::new(file), self.width as u32, self.height as u32);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        let mut w = enc.write_header().map_err(std::io::Error::other)?;
-        let flat: Vec<u8> = self.pixels.iter().flatten().copied().collect();
-        w.write_image_data(&flat).map_err(std::io::Error::other)?;
-        w.finish().map_err(std::io::Error::other)
+        crate::atomic::write_with(path.as_ref(), |out| {
+            let mut enc = png::Encoder::new(out, self.width as u32, self.height as u32);
+            enc.set_color(png::ColorType::Rgb);
+            enc.set_depth(png::BitDepth::Eight);
+            let mut w = enc.write_header().map_err(std::io::Error::other)?;
+            let flat: Vec<u8> = self.pixels.iter().flatten().copied().collect();
+            w.write_image_data(&flat).map_err(std::io::Error::other)?;
+            w.finish().map_err(std::io::Error::other)
+        })
     }
 }
 
