@@ -17,7 +17,7 @@ pub struct WorkspaceArgs {
     #[arg(long, value_name = "EPSG:N")]
     pub crs: Option<String>,
     /// Workspace cell size in metres (default: close to the native spacing).
-    #[arg(long, value_name = "M")]
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub cell_size: Option<f64>,
     /// Crop to a lat/lon box: south,west,north,east in degrees.
     #[arg(
@@ -36,12 +36,20 @@ pub struct WorkspaceArgs {
     )]
     pub center: Option<String>,
     /// Half the side of the --center square, in kilometres.
-    #[arg(long, value_name = "KM", requires = "center")]
+    #[arg(
+        long,
+        value_name = "KM",
+        requires = "center",
+        allow_negative_numbers = true
+    )]
     pub radius_km: Option<f64>,
     /// Nodata voids of at most this many cells are filled; larger ones are no-fly.
     #[arg(long, value_name = "N", default_value_t = NodataPolicy::default().max_fill_cells)]
     pub max_fill_cells: usize,
 }
+
+/// Largest `--cell-size` accepted (m).
+const MAX_CELL_SIZE_M: f64 = 10_000.0;
 
 /// Parses `a,b,c,...` into exactly `n` finite numbers.
 fn numbers(flag: &str, s: &str, n: usize) -> anyhow::Result<Vec<f64>> {
@@ -88,6 +96,14 @@ impl WorkspaceArgs {
 
     /// Terrain parameters from the flags.
     pub fn terrain_params(&self) -> anyhow::Result<TerrainParams> {
+        if let Some(c) = self.cell_size {
+            if !(c.is_finite() && c > 0.0 && c <= MAX_CELL_SIZE_M) {
+                bail!(
+                    "--cell-size must be a number of metres in (0, {MAX_CELL_SIZE_M}], got {c} \
+                     (a workspace needs at least 2 x 2 cells of the DEM's area)"
+                );
+            }
+        }
         let p = TerrainParams {
             cell_size_m: self.cell_size,
             crop: self.crop()?,

@@ -7,6 +7,7 @@ use clap::{Parser, Subcommand};
 mod common;
 mod compare;
 mod demo;
+mod detector;
 mod info;
 mod plan;
 pub mod progress;

@@ -35,10 +35,10 @@ pub struct Args {
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub to: String,
     /// Start heading in degrees (compass; default free).
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub heading: Option<f64>,
     /// Goal heading in degrees (compass; default free).
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub goal_heading: Option<f64>,
     /// Aircraft limits as TOML (see `Aircraft`); defaults otherwise.
     #[arg(long, value_name = "FILE")]
@@ -53,11 +53,14 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     pub planner_params: Option<PathBuf>,
     /// Hybrid A* heuristic inflation ε ≥ 1 (route cost ≤ ε × optimum of the search graph).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub epsilon: Option<f64>,
     /// Valley detector for the valley map.
     #[arg(long, value_enum, default_value = "curvature")]
     pub valleys: super::valleys::MethodArg,
+    /// The detector's parameters (the same flags as `thalweg valleys`).
+    #[command(flatten)]
+    pub detector: super::detector::DetectorArgs,
     /// Seed for randomised planners (T-RRT, APF escapes).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -65,7 +68,7 @@ pub struct Args {
     #[arg(long, default_value_t = Budget::default().max_expansions)]
     pub max_expansions: usize,
     /// Time budget in seconds.
-    #[arg(long, default_value_t = Budget::default().max_time_s)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Budget::default().max_time_s)]
     pub max_time: f64,
     /// Output file(s); the format follows the extension: .geojson/.json, .kml, .gpx, .csv,
     /// .plan (QGroundControl). Repeat for several.
@@ -100,6 +103,55 @@ fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
     Ok((lat, lon, alt))
 }
 
+/// The workspace position of the point the user typed as `--{what} LAT,LON`; an error names
+/// the lat/lon (not workspace metres), the workspace's lat/lon extent, and hints at swapped
+/// coordinates when the swap would be on the map.
+fn on_map(
+    terrain: &thalweg::terrain::Terrain,
+    what: &str,
+    lat: f64,
+    lon: f64,
+) -> anyhow::Result<(f64, f64)> {
+    let inside = |lat: f64, lon: f64| {
+        terrain
+            .from_latlon(lat, lon)
+            .ok()
+            .filter(|&(x, y)| terrain.contains(x, y))
+    };
+    if let Some(p) = inside(lat, lon) {
+        return Ok(p);
+    }
+    let (w, h) = terrain.extent();
+    let corners: Vec<(f64, f64)> = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+        .iter()
+        .filter_map(|&(x, y)| terrain.to_latlon(x, y).ok())
+        .collect();
+    let extent = if corners.is_empty() {
+        String::new()
+    } else {
+        let (a, b) = corners.iter().fold(
+            (
+                (f64::INFINITY, f64::INFINITY),
+                (f64::NEG_INFINITY, f64::NEG_INFINITY),
+            ),
+            |(lo, hi), &(la, lo2)| ((lo.0.min(la), lo.1.min(lo2)), (hi.0.max(la), hi.1.max(lo2))),
+        );
+        format!(
+            " (the workspace spans lat {:.5}..{:.5}, lon {:.5}..{:.5})",
+            a.0, b.0, a.1, b.1
+        )
+    };
+    let swapped = (-90.0..=90.0).contains(&lon) && inside(lon, lat).is_some();
+    bail!(
+        "--{what} {lat},{lon} (lat,lon) lies outside the workspace{extent}{}",
+        if swapped {
+            format!("; did you swap latitude and longitude? --{what} {lon},{lat} is on the map")
+        } else {
+            String::new()
+        }
+    )
+}
+
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     // Every output path and format is checked before any work, so a bad one (say `.shp`
@@ -131,15 +183,28 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             bail!("headings must be finite numbers of degrees");
         }
     }
+    if !(args.max_time.is_finite() && args.max_time > 0.0) {
+        bail!(
+            "--max-time must be a positive number of seconds, got {}",
+            args.max_time
+        );
+    }
+    let valley_params: ValleyParams = args.detector.params(args.valleys.method());
+    valley_params.validate()?;
     let terrain = load_workspace(&args.workspace, &mut bar)?;
-    let (x0, y0) = terrain.from_latlon(lat0, lon0).context("--from")?;
-    let (x1, y1) = terrain.from_latlon(lat1, lon1).context("--to")?;
-    let valley_params = ValleyParams {
-        method: args.valleys.method(),
-        ..ValleyParams::default()
-    };
+    let (x0, y0) = on_map(&terrain, "from", lat0, lon0)?;
+    let (x1, y1) = on_map(&terrain, "to", lat1, lon1)?;
     let valleys =
         thalweg::valley::detect(&terrain, &valley_params, &mut bar).context("detecting valleys")?;
+    if valleys.is_empty() {
+        bar.note(&format!(
+            "warning: the {} detector found no valleys on this workspace, so the route ignores \
+             valleys (valley deviation is infinite); try another detector (--valleys flow, \
+             --valleys obstruction) or its parameters (e.g. a smaller --sigma-m or \
+             --min-curvature, a smaller --min-area-km2)",
+            valley_params.method.name()
+        ));
+    }
     let mut table = match &args.planner_params {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -186,7 +251,19 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         Ok(r) => r,
         Err(e) => {
             drop(bar);
-            eprintln!("{}: {e}", if e.is_outcome() { "no route" } else { "error" });
+            let typed = match &e {
+                thalweg::plan::PlanError::InvalidStart(_) => {
+                    format!(" (--from {lat0},{lon0} as lat,lon)")
+                }
+                thalweg::plan::PlanError::InvalidGoal(_) => {
+                    format!(" (--to {lat1},{lon1} as lat,lon)")
+                }
+                _ => String::new(),
+            };
+            eprintln!(
+                "{}: {e}{typed}",
+                if e.is_outcome() { "no route" } else { "error" }
+            );
             return Ok(ExitCode::from(if e.is_outcome() {
                 EXIT_NO_ROUTE
             } else {

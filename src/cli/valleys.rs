@@ -8,13 +8,11 @@ use anyhow::Context;
 use thalweg::progress::Progress;
 use thalweg::render::image::Image;
 use thalweg::terrain::{self, Terrain};
-use thalweg::valley::curvature::CurvatureParams;
-use thalweg::valley::flow::FlowParams;
-use thalweg::valley::obstruction::ObstructionParams;
-use thalweg::valley::{self, Combine, Method, ValleyMap, ValleyParams};
+use thalweg::valley::{self, Method, ValleyMap, ValleyParams};
 
 use super::Ctx;
 use super::common::{WorkspaceArgs, load_workspace};
+use super::detector::DetectorArgs;
 use super::progress::Bar;
 
 /// The detector, as named on the command line.
@@ -30,17 +28,6 @@ pub enum MethodArg {
     Combined,
 }
 
-/// How `combined` merges the detectors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum CombineArg {
-    /// Any detector.
-    Union,
-    /// All three detectors.
-    Intersection,
-    /// At least --votes detectors.
-    Vote,
-}
-
 /// Arguments of `thalweg valleys`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -49,37 +36,9 @@ pub struct Args {
     /// Detector.
     #[arg(long, value_enum, default_value = "curvature")]
     method: MethodArg,
-    /// Curvature: Gaussian smoothing scale (m).
-    #[arg(long, value_name = "M", default_value_t = CurvatureParams::default().sigma_m)]
-    sigma_m: f64,
-    /// Curvature: noise threshold on k_max (1/m).
-    #[arg(long, value_name = "PER_M", default_value_t = CurvatureParams::default().min_curvature_per_m)]
-    min_curvature: f64,
-    /// Obstruction: height of the probe point above the terrain (m).
-    #[arg(long, value_name = "M", default_value_t = ObstructionParams::default().clearance_m)]
-    clearance_m: f64,
-    /// Obstruction: largest lateral probe distance (m).
-    #[arg(long, value_name = "M", default_value_t = ObstructionParams::default().radius_m)]
-    radius_m: f64,
-    /// Obstruction: probe spacing (m; default the cell size).
-    #[arg(long, value_name = "M")]
-    step_m: Option<f64>,
-    /// Obstruction: headings per cell, evenly spaced over 360°.
-    #[arg(long, value_name = "N", default_value_t = ObstructionParams::default().headings)]
-    headings: usize,
-    /// Obstruction: keep the literal band of Eq. 9 (no lowest-point-of-the-section refinement).
-    #[arg(long)]
-    no_lateral_minimum: bool,
-    /// Flow: contributing area from which a cell is a thalweg (km²).
-    #[arg(long, value_name = "KM2", default_value_t = FlowParams::default().min_area_km2)]
-    min_area_km2: f64,
-    /// Combined: rule.
-    #[arg(long, value_enum, default_value = "vote")]
-    combine: CombineArg,
-    /// Combined: detectors that must agree for `--combine vote`.
-    #[arg(long, value_name = "N", default_value_t = 2)]
-    votes: u8,
-    /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]).
+    #[command(flatten)]
+    detector: DetectorArgs,
+    /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]); `.geojson`/`.json`.
     #[arg(short = 'o', long, value_name = "FILE")]
     output: PathBuf,
     /// Also write a PNG: hillshade with valley points in red.
@@ -109,29 +68,7 @@ impl MethodArg {
 impl Args {
     /// The detection parameters from the flags.
     fn params(&self) -> ValleyParams {
-        ValleyParams {
-            method: self.method.method(),
-            curvature: CurvatureParams {
-                sigma_m: self.sigma_m,
-                min_curvature_per_m: self.min_curvature,
-            },
-            obstruction: ObstructionParams {
-                clearance_m: self.clearance_m,
-                radius_m: self.radius_m,
-                step_m: self.step_m,
-                headings: self.headings,
-                lateral_minimum: !self.no_lateral_minimum,
-            },
-            flow: FlowParams {
-                min_area_km2: self.min_area_km2,
-            },
-            combine: match self.combine {
-                CombineArg::Union => Combine::Union,
-                CombineArg::Intersection => Combine::Intersection,
-                CombineArg::Vote => Combine::Vote(self.votes),
-            },
-            combine_tolerance_cells: None,
-        }
+        self.detector.params(self.method.method())
     }
 }
 

@@ -34,6 +34,9 @@ use crate::grid::{Crs, GeoTransform, Grid, PixelIs};
 /// cannot hold the declared raster is corrupt.
 pub const MAX_EXPANSION: u64 = 4096;
 
+/// Largest tag value read (bytes), text tags included.
+const MAX_ASCII_TAG: u64 = 64 << 20;
+
 const GT_MODEL_TYPE: u16 = 1024;
 const GT_RASTER_TYPE: u16 = 1025;
 const GEOGRAPHIC_TYPE: u16 = 2048;
@@ -88,10 +91,17 @@ fn peek_dimensions(bytes: &[u8]) -> Option<(u64, u64)> {
     for i in 0..usize::try_from(count.min(4096)).ok()? {
         let e = first + i * entry_len;
         let tag = u16_at(e)?;
+        let ty = u16_at(e + 2)?;
+        if ty == 2 {
+            let n = if big { u64_at(e + 4)? } else { u32_at(e + 4)? };
+            if n > MAX_ASCII_TAG {
+                // The decoder would refuse it too, but printing a debug line on stderr.
+                return Some((u64::MAX, n));
+            }
+        }
         if tag != 256 && tag != 257 {
             continue;
         }
-        let ty = u16_at(e + 2)?;
         let v = if big { e + 12 } else { e + 8 };
         let value = match ty {
             3 => u16_at(v)?,
@@ -220,6 +230,11 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
             "not a readable TIFF ({what}: {e}); the file may be truncated or corrupt"
         ))
     };
+    if let Some((u64::MAX, n)) = peek_dimensions(bytes) {
+        return Err(corrupt(format!(
+            "a text tag declares {n} bytes, beyond the limit of {MAX_ASCII_TAG}"
+        )));
+    }
     if let Some((w, h)) = peek_dimensions(bytes)
         && w.saturating_mul(h) > MAX_CELLS
     {
@@ -233,7 +248,7 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
     let mut limits = Limits::default();
     limits.decoding_buffer_size = usize::try_from(MAX_CELLS * 8).unwrap_or(usize::MAX);
     limits.intermediate_buffer_size = limits.decoding_buffer_size;
-    limits.ifd_value_size = 64 << 20;
+    limits.ifd_value_size = MAX_ASCII_TAG as usize;
     let mut dec = Decoder::new(Cursor::new(bytes))
         .map_err(|e| tiff_err("header", e))?
         .with_limits(limits);

@@ -242,3 +242,119 @@ proptest! {
         }
     }
 }
+
+/// Runs `thalweg plan` on the undeclared-nodata regression grid with `extra` flags.
+fn plan_cmd(dir: &Path, extra: &[&str]) -> std::process::Output {
+    thalweg()
+        .current_dir(dir)
+        .arg("plan")
+        .arg(regression("undeclared_nodata.asc"))
+        .args(["--from", "46.005,8.005", "--to", "46.035,8.035"])
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn outputs_are_checked_before_any_work_and_written_atomically() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("a.geojson"), "old").unwrap();
+    // A bad second output leaves the first untouched.
+    let out = plan_cmd(dir.path(), &["-o", "a.geojson", "-o", "b.shp"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("'shp'"));
+    assert_eq!(std::fs::read_to_string(dir.path().join("a.geojson")).unwrap(), "old");
+    for (target, want) in [
+        (dir.path().to_string_lossy().into_owned(), "is a folder"),
+        ("/dev/full".to_string(), "not a regular file"),
+        ("missing/r.geojson".to_string(), "does not exist"),
+    ] {
+        if target == "/dev/full" && !Path::new("/dev/full").exists() {
+            continue;
+        }
+        let out = plan_cmd(dir.path(), &["-o", &target]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{target}: {err}");
+        assert!(err.contains(want), "{target}: {err}");
+    }
+    // A good run replaces the old content and leaves no temporary file.
+    let out = plan_cmd(dir.path(), &["-o", "a.geojson"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(dir.path().join("a.geojson")).unwrap();
+    assert!(text.contains("FeatureCollection"));
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| !n.ends_with(".tmp")), "{names:?}");
+    // valleys -o v.kml is refused (it would be GeoJSON in a .kml).
+    let out = thalweg()
+        .current_dir(dir.path())
+        .arg("valleys")
+        .arg(regression("undeclared_nodata.asc"))
+        .args(["-o", "v.kml"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!dir.path().join("v.kml").exists());
+}
+
+#[test]
+fn read_only_folder_keeps_the_old_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("a.geojson");
+    std::fs::write(&p, "old").unwrap();
+    let mut perm = std::fs::metadata(dir.path()).unwrap().permissions();
+    perm.set_readonly(true);
+    std::fs::set_permissions(dir.path(), perm.clone()).unwrap();
+    // Root ignores folder permissions: nothing to test then.
+    let probe = std::fs::write(dir.path().join("probe"), "x").is_ok();
+    if !probe {
+        let out = plan_cmd(dir.path(), &["-o", "a.geojson"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(err.contains("cannot create"), "{err}");
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "old");
+    } else {
+        eprintln!("skipping the read-only case: running as root");
+    }
+    #[allow(clippy::permissions_set_readonly_false)]
+    perm.set_readonly(false);
+    std::fs::set_permissions(dir.path(), perm).unwrap();
+}
+
+#[test]
+fn messages_name_what_the_user_typed() {
+    let dir = tempfile::tempdir().unwrap();
+    let err = |out: std::process::Output| {
+        assert_eq!(out.status.code(), Some(2));
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    // Negative numbers are values, then range-checked.
+    let e = err(plan_cmd(dir.path(), &["--heading", "-90", "--epsilon", "-1", "-o", "r.geojson"]));
+    assert!(e.contains("epsilon must be >= 1"), "{e}");
+    // Swapped lat/lon.
+    let out = thalweg()
+        .current_dir(dir.path())
+        .arg("plan")
+        .arg(regression("undeclared_nodata.asc"))
+        .args(["--from", "8.005,46.005", "--to", "46.035,8.035", "-o", "r.geojson"])
+        .output()
+        .unwrap();
+    let e = err(out);
+    assert!(e.contains("--from 8.005,46.005") && e.contains("swap"), "{e}");
+    let e = err(plan_cmd(dir.path(), &["--cell-size", "1e9", "-o", "r.geojson"]));
+    assert!(e.contains("--cell-size"), "{e}");
+    let e = err(plan_cmd(dir.path(), &["--sigma-m", "-5", "-o", "r.geojson"]));
+    assert!(e.contains("sigma"), "{e}");
+}
+
+#[test]
+fn plan_warns_when_no_valleys_are_found() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = plan_cmd(dir.path(), &["--min-curvature", "1", "-o", "r.geojson"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("found no valleys") && err.contains("--valleys"), "{err}");
+}
