@@ -152,7 +152,7 @@ fn check_outputs(args: &Args) -> anyhow::Result<()> {
 }
 
 /// Writes the valley points as a GeoJSON FeatureCollection with one MultiPoint `[lon, lat]`.
-fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
+fn write_geojson(path: &std::path::Path, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
     let coords: Vec<[f64; 2]> = map
         .points_latlon(terrain)
         .context("converting valley points to lat/lon")?

@@ -263,7 +263,10 @@ fn outputs_are_checked_before_any_work_and_written_atomically() {
     let out = plan_cmd(dir.path(), &["-o", "a.geojson", "-o", "b.shp"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("'shp'"));
-    assert_eq!(std::fs::read_to_string(dir.path().join("a.geojson")).unwrap(), "old");
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("a.geojson")).unwrap(),
+        "old"
+    );
     for (target, want) in [
         (dir.path().to_string_lossy().into_owned(), "is a folder"),
         ("/dev/full".to_string(), "not a regular file"),
@@ -279,7 +282,11 @@ fn outputs_are_checked_before_any_work_and_written_atomically() {
     }
     // A good run replaces the old content and leaves no temporary file.
     let out = plan_cmd(dir.path(), &["-o", "a.geojson"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(dir.path().join("a.geojson")).unwrap();
     assert!(text.contains("FeatureCollection"));
     let names: Vec<String> = std::fs::read_dir(dir.path())
@@ -332,21 +339,40 @@ fn messages_name_what_the_user_typed() {
         String::from_utf8_lossy(&out.stderr).into_owned()
     };
     // Negative numbers are values, then range-checked.
-    let e = err(plan_cmd(dir.path(), &["--heading", "-90", "--epsilon", "-1", "-o", "r.geojson"]));
+    let e = err(plan_cmd(
+        dir.path(),
+        &["--heading", "-90", "--epsilon", "-1", "-o", "r.geojson"],
+    ));
     assert!(e.contains("epsilon must be >= 1"), "{e}");
     // Swapped lat/lon.
     let out = thalweg()
         .current_dir(dir.path())
         .arg("plan")
         .arg(regression("undeclared_nodata.asc"))
-        .args(["--from", "8.005,46.005", "--to", "46.035,8.035", "-o", "r.geojson"])
+        .args([
+            "--from",
+            "8.005,46.005",
+            "--to",
+            "46.035,8.035",
+            "-o",
+            "r.geojson",
+        ])
         .output()
         .unwrap();
     let e = err(out);
-    assert!(e.contains("--from 8.005,46.005") && e.contains("swap"), "{e}");
-    let e = err(plan_cmd(dir.path(), &["--cell-size", "1e9", "-o", "r.geojson"]));
+    assert!(
+        e.contains("--from 8.005,46.005") && e.contains("swap"),
+        "{e}"
+    );
+    let e = err(plan_cmd(
+        dir.path(),
+        &["--cell-size", "1e9", "-o", "r.geojson"],
+    ));
     assert!(e.contains("--cell-size"), "{e}");
-    let e = err(plan_cmd(dir.path(), &["--sigma-m", "-5", "-o", "r.geojson"]));
+    let e = err(plan_cmd(
+        dir.path(),
+        &["--sigma-m", "-5", "-o", "r.geojson"],
+    ));
     assert!(e.contains("sigma"), "{e}");
 }
 
@@ -356,5 +382,8 @@ fn plan_warns_when_no_valleys_are_found() {
     let out = plan_cmd(dir.path(), &["--min-curvature", "1", "-o", "r.geojson"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    assert!(err.contains("found no valleys") && err.contains("--valleys"), "{err}");
+    assert!(
+        err.contains("found no valleys") && err.contains("--valleys"),
+        "{err}"
+    );
 }
