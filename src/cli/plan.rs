@@ -52,9 +52,15 @@ pub struct Args {
     /// Planner parameters as TOML (fields of the planner's parameter struct).
     #[arg(long, value_name = "FILE")]
     pub planner_params: Option<PathBuf>,
-    /// Hybrid A* heuristic inflation ε ≥ 1 (route cost ≤ ε × optimum of the search graph).
+    /// Hybrid A* suboptimality bound ε ≥ 1 of the first search: route cost ≤ ε × the optimum
+    /// of the search graph (guide and 2D inflation are capped at ε; 1 = exact search).
     #[arg(long, allow_negative_numbers = true)]
     pub epsilon: Option<f64>,
+    /// Hybrid A* planning quality: fast (first inflated route), balanced (anytime improvement
+    /// worth half the first search's work; default) or best (improve down to ε = 1 within the
+    /// budget). See docs/OPTIMALITY.md.
+    #[arg(long, value_name = "fast|balanced|best")]
+    pub quality: Option<String>,
     /// Valley detector for the valley map.
     #[arg(long, value_enum, default_value = "curvature")]
     pub valleys: super::valleys::MethodArg,
@@ -77,6 +83,12 @@ pub struct Args {
     /// Also write pictures: <PREFIX>-map.png, <PREFIX>-3d.png, <PREFIX>-profile.png.
     #[arg(long, value_name = "PREFIX")]
     pub png: Option<PathBuf>,
+    /// Also write the pictures as SVG: <PREFIX>-map.svg, <PREFIX>-3d.svg, <PREFIX>-profile.svg.
+    #[arg(long, value_name = "PREFIX")]
+    pub svg: Option<PathBuf>,
+    /// Map and 3D framing: the route with context, or the whole workspace.
+    #[arg(long, value_enum, default_value = "route")]
+    pub frame: super::pictures::FrameArg,
 }
 
 /// Parses `LAT,LON[,ALT]`.
@@ -160,11 +172,13 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         thalweg::atomic::check_output_path(out)?;
         export::Format::from_path(out)?;
     }
-    if let Some(prefix) = &args.png {
+    for (prefix, ext) in [(&args.png, "png"), (&args.svg, "svg")] {
+        let Some(prefix) = prefix else { continue };
         for suffix in ["map", "3d", "profile"] {
             let mut name = prefix.as_os_str().to_owned();
-            name.push(format!("-{suffix}.png"));
-            thalweg::atomic::check_output_path(std::path::Path::new(&name)).context("--png")?;
+            name.push(format!("-{suffix}.{ext}"));
+            thalweg::atomic::check_output_path(std::path::Path::new(&name))
+                .with_context(|| format!("--{ext}"))?;
         }
     }
     let mut bar = super::progress::Bar::new(ctx.progress);
@@ -218,6 +232,19 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             bail!("--epsilon applies to hybrid-astar only");
         }
         table.insert("epsilon".into(), toml::Value::Float(eps));
+    }
+    if let Some(q) = &args.quality {
+        if args.planner != "hybrid-astar" {
+            bail!("--quality applies to hybrid-astar only");
+        }
+        let Some(quality) = thalweg::plan::hybrid_astar::Quality::from_name(q) else {
+            bail!("--quality must be fast, balanced or best, got '{q}'");
+        };
+        let preset = thalweg::plan::HybridAStar::with_quality(quality);
+        let v = toml::Value::try_from(preset.anytime).context("--quality")?;
+        table.insert("anytime".into(), v);
+        let v = toml::Value::try_from(preset.optimize).context("--quality")?;
+        table.insert("optimize".into(), v);
     }
     let planner = registry::by_name(&args.planner, Some(&table))?;
     let problem = Problem {
@@ -277,20 +304,29 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     for out in &args.output {
         export::write_route(out, &geo)?;
     }
-    if let Some(prefix) = &args.png {
+    if args.png.is_some() || args.svg.is_some() {
         let title = format!("{} — {}", terrain.name, route.planner);
-        thalweg::render::save_set(
-            prefix,
-            &thalweg::render::Scene {
-                terrain: &terrain,
-                valleys: Some(&valleys),
-                routes: &[(route.planner.as_str(), &route)],
-                start: (x0, y0),
-                goal: (x1, y1),
-                safety_margin_m: aircraft.safety_margin_m,
-                title: &title,
-            },
-        )?;
+        let routes = [(route.planner.as_str(), &route)];
+        let mut scene = thalweg::render::Scene::new(&terrain, &routes, (x0, y0), (x1, y1), &title);
+        scene.valleys = Some(&valleys);
+        scene.safety_margin_m = aircraft.safety_margin_m;
+        scene.framing = args.frame.framing();
+        super::pictures::write_pictures(&scene, args.png.as_deref(), args.svg.as_deref())?;
+    }
+    if let Some(q) = route.stats.suboptimality() {
+        let lattice = if route.stats.lattice_bound > 0.0 {
+            format!(
+                "; lattice bound {:.0} (ARA*, explored lattice): <= {:.3} of its optimum",
+                route.stats.lattice_bound,
+                route.stats.cost / route.stats.lattice_bound
+            )
+        } else {
+            String::new()
+        };
+        bar.note(&format!(
+            "cost {:.0}, bound {:.0} (lower bound on every flyable route): suboptimality <= {q:.3}{lattice}",
+            route.stats.cost, route.stats.bound
+        ));
     }
     if !m.flyability.flyable {
         bar.note(&format!(
