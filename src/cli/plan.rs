@@ -47,10 +47,10 @@ pub struct Args {
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub to: String,
     /// Start heading in degrees (compass; default free).
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub heading: Option<f64>,
     /// Goal heading in degrees (compass; default free).
-    #[arg(long, value_name = "DEG")]
+    #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub goal_heading: Option<f64>,
     /// Aircraft limits as TOML (see `Aircraft`); defaults otherwise.
     #[arg(long, value_name = "FILE")]
@@ -66,7 +66,7 @@ pub struct Args {
     pub planner_params: Option<PathBuf>,
     /// Hybrid A* suboptimality bound ε ≥ 1 of the first search: route cost ≤ ε × the optimum
     /// of the search graph (guide and 2D inflation are capped at ε; 1 = exact search).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub epsilon: Option<f64>,
     /// Hybrid A* planning quality: fast (first inflated route), balanced (anytime improvement
     /// worth half the first search's work; default) or best (improve down to ε = 1 within the
@@ -76,6 +76,9 @@ pub struct Args {
     /// Valley detector for the valley map.
     #[arg(long, value_enum, default_value = "curvature")]
     pub valleys: super::valleys::MethodArg,
+    /// The detector's parameters (the same flags as `thalweg valleys`).
+    #[command(flatten)]
+    pub detector: super::detector::DetectorArgs,
     /// Seed for randomised planners (T-RRT, APF escapes).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -83,7 +86,7 @@ pub struct Args {
     #[arg(long, default_value_t = Budget::default().max_expansions)]
     pub max_expansions: usize,
     /// Time budget in seconds.
-    #[arg(long, default_value_t = Budget::default().max_time_s)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = Budget::default().max_time_s)]
     pub max_time: f64,
     /// Output file(s); the format follows the extension: .geojson/.json, .kml, .gpx, .csv,
     /// .plan (QGroundControl). Repeat for several.
@@ -194,8 +197,72 @@ fn problem<'a>(
     }
 }
 
+/// The workspace position of the point the user typed as `--{what} LAT,LON`; an error names
+/// the lat/lon (not workspace metres), the workspace's lat/lon extent, and hints at swapped
+/// coordinates when the swap would be on the map.
+fn on_map(
+    terrain: &thalweg::terrain::Terrain,
+    what: &str,
+    lat: f64,
+    lon: f64,
+) -> anyhow::Result<(f64, f64)> {
+    let inside = |lat: f64, lon: f64| {
+        terrain
+            .from_latlon(lat, lon)
+            .ok()
+            .filter(|&(x, y)| terrain.contains(x, y))
+    };
+    if let Some(p) = inside(lat, lon) {
+        return Ok(p);
+    }
+    let (w, h) = terrain.extent();
+    let corners: Vec<(f64, f64)> = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+        .iter()
+        .filter_map(|&(x, y)| terrain.to_latlon(x, y).ok())
+        .collect();
+    let extent = if corners.is_empty() {
+        String::new()
+    } else {
+        let (a, b) = corners.iter().fold(
+            (
+                (f64::INFINITY, f64::INFINITY),
+                (f64::NEG_INFINITY, f64::NEG_INFINITY),
+            ),
+            |(lo, hi), &(la, lo2)| ((lo.0.min(la), lo.1.min(lo2)), (hi.0.max(la), hi.1.max(lo2))),
+        );
+        format!(
+            " (the workspace spans lat {:.5}..{:.5}, lon {:.5}..{:.5})",
+            a.0, b.0, a.1, b.1
+        )
+    };
+    let swapped = (-90.0..=90.0).contains(&lon) && inside(lon, lat).is_some();
+    bail!(
+        "--{what} {lat},{lon} (lat,lon) lies outside the workspace{extent}{}",
+        if swapped {
+            format!("; did you swap latitude and longitude? --{what} {lon},{lat} is on the map")
+        } else {
+            String::new()
+        }
+    )
+}
+
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
+    // Every output path and format is checked before any work, so a bad one (say `.shp`
+    // after a good `.geojson`) leaves every file untouched.
+    for out in &args.output {
+        thalweg::atomic::check_output_path(out)?;
+        export::Format::from_path(out)?;
+    }
+    for (prefix, ext) in [(&args.png, "png"), (&args.svg, "svg")] {
+        let Some(prefix) = prefix else { continue };
+        for suffix in ["map", "3d", "profile"] {
+            let mut name = prefix.as_os_str().to_owned();
+            name.push(format!("-{suffix}.{ext}"));
+            thalweg::atomic::check_output_path(std::path::Path::new(&name))
+                .with_context(|| format!("--{ext}"))?;
+        }
+    }
     let mut bar = super::progress::Bar::new(ctx.progress);
     let aircraft = match &args.aircraft {
         Some(p) => {
@@ -219,10 +286,14 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     if !(args.w_exposure.is_finite() && args.w_exposure >= 0.0) {
         bail!("--w-exposure must be a finite number >= 0, got {}", args.w_exposure);
     }
-    let valley_params = ValleyParams {
-        method: args.valleys.method(),
-        ..ValleyParams::default()
-    };
+    if !(args.max_time.is_finite() && args.max_time > 0.0) {
+        bail!(
+            "--max-time must be a positive number of seconds, got {}",
+            args.max_time
+        );
+    }
+    let valley_params: ValleyParams = args.detector.params(args.valleys.method());
+    valley_params.validate()?;
     let mut table = match &args.planner_params {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -253,8 +324,8 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let planner = registry::by_name(&args.planner, Some(&table))?;
     let weights = CostWeights::default();
     let ends_of = |terrain: &Terrain| -> anyhow::Result<(f64, f64, f64, f64)> {
-        let (x0, y0) = terrain.from_latlon(lat0, lon0).context("--from")?;
-        let (x1, y1) = terrain.from_latlon(lat1, lon1).context("--to")?;
+        let (x0, y0) = on_map(terrain, "from", lat0, lon0)?;
+        let (x1, y1) = on_map(terrain, "to", lat1, lon1)?;
         Ok((x0, y0, x1, y1))
     };
     let forced_area = args.workspace.crop()?.is_some();
@@ -370,12 +441,33 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
         (out.terrain, out.valleys, None, out.result)
     };
+    if valleys.is_empty() {
+        bar.note(&format!(
+            "warning: the {} detector found no valleys on this workspace, so the route ignores \
+             valleys (valley deviation is infinite); try another detector (--valleys flow, \
+             --valleys obstruction) or its parameters (e.g. a smaller --sigma-m or \
+             --min-curvature, a smaller --min-area-km2)",
+            valley_params.method.name()
+        ));
+    }
     let (x0, y0, x1, y1) = ends_of(&terrain)?;
     let route = match result {
         Ok(r) => r,
         Err(e) => {
             drop(bar);
-            eprintln!("{}: {e}", if e.is_outcome() { "no route" } else { "error" });
+            let typed = match &e {
+                thalweg::plan::PlanError::InvalidStart(_) => {
+                    format!(" (--from {lat0},{lon0} as lat,lon)")
+                }
+                thalweg::plan::PlanError::InvalidGoal(_) => {
+                    format!(" (--to {lat1},{lon1} as lat,lon)")
+                }
+                _ => String::new(),
+            };
+            eprintln!(
+                "{}: {e}{typed}",
+                if e.is_outcome() { "no route" } else { "error" }
+            );
             return Ok(ExitCode::from(if e.is_outcome() {
                 EXIT_NO_ROUTE
             } else {

@@ -8,13 +8,11 @@ use anyhow::Context;
 use thalweg::progress::Progress;
 use thalweg::render::Figure;
 use thalweg::terrain::Terrain;
-use thalweg::valley::curvature::CurvatureParams;
-use thalweg::valley::flow::FlowParams;
-use thalweg::valley::obstruction::ObstructionParams;
-use thalweg::valley::{self, Combine, Method, ValleyMap, ValleyParams};
+use thalweg::valley::{self, Method, ValleyMap, ValleyParams};
 
 use super::Ctx;
 use super::common::{WorkspaceArgs, load_workspace};
+use super::detector::DetectorArgs;
 use super::progress::Bar;
 
 /// The detector, as named on the command line.
@@ -30,17 +28,6 @@ pub enum MethodArg {
     Combined,
 }
 
-/// How `combined` merges the detectors.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum CombineArg {
-    /// Any detector.
-    Union,
-    /// All three detectors.
-    Intersection,
-    /// At least --votes detectors.
-    Vote,
-}
-
 /// Arguments of `thalweg valleys`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -49,37 +36,9 @@ pub struct Args {
     /// Detector.
     #[arg(long, value_enum, default_value = "curvature")]
     method: MethodArg,
-    /// Curvature: Gaussian smoothing scale (m).
-    #[arg(long, value_name = "M", default_value_t = CurvatureParams::default().sigma_m)]
-    sigma_m: f64,
-    /// Curvature: noise threshold on k_max (1/m).
-    #[arg(long, value_name = "PER_M", default_value_t = CurvatureParams::default().min_curvature_per_m)]
-    min_curvature: f64,
-    /// Obstruction: height of the probe point above the terrain (m).
-    #[arg(long, value_name = "M", default_value_t = ObstructionParams::default().clearance_m)]
-    clearance_m: f64,
-    /// Obstruction: largest lateral probe distance (m).
-    #[arg(long, value_name = "M", default_value_t = ObstructionParams::default().radius_m)]
-    radius_m: f64,
-    /// Obstruction: probe spacing (m; default the cell size).
-    #[arg(long, value_name = "M")]
-    step_m: Option<f64>,
-    /// Obstruction: headings per cell, evenly spaced over 360°.
-    #[arg(long, value_name = "N", default_value_t = ObstructionParams::default().headings)]
-    headings: usize,
-    /// Obstruction: keep the literal band of Eq. 9 (no lowest-point-of-the-section refinement).
-    #[arg(long)]
-    no_lateral_minimum: bool,
-    /// Flow: contributing area from which a cell is a thalweg (km²).
-    #[arg(long, value_name = "KM2", default_value_t = FlowParams::default().min_area_km2)]
-    min_area_km2: f64,
-    /// Combined: rule.
-    #[arg(long, value_enum, default_value = "vote")]
-    combine: CombineArg,
-    /// Combined: detectors that must agree for `--combine vote`.
-    #[arg(long, value_name = "N", default_value_t = 2)]
-    votes: u8,
-    /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]).
+    #[command(flatten)]
+    detector: DetectorArgs,
+    /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]); `.geojson`/`.json`.
     #[arg(short = 'o', long, value_name = "FILE")]
     output: PathBuf,
     /// Also write a PNG: shaded relief with the valley cells in red, legend, graticule.
@@ -112,29 +71,7 @@ impl MethodArg {
 impl Args {
     /// The detection parameters from the flags.
     fn params(&self) -> ValleyParams {
-        ValleyParams {
-            method: self.method.method(),
-            curvature: CurvatureParams {
-                sigma_m: self.sigma_m,
-                min_curvature_per_m: self.min_curvature,
-            },
-            obstruction: ObstructionParams {
-                clearance_m: self.clearance_m,
-                radius_m: self.radius_m,
-                step_m: self.step_m,
-                headings: self.headings,
-                lateral_minimum: !self.no_lateral_minimum,
-            },
-            flow: FlowParams {
-                min_area_km2: self.min_area_km2,
-            },
-            combine: match self.combine {
-                CombineArg::Union => Combine::Union,
-                CombineArg::Intersection => Combine::Intersection,
-                CombineArg::Vote => Combine::Vote(self.votes),
-            },
-            combine_tolerance_cells: None,
-        }
+        self.detector.params(self.method.method())
     }
 }
 
@@ -142,6 +79,7 @@ impl Args {
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let params = args.params();
     params.validate()?;
+    check_outputs(&args)?;
     let mut bar = Bar::new(ctx.progress);
     let terrain = load_workspace(&args.workspace, &mut bar)?;
     let map = valley::detect(&terrain, &params, &mut bar)
@@ -180,8 +118,53 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// Lower-case extension of `path`.
+fn ext_of(path: &std::path::Path) -> Option<String> {
+    path.extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+}
+
+/// Every output path and format checked before any work: nothing is written when one is bad.
+fn check_outputs(args: &Args) -> anyhow::Result<()> {
+    let check = |p: &std::path::Path, exts: &[&str], what: &str| -> anyhow::Result<()> {
+        thalweg::atomic::check_output_path(p)?;
+        match ext_of(p) {
+            Some(e) if exts.contains(&e.as_str()) => Ok(()),
+            e => anyhow::bail!(
+                "{}: {what} must end in {} (got {})",
+                p.display(),
+                exts.iter()
+                    .map(|x| format!(".{x}"))
+                    .collect::<Vec<_>>()
+                    .join(" or "),
+                e.map_or("no extension".into(), |e| format!("'.{e}'"))
+            ),
+        }
+    };
+    check(
+        &args.output,
+        &["geojson", "json"],
+        "the valley points (-o, GeoJSON)",
+    )?;
+    for p in [&args.raster, &args.distance_raster].into_iter().flatten() {
+        check(
+            p,
+            &["tif", "tiff", "asc"],
+            "a raster (.tif GeoTIFF or .asc ESRI ASCII)",
+        )?;
+    }
+    if let Some(p) = &args.png {
+        check(p, &["png"], "the picture (--png)")?;
+    }
+    if let Some(p) = &args.svg {
+        check(p, &["svg"], "the picture (--svg)")?;
+    }
+    Ok(())
+}
+
 /// Writes the valley points as a GeoJSON FeatureCollection with one MultiPoint `[lon, lat]`.
-fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
+fn write_geojson(path: &std::path::Path, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
     let coords: Vec<[f64; 2]> = map
         .points_latlon(terrain)
         .context("converting valley points to lat/lon")?
@@ -201,9 +184,10 @@ fn write_geojson(path: &PathBuf, terrain: &Terrain, map: &ValleyMap) -> anyhow::
             }
         }]
     });
-    let file = std::fs::File::create(path).with_context(|| format!("{}", path.display()))?;
-    serde_json::to_writer(std::io::BufWriter::new(file), &doc)
-        .with_context(|| format!("{}: writing GeoJSON", path.display()))?;
+    thalweg::atomic::write_with(path, |out| {
+        serde_json::to_writer(out, &doc).map_err(std::io::Error::other)
+    })
+    .with_context(|| format!("{}: writing GeoJSON", path.display()))?;
     Ok(())
 }
 

@@ -406,33 +406,13 @@ impl Figure {
     }
 }
 
-/// Writes `bytes` to a temporary file in `path`'s folder, syncs it and renames it over `path`.
+/// Writes `bytes` to a temporary file in `path`'s folder, syncs it and renames it over `path`
+/// (the crate's one atomic writer, [`crate::atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RenderError> {
-    use std::io::Write;
-    let io = |e: std::io::Error| RenderError::Io {
+    crate::atomic::write(path, bytes).map_err(|e| RenderError::Io {
         path: path.to_path_buf(),
         reason: e.to_string(),
-    };
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => std::path::PathBuf::from("."),
-    };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "picture".into());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.flush()?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result.map_err(io)
+    })
 }
 
 #[cfg(test)]

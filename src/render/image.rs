@@ -91,7 +91,7 @@ impl Image {
     /// Writes the image as an 8-bit RGB PNG, atomically (temporary file, sync, rename).
     pub fn save_png(&self, path: impl AsRef<Path>) -> std::io::Result<()> {
         let bytes = self.encode_png().map_err(std::io::Error::other)?;
-        super::figure::write_atomic(path.as_ref(), &bytes).map_err(std::io::Error::other)
+        crate::atomic::write(path.as_ref(), bytes)
     }
 }
 
