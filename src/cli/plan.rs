@@ -246,6 +246,37 @@ fn on_map(
     )
 }
 
+/// Like [`on_map`] for a workspace frame not built yet (corridor mode).
+fn frame_on_map(
+    frame: &thalweg::terrain::Frame,
+    what: &str,
+    lat: f64,
+    lon: f64,
+) -> anyhow::Result<()> {
+    let inside = |lat: f64, lon: f64| {
+        frame.crs.from_lonlat(lon, lat).ok().is_some_and(|(e, n)| {
+            let (w, h) = (
+                frame.width as f64 * frame.cell_size,
+                frame.height as f64 * frame.cell_size,
+            );
+            (frame.origin_e..=frame.origin_e + w).contains(&e)
+                && (frame.origin_n..=frame.origin_n + h).contains(&n)
+        })
+    };
+    if inside(lat, lon) {
+        return Ok(());
+    }
+    let swapped = (-90.0..=90.0).contains(&lon) && inside(lon, lat);
+    bail!(
+        "--{what} {lat},{lon} (lat,lon) lies outside the DEM's area{}",
+        if swapped {
+            format!("; did you swap latitude and longitude? --{what} {lon},{lat} is on the map")
+        } else {
+            String::new()
+        }
+    )
+}
+
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     // Every output path and format is checked before any work, so a bad one (say `.shp`
@@ -284,7 +315,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         bail!("--avoid-detection needs threats: give --threat LAT,LON[,H[,KM]] or --threats FILE");
     }
     if !(args.w_exposure.is_finite() && args.w_exposure >= 0.0) {
-        bail!("--w-exposure must be a finite number >= 0, got {}", args.w_exposure);
+        bail!(
+            "--w-exposure must be a finite number >= 0, got {}",
+            args.w_exposure
+        );
     }
     if !(args.max_time.is_finite() && args.max_time > 0.0) {
         bail!(
@@ -350,97 +384,100 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     if with_threats && !forced_area && !args.no_corridor {
         bar.note("threats are given: planning on the whole DEM, not a corridor");
     }
-    let (terrain, valleys, masking, result) = if args.no_corridor
-        || forced_area
-        || global_valleys
-        || with_threats
-    {
-        let terrain = load_workspace(&args.workspace, &mut bar)?;
-        let ends = ends_of(&terrain)?;
-        let valleys = thalweg::valley::detect(&terrain, &valley_params, &mut bar)
-            .context("detecting valleys")?;
-        let sites = args.threats.sites(&terrain)?;
-        let masking = if sites.is_empty() {
-            None
-        } else {
-            Some(thalweg::visibility::Masking::compute(
+    let (terrain, valleys, masking, result) =
+        if args.no_corridor || forced_area || global_valleys || with_threats {
+            let terrain = load_workspace(&args.workspace, &mut bar)?;
+            let ends = ends_of(&terrain)?;
+            let valleys = thalweg::valley::detect(&terrain, &valley_params, &mut bar)
+                .context("detecting valleys")?;
+            let sites = args.threats.sites(&terrain)?;
+            let masking = if sites.is_empty() {
+                None
+            } else {
+                Some(thalweg::visibility::Masking::compute(
+                    &terrain,
+                    &sites,
+                    &thalweg::visibility::SweepParams::default(),
+                    &mut bar,
+                )?)
+            };
+            let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+                masking: m,
+                w_exposure: args.w_exposure,
+                avoid: args.avoid_detection,
+            });
+            if let Some(e) = &exposure {
+                e.validate().context("--w-exposure")?;
+            }
+            let mut prob = problem(
+                &args,
+                aircraft,
+                (alt0, alt1),
+                weights,
                 &terrain,
-                &sites,
-                &thalweg::visibility::SweepParams::default(),
+                &valleys,
+                ends,
+            );
+            prob.exposure = exposure;
+            let result = planner.plan(&prob, &mut bar);
+            (terrain, valleys, masking, result)
+        } else {
+            let params = args.workspace.terrain_params()?;
+            let dem = super::common::open_dem(&args.workspace)?;
+            // The altitude guide's block size, for the corridor's alignment.
+            let block_m = table
+                .get("guide")
+                .and_then(|g| g.get("block_m"))
+                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+                .unwrap_or(GuideParams::default().block_m);
+            // The endpoints must lie on the source's area; say so in the user's lat/lon (with the
+            // swap hint) before any corridor is built.
+            let frame = Terrain::frame_of(&dem, &params).with_context(|| {
+                format!("{}: building the workspace", args.workspace.dem.display())
+            })?;
+            frame_on_map(&frame, "from", lat0, lon0)?;
+            frame_on_map(&frame, "to", lat1, lon1)?;
+            let mut failure = None;
+            let out = corridor::plan(
+                &dem,
+                &params,
+                (lat0, lon0),
+                (lat1, lon1),
+                &corridor_params,
+                &valley_params,
+                &weights,
+                block_m,
                 &mut bar,
-            )?)
+                &mut |terrain, valleys, progress| {
+                    let ends = match ends_of(terrain) {
+                        Ok(e) => e,
+                        Err(e) => {
+                            failure = Some(e);
+                            return Err(thalweg::plan::PlanError::InvalidParameter(
+                                "endpoints".into(),
+                            ));
+                        }
+                    };
+                    planner.plan(
+                        &problem(
+                            &args,
+                            aircraft,
+                            (alt0, alt1),
+                            weights,
+                            terrain,
+                            valleys,
+                            ends,
+                        ),
+                        progress,
+                    )
+                },
+            )
+            .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+            if let Some(e) = failure {
+                return Err(e);
+            }
+            (out.terrain, out.valleys, None, out.result)
         };
-        let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
-            masking: m,
-            w_exposure: args.w_exposure,
-            avoid: args.avoid_detection,
-        });
-        if let Some(e) = &exposure {
-            e.validate().context("--w-exposure")?;
-        }
-        let mut prob = problem(
-            &args,
-            aircraft,
-            (alt0, alt1),
-            weights,
-            &terrain,
-            &valleys,
-            ends,
-        );
-        prob.exposure = exposure;
-        let result = planner.plan(&prob, &mut bar);
-        drop(prob);
-        (terrain, valleys, masking, result)
-    } else {
-        let params = args.workspace.terrain_params()?;
-        let dem = super::common::open_dem(&args.workspace)?;
-        // The altitude guide's block size, for the corridor's alignment.
-        let block_m = table
-            .get("guide")
-            .and_then(|g| g.get("block_m"))
-            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-            .unwrap_or(GuideParams::default().block_m);
-        let mut failure = None;
-        let out = corridor::plan(
-            &dem,
-            &params,
-            (lat0, lon0),
-            (lat1, lon1),
-            &corridor_params,
-            &valley_params,
-            &weights,
-            block_m,
-            &mut bar,
-            &mut |terrain, valleys, progress| {
-                let ends = match ends_of(terrain) {
-                    Ok(e) => e,
-                    Err(e) => {
-                        failure = Some(e);
-                        return Err(thalweg::plan::PlanError::InvalidParameter(
-                            "endpoints".into(),
-                        ));
-                    }
-                };
-                planner.plan(
-                    &problem(
-                        &args,
-                        aircraft,
-                        (alt0, alt1),
-                        weights,
-                        terrain,
-                        valleys,
-                        ends,
-                    ),
-                    progress,
-                )
-            },
-        )
-        .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
-        if let Some(e) = failure {
-            return Err(e);
-        }
-        (out.terrain, out.valleys, None, out.result)
-    };
     if valleys.is_empty() {
         bar.note(&format!(
             "warning: the {} detector found no valleys on this workspace, so the route ignores \

@@ -71,11 +71,17 @@ proptest! {
         }
         let trrt = registry::by_name("trrt", None).unwrap();
         if let Ok(route) = trrt.plan(&p, &mut NoProgress) {
+            let was_flyable = check_flyability(&route, &t, &p.aircraft).flyable;
             let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
-            if rep.repaired {
+            if rep.repaired || was_flyable {
+                // Repaired, or flyable to begin with and then optimised: flyable, never worse.
                 let f = check_flyability(&out, &t, &p.aircraft);
                 prop_assert!(f.flyable, "{f:?}");
+                if was_flyable {
+                    prop_assert!(route_cost(&out, &p) <= route_cost(&route, &p));
+                }
             } else {
+                // Unflyable and not repaired: comes back unchanged.
                 prop_assert_eq!(out.samples.len(), route.samples.len());
             }
         }

@@ -7,6 +7,7 @@ use serde::Deserialize;
 use thalweg::dem::{self, OpenOptions};
 use thalweg::experiment::Scenario;
 use thalweg::plan::hybrid_astar::GuideParams;
+use thalweg::plan::hybrid_astar::Quality;
 use thalweg::plan::{HybridAStar, Planner};
 use thalweg::progress::NoProgress;
 use thalweg::terrain::Terrain;
@@ -39,7 +40,10 @@ fn corridor_equals_whole(name: &str) {
     let wv = valley::detect(&whole, &vp, &mut NoProgress).expect("valleys");
     let frame = Terrain::frame_of(&dem, &params).expect("frame");
     assert_eq!((frame.width, frame.height), (whole.width(), whole.height()));
-    let planner = HybridAStar::default();
+    // The search itself: the balanced quality's improvement budget scales with the workspace's
+    // cell count (a proxy of preprocessing time), so only the first, fixed-ε search is
+    // corridor-independent by construction; that is what must be identical.
+    let planner = HybridAStar::with_quality(Quality::Fast);
     for pair in &sc.pairs {
         let problem = sc.problem(pair, &whole, &wv).expect("problem");
         let expect = planner
