@@ -147,8 +147,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         every_pair_has_a_route &= r.runs.iter().any(|p| p.route().is_some());
         for run in &r.runs {
             if let (Some(route), Some(m)) = (run.route(), run.metrics()) {
-                let mut geo = GeoRoute::new(route, &terrain, &valleys, m)?;
-                geo.cruise_speed_mps = scenario.aircraft.airspeed_mps;
+                let geo = GeoRoute::new(route, &terrain, &valleys, m)?;
                 for ext in ["kml", "csv"] {
                     let p = routes_dir.join(format!("{}-{}.{ext}", r.pair, slug(&run.planner)));
                     export::write_route(&p, &geo)?;

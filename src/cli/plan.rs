@@ -182,8 +182,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
     };
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
-    let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
-    geo.cruise_speed_mps = aircraft.airspeed_mps;
+    let geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     for out in &args.output {
         export::write_route(out, &geo)?;
     }

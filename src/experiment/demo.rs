@@ -229,8 +229,7 @@ pub fn run_demo(
         let (Some(route), Some(m)) = (run.route(), run.metrics()) else {
             continue;
         };
-        let mut geo = GeoRoute::new(route, &terrain, &valleys, m).map_err(stage("exports"))?;
-        geo.cruise_speed_mps = aircraft.airspeed_mps;
+        let geo = GeoRoute::new(route, &terrain, &valleys, m).map_err(stage("exports"))?;
         let exts: &[&str] = if run.planner == "hybrid-astar" {
             &["geojson", "kml", "gpx", "csv", "plan"]
         } else {

@@ -54,6 +54,7 @@ pub fn to_value(route: &GeoRoute) -> Value {
             "flyable": f.flyable,
             "worst_violation": f.worst_violation,
             "min_clearance_m": finite(f.min_clearance_m),
+            "min_source_clearance_m": finite(f.min_source_clearance_m),
             "min_turn_radius_m": finite(f.min_turn_radius_m),
             "max_climb_deg": finite(f.max_climb_deg),
             "max_dive_deg": finite(f.max_dive_deg),

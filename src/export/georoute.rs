@@ -64,7 +64,8 @@ pub struct GeoRoute {
     pub waypoints: Vec<GeoWaypoint>,
     /// Metrics of the route.
     pub metrics: Metrics,
-    /// Cruise speed written into autopilot missions (m/s); defaults to the default aircraft's.
+    /// Cruise speed written into autopilot missions (m/s): the airspeed of the aircraft the
+    /// route was checked for ([`Metrics::aircraft`]).
     pub cruise_speed_mps: f64,
     /// The planner's search statistics (generated nodes, objective cost).
     pub stats: crate::plan::SearchStats,
@@ -161,7 +162,7 @@ impl GeoRoute {
             samples,
             waypoints,
             metrics: *metrics,
-            cruise_speed_mps: crate::plan::Aircraft::default().airspeed_mps,
+            cruise_speed_mps: metrics.aircraft.airspeed_mps,
             stats: route.stats,
         })
     }

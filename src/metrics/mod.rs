@@ -8,7 +8,10 @@
 //! - Valley deviation (Eq. 12–14) is the mean, over the same resampled points, of the exact
 //!   distance to the nearest valley point.
 //! - Turn radius is the circumradius of consecutive horizontal sample triples; clearance is
-//!   checked along every segment at ≤ a quarter cell.
+//!   checked along every segment at ≤ a quarter cell, against the workspace **and** against the
+//!   source DEM on its own grid ([`crate::terrain::SourceDem`]: its own bilinear sampling and
+//!   coordinate path, independent of the planner's view of the terrain). The safety margin must
+//!   hold on both within [`CLEARANCE_TOLERANCE_M`]; the verdict and the report use the smaller.
 
 use serde::Serialize;
 
@@ -20,7 +23,9 @@ use crate::valley::ValleyMap;
 pub const RESAMPLE_M: f64 = 10.0;
 /// Relative tolerance on the turn radius (numerical noise of sampled arcs).
 pub const TURN_RADIUS_TOLERANCE: f64 = 0.01;
-/// Tolerance (m) on clearance: chords between samples against bilinear terrain.
+/// Tolerance (m) on clearance: chords between samples against bilinear terrain, on the
+/// workspace and on the source DEM (the conservative workspace of
+/// [`crate::terrain::envelope`] keeps the source residual well inside it).
 pub const CLEARANCE_TOLERANCE_M: f64 = 0.5;
 /// Tolerance (degrees) on climb and dive angles.
 pub const ANGLE_TOLERANCE_DEG: f64 = 0.05;
@@ -46,6 +51,9 @@ pub struct Metrics {
     pub expanded_nodes: usize,
     /// Flyability report.
     pub flyability: Flyability,
+    /// The aircraft the route was checked against (the problem's): its turning radius and
+    /// airspeed are the ones every export reports.
+    pub aircraft: Aircraft,
 }
 
 /// The flyability checker's verdict.
@@ -53,8 +61,12 @@ pub struct Metrics {
 pub struct Flyability {
     /// True when every limit holds within the stated tolerances.
     pub flyable: bool,
-    /// Smallest clearance above terrain along the route (m); can be negative.
+    /// Smallest clearance above terrain along the route (m); can be negative. The smaller of
+    /// the clearance over the workspace and over the source DEM.
     pub min_clearance_m: f64,
+    /// Smallest clearance above the source DEM, bilinear on its own grid (m); equal to the
+    /// workspace clearance for a workspace that is its own source (synthetic terrain).
+    pub min_source_clearance_m: f64,
     /// Smallest turn radius between consecutive samples (m); `f64::INFINITY` for straight routes.
     pub min_turn_radius_m: f64,
     /// Steepest climb (degrees).
@@ -126,6 +138,7 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     let mut f = Flyability {
         flyable: true,
         min_clearance_m: f64::INFINITY,
+        min_source_clearance_m: f64::INFINITY,
         min_turn_radius_m: f64::INFINITY,
         max_climb_deg: 0.0,
         max_dive_deg: 0.0,
@@ -138,8 +151,13 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
         f.worst_violation = Some("empty route");
         return f;
     }
-    let step = terrain.cell_size() / 4.0;
-    // Clearance along every chord, and climb angles.
+    let source = terrain.source();
+    let spacing = source.map_or(terrain.cell_size(), |src| {
+        src.spacing_m().min(terrain.cell_size())
+    });
+    let step = spacing / 4.0;
+    // Clearance along every chord (workspace and source DEM), and climb angles.
+    let mut ws_clearance = f64::INFINITY;
     for w in s.windows(2) {
         let d = horiz(&w[0], &w[1]);
         let n = ((d / step).ceil() as usize).max(1);
@@ -149,8 +167,11 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
             let y = w[0].y + t * (w[1].y - w[0].y);
             let z = w[0].z + t * (w[1].z - w[0].z);
             match terrain.elevation_at(x, y) {
-                Some(g) => f.min_clearance_m = f.min_clearance_m.min(z - g),
+                Some(g) => ws_clearance = ws_clearance.min(z - g),
                 None => f.leaves_map = true,
+            }
+            if let Some(g) = source.and_then(|src| src.elevation_at(x, y)) {
+                f.min_source_clearance_m = f.min_source_clearance_m.min(z - g);
             }
         }
         if d > 1e-6 {
@@ -181,6 +202,10 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     for w in pts.windows(3) {
         f.min_turn_radius_m = f.min_turn_radius_m.min(circumradius(w[0], w[1], w[2]));
     }
+    if source.is_none() {
+        f.min_source_clearance_m = ws_clearance;
+    }
+    f.min_clearance_m = ws_clearance.min(f.min_source_clearance_m);
     for w in route.waypoints.windows(2) {
         f.max_altitude_step_m = f.max_altitude_step_m.max((w[1][2] - w[0][2]).abs());
     }
@@ -259,6 +284,7 @@ pub fn evaluate(
         preprocess_time_s: route.stats.preprocess_time_s,
         expanded_nodes: route.stats.expanded,
         flyability: check_flyability(route, terrain, aircraft),
+        aircraft: *aircraft,
     }
 }
 

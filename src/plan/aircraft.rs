@@ -14,7 +14,9 @@ pub struct Aircraft {
     pub airspeed_mps: f64,
     /// Maximum bank angle (degrees).
     pub max_bank_deg: f64,
-    /// Minimum turning radius (m). When `None`, derived from airspeed and bank (Eq. 19).
+    /// Minimum turning radius (m). When `None` (the default), derived from airspeed and bank
+    /// (Eq. 19). A given radius may be wider than V²/(g·tan φ), never tighter (the aircraft
+    /// cannot turn tighter than its speed and bank allow); see [`Aircraft::validate`].
     pub min_turn_radius_m: Option<f64>,
     /// Maximum climb flight-path angle (degrees, positive).
     pub max_climb_deg: f64,
@@ -28,13 +30,28 @@ pub struct Aircraft {
     pub max_agl_m: Option<f64>,
 }
 
+/// The default aircraft's airspeed (m/s).
+pub const DEFAULT_AIRSPEED_MPS: f64 = 30.0;
+/// The paper's turning radius (m), which the default airspeed and bank give exactly.
+pub const DEFAULT_TURN_RADIUS_M: f64 = 120.0;
+
+/// The bank angle (degrees) at which `airspeed_mps` turns on a circle of `radius_m`:
+/// φ = atan(V² / (g·R)), the inverse of Eq. 19.
+pub fn bank_for_radius_deg(airspeed_mps: f64, radius_m: f64) -> f64 {
+    (airspeed_mps * airspeed_mps / (G * radius_m))
+        .atan()
+        .to_degrees()
+}
+
 impl Default for Aircraft {
-    /// A small fixed-wing UAV: 30 m/s, bank 37.4° gives R ≈ 120 m (the paper's value).
+    /// A small fixed-wing UAV: 30 m/s at a bank of atan(30² / (g·120)) = 37.407° turns on
+    /// R = V²/(g·tan φ) = 120 m (the paper's value). The radius is not stored: it follows from
+    /// airspeed and bank, so changing either changes it.
     fn default() -> Self {
         Self {
-            airspeed_mps: 30.0,
-            max_bank_deg: 37.4,
-            min_turn_radius_m: Some(120.0),
+            airspeed_mps: DEFAULT_AIRSPEED_MPS,
+            max_bank_deg: bank_for_radius_deg(DEFAULT_AIRSPEED_MPS, DEFAULT_TURN_RADIUS_M),
+            min_turn_radius_m: None,
             max_climb_deg: 12.0,
             max_dive_deg: 15.0,
             max_altitude_step_m: 60.0,
@@ -57,6 +74,23 @@ pub enum AircraftError {
         /// The allowed range.
         why: &'static str,
     },
+    /// The given turning radius is tighter than airspeed and bank allow.
+    #[error(
+        "min_turn_radius_m = {radius_m} m is tighter than the aircraft can turn: at \
+         airspeed_mps = {airspeed_mps} and max_bank_deg = {max_bank_deg}, \
+         R = V^2/(g tan(bank)) = {physical_m:.1} m; remove min_turn_radius_m, give a radius of at \
+         least {physical_m:.1} m, or lower the airspeed / raise the bank"
+    )]
+    TighterThanPhysics {
+        /// The given radius (m).
+        radius_m: f64,
+        /// V²/(g·tan φ) (m).
+        physical_m: f64,
+        /// Airspeed (m/s).
+        airspeed_mps: f64,
+        /// Bank (degrees).
+        max_bank_deg: f64,
+    },
     /// The TOML could not be parsed.
     #[error("cannot read aircraft file: {0}")]
     Parse(String),
@@ -70,11 +104,17 @@ impl Aircraft {
         Ok(a)
     }
 
-    /// The minimum turning radius in metres (given, or V²/(g tan φ)).
+    /// The minimum turning radius in metres: the given `min_turn_radius_m`, else
+    /// V²/(g·tan φ) from airspeed and bank. Every planner, the flyability checker and the
+    /// exports use this one value.
     pub fn turn_radius_m(&self) -> f64 {
-        self.min_turn_radius_m.unwrap_or_else(|| {
-            self.airspeed_mps.powi(2) / (G * self.max_bank_deg.to_radians().tan())
-        })
+        self.min_turn_radius_m
+            .unwrap_or_else(|| self.physical_turn_radius_m())
+    }
+
+    /// The tightest turn airspeed and bank allow, V²/(g·tan φ) (Eq. 19), in metres.
+    pub fn physical_turn_radius_m(&self) -> f64 {
+        self.airspeed_mps.powi(2) / (G * self.max_bank_deg.to_radians().tan())
     }
 
     /// Maximum climb angle (rad).
@@ -115,6 +155,16 @@ impl Aircraft {
                 r > 0.0 && r < 1e6,
                 "must be in (0, 1e6) m",
             )?;
+            let physical = self.physical_turn_radius_m();
+            // A relative slack of 1e-6 accepts radii written with a few decimals.
+            if r < physical * (1.0 - 1e-6) {
+                return Err(AircraftError::TighterThanPhysics {
+                    radius_m: r,
+                    physical_m: physical,
+                    airspeed_mps: self.airspeed_mps,
+                    max_bank_deg: self.max_bank_deg,
+                });
+            }
         }
         check(
             "max_climb_deg",
@@ -158,15 +208,39 @@ mod tests {
 
     #[test]
     fn eq19_turn_radius() {
-        let a = Aircraft {
-            min_turn_radius_m: None,
-            ..Aircraft::default()
-        };
-        // 30 m/s at 37.4° bank: 900 / (9.80665 * 0.7646) ≈ 120 m.
+        let a = Aircraft::default();
+        assert_eq!(a.min_turn_radius_m, None);
+        // 30 m/s at atan(900 / (g * 120)) = 37.407° bank: exactly 120 m.
         assert!(
-            (a.turn_radius_m() - 120.0).abs() < 0.5,
+            (a.turn_radius_m() - 120.0).abs() < 1e-9,
             "{}",
             a.turn_radius_m()
+        );
+        assert!((a.max_bank_deg - 37.407).abs() < 1e-3, "{}", a.max_bank_deg);
+        // The radius follows airspeed and bank.
+        let b = Aircraft::from_toml("airspeed_mps = 40.0\nmax_bank_deg = 30.0").unwrap();
+        assert!(
+            (b.turn_radius_m() - 282.6).abs() < 0.05,
+            "{}",
+            b.turn_radius_m()
+        );
+        let c = Aircraft::from_toml("airspeed_mps = 40.0").unwrap();
+        assert!((c.turn_radius_m() - 120.0 * 16.0 / 9.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn explicit_radius_wider_ok_tighter_refused() {
+        let a = Aircraft::from_toml("min_turn_radius_m = 200.0").unwrap();
+        assert_eq!(a.turn_radius_m(), 200.0);
+        assert!(Aircraft::from_toml("min_turn_radius_m = 120.0").is_ok());
+        let e = Aircraft::from_toml(
+            "airspeed_mps = 40.0\nmax_bank_deg = 30.0\nmin_turn_radius_m = 120.0",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("282.6") && e.contains("min_turn_radius_m"),
+            "{e}"
         );
     }
 

@@ -516,6 +516,8 @@ impl Terrain {
         }
 
         // 4./5. Output grid.
+        let mut envelope = super::EnvelopeReport::default();
+        let mut source_spacing = cell;
         let (out, origin_e, origin_n, cell, outside) = if keep_grid {
             let sub = Window {
                 c0: need.c0 - work.c0,
@@ -546,12 +548,52 @@ impl Terrain {
                 width: w_out,
                 height: h_out,
             };
-            let (g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom);
+            let (mut g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom);
+            // Conservative envelope: never below the source's bilinear surface.
+            let (nx, _, nodes) = lattice(&t, mapping, &geom);
+            let pos = |c: usize, r: usize| {
+                let b = LATTICE_STEP;
+                let (i, j) = (c / b, r / b);
+                let (tx, ty) = ((c % b) as f64 / b as f64, (r % b) as f64 / b as f64);
+                let k = j * nx + i;
+                let (p00, p10, p01, p11) =
+                    (nodes[k], nodes[k + 1], nodes[k + nx], nodes[k + nx + 1]);
+                let sx = (1.0 - ty) * ((1.0 - tx) * p00.0 + tx * p10.0)
+                    + ty * ((1.0 - tx) * p01.0 + tx * p11.0);
+                let sy = (1.0 - ty) * ((1.0 - tx) * p00.1 + tx * p10.1)
+                    + ty * ((1.0 - tx) * p01.1 + tx * p11.1);
+                (sx - 0.5 - work.c0 as f64, sy - 0.5 - work.r0 as f64)
+            };
+            envelope = super::envelope::raise_to_source(&mut g, &grid, &pos);
+            let (cw, ch) = (w_out / 2, h_out / 2);
+            let (a, b) = (pos(cw, ch), pos((cw + 1).min(w_out - 1), ch));
+            let px = (b.0 - a.0).hypot(b.1 - a.1);
+            if px > 0.0 && px.is_finite() {
+                source_spacing = cell / px;
+            }
             progress.advance(h_out as u64);
             progress.finish();
             (g, x0, y0, cell, outside)
         };
-        let mut terrain = Terrain::from_grid(out, cell, origin_e, origin_n, dst_crs, name)?;
+        let mut terrain = Terrain::from_grid(out, cell, origin_e, origin_n, dst_crs.clone(), name)?;
+        terrain.envelope = envelope;
+        terrain.set_source(crate::terrain::SourceDem::new(
+            copy_window(&dem.elevation, work),
+            (work.c0, work.r0),
+            (sw, sh),
+            t,
+            &src_crs,
+            &dst_crs,
+            (origin_e, origin_n),
+            source_spacing,
+        ));
+        if envelope.raised_nodes > 0 {
+            progress.note(&format!(
+                "resampling: {} workspace nodes raised by up to {:.1} m so the workspace is never \
+                 below the source DEM",
+                envelope.raised_nodes, envelope.max_raise_m
+            ));
+        }
         let no_fly = terrain
             .elevation()
             .data()

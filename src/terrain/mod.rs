@@ -17,12 +17,16 @@
 //! - [`hillshade`](mod@hillshade): hillshade and shaded relief.
 
 pub mod build;
+pub mod envelope;
 pub mod hillshade;
 pub mod nodata;
+pub mod source;
 pub mod synthetic;
 pub mod utm;
 
 pub use build::{Crop, NodataPolicy, TerrainParams};
+pub use envelope::EnvelopeReport;
+pub use source::SourceDem;
 
 pub use hillshade::hillshade;
 
@@ -61,6 +65,11 @@ pub struct Terrain {
     pub nodata: NodataReport,
     /// A short name for reports (usually the DEM file stem).
     pub name: String,
+    /// How much the conservative envelope raised the resampled workspace so that it is never
+    /// below the source DEM ([`envelope`]); zero when the DEM's grid is kept.
+    pub envelope: EnvelopeReport,
+    /// The source DEM behind the workspace ([`Terrain::source`]).
+    source: Option<std::sync::Arc<SourceDem>>,
 }
 
 /// Errors from building or querying a workspace.
@@ -129,7 +138,14 @@ impl Terrain {
                 ..NodataReport::default()
             },
             name: name.into(),
+            envelope: EnvelopeReport::default(),
+            source: None,
         })
+    }
+
+    /// Attaches the source DEM the workspace was built from (see [`source`]).
+    pub fn set_source(&mut self, source: SourceDem) {
+        self.source = Some(std::sync::Arc::new(source));
     }
 
     /// A workspace from an analytic surface `z = f(x, y)` in a local frame (UTM zone 31N at

@@ -9,4 +9,5 @@ pub mod export;
 pub mod hybrid_astar;
 pub mod render;
 pub mod terrain;
+pub mod trust;
 pub mod valley;
