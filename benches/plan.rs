@@ -35,6 +35,7 @@ fn benches(c: &mut Criterion) {
             sc.dem_path(&data),
             &OpenOptions {
                 crs: sc.crs().expect("crs"),
+                ..Default::default()
             },
         )
         .expect("dem");

@@ -8,6 +8,27 @@ use thalweg::grid::Crs;
 use thalweg::progress::Progress;
 use thalweg::terrain::{Crop, NodataPolicy, Terrain, TerrainParams};
 
+/// Vertical units on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ZUnitArg {
+    /// Metres.
+    M,
+    /// International feet (0.3048 m).
+    Ft,
+    /// US survey feet (1200/3937 m).
+    UsFt,
+}
+
+impl From<ZUnitArg> for dem::ZUnit {
+    fn from(u: ZUnitArg) -> Self {
+        match u {
+            ZUnitArg::M => dem::ZUnit::Metre,
+            ZUnitArg::Ft => dem::ZUnit::Foot,
+            ZUnitArg::UsFt => dem::ZUnit::UsSurveyFoot,
+        }
+    }
+}
+
 /// Which DEM, in which CRS, cropped how, at what cell size.
 #[derive(Debug, Clone, clap::Args)]
 pub struct WorkspaceArgs {
@@ -16,6 +37,10 @@ pub struct WorkspaceArgs {
     /// CRS for a raster that carries none, e.g. EPSG:21781.
     #[arg(long, value_name = "EPSG:N")]
     pub crs: Option<String>,
+    /// Vertical unit of the DEM's values, overriding what the file states (GDAL band unit,
+    /// GeoTIFF VerticalUnits key, .prj VERT_CS unit); values are converted to metres.
+    #[arg(long, value_enum, value_name = "UNIT")]
+    pub z_unit: Option<ZUnitArg>,
     /// Workspace cell size in metres (default: close to the native spacing).
     #[arg(long, value_name = "M")]
     pub cell_size: Option<f64>,
@@ -112,9 +137,27 @@ pub fn load_workspace(
         .map(Crs::parse)
         .transpose()
         .context("--crs")?;
-    let dem = dem::open_with(&args.dem, &OpenOptions { crs })?;
-    let terrain = Terrain::from_dem(&dem, &params, progress)
+    let (dem, _, vertical) = dem::open_full(
+        &args.dem,
+        &OpenOptions {
+            crs,
+            z_unit: args.z_unit.map(Into::into),
+        },
+    )?;
+    if let Some(w) = vertical.warning() {
+        progress.note(&format!("{}: {w}", args.dem.display()));
+    } else if vertical.unit != dem::ZUnit::Metre {
+        progress.note(&format!(
+            "{}: elevations in {} converted to metres",
+            args.dem.display(),
+            vertical.unit
+        ));
+    }
+    let mut terrain = Terrain::from_dem(&dem, &params, progress)
         .with_context(|| format!("{}: building the workspace", args.dem.display()))?;
+    if let Some(d) = vertical.datum {
+        terrain.vertical_datum = Some(d);
+    }
     Ok(terrain)
 }
 

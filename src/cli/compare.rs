@@ -41,6 +41,9 @@ pub struct Args {
     /// Folder with the DEM tiles (default: $THALWEG_DATA, else ../shared/dem).
     #[arg(long, value_name = "DIR")]
     pub data_dir: Option<PathBuf>,
+    /// Vertical unit of the scenario DEM's values, overriding what the file states.
+    #[arg(long, value_enum, value_name = "UNIT")]
+    pub z_unit: Option<super::common::ZUnitArg>,
 }
 
 /// The planners to run, by CLI name, with their scenario parameter tables.
@@ -110,6 +113,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         &dem_path,
         &OpenOptions {
             crs: scenario.crs()?,
+            z_unit: args.z_unit.map(Into::into),
         },
     )?;
     let terrain = Terrain::from_dem(&dem, &scenario.terrain_params(), &mut bar)

@@ -20,6 +20,9 @@ pub struct Args {
     /// CRS for a raster that carries none (or to override a wrong one), e.g. EPSG:21781.
     #[arg(long, value_name = "EPSG:N")]
     pub crs: Option<String>,
+    /// Vertical unit of the values, overriding what the file states (m, ft, us-ft).
+    #[arg(long, value_enum, value_name = "UNIT")]
+    pub z_unit: Option<super::common::ZUnitArg>,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
@@ -37,6 +40,7 @@ struct Report {
     pixel_is: PixelIs,
     geotransform: [f64; 6],
     nodata_value: Option<f64>,
+    vertical: thalweg::dem::Vertical,
     #[serde(flatten)]
     summary: Summary,
 }
@@ -61,7 +65,13 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
         .map(Crs::parse)
         .transpose()
         .with_context(|| format!("{}: --crs", args.file.display()))?;
-    let (dem, source) = dem::open_detailed(&args.file, &OpenOptions { crs })?;
+    let (dem, source, vertical) = dem::open_full(
+        &args.file,
+        &OpenOptions {
+            crs,
+            z_unit: args.z_unit.map(Into::into),
+        },
+    )?;
     let summary = dem.summary()?;
     let geographic = dem.crs.as_ref().map(Crs::is_geographic);
     let report = Report {
@@ -74,6 +84,7 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
         pixel_is: dem.pixel_is,
         geotransform: dem.transform.0,
         nodata_value: dem.nodata.filter(|v| v.is_finite()),
+        vertical,
         summary,
     };
     if args.json {
@@ -100,6 +111,27 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
         (None, _) => "none".into(),
     };
     line("crs", crs_text);
+    let v = &report.vertical;
+    line(
+        "z unit",
+        match &v.source {
+            thalweg::dem::UnitSource::File { what } => {
+                format!("{} (from the file: {what}); values shown in metres", v.unit)
+            }
+            thalweg::dem::UnitSource::User => {
+                format!("{} (given with --z-unit); values shown in metres", v.unit)
+            }
+            thalweg::dem::UnitSource::Assumed { reason } => {
+                format!("metre (ASSUMED: {reason}; name it with --z-unit m|ft|us-ft)")
+            }
+        },
+    );
+    line(
+        "vertical datum",
+        v.datum
+            .clone()
+            .unwrap_or_else(|| "not stated by the file (heights taken as MSL)".into()),
+    );
     line(
         "pixel is",
         match report.pixel_is {

@@ -34,12 +34,17 @@ pub struct Args {
     /// Goal as LAT,LON or LAT,LON,ALT.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub to: String,
-    /// Start heading in degrees (compass; default free).
+    /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
+    /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG")]
     pub heading: Option<f64>,
-    /// Goal heading in degrees (compass; default free).
+    /// Goal heading in degrees: true bearing (as --heading); default free.
     #[arg(long, value_name = "DEG")]
     pub goal_heading: Option<f64>,
+    /// Write mission formats (.plan) even when the flyability checker rejects the route
+    /// (without it, such a route is refused as a mission: exit code 1).
+    #[arg(long)]
+    pub allow_unflyable: bool,
     /// Aircraft limits as TOML (see `Aircraft`); defaults otherwise.
     #[arg(long, value_name = "FILE")]
     pub aircraft: Option<PathBuf>,
@@ -142,6 +147,17 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         table.insert("epsilon".into(), toml::Value::Float(eps));
     }
     let planner = registry::by_name(&args.planner, Some(&table))?;
+    // Headings are true bearings; the workspace works in grid bearings.
+    let start_heading = args
+        .heading
+        .map(|h| terrain.true_to_grid_bearing(x0, y0, h.to_radians()))
+        .transpose()
+        .context("--heading")?;
+    let goal_heading = args
+        .goal_heading
+        .map(|h| terrain.true_to_grid_bearing(x1, y1, h.to_radians()))
+        .transpose()
+        .context("--goal-heading")?;
     let problem = Problem {
         terrain: &terrain,
         valleys: &valleys,
@@ -150,13 +166,13 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             x: x0,
             y: y0,
             z: alt0,
-            heading: args.heading.map(f64::to_radians),
+            heading: start_heading,
         },
         goal: Endpoint {
             x: x1,
             y: y1,
             z: alt1,
-            heading: args.goal_heading.map(f64::to_radians),
+            heading: goal_heading,
         },
         objective: match args.objective {
             Objective::Default => ObjectiveKind::Default,
@@ -182,7 +198,18 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
     };
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
-    let geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
+    let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
+    geo.allow_unflyable = args.allow_unflyable;
+    // Refuse a mission for an unflyable route before writing anything.
+    for out in &args.output {
+        if let Ok(format) = export::Format::from_path(out)
+            && let Err(e) = export::check_mission(format, &geo)
+        {
+            drop(bar);
+            eprintln!("no flyable route: {}: {e}", out.display());
+            return Ok(ExitCode::from(EXIT_NO_ROUTE));
+        }
+    }
     for out in &args.output {
         export::write_route(out, &geo)?;
     }

@@ -27,7 +27,8 @@ pub enum DemFormat {
 
 /// A digital elevation model exactly as stored: native grid, georeference, CRS and nodata.
 ///
-/// Elevations are metres as `f32`; **nodata cells are `NaN`** whatever the file used, and the
+/// Elevations are metres as `f32` (converted from feet when the file says so, see [`vertical`]);
+/// **nodata cells are `NaN`** whatever the file used, and the
 /// file's own nodata value is kept in [`Dem::nodata`] for reporting and writing back.
 #[derive(Debug, Clone)]
 pub struct Dem {
@@ -160,6 +161,9 @@ pub const MAX_CELLS: u64 = 400_000_000;
 pub struct OpenOptions {
     /// A CRS to use when the file has none (and to override one that is wrong).
     pub crs: Option<Crs>,
+    /// The vertical unit of the stored values, overriding what the file states (see
+    /// [`vertical`]); `None` reads it from the file.
+    pub z_unit: Option<ZUnit>,
 }
 
 /// Opens a DEM, detecting the format. Fails with [`DemError::MissingCrs`] when the file has
@@ -170,7 +174,26 @@ pub fn open(path: impl AsRef<Path>) -> Result<Dem, DemError> {
 
 /// Opens a DEM with options (e.g. a CRS for a raster that carries none).
 pub fn open_with(path: impl AsRef<Path>, options: &OpenOptions) -> Result<Dem, DemError> {
-    read::open_with(path.as_ref(), options).map(|(dem, _)| dem)
+    open_full(path, options).map(|(dem, _, _)| dem)
+}
+
+/// Like [`open_detailed`], also telling the vertical unit (and datum) the file states or the
+/// user named; elevations are converted to metres. See [`vertical`].
+pub fn open_full(
+    path: impl AsRef<Path>,
+    options: &OpenOptions,
+) -> Result<(Dem, CrsSource, Vertical), DemError> {
+    let path = path.as_ref();
+    let (mut dem, crs) = read::open_with(path, options)?;
+    let declared = vertical::probe(path, dem.format);
+    let v = vertical::resolve(&declared, options.z_unit);
+    if v.unit != ZUnit::Metre {
+        let k = v.unit.metres();
+        for z in dem.elevation.data_mut() {
+            *z = (f64::from(*z) * k) as f32;
+        }
+    }
+    Ok((dem, crs, v))
 }
 
 /// Like [`open_with`], also telling where the CRS came from (file, user, or a heuristic such as
@@ -179,7 +202,7 @@ pub fn open_detailed(
     path: impl AsRef<Path>,
     options: &OpenOptions,
 ) -> Result<(Dem, CrsSource), DemError> {
-    read::open_with(path.as_ref(), options)
+    open_full(path, options).map(|(dem, crs, _)| (dem, crs))
 }
 
 pub mod asc;
@@ -188,7 +211,9 @@ pub mod hgt;
 pub mod npz;
 mod read;
 mod summary;
+pub mod vertical;
 pub mod write;
 
 pub use summary::Summary;
+pub use vertical::{UnitSource, Vertical, ZUnit};
 pub use write::{write_asc, write_geotiff};

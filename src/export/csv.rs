@@ -2,9 +2,14 @@
 //!
 //! `distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m`
 //!
-//! Distances and altitudes in metres (2 decimals), angles in degrees (heading: compass,
-//! 0 = north, clockwise), lat/lon in WGS 84 degrees (7 decimals). A valley distance that is not
-//! finite (no valleys in the map) is written as an empty field.
+//! Distances and altitudes in metres (2 decimals), angles in degrees (heading: **true**
+//! bearing, 0 = true north, clockwise), lat/lon in WGS 84 degrees (7 decimals). A valley
+//! distance that is not finite (no valleys in the map) is written as an empty field.
+//!
+//! The header row is preceded by comment lines starting with `#` ([`COMMENT`]): the checker's
+//! verdict, the planner, the aircraft, and what the altitudes and headings are (MSL in the
+//! source DEM's vertical datum; true bearings). Readers that do not skip comments can drop the
+//! lines before the header.
 
 use std::io::{self, Write};
 
@@ -22,8 +27,30 @@ fn num(v: f64, decimals: usize) -> String {
     }
 }
 
+/// The prefix of the comment lines before the header row.
+pub const COMMENT: &str = "# ";
+
 /// Writes `route` as CSV.
 pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
+    let one_line = |s: String| s.replace(['\n', '\r'], " ");
+    writeln!(
+        w,
+        "{COMMENT}thalweg route, planner {}",
+        one_line(route.planner.clone())
+    )?;
+    writeln!(w, "{COMMENT}verdict: {}", route.verdict())?;
+    writeln!(w, "{COMMENT}aircraft: {}", route.aircraft_text())?;
+    writeln!(
+        w,
+        "{COMMENT}alt_msl_m, terrain_m: {}; vertical datum: {}",
+        super::georoute::ALTITUDE_REFERENCE,
+        one_line(route.vertical_datum.clone())
+    )?;
+    writeln!(
+        w,
+        "{COMMENT}heading_deg: {}",
+        super::georoute::HEADING_REFERENCE
+    )?;
     writeln!(w, "{HEADER}")?;
     for p in &route.samples {
         writeln!(

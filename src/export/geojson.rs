@@ -4,6 +4,12 @@
 //!
 //! Coordinates are WGS 84 degrees, altitudes metres MSL, rounded to 1e-7 degrees (~1 cm) and
 //! 0.1 m. Non-finite metrics (e.g. the turn radius of a straight route) are written as `null`.
+//!
+//! **Departure from RFC 7946**: the third coordinate is the height above mean sea level in the
+//! source DEM's vertical datum (e.g. EGM96 for SRTM), not the height above the WGS 84
+//! ellipsoid that RFC 7946 §4 describes (they differ by the geoid undulation, −106..+85 m).
+//! The route's properties say so (`altitude_reference`, `vertical_datum`), and carry the
+//! checker's verdict, the planner and the aircraft.
 
 use std::io::Write;
 
@@ -40,6 +46,20 @@ pub fn to_value(route: &GeoRoute) -> Value {
         "properties": {
             "kind": "route",
             "planner": route.planner,
+            "verdict": route.verdict(),
+            "altitude_reference": super::georoute::ALTITUDE_REFERENCE,
+            "vertical_datum": route.vertical_datum,
+            "heading_reference": super::georoute::HEADING_REFERENCE,
+            "aircraft": {
+                "airspeed_mps": m.aircraft.airspeed_mps,
+                "max_bank_deg": m.aircraft.max_bank_deg,
+                "turn_radius_m": m.aircraft.turn_radius_m(),
+                "max_climb_deg": m.aircraft.max_climb_deg,
+                "max_dive_deg": m.aircraft.max_dive_deg,
+                "max_altitude_step_m": m.aircraft.max_altitude_step_m,
+                "safety_margin_m": m.aircraft.safety_margin_m,
+                "max_agl_m": m.aircraft.max_agl_m,
+            },
             "workspace": route.workspace,
             "avg_elevation_m": finite(m.avg_elevation_m),
             "mean_terrain_m": finite(m.mean_terrain_m),

@@ -3,9 +3,12 @@
 //! per-sample quantities the exports report (height above ground, compass heading, pitch,
 //! distance along the route, distance to the nearest valley point).
 //!
-//! Units: degrees for latitude, longitude, heading (compass, 0 = north, clockwise, in [0, 360))
-//! and pitch (flight-path angle, positive climbing); metres for everything else. Altitudes are
-//! those of the route (MSL as given by the DEM's vertical datum; SRTM is EGM96 geoid heights).
+//! Units: degrees for latitude, longitude, heading (**true** bearing: clockwise from the
+//! geographic meridian through the sample, in [0, 360); the workspace's grid bearing corrected
+//! by the meridian convergence, [`Terrain::meridian_convergence_rad`]) and pitch (flight-path
+//! angle, positive climbing); metres for everything else. Altitudes are those of the route:
+//! heights above mean sea level in the source DEM's vertical datum ([`GeoRoute::vertical_datum`];
+//! SRTM is EGM96 geoid heights), **not** heights above the WGS 84 ellipsoid.
 
 use serde::Serialize;
 
@@ -30,7 +33,7 @@ pub struct GeoSample {
     pub terrain_m: f64,
     /// Height above ground (m).
     pub agl_m: f64,
-    /// Compass heading of travel (degrees in [0, 360), 0 = north, clockwise).
+    /// True heading of travel (degrees in [0, 360), 0 = true north, clockwise).
     pub heading_deg: f64,
     /// Flight-path angle (degrees, positive climbing).
     pub pitch_deg: f64,
@@ -69,6 +72,63 @@ pub struct GeoRoute {
     pub cruise_speed_mps: f64,
     /// The planner's search statistics (generated nodes, objective cost).
     pub stats: crate::plan::SearchStats,
+    /// The vertical datum of every altitude, in words (from [`Terrain::vertical_datum`]).
+    pub vertical_datum: String,
+    /// Write mission formats (`.plan`) even when the route is not flyable (default `false`:
+    /// [`super::write_route`] refuses them).
+    pub allow_unflyable: bool,
+}
+
+/// What every altitude in the exports is, for the outputs' metadata.
+pub const ALTITUDE_REFERENCE: &str = "metres above mean sea level (orthometric heights in the \
+     source DEM's vertical datum), not heights above the WGS 84 ellipsoid";
+
+/// What every heading in the exports is.
+pub const HEADING_REFERENCE: &str =
+    "true bearing in degrees, clockwise from geographic north (not the UTM grid bearing)";
+
+/// The vertical datum text for a workspace.
+pub fn vertical_datum_text(terrain: &Terrain) -> String {
+    match &terrain.vertical_datum {
+        Some(d) => d.clone(),
+        None => "the source DEM's vertical datum (the file does not name it; SRTM-derived DEMs \
+                 use the EGM96 geoid)"
+            .into(),
+    }
+}
+
+impl GeoRoute {
+    /// The checker's verdict in words: `"flyable"` or `"NOT flyable: <worst violation>"`.
+    pub fn verdict(&self) -> String {
+        let f = &self.metrics.flyability;
+        if f.flyable {
+            "flyable".into()
+        } else {
+            format!(
+                "NOT flyable: {}",
+                f.worst_violation.unwrap_or("unknown violation")
+            )
+        }
+    }
+
+    /// The aircraft in one line, for the outputs' metadata.
+    pub fn aircraft_text(&self) -> String {
+        let a = &self.metrics.aircraft;
+        format!(
+            "airspeed {:.1} m/s, max bank {:.3} deg, min turn radius {:.1} m, climb <= {:.1} deg, \
+             dive <= {:.1} deg, h_max {:.0} m, safety margin {:.0} m{}",
+            a.airspeed_mps,
+            a.max_bank_deg,
+            a.turn_radius_m(),
+            a.max_climb_deg,
+            a.max_dive_deg,
+            a.max_altitude_step_m,
+            a.safety_margin_m,
+            a.max_agl_m
+                .map(|c| format!(", AGL ceiling {c:.0} m"))
+                .unwrap_or_default()
+        )
+    }
 }
 
 /// Why a [`GeoRoute`] could not be built.
@@ -123,6 +183,7 @@ impl GeoRoute {
             }
             let (lat, lon) = terrain.to_latlon(p.x, p.y)?;
             let ground = terrain.elevation_at(p.x, p.y).unwrap_or(p.terrain);
+            let true_heading = terrain.grid_to_true_bearing(p.x, p.y, p.heading)?;
             samples.push(GeoSample {
                 s_m: p.s,
                 lat_deg: lat,
@@ -130,7 +191,7 @@ impl GeoRoute {
                 alt_msl_m: p.z,
                 terrain_m: ground,
                 agl_m: p.z - ground,
-                heading_deg: heading_deg(p.heading),
+                heading_deg: heading_deg(true_heading),
                 pitch_deg: p.pitch.to_degrees(),
                 valley_distance_m: valleys.nearest(p.x, p.y).map_or(f64::INFINITY, |(_, d)| d),
             });
@@ -164,6 +225,8 @@ impl GeoRoute {
             metrics: *metrics,
             cruise_speed_mps: metrics.aircraft.airspeed_mps,
             stats: route.stats,
+            vertical_datum: vertical_datum_text(terrain),
+            allow_unflyable: false,
         })
     }
 

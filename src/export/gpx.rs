@@ -1,7 +1,9 @@
 //! GPX 1.1 writer: the start and goal as `wpt`, the planner's waypoints as a `rte`, and the
 //! dense samples as a `trk` with one `trkseg`. Elevations (`ele`) are the flight altitudes in
 //! metres MSL; latitudes/longitudes are WGS 84 degrees with 7 decimals. Element order follows
-//! the GPX 1.1 schema (metadata, wpt, rte, trk).
+//! the GPX 1.1 schema (metadata, wpt, rte, trk). GPX defines `ele` as metres without naming a
+//! datum; the metadata `desc` names it (mean sea level of the source DEM's vertical datum), with
+//! the checker's verdict, the planner and the aircraft.
 
 use std::io::{self, Write};
 
@@ -22,8 +24,16 @@ pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
         w,
         "    <desc>{}</desc>",
         xml_escape(&format!(
-            "workspace {}; length {:.0} m; valley-point deviation {:.1} m; altitudes MSL",
-            route.workspace, route.metrics.length_m, route.metrics.valley_deviation_m
+            "planner {}; {}; aircraft: {}; workspace {}; length {:.0} m; valley-point deviation \
+             {:.1} m; ele: {} (vertical datum: {})",
+            route.planner,
+            route.verdict(),
+            route.aircraft_text(),
+            route.workspace,
+            route.metrics.length_m,
+            route.metrics.valley_deviation_m,
+            super::georoute::ALTITUDE_REFERENCE,
+            route.vertical_datum
         ))
     )?;
     writeln!(w, "  </metadata>")?;

@@ -32,19 +32,26 @@ fn description(route: &GeoRoute) -> String {
     let m = &route.metrics;
     let f = &m.flyability;
     format!(
-        "Planner: {}\nWorkspace: {}\nLength: {:.0} m\nAverage elevation: {:.1} m MSL\n\
+        "Planner: {}\nWorkspace: {}\nVerdict: {}\nAircraft: {}\nLength: {:.0} m\n\
+         Average elevation: {:.1} m MSL\n\
          Mean height above ground: {:.1} m\nValley-point deviation: {:.1} m\n\
-         Flyable: {}\nMin clearance: {:.1} m\nMin turn radius: {:.0} m\nMax climb: {:.1} deg",
+         Flyable: {}\nMin clearance: {:.1} m (source DEM: {:.1} m)\nMin turn radius: {:.0} m\n\
+         Max climb: {:.1} deg\nAltitudes: {} (vertical datum: {}); altitudeMode absolute",
         route.planner,
         route.workspace,
+        route.verdict(),
+        route.aircraft_text(),
         m.length_m,
         m.avg_elevation_m,
         m.mean_agl_m,
         m.valley_deviation_m,
         if f.flyable { "yes" } else { "no" },
         f.min_clearance_m,
+        f.min_source_clearance_m,
         f.min_turn_radius_m,
-        f.max_climb_deg
+        f.max_climb_deg,
+        super::georoute::ALTITUDE_REFERENCE,
+        route.vertical_datum
     )
 }
 

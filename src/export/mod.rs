@@ -90,6 +90,19 @@ pub enum ExportError {
     /// The route has no samples.
     #[error("cannot export route from planner '{0}': it has no samples")]
     EmptyRoute(String),
+    /// A mission format was asked for a route the flyability checker rejects.
+    #[error(
+        "refusing to write a {format} mission for a route that is not flyable ({violation}); an \
+         autopilot would fly it as given. Write it anyway with --allow-unflyable \
+         (GeoRoute::allow_unflyable), or choose a planner that returns flyable routes \
+         (hybrid-astar)"
+    )]
+    Unflyable {
+        /// The format refused.
+        format: &'static str,
+        /// The checker's worst violation.
+        violation: &'static str,
+    },
     /// Writing failed.
     #[error("{path}: cannot write: {source}")]
     Io {
@@ -109,6 +122,7 @@ pub fn write_route_to(
     if route.samples.is_empty() {
         return Err(ExportError::EmptyRoute(route.planner.clone()));
     }
+    check_mission(format, route)?;
     let io = |source| ExportError::Io {
         path: PathBuf::new(),
         source,
@@ -120,6 +134,25 @@ pub fn write_route_to(
         Format::QgcPlan => qgc::write(out, route).map_err(io),
         Format::GeoJson => geojson::write(out, route).map_err(io),
     }
+}
+
+impl Format {
+    /// True for formats an autopilot flies as given (QGroundControl `.plan`).
+    pub fn is_mission(self) -> bool {
+        matches!(self, Format::QgcPlan)
+    }
+}
+
+/// Refuses a mission format for an unflyable route unless [`GeoRoute::allow_unflyable`].
+pub fn check_mission(format: Format, route: &GeoRoute) -> Result<(), ExportError> {
+    let f = &route.metrics.flyability;
+    if format.is_mission() && !f.flyable && !route.allow_unflyable {
+        return Err(ExportError::Unflyable {
+            format: "QGroundControl .plan",
+            violation: f.worst_violation.unwrap_or("unknown violation"),
+        });
+    }
+    Ok(())
 }
 
 /// Writes `route` to `path`, choosing the format from the extension; returns the format used.

@@ -113,6 +113,15 @@ pub fn to_value(route: &GeoRoute) -> Value {
         },
         "rallyPoints": { "points": [], "version": 2 },
         "version": 1,
+        // Not part of QGroundControl's schema (it ignores unknown keys): what the mission is.
+        "thalweg": {
+            "planner": route.planner,
+            "verdict": route.verdict(),
+            "flyable": route.metrics.flyability.flyable,
+            "aircraft": route.aircraft_text(),
+            "altitude_reference": super::georoute::ALTITUDE_REFERENCE,
+            "vertical_datum": route.vertical_datum,
+        },
     })
 }
 

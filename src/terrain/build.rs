@@ -223,15 +223,18 @@ fn bbox_of(pts: impl IntoIterator<Item = (f64, f64)>) -> Option<Rect> {
 
 /// How a target CRS point maps to the source CRS.
 #[derive(Clone, Copy)]
-enum Mapping {
+enum Mapping<'a> {
     /// Same CRS.
     Identity,
     /// Target is UTM, source is lon/lat degrees; `lon_ref` is near the DEM's longitudes (for
     /// DEMs stored in 0..360).
     InverseUtm { utm: Utm, lon_ref: f64 },
+    /// Target is UTM, source is a projected CRS whose scale departs from 1 (Web Mercator and
+    /// the like): inverse UTM to lon/lat, then the source projection.
+    UtmToProjected { utm: Utm, source: &'a Crs },
 }
 
-impl Mapping {
+impl Mapping<'_> {
     #[inline]
     fn source_of(self, e: f64, n: f64) -> (f64, f64) {
         match self {
@@ -240,8 +243,52 @@ impl Mapping {
                 let (lon, lat) = utm.inverse(e, n);
                 (lon + 360.0 * ((lon_ref - lon) / 360.0).round(), lat)
             }
+            Mapping::UtmToProjected { utm, source } => {
+                let (lon, lat) = utm.inverse(e, n);
+                source.from_lonlat(lon, lat).unwrap_or((f64::NAN, f64::NAN))
+            }
         }
     }
+}
+
+/// Largest relative departure of the point scale from 1 accepted for a projected DEM's own
+/// CRS as the workspace frame; beyond it the DEM is reprojected into UTM (issue 10, item 2).
+pub const MAX_SCALE_DEPARTURE: f64 = 1e-3;
+
+/// The point scale of projected `crs` at CRS point `(e, n)`: CRS units per ground metre along
+/// the easting and the northing axes (ellipsoidal radii of curvature; 1 for a true-length
+/// projection, `1/cos φ` for Web Mercator).
+pub fn point_scale(crs: &Crs, e: f64, n: f64) -> Result<(f64, f64), TerrainError> {
+    let h = 10.0;
+    let (lon0, lat0) = crs.to_lonlat(e, n)?;
+    let (m, nr) = radii_of_curvature(lat0);
+    let ground = |(lon, lat): (f64, f64)| {
+        ((lon - lon0).to_radians() * nr * lat0.to_radians().cos())
+            .hypot((lat - lat0).to_radians() * m)
+    };
+    let ke = h / ground(crs.to_lonlat(e + h, n)?);
+    let kn = h / ground(crs.to_lonlat(e, n + h)?);
+    Ok((ke, kn))
+}
+
+/// The largest `|k − 1|` of [`point_scale`] over a 5 x 5 lattice of `rect` (CRS units) and the
+/// scale at its centre.
+fn scale_departure(crs: &Crs, rect: Rect) -> Result<Option<(f64, f64)>, TerrainError> {
+    let mut worst = 0.0f64;
+    for j in 0..5 {
+        for i in 0..5 {
+            let e = rect.0 + (rect.2 - rect.0) * i as f64 / 4.0;
+            let n = rect.1 + (rect.3 - rect.1) * j as f64 / 4.0;
+            if let Ok((ke, kn)) = point_scale(crs, e, n)
+                && ke.is_finite()
+                && kn.is_finite()
+            {
+                worst = worst.max((ke - 1.0).abs()).max((kn - 1.0).abs());
+            }
+        }
+    }
+    let (ke, kn) = point_scale(crs, (rect.0 + rect.2) / 2.0, (rect.1 + rect.3) / 2.0)?;
+    Ok(Some((worst, (ke * kn).sqrt())))
 }
 
 /// A window of native cells `[c0, c1) x [r0, r1)`.
@@ -408,12 +455,91 @@ impl Terrain {
                 cell,
                 false,
             )
-        } else {
-            if !metric_units(&src_crs) {
+        } else if !metric_units(&src_crs) {
+            return Err(TerrainError::InvalidParameter(format!(
+                "the DEM's CRS {src_crs} is not in metres; a workspace needs metric units"
+            )));
+        } else if let Some((departure, k_centre)) =
+            scale_departure(&src_crs, src_bounds)?.filter(|s| s.0 > MAX_SCALE_DEPARTURE)
+        {
+            // A projection that is not true to scale here (Web Mercator: 1/cos φ): the DEM is
+            // reprojected into the UTM zone of the area's centre, as geographic DEMs are.
+            let (clon, clat) = match &params.crop {
+                Some(c) => c.center_lonlat(),
+                None => src_crs.to_lonlat(
+                    (src_bounds.0 + src_bounds.2) / 2.0,
+                    (src_bounds.1 + src_bounds.3) / 2.0,
+                )?,
+            };
+            if !(-80.0..=84.0).contains(&clat) {
                 return Err(TerrainError::InvalidParameter(format!(
-                    "the DEM's CRS {src_crs} is not in metres; a workspace needs metric units"
+                    "centre latitude {clat:.3} is outside the UTM range for reprojecting {src_crs}"
                 )));
             }
+            let utm = Utm::for_lonlat(clon, clat);
+            let mut fp = Vec::new();
+            for (e, n) in outline(src_bounds, 64) {
+                let (lo, la) = src_crs.to_lonlat(e, n)?;
+                fp.push(utm.forward(lo, la));
+            }
+            let footprint = bbox_of(fp).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?;
+            let crop_rect = match params.crop {
+                None => None,
+                Some(Crop::BBox {
+                    south,
+                    west,
+                    north,
+                    east,
+                }) => bbox_of(
+                    outline((west, south, east, north), 16)
+                        .into_iter()
+                        .map(|(lo, la)| utm.forward(lo, la)),
+                ),
+                Some(Crop::Center { lat, lon, radius_m }) => {
+                    let (e, n) = utm.forward(lon, lat);
+                    Some((e - radius_m, n - radius_m, e + radius_m, n + radius_m))
+                }
+            };
+            let target = match crop_rect {
+                Some(c) => {
+                    intersect(footprint, c).ok_or_else(|| TerrainError::EmptyCrop(crop_desc()))?
+                }
+                None => footprint,
+            };
+            let cm = utm.central_meridian_deg();
+            for (e, n) in outline(target, 8) {
+                let (lo, _) = utm.inverse(e, n);
+                if ((lo - cm + 180.0).rem_euclid(360.0) - 180.0).abs() > 15.0 {
+                    return Err(TerrainError::InvalidParameter(format!(
+                        "the area is too large for one UTM zone workspace (reprojecting \
+                         {src_crs}); crop it (e.g. --bbox or --center/--radius-km)"
+                    )));
+                }
+            }
+            let cell = match params.cell_size_m {
+                Some(c) => c,
+                None => {
+                    let c = &t.0;
+                    let native = (c[1] * c[5] - c[2] * c[4]).abs().sqrt();
+                    (native / k_centre).round().max(1.0)
+                }
+            };
+            let crs = Crs::utm(utm.zone(), utm.is_north())?;
+            progress.note(&format!(
+                "{src_crs} departs from true scale by up to {:.2} % here; reprojected into {crs}",
+                departure * 100.0
+            ));
+            (
+                crs,
+                Mapping::UtmToProjected {
+                    utm,
+                    source: &src_crs,
+                },
+                target,
+                cell,
+                false,
+            )
+        } else {
             let crop_rect = match params.crop {
                 None => None,
                 Some(Crop::BBox {
@@ -577,6 +703,9 @@ impl Terrain {
         };
         let mut terrain = Terrain::from_grid(out, cell, origin_e, origin_n, dst_crs.clone(), name)?;
         terrain.envelope = envelope;
+        if dem.format == crate::dem::DemFormat::Hgt {
+            terrain.vertical_datum = Some("EGM96 geoid (SRTM .hgt)".into());
+        }
         terrain.set_source(crate::terrain::SourceDem::new(
             copy_window(&dem.elevation, work),
             (work.c0, work.r0),
@@ -696,7 +825,7 @@ struct OutGrid {
 
 /// Source positions (native pixel-space, corner convention) of every [`LATTICE_STEP`]-th output
 /// cell centre, as a `(nx, ny)` lattice row-major.
-fn lattice(t: &GeoTransform, mapping: Mapping, g: &OutGrid) -> (usize, usize, Vec<(f64, f64)>) {
+fn lattice(t: &GeoTransform, mapping: Mapping<'_>, g: &OutGrid) -> (usize, usize, Vec<(f64, f64)>) {
     let b = LATTICE_STEP;
     let nx = (g.width - 1) / b + 2;
     let ny = (g.height - 1) / b + 2;
@@ -719,7 +848,7 @@ fn resample(
     win: Window,
     full: (usize, usize),
     t: &GeoTransform,
-    mapping: Mapping,
+    mapping: Mapping<'_>,
     g: &OutGrid,
 ) -> (Grid<f32>, usize) {
     let (nx, _ny, nodes) = lattice(t, mapping, g);

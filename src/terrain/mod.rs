@@ -16,6 +16,7 @@
 //! - [`synthetic`]: the eroded demo terrain and analytic surfaces with known valley lines;
 //! - [`hillshade`](mod@hillshade): hillshade and shaded relief.
 
+pub mod bearing;
 pub mod build;
 pub mod envelope;
 pub mod hillshade;
@@ -68,6 +69,10 @@ pub struct Terrain {
     /// How much the conservative envelope raised the resampled workspace so that it is never
     /// below the source DEM ([`envelope`]); zero when the DEM's grid is kept.
     pub envelope: EnvelopeReport,
+    /// The vertical datum of the elevations, for outputs: heights are above mean sea level in
+    /// the source DEM's vertical datum (e.g. `"EGM96 geoid (SRTM)"`); `None` when the file does
+    /// not say.
+    pub vertical_datum: Option<String>,
     /// The source DEM behind the workspace ([`Terrain::source`]).
     source: Option<std::sync::Arc<SourceDem>>,
 }
@@ -139,6 +144,7 @@ impl Terrain {
             },
             name: name.into(),
             envelope: EnvelopeReport::default(),
+            vertical_datum: None,
             source: None,
         })
     }

@@ -26,7 +26,7 @@ enum Frame {
     /// Workspace UTM (closed-form series) to source lon/lat degrees, shifted near `lon_ref`.
     UtmToLonLat { utm: Utm, lon_ref: f64 },
     /// Any other pair, through WGS 84 with the projection engine.
-    Other { workspace: Crs, source: Crs },
+    Other { workspace: Box<Crs>, source: Box<Crs> },
 }
 
 /// The source DEM samples behind a workspace, sampled bilinearly on their own grid.
@@ -74,8 +74,8 @@ impl SourceDem {
                     lon_ref: transform.apply(full.0 as f64 / 2.0, full.1 as f64 / 2.0).0,
                 },
                 _ => Frame::Other {
-                    workspace: workspace_crs.clone(),
-                    source: source_crs.clone(),
+                    workspace: Box::new(workspace_crs.clone()),
+                    source: Box::new(source_crs.clone()),
                 },
             }
         };

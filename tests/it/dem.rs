@@ -139,6 +139,7 @@ fn facts() -> Vec<Fact> {
 fn options(crs: Option<&str>) -> OpenOptions {
     OpenOptions {
         crs: crs.map(|c| Crs::parse(c).unwrap()),
+        ..Default::default()
     }
 }
 

@@ -273,3 +273,119 @@ fn resampled_workspace_keeps_the_margin_on_the_source_dem() {
         }
     }
 }
+
+/// The Karakoram tile warped to Web Mercator (EPSG:3857) over a lon/lat box, by bilinear
+/// sampling of the original at every Mercator cell centre; `cell` in Mercator metres.
+fn warp_to_web_mercator(geo: &thalweg::dem::Dem, bbox: (f64, f64, f64, f64), cell: f64) -> PathBuf {
+    let merc = Crs::from_epsg(3857).unwrap();
+    let (w, s, e, n) = bbox;
+    let (x0, y0) = merc.from_lonlat(w, s).unwrap();
+    let (x1, y1) = merc.from_lonlat(e, n).unwrap();
+    let (cols, rows) = (((x1 - x0) / cell) as usize, ((y1 - y0) / cell) as usize);
+    let g = &geo.elevation;
+    let grid = Grid::from_fn(cols, rows, |c, r| {
+        let x = x0 + (c as f64 + 0.5) * cell;
+        let y = y1 - (r as f64 + 0.5) * cell;
+        let (lon, lat) = merc.to_lonlat(x, y).unwrap();
+        let (px, py) = geo.transform.invert(lon, lat).unwrap();
+        let (fc, fr) = (px - 0.5, py - 0.5);
+        let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
+        let (u, v) = (fc - c0 as f64, fr - r0 as f64);
+        let at = |c: usize, r: usize| f64::from(*g.at(c, r));
+        let z = (1.0 - v) * ((1.0 - u) * at(c0, r0) + u * at(c0 + 1, r0))
+            + v * ((1.0 - u) * at(c0, r0 + 1) + u * at(c0 + 1, r0 + 1));
+        z as f32
+    });
+    let path = tmp("karakoram_3857.tif");
+    thalweg::dem::write_geotiff(
+        &path,
+        &grid,
+        &GeoTransform::north_up(x0, y1, cell, cell),
+        Some(&merc),
+        None,
+    )
+    .unwrap();
+    path
+}
+
+#[test]
+fn web_mercator_dem_is_reprojected_into_utm() {
+    use geographiclib_rs::{Geodesic, InverseGeodesic};
+    let Some(path) = super::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    let geo = thalweg::dem::open(&path).unwrap();
+    let bbox = (76.0, 35.55, 76.62, 35.85);
+    let merc_path = warp_to_web_mercator(&geo, bbox, 100.0);
+    let merc = thalweg::dem::open(&merc_path).unwrap();
+    assert_eq!(merc.crs.as_ref().and_then(|c| c.epsg()), Some(3857));
+    let t = Terrain::from_dem(&merc, &Default::default(), &mut NoProgress).unwrap();
+    assert_eq!(t.crs().epsg(), Some(32643), "reprojected into UTM 43N");
+    let (a, b) = ((35.6575, 76.09333), (35.73833, 76.51917));
+    let geodesic: f64 = Geodesic::wgs84().inverse(a.0, a.1, b.0, b.1);
+    let pa = t.from_latlon(a.0, a.1).unwrap();
+    let pb = t.from_latlon(b.0, b.1).unwrap();
+    let d = (pb.0 - pa.0).hypot(pb.1 - pa.1);
+    // UTM 43N at 76.1..76.5 E (central meridian 75 E): scale 0.9998..1.0001.
+    assert!((d / geodesic - 1.0).abs() < 1e-3, "{d} vs {geodesic}");
+    // As the Mercator plane measures it, the same segment is 1/cos(35.7°) = 23 % too long.
+    let m = merc.crs.as_ref().unwrap();
+    let (ma, mb) = (
+        m.from_lonlat(a.1, a.0).unwrap(),
+        m.from_lonlat(b.1, b.0).unwrap(),
+    );
+    let d_merc = (mb.0 - ma.0).hypot(mb.1 - ma.1);
+    assert!(d_merc / geodesic > 1.2, "{d_merc} vs {geodesic}");
+    eprintln!(
+        "web mercator: straight segment {geodesic:.0} m (geodesic), {d:.0} m in the workspace, \
+         {d_merc:.0} m in Mercator metres"
+    );
+    // The routes on the warped DEM and on the original agree.
+    let crop = thalweg::terrain::TerrainParams {
+        crop: Some(thalweg::terrain::Crop::BBox {
+            south: bbox.1,
+            west: bbox.0,
+            north: bbox.3,
+            east: bbox.2,
+        }),
+        ..Default::default()
+    };
+    let t_geo = Terrain::from_dem(&geo, &crop, &mut NoProgress).unwrap();
+    let mut lengths = Vec::new();
+    for t in [&t, &t_geo] {
+        let vm = thalweg::valley::detect(t, &Default::default(), &mut NoProgress).unwrap();
+        let s = t.from_latlon(a.0, a.1).unwrap();
+        let g = t.from_latlon(b.0, b.1).unwrap();
+        let p = Problem::new(t, &vm, s, g);
+        let route = HybridAStar::default().plan(&p, &mut NoProgress).unwrap();
+        let m = thalweg::metrics::evaluate(&route, t, &vm, &p.aircraft);
+        assert!(m.flyability.flyable, "{:?}", m.flyability);
+        assert!(m.flyability.max_climb_deg <= 12.05, "{:?}", m.flyability);
+        lengths.push(m.length_m);
+    }
+    eprintln!(
+        "web mercator: route {:.0} m, geographic original {:.0} m",
+        lengths[0], lengths[1]
+    );
+    assert!((lengths[0] / lengths[1] - 1.0).abs() < 0.05, "{lengths:?}");
+}
+
+#[test]
+fn point_scale_of_web_mercator_and_utm() {
+    let merc = Crs::from_epsg(3857).unwrap();
+    let (e, n) = merc.from_lonlat(76.0, 35.7).unwrap();
+    let (ke, kn) = thalweg::terrain::build::point_scale(&merc, e, n).unwrap();
+    let expect = 1.0 / 35.7f64.to_radians().cos();
+    // Spherical Mercator on the ellipsoid: within 0.5 % of 1/cos φ, and not conformal.
+    assert!(
+        (ke / expect - 1.0).abs() < 5e-3 && (kn / expect - 1.0).abs() < 1e-2,
+        "{ke} {kn}"
+    );
+    let utm = Crs::utm(43, true).unwrap();
+    let (e, n) = utm.from_lonlat(75.0, 35.7).unwrap();
+    let (ke, kn) = thalweg::terrain::build::point_scale(&utm, e, n).unwrap();
+    assert!(
+        (ke - 0.9996).abs() < 1e-5 && (kn - 0.9996).abs() < 1e-5,
+        "{ke} {kn}"
+    );
+}

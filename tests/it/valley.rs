@@ -337,8 +337,14 @@ pub fn real_terrain(name: &str) -> Option<Terrain> {
     let crs = name
         .starts_with("zurich")
         .then(|| Crs::from_epsg(21781).unwrap());
-    let dem = thalweg::dem::open_with(&path, &thalweg::dem::OpenOptions { crs })
-        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let dem = thalweg::dem::open_with(
+        &path,
+        &thalweg::dem::OpenOptions {
+            crs,
+            ..Default::default()
+        },
+    )
+    .unwrap_or_else(|e| panic!("{name}: {e}"));
     Some(
         Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress)
             .unwrap_or_else(|e| panic!("{name}: {e}")),
