@@ -44,7 +44,7 @@ pub fn bank_for_radius_deg(airspeed_mps: f64, radius_m: f64) -> f64 {
 }
 
 impl Default for Aircraft {
-    /// A small fixed-wing UAV: 30 m/s at a bank of atan(30² / (g·120)) = 37.407° turns on
+    /// A small fixed-wing UAV: 30 m/s at a bank of atan(30² / (g·120)) = 37.4083° turns on
     /// R = V²/(g·tan φ) = 120 m (the paper's value). The radius is not stored: it follows from
     /// airspeed and bank, so changing either changes it.
     fn default() -> Self {
@@ -210,13 +210,17 @@ mod tests {
     fn eq19_turn_radius() {
         let a = Aircraft::default();
         assert_eq!(a.min_turn_radius_m, None);
-        // 30 m/s at atan(900 / (g * 120)) = 37.407° bank: exactly 120 m.
+        // 30 m/s at atan(900 / (g * 120)) = 37.4083° bank: exactly 120 m.
         assert!(
             (a.turn_radius_m() - 120.0).abs() < 1e-9,
             "{}",
             a.turn_radius_m()
         );
-        assert!((a.max_bank_deg - 37.407).abs() < 1e-3, "{}", a.max_bank_deg);
+        assert!(
+            (a.max_bank_deg - 37.4083).abs() < 1e-4,
+            "{}",
+            a.max_bank_deg
+        );
         // The radius follows airspeed and bank.
         let b = Aircraft::from_toml("airspeed_mps = 40.0\nmax_bank_deg = 30.0").unwrap();
         assert!(

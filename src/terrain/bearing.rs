@@ -14,8 +14,8 @@ use super::Terrain;
 
 impl Terrain {
     /// Meridian convergence γ (rad) at workspace point `(x, y)`: the grid bearing of true north
-    /// (positive when true north lies clockwise of grid north, i.e. east of the CM in UTM
-    /// north).
+    /// (negative east of the central meridian in UTM north, where true north lies
+    /// counter-clockwise of grid north; positive west of it).
     pub fn meridian_convergence_rad(&self, x: f64, y: f64) -> Result<f64, CrsError> {
         let (lat, lon) = self.to_latlon(x, y)?;
         // Step north, or south near the north pole.
@@ -47,7 +47,8 @@ mod tests {
 
     #[test]
     fn utm_convergence_matches_the_closed_form() {
-        // UTM 43N, a point near 76.1 E, 35.7 N: γ ≈ atan(tan Δλ sin φ) (sphere), 0.64°.
+        // UTM 43N, a point near 76.1 E, 35.7 N: |γ| ≈ atan(tan Δλ sin φ) (sphere), 0.64°; east of
+        // the central meridian true north is counter-clockwise of grid north (γ < 0).
         let crs = Crs::utm(43, true).unwrap();
         let (e, n) = crs.from_lonlat(76.1, 35.7).unwrap();
         let t = Terrain::from_grid(
@@ -66,8 +67,8 @@ mod tests {
         let expect = (1.1f64.to_radians().tan() * 35.7f64.to_radians().sin())
             .atan()
             .to_degrees();
-        assert!((g - expect).abs() < 0.01, "{g} vs {expect}");
-        assert!((g - 0.64).abs() < 0.01, "{g}");
+        assert!((g + expect).abs() < 0.01, "{g} vs {expect}");
+        assert!((g + 0.64).abs() < 0.01, "{g}");
         let b = t.true_to_grid_bearing(200.0, 200.0, 1.0).unwrap();
         assert!((t.grid_to_true_bearing(200.0, 200.0, b).unwrap() - 1.0).abs() < 1e-12);
         // On the central meridian grid north is true north.

@@ -106,21 +106,22 @@ pub fn raise_to_source(
         return EnvelopeReport::default();
     }
     let z = &*ws;
-    // Largest deficit per square (w - 1) x (h - 1).
-    let sq: Vec<f32> = (0..h - 1)
+    // Largest deficit per square (w - 1) x (h - 1), per corner (00, 10, 01, 11).
+    let sq: Vec<[f32; 4]> = (0..h - 1)
         .into_par_iter()
         .flat_map_iter(|r| {
-            let mut row = vec![0f32; w - 1];
+            let mut row = vec![[0f32; 4]; w - 1];
             let p_top: Vec<P> = (0..w).map(|c| pos(c, r)).collect();
             let p_bot: Vec<P> = (0..w).map(|c| pos(c, r + 1)).collect();
             for (c, out) in row.iter_mut().enumerate() {
-                *out = square_deficit(
+                let d = square_deficit(
                     z,
                     src,
                     c,
                     r,
                     [p_top[c], p_top[c + 1], p_bot[c], p_bot[c + 1]],
-                ) as f32;
+                );
+                *out = d.map(|v| v as f32);
             }
             row
         })
@@ -130,15 +131,16 @@ pub fn raise_to_source(
     for r in 0..h {
         for c in 0..w {
             let mut d = 0f32;
-            for (sc, sr) in [
-                (c.wrapping_sub(1), r.wrapping_sub(1)),
-                (c, r.wrapping_sub(1)),
-            ]
-            .into_iter()
-            .chain([(c.wrapping_sub(1), r), (c, r)])
-            {
+            // This node is corner 11 of the square up-left, 01 of up-right, 10 of down-left
+            // and 00 of down-right.
+            for (sc, sr, k) in [
+                (c.wrapping_sub(1), r.wrapping_sub(1), 3),
+                (c, r.wrapping_sub(1), 2),
+                (c.wrapping_sub(1), r, 1),
+                (c, r, 0),
+            ] {
                 if sc < w - 1 && sr < h - 1 {
-                    d = d.max(sq[sr * (w - 1) + sc]);
+                    d = d.max(sq[sr * (w - 1) + sc][k]);
                 }
             }
             if d > 1e-3 {
@@ -155,13 +157,16 @@ pub fn raise_to_source(
 }
 
 /// The largest `source − workspace` over square `(c, r)` (nodes `(c, r)`..`(c + 1, r + 1)`),
-/// including the border strips of edge squares; 0 when the workspace is above everywhere.
-fn square_deficit(z: &Grid<f32>, src: &Grid<f32>, c: usize, r: usize, p: [P; 4]) -> f64 {
+/// including the border strips of edge squares, per corner `[00, 10, 01, 11]`: a point counts
+/// for the corners its (clamped) bilinear weights use, so a border strip raises only the edge
+/// nodes and the interior of a crop is raised exactly as in the full workspace. 0 when the
+/// workspace is above everywhere.
+fn square_deficit(z: &Grid<f32>, src: &Grid<f32>, c: usize, r: usize, p: [P; 4]) -> [f64; 4] {
     let (w, h) = (z.width(), z.height());
     let at = |c: usize, r: usize| f64::from(*z.at(c, r));
     let (z00, z10, z01, z11) = (at(c, r), at(c + 1, r), at(c, r + 1), at(c + 1, r + 1));
     if !(z00.is_finite() && z10.is_finite() && z01.is_finite() && z11.is_finite()) {
-        return 0.0;
+        return [0.0; 4];
     }
     let [p00, p10, p01, p11] = p;
     let a = (p10.0 - p00.0, p10.1 - p00.1);
@@ -178,7 +183,32 @@ fn square_deficit(z: &Grid<f32>, src: &Grid<f32>, c: usize, r: usize, p: [P; 4])
     let v_lo = if r == 0 { -0.5 } else { 0.0 };
     let v_hi = if r + 2 == h { 1.5 } else { 1.0 };
     let ws_at = |u: f64, v: f64| bil(z00, z10, z01, z11, u.clamp(0.0, 1.0), v.clamp(0.0, 1.0));
-    let mut worst = 0.0f64;
+    let mut worst = [0.0f64; 4];
+    let mut count = |u: f64, v: f64, d: f64| {
+        if d <= 0.0 {
+            return;
+        }
+        let cols: &[usize] = if u < 0.0 {
+            &[0]
+        } else if u > 1.0 {
+            &[1]
+        } else {
+            &[0, 1]
+        };
+        let rows: &[usize] = if v < 0.0 {
+            &[0]
+        } else if v > 1.0 {
+            &[1]
+        } else {
+            &[0, 1]
+        };
+        for &j in rows {
+            for &i in cols {
+                let k = 2 * j + i;
+                worst[k] = worst[k].max(d);
+            }
+        }
+    };
     // Source samples inside the square.
     let corners = [
         at_uv(u_lo, v_lo),
@@ -208,7 +238,7 @@ fn square_deficit(z: &Grid<f32>, src: &Grid<f32>, c: usize, r: usize, p: [P; 4])
                 };
                 let eps = 1e-9;
                 if u >= u_lo - eps && u <= u_hi + eps && v >= v_lo - eps && v <= v_hi + eps {
-                    worst = worst.max(s - ws_at(u, v));
+                    count(u, v, s - ws_at(u, v));
                 }
             }
         }
@@ -219,15 +249,24 @@ fn square_deficit(z: &Grid<f32>, src: &Grid<f32>, c: usize, r: usize, p: [P; 4])
         ((2.0 * span(a).max(span((p11.0 - p01.0, p11.1 - p01.1)))).ceil() as usize).clamp(2, 16);
     let kv =
         ((2.0 * span(b).max(span((p11.0 - p10.0, p11.1 - p10.1)))).ceil() as usize).clamp(2, 16);
-    let nu = ((u_hi - u_lo) * ku as f64).round() as usize;
-    let nv = ((v_hi - v_lo) * kv as f64).round() as usize;
-    for jv in 0..=nv {
-        let v = v_lo + (v_hi - v_lo) * jv as f64 / nv as f64;
-        for iu in 0..=nu {
-            let u = u_lo + (u_hi - u_lo) * iu as f64 / nu as f64;
+    // The interior lattice is the same whatever the workspace's extent (so a crop is raised
+    // like the full workspace); border strips get their own points.
+    let axis = |k: usize, lo: f64, hi: f64| -> Vec<f64> {
+        let mut t: Vec<f64> = (0..=k).map(|i| i as f64 / k as f64).collect();
+        if lo < 0.0 {
+            t.extend((0..k / 2 + 1).map(|i| lo * (1.0 - i as f64 / (k / 2 + 1) as f64)));
+        }
+        if hi > 1.0 {
+            t.extend((1..=k / 2 + 1).map(|i| 1.0 + (hi - 1.0) * i as f64 / (k / 2 + 1) as f64));
+        }
+        t
+    };
+    let us = axis(ku, u_lo, u_hi);
+    for &v in &axis(kv, v_lo, v_hi) {
+        for &u in &us {
             let q = at_uv(u, v);
             if let Some(s) = src_at(src, q.0, q.1) {
-                worst = worst.max(s - ws_at(u, v));
+                count(u, v, s - ws_at(u, v));
             }
         }
     }

@@ -26,7 +26,10 @@ enum Frame {
     /// Workspace UTM (closed-form series) to source lon/lat degrees, shifted near `lon_ref`.
     UtmToLonLat { utm: Utm, lon_ref: f64 },
     /// Any other pair, through WGS 84 with the projection engine.
-    Other { workspace: Box<Crs>, source: Box<Crs> },
+    Other {
+        workspace: Box<Crs>,
+        source: Box<Crs>,
+    },
 }
 
 /// The source DEM samples behind a workspace, sampled bilinearly on their own grid.

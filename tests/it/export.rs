@@ -252,7 +252,9 @@ fn csv_parses_back_with_all_columns() {
     let p = dir.path().join("route.csv");
     export::write_route(&p, &g).unwrap();
     let text = std::fs::read_to_string(&p).unwrap();
-    let mut lines = text.lines();
+    // Comment lines (verdict, aircraft, datum) come before the header.
+    let mut lines = text.lines().skip_while(|l| l.starts_with('#'));
+    assert!(text.starts_with("# thalweg route"));
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     for col in [
         "distance_m",

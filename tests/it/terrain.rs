@@ -101,8 +101,11 @@ fn s33w070_crops_agree_with_the_full_workspace() {
             c.origin().1 - full.origin().1,
         );
         let (mut compared, mut nan_mismatch) = (0, 0);
-        for r in 0..c.height() {
-            for col in 0..c.width() {
+        // The outer ring of a crop may stand higher than the same cells of the full workspace:
+        // the conservative envelope also covers the half-cell border strip beyond the last
+        // nodes, where the full workspace has more squares (terrain::envelope).
+        for r in 1..c.height() - 1 {
+            for col in 1..c.width() - 1 {
                 let (x, y) = c.cell_center(col, r);
                 let Some((fc, fr)) = full.cell_of(x + dx, y + dy) else {
                     continue;

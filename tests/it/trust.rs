@@ -24,7 +24,7 @@ fn valley_terrain() -> (Terrain, ValleyMap) {
     let (w, h) = (200, 80);
     let t = Terrain::from_fn(w, h, CELL, "meander", |x, y| {
         let d = (y - floor_y(x)).abs();
-        300.0 + 0.01 * x + 0.4 * d.min(900.0)
+        300.0 + 0.01 * x + 0.15 * d.min(900.0)
     })
     .unwrap();
     let mask = Grid::from_fn(w, h, |c, r| {
@@ -289,6 +289,10 @@ fn warp_to_web_mercator(geo: &thalweg::dem::Dem, bbox: (f64, f64, f64, f64), cel
         let (lon, lat) = merc.to_lonlat(x, y).unwrap();
         let (px, py) = geo.transform.invert(lon, lat).unwrap();
         let (fc, fr) = (px - 0.5, py - 0.5);
+        if !(fc >= 0.0 && fr >= 0.0 && fc < (g.width() - 1) as f64 && fr < (g.height() - 1) as f64)
+        {
+            return f32::NAN;
+        }
         let (c0, r0) = (fc.floor() as usize, fr.floor() as usize);
         let (u, v) = (fc - c0 as f64, fr - r0 as f64);
         let at = |c: usize, r: usize| f64::from(*g.at(c, r));
@@ -315,7 +319,7 @@ fn web_mercator_dem_is_reprojected_into_utm() {
         return;
     };
     let geo = thalweg::dem::open(&path).unwrap();
-    let bbox = (76.0, 35.55, 76.62, 35.85);
+    let bbox = (76.06, 35.58, 76.62, 35.86);
     let merc_path = warp_to_web_mercator(&geo, bbox, 100.0);
     let merc = thalweg::dem::open(&merc_path).unwrap();
     assert_eq!(merc.crs.as_ref().and_then(|c| c.epsg()), Some(3857));
@@ -388,4 +392,318 @@ fn point_scale_of_web_mercator_and_utm() {
         (ke - 0.9996).abs() < 1e-5 && (kn - 0.9996).abs() < 1e-5,
         "{ke} {kn}"
     );
+}
+
+/// Writes `t` (metres) as a float32 GeoTIFF in US survey feet or feet, declaring the unit with
+/// GDAL's band unit (`gdal_unit`) and/or the VerticalUnits GeoKey (`geokey`, an EPSG code).
+fn write_feet_tiff(t: &Terrain, path: &Path, k: f64, gdal_unit: Option<&str>, geokey: Option<u16>) {
+    use tiff::encoder::{TiffEncoder, colortype::Gray32Float};
+    use tiff::tags::Tag;
+    let (w, h) = (t.width() as u32, t.height() as u32);
+    let data: Vec<f32> = t
+        .elevation()
+        .data()
+        .iter()
+        .map(|&z| (f64::from(z) / k) as f32)
+        .collect();
+    let file = std::fs::File::create(path).unwrap();
+    let mut enc = TiffEncoder::new(std::io::BufWriter::new(file)).unwrap();
+    let mut img = enc.new_image::<Gray32Float>(w, h).unwrap();
+    let c = t.geotransform().0;
+    let dir = img.encoder();
+    dir.write_tag(Tag::ModelPixelScaleTag, &[c[1], -c[5], 0.0][..])
+        .unwrap();
+    dir.write_tag(Tag::ModelTiepointTag, &[0.0, 0.0, 0.0, c[0], c[3], 0.0][..])
+        .unwrap();
+    let mut keys: Vec<u16> = vec![1, 1, 0, 0, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1];
+    keys.push(t.crs().epsg().unwrap() as u16);
+    if let Some(code) = geokey {
+        keys.extend_from_slice(&[4099, 0, 1, code]);
+    }
+    keys[3] = ((keys.len() - 4) / 4) as u16;
+    dir.write_tag(Tag::GeoKeyDirectoryTag, &keys[..]).unwrap();
+    if let Some(u) = gdal_unit {
+        let xml = format!(
+            "<GDALMetadata>\n  <Item name=\"UNITTYPE\" sample=\"0\" role=\"unittype\">{u}</Item>\n</GDALMetadata>"
+        );
+        dir.write_tag(Tag::Unknown(42112), xml.as_str()).unwrap();
+    }
+    img.write_data(&data).unwrap();
+}
+
+#[test]
+fn dem_in_feet_is_converted_to_metres() {
+    use thalweg::dem::{OpenOptions, UnitSource, ZUnit};
+    let (t, _) = valley_terrain();
+    let us_ft = 1200.0 / 3937.0;
+    let cases: [(&str, f64, Option<&str>, Option<u16>, ZUnit); 4] = [
+        (
+            "gdal-usft.tif",
+            us_ft,
+            Some("US survey foot"),
+            None,
+            ZUnit::UsSurveyFoot,
+        ),
+        ("gdal-ft.tif", 0.3048, Some("ft"), None, ZUnit::Foot),
+        ("key-usft.tif", us_ft, None, Some(9003), ZUnit::UsSurveyFoot),
+        ("key-ft.tif", 0.3048, None, Some(9002), ZUnit::Foot),
+    ];
+    let (lo, hi) = t.elevation_range();
+    for (name, k, gdal, key, unit) in cases {
+        let p = tmp(name);
+        write_feet_tiff(&t, &p, k, gdal, key);
+        let (dem, _, v) = thalweg::dem::open_full(&p, &OpenOptions::default()).unwrap();
+        assert_eq!(v.unit, unit, "{name}: {v:?}");
+        assert!(matches!(v.source, UnitSource::File { .. }), "{name}: {v:?}");
+        let sm = dem.summary().unwrap();
+        let (a, b) = (sm.min_m.unwrap(), sm.max_m.unwrap());
+        assert!(
+            (a - lo).abs() < 0.01 && (b - hi).abs() < 0.01,
+            "{name}: {a}..{b} vs {lo}..{hi}"
+        );
+    }
+    // A file that says nothing: metres assumed, and said; --z-unit overrides.
+    let p = tmp("plain.tif");
+    write_terrain(&t, &p);
+    let (_, _, v) = thalweg::dem::open_full(&p, &OpenOptions::default()).unwrap();
+    assert_eq!(v.unit, ZUnit::Metre);
+    assert!(v.warning().is_some_and(|w| w.contains("--z-unit")), "{v:?}");
+    let opts = OpenOptions {
+        z_unit: Some(ZUnit::Foot),
+        ..Default::default()
+    };
+    let (dem, _, v) = thalweg::dem::open_full(&p, &opts).unwrap();
+    assert_eq!(v.source, UnitSource::User);
+    let max = dem
+        .elevation
+        .data()
+        .iter()
+        .cloned()
+        .fold(f32::MIN, f32::max);
+    assert!((f64::from(max) - hi * 0.3048).abs() < 0.01, "{max}");
+    // An unknown unit is stated, not silently taken.
+    let p = tmp("furlong.tif");
+    write_feet_tiff(&t, &p, 1.0, Some("furlong"), None);
+    let (_, _, v) = thalweg::dem::open_full(&p, &OpenOptions::default()).unwrap();
+    assert!(v.warning().is_some_and(|w| w.contains("furlong")), "{v:?}");
+    // The CLI reports it and plans in metres.
+    let p = tmp("gdal-usft-cli.tif");
+    write_feet_tiff(&t, &p, us_ft, Some("US survey foot"), None);
+    let out = thalweg().arg("info").arg(&p).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("US survey foot"), "{text}");
+    let out = thalweg()
+        .arg("info")
+        .arg(&p)
+        .arg("--json")
+        .output()
+        .unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["vertical"]["unit"], "us-survey-foot", "{j}");
+    let gj = tmp("feet.geojson");
+    let out = thalweg()
+        .arg("plan")
+        .arg(&p)
+        .args(["--from", &latlon(&t, 300.0, floor_y(300.0))])
+        .args(["--to", &latlon(&t, 5700.0, floor_y(5700.0))])
+        .arg("-o")
+        .arg(&gj)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let g: serde_json::Value = serde_json::from_slice(&std::fs::read(&gj).unwrap()).unwrap();
+    let agl = g["features"][0]["properties"]["mean_agl_m"]
+        .as_f64()
+        .unwrap();
+    assert!((50.0..120.0).contains(&agl), "mean AGL {agl} m");
+    let start_alt = g["features"][0]["geometry"]["coordinates"][0][2]
+        .as_f64()
+        .unwrap();
+    let ground = t.elevation_at(300.0, floor_y(300.0)).unwrap();
+    assert!(
+        (start_alt - (ground + 50.0)).abs() < 1.0,
+        "{start_alt} vs {ground}"
+    );
+}
+
+#[test]
+fn ascii_grid_prj_vertical_unit() {
+    use thalweg::dem::{OpenOptions, ZUnit};
+    let (t, _) = valley_terrain();
+    let p = tmp("usft.asc");
+    let feet = Grid::from_fn(t.width(), t.height(), |c, r| {
+        (f64::from(*t.elevation().at(c, r)) / 0.3048) as f32
+    });
+    thalweg::dem::write_asc(&p, &feet, &t.geotransform(), None, None).unwrap();
+    std::fs::write(
+        p.with_extension("prj"),
+        "COMPD_CS[\"WGS 84 / UTM zone 31N + NAVD88 height (ft)\",PROJCS[\"WGS 84 / UTM zone 31N\",\
+         AUTHORITY[\"EPSG\",\"32631\"]],VERT_CS[\"NAVD88 height (ft)\",VERT_DATUM[\"North American \
+         Vertical Datum 1988\",2005],UNIT[\"foot\",0.3048],AXIS[\"Up\",UP]]]",
+    )
+    .unwrap();
+    let opts = OpenOptions {
+        crs: Some(t.crs().clone()),
+        ..Default::default()
+    };
+    let (dem, _, v) = thalweg::dem::open_full(&p, &opts).unwrap();
+    assert_eq!(v.unit, ZUnit::Foot, "{v:?}");
+    assert_eq!(v.datum.as_deref(), Some("NAVD88 height (ft)"));
+    let max = dem
+        .elevation
+        .data()
+        .iter()
+        .cloned()
+        .fold(f32::MIN, f32::max);
+    assert!((f64::from(max) - t.elevation_range().1).abs() < 0.01);
+}
+
+#[test]
+fn unflyable_routes_are_refused_as_missions_and_every_format_carries_the_verdict() {
+    let (t, _) = valley_terrain();
+    let dem = tmp("meander-d.tif");
+    write_terrain(&t, &dem);
+    let args = |outs: &[&PathBuf], allow: bool| {
+        let mut c = thalweg();
+        c.arg("plan")
+            .arg(&dem)
+            .args(["--from", &latlon(&t, 300.0, floor_y(300.0))])
+            .args(["--to", &latlon(&t, 5700.0, floor_y(5700.0))])
+            .args(["--planner", "dijkstra"]);
+        for o in outs {
+            c.arg("-o").arg(o);
+        }
+        if allow {
+            c.arg("--allow-unflyable");
+        }
+        c.output().unwrap()
+    };
+    let (plan, gj, kml, gpx, csv) = (
+        tmp("d.plan"),
+        tmp("d.geojson"),
+        tmp("d.kml"),
+        tmp("d.gpx"),
+        tmp("d.csv"),
+    );
+    let out = args(&[&gj, &plan], false);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--allow-unflyable") && err.contains("not flyable"),
+        "{err}"
+    );
+    assert!(
+        !plan.exists() && !gj.exists(),
+        "nothing written when refused"
+    );
+    let out = args(&[&gj, &kml, &gpx, &csv, &plan], true);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let g: serde_json::Value = serde_json::from_slice(&std::fs::read(&gj).unwrap()).unwrap();
+    let props = &g["features"][0]["properties"];
+    assert_eq!(props["flyable"], serde_json::Value::Bool(false));
+    assert!(
+        props["verdict"]
+            .as_str()
+            .unwrap()
+            .starts_with("NOT flyable"),
+        "{props}"
+    );
+    assert_eq!(props["planner"], "dijkstra");
+    assert_eq!(
+        props["aircraft"]["turn_radius_m"]
+            .as_f64()
+            .map(|r| r.round()),
+        Some(120.0)
+    );
+    assert!(
+        props["altitude_reference"]
+            .as_str()
+            .unwrap()
+            .contains("not heights above the WGS 84 ellipsoid")
+    );
+    let q: serde_json::Value = serde_json::from_slice(&std::fs::read(&plan).unwrap()).unwrap();
+    assert_eq!(q["thalweg"]["flyable"], serde_json::Value::Bool(false));
+    assert!(
+        q["thalweg"]["verdict"]
+            .as_str()
+            .unwrap()
+            .starts_with("NOT flyable")
+    );
+    for p in [&kml, &gpx, &csv] {
+        let text = std::fs::read_to_string(p).unwrap();
+        assert!(text.contains("NOT flyable"), "{}", p.display());
+        assert!(
+            text.contains("dijkstra") && text.contains("airspeed 30.0 m/s"),
+            "{}",
+            p.display()
+        );
+        assert!(text.contains("mean sea level"), "{}", p.display());
+    }
+    let csv_text = std::fs::read_to_string(&csv).unwrap();
+    let header = csv_text.lines().find(|l| !l.starts_with('#')).unwrap();
+    assert_eq!(header, thalweg::export::csv::HEADER);
+}
+
+#[test]
+fn headings_are_true_bearings() {
+    // A workspace 1.1 degrees east of its UTM central meridian at 35.7 N (like the Karakoram
+    // routes): meridian convergence 0.64 degrees.
+    let crs = Crs::utm(43, true).unwrap();
+    let (e, n) = crs.from_lonlat(76.1, 35.7).unwrap();
+    let grid = Grid::new(200, 80, 100.0f32);
+    let t = Terrain::from_grid(grid, CELL, e - 3000.0, n - 1200.0, crs, "flat43").unwrap();
+    let gamma = t
+        .meridian_convergence_rad(3000.0, 1200.0)
+        .unwrap()
+        .to_degrees();
+    assert!((gamma + 0.64).abs() < 0.01, "{gamma}");
+    // A route heading due grid-east has a true heading of 90 - gamma (90.64).
+    let route = straight_route(&t, (300.0, 1200.0), (5700.0, 1200.0), 60.0);
+    let mut route = route;
+    for s in &mut route.samples {
+        s.heading = std::f64::consts::FRAC_PI_2;
+    }
+    let vm = ValleyMap::from_mask(
+        &t,
+        Grid::from_fn(200, 80, |_, r| r == 40),
+        Grid::new(200, 80, 0.0),
+        "line",
+    );
+    let m = thalweg::metrics::evaluate(&route, &t, &vm, &Aircraft::default());
+    let geo = thalweg::export::GeoRoute::new(&route, &t, &vm, &m).unwrap();
+    let mid = geo.samples[geo.samples.len() / 2];
+    assert!(
+        (mid.heading_deg - (90.0 - gamma)).abs() < 0.02,
+        "{}",
+        mid.heading_deg
+    );
+    // The true bearing between the route's ends, from the geodesic, agrees.
+    use geographiclib_rs::{Geodesic, InverseGeodesic};
+    let (a, b) = (geo.samples[0], geo.samples[geo.samples.len() - 1]);
+    let (_, azi1, _): (f64, f64, f64) =
+        Geodesic::wgs84().inverse(a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg);
+    assert!(
+        (azi1 - geo.samples[0].heading_deg).abs() < 0.05,
+        "{azi1} vs {}",
+        geo.samples[0].heading_deg
+    );
+    // --heading is a true bearing: a start heading of (90 - gamma) true is grid east, with
+    // gamma at the start (it varies by 0.017 degrees over the 2.7 km to the centre).
+    let gamma0 = t
+        .meridian_convergence_rad(300.0, 1200.0)
+        .unwrap()
+        .to_degrees();
+    assert!((gamma0 - gamma).abs() > 0.01 && (gamma0 - gamma).abs() < 0.03);
+    let g = t
+        .true_to_grid_bearing(300.0, 1200.0, (90.0 - gamma0).to_radians())
+        .unwrap();
+    assert!((g.to_degrees() - 90.0).abs() < 0.01, "{}", g.to_degrees());
 }
