@@ -209,7 +209,7 @@ pub mod asc;
 pub mod geotiff;
 pub mod hgt;
 pub mod npz;
-mod read;
+pub(crate) mod read;
 mod summary;
 pub mod vertical;
 pub mod write;
