@@ -436,7 +436,8 @@ fn dem_in_feet_is_converted_to_metres() {
     use thalweg::dem::{OpenOptions, UnitSource, ZUnit};
     let (t, _) = valley_terrain();
     let us_ft = 1200.0 / 3937.0;
-    let cases: [(&str, f64, Option<&str>, Option<u16>, ZUnit); 4] = [
+    type Case<'a> = (&'a str, f64, Option<&'a str>, Option<u16>, ZUnit);
+    let cases: [Case; 4] = [
         (
             "gdal-usft.tif",
             us_ft,
