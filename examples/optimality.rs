@@ -88,6 +88,7 @@ fn main() {
             sc.dem_path(&data),
             &OpenOptions {
                 crs: sc.crs().expect("crs"),
+                ..Default::default()
             },
         )
         .expect("dem");
