@@ -13,3 +13,4 @@ pub mod robust;
 pub mod terrain;
 pub mod trust;
 pub mod valley;
+pub mod visibility;
