@@ -293,6 +293,7 @@ fn latlon_of(path: &std::path::Path, x: f64, y: f64) -> String {
         path,
         &thalweg::dem::OpenOptions {
             crs: Some(thalweg::grid::Crs::parse("EPSG:32633").unwrap()),
+            ..Default::default()
         },
     )
     .unwrap();
