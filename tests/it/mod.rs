@@ -10,6 +10,7 @@ pub mod hybrid_astar;
 pub mod optimize;
 pub mod render;
 pub mod robust;
+pub mod serve;
 pub mod terrain;
 pub mod trust;
 pub mod valley;
