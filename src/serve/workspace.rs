@@ -352,7 +352,14 @@ fn load_one(
                 .map(Crs::parse)
                 .transpose()
                 .map_err(|e| format!("--crs: {e}"))?;
-            let dem = dem::open_with(path, &OpenOptions { crs }).map_err(|e| e.to_string())?;
+            let dem = dem::open_with(
+                path,
+                &OpenOptions {
+                    crs,
+                    ..Default::default()
+                },
+            )
+            .map_err(|e| e.to_string())?;
             let name = path
                 .file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
