@@ -64,6 +64,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![forbid(unsafe_code)]
+// The GeoJSON properties object (metrics, verdict, exposure, mission, references) is one json! literal.
+#![recursion_limit = "256"]
 #![deny(missing_docs)]
 
 pub mod atomic;

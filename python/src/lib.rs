@@ -226,7 +226,14 @@ fn open_workspace(
         }
     };
     let terrain = py.detach(move || -> Result<Terrain, String> {
-        let dem = dem::open_with(&path, &OpenOptions { crs }).map_err(|e| chain(&e))?;
+        let dem = dem::open_with(
+            &path,
+            &OpenOptions {
+                crs,
+                ..OpenOptions::default()
+            },
+        )
+        .map_err(|e| chain(&e))?;
         Terrain::from_dem(&dem, &params, &mut NoProgress)
             .map_err(|e| format!("{}: building the workspace: {}", path.display(), chain(&e)))
     });

@@ -55,6 +55,9 @@ pub struct Args {
     /// Map and 3D framing of the pictures: the routes with context, or the whole workspace.
     #[arg(long, value_enum, default_value = "route")]
     pub frame: super::pictures::FrameArg,
+    /// Vertical unit of the scenario DEM's values, overriding what the file states.
+    #[arg(long, value_enum, value_name = "UNIT")]
+    pub z_unit: Option<super::common::ZUnitArg>,
 }
 
 /// The planners to run, by CLI name, with their scenario parameter tables.
@@ -125,6 +128,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         &dem_path,
         &OpenOptions {
             crs: scenario.crs()?,
+            z_unit: args.z_unit.map(Into::into),
         },
     )?;
     let terrain = Terrain::from_dem(&dem, &scenario.terrain_params(), &mut bar)
@@ -192,8 +196,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         every_pair_has_a_route &= r.runs.iter().any(|p| p.route().is_some());
         for run in &r.runs {
             if let (Some(route), Some(m)) = (run.route(), run.metrics()) {
-                let mut geo = GeoRoute::new(route, &terrain, &valleys, m)?;
-                geo.cruise_speed_mps = scenario.aircraft.airspeed_mps;
+                let geo = GeoRoute::new(route, &terrain, &valleys, m)?;
                 for ext in ["kml", "csv"] {
                     let p = routes_dir.join(format!("{}-{}.{ext}", r.pair, slug(&run.planner)));
                     export::write_route(&p, &geo)?;

@@ -46,12 +46,17 @@ pub struct Args {
     /// Goal as LAT,LON or LAT,LON,ALT.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub to: String,
-    /// Start heading in degrees (compass; default free).
+    /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
+    /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub heading: Option<f64>,
-    /// Goal heading in degrees (compass; default free).
+    /// Goal heading in degrees: true bearing (as --heading); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
     pub goal_heading: Option<f64>,
+    /// Write mission formats (.plan) even when the flyability checker rejects the route
+    /// (without it, such a route is refused as a mission: exit code 1).
+    #[arg(long)]
+    pub allow_unflyable: bool,
     /// Aircraft limits as TOML (see `Aircraft`); defaults otherwise.
     #[arg(long, value_name = "FILE")]
     pub aircraft: Option<PathBuf>,
@@ -175,13 +180,21 @@ fn problem<'a>(
             x: x0,
             y: y0,
             z: alt0,
-            heading: args.heading.map(f64::to_radians),
+            heading: args.heading.map(|h| {
+                terrain
+                    .true_to_grid_bearing(x0, y0, h.to_radians())
+                    .unwrap_or(h.to_radians())
+            }),
         },
         goal: Endpoint {
             x: x1,
             y: y1,
             z: alt1,
-            heading: args.goal_heading.map(f64::to_radians),
+            heading: args.goal_heading.map(|h| {
+                terrain
+                    .true_to_grid_bearing(x1, y1, h.to_radians())
+                    .unwrap_or(h.to_radians())
+            }),
         },
         objective: match args.objective {
             Objective::Default => ObjectiveKind::Default,
@@ -423,7 +436,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             (terrain, valleys, masking, result)
         } else {
             let params = args.workspace.terrain_params()?;
-            let dem = super::common::open_dem(&args.workspace)?;
+            let (dem, datum) = super::common::open_dem(&args.workspace, &mut bar)?;
             // The altitude guide's block size, for the corridor's alignment.
             let block_m = table
                 .get("guide")
@@ -476,7 +489,11 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             if let Some(e) = failure {
                 return Err(e);
             }
-            (out.terrain, out.valleys, None, out.result)
+            let mut terrain = out.terrain;
+            if let Some(d) = datum {
+                terrain.vertical_datum = Some(d);
+            }
+            (terrain, out.valleys, None, out.result)
         };
     if valleys.is_empty() {
         bar.note(&format!(
@@ -572,6 +589,17 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         ));
         geo.seen_by = thalweg::visibility::exposure::seen_by_per_sample(&route, mk);
         geo.exposure = Some(ex);
+    }
+    geo.allow_unflyable = args.allow_unflyable;
+    // Refuse a mission for an unflyable route before writing anything.
+    for out in &args.output {
+        if let Ok(format) = export::Format::from_path(out)
+            && let Err(e) = export::check_mission(format, &geo)
+        {
+            drop(bar);
+            eprintln!("no flyable route: {}: {e}", out.display());
+            return Ok(ExitCode::from(EXIT_NO_ROUTE));
+        }
     }
     for out in &args.output {
         export::write_route(out, &geo)?;

@@ -16,14 +16,19 @@
 //! - [`synthetic`]: the eroded demo terrain and analytic surfaces with known valley lines;
 //! - [`hillshade`](mod@hillshade): hillshade and shaded relief.
 
+pub mod bearing;
 pub mod build;
 pub mod corridor;
+pub mod envelope;
 pub mod hillshade;
 pub mod nodata;
+pub mod source;
 pub mod synthetic;
 pub mod utm;
 
 pub use build::{CellWindow, Crop, Frame, NodataPolicy, TerrainParams};
+pub use envelope::EnvelopeReport;
+pub use source::SourceDem;
 
 pub use hillshade::hillshade;
 
@@ -68,6 +73,15 @@ pub struct Terrain {
     reference: Option<(f64, f64)>,
     /// A short name for reports (usually the DEM file stem).
     pub name: String,
+    /// How much the conservative envelope raised the resampled workspace so that it is never
+    /// below the source DEM ([`envelope`]); zero when the DEM's grid is kept.
+    pub envelope: EnvelopeReport,
+    /// The vertical datum of the elevations, for outputs: heights are above mean sea level in
+    /// the source DEM's vertical datum (e.g. `"EGM96 geoid (SRTM)"`); `None` when the file does
+    /// not say.
+    pub vertical_datum: Option<String>,
+    /// The source DEM behind the workspace ([`Terrain::source`]).
+    source: Option<std::sync::Arc<SourceDem>>,
 }
 
 /// Errors from building or querying a workspace.
@@ -145,7 +159,15 @@ impl Terrain {
                 ..NodataReport::default()
             },
             name: name.into(),
+            envelope: EnvelopeReport::default(),
+            vertical_datum: None,
+            source: None,
         })
+    }
+
+    /// Attaches the source DEM the workspace was built from (see [`source`]).
+    pub fn set_source(&mut self, source: SourceDem) {
+        self.source = Some(std::sync::Arc::new(source));
     }
 
     /// A workspace from an analytic surface `z = f(x, y)` in a local frame (UTM zone 31N at

@@ -14,5 +14,6 @@ pub mod render;
 pub mod robust;
 pub mod serve;
 pub mod terrain;
+pub mod trust;
 pub mod valley;
 pub mod visibility;
