@@ -25,6 +25,7 @@
 //! | [`render`] | pictures |
 //! | [`experiment`] | scenario files and comparison tables |
 //! | [`progress`] | the [`progress::Progress`] trait (libraries never print) |
+//! | [`budget`] | whole-call time budget ([`budget::Timed`]) and the memory estimate |
 //! | `serve` | `thalweg serve`: HTTP planner, map tiles and the map page (feature `serve`) |
 //! | [`visibility`] | line of sight, masking altitude fields, route exposure |
 //!
@@ -69,6 +70,7 @@
 #![deny(missing_docs)]
 
 pub mod atomic;
+pub mod budget;
 pub mod dem;
 pub mod experiment;
 pub mod export;

@@ -5,16 +5,19 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, bail};
+use thalweg::budget::{Deadline, Timed, memory};
 use thalweg::export::{self, GeoRoute};
 use thalweg::metrics;
 use thalweg::plan::hybrid_astar::GuideParams;
-use thalweg::plan::{Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, Problem, registry};
+use thalweg::plan::{
+    Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, PlanError, Problem, registry,
+};
 use thalweg::progress::Progress;
 use thalweg::terrain::Terrain;
 use thalweg::terrain::corridor::{self, CorridorParams};
 use thalweg::valley::{ValleyMap, ValleyParams};
 
-use super::common::{WorkspaceArgs, load_workspace};
+use super::common::WorkspaceArgs;
 use super::{Ctx, EXIT_ERROR, EXIT_NO_ROUTE};
 
 /// Objective names on the command line.
@@ -90,9 +93,16 @@ pub struct Args {
     /// Node expansion budget.
     #[arg(long, default_value_t = Budget::default().max_expansions)]
     pub max_expansions: usize,
-    /// Time budget in seconds.
+    /// Time budget in seconds for the whole call: reading the DEM, building the workspace,
+    /// valley detection, planning and checking the route (exit code 1 naming the stage when
+    /// it runs out).
     #[arg(long, allow_negative_numbers = true, default_value_t = Budget::default().max_time_s)]
     pub max_time: f64,
+    /// Memory budget, e.g. 8G or 500M (default: 80 % of the machine's available memory, else
+    /// 4G). The peak is estimated before the workspace is built; a run whose estimate exceeds
+    /// the budget is refused (exit code 2), and a corridor is not grown beyond it.
+    #[arg(long, value_name = "SIZE", allow_hyphen_values = true)]
+    pub max_memory: Option<String>,
     /// Output file(s); the format follows the extension: .geojson/.json, .kml, .gpx, .csv,
     /// .plan (QGroundControl). Repeat for several.
     #[arg(short, long = "output", value_name = "FILE", required = true)]
@@ -210,6 +220,60 @@ fn problem<'a>(
     }
 }
 
+/// What the memory estimate is made from, for a workspace of `workspace_cells` cells.
+fn memory_inputs(
+    args: &Args,
+    dem: &thalweg::dem::Dem,
+    workspace_cells: u64,
+    method: thalweg::valley::Method,
+    threats: usize,
+) -> memory::MemoryInputs {
+    let dem_cells = dem.elevation.width() as u64 * dem.elevation.height() as u64;
+    memory::MemoryInputs {
+        dem_cells,
+        // At most the whole DEM is read for the workspace.
+        window_cells: dem_cells,
+        workspace_cells,
+        method,
+        max_expansions: args.max_expansions as u64,
+        threats: threats as u64,
+    }
+}
+
+/// The note giving the memory estimate of a workspace of `cells` cells.
+fn memory_note(inputs: &memory::MemoryInputs, cells: u64, budget: u64) -> String {
+    let e = memory::estimate_peak(&memory::MemoryInputs {
+        workspace_cells: cells,
+        ..*inputs
+    });
+    format!(
+        "memory: estimated peak {} ({} bytes, in {}) for {} workspace cells; budget {}",
+        memory::format_bytes(e.peak_bytes),
+        e.peak_bytes,
+        e.peak_stage,
+        cells,
+        memory::format_bytes(budget)
+    )
+}
+
+/// Refuses (exit code 2) when the estimated peak exceeds the budget, naming `--max-memory`
+/// and the numbers.
+fn check_memory(inputs: &memory::MemoryInputs, budget: u64, given: bool) -> anyhow::Result<()> {
+    let estimate = memory::estimate_peak(inputs);
+    memory::check(&estimate, budget).map_err(|e| {
+        anyhow::anyhow!(
+            "--max-memory: {e}{}; use a larger --cell-size, a smaller area (--bbox, \
+             --center/--radius-km, a corridor), fewer --max-expansions, or a larger \
+             --max-memory",
+            if given {
+                String::new()
+            } else {
+                " (the default budget: 80 % of the available memory)".to_string()
+            }
+        )
+    })
+}
+
 /// The workspace position of the point the user typed as `--{what} LAT,LON`; an error names
 /// the lat/lon (not workspace metres), the workspace's lat/lon extent, and hints at swapped
 /// coordinates when the swap would be on the map.
@@ -307,7 +371,23 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 .with_context(|| format!("--{ext}"))?;
         }
     }
-    let mut bar = super::progress::Bar::new(ctx.progress);
+    // One deadline for the whole call: DEM read, workspace, valleys, planning, checks.
+    let deadline = Deadline::new(args.max_time).map_err(|e| anyhow::anyhow!("--max-time: {e}"))?;
+    let mut bar = Timed::new(super::progress::Bar::new(ctx.progress), deadline);
+    match run_timed(args, &mut bar) {
+        Err(e) if bar.expired() => {
+            bar.finish();
+            eprintln!("no route: {} (--max-time)", bar.timeout());
+            eprintln!("  last error: {e}");
+            Ok(ExitCode::from(EXIT_NO_ROUTE))
+        }
+        r => r,
+    }
+}
+
+/// [`run`] under the deadline of `bar`.
+fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Result<ExitCode> {
+    let deadline = bar.deadline();
     let aircraft = match &args.aircraft {
         Some(p) => {
             let text = std::fs::read_to_string(p)
@@ -331,12 +411,6 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         bail!(
             "--w-exposure must be a finite number >= 0, got {}",
             args.w_exposure
-        );
-    }
-    if !(args.max_time.is_finite() && args.max_time > 0.0) {
-        bail!(
-            "--max-time must be a positive number of seconds, got {}",
-            args.max_time
         );
     }
     let valley_params: ValleyParams = args.detector.params(args.valleys.method());
@@ -376,9 +450,14 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         Ok((x0, y0, x1, y1))
     };
     let forced_area = args.workspace.crop()?.is_some();
-    let corridor_params = CorridorParams {
+    let memory_budget = match &args.max_memory {
+        Some(m) => memory::parse_size(m).map_err(|e| anyhow::anyhow!("--max-memory: {e}"))?,
+        None => memory::default_budget(),
+    };
+    let mut corridor_params = CorridorParams {
         margin_frac: args.corridor_margin,
         min_margin_m: args.corridor_min_km * 1e3,
+        ..CorridorParams::default()
     };
     corridor_params
         .validate()
@@ -397,104 +476,171 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     if with_threats && !forced_area && !args.no_corridor {
         bar.note("threats are given: planning on the whole DEM, not a corridor");
     }
-    let (terrain, valleys, masking, result) =
-        if args.no_corridor || forced_area || global_valleys || with_threats {
-            let terrain = load_workspace(&args.workspace, &mut bar)?;
-            let ends = ends_of(&terrain)?;
-            let valleys = thalweg::valley::detect(&terrain, &valley_params, &mut bar)
-                .context("detecting valleys")?;
-            let sites = args.threats.sites(&terrain)?;
-            let masking = if sites.is_empty() {
-                None
-            } else {
-                Some(thalweg::visibility::Masking::compute(
-                    &terrain,
-                    &sites,
-                    &thalweg::visibility::SweepParams::default(),
-                    &mut bar,
-                )?)
-            };
-            let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
-                masking: m,
-                w_exposure: args.w_exposure,
-                avoid: args.avoid_detection,
-            });
-            if let Some(e) = &exposure {
-                e.validate().context("--w-exposure")?;
-            }
-            let mut prob = problem(
-                &args,
-                aircraft,
-                (alt0, alt1),
-                weights,
-                &terrain,
-                &valleys,
-                ends,
-            );
-            prob.exposure = exposure;
-            let result = planner.plan(&prob, &mut bar);
-            (terrain, valleys, masking, result)
+    let (terrain, valleys, masking, result) = if args.no_corridor
+        || forced_area
+        || global_valleys
+        || with_threats
+    {
+        bar.set_stage("reading the DEM");
+        let params = args.workspace.terrain_params()?;
+        let (dem, datum) = super::common::open_dem(&args.workspace, bar)?;
+        let frame = Terrain::frame_of(&dem, &params)
+            .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
+        let inputs = memory_inputs(
+            &args,
+            &dem,
+            frame.width as u64 * frame.height as u64,
+            valley_params.method,
+            threat_list.len(),
+        );
+        check_memory(&inputs, memory_budget, args.max_memory.is_some())?;
+        bar.set_stage("building the workspace");
+        let mut terrain = Terrain::from_dem(&dem, &params, bar)
+            .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
+        drop(dem);
+        if let Some(d) = datum {
+            terrain.vertical_datum = Some(d);
+        }
+        bar.note(&memory_note(
+            &inputs,
+            (terrain.width() * terrain.height()) as u64,
+            memory_budget,
+        ));
+        let ends = ends_of(&terrain)?;
+        bar.set_stage("valley detection");
+        let valleys =
+            thalweg::valley::detect(&terrain, &valley_params, bar).context("detecting valleys")?;
+        bar.set_stage("threat masking");
+        let sites = args.threats.sites(&terrain)?;
+        let masking = if sites.is_empty() {
+            None
         } else {
-            let params = args.workspace.terrain_params()?;
-            let (dem, datum) = super::common::open_dem(&args.workspace, &mut bar)?;
-            // The altitude guide's block size, for the corridor's alignment.
-            let block_m = table
-                .get("guide")
-                .and_then(|g| g.get("block_m"))
-                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
-                .unwrap_or(GuideParams::default().block_m);
-            // The endpoints must lie on the source's area; say so in the user's lat/lon (with the
-            // swap hint) before any corridor is built.
-            let frame = Terrain::frame_of(&dem, &params).with_context(|| {
-                format!("{}: building the workspace", args.workspace.dem.display())
-            })?;
-            frame_on_map(&frame, "from", lat0, lon0)?;
-            frame_on_map(&frame, "to", lat1, lon1)?;
-            let mut failure = None;
-            let out = corridor::plan(
-                &dem,
-                &params,
-                (lat0, lon0),
-                (lat1, lon1),
-                &corridor_params,
-                &valley_params,
-                &weights,
-                block_m,
-                &mut bar,
-                &mut |terrain, valleys, progress| {
-                    let ends = match ends_of(terrain) {
-                        Ok(e) => e,
-                        Err(e) => {
-                            failure = Some(e);
-                            return Err(thalweg::plan::PlanError::InvalidParameter(
-                                "endpoints".into(),
-                            ));
-                        }
-                    };
-                    planner.plan(
-                        &problem(
-                            &args,
-                            aircraft,
-                            (alt0, alt1),
-                            weights,
-                            terrain,
-                            valleys,
-                            ends,
-                        ),
-                        progress,
-                    )
-                },
-            )
-            .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
-            if let Some(e) = failure {
-                return Err(e);
-            }
-            let mut terrain = out.terrain;
-            if let Some(d) = datum {
-                terrain.vertical_datum = Some(d);
-            }
-            (terrain, out.valleys, None, out.result)
+            Some(thalweg::visibility::Masking::compute(
+                &terrain,
+                &sites,
+                &thalweg::visibility::SweepParams::default(),
+                bar,
+            )?)
         };
+        let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+            masking: m,
+            w_exposure: args.w_exposure,
+            avoid: args.avoid_detection,
+        });
+        if let Some(e) = &exposure {
+            e.validate().context("--w-exposure")?;
+        }
+        let mut prob = problem(
+            &args,
+            aircraft,
+            (alt0, alt1),
+            weights,
+            &terrain,
+            &valleys,
+            ends,
+        );
+        prob.exposure = exposure;
+        prob.budget.max_time_s = deadline.planner_budget_s();
+        bar.set_stage("planning");
+        let result = match planner.plan(&prob, bar) {
+            Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
+                Err(PlanError::Cancelled)
+            }
+            r => r,
+        };
+        (terrain, valleys, masking, result)
+    } else {
+        let params = args.workspace.terrain_params()?;
+        bar.set_stage("reading the DEM");
+        let (dem, datum) = super::common::open_dem(&args.workspace, bar)?;
+        // The altitude guide's block size, for the corridor's alignment.
+        let block_m = table
+            .get("guide")
+            .and_then(|g| g.get("block_m"))
+            .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+            .unwrap_or(GuideParams::default().block_m);
+        // The endpoints must lie on the source's area; say so in the user's lat/lon (with the
+        // swap hint) before any corridor is built.
+        let frame = Terrain::frame_of(&dem, &params)
+            .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
+        frame_on_map(&frame, "from", lat0, lon0)?;
+        frame_on_map(&frame, "to", lat1, lon1)?;
+        // The memory budget: the first corridor must fit, and bounds its growth.
+        let first = corridor::first(
+            &dem,
+            &params,
+            (lat0, lon0),
+            (lat1, lon1),
+            &corridor_params,
+            &valley_params,
+            &weights,
+            block_m,
+        )
+        .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+        let inputs = memory_inputs(
+            &args,
+            &dem,
+            first.window.cells() as u64,
+            valley_params.method,
+            0,
+        );
+        check_memory(&inputs, memory_budget, args.max_memory.is_some())?;
+        corridor_params.max_cells = Some(memory::max_workspace_cells(&inputs, memory_budget));
+        let mut failure = None;
+        bar.set_stage("building and planning a corridor");
+        let out = corridor::plan(
+            &dem,
+            &params,
+            (lat0, lon0),
+            (lat1, lon1),
+            &corridor_params,
+            &valley_params,
+            &weights,
+            block_m,
+            bar,
+            &mut |terrain, valleys, progress| {
+                let ends = match ends_of(terrain) {
+                    Ok(e) => e,
+                    Err(e) => {
+                        failure = Some(e);
+                        return Err(PlanError::InvalidParameter("endpoints".into()));
+                    }
+                };
+                progress.note(&memory_note(
+                    &inputs,
+                    (terrain.width() * terrain.height()) as u64,
+                    memory_budget,
+                ));
+                let mut prob = problem(
+                    &args,
+                    aircraft,
+                    (alt0, alt1),
+                    weights,
+                    terrain,
+                    valleys,
+                    ends,
+                );
+                prob.budget.max_time_s = deadline.planner_budget_s();
+                match planner.plan(&prob, progress) {
+                    // Out of time because of the whole call's deadline: a cancellation
+                    // (the corridor is not grown, the caller names the stage).
+                    Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
+                        Err(PlanError::Cancelled)
+                    }
+                    r => r,
+                }
+            },
+        )
+        .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        let mut terrain = out.terrain;
+        if let Some(d) = datum {
+            terrain.vertical_datum = Some(d);
+        }
+        (terrain, out.valleys, None, out.result)
+    };
     if valleys.is_empty() {
         bar.note(&format!(
             "warning: the {} detector found no valleys on this workspace, so the route ignores \
@@ -507,13 +653,18 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let (x0, y0, x1, y1) = ends_of(&terrain)?;
     let route = match result {
         Ok(r) => r,
+        Err(PlanError::Cancelled) if deadline.planner_time_spent() => {
+            bar.finish();
+            eprintln!("no route: {} (--max-time)", bar.timeout());
+            return Ok(ExitCode::from(EXIT_NO_ROUTE));
+        }
         Err(e) => {
-            drop(bar);
+            bar.finish();
             let typed = match &e {
-                thalweg::plan::PlanError::InvalidStart(_) => {
+                PlanError::InvalidStart(_) => {
                     format!(" (--from {lat0},{lon0} as lat,lon)")
                 }
-                thalweg::plan::PlanError::InvalidGoal(_) => {
+                PlanError::InvalidGoal(_) => {
                     format!(" (--to {lat1},{lon1} as lat,lon)")
                 }
                 _ => String::new(),
@@ -529,6 +680,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             }));
         }
     };
+    bar.set_stage("checking and writing the route");
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
@@ -569,7 +721,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                     | thalweg::mission::ReduceError::TooMany { .. }
             );
             if wants_mission && refuse {
-                drop(bar);
+                bar.finish();
                 eprintln!("error: no mission for this route: {e}");
                 return Ok(ExitCode::from(EXIT_ERROR));
             }
@@ -596,7 +748,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         if let Ok(format) = export::Format::from_path(out)
             && let Err(e) = export::check_mission(format, &geo)
         {
-            drop(bar);
+            bar.finish();
             eprintln!("no flyable route: {}: {e}", out.display());
             return Ok(ExitCode::from(EXIT_NO_ROUTE));
         }

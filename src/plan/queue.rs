@@ -12,7 +12,12 @@ pub(crate) trait Frontier {
     fn push(&mut self, d: f64, v: usize);
     /// The next cell whose queue entry is still current (its distance has not been lowered
     /// since, up to the queue's resolution); `None` when the queue is empty.
-    fn pop(&mut self, dist: &[f64]) -> Option<usize>;
+    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
+        self.pop_by(|u| dist[u])
+    }
+    /// Like [`Frontier::pop`] with the current distance of cell `u` given by `key(u)` instead
+    /// of an array (a caller that can recompute the key exactly need not store it).
+    fn pop_by(&mut self, key: impl Fn(usize) -> f64) -> Option<usize>;
 }
 
 /// The exact queue: a 4-ary heap on `(distance bits, cell)` packed in a `u128`; stale entries
@@ -32,10 +37,10 @@ impl Frontier for ExactHeap {
         self.0.push(pack(d, v as u32));
     }
     #[inline]
-    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
+    fn pop_by(&mut self, key: impl Fn(usize) -> f64) -> Option<usize> {
         loop {
             let (d, u) = unpack(self.0.pop()?);
-            if d == dist[u as usize] {
+            if d == key(u as usize) {
                 return Some(u as usize);
             }
         }
@@ -107,14 +112,14 @@ impl Frontier for Buckets {
         self.len += 1;
     }
     #[inline]
-    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
+    fn pop_by(&mut self, key: impl Fn(usize) -> f64) -> Option<usize> {
         while self.len > 0 {
             let slot = (self.current & self.mask) as usize;
             match self.ring[slot].pop() {
                 Some(u) => {
                     self.len -= 1;
                     // Stale when the cell has moved to an earlier bucket since.
-                    if self.bucket(dist[u as usize]) == self.current {
+                    if self.bucket(key(u as usize)) == self.current {
                         return Some(u as usize);
                     }
                 }
@@ -152,10 +157,10 @@ impl Frontier for AnyQueue {
         }
     }
     #[inline]
-    fn pop(&mut self, dist: &[f64]) -> Option<usize> {
+    fn pop_by(&mut self, key: impl Fn(usize) -> f64) -> Option<usize> {
         match self {
-            Self::Buckets(b) => b.pop(dist),
-            Self::Heap(h) => h.pop(dist),
+            Self::Buckets(b) => b.pop_by(key),
+            Self::Heap(h) => h.pop_by(key),
         }
     }
 }

@@ -841,6 +841,9 @@ fn build(
     }
 
     // 3. Nodata on the native window.
+    if progress.is_cancelled() {
+        return Err(TerrainError::Cancelled);
+    }
     progress.start("nodata", 0);
     let max_fill = params.nodata.max_fill_cells;
     // Implausible values (undeclared nodata such as -3.4e38, ±inf) become nodata first, on
@@ -904,7 +907,8 @@ fn build(
         let geom = geom.expect("output grid of a resampled workspace");
         let (x0, y0) = (geom.x0, geom.y_top - geom.height as f64 * geom.cell);
         progress.start("resample", geom.height as u64);
-        let (mut g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom);
+        let (mut g, outside) = resample(&grid, work, (sw, sh), &t, mapping, &geom, &*progress)
+            .ok_or(TerrainError::Cancelled)?;
         // Conservative envelope: never below the source's bilinear surface.
         let (nx, _, nodes) = lattice(&t, mapping, &geom);
         let pos = |c: usize, r: usize| {
@@ -919,7 +923,8 @@ fn build(
                 + ty * ((1.0 - tx) * p01.1 + tx * p11.1);
             (sx - 0.5 - work.c0 as f64, sy - 0.5 - work.r0 as f64)
         };
-        envelope = super::envelope::raise_to_source(&mut g, &grid, &pos);
+        envelope = super::envelope::raise_to_source(&mut g, &grid, &pos, &*progress)
+            .ok_or(TerrainError::Cancelled)?;
         let (w_out, h_out) = (geom.width, geom.height);
         let (cw, ch) = (w_out / 2, h_out / 2);
         let (a, b) = (pos(cw, ch), pos((cw + 1).min(w_out - 1), ch));
@@ -1088,7 +1093,8 @@ fn resample(
     t: &GeoTransform,
     mapping: Mapping<'_>,
     g: &OutGrid,
-) -> (Grid<f32>, usize) {
+    progress: &dyn Progress,
+) -> Option<(Grid<f32>, usize)> {
     let (nx, _ny, nodes) = lattice(t, mapping, g);
     let b = LATTICE_STEP;
     let inv_b = 1.0 / b as f64;
@@ -1098,60 +1104,71 @@ fn resample(
     let (lo_c, hi_c) = (-0.5, full.0 as f64 - 0.5);
     let (lo_r, hi_r) = (-0.5, full.1 as f64 - 0.5);
     let mut out = vec![f32::NAN; g.width * g.height];
-    let outside: usize = out
-        .par_chunks_mut(g.width)
-        .enumerate()
-        .map(|(r, row)| {
-            let j = r / b;
-            let ty = (r % b) as f64 * inv_b;
-            // Lattice nodes interpolated to this row once; cells then interpolate along it.
-            let line: Vec<(f64, f64)> = (0..nx)
-                .map(|i| {
-                    let (a, q) = (nodes[j * nx + i], nodes[(j + 1) * nx + i]);
-                    (a.0 + ty * (q.0 - a.0), a.1 + ty * (q.1 - a.1))
-                })
-                .collect();
-            let mut outside = 0usize;
-            for (c, px) in row.iter_mut().enumerate() {
-                let i = c / b;
-                let tx = (c % b) as f64 * inv_b;
-                let (a, q) = (line[i], line[i + 1]);
-                let sx = a.0 + tx * (q.0 - a.0);
-                let sy = a.1 + tx * (q.1 - a.1);
-                // Centre lattice of the full raster: the weights do not depend on the window
-                // read, so a window of a workspace gets the very values of the whole one.
-                let fc = sx - 0.5;
-                let fr = sy - 0.5;
-                if !(fc >= lo_c && fc <= hi_c && fr >= lo_r && fr <= hi_r) {
-                    outside += 1;
-                    continue;
+    let mut outside = 0usize;
+    // Blocks of rows, so that cancellation is checked now and then (rows are independent).
+    for (blk, rows) in out.chunks_mut(RESAMPLE_BLOCK_ROWS * g.width).enumerate() {
+        if progress.is_cancelled() {
+            return None;
+        }
+        outside += rows
+            .par_chunks_mut(g.width)
+            .enumerate()
+            .map(|(k, row)| {
+                let r = blk * RESAMPLE_BLOCK_ROWS + k;
+                let j = r / b;
+                let ty = (r % b) as f64 * inv_b;
+                // Lattice nodes interpolated to this row once; cells then interpolate along it.
+                let line: Vec<(f64, f64)> = (0..nx)
+                    .map(|i| {
+                        let (a, q) = (nodes[j * nx + i], nodes[(j + 1) * nx + i]);
+                        (a.0 + ty * (q.0 - a.0), a.1 + ty * (q.1 - a.1))
+                    })
+                    .collect();
+                let mut outside = 0usize;
+                for (c, px) in row.iter_mut().enumerate() {
+                    let i = c / b;
+                    let tx = (c % b) as f64 * inv_b;
+                    let (a, q) = (line[i], line[i + 1]);
+                    let sx = a.0 + tx * (q.0 - a.0);
+                    let sy = a.1 + tx * (q.1 - a.1);
+                    // Centre lattice of the full raster: the weights do not depend on the window
+                    // read, so a window of a workspace gets the very values of the whole one.
+                    let fc = sx - 0.5;
+                    let fr = sy - 0.5;
+                    if !(fc >= lo_c && fc <= hi_c && fr >= lo_r && fr <= hi_r) {
+                        outside += 1;
+                        continue;
+                    }
+                    let fc = fc.clamp(0.0, (full.0 - 1) as f64);
+                    let fr = fr.clamp(0.0, (full.1 - 1) as f64);
+                    let c0 = (fc as usize).min(full.0 - 2);
+                    let r0 = (fr as usize).min(full.1 - 2);
+                    let ax = fc - c0 as f64;
+                    let ay = fr - r0 as f64;
+                    if c0 < win.c0 || r0 < win.r0 || c0 + 2 > win.c1 || r0 + 2 > win.r1 {
+                        // Inside the DEM but outside the window read: cannot happen with the
+                        // margin; stay safe.
+                        outside += 1;
+                        continue;
+                    }
+                    let q = (r0 - win.r0) * ww + (c0 - win.c0);
+                    let (a, bb, cc, d) = (data[q], data[q + 1], data[q + ww], data[q + ww + 1]);
+                    let v = (1.0 - ay) * ((1.0 - ax) * f64::from(a) + ax * f64::from(bb))
+                        + ay * ((1.0 - ax) * f64::from(cc) + ax * f64::from(d));
+                    *px = v as f32;
                 }
-                let fc = fc.clamp(0.0, (full.0 - 1) as f64);
-                let fr = fr.clamp(0.0, (full.1 - 1) as f64);
-                let c0 = (fc as usize).min(full.0 - 2);
-                let r0 = (fr as usize).min(full.1 - 2);
-                let ax = fc - c0 as f64;
-                let ay = fr - r0 as f64;
-                if c0 < win.c0 || r0 < win.r0 || c0 + 2 > win.c1 || r0 + 2 > win.r1 {
-                    // Inside the DEM but outside the window read: cannot happen with the
-                    // margin; stay safe.
-                    outside += 1;
-                    continue;
-                }
-                let q = (r0 - win.r0) * ww + (c0 - win.c0);
-                let (a, bb, cc, d) = (data[q], data[q + 1], data[q + ww], data[q + ww + 1]);
-                let v = (1.0 - ay) * ((1.0 - ax) * f64::from(a) + ax * f64::from(bb))
-                    + ay * ((1.0 - ax) * f64::from(cc) + ax * f64::from(d));
-                *px = v as f32;
-            }
-            outside
-        })
-        .sum();
-    (
+                outside
+            })
+            .sum::<usize>();
+    }
+    Some((
         Grid::from_vec(g.width, g.height, out).expect("size"),
         outside,
-    )
+    ))
 }
+
+/// Rows per cancellation check of [`resample`].
+const RESAMPLE_BLOCK_ROWS: usize = 64;
 
 #[cfg(test)]
 mod tests {

@@ -103,34 +103,7 @@ pub fn plan(
     progress: &mut dyn Progress,
     plan: &mut PlanFn<'_>,
 ) -> Result<CorridorPlan, CorridorError> {
-    corridor.validate().map_err(CorridorError::Invalid)?;
-    let frame = Terrain::frame_of(dem, params)?;
-    let halo = halo_m(valley, weights, frame.cell_size).ok_or_else(|| {
-        CorridorError::Invalid(format!(
-            "the {} valley detector is global; a corridor cannot reproduce its valley map",
-            valley.method.name()
-        ))
-    })?;
-    let to_crs = |(lat, lon): (f64, f64)| -> Result<(f64, f64), CorridorError> {
-        let (x, y) = super::utm::Utm::from_epsg(frame.crs.epsg().unwrap_or(0))
-            .map(|u| Ok(u.forward(lon, lat)))
-            .unwrap_or_else(|| frame.crs.from_lonlat(lon, lat))
-            .map_err(|e| CorridorError::Invalid(e.to_string()))?;
-        Ok((x, y))
-    };
-    let (s, g) = (to_crs(start)?, to_crs(goal)?);
-    let d = (g.0 - s.0).hypot(g.1 - s.1);
-    // The guide's block in cells, as it rounds it.
-    let block = ((block_m / frame.cell_size).round() as usize).max(1);
-    let mut k = Corridor::new(
-        &frame,
-        s,
-        g,
-        corridor.margin_m(d),
-        halo,
-        Corridor::align_for(block),
-    )
-    .map_err(CorridorError::Invalid)?;
+    let mut k = first(dem, params, start, goal, corridor, valley, weights, block_m)?;
     let mut grown = 0;
     loop {
         let (terrain, valleys) = build(dem, params, &k, valley, progress)?;
@@ -144,7 +117,26 @@ pub fn plan(
             }
             _ => None,
         };
-        match (why, k.grown()) {
+        let next = k.grown();
+        // The memory budget bounds the corridors built.
+        let next = match (next, corridor.max_cells) {
+            (Some(n), Some(max)) if n.window.cells() as u64 > max => {
+                if let Some(why) = &why {
+                    progress.note(&format!(
+                        "corridor of {}x{} cells: {why}; not grown to {}x{} cells ({} cells), \
+                         beyond the {max} cells the memory budget allows",
+                        k.window.width(),
+                        k.window.height(),
+                        n.window.width(),
+                        n.window.height(),
+                        n.window.cells()
+                    ));
+                }
+                None
+            }
+            (n, _) => n,
+        };
+        match (why, next) {
             (Some(why), Some(next)) => {
                 progress.note(&format!(
                     "corridor of {}x{} cells ({:.1} km margin): {why}; growing it to {}x{} cells",
@@ -170,6 +162,49 @@ pub fn plan(
     }
 }
 
+/// The first corridor [`plan`] builds for `start` and `goal` (WGS 84 `(lat, lon)` degrees):
+/// for estimating its memory before anything is built ([`crate::budget::memory`]).
+#[allow(clippy::too_many_arguments)]
+pub fn first(
+    dem: &Dem,
+    params: &TerrainParams,
+    start: (f64, f64),
+    goal: (f64, f64),
+    corridor: &CorridorParams,
+    valley: &ValleyParams,
+    weights: &CostWeights,
+    block_m: f64,
+) -> Result<Corridor, CorridorError> {
+    corridor.validate().map_err(CorridorError::Invalid)?;
+    let frame = Terrain::frame_of(dem, params)?;
+    let halo = halo_m(valley, weights, frame.cell_size).ok_or_else(|| {
+        CorridorError::Invalid(format!(
+            "the {} valley detector is global; a corridor cannot reproduce its valley map",
+            valley.method.name()
+        ))
+    })?;
+    let to_crs = |(lat, lon): (f64, f64)| -> Result<(f64, f64), CorridorError> {
+        let (x, y) = super::utm::Utm::from_epsg(frame.crs.epsg().unwrap_or(0))
+            .map(|u| Ok(u.forward(lon, lat)))
+            .unwrap_or_else(|| frame.crs.from_lonlat(lon, lat))
+            .map_err(|e| CorridorError::Invalid(e.to_string()))?;
+        Ok((x, y))
+    };
+    let (s, g) = (to_crs(start)?, to_crs(goal)?);
+    let d = (g.0 - s.0).hypot(g.1 - s.1);
+    // The guide's block in cells, as it rounds it.
+    let block = ((block_m / frame.cell_size).round() as usize).max(1);
+    Corridor::new(
+        &frame,
+        s,
+        g,
+        corridor.margin_m(d),
+        halo,
+        Corridor::align_for(block),
+    )
+    .map_err(CorridorError::Invalid)
+}
+
 /// How large a corridor is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CorridorParams {
@@ -177,6 +212,9 @@ pub struct CorridorParams {
     pub margin_frac: f64,
     /// Smallest margin (m, ≥ 0).
     pub min_margin_m: f64,
+    /// Largest corridor (cells) [`plan`] grows to (`None`: up to the whole frame); the CLI
+    /// sets it from the memory budget ([`crate::budget::memory`]).
+    pub max_cells: Option<u64>,
 }
 
 impl Default for CorridorParams {
@@ -184,6 +222,7 @@ impl Default for CorridorParams {
         Self {
             margin_frac: 0.25,
             min_margin_m: 2000.0,
+            max_cells: None,
         }
     }
 }

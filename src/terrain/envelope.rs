@@ -96,64 +96,108 @@ fn invert_bilinear(p00: P, a: P, b: P, c: P, q: P) -> Option<(f64, f64)> {
 /// Raises the nodes of `ws` so that its bilinear surface is not below the bilinear surface of
 /// `src` (see the [module docs](self)). `pos(c, r)` is the source position (centre lattice of
 /// `src`: sample `(i, j)` at `(i, j)`) of workspace node `(c, r)`.
+///
+/// Works in bands of [`BAND_ROWS`] node rows: the deficits of a band's squares (16 bytes per
+/// square) are measured on the nodes before any of them is raised, then the band's nodes are
+/// raised, so the extra memory is a band's, not a grid's, and the result is the one a
+/// whole-grid pass gives. Between bands `progress` is asked whether to stop: `None` when it
+/// did (the workspace is then partly raised and must be dropped).
 pub fn raise_to_source(
     ws: &mut Grid<f32>,
     src: &Grid<f32>,
     pos: &(dyn Fn(usize, usize) -> (f64, f64) + Sync),
-) -> EnvelopeReport {
+    progress: &dyn crate::progress::Progress,
+) -> Option<EnvelopeReport> {
     let (w, h) = (ws.width(), ws.height());
-    if w < 2 || h < 2 || src.width() < 2 || src.height() < 2 {
-        return EnvelopeReport::default();
-    }
-    let z = &*ws;
-    // Largest deficit per square (w - 1) x (h - 1), per corner (00, 10, 01, 11).
-    let sq: Vec<[f32; 4]> = (0..h - 1)
-        .into_par_iter()
-        .flat_map_iter(|r| {
-            let mut row = vec![[0f32; 4]; w - 1];
-            let p_top: Vec<P> = (0..w).map(|c| pos(c, r)).collect();
-            let p_bot: Vec<P> = (0..w).map(|c| pos(c, r + 1)).collect();
-            for (c, out) in row.iter_mut().enumerate() {
-                let d = square_deficit(
-                    z,
-                    src,
-                    c,
-                    r,
-                    [p_top[c], p_top[c + 1], p_bot[c], p_bot[c + 1]],
-                );
-                *out = d.map(|v| v as f32);
-            }
-            row
-        })
-        .collect();
     let mut report = EnvelopeReport::default();
-    let data = ws.data_mut();
-    for r in 0..h {
-        for c in 0..w {
-            let mut d = 0f32;
-            // This node is corner 11 of the square up-left, 01 of up-right, 10 of down-left
-            // and 00 of down-right.
-            for (sc, sr, k) in [
-                (c.wrapping_sub(1), r.wrapping_sub(1), 3),
-                (c, r.wrapping_sub(1), 2),
-                (c.wrapping_sub(1), r, 1),
-                (c, r, 0),
-            ] {
-                if sc < w - 1 && sr < h - 1 {
-                    d = d.max(sq[sr * (w - 1) + sc][k]);
+    if w < 2 || h < 2 || src.width() < 2 || src.height() < 2 {
+        return Some(report);
+    }
+    // Deficits of the square row just above the band (measured before its nodes were raised).
+    let mut above: Vec<[f32; 4]> = Vec::new();
+    let mut a = 0;
+    while a < h {
+        if progress.is_cancelled() {
+            return None;
+        }
+        let b = (a + BAND_ROWS).min(h);
+        // Square rows a..s_end read node rows a..=s_end, none of them raised yet.
+        let s_end = b.min(h - 1);
+        let z = &*ws;
+        let band: Vec<[f32; 4]> = (a..s_end)
+            .into_par_iter()
+            .flat_map_iter(|r| square_row(z, src, pos, r))
+            .collect();
+        let data = ws.data_mut();
+        for r in a..b {
+            let up: Option<&[[f32; 4]]> = if r == 0 {
+                None
+            } else if r == a {
+                Some(&above)
+            } else {
+                Some(&band[(r - 1 - a) * (w - 1)..(r - a) * (w - 1)])
+            };
+            let down: Option<&[[f32; 4]]> =
+                (r < s_end).then(|| &band[(r - a) * (w - 1)..(r + 1 - a) * (w - 1)]);
+            for c in 0..w {
+                let mut d = 0f32;
+                // This node is corner 11 of the square up-left, 01 of up-right, 10 of
+                // down-left and 00 of down-right.
+                for (row, sc, k) in [
+                    (up, c.wrapping_sub(1), 3),
+                    (up, c, 2),
+                    (down, c.wrapping_sub(1), 1),
+                    (down, c, 0),
+                ] {
+                    if let Some(row) = row
+                        && sc < w - 1
+                    {
+                        d = d.max(row[sc][k]);
+                    }
                 }
-            }
-            if d > 1e-3 {
-                let v = &mut data[r * w + c];
-                if v.is_finite() {
-                    *v += d;
-                    report.raised_nodes += 1;
-                    report.max_raise_m = report.max_raise_m.max(f64::from(d));
+                if d > 1e-3 {
+                    let v = &mut data[r * w + c];
+                    if v.is_finite() {
+                        *v += d;
+                        report.raised_nodes += 1;
+                        report.max_raise_m = report.max_raise_m.max(f64::from(d));
+                    }
                 }
             }
         }
+        if s_end > a {
+            above = band[(s_end - 1 - a) * (w - 1)..(s_end - a) * (w - 1)].to_vec();
+        }
+        a = b;
     }
-    report
+    Some(report)
+}
+
+/// Node rows per band of [`raise_to_source`].
+pub const BAND_ROWS: usize = 64;
+
+/// The deficits of square row `r` (nodes of rows `r` and `r + 1`).
+fn square_row(
+    z: &Grid<f32>,
+    src: &Grid<f32>,
+    pos: &(dyn Fn(usize, usize) -> (f64, f64) + Sync),
+    r: usize,
+) -> Vec<[f32; 4]> {
+    let w = z.width();
+    let p_top: Vec<P> = (0..w).map(|c| pos(c, r)).collect();
+    let p_bot: Vec<P> = (0..w).map(|c| pos(c, r + 1)).collect();
+    (0..w - 1)
+        .map(|c| {
+            square_deficit(
+                z,
+                src,
+                c,
+                r,
+                [p_top[c], p_top[c + 1], p_bot[c], p_bot[c + 1]],
+            )
+            .map(|v| v as f32)
+        })
+        .collect()
 }
 
 /// The largest `source − workspace` over square `(c, r)` (nodes `(c, r)`..`(c + 1, r + 1)`),
@@ -296,7 +340,11 @@ mod tests {
             src_at(&src, x, y).unwrap() as f32
         });
         let before = ws.clone();
-        let rep = raise_to_source(&mut ws, &src, &pos);
+        let mut reference = ws.clone();
+        let rep_ref = raise_reference(&mut reference, &src, &pos);
+        let rep = raise_to_source(&mut ws, &src, &pos, &crate::progress::NoProgress).unwrap();
+        assert_eq!(rep, rep_ref);
+        assert_eq!(ws, reference, "bands give the whole-grid result");
         assert!(rep.raised_nodes > 0 && rep.max_raise_m > 10.0, "{rep:?}");
         // Dense check: the raised workspace is above the source everywhere in the interior.
         let mut worst_before = f64::NEG_INFINITY;
@@ -317,6 +365,105 @@ mod tests {
         }
         assert!(worst_before > 50.0, "{worst_before}");
         assert!(worst_after < 0.01, "{worst_after}");
+    }
+
+    /// The whole-grid pass the bands replaced (16 bytes per square at once), for comparison.
+    fn raise_reference(
+        ws: &mut Grid<f32>,
+        src: &Grid<f32>,
+        pos: &(dyn Fn(usize, usize) -> (f64, f64) + Sync),
+    ) -> EnvelopeReport {
+        let (w, h) = (ws.width(), ws.height());
+        if w < 2 || h < 2 || src.width() < 2 || src.height() < 2 {
+            return EnvelopeReport::default();
+        }
+        let z = &*ws;
+        // Largest deficit per square (w - 1) x (h - 1), per corner (00, 10, 01, 11).
+        let sq: Vec<[f32; 4]> = (0..h - 1)
+            .into_par_iter()
+            .flat_map_iter(|r| {
+                let mut row = vec![[0f32; 4]; w - 1];
+                let p_top: Vec<P> = (0..w).map(|c| pos(c, r)).collect();
+                let p_bot: Vec<P> = (0..w).map(|c| pos(c, r + 1)).collect();
+                for (c, out) in row.iter_mut().enumerate() {
+                    let d = square_deficit(
+                        z,
+                        src,
+                        c,
+                        r,
+                        [p_top[c], p_top[c + 1], p_bot[c], p_bot[c + 1]],
+                    );
+                    *out = d.map(|v| v as f32);
+                }
+                row
+            })
+            .collect();
+        let mut report = EnvelopeReport::default();
+        let data = ws.data_mut();
+        for r in 0..h {
+            for c in 0..w {
+                let mut d = 0f32;
+                // This node is corner 11 of the square up-left, 01 of up-right, 10 of down-left
+                // and 00 of down-right.
+                for (sc, sr, k) in [
+                    (c.wrapping_sub(1), r.wrapping_sub(1), 3),
+                    (c, r.wrapping_sub(1), 2),
+                    (c.wrapping_sub(1), r, 1),
+                    (c, r, 0),
+                ] {
+                    if sc < w - 1 && sr < h - 1 {
+                        d = d.max(sq[sr * (w - 1) + sc][k]);
+                    }
+                }
+                if d > 1e-3 {
+                    let v = &mut data[r * w + c];
+                    if v.is_finite() {
+                        *v += d;
+                        report.raised_nodes += 1;
+                        report.max_raise_m = report.max_raise_m.max(f64::from(d));
+                    }
+                }
+            }
+        }
+        report
+    }
+
+    #[test]
+    fn bands_match_the_whole_grid_pass_and_stop_when_cancelled() {
+        // Taller than several bands, with nodata, so band seams and NaN nodes are exercised.
+        let src = Grid::from_fn(90, 420, |c, r| {
+            if (c * 7 + r * 3) % 11 == 0 {
+                150.0 + (c % 5) as f32
+            } else if c == 40 && r % 97 == 5 {
+                f32::NAN
+            } else {
+                ((c as f32) * 0.3).sin() * 20.0 + r as f32 * 0.05
+            }
+        });
+        let step = 1.7;
+        let (w, h) = (50, 240);
+        let pos = |c: usize, r: usize| (0.2 + c as f64 * step, 0.4 + r as f64 * step);
+        let ws0 = Grid::from_fn(w, h, |c, r| {
+            let (x, y) = pos(c, r);
+            src_at(&src, x, y).map_or(f32::NAN, |v| v as f32)
+        });
+        let (mut a, mut b) = (ws0.clone(), ws0.clone());
+        let rb = raise_reference(&mut b, &src, &pos);
+        let ra = raise_to_source(&mut a, &src, &pos, &crate::progress::NoProgress).unwrap();
+        assert!(ra.raised_nodes > 100, "{ra:?}");
+        assert_eq!(ra, rb);
+        assert_eq!(a.data().len(), b.data().len());
+        for (x, y) in a.data().iter().zip(b.data()) {
+            assert!(x == y || (x.is_nan() && y.is_nan()));
+        }
+        struct Stop;
+        impl crate::progress::Progress for Stop {
+            fn is_cancelled(&self) -> bool {
+                true
+            }
+        }
+        let mut c = ws0.clone();
+        assert!(raise_to_source(&mut c, &src, &pos, &Stop).is_none());
     }
 
     #[test]

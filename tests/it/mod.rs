@@ -1,6 +1,7 @@
 //! Integration test modules.
 
 pub mod baselines;
+pub mod budget;
 pub mod common;
 pub mod dem;
 pub mod demo;

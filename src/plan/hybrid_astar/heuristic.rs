@@ -122,10 +122,10 @@ struct Lazy {
     pf: Vec<f64>,
     /// Label per padded cell (INFINITY = not reached yet).
     pd: Vec<f64>,
-    /// Queue key (label + potential) per padded cell.
-    pk: Vec<f64>,
-    /// Settled (final) cells.
-    done: Vec<bool>,
+    /// Settled (final) cells, one bit each. The queue key of a cell (label + potential) is
+    /// recomputed from its label when popped (the same expression, so the same bits), not
+    /// stored: 8 bytes per cell saved.
+    done: Bits,
     queue: AnyQueue,
     /// Potential per cell of distance to the start: `ρ · f_min · cell`.
     slope: f64,
@@ -189,14 +189,18 @@ impl Lazy {
         let (slope, base) = (self.slope, self.base);
         let (sc, sr) = self.start_cr;
         let pwu = self.pw;
-        while !self.done[target] {
-            let Some(i) = self.queue.pop(&self.pk) else {
+        while !self.done.get(target) {
+            let Self { pd, queue, .. } = &mut *self;
+            let Some(i) = queue.pop_by(|j| {
+                let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
+                pd[j] + (slope * (c - sc).hypot(r - sr) - base)
+            }) else {
                 return;
             };
-            if self.done[i] {
+            if self.done.get(i) {
                 continue;
             }
-            self.done[i] = true;
+            self.done.set(i);
             self.settled += 1;
             if !tick(self.settled) {
                 return;
@@ -204,9 +208,7 @@ impl Lazy {
             let d = self.pd[i];
             let fi = self.pf[i];
             let ii = i as isize;
-            let Self {
-                pf, pd, pk, queue, ..
-            } = self;
+            let Self { pf, pd, queue, .. } = self;
             let mut relax = |j: usize, len: f64| {
                 let fj = pf[j];
                 if !fj.is_finite() {
@@ -217,7 +219,6 @@ impl Lazy {
                     pd[j] = nd;
                     let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
                     let k = nd + (slope * (c - sc).hypot(r - sr) - base);
-                    pk[j] = k;
                     queue.push(k, j);
                 }
             };
@@ -257,28 +258,45 @@ impl CostToGo {
         start: Option<(f64, f64)>,
         progress: &mut dyn Progress,
     ) -> Result<Self, PlanError> {
+        if progress.is_cancelled() {
+            return Err(PlanError::Cancelled);
+        }
         let w = terrain.width();
         let h = terrain.height();
         let cell = terrain.cell_size();
         let elev = terrain.elevation().data();
         let vd = valleys.distance_grid().data();
         let n = w * h;
+        let (gc, gr) = terrain
+            .cell_of(goal.0, goal.1)
+            .ok_or_else(|| PlanError::InvalidGoal("goal is outside the workspace".to_string()))?;
+        let g = gr * w + gc;
+        // Memory: the grids below are built one after another and dropped as soon as they
+        // are used, so at most the per-metre bound, two 3x3 minima and the pass field are
+        // alive before the labels are allocated (see docs/ROBUSTNESS.md, "Memory per cell").
         // 3x3 minima of terrain and valley distance over valid cells, separably (rows, then
         // columns); `f32::min` ignores NaN, so no-fly cells drop out of every minimum.
-        let vmasked: Vec<f32> = elev
-            .par_iter()
-            .enumerate()
-            .map(|(i, &e)| {
-                if e.is_nan() {
-                    f32::NAN
+        let tmin3 = min3x3(w, h, |i| elev[i]);
+        let pass_m = pass_field(
+            |i| {
+                if elev[i].is_nan() {
+                    f64::NAN
                 } else {
-                    vd.get(i).copied().unwrap_or(f32::INFINITY)
+                    f64::from(tmin3[i])
                 }
-            })
-            .collect();
-        let tmin3 = min3x3(elev, w, h);
-        let dmin3 = min3x3(&vmasked, w, h);
-        drop(vmasked);
+            },
+            w,
+            h,
+            margin,
+            g,
+        );
+        let dmin3 = min3x3(w, h, |i| {
+            if elev[i].is_nan() {
+                f32::NAN
+            } else {
+                vd.get(i).copied().unwrap_or(f32::INFINITY)
+            }
+        });
         // The field, padded by two no-fly (infinite) cells on every side: neighbours are plain
         // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
         let pw = w + 2 * PAD;
@@ -303,16 +321,7 @@ impl CostToGo {
                 }
             });
         drop(dmin3);
-        let tmin_grid: Vec<f64> = tmin3
-            .par_iter()
-            .zip(elev.par_iter())
-            .map(|(&t, &e)| if e.is_nan() { f64::NAN } else { f64::from(t) })
-            .collect();
         drop(tmin3);
-        let (gc, gr) = terrain
-            .cell_of(goal.0, goal.1)
-            .ok_or_else(|| PlanError::InvalidGoal("goal is outside the workspace".to_string()))?;
-        let g = gr * w + gc;
         let pg = (gr + PAD) * pw + gc + PAD;
         // Edge costs lie in [cell · min f, √5 · cell · max f]; the potential changes by at
         // most ρ · f_min per metre, so reduced edge costs are at least (1 − ρ) · cell · f_min
@@ -346,8 +355,7 @@ impl CostToGo {
         let mut lazy = Lazy {
             pw,
             pd: vec![f64::INFINITY; pf.len()],
-            pk: vec![f64::INFINITY; pf.len()],
-            done: vec![false; pf.len()],
+            done: Bits::new(pf.len()),
             pf,
             queue,
             slope,
@@ -361,11 +369,8 @@ impl CostToGo {
         if field_g.is_finite() {
             lazy.pd[pg] = 0.0;
             let k = lazy.potential(pg);
-            lazy.pk[pg] = k;
             lazy.queue.push(k, pg);
         }
-        let pass_m = pass_field(&tmin_grid, w, h, margin, g);
-        drop(tmin_grid);
         // Settle up to the start now (the search needs it first; cancellable).
         let mut cancelled = false;
         if let Some((sc, sr)) = start.and_then(|(sx, sy)| terrain.cell_of(sx, sy)) {
@@ -433,7 +438,7 @@ impl CostToGo {
         let p = (i / self.width + PAD) * (self.width + 2 * PAD) + i % self.width + PAD;
         let (d, f) = {
             let l = self.lazy.borrow();
-            if l.done[p] || !l.pf[p].is_finite() {
+            if l.done.get(p) || !l.pf[p].is_finite() {
                 (l.pd[p], l.pf[p])
             } else {
                 drop(l);
@@ -470,15 +475,15 @@ impl CostToGo {
 
 /// Minimum over the in-grid 3×3 neighbourhood of every cell, ignoring NaN (NaN only where the
 /// whole neighbourhood is NaN).
-fn min3x3(a: &[f32], w: usize, h: usize) -> Vec<f32> {
+fn min3x3(w: usize, h: usize, a: impl Fn(usize) -> f32 + Sync) -> Vec<f32> {
     let mut rows = vec![f32::NAN; w * h];
-    a.par_chunks_exact(w)
-        .zip(rows.par_chunks_exact_mut(w))
-        .for_each(|(src, dst)| {
+    rows.par_chunks_exact_mut(w)
+        .enumerate()
+        .for_each(|(r, dst)| {
             for (c, d) in dst.iter_mut().enumerate() {
                 let lo = c.saturating_sub(1);
                 let hi = (c + 1).min(w - 1);
-                *d = src[lo..=hi].iter().fold(f32::NAN, |m, &v| m.min(v));
+                *d = (lo..=hi).fold(f32::NAN, |m, cc| m.min(a(r * w + cc)));
             }
         });
     let mut out = vec![f32::NAN; w * h];
@@ -496,6 +501,26 @@ fn min3x3(a: &[f32], w: usize, h: usize) -> Vec<f32> {
     out
 }
 
+/// A fixed set of bits (the settled cells of the lazy Dijkstra): one bit per cell instead of
+/// a byte.
+struct Bits(Vec<u64>);
+
+impl Bits {
+    fn new(n: usize) -> Self {
+        Self(vec![0; n.div_ceil(64)])
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> bool {
+        self.0[i / 64] >> (i % 64) & 1 == 1
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize) {
+        self.0[i / 64] |= 1 << (i % 64);
+    }
+}
+
 /// The dearest edge: a knight move at the dearest field.
 fn s5_cost(cell: f64, fmax: f64) -> f64 {
     5f64.sqrt() * cell * fmax
@@ -511,20 +536,20 @@ fn s5_cost(cell: f64, fmax: f64) -> f64 {
 /// goal cell; at a check point in cell `C` the aircraft is at least at bilinear terrain +
 /// margin, and the bilinear value there mixes cell centres of `C`'s 3×3 neighbourhood, so it
 /// is ≥ `tmin(C)`.
-fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f32> {
+fn pass_field(tmin: impl Fn(usize) -> f64, w: usize, h: usize, margin: f64, g: usize) -> Vec<f32> {
     let n = w * h;
     let mut out = vec![f32::NAN; n];
-    if tmin[g].is_nan() {
+    if tmin(g).is_nan() {
         return out;
     }
-    let lo = tmin
-        .iter()
+    let lo = (0..n)
+        .map(&tmin)
         .filter(|v| !v.is_nan())
-        .fold(f64::INFINITY, |a, &v| a.min(v));
-    let hi = tmin
-        .iter()
+        .fold(f64::INFINITY, |a, v| a.min(v));
+    let hi = (0..n)
+        .map(&tmin)
         .filter(|v| !v.is_nan())
-        .fold(f64::NEG_INFINITY, |a, &v| a.max(v));
+        .fold(f64::NEG_INFINITY, |a, v| a.max(v));
     if !(lo.is_finite() && hi.is_finite()) {
         return out; // a workspace holds finite elevations only; no bound rather than a panic
     }
@@ -535,9 +560,9 @@ fn pass_field(tmin: &[f64], w: usize, h: usize, margin: f64, g: usize) -> Vec<f3
     let step = ((hi - lo + 2.0) / MAX_BUCKETS).ceil().max(1.0);
     // Bucket (steps above `base`) of every cell; u32::MAX = no-fly or already queued.
     const OUT: u32 = u32::MAX;
-    let mut key: Vec<u32> = tmin
-        .iter()
-        .map(|&v| {
+    let mut key: Vec<u32> = (0..n)
+        .map(&tmin)
+        .map(|v| {
             if v.is_nan() {
                 OUT
             } else {
