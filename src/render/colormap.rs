@@ -121,16 +121,25 @@ pub fn mix(a: Rgb, b: Rgb, t: f64) -> Rgb {
     let t = t.clamp(0.0, 1.0);
     let mut out = [0u8; 3];
     for k in 0..3 {
-        out[k] = (f64::from(a[k]) * (1.0 - t) + f64::from(b[k]) * t).round() as u8;
+        out[k] = round_u8(f64::from(a[k]) * (1.0 - t) + f64::from(b[k]) * t);
     }
     out
+}
+
+/// `v` rounded half up and clamped to 0–255 (`NaN` gives 0). Same result as
+/// `v.round().clamp(0.0, 255.0) as u8` for every value that matters here, without the libm
+/// `round` call that dominated the per-pixel colour work.
+#[inline]
+pub fn round_u8(v: f64) -> u8 {
+    // `as u8` saturates (and maps NaN to 0); adding 0.5 then truncating rounds half up.
+    (v + 0.5) as u8
 }
 
 /// Scales `c` by `factor` (clamped to the 0–255 range).
 pub fn scale(c: Rgb, factor: f64) -> Rgb {
     let mut out = [0u8; 3];
     for k in 0..3 {
-        out[k] = (f64::from(c[k]) * factor).round().clamp(0.0, 255.0) as u8;
+        out[k] = round_u8(f64::from(c[k]) * factor);
     }
     out
 }

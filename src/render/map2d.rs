@@ -246,7 +246,7 @@ pub(crate) fn relief_raster(terrain: &Terrain, theme: &Theme, frame: &MapFrame) 
             };
             if z.is_finite() {
                 let t = ((z - lo) / span).clamp(0.0, 1.0);
-                let c = lut[(t * 1023.0).round() as usize];
+                let c = lut[(t * 1023.0 + 0.5) as usize];
                 *pix = shade(
                     c,
                     if h.is_finite() { h } else { flat },
@@ -332,6 +332,36 @@ pub fn valley_polylines(
         }
     }
     lines
+}
+
+/// Chaikin corner cutting, `iterations` times, keeping both ends: the 8-connected chains of
+/// cell centres become smooth lines instead of stair steps (each pass moves a corner by at
+/// most a quarter of its shorter segment, so the line stays within half a cell of the cells).
+pub fn chaikin(pts: &[(f32, f32)], iterations: usize) -> Vec<(f32, f32)> {
+    let mut cur = pts.to_vec();
+    for _ in 0..iterations {
+        if cur.len() < 3 {
+            break;
+        }
+        let closed = cur.len() > 3 && cur.first() == cur.last();
+        let mut next = Vec::with_capacity(2 * cur.len());
+        if !closed {
+            next.push(cur[0]);
+        }
+        for w in cur.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            next.push((0.75 * a.0 + 0.25 * b.0, 0.75 * a.1 + 0.25 * b.1));
+            next.push((0.25 * a.0 + 0.75 * b.0, 0.25 * a.1 + 0.75 * b.1));
+        }
+        if closed {
+            let first = next[0];
+            next.push(first);
+        } else {
+            next.push(*cur.last().expect("at least three points"));
+        }
+        cur = next;
+    }
+    cur
 }
 
 /// Picture layout of the map for `scene` under `style`.
@@ -588,7 +618,7 @@ fn map_layers(
             if pts.len() == 1 {
                 sub.circle(pts[0].0, pts[0].1, width / 2.0, Some(stroke.color), None);
             } else {
-                sub.line(pts, stroke);
+                sub.line(chaikin(&pts, 2), stroke);
             }
         }
     }
@@ -904,6 +934,38 @@ mod tests {
         assert_eq!(lines.len(), 2, "{lines:?}");
         let cells: usize = lines.iter().map(|l| l.len()).sum();
         assert_eq!(cells, 13 + 6 + 5);
+    }
+
+    #[test]
+    fn chaikin_smooths_stairs_and_keeps_ends() {
+        // A staircase of unit steps: every corner turns by 90°.
+        let stairs: Vec<(f32, f32)> = (0..9)
+            .map(|i| ((i / 2 + i % 2) as f32, (i / 2) as f32))
+            .collect();
+        let max_turn = |p: &[(f32, f32)]| {
+            p.windows(3)
+                .map(|w| {
+                    let a = (w[1].1 - w[0].1).atan2(w[1].0 - w[0].0);
+                    let b = (w[2].1 - w[1].1).atan2(w[2].0 - w[1].0);
+                    let d = (b - a).abs();
+                    d.min(std::f32::consts::TAU - d)
+                })
+                .fold(0.0_f32, f32::max)
+        };
+        let smooth = chaikin(&stairs, 2);
+        assert_eq!(smooth.first(), stairs.first());
+        assert_eq!(smooth.last(), stairs.last());
+        assert!(max_turn(&stairs) > 1.5);
+        assert!(max_turn(&smooth) < 0.5, "{}", max_turn(&smooth));
+        // Every smoothed point stays within half a cell of the original chain's points.
+        for p in &smooth {
+            let d = stairs
+                .iter()
+                .map(|q| (p.0 - q.0).hypot(p.1 - q.1))
+                .fold(f32::MAX, f32::min);
+            assert!(d <= 0.75, "{p:?} is {d} from the chain");
+        }
+        assert_eq!(chaikin(&stairs[..2], 3), stairs[..2].to_vec());
     }
 
     #[test]

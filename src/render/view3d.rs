@@ -30,7 +30,9 @@
 
 use std::sync::Arc;
 
-use super::colormap::{mix, scale, shade};
+use rayon::prelude::*;
+
+use super::colormap::{mix, round_u8, scale, shade};
 use super::figure::{Anchor, Color, Element, Figure, Raster, Stroke, Text, VAlign};
 use super::furniture::{self, LegendItem, MarkerShape};
 use super::image::Rgb;
@@ -273,49 +275,82 @@ impl Canvas {
         }
     }
 
-    /// Fills a Gouraud-shaded triangle with a depth test.
+    /// Fills a Gouraud-shaded triangle with a depth test: pixel centres inside the triangle
+    /// (edge functions evaluated incrementally along each row, the row's span clipped to the
+    /// triangle before the loop).
     fn triangle(&mut self, p: [(f64, f64, f64); 3], c: [Rgb; 3]) {
         let (x0, y0, x1, y1) = (
-            p.iter().map(|q| q.0).fold(f64::MAX, f64::min),
-            p.iter().map(|q| q.1).fold(f64::MAX, f64::min),
-            p.iter().map(|q| q.0).fold(f64::MIN, f64::max),
-            p.iter().map(|q| q.1).fold(f64::MIN, f64::max),
+            p[0].0.min(p[1].0).min(p[2].0),
+            p[0].1.min(p[1].1).min(p[2].1),
+            p[0].0.max(p[1].0).max(p[2].0),
+            p[0].1.max(p[1].1).max(p[2].1),
         );
         if !(x0.is_finite() && y0.is_finite() && x1.is_finite() && y1.is_finite()) {
             return;
         }
-        let bx0 = x0.floor().max(0.0) as i64;
-        let by0 = y0.floor().max(0.0) as i64;
-        let bx1 = x1.ceil().min(self.w as f64 - 1.0) as i64;
-        let by1 = y1.ceil().min(self.h as f64 - 1.0) as i64;
+        if x1 < 0.0 || y1 < 0.0 || x0 > self.w as f64 || y0 > self.h as f64 {
+            return;
+        }
+        // Finite and within (-1, w + 1) here, so truncation is a floor after the clamp; the
+        // libm floor/ceil calls were a visible share of rasterising the small triangles.
+        let bx0 = x0.max(0.0) as i64;
+        let by0 = y0.max(0.0) as i64;
+        let bx1 = ((x1 + 1.0) as i64).min(self.w as i64 - 1);
+        let by1 = ((y1 + 1.0) as i64).min(self.h as i64 - 1);
         let area = (p[1].0 - p[0].0) * (p[2].1 - p[0].1) - (p[2].0 - p[0].0) * (p[1].1 - p[0].1);
         if area.abs() < 1e-12 {
             return;
         }
         let inv = 1.0 / area;
+        // Barycentric weights are affine in the pixel centre: w(x) = w(bx0) + x·dw/dx.
+        let a0 = (p[1].1 - p[2].1) * inv;
+        let a1 = (p[2].1 - p[0].1) * inv;
+        let col = |k: usize| [f64::from(c[0][k]), f64::from(c[1][k]), f64::from(c[2][k])];
+        let (cr, cg, cb) = (col(0), col(1), col(2));
+        const EPS: f64 = -1e-9;
         for y in by0..=by1 {
             let fy = y as f64 + 0.5;
-            for x in bx0..=bx1 {
-                let fx = x as f64 + 0.5;
-                let w0 = ((p[1].0 - fx) * (p[2].1 - fy) - (p[2].0 - fx) * (p[1].1 - fy)) * inv;
-                let w1 = ((p[2].0 - fx) * (p[0].1 - fy) - (p[0].0 - fx) * (p[2].1 - fy)) * inv;
+            let fx0 = bx0 as f64 + 0.5;
+            let w0r = ((p[1].0 - fx0) * (p[2].1 - fy) - (p[2].0 - fx0) * (p[1].1 - fy)) * inv;
+            let w1r = ((p[2].0 - fx0) * (p[0].1 - fy) - (p[0].0 - fx0) * (p[2].1 - fy)) * inv;
+            // Clip the span to where all three weights can be ≥ 0 (each is affine in x).
+            let (mut lo, mut hi) = (0.0_f64, (bx1 - bx0) as f64);
+            for (w, a) in [(w0r, a0), (w1r, a1), (1.0 - w0r - w1r, -(a0 + a1))] {
+                if a > 0.0 {
+                    lo = lo.max((EPS - w) / a);
+                } else if a < 0.0 {
+                    hi = hi.min((EPS - w) / a);
+                } else if w < EPS {
+                    hi = -1.0;
+                }
+            }
+            if lo.is_nan() || hi.is_nan() || lo > hi {
+                continue;
+            }
+            // lo ≥ 0 and hi ≥ lo ≥ 0 here: truncation floors; the first index is lo rounded up.
+            let i0 = {
+                let t = lo as i64;
+                if (t as f64) < lo { t + 1 } else { t }
+            };
+            let i1 = hi as i64;
+            let row = y as usize * self.w;
+            for i in i0.max(0)..=i1.min(bx1 - bx0) {
+                let fi = i as f64;
+                let w0 = w0r + a0 * fi;
+                let w1 = w1r + a1 * fi;
                 let w2 = 1.0 - w0 - w1;
-                if w0 < -1e-9 || w1 < -1e-9 || w2 < -1e-9 {
+                if w0 < EPS || w1 < EPS || w2 < EPS {
                     continue;
                 }
                 let d = (w0 * p[0].2 + w1 * p[1].2 + w2 * p[2].2) as f32;
-                let k = y as usize * self.w + x as usize;
+                let k = row + (bx0 + i) as usize;
                 if d < self.z[k] {
                     self.z[k] = d;
-                    let mut col = [0u8; 3];
-                    for (ch, out) in col.iter_mut().enumerate() {
-                        *out = (w0 * f64::from(c[0][ch])
-                            + w1 * f64::from(c[1][ch])
-                            + w2 * f64::from(c[2][ch]))
-                        .round()
-                        .clamp(0.0, 255.0) as u8;
-                    }
-                    self.color[k] = col;
+                    self.color[k] = [
+                        round_u8(w0 * cr[0] + w1 * cr[1] + w2 * cr[2]),
+                        round_u8(w0 * cg[0] + w1 * cg[1] + w2 * cg[2]),
+                        round_u8(w0 * cb[0] + w1 * cb[1] + w2 * cb[2]),
+                    ];
                 }
             }
         }
@@ -505,7 +540,7 @@ fn choose_camera(
     cells: (usize, usize, usize, usize),
     el: f64,
     fixed_az: Option<f64>,
-    world: &dyn Fn(f64, f64, f64) -> V3,
+    world: &(dyn Fn(f64, f64, f64) -> V3 + Sync),
     target: V3,
     dist: f64,
     base_z: f64,
@@ -529,24 +564,30 @@ fn choose_camera(
             elevations.push(e);
         }
     }
+    let tol = (dist * 0.004) as f32;
+    // The hidden fraction of the routes seen from one candidate camera.
+    let hidden_from = |az: f64, e: f64| -> f64 {
+        let mut cam = Camera::looking(az, e, target, dist);
+        cam.fit(mesh.pos.iter().copied(), (0.0, 0.0, 360.0, 240.0));
+        let mut canvas = Canvas::new(360, 240, [0, 0, 0]);
+        mesh.draw(&cam, &mut canvas, &colors, base_z, [0.0, 0.0, 1.0]);
+        if pts.is_empty() {
+            0.0
+        } else {
+            pts.iter()
+                .filter(|p| {
+                    let (x, y, d) = cam.project(world(p.0, p.1, p.2));
+                    d as f32 > canvas.depth(x, y) + tol
+                })
+                .count() as f64
+                / pts.len() as f64
+        }
+    };
     for (ei, &e) in elevations.iter().enumerate() {
-        for &az in &azimuths {
-            let mut cam = Camera::looking(az, e, target, dist);
-            cam.fit(mesh.pos.iter().copied(), (0.0, 0.0, 360.0, 240.0));
-            let mut canvas = Canvas::new(360, 240, [0, 0, 0]);
-            mesh.draw(&cam, &mut canvas, &colors, base_z, [0.0, 0.0, 1.0]);
-            let tol = (dist * 0.004) as f32;
-            let hidden = if pts.is_empty() {
-                0.0
-            } else {
-                pts.iter()
-                    .filter(|p| {
-                        let (x, y, d) = cam.project(world(p.0, p.1, p.2));
-                        d as f32 > canvas.depth(x, y) + tol
-                    })
-                    .count() as f64
-                    / pts.len() as f64
-            };
+        // Candidates are rendered in parallel and scored in their fixed order, so the choice
+        // does not depend on the thread count.
+        let hidden: Vec<f64> = azimuths.par_iter().map(|&az| hidden_from(az, e)).collect();
+        for (&az, &hidden) in azimuths.iter().zip(&hidden) {
             let across = (az.to_radians() - bearing).cos().abs();
             let pref = (1.0 - (az - 202.5).to_radians().cos()) / 2.0;
             let steeper = 0.06 * ei as f64;
@@ -745,7 +786,7 @@ pub fn view3d_figure(scene: &Scene<'_>, style: &View3dStyle) -> Result<Figure, R
             let z = p[2] / exag + lo;
             let t = ((z - lo_ws) / (hi_ws - lo_ws).max(1e-9)).clamp(0.0, 1.0);
             let mut c = shade(
-                lut[(t * 1023.0).round() as usize],
+                lut[(t * 1023.0 + 0.5) as usize],
                 lit,
                 flat,
                 theme.relief_strength,

@@ -742,3 +742,75 @@ fn compare_writes_the_figure_set_per_pair() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("jpeg"));
 }
+
+#[test]
+fn plan_writes_png_and_svg_pictures() {
+    let Some(dem) = crate::it::common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (png, svg) = (dir.path().join("r"), dir.path().join("v"));
+    let out = crate::it::common::thalweg()
+        .args(["--quiet", "plan"])
+        .arg(&dem)
+        .args([
+            "--from",
+            "34.30642,-118.16110",
+            "--to",
+            "34.30745,-118.10863",
+        ])
+        .arg("-o")
+        .arg(dir.path().join("r.geojson"))
+        .arg("--png")
+        .arg(&png)
+        .arg("--svg")
+        .arg(&svg)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for kind in ["map", "3d", "profile"] {
+        let p = dir.path().join(format!("r-{kind}.png"));
+        let img = image_png_size(&p);
+        assert!(img.0 >= 400 && img.1 >= 300, "{kind}: {img:?}");
+        let text = std::fs::read_to_string(dir.path().join(format!("v-{kind}.svg"))).unwrap();
+        let (w, h, texts) = svg_texts(&text);
+        assert!(w >= 400.0 && h >= 300.0, "{kind}: {w}×{h}");
+        assert!(
+            texts.iter().any(|t| t.text == "hybrid-astar"),
+            "v-{kind}.svg has no legend entry for the planner: {:?}",
+            texts.iter().map(|t| &t.text).collect::<Vec<_>>()
+        );
+        for t in &texts {
+            let (x0, y0, x1, y1) = t.bbox;
+            assert!(
+                x0 >= -0.5 && y0 >= -0.5 && x1 <= w + 0.5 && y1 <= h + 0.5,
+                "v-{kind}.svg: '{}' at {:?} leaves the {w}×{h} picture",
+                t.text,
+                t.bbox
+            );
+        }
+    }
+    // No half-written pictures are left next to them.
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names.len(), 7, "{names:?}");
+}
+
+/// Width and height from a PNG's IHDR chunk.
+fn image_png_size(path: &std::path::Path) -> (u32, u32) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(
+        &b[..8],
+        b"\x89PNG\r\n\x1a\n",
+        "{} is not a PNG",
+        path.display()
+    );
+    let be = |o: usize| u32::from_be_bytes([b[o], b[o + 1], b[o + 2], b[o + 3]]);
+    (be(16), be(20))
+}
