@@ -454,10 +454,12 @@ impl Workspace {
         goal_heading: Option<f64>,
     ) -> PyResult<NativeRoute> {
         let t0 = Instant::now();
-        if !via.is_empty() {
-            return Err(bad(
-                "via-points are not supported by this build of the library; plan each leg separately",
-            ));
+        if via.len() > thalweg::mission::legs::MAX_VIA {
+            return Err(bad(format!(
+                "{} via-points (at most {})",
+                via.len(),
+                thalweg::mission::legs::MAX_VIA
+            )));
         }
         let aircraft = match &aircraft_json {
             Some(j) => {
@@ -507,6 +509,16 @@ impl Workspace {
         let terrain = &self.inner.terrain;
         let (x0, y0) = latlon_to_ws(terrain, start.0, start.1, "start")?;
         let (x1, y1) = latlon_to_ws(terrain, goal.0, goal.1, "goal")?;
+        let mut via_ws = Vec::with_capacity(via.len());
+        for (i, v) in via.iter().enumerate() {
+            let (x, y) = latlon_to_ws(terrain, v.0, v.1, &format!("via[{i}]"))?;
+            via_ws.push(Endpoint {
+                x,
+                y,
+                z: v.2,
+                heading: None,
+            });
+        }
         let outcome = py.detach(|| -> PyResult<Result<NativeRoute, (bool, String)>> {
             let planner =
                 registry::by_name(&planner, Some(&table)).map_err(|e| bad(e.to_string()))?;
@@ -528,8 +540,14 @@ impl Workspace {
             problem.objective = objective;
             problem.budget = budget;
             problem.seed = seed;
-            let route = match planner.plan(&problem, &mut NoProgress) {
-                Ok(r) => r,
+            let route = match thalweg::mission::legs::plan_through(
+                planner.as_ref(),
+                &problem,
+                &via_ws,
+                &mut NoProgress,
+            ) {
+                Ok(m) => m.route,
+                Err(e) if e.legs == 1 => return Ok(Err((e.is_outcome(), e.error.to_string()))),
                 Err(e) => return Ok(Err((e.is_outcome(), e.to_string()))),
             };
             let m = metrics::evaluate(&route, terrain, &valleys, &aircraft);

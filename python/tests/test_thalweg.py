@@ -42,6 +42,21 @@ def test_planners_and_options(demo_ws, demo_pair):
     assert slow.metrics["flyability"]["min_turn_radius_m"] >= 200.0 - 1.0
 
 
+def test_via_points_are_visited_in_order(demo_ws, demo_pair):
+    start, goal = demo_pair
+    direct = demo_ws.plan(start, goal).samples
+    # A point of the direct route (so a valley point) as the via-point.
+    k = len(direct) // 2
+    v = (float(direct["lat"][k]), float(direct["lon"][k]))
+    r = demo_ws.plan(start, goal, via=[v])
+    s = r.samples
+    d = (s["lat"] - v[0]) ** 2 + (s["lon"] - v[1]) ** 2
+    assert d.min() < 1e-9
+    assert s["lat"][-1] == pytest.approx(goal[0], abs=1e-4)
+    with pytest.raises(ValueError, match=r"via\[0\]"):
+        demo_ws.plan(start, goal, via=[(0.0, 0.0)])
+
+
 def test_bad_input_is_value_error(demo_ws, demo_pair):
     start, goal = demo_pair
     with pytest.raises(ValueError, match="off the map"):

@@ -9,6 +9,7 @@ mod compare;
 mod demo;
 mod detector;
 mod info;
+mod legs;
 mod pictures;
 mod plan;
 pub mod progress;

@@ -46,6 +46,11 @@ pub struct Args {
     /// Goal as LAT,LON or LAT,LON,ALT.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub to: String,
+    /// A via-point as LAT,LON or LAT,LON,ALT; repeat for several, visited in the order given.
+    /// The route is planned leg by leg, each leg starting with the heading the previous ended
+    /// with.
+    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
+    pub via: Vec<String>,
     /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
     /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
@@ -139,7 +144,7 @@ pub struct Args {
 }
 
 /// Parses `LAT,LON[,ALT]`.
-fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
+pub(super) fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if !(2..=3).contains(&parts.len()) {
         bail!("--{what} must be LAT,LON or LAT,LON,ALT, got '{s}'");
@@ -318,6 +323,8 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     };
     let (lat0, lon0, alt0) = parse_point(&args.from, "from")?;
     let (lat1, lon1, alt1) = parse_point(&args.to, "to")?;
+    let via_stops = super::legs::parse_via(&args.via)?;
+    let mut legs_out = super::legs::Outcome::default();
     for h in [args.heading, args.goal_heading].into_iter().flatten() {
         if !h.is_finite() {
             bail!("headings must be finite numbers of degrees");
@@ -432,7 +439,8 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 ends,
             );
             prob.exposure = exposure;
-            let result = planner.plan(&prob, &mut bar);
+            let via = super::legs::place(&terrain, &via_stops, &on_map)?;
+            let result = super::legs::plan(planner.as_ref(), &prob, &via, &mut bar, &mut legs_out);
             (terrain, valleys, masking, result)
         } else {
             let params = args.workspace.terrain_params()?;
@@ -450,12 +458,23 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             })?;
             frame_on_map(&frame, "from", lat0, lon0)?;
             frame_on_map(&frame, "to", lat1, lon1)?;
+            for (i, v) in via_stops.iter().enumerate() {
+                frame_on_map(&frame, &format!("via (point {})", i + 1), v.lat, v.lon)?;
+            }
+            // With via-points the corridor is built around the box of all points.
+            let mut all = vec![(lat0, lon0), (lat1, lon1)];
+            all.extend(via_stops.iter().map(|v| (v.lat, v.lon)));
+            let (box0, box1) = if via_stops.is_empty() {
+                ((lat0, lon0), (lat1, lon1))
+            } else {
+                super::legs::bounds(&all)
+            };
             let mut failure = None;
             let out = corridor::plan(
                 &dem,
                 &params,
-                (lat0, lon0),
-                (lat1, lon1),
+                box0,
+                box1,
                 &corridor_params,
                 &valley_params,
                 &weights,
@@ -471,7 +490,17 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                             ));
                         }
                     };
-                    planner.plan(
+                    let via = match super::legs::place(terrain, &via_stops, &on_map) {
+                        Ok(v) => v,
+                        Err(e) => {
+                            failure = Some(e);
+                            return Err(thalweg::plan::PlanError::InvalidParameter(
+                                "via-points".into(),
+                            ));
+                        }
+                    };
+                    super::legs::plan(
+                        planner.as_ref(),
                         &problem(
                             &args,
                             aircraft,
@@ -481,7 +510,9 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                             valleys,
                             ends,
                         ),
+                        &via,
                         progress,
+                        &mut legs_out,
                     )
                 },
             )
@@ -509,17 +540,23 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         Ok(r) => r,
         Err(e) => {
             drop(bar);
+            let first = legs_out.failed.is_none_or(|(k, _)| k == 1);
+            let last = legs_out.failed.is_none_or(|(k, n)| k == n);
             let typed = match &e {
-                thalweg::plan::PlanError::InvalidStart(_) => {
+                thalweg::plan::PlanError::InvalidStart(_) if first => {
                     format!(" (--from {lat0},{lon0} as lat,lon)")
                 }
-                thalweg::plan::PlanError::InvalidGoal(_) => {
+                thalweg::plan::PlanError::InvalidGoal(_) if last => {
                     format!(" (--to {lat1},{lon1} as lat,lon)")
                 }
                 _ => String::new(),
             };
+            let leg = legs_out
+                .failed
+                .map(|(k, n)| format!("leg {k} of {n}: "))
+                .unwrap_or_default();
             eprintln!(
-                "{}: {e}{typed}",
+                "{}: {leg}{e}{typed}",
                 if e.is_outcome() { "no route" } else { "error" }
             );
             return Ok(ExitCode::from(if e.is_outcome() {
@@ -530,6 +567,16 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
     };
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
+    if legs_out.legs.len() > 1 {
+        let whole = thalweg::mission::legs::MultiLeg {
+            route: route.clone(),
+            legs: legs_out.legs.clone(),
+        };
+        let per_leg = thalweg::mission::legs::leg_metrics(&whole, &terrain, &valleys, &aircraft);
+        for line in super::legs::leg_lines(&whole.legs, &per_leg) {
+            bar.note(&line);
+        }
+    }
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
     geo.altitude_frame = match args.mission_altitude {

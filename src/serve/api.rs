@@ -515,7 +515,8 @@ fn with_no_fly(terrain: &Terrain, polys: &[Vec<(f64, f64)>]) -> Result<Terrain, 
     Ok(t)
 }
 
-/// Plans leg by leg through the via-points and joins the legs into one route.
+/// Plans leg by leg through the via-points and joins the legs into one route
+/// ([`crate::mission::legs::plan_through`]).
 fn plan_legs(
     job: &PlanJob,
     terrain: &Terrain,
@@ -529,91 +530,43 @@ fn plan_legs(
         let (x, y) = terrain
             .from_latlon(lat, lon)
             .map_err(|e| ApiError::bad_request(format!("point {i}: {e}")))?;
-        xy.push((x, y, alt));
-    }
-    let t0 = Instant::now();
-    let mut joined: Option<Route> = None;
-    let legs = xy.len() - 1;
-    for leg in 0..legs {
-        let (a, b) = (xy[leg], xy[leg + 1]);
-        let spent = t0.elapsed().as_secs_f64();
-        let mut problem = Problem::new(terrain, &ws.valleys, (a.0, a.1), (b.0, b.1));
-        problem.aircraft = job.aircraft;
-        problem.objective = job.objective;
-        problem.seed = job.seed;
-        problem.budget = Budget {
-            max_expansions: job.budget.max_expansions,
-            max_time_s: (job.budget.max_time_s - spent).max(1e-3),
-        };
-        problem.start = Endpoint {
-            x: a.0,
-            y: a.1,
-            z: match &joined {
-                Some(r) => r.samples.last().map(|s| s.z),
-                None => a.2,
-            },
-            heading: match &joined {
-                Some(r) => r.samples.last().map(|s| s.heading),
-                None => job.start_heading,
-            },
-        };
-        problem.goal = Endpoint {
-            x: b.0,
-            y: b.1,
-            z: b.2,
-            heading: if leg + 1 == legs {
-                job.goal_heading
-            } else {
-                None
-            },
-        };
-        // A leg starts with the previous leg's final heading (a smooth joint); when no route
-        // leaves the via-point that way, the leg is planned again with a free heading and the
-        // flyability checker judges the joint.
-        let first = planner.plan(&problem, progress);
-        let retry =
-            leg > 0 && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
-        let result = if retry {
-            problem.start.heading = None;
-            problem.budget.max_time_s =
-                (job.budget.max_time_s - t0.elapsed().as_secs_f64()).max(1e-3);
-            planner.plan(&problem, progress)
-        } else {
-            first
-        };
-        let route = result.map_err(|e| {
-            let e = plan_error(e, &job.budget);
-            if legs > 1 {
-                ApiError {
-                    message: format!("leg {} of {legs}: {}", leg + 1, e.message),
-                    ..e
-                }
-            } else {
-                e
-            }
-        })?;
-        joined = Some(match joined {
-            None => route,
-            Some(mut acc) => {
-                let s0 = acc.samples.last().map(|s| s.s).unwrap_or(0.0);
-                acc.samples.extend(
-                    route
-                        .samples
-                        .iter()
-                        .skip(1)
-                        .map(|s| crate::plan::RouteSample { s: s.s + s0, ..*s }),
-                );
-                acc.waypoints.extend(route.waypoints.iter().skip(1));
-                acc.stats.expanded += route.stats.expanded;
-                acc.stats.generated += route.stats.generated;
-                acc.stats.plan_time_s += route.stats.plan_time_s;
-                acc.stats.preprocess_time_s += route.stats.preprocess_time_s;
-                acc.stats.cost += route.stats.cost;
-                acc
-            }
+        xy.push(Endpoint {
+            x,
+            y,
+            z: alt,
+            heading: None,
         });
     }
-    joined.ok_or_else(|| ApiError::internal("no legs planned"))
+    let (Some(&first), Some(&last)) = (xy.first(), xy.last()) else {
+        return Err(ApiError::internal("no legs planned"));
+    };
+    let mut problem = Problem::new(terrain, &ws.valleys, (first.x, first.y), (last.x, last.y));
+    problem.aircraft = job.aircraft;
+    problem.objective = job.objective;
+    problem.seed = job.seed;
+    problem.budget = job.budget;
+    problem.start = Endpoint {
+        heading: job.start_heading,
+        ..first
+    };
+    problem.goal = Endpoint {
+        heading: job.goal_heading,
+        ..last
+    };
+    let via = &xy[1..xy.len() - 1];
+    crate::mission::legs::plan_through(planner.as_ref(), &problem, via, progress)
+        .map(|m| m.route)
+        .map_err(|e| {
+            let api = plan_error(e.error, &job.budget);
+            if e.legs > 1 {
+                ApiError {
+                    message: format!("leg {} of {}: {}", e.leg, e.legs, api.message),
+                    ..api
+                }
+            } else {
+                api
+            }
+        })
 }
 
 struct Planned {

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
+pub mod legs;
 pub mod mission;
 pub mod optimize;
 pub mod regions;

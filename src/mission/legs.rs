@@ -1,0 +1,317 @@
+//! Multi-leg missions: one route through ordered via-points, planned leg by leg with any
+//! [`Planner`].
+//!
+//! A leg starts where the previous one ended, at its final altitude and with its final heading
+//! (a smooth joint: continuous in heading and altitude). When no route leaves a via-point with
+//! that heading (an outcome error of the planner, not bad input), the leg is planned again with
+//! a free heading and the flyability checker judges the joint (a corner there shows up as a turn
+//! tighter than the aircraft's radius). A via-point's own altitude and heading, when given, are
+//! the goal of the leg arriving there, and so the start of the next.
+//!
+//! The legs share one time budget (each leg gets what is left); the expansion budget applies to
+//! each leg. The joined route's statistics add the legs' work and cost; it has no proven bound
+//! (the legs' bounds are for their own joint headings, not for the whole).
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::metrics::{self, Metrics};
+use crate::plan::{Aircraft, Endpoint, PlanError, Planner, Problem, Route, RouteSample};
+use crate::progress::Progress;
+use crate::terrain::Terrain;
+use crate::valley::ValleyMap;
+
+/// Largest number of via-points a mission may have (bounds the work and the allocations).
+pub const MAX_VIA: usize = 1000;
+
+/// Where one leg lies on the joined route.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Leg {
+    /// Index of the leg's first sample in the joined route.
+    pub first_sample: usize,
+    /// Index of the leg's last sample (the next leg's first).
+    pub last_sample: usize,
+    /// Planning time of the leg (s, preprocessing excluded).
+    pub plan_time_s: f64,
+    /// Node expansions of the leg.
+    pub expanded: usize,
+    /// True when the leg could not start with the previous leg's heading and was planned with
+    /// a free heading (the checker judges the joint).
+    pub free_heading_retry: bool,
+}
+
+/// A route through via-points and where its legs lie on it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MultiLeg {
+    /// The joined route (start, via-points in order, goal).
+    pub route: Route,
+    /// The legs, in order (one more than the via-points).
+    pub legs: Vec<Leg>,
+}
+
+/// A leg that could not be planned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("leg {leg} of {legs}: {error}")]
+pub struct LegError {
+    /// The failed leg (1-based).
+    pub leg: usize,
+    /// Number of legs.
+    pub legs: usize,
+    /// The planner's error.
+    pub error: PlanError,
+}
+
+impl LegError {
+    /// True for "no route was found" outcomes (exit code 1), as [`PlanError::is_outcome`].
+    pub fn is_outcome(&self) -> bool {
+        self.error.is_outcome()
+    }
+}
+
+/// Plans `problem.start` → `via[0]` → … → `problem.goal` with `planner` and joins the legs into
+/// one route. With no via-points this is one call of the planner. The goal heading applies to
+/// the last leg; the start heading to the first.
+pub fn plan_through(
+    planner: &dyn Planner,
+    problem: &Problem<'_>,
+    via: &[Endpoint],
+    progress: &mut dyn Progress,
+) -> Result<MultiLeg, LegError> {
+    let legs = via.len() + 1;
+    let fail = |leg: usize, error: PlanError| LegError {
+        leg: leg + 1,
+        legs,
+        error,
+    };
+    if via.len() > MAX_VIA {
+        return Err(fail(
+            0,
+            PlanError::InvalidParameter(format!("{} via-points (at most {MAX_VIA})", via.len())),
+        ));
+    }
+    let mut stops = Vec::with_capacity(legs + 1);
+    stops.push(problem.start);
+    stops.extend_from_slice(via);
+    stops.push(problem.goal);
+    let t0 = Instant::now();
+    let total_s = problem.budget.max_time_s;
+    let mut joined: Option<Route> = None;
+    let mut out = Vec::with_capacity(legs);
+    for leg in 0..legs {
+        let (a, b) = (stops[leg], stops[leg + 1]);
+        let mut p = problem.clone();
+        p.start = match &joined {
+            None => a,
+            Some(r) => {
+                let last = r.samples.last().copied();
+                Endpoint {
+                    x: a.x,
+                    y: a.y,
+                    z: last.map(|s| s.z).or(a.z),
+                    heading: last.map(|s| s.heading).or(a.heading),
+                }
+            }
+        };
+        p.goal = b;
+        p.budget.max_time_s = (total_s - t0.elapsed().as_secs_f64()).max(1e-3);
+        let first = planner.plan(&p, progress);
+        let retry = leg > 0
+            && p.start.heading.is_some()
+            && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
+        let result = if retry {
+            p.start.heading = None;
+            p.budget.max_time_s = (total_s - t0.elapsed().as_secs_f64()).max(1e-3);
+            planner.plan(&p, progress)
+        } else {
+            first
+        };
+        let route = result.map_err(|e| {
+            // A via-point the planner refuses as a start or goal is named as the via-point.
+            let e = match e {
+                PlanError::InvalidGoal(m) if leg + 1 < legs => {
+                    PlanError::InvalidGoal(format!("via-point {}: {m}", leg + 1))
+                }
+                PlanError::InvalidStart(m) if leg > 0 => {
+                    PlanError::InvalidStart(format!("via-point {}: {m}", leg))
+                }
+                e => e,
+            };
+            fail(leg, e)
+        })?;
+        if route.samples.is_empty() {
+            return Err(fail(
+                leg,
+                PlanError::NoRoute("the planner returned an empty route".into()),
+            ));
+        }
+        let first_sample = joined.as_ref().map_or(0, |r| r.samples.len() - 1);
+        let n = route.samples.len();
+        out.push(Leg {
+            first_sample,
+            last_sample: first_sample + n - 1,
+            plan_time_s: route.stats.plan_time_s,
+            expanded: route.stats.expanded,
+            free_heading_retry: retry,
+        });
+        joined = Some(match joined {
+            None => route,
+            Some(acc) => append(acc, route),
+        });
+    }
+    let mut route = joined.expect("at least one leg");
+    if legs > 1 {
+        // The legs' bounds hold for their own joint headings, not for the whole route.
+        route.stats.bound = 0.0;
+        route.stats.lattice_bound = 0.0;
+    }
+    Ok(MultiLeg { route, legs: out })
+}
+
+/// `acc` followed by `next` (whose first sample is `acc`'s last point).
+fn append(mut acc: Route, next: Route) -> Route {
+    let s0 = acc.samples.last().map_or(0.0, |s| s.s);
+    acc.samples.extend(
+        next.samples
+            .iter()
+            .skip(1)
+            .map(|s| RouteSample { s: s.s + s0, ..*s }),
+    );
+    acc.waypoints.extend(next.waypoints.iter().skip(1));
+    let (a, b) = (&mut acc.stats, &next.stats);
+    a.expanded += b.expanded;
+    a.generated += b.generated;
+    a.plan_time_s += b.plan_time_s;
+    a.preprocess_time_s += b.preprocess_time_s;
+    a.cost += b.cost;
+    a.iterations += b.iterations;
+    acc
+}
+
+/// The samples of `leg` as a route of its own (distances from the leg's start), with the leg's
+/// waypoints (the route's waypoints that lie on it) and statistics.
+pub fn leg_route(whole: &MultiLeg, leg: usize) -> Option<Route> {
+    let l = whole.legs.get(leg)?;
+    let s = whole.route.samples.get(l.first_sample..=l.last_sample)?;
+    let s0 = s.first()?.s;
+    let samples: Vec<RouteSample> = s
+        .iter()
+        .map(|p| RouteSample { s: p.s - s0, ..*p })
+        .collect();
+    let (a, b) = (s[0], s[s.len() - 1]);
+    let near = |w: &[f64; 3], p: &RouteSample| (w[0] - p.x).hypot(w[1] - p.y) < 1e-6;
+    let wps = &whole.route.waypoints;
+    let i0 = wps.iter().position(|w| near(w, &a));
+    let i1 = wps.iter().rposition(|w| near(w, &b));
+    let waypoints = match (i0, i1) {
+        (Some(i), Some(j)) if i <= j => wps[i..=j].to_vec(),
+        _ => vec![[a.x, a.y, a.z], [b.x, b.y, b.z]],
+    };
+    Some(Route {
+        planner: whole.route.planner.clone(),
+        samples,
+        waypoints,
+        stats: crate::plan::SearchStats {
+            expanded: l.expanded,
+            plan_time_s: l.plan_time_s,
+            ..Default::default()
+        },
+    })
+}
+
+/// The metrics of every leg, in order (each leg evaluated as a route of its own; the joints are
+/// judged by the metrics of the whole route).
+pub fn leg_metrics(
+    whole: &MultiLeg,
+    terrain: &Terrain,
+    valleys: &ValleyMap,
+    aircraft: &Aircraft,
+) -> Vec<Metrics> {
+    (0..whole.legs.len())
+        .filter_map(|i| leg_route(whole, i))
+        .map(|r| metrics::evaluate(&r, terrain, valleys, aircraft))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::registry;
+    use crate::progress::NoProgress;
+
+    fn bowl() -> (Terrain, ValleyMap) {
+        let t = Terrain::from_fn(80, 80, 50.0, "bowl", |x, y| {
+            let (dx, dy) = (x - 2000.0, y - 2000.0);
+            100.0 + 1e-5 * (dx * dx + dy * dy)
+        })
+        .unwrap();
+        let v = ValleyMap::from_mask(
+            &t,
+            crate::grid::Grid::from_fn(80, 80, |_, r| r == 40),
+            crate::grid::Grid::new(80, 80, 1.0),
+            "test",
+        );
+        (t, v)
+    }
+
+    #[test]
+    fn legs_visit_the_via_points_in_order_with_continuous_heading() {
+        let (t, v) = bowl();
+        let planner = registry::by_name("hybrid-astar", None).unwrap();
+        let p = Problem::new(&t, &v, (500.0, 500.0), (3500.0, 500.0));
+        let via = [Endpoint::at(2000.0, 3000.0), Endpoint::at(3000.0, 2000.0)];
+        let m = plan_through(planner.as_ref(), &p, &via, &mut NoProgress).unwrap();
+        assert_eq!(m.legs.len(), 3);
+        let s = &m.route.samples;
+        // Each leg ends exactly at its via-point, in order, and the next starts there.
+        for (k, w) in via.iter().enumerate() {
+            let end = s[m.legs[k].last_sample];
+            assert!(
+                (end.x - w.x).hypot(end.y - w.y) < 1.0,
+                "leg {k} ends at {end:?}"
+            );
+            assert_eq!(m.legs[k].last_sample, m.legs[k + 1].first_sample);
+        }
+        let last = s.last().unwrap();
+        assert!((last.x - 3500.0).hypot(last.y - 500.0) < 1.0);
+        // Distances grow along the whole route.
+        assert!(s.windows(2).all(|w| w[1].s >= w[0].s - 1e-9));
+        let mm = metrics::evaluate(&m.route, &t, &v, &p.aircraft);
+        assert!(mm.flyability.flyable, "{:?}", mm.flyability.worst_violation);
+        let per_leg = leg_metrics(&m, &t, &v, &p.aircraft);
+        assert_eq!(per_leg.len(), 3);
+        let sum: f64 = per_leg.iter().map(|l| l.length_m).sum();
+        assert!((sum - mm.length_m).abs() < 1e-6 * mm.length_m.max(1.0));
+        assert!(per_leg.iter().all(|l| l.flyability.flyable));
+        // No retry was needed: each leg started with the previous leg's final heading.
+        for k in 1..3 {
+            assert!(!m.legs[k].free_heading_retry);
+            let a = s[m.legs[k].first_sample].heading;
+            let b = s[m.legs[k].first_sample + 1].heading;
+            let d = (a - b + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            assert!(d.abs() < 0.2, "heading jumps by {d} rad at joint {k}");
+        }
+    }
+
+    #[test]
+    fn no_via_is_one_plan_and_a_bad_via_names_its_leg() {
+        let (t, v) = bowl();
+        let planner = registry::by_name("dijkstra", None).unwrap();
+        let p = Problem::new(&t, &v, (500.0, 500.0), (3500.0, 500.0));
+        let m = plan_through(planner.as_ref(), &p, &[], &mut NoProgress).unwrap();
+        let direct = planner.plan(&p, &mut NoProgress).unwrap();
+        assert_eq!(m.route.samples, direct.samples);
+        assert_eq!(m.legs.len(), 1);
+        let e = plan_through(
+            planner.as_ref(),
+            &p,
+            &[Endpoint::at(1e6, 10.0)],
+            &mut NoProgress,
+        )
+        .unwrap_err();
+        assert_eq!(e.leg, 1);
+        assert!(!e.is_outcome());
+        assert!(e.to_string().contains("via-point 1"), "{e}");
+    }
+}

@@ -1,0 +1,80 @@
+//! Multi-leg missions on a real tile: `thalweg plan --via` visits the via-points in order, each
+//! leg reported, and bad via-points are bad input naming the point.
+
+use std::path::Path;
+
+const TILE: &str = "sangabriel_bigtujunga_srtm30m_utm11.tif";
+const FROM: &str = "34.30642,-118.16110";
+const TO: &str = "34.30745,-118.10863";
+
+/// `(lat, lon, alt)` of the CSV's samples.
+fn csv_points(path: &Path) -> Vec<(f64, f64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with("distance_m"))
+        .map(|l| {
+            let f: Vec<f64> = l.split(',').take(4).map(|v| v.parse().unwrap()).collect();
+            (f[1], f[2], f[3])
+        })
+        .collect()
+}
+
+fn plan(dem: &Path, extra: &[&str], out: &Path) -> std::process::Output {
+    crate::it::common::thalweg()
+        .arg("plan")
+        .arg(dem)
+        .args(["--from", FROM, "--to", TO])
+        .args(extra)
+        .arg("-o")
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn via_points_are_visited_in_order_on_a_real_tile() {
+    let Some(dem) = crate::it::common::dem(TILE) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let direct = dir.path().join("direct.csv");
+    let o = plan(&dem, &[], &direct);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = csv_points(&direct);
+    // Two points of the direct route (valley points) as via-points, in order.
+    let vias: Vec<(f64, f64)> = [d.len() / 3, 2 * d.len() / 3]
+        .iter()
+        .map(|&k| (d[k].0, d[k].1))
+        .collect();
+    let via_args: Vec<String> = vias
+        .iter()
+        .flat_map(|v| ["--via".to_string(), format!("{:.7},{:.7}", v.0, v.1)])
+        .collect();
+    let legs = dir.path().join("legs.csv");
+    let args: Vec<&str> = via_args.iter().map(String::as_str).collect();
+    let o = plan(&dem, &args, &legs);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("leg 1/3") && err.contains("leg 3/3"), "{err}");
+    assert!(err.contains("flyable: true"), "{err}");
+    let p = csv_points(&legs);
+    // Each via-point is on the route (to the CSV's 7 decimals), in order.
+    let mut last = 0;
+    for v in &vias {
+        let (k, dist) = p
+            .iter()
+            .enumerate()
+            .skip(last)
+            .map(|(i, q)| (i, (q.0 - v.0).hypot(q.1 - v.1)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        assert!(dist < 2e-6, "via {v:?} missed by {dist} degrees");
+        assert!(k > last);
+        last = k;
+    }
+    // A via-point off the map is bad input naming it.
+    let o = plan(&dem, &["--via", "10.0,10.0"], &legs);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("via (point 1)"), "{err}");
+}
