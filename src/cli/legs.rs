@@ -43,13 +43,12 @@ pub fn parse_via(values: &[String]) -> anyhow::Result<Vec<Stop>> {
         .collect()
 }
 
+/// Places a typed point on a workspace or says why it cannot: `(terrain, what, lat, lon)`.
+pub type OnMap = dyn Fn(&Terrain, &str, f64, f64) -> anyhow::Result<(f64, f64)>;
+
 /// The via-points on `terrain` (workspace metres, grid headings); `on_map` places one point or
 /// says why it cannot (`what` names the point for the message).
-pub fn place(
-    terrain: &Terrain,
-    stops: &[Stop],
-    on_map: &dyn Fn(&Terrain, &str, f64, f64) -> anyhow::Result<(f64, f64)>,
-) -> anyhow::Result<Vec<Endpoint>> {
+pub fn place(terrain: &Terrain, stops: &[Stop], on_map: &OnMap) -> anyhow::Result<Vec<Endpoint>> {
     stops
         .iter()
         .enumerate()
