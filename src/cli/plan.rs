@@ -49,6 +49,11 @@ pub struct Args {
     /// Goal as LAT,LON or LAT,LON,ALT.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub to: String,
+    /// A via-point as LAT,LON or LAT,LON,ALT; repeat for several, visited in the order given.
+    /// The route is planned leg by leg, each leg starting with the heading the previous ended
+    /// with.
+    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
+    pub via: Vec<String>,
     /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
     /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
@@ -149,7 +154,7 @@ pub struct Args {
 }
 
 /// Parses `LAT,LON[,ALT]`.
-fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
+pub(super) fn parse_point(s: &str, what: &str) -> anyhow::Result<(f64, f64, Option<f64>)> {
     let parts: Vec<&str> = s.split(',').map(str::trim).collect();
     if !(2..=3).contains(&parts.len()) {
         bail!("--{what} must be LAT,LON or LAT,LON,ALT, got '{s}'");
@@ -398,6 +403,8 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
     };
     let (lat0, lon0, alt0) = parse_point(&args.from, "from")?;
     let (lat1, lon1, alt1) = parse_point(&args.to, "to")?;
+    let via_stops = super::legs::parse_via(&args.via)?;
+    let mut legs_out = super::legs::Outcome::default();
     for h in [args.heading, args.goal_heading].into_iter().flatten() {
         if !h.is_finite() {
             bail!("headings must be finite numbers of degrees");
@@ -541,8 +548,9 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         );
         prob.exposure = exposure;
         prob.budget.max_time_s = deadline.planner_budget_s();
+        let via = super::legs::place(&terrain, &via_stops, &on_map)?;
         bar.set_stage("planning");
-        let result = match planner.plan(&prob, bar) {
+        let result = match super::legs::plan(planner.as_ref(), &prob, &via, bar, &mut legs_out) {
             Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
                 Err(PlanError::Cancelled)
             }
@@ -565,12 +573,23 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
             .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
         frame_on_map(&frame, "from", lat0, lon0)?;
         frame_on_map(&frame, "to", lat1, lon1)?;
+        for (i, v) in via_stops.iter().enumerate() {
+            frame_on_map(&frame, &format!("via (point {})", i + 1), v.lat, v.lon)?;
+        }
+        // With via-points the corridor is built around the box of all points.
+        let mut all = vec![(lat0, lon0), (lat1, lon1)];
+        all.extend(via_stops.iter().map(|v| (v.lat, v.lon)));
+        let (box0, box1) = if via_stops.is_empty() {
+            ((lat0, lon0), (lat1, lon1))
+        } else {
+            super::legs::bounds(&all)
+        };
         // The memory budget: the first corridor must fit, and bounds its growth.
         let first = corridor::first(
             &dem,
             &params,
-            (lat0, lon0),
-            (lat1, lon1),
+            box0,
+            box1,
             &corridor_params,
             &valley_params,
             &weights,
@@ -591,8 +610,8 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         let out = corridor::plan(
             &dem,
             &params,
-            (lat0, lon0),
-            (lat1, lon1),
+            box0,
+            box1,
             &corridor_params,
             &valley_params,
             &weights,
@@ -604,6 +623,13 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
                     Err(e) => {
                         failure = Some(e);
                         return Err(PlanError::InvalidParameter("endpoints".into()));
+                    }
+                };
+                let via = match super::legs::place(terrain, &via_stops, &on_map) {
+                    Ok(v) => v,
+                    Err(e) => {
+                        failure = Some(e);
+                        return Err(PlanError::InvalidParameter("via-points".into()));
                     }
                 };
                 progress.note(&memory_note(
@@ -621,7 +647,7 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
                     ends,
                 );
                 prob.budget.max_time_s = deadline.planner_budget_s();
-                match planner.plan(&prob, progress) {
+                match super::legs::plan(planner.as_ref(), &prob, &via, progress, &mut legs_out) {
                     // Out of time because of the whole call's deadline: a cancellation
                     // (the corridor is not grown, the caller names the stage).
                     Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
@@ -660,17 +686,23 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         }
         Err(e) => {
             bar.finish();
+            let first = legs_out.failed.is_none_or(|(k, _)| k == 1);
+            let last = legs_out.failed.is_none_or(|(k, n)| k == n);
             let typed = match &e {
-                PlanError::InvalidStart(_) => {
+                PlanError::InvalidStart(_) if first => {
                     format!(" (--from {lat0},{lon0} as lat,lon)")
                 }
-                PlanError::InvalidGoal(_) => {
+                PlanError::InvalidGoal(_) if last => {
                     format!(" (--to {lat1},{lon1} as lat,lon)")
                 }
                 _ => String::new(),
             };
+            let leg = legs_out
+                .failed
+                .map(|(k, n)| format!("leg {k} of {n}: "))
+                .unwrap_or_default();
             eprintln!(
-                "{}: {e}{typed}",
+                "{}: {leg}{e}{typed}",
                 if e.is_outcome() { "no route" } else { "error" }
             );
             return Ok(ExitCode::from(if e.is_outcome() {
@@ -682,6 +714,16 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
     };
     bar.set_stage("checking and writing the route");
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
+    if legs_out.legs.len() > 1 {
+        let whole = thalweg::mission::legs::MultiLeg {
+            route: route.clone(),
+            legs: legs_out.legs.clone(),
+        };
+        let per_leg = thalweg::mission::legs::leg_metrics(&whole, &terrain, &valleys, &aircraft);
+        for line in super::legs::leg_lines(&whole.legs, &per_leg) {
+            bar.note(&line);
+        }
+    }
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
     geo.altitude_frame = match args.mission_altitude {

@@ -56,9 +56,16 @@ fn run_with_peak(cmd: &mut Command) -> (i32, String, u64) {
     let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
     assert_eq!(r, pid, "wait4 failed");
     let stderr = reader.join().expect("stderr reader");
-    assert!(libc::WIFEXITED(status), "thalweg did not exit normally: {stderr}");
+    assert!(
+        libc::WIFEXITED(status),
+        "thalweg did not exit normally: {stderr}"
+    );
     // Linux reports ru_maxrss in kilobytes.
-    (libc::WEXITSTATUS(status), stderr, ru.ru_maxrss as u64 * 1024)
+    (
+        libc::WEXITSTATUS(status),
+        stderr,
+        ru.ru_maxrss as u64 * 1024,
+    )
 }
 
 fn plan_cmd(dem: &Path, out: &Path, extra: &[&str]) -> Command {
@@ -110,7 +117,10 @@ fn time_budget_covers_the_whole_call_and_names_the_stage() {
         );
         assert!(stderr.contains("(--max-time)"), "{stderr}");
         let limit: f64 = budget.parse::<f64>().unwrap() + 20.0;
-        assert!(took < limit, "budget {budget} s but the call took {took:.1} s");
+        assert!(
+            took < limit,
+            "budget {budget} s but the call took {took:.1} s"
+        );
         assert!(!out.exists(), "no route file on a timeout");
     }
 }
@@ -245,8 +255,18 @@ const PAIRS: [(&str, Option<&str>, &str, &str); 7] = [
         "35.71250,76.20833",
         "35.86917,76.74917",
     ),
-    ("S05W070.hgt", None, "-4.86500,-69.75417", "-4.30917,-69.28833"),
-    ("S05W070.hgt", None, "-4.94667,-69.84167", "-4.59333,-69.17833"),
+    (
+        "S05W070.hgt",
+        None,
+        "-4.86500,-69.75417",
+        "-4.30917,-69.28833",
+    ),
+    (
+        "S05W070.hgt",
+        None,
+        "-4.94667,-69.84167",
+        "-4.59333,-69.17833",
+    ),
 ];
 
 /// The largest estimate the CLI noted (`memory: estimated peak ... (N bytes`).
