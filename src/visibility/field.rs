@@ -356,6 +356,17 @@ impl MaskingField {
         self.data.len()
     }
 
+    /// The stored box in workspace cells: `(first column, first row, width, height)`; every
+    /// cell outside it is `+∞` ([`MaskingField::at_cell`]).
+    pub fn cell_box(&self) -> (usize, usize, usize, usize) {
+        (self.col0, self.row0, self.w, self.h)
+    }
+
+    /// Size `(width, height)` of the workspace grid the field was computed on.
+    pub fn grid_size(&self) -> (usize, usize) {
+        (self.grid_w, self.grid_h)
+    }
+
     /// Mask altitude MSL (m) at the centre of workspace cell `(col, row)`: `+∞` beyond range.
     #[inline]
     pub fn at_cell(&self, col: usize, row: usize) -> f32 {

@@ -10,7 +10,9 @@
 //!   [`Masking`], the fields of several threats (combined = min over threats);
 //! - [`exposure`]: what a route shows to the threats (exposed length, fraction, longest
 //!   continuous exposure, per threat and total), and the threat-free masking metric (random
-//!   ground observers).
+//!   ground observers);
+//! - [`bound`]: the per-cell lower bound of the exposure cost that makes Hybrid A\*'s
+//!   cost-to-go aware of the threats (and its admissibility proof).
 //!
 //! # Model
 //! The observer's eye is `height_agl_m` above the terrain (bilinear) at its position. Earth
@@ -24,6 +26,7 @@
 //! See `docs/MASKING.md` for the sweep, its measured error against the oracle, the
 //! conservativeness of lookups and the timings.
 
+pub mod bound;
 pub mod exposure;
 pub mod field;
 pub mod los;

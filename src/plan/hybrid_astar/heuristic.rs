@@ -88,6 +88,7 @@ use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
 use crate::terrain::Terrain;
 use crate::valley::ValleyMap;
+use crate::visibility::ExposureTerm;
 
 /// Worst-case length ratio of a 16-connected grid path to a straight line.
 pub const KAPPA_16: f64 = 1.027_5;
@@ -257,6 +258,28 @@ impl CostToGo {
         start: Option<(f64, f64)>,
         progress: &mut dyn Progress,
     ) -> Result<Self, PlanError> {
+        Self::compute_with_threats(
+            terrain, valleys, weights, margin, z_ref, goal, start, None, progress,
+        )
+    }
+
+    /// [`CostToGo::compute`] with the threats' exposure in the field: every cell's per-metre
+    /// bound gains [`ExposureTerm::rate_floor`] (`+∞`, closed, where `--avoid-detection`
+    /// cannot be met at any flyable altitude). The floor has the property step 1 of the
+    /// module's proof asks of the field, so the sum is still a lower bound (proof in
+    /// [`crate::visibility::bound`]).
+    #[allow(clippy::too_many_arguments)]
+    pub fn compute_with_threats(
+        terrain: &Terrain,
+        valleys: &ValleyMap,
+        weights: &CostWeights,
+        margin: f64,
+        z_ref: f64,
+        goal: (f64, f64),
+        start: Option<(f64, f64)>,
+        threats: Option<&ExposureTerm<'_>>,
+        progress: &mut dyn Progress,
+    ) -> Result<Self, PlanError> {
         let w = terrain.width();
         let h = terrain.height();
         let cell = terrain.cell_size();
@@ -279,6 +302,7 @@ impl CostToGo {
         let tmin3 = min3x3(elev, w, h);
         let dmin3 = min3x3(&vmasked, w, h);
         drop(vmasked);
+        let floor = threats.and_then(|e| e.rate_floor(terrain, &tmin3, margin));
         // The field, padded by two no-fly (infinite) cells on every side: neighbours are plain
         // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
         let pw = w + 2 * PAD;
@@ -299,10 +323,12 @@ impl CostToGo {
                     } else {
                         f64::from(dmin3[i])
                     };
-                    row[c + PAD] = weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref);
+                    row[c + PAD] = weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref)
+                        + floor.as_ref().map_or(0.0, |f| f[i]);
                 }
             });
         drop(dmin3);
+        drop(floor);
         let tmin_grid: Vec<f64> = tmin3
             .par_iter()
             .zip(elev.par_iter())

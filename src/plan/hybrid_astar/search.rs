@@ -199,7 +199,7 @@ impl<'a> Ctx<'a> {
         let (lo, hi) = terrain.reference_range();
         let margin = a.safety_margin_m;
         let z_ref = lo + margin;
-        let ctg = CostToGo::compute(
+        let ctg = CostToGo::compute_with_threats(
             terrain,
             problem.valleys,
             &problem.weights,
@@ -207,6 +207,7 @@ impl<'a> Ctx<'a> {
             z_ref,
             (goal.0, goal.1),
             Some((start.0, start.1)),
+            problem.exposure.as_ref(),
             progress,
         )?;
         let guide = if params.guide.enabled {
@@ -230,8 +231,12 @@ impl<'a> Ctx<'a> {
         };
         if !ctg.reachable(start.0, start.1) {
             return Err(PlanError::NoRoute(
-                "the goal is not connected to the start through flyable cells (2D cost-to-go is infinite)"
-                    .into(),
+                if problem.exposure.is_some_and(|e| e.avoid) {
+                    "detection cannot be avoided: every way from the start to the goal crosses cells a threat sees at every flyable altitude"
+                } else {
+                    "the goal is not connected to the start through flyable cells (2D cost-to-go is infinite)"
+                }
+                .into(),
             ));
         }
         let spacing = check_spacing(terrain);
@@ -1003,6 +1008,52 @@ mod tests {
         ctx.zero_priority = true;
         let (route, _) = ctx.search(&mut NoProgress, false, Instant::now()).unwrap();
         route.stats.cost
+    }
+
+    /// With threats, the exposure floor in the cost-to-go raises the start heuristic, which
+    /// stays below the brute-force optimum of the lattice (exposure included), and the
+    /// proven bound of every ε stays below it too.
+    #[test]
+    fn exposure_aware_heuristic_stays_below_the_brute_force_optimum() {
+        use crate::visibility::{ExposureTerm, Masking, Site, SweepParams};
+        let (t, vm) = small();
+        let sites = [
+            Site::new(&t, "N", 540.0, 820.0, 10.0, 5000.0, 1.0).unwrap(),
+            Site::new(&t, "S", 300.0, 20.0, 10.0, 5000.0, 0.5).unwrap(),
+        ];
+        let m = Masking::compute(&t, &sites, &SweepParams::default(), &mut NoProgress).unwrap();
+        for (s, g) in [
+            ((60.0, 420.0), (1010.0, 500.0)),
+            ((90.0, 300.0), (980.0, 640.0)),
+        ] {
+            let mut problem = Problem::new(&t, &vm, s, g);
+            problem.budget.max_expansions = 2_000_000;
+            let base = HybridAStar {
+                analytic_interval: 1,
+                ..HybridAStar::default()
+            };
+            let blind_h = base.start_heuristic(&problem).unwrap();
+            problem.exposure = Some(ExposureTerm::new(&m));
+            let h = base.start_heuristic(&problem).unwrap();
+            let opt = brute_force(&base, &problem);
+            eprintln!("h blind {blind_h:.1}, h with threats {h:.1}, optimum {opt:.1}");
+            assert!(h > blind_h * 1.05, "the floor raises h: {h} vs {blind_h}");
+            assert!(h <= opt * (1.0 + 1e-9), "h {h} > optimum {opt}");
+            for eps in [1.0, 1.5, 3.0] {
+                let p = HybridAStar {
+                    epsilon: eps,
+                    ..base
+                };
+                let ctx = Ctx::new(&p, &problem, &mut NoProgress).unwrap();
+                let (r, _) = ctx.search(&mut NoProgress, false, Instant::now()).unwrap();
+                let (c, b) = (r.stats.cost, r.stats.bound);
+                assert!(
+                    b <= opt * (1.0 + 1e-9),
+                    "eps {eps}: bound {b} > optimum {opt}"
+                );
+                assert!(c <= eps * opt * 1.01, "eps {eps}: {c} > eps x {opt}");
+            }
+        }
     }
 
     /// The proven bound never exceeds the brute-force optimum of the lattice (Dijkstra over
