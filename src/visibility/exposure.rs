@@ -268,8 +268,9 @@ pub fn check_endpoints(
 /// optional hard constraint.
 ///
 /// The term adds `w_exposure · Σ weight(t)` over the threats `t` that see the position, per
-/// metre flown (horizontal), to the default objective. It is ≥ 0, so the 2D cost-to-go
-/// (which ignores it) stays a lower bound and the heuristic stays admissible.
+/// metre flown (horizontal), to the default objective. It is ≥ 0; Hybrid A\*'s 2D cost-to-go
+/// adds a per-cell lower bound of it ([`crate::visibility::bound`]), so the heuristic knows the
+/// threats and stays admissible.
 #[derive(Debug, Clone, Copy)]
 pub struct ExposureTerm<'a> {
     /// The threats' masking fields.

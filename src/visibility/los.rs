@@ -2,7 +2,7 @@
 //! quarter cell strictly between the eye and the target, and every 1/64 cell within two cells of
 //! the eye (where a slope error is amplified by `d / s` at the target). `O(distance / cell)` per
 //! query; the reference the masking field is tested against, and the independent check of
-//! routes.
+//! routes ([`sees_on_source`] runs it over the user's source DEM instead of the workspace).
 
 use super::{Refraction, Site};
 use crate::terrain::Terrain;
@@ -25,13 +25,81 @@ pub fn mask_altitude(
     x: f64,
     y: f64,
 ) -> f64 {
+    mask_altitude_over(
+        &|px, py| terrain.elevation_at(px, py),
+        terrain.cell_size(),
+        site,
+        refraction,
+        x,
+        y,
+    )
+}
+
+/// [`mask_altitude`] over the **source DEM** behind the workspace
+/// ([`Terrain::source_elevation_at`]: the user's samples on their own grid, a code path shared
+/// with neither the workspace nor the sweep), sampled at the finer of the workspace cell and
+/// the native spacing. The eye is the site's height above the source terrain at the site.
+/// `NaN` when the source has no elevation under the site.
+pub fn mask_altitude_on_source(
+    terrain: &Terrain,
+    site: &Site,
+    refraction: Refraction,
+    x: f64,
+    y: f64,
+) -> f64 {
+    let Some(g) = terrain.source_elevation_at(site.x, site.y) else {
+        return f64::NAN;
+    };
+    let step = terrain
+        .source()
+        .map_or(terrain.cell_size(), |s| s.spacing_m().min(terrain.cell_size()));
+    let src = Site {
+        ground_m: g,
+        eye_m: g + (site.eye_m - site.ground_m),
+        ..site.clone()
+    };
+    mask_altitude_over(
+        &|px, py| terrain.source_elevation_at(px, py),
+        step,
+        &src,
+        refraction,
+        x,
+        y,
+    )
+}
+
+/// True when `site` sees `(x, y, z)` over the source DEM ([`mask_altitude_on_source`]; range
+/// as in [`sees`]). A site over source nodata counts as seeing (conservative).
+pub fn sees_on_source(
+    terrain: &Terrain,
+    site: &Site,
+    refraction: Refraction,
+    x: f64,
+    y: f64,
+    z: f64,
+) -> bool {
+    if site.distance(x, y) > site.range_m {
+        return false;
+    }
+    let m = mask_altitude_on_source(terrain, site, refraction, x, y);
+    m.is_nan() || z >= m
+}
+
+/// The oracle over any elevation function, sampled every quarter `cell` (1/64 near the eye).
+fn mask_altitude_over(
+    elevation: &dyn Fn(f64, f64) -> Option<f64>,
+    cell: f64,
+    site: &Site,
+    refraction: Refraction,
+    x: f64,
+    y: f64,
+) -> f64 {
     let d = site.distance(x, y);
-    let cell = terrain.cell_size();
     let mut best = f64::NEG_INFINITY;
     let mut sample = |s: f64| {
         let t = s / d;
         let (px, py) = (site.x + t * (x - site.x), site.y + t * (y - site.y));
-        if let Some(g) = terrain.elevation_at(px, py) {
+        if let Some(g) = elevation(px, py) {
             let slope = (g - refraction.drop_m(s) - site.eye_m) / s;
             if slope > best {
                 best = slope;
@@ -99,6 +167,27 @@ mod tests {
             ..site.clone()
         };
         assert!(!sees(&t, &near, f, 2025.0, 125.0, 1e4));
+    }
+
+    #[test]
+    fn without_a_source_dem_the_source_oracle_is_the_workspace_oracle() {
+        let t = Terrain::from_fn(40, 30, 50.0, "hills", |x, y| {
+            200.0 + 90.0 * (x / 230.0).sin() * (y / 170.0).cos()
+        })
+        .unwrap();
+        let site = Site::new(&t, "o", 700.0, 600.0, 10.0, 1500.0, 1.0).unwrap();
+        let r = Refraction::default();
+        for (x, y) in [(1500.0, 900.0), (300.0, 1200.0), (1900.0, 100.0)] {
+            let a = mask_altitude(&t, &site, r, x, y);
+            let b = mask_altitude_on_source(&t, &site, r, x, y);
+            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
+            for dz in [-5.0, 5.0] {
+                assert_eq!(
+                    sees(&t, &site, r, x, y, a + dz),
+                    sees_on_source(&t, &site, r, x, y, a + dz)
+                );
+            }
+        }
     }
 
     #[test]
