@@ -50,9 +50,9 @@ pub fn mask_altitude_on_source(
     let Some(g) = terrain.source_elevation_at(site.x, site.y) else {
         return f64::NAN;
     };
-    let step = terrain
-        .source()
-        .map_or(terrain.cell_size(), |s| s.spacing_m().min(terrain.cell_size()));
+    let step = terrain.source().map_or(terrain.cell_size(), |s| {
+        s.spacing_m().min(terrain.cell_size())
+    });
     let src = Site {
         ground_m: g,
         eye_m: g + (site.eye_m - site.ground_m),
