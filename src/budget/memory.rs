@@ -80,7 +80,8 @@ pub struct MemoryInputs {
     pub method: Method,
     /// The planner's expansion budget (Hybrid A* search memory grows with it).
     pub max_expansions: u64,
-    /// Threats: each adds a masking field of `f32` per cell.
+    /// Threats: each adds a masking field of `f32` per cell (and the cost-to-go an exposure
+    /// floor of `f64` per cell when there is any).
     pub threats: u64,
 }
 
@@ -105,7 +106,12 @@ pub fn estimate_peak(inputs: &MemoryInputs) -> MemoryEstimate {
     let dem = per(inputs.dem_cells, DEM_BYTES_PER_CELL);
     let window = per(inputs.window_cells, WINDOW_BYTES_PER_CELL);
     let terrain = per(n, TERRAIN_BYTES_PER_CELL);
-    let threats = per(n, 4u64.saturating_mul(inputs.threats));
+    // A masking field per threat (f32), and the cost-to-go's exposure floor (f64).
+    let threats = if inputs.threats == 0 {
+        0
+    } else {
+        per(n, 4u64.saturating_mul(inputs.threats).saturating_add(8))
+    };
     let sum = |parts: &[u64]| parts.iter().fold(FIXED_BYTES, |a, &b| a.saturating_add(b));
     let build = sum(&[dem, window, per(n, BUILD_BYTES_PER_CELL)]);
     let detect = sum(&[
