@@ -41,6 +41,16 @@ use super::{ObjectiveKind, PlanError, Planner, Problem, Route, RouteSample};
 use crate::metrics::check_flyability;
 use crate::progress::Progress;
 
+/// How much of the safety margin a chord leaving or reaching the problem's start or goal may
+/// take where the terrain rises above the chord (m): the endpoints themselves sit exactly on
+/// terrain + margin, so the rise cannot be added to their floor. Well inside the checker's
+/// [`crate::metrics::CLEARANCE_TOLERANCE_M`]; the reported clearance is the true one.
+pub const ENDPOINT_RISE_M: f64 = 0.1;
+
+/// Height above the anticipated lowest profile at which the repair pins its links' ends (m):
+/// room for the Dubins links, which leave the input's horizontal path slightly.
+pub const REPAIR_HEADROOM_M: f64 = 2.0;
+
 /// Parameters of the optimiser.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -155,20 +165,67 @@ impl Ctx<'_> {
             let g = t.elevation_at(x, y)?;
             f.push(g + self.clearance.margin_m + excess[k].max(excess[k + 1]));
         }
+        // The problem's start and goal sit on terrain + margin by definition (when their
+        // altitude is not given), so the chord rise next to them cannot be added to their floor:
+        // there it may take up to ENDPOINT_RISE_M of the margin on the first or last chord.
+        for k in [0, n - 1] {
+            if self.is_endpoint(xy[k]) {
+                let g = f[k] - excess[k].max(excess[k + 1]);
+                let rise = excess[k].max(excess[k + 1]);
+                f[k] = g + (rise - ENDPOINT_RISE_M).max(0.0);
+            }
+        }
         Some(f)
+    }
+
+    /// True at the problem's start or goal position.
+    fn is_endpoint(&self, p: (f64, f64)) -> bool {
+        let (s, g) = (&self.problem.start, &self.problem.goal);
+        (p.0 - s.x).hypot(p.1 - s.y) < 1e-6 || (p.0 - g.x).hypot(p.1 - g.y) < 1e-6
+    }
+
+    /// The lowest altitude at the last of the horizontal points that a profile starting at
+    /// `z0` can reach within the climb and dive limits and above the floors, plus the
+    /// [`Ctx::joint_headroom`] the next link's first chord needs there (leaving `heading`);
+    /// `None` when no profile from `z0` is feasible (a floor ahead is out of reach) or the
+    /// points are invalid.
+    fn lowest_end(&self, xy: &[(f64, f64)], z0: f64, heading: f64) -> Option<f64> {
+        let mut floor = self.floors(xy)?;
+        let s = arc_lengths(xy);
+        floor[0] = floor[0].max(z0);
+        let z = super::profile::lowest_profile(&s, &floor, self.tan_climb, self.tan_dive);
+        if z.first().is_some_and(|&z_start| z_start <= z0 + 1e-6) {
+            let &(x, y) = xy.last()?;
+            Some(z.last()? + self.joint_headroom(x, y, heading)?)
+        } else {
+            None
+        }
+    }
+
+    /// How far the terrain rises above a chord of up to one check spacing leaving `(x, y)`
+    /// within ±0.5 rad of `heading` (the start of the next link, which is tangent to it): a
+    /// link ending this much above its floor can be continued without breaking the margin
+    /// on the next link's first chord. Plus 1 mm against rounding.
+    fn joint_headroom(&self, x: f64, y: f64, heading: f64) -> Option<f64> {
+        let t = self.problem.terrain;
+        let mut h: f64 = 0.0;
+        for da in [-0.5, -0.25, 0.0, 0.25, 0.5] {
+            let (sin, cos) = (heading + da).sin_cos();
+            for f in [0.5, 1.0] {
+                let d = self.spacing * f;
+                let q = (x + d * sin, y + d * cos);
+                if t.contains(q.0, q.1) {
+                    h = h.max(chord_excess(t, (x, y), q).unwrap_or(0.0));
+                }
+            }
+        }
+        Some(h.max(0.0) + 1e-3)
     }
 
     /// The lowest flyable altitudes over horizontal points with the ends pinned at `z0`, `z1`.
     fn profile(&self, xy: &[(f64, f64)], z0: f64, z1: f64) -> Option<Vec<f64>> {
         let floor = self.floors(xy)?;
-        let mut s = Vec::with_capacity(xy.len());
-        let mut acc = 0.0;
-        for (k, p) in xy.iter().enumerate() {
-            if k > 0 {
-                acc += (p.0 - xy[k - 1].0).hypot(p.1 - xy[k - 1].1);
-            }
-            s.push(acc);
-        }
+        let s = arc_lengths(xy);
         let n = xy.len();
         if z0 + 1e-6 < floor[0] || z1 + 1e-6 < floor[n - 1] {
             return None;
@@ -207,8 +264,9 @@ impl Ctx<'_> {
     }
 
     /// The cheapest flyable Dubins connection from `a` to `b` (points after `a`, `b` last)
-    /// costing less than `limit` (INFINITY = any).
-    fn connect(&self, a: &Pt, b: &Pt, limit: f64) -> Option<(Vec<Pt>, f64)> {
+    /// costing less than `limit` (INFINITY = any). With `free_end` the altitude at `b` is not
+    /// `b.z` but the lowest one the limits allow from `a.z` (the repair's intermediate links).
+    fn connect(&self, a: &Pt, b: &Pt, limit: f64, free_end: bool) -> Option<(Vec<Pt>, f64)> {
         let pa = Pose {
             x: a.x,
             y: a.y,
@@ -237,7 +295,15 @@ impl Ctx<'_> {
             if self.lower_cost(&xy, limit).is_none_or(|lb| lb >= limit) {
                 continue;
             }
-            let Some(z) = self.profile(&xy, a.z, b.z) else {
+            let z1 = if free_end {
+                match self.lowest_end(&xy, a.z, b.heading) {
+                    Some(z1) => z1,
+                    None => continue,
+                }
+            } else {
+                b.z
+            };
+            let Some(z) = self.profile(&xy, a.z, z1) else {
                 continue;
             };
             let pts: Vec<Pt> = poses
@@ -397,6 +463,19 @@ pub fn optimize(
     }
 }
 
+/// Cumulative horizontal distances along the points (0 at the first).
+fn arc_lengths(xy: &[(f64, f64)]) -> Vec<f64> {
+    let mut s = Vec::with_capacity(xy.len());
+    let mut acc = 0.0;
+    for (k, p) in xy.iter().enumerate() {
+        if k > 0 {
+            acc += (p.0 - xy[k - 1].0).hypot(p.1 - xy[k - 1].1);
+        }
+        s.push(acc);
+    }
+    s
+}
+
 /// Index of the farthest point within `span` metres after `i`.
 fn reach(cum: &[f64], i: usize, span: f64) -> usize {
     let lim = cum[i] + span;
@@ -444,7 +523,7 @@ fn shortcut(
             let j = i + span;
             *budget -= 1;
             report.connections += 1;
-            if let Some((piece, _)) = ctx.connect(&pts[i], &pts[j], pre[j] - pre[i] - 1e-9) {
+            if let Some((piece, _)) = ctx.connect(&pts[i], &pts[j], pre[j] - pre[i] - 1e-9, false) {
                 accepted = Some((j, piece));
                 break;
             }
@@ -499,28 +578,53 @@ fn repair(
     chord_headings(&mut src, problem);
     let cum = cumulative(&src);
     let n = src.len();
+    // Target altitudes: the lowest profile along the input's own horizontal path that keeps
+    // the climb and dive limits (its backward pass climbs early enough for the walls ahead),
+    // with the endpoints' altitudes kept. The input's altitudes may break the limits (that is
+    // often why it needs a repair); links pinned to these anticipate the terrain.
+    let xy: Vec<(f64, f64)> = src.iter().map(|p| (p.x, p.y)).collect();
+    let anticipate = ctx
+        .floors(&xy)
+        .map(|floor| super::profile::lowest_profile(&cum, &floor, ctx.tan_climb, ctx.tan_dive));
+    if let Some(zt) = anticipate {
+        for k in 1..n - 1 {
+            src[k].z = zt[k] + REPAIR_HEADROOM_M;
+        }
+    }
     let mut out = vec![src[0]];
     let mut i = 0;
     let mut cur = src[0];
+    // Headings tried at a link's end (offsets from the chord heading, rad): the chord heading
+    // first; the others only where no span can be linked with it.
+    const OFFSETS: [f64; 5] = [0.0, 0.3, -0.3, 0.6, -0.6];
     while i + 1 < n {
         let far = reach(&cum, i, params.max_span_m).max(i + 1);
-        let mut span = far - i;
         let mut link = None;
-        loop {
-            if *budget == 0 {
-                return None;
+        'offsets: for (o, &off) in OFFSETS.iter().enumerate() {
+            let mut span = far - i;
+            loop {
+                let j = i + span;
+                // The goal keeps a heading the problem fixes.
+                if !(o > 0 && j + 1 == n && problem.goal.heading.is_some()) {
+                    if *budget == 0 {
+                        return None;
+                    }
+                    *budget -= 1;
+                    report.connections += 1;
+                    let target = Pt {
+                        heading: dubins::wrap_tau(src[j].heading + off),
+                        ..src[j]
+                    };
+                    if let Some((piece, _)) = ctx.connect(&cur, &target, f64::INFINITY, false) {
+                        link = Some((j, piece));
+                        break 'offsets;
+                    }
+                }
+                if span == 1 {
+                    break;
+                }
+                span = (span / 2).max(1);
             }
-            *budget -= 1;
-            report.connections += 1;
-            let j = i + span;
-            if let Some((piece, _)) = ctx.connect(&cur, &src[j], f64::INFINITY) {
-                link = Some((j, piece));
-                break;
-            }
-            if span == 1 {
-                break;
-            }
-            span = (span / 2).max(1);
         }
         let (j, piece) = link?;
         cur = *piece.last()?;

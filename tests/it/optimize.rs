@@ -155,3 +155,58 @@ fn trrt_opt_is_registered_and_flyable_when_repaired() {
         assert!(check_flyability(&r, &t, &p.aircraft).flyable);
     }
 }
+
+/// The repair turns most unflyable baseline routes (the 2D planners' corners, T-RRT's climbs)
+/// on synthetic mountain terrains into flyable ones, and every repaired route passes the
+/// independent checker. Before the anticipating profile and the heading retries it repaired
+/// none of these 20; it now repairs 14 (`docs/OPTIMALITY.md`).
+#[test]
+fn repair_makes_most_baseline_routes_flyable() {
+    use thalweg::experiment::demo::pick_start_goal;
+    use thalweg::terrain::synthetic::{SyntheticParams, generate};
+    use thalweg::valley::{self, ValleyParams};
+    let (mut tried, mut repaired) = (0, 0);
+    for seed in 1..=5u64 {
+        let t = generate(&SyntheticParams {
+            seed,
+            ..SyntheticParams::default()
+        })
+        .unwrap();
+        let vm = valley::detect(&t, &ValleyParams::default(), &mut NoProgress).unwrap();
+        let (s, g) = pick_start_goal(&t, &vm).unwrap();
+        let mut p = Problem::new(&t, &vm, s, g);
+        p.seed = seed;
+        for name in ["trrt", "trrt-shortcut", "dijkstra", "apf"] {
+            let r = registry::by_name(name, None)
+                .unwrap()
+                .plan(&p, &mut NoProgress)
+                .unwrap();
+            if check_flyability(&r, &t, &p.aircraft).flyable {
+                continue;
+            }
+            tried += 1;
+            let (o, rep) = optimize(&r, &p, &OptimizeParams::default()).unwrap();
+            let ok = check_flyability(&o, &t, &p.aircraft).flyable;
+            assert_eq!(
+                ok, rep.repaired,
+                "seed {seed} {name}: report and checker disagree"
+            );
+            if ok {
+                repaired += 1;
+                assert_eq!(o.samples[0].x, r.samples[0].x);
+                let (a, b) = (o.samples.last().unwrap(), r.samples.last().unwrap());
+                assert!((a.x - b.x).abs() < 1e-6 && (a.y - b.y).abs() < 1e-6);
+            } else {
+                assert_eq!(
+                    o.samples, r.samples,
+                    "an unrepaired route is returned unchanged"
+                );
+            }
+        }
+    }
+    assert!(tried >= 15, "only {tried} unflyable inputs");
+    assert!(
+        repaired * 2 >= tried,
+        "repaired {repaired} of {tried} unflyable baseline routes"
+    );
+}
