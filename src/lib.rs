@@ -81,6 +81,7 @@ pub mod progress;
 pub mod render;
 #[cfg(feature = "serve")]
 pub mod serve;
+pub mod source;
 pub mod terrain;
 pub mod valley;
 pub mod visibility;

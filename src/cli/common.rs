@@ -6,6 +6,7 @@ use anyhow::{Context, bail};
 use thalweg::dem::{self, OpenOptions};
 use thalweg::grid::Crs;
 use thalweg::progress::Progress;
+use thalweg::source::Source;
 use thalweg::terrain::{Crop, NodataPolicy, Terrain, TerrainParams};
 
 /// Vertical units on the command line.
@@ -32,8 +33,10 @@ impl From<ZUnitArg> for dem::ZUnit {
 /// Which DEM, in which CRS, cropped how, at what cell size.
 #[derive(Debug, Clone, clap::Args)]
 pub struct WorkspaceArgs {
-    /// DEM file: GeoTIFF, SRTM .hgt, ESRI ASCII grid (.asc) or .npz.
-    pub dem: PathBuf,
+    /// DEM: a file (GeoTIFF, SRTM .hgt, ESRI ASCII grid .asc, .npz), several files, a folder
+    /// of them, or a GDAL VRT mosaic (.vrt); several are mosaicked into one source.
+    #[arg(required = true, num_args = 1..)]
+    pub dem: Vec<PathBuf>,
     /// CRS for a raster that carries none, e.g. EPSG:21781.
     #[arg(long, value_name = "EPSG:N")]
     pub crs: Option<String>,
@@ -90,6 +93,35 @@ fn numbers(flag: &str, s: &str, n: usize) -> anyhow::Result<Vec<f64>> {
 }
 
 impl WorkspaceArgs {
+    /// The DEM as named in messages (the first input, or the folder).
+    pub fn dem_label(&self) -> String {
+        match self.dem.as_slice() {
+            [one] => one.display().to_string(),
+            [first, rest @ ..] => format!("{} (+{} files)", first.display(), rest.len()),
+            [] => String::new(),
+        }
+    }
+
+    /// One plain file (not a folder, several files or a VRT): read by the file reader alone.
+    fn single_file(&self) -> bool {
+        matches!(self.dem.as_slice(), [one] if !one.is_dir()
+            && !one.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("vrt")))
+    }
+
+    /// The `--crs` / `--z-unit` overrides.
+    fn open_options(&self) -> anyhow::Result<OpenOptions> {
+        let crs = self
+            .crs
+            .as_deref()
+            .map(Crs::parse)
+            .transpose()
+            .context("--crs")?;
+        Ok(OpenOptions {
+            crs,
+            z_unit: self.z_unit.map(Into::into),
+        })
+    }
+
     /// The crop from `--bbox` or `--center` + `--radius-km`.
     pub fn crop(&self) -> anyhow::Result<Option<Crop>> {
         if let Some(b) = &self.bbox {
@@ -147,29 +179,37 @@ pub fn open_dem(
     args: &WorkspaceArgs,
     progress: &mut dyn Progress,
 ) -> anyhow::Result<(dem::Dem, Option<String>)> {
-    let crs = args
-        .crs
-        .as_deref()
-        .map(Crs::parse)
-        .transpose()
-        .context("--crs")?;
-    let (dem, _, vertical) = dem::open_full(
-        &args.dem,
-        &OpenOptions {
-            crs,
-            z_unit: args.z_unit.map(Into::into),
-        },
-    )?;
+    let options = args.open_options()?;
+    if !args.single_file() {
+        let source = Source::open(&args.dem, &options)?;
+        let dem = source.read_all()?;
+        return Ok((dem, source.vertical_datum().map(str::to_string)));
+    }
+    let (dem, _, vertical) = dem::open_full(&args.dem[0], &options)?;
+    note_vertical(&args.dem_label(), &vertical, progress);
+    Ok((dem, vertical.datum))
+}
+
+fn note_vertical(label: &str, vertical: &dem::Vertical, progress: &mut dyn Progress) {
     if let Some(w) = vertical.warning() {
-        progress.note(&format!("{}: {w}", args.dem.display()));
+        progress.note(&format!("{label}: {w}"));
     } else if vertical.unit != dem::ZUnit::Metre {
         progress.note(&format!(
-            "{}: elevations in {} converted to metres",
-            args.dem.display(),
+            "{label}: elevations in {} converted to metres",
             vertical.unit
         ));
     }
-    Ok((dem, vertical.datum))
+}
+
+/// Opens the DEM inputs as a [`Source`] (only headers are read); notes the vertical unit of a
+/// single file as [`open_dem`] does.
+pub fn open_source(args: &WorkspaceArgs, progress: &mut dyn Progress) -> anyhow::Result<Source> {
+    let options = args.open_options()?;
+    let source = Source::open(&args.dem, &options)?;
+    if let Some(v) = source.vertical() {
+        note_vertical(&args.dem_label(), v, progress);
+    }
+    Ok(source)
 }
 
 /// Opens the DEM and builds its workspace.
@@ -180,7 +220,7 @@ pub fn load_workspace(
     let params = args.terrain_params()?;
     let (dem, datum) = open_dem(args, progress)?;
     let mut terrain = Terrain::from_dem(&dem, &params, progress)
-        .with_context(|| format!("{}: building the workspace", args.dem.display()))?;
+        .with_context(|| format!("{}: building the workspace", args.dem_label()))?;
     if let Some(d) = datum {
         terrain.vertical_datum = Some(d);
     }

@@ -436,7 +436,8 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             (terrain, valleys, masking, result)
         } else {
             let params = args.workspace.terrain_params()?;
-            let (dem, datum) = super::common::open_dem(&args.workspace, &mut bar)?;
+            let source = super::common::open_source(&args.workspace, &mut bar)?;
+            let datum = source.vertical_datum().map(str::to_string);
             // The altitude guide's block size, for the corridor's alignment.
             let block_m = table
                 .get("guide")
@@ -445,14 +446,14 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 .unwrap_or(GuideParams::default().block_m);
             // The endpoints must lie on the source's area; say so in the user's lat/lon (with the
             // swap hint) before any corridor is built.
-            let frame = Terrain::frame_of(&dem, &params).with_context(|| {
-                format!("{}: building the workspace", args.workspace.dem.display())
+            let frame = source.frame(&params).with_context(|| {
+                format!("{}: building the workspace", args.workspace.dem_label())
             })?;
             frame_on_map(&frame, "from", lat0, lon0)?;
             frame_on_map(&frame, "to", lat1, lon1)?;
             let mut failure = None;
             let out = corridor::plan(
-                &dem,
+                &source,
                 &params,
                 (lat0, lon0),
                 (lat1, lon1),
@@ -485,7 +486,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                     )
                 },
             )
-            .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+            .with_context(|| format!("{}: building the corridor", args.workspace.dem_label()))?;
             if let Some(e) = failure {
                 return Err(e);
             }

@@ -83,7 +83,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let mut bar = Bar::new(ctx.progress);
     let terrain = load_workspace(&args.workspace, &mut bar)?;
     let map = valley::detect(&terrain, &params, &mut bar)
-        .with_context(|| format!("{}: detecting valleys", args.workspace.dem.display()))?;
+        .with_context(|| format!("{}: detecting valleys", args.workspace.dem_label()))?;
     write_geojson(&args.output, &terrain, &map)?;
     if let Some(path) = &args.raster {
         let score = valley_raster(&terrain, &map);

@@ -220,22 +220,54 @@ fn geokeys(dir: &[u16]) -> Vec<(u16, u16)> {
         .collect()
 }
 
-pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
-    let corrupt = |reason: String| DemError::Corrupt {
+/// What [`inspect`] learns from the first IFD: the raster's layout, georeference and CRS.
+pub(crate) struct TiffInfo {
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// Pixel-corner transform.
+    pub transform: GeoTransform,
+    /// The file's pixel convention.
+    pub pixel_is: PixelIs,
+    /// `GDAL_NODATA`.
+    pub nodata: Option<f64>,
+    /// The CRS the GeoKeys state.
+    pub file_crs: FileCrs,
+    /// Separate planes (band 1 is the first plane's chunks).
+    pub planar: bool,
+    /// Samples per pixel.
+    pub samples: u16,
+    /// Byte ranges `(offset, length)` of every chunk (strip or tile), in chunk order.
+    pub chunks: Vec<(u64, u64)>,
+}
+
+fn tiff_err(path: &Path, what: &str, e: tiff::TiffError) -> DemError {
+    DemError::Corrupt {
         path: path.to_path_buf(),
-        reason,
-    };
-    let tiff_err = |what: &str, e: tiff::TiffError| {
-        corrupt(format!(
-            "not a readable TIFF ({what}: {e}); the file may be truncated or corrupt"
-        ))
-    };
-    if let Some((u64::MAX, n)) = peek_dimensions(bytes) {
-        return Err(corrupt(format!(
-            "a text tag declares {n} bytes, beyond the limit of {MAX_ASCII_TAG}"
-        )));
+        reason: format!("not a readable TIFF ({what}: {e}); the file may be truncated or corrupt"),
     }
-    if let Some((w, h)) = peek_dimensions(bytes)
+}
+
+/// The decoder limits used for every GeoTIFF.
+pub(crate) fn limits() -> Limits {
+    let mut limits = Limits::default();
+    limits.decoding_buffer_size = usize::try_from(MAX_CELLS * 8).unwrap_or(usize::MAX);
+    limits.intermediate_buffer_size = limits.decoding_buffer_size;
+    limits.ifd_value_size = MAX_ASCII_TAG as usize;
+    limits
+}
+
+/// Checks the first bytes of a TIFF (the first IFD's dimensions and text-tag sizes) before any
+/// decoder is made; `head` may be a prefix of the file.
+pub(crate) fn precheck(path: &Path, head: &[u8]) -> Result<(), DemError> {
+    if let Some((u64::MAX, n)) = peek_dimensions(head) {
+        return Err(DemError::Corrupt {
+            path: path.to_path_buf(),
+            reason: format!("a text tag declares {n} bytes, beyond the limit of {MAX_ASCII_TAG}"),
+        });
+    }
+    if let Some((w, h)) = peek_dimensions(head)
         && w.saturating_mul(h) > MAX_CELLS
     {
         return Err(DemError::TooLarge {
@@ -245,14 +277,24 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
             limit: MAX_CELLS,
         });
     }
-    let mut limits = Limits::default();
-    limits.decoding_buffer_size = usize::try_from(MAX_CELLS * 8).unwrap_or(usize::MAX);
-    limits.intermediate_buffer_size = limits.decoding_buffer_size;
-    limits.ifd_value_size = MAX_ASCII_TAG as usize;
-    let mut dec = Decoder::new(Cursor::new(bytes))
-        .map_err(|e| tiff_err("header", e))?
-        .with_limits(limits);
-    let (w, h) = dec.dimensions().map_err(|e| tiff_err("dimensions", e))?;
+    Ok(())
+}
+
+/// Reads the first IFD of a GeoTIFF of `len` bytes: size, sample layout, chunk ranges (each
+/// checked to lie inside the file and, together, to be able to hold the raster), georeference,
+/// CRS and nodata. No pixel is read.
+pub(crate) fn inspect<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+    len: u64,
+) -> Result<TiffInfo, DemError> {
+    let corrupt = |reason: String| DemError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let (w, h) = dec
+        .dimensions()
+        .map_err(|e| tiff_err(path, "dimensions", e))?;
     let (w64, h64) = (u64::from(w), u64::from(h));
     let cells = w64 * h64;
     if cells > MAX_CELLS {
@@ -264,19 +306,23 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
         });
     }
 
-    let u16_tag = |dec: &mut Decoder<Cursor<&[u8]>>, tag: Tag, default: u16| {
+    fn u16_tag<R: std::io::Read + std::io::Seek>(
+        dec: &mut Decoder<R>,
+        tag: Tag,
+        default: u16,
+    ) -> u16 {
         dec.find_tag(tag)
             .ok()
             .flatten()
             .and_then(|v| v.into_u16_vec().ok())
             .and_then(|v| v.first().copied())
             .unwrap_or(default)
-    };
-    let samples = u16_tag(&mut dec, Tag::SamplesPerPixel, 1).max(1);
-    let bits = u16_tag(&mut dec, Tag::BitsPerSample, 1);
-    let sample_format = u16_tag(&mut dec, Tag::SampleFormat, 1);
-    let planar = u16_tag(&mut dec, Tag::PlanarConfiguration, 1) == 2;
-    let compression = u16_tag(&mut dec, Tag::Compression, 1);
+    }
+    let samples = u16_tag(dec, Tag::SamplesPerPixel, 1).max(1);
+    let bits = u16_tag(dec, Tag::BitsPerSample, 1);
+    let sample_format = u16_tag(dec, Tag::SampleFormat, 1);
+    let planar = u16_tag(dec, Tag::PlanarConfiguration, 1) == 2;
+    let compression = u16_tag(dec, Tag::Compression, 1);
     if !matches!(bits, 8 | 16 | 32 | 64) || !matches!(sample_format, 1..=3) {
         return Err(corrupt(format!(
             "unsupported sample type: {bits}-bit, SampleFormat {sample_format} (supported: 8/16/32-bit integers, 32/64-bit floats)"
@@ -299,12 +345,11 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
     let offsets = dec
         .get_tag(off_tag)
         .and_then(|v| v.into_u64_vec())
-        .map_err(|e| tiff_err("strip/tile offsets", e))?;
+        .map_err(|e| tiff_err(path, "strip/tile offsets", e))?;
     let counts = dec
         .get_tag(cnt_tag)
         .and_then(|v| v.into_u64_vec())
-        .map_err(|e| tiff_err("strip/tile byte counts", e))?;
-    let len = bytes.len() as u64;
+        .map_err(|e| tiff_err(path, "strip/tile byte counts", e))?;
     let mut stored = 0u64;
     for (i, (&o, &c)) in offsets.iter().zip(&counts).enumerate() {
         if o.saturating_add(c) > len {
@@ -344,17 +389,25 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
             if tiled { "tiles" } else { "strips" }
         )));
     }
+    let chunks: Vec<(u64, u64)> = offsets
+        .iter()
+        .copied()
+        .zip(counts.iter().copied())
+        .collect();
 
     // Georeference.
-    let f64_tag = |dec: &mut Decoder<Cursor<&[u8]>>, tag: Tag| {
+    fn f64_tag<R: std::io::Read + std::io::Seek>(
+        dec: &mut Decoder<R>,
+        tag: Tag,
+    ) -> Option<Vec<f64>> {
         dec.find_tag(tag)
             .ok()
             .flatten()
             .and_then(|v| v.into_f64_vec().ok())
-    };
-    let scale = f64_tag(&mut dec, Tag::ModelPixelScaleTag);
-    let tie = f64_tag(&mut dec, Tag::ModelTiepointTag);
-    let matrix = f64_tag(&mut dec, Tag::ModelTransformationTag);
+    }
+    let scale = f64_tag(dec, Tag::ModelPixelScaleTag);
+    let tie = f64_tag(dec, Tag::ModelTiepointTag);
+    let matrix = f64_tag(dec, Tag::ModelTransformationTag);
     let mut transform = match (matrix, scale, tie) {
         (Some(m), _, _) if m.len() >= 8 => GeoTransform([m[3], m[0], m[1], m[7], m[4], m[5]]),
         // With several tiepoints plus a scale, the first one anchors the grid (as in GDAL).
@@ -445,10 +498,163 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
         .and_then(|v| v.into_string().ok())
         .and_then(|s| parse_nodata(&s));
 
-    let result = dec.read_image().map_err(|e| tiff_err("pixel data", e))?;
-    let ncells = cells as usize;
-    let stride = if planar { 1 } else { usize::from(samples) };
-    let (data, sample_type) = convert(&result, stride, ncells, nodata)
+    Ok(TiffInfo {
+        width: w,
+        height: h,
+        transform,
+        pixel_is,
+        nodata,
+        file_crs,
+        planar,
+        samples,
+        chunks,
+    })
+}
+
+/// Band 1 of the cells `[c0, c1) x [r0, r1)` of the raster `info` describes, decoding only the
+/// strips or tiles that hold them (nodata as `NaN`). `fetched` is called with the byte range of
+/// each chunk before it is decoded (a remote reader fetches it).
+pub(crate) fn read_window<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    dec: &mut Decoder<R>,
+    info: &TiffInfo,
+    (c0, r0, c1, r1): (usize, usize, usize, usize),
+    fetched: &mut dyn FnMut(u64, u64) -> Result<(), DemError>,
+) -> Result<Grid<f32>, DemError> {
+    let corrupt = |reason: String| DemError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let (w, h) = (info.width as usize, info.height as usize);
+    if !(c0 < c1 && r0 < r1 && c1 <= w && r1 <= h) {
+        return Err(corrupt(format!(
+            "window {c0}..{c1} x {r0}..{r1} is outside the {w} x {h} raster"
+        )));
+    }
+    let (cw, ch) = dec.chunk_dimensions();
+    let (cw, ch) = (cw.max(1) as usize, ch.max(1) as usize);
+    let across = w.div_ceil(cw);
+    let down = h.div_ceil(ch);
+    if across * down > info.chunks.len() {
+        return Err(corrupt(format!(
+            "{} chunks listed, {} needed for {w} x {h} cells",
+            info.chunks.len(),
+            across * down
+        )));
+    }
+    let stride = if info.planar {
+        1
+    } else {
+        usize::from(info.samples)
+    };
+    let (ww, wh) = (c1 - c0, r1 - r0);
+    let mut out = vec![f32::NAN; ww * wh];
+    for ty in r0 / ch..r1.div_ceil(ch) {
+        for tx in c0 / cw..c1.div_ceil(cw) {
+            let i = ty * across + tx;
+            let (o, n) = info.chunks[i];
+            fetched(o, n)?;
+            let (dw, dh) = dec.chunk_data_dimensions(i as u32);
+            let (dw, dh) = (dw as usize, dh as usize);
+            let result = dec
+                .read_chunk(i as u32)
+                .map_err(|e| tiff_err(path, "pixel data", e))?;
+            let (vals, _) = convert(&result, stride, dw * dh, info.nodata)
+                .ok_or_else(|| corrupt("unsupported sample type: 16-bit float".into()))?;
+            if vals.len() < dw * dh {
+                return Err(corrupt(format!(
+                    "chunk {i} holds fewer cells than declared"
+                )));
+            }
+            let (x0, y0) = (tx * cw, ty * ch);
+            for r in y0.max(r0)..(y0 + dh).min(r1) {
+                let src = &vals[(r - y0) * dw..(r - y0 + 1) * dw];
+                let (a, b) = (x0.max(c0), (x0 + dw).min(c1));
+                if a < b {
+                    out[(r - r0) * ww + (a - c0)..(r - r0) * ww + (b - c0)]
+                        .copy_from_slice(&src[a - x0..b - x0]);
+                }
+            }
+        }
+    }
+    Ok(Grid::from_vec(ww, wh, out).expect("window size"))
+}
+
+/// A GeoTIFF opened for windowed reading: the first IFD parsed, pixels read on demand.
+pub(crate) struct TiffFile<R: std::io::Read + std::io::Seek> {
+    path: std::path::PathBuf,
+    dec: Decoder<R>,
+    /// What the first IFD says.
+    pub info: TiffInfo,
+}
+
+/// Opens a GeoTIFF file for windowed reading (only its header is read).
+pub(crate) fn open_file(
+    path: &Path,
+) -> Result<TiffFile<std::io::BufReader<std::fs::File>>, DemError> {
+    let io = |source: std::io::Error| DemError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let len = f.metadata().map_err(io)?.len();
+    let mut head = Vec::new();
+    std::io::Read::read_to_end(&mut std::io::Read::take(&mut f, 64 << 10), &mut head)
+        .map_err(io)?;
+    precheck(path, &head)?;
+    std::io::Seek::seek(&mut f, std::io::SeekFrom::Start(0)).map_err(io)?;
+    open_reader(path, std::io::BufReader::new(f), len)
+}
+
+/// Opens a GeoTIFF of `len` bytes behind any reader (a file, an HTTP range reader).
+pub(crate) fn open_reader<R: std::io::Read + std::io::Seek>(
+    path: &Path,
+    reader: R,
+    len: u64,
+) -> Result<TiffFile<R>, DemError> {
+    let mut dec = Decoder::new(reader)
+        .map_err(|e| tiff_err(path, "header", e))?
+        .with_limits(limits());
+    let info = inspect(path, &mut dec, len)?;
+    Ok(TiffFile {
+        path: path.to_path_buf(),
+        dec,
+        info,
+    })
+}
+
+impl<R: std::io::Read + std::io::Seek> TiffFile<R> {
+    /// Band 1 of the cells `(c0, r0, c1, r1)`, decoding only the chunks that hold them.
+    pub(crate) fn read_window(
+        &mut self,
+        w: (usize, usize, usize, usize),
+    ) -> Result<Grid<f32>, DemError> {
+        read_window(&self.path, &mut self.dec, &self.info, w, &mut |_, _| Ok(()))
+    }
+}
+
+/// Reads a whole GeoTIFF held in memory.
+pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
+    let corrupt = |reason: String| DemError::Corrupt {
+        path: path.to_path_buf(),
+        reason,
+    };
+    precheck(path, bytes)?;
+    let mut dec = Decoder::new(Cursor::new(bytes))
+        .map_err(|e| tiff_err(path, "header", e))?
+        .with_limits(limits());
+    let info = inspect(path, &mut dec, bytes.len() as u64)?;
+    let (w, h) = (info.width, info.height);
+    let ncells = w as usize * h as usize;
+    let result = dec
+        .read_image()
+        .map_err(|e| tiff_err(path, "pixel data", e))?;
+    let stride = if info.planar {
+        1
+    } else {
+        usize::from(info.samples)
+    };
+    let (data, sample_type) = convert(&result, stride, ncells, info.nodata)
         .ok_or_else(|| corrupt("unsupported sample type: 16-bit float".into()))?;
     drop(result);
     let elevation = Grid::from_vec(w as usize, h as usize, data).ok_or_else(|| {
@@ -458,15 +664,15 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
     })?;
     let dem = Dem {
         elevation,
-        transform,
+        transform: info.transform,
         crs: None,
-        nodata,
-        pixel_is,
+        nodata: info.nodata,
+        pixel_is: info.pixel_is,
         format: DemFormat::GeoTiff,
         sample_type: sample_type.into(),
         path: path.to_path_buf(),
     };
-    Ok((dem, file_crs))
+    Ok((dem, info.file_crs))
 }
 
 #[cfg(test)]

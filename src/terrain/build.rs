@@ -331,7 +331,7 @@ impl Terrain {
         params: &TerrainParams,
         progress: &mut dyn Progress,
     ) -> Result<Terrain, TerrainError> {
-        build(dem, params, Sub::Whole, progress).map(|b| b.expect("a terrain"))
+        build(dem, None, params, Sub::Whole, progress).map(|b| b.expect("a terrain"))
     }
 
     /// The grid [`Terrain::from_dem`] would build with `params` (size, cell size, CRS, origin),
@@ -340,6 +340,7 @@ impl Terrain {
         let mut frame = None;
         build(
             dem,
+            None,
             params,
             Sub::FrameOnly(&mut frame),
             &mut crate::progress::NoProgress,
@@ -359,7 +360,7 @@ impl Terrain {
         window: CellWindow,
         progress: &mut dyn Progress,
     ) -> Result<Terrain, TerrainError> {
-        build(dem, params, Sub::Window(window), progress).map(|b| b.expect("a terrain"))
+        build(dem, None, params, Sub::Window(window), progress).map(|b| b.expect("a terrain"))
     }
 }
 
@@ -425,10 +426,96 @@ enum Sub<'a> {
     Whole,
     Window(CellWindow),
     FrameOnly(&'a mut Option<Frame>),
+    /// The source cells `(c0, r0, c1, r1)` a window needs (before void growth).
+    Need(CellWindow, &'a mut Option<(usize, usize, usize, usize)>),
+}
+
+/// A DEM whose grid is only a part of a larger raster (a [`crate::source::Source`] reads the
+/// part a corridor needs): `dem.transform` is the whole raster's, `dem.elevation` holds its
+/// cells `[offset.0, offset.0 + w) x [offset.1, offset.1 + h)`.
+#[derive(Debug)]
+pub(crate) struct Part {
+    /// The first column and row of the part in the whole raster.
+    pub offset: (usize, usize),
+    /// The whole raster's size.
+    pub full: (usize, usize),
+    /// The objective's reference range of the whole raster (the part cannot know it).
+    pub reference: Option<(f64, f64)>,
+    /// Set when the part was too small: a void reaching its cut edge needs more of the raster
+    /// (the caller reads a larger part and builds again).
+    pub short: std::cell::Cell<bool>,
+}
+
+impl Terrain {
+    /// The source cells `(c0, r0, c1, r1)` of a raster of `full` cells with `dem`'s transform
+    /// and CRS that [`Terrain::from_dem_window`] reads for `window` (before the void policy
+    /// grows it); `dem.elevation` is not read.
+    pub(crate) fn need_of(
+        dem: &Dem,
+        full: (usize, usize),
+        params: &TerrainParams,
+        window: CellWindow,
+    ) -> Result<(usize, usize, usize, usize), TerrainError> {
+        let part = Part {
+            offset: (0, 0),
+            full,
+            reference: None,
+            short: std::cell::Cell::new(false),
+        };
+        let mut need = None;
+        build(
+            dem,
+            Some(&part),
+            params,
+            Sub::Need(window, &mut need),
+            &mut crate::progress::NoProgress,
+        )?;
+        need.ok_or_else(|| TerrainError::InvalidParameter("no source window".into()))
+    }
+
+    /// [`Terrain::frame_of`] for a raster of `full` cells with `dem`'s transform and CRS.
+    pub(crate) fn frame_of_part(
+        dem: &Dem,
+        full: (usize, usize),
+        params: &TerrainParams,
+    ) -> Result<Frame, TerrainError> {
+        let part = Part {
+            offset: (0, 0),
+            full,
+            reference: None,
+            short: std::cell::Cell::new(false),
+        };
+        let mut frame = None;
+        build(
+            dem,
+            Some(&part),
+            params,
+            Sub::FrameOnly(&mut frame),
+            &mut crate::progress::NoProgress,
+        )?;
+        frame.ok_or_else(|| TerrainError::InvalidParameter("no frame".into()))
+    }
+
+    /// [`Terrain::from_dem_window`] (or [`Terrain::from_dem`] with `window: None`) on a part
+    /// of a raster.
+    pub(crate) fn from_part(
+        dem: &Dem,
+        part: &Part,
+        params: &TerrainParams,
+        window: Option<CellWindow>,
+        progress: &mut dyn Progress,
+    ) -> Result<Terrain, TerrainError> {
+        let sub = match window {
+            Some(w) => Sub::Window(w),
+            None => Sub::Whole,
+        };
+        build(dem, Some(part), params, sub, progress).map(|b| b.expect("a terrain"))
+    }
 }
 
 fn build(
     dem: &Dem,
+    part: Option<&Part>,
     params: &TerrainParams,
     mut sub: Sub<'_>,
     progress: &mut dyn Progress,
@@ -439,7 +526,7 @@ fn build(
             "the DEM has no CRS; name one (e.g. --crs EPSG:21781)".into(),
         )
     })?;
-    let (sw, sh) = (dem.elevation.width(), dem.elevation.height());
+    let (sw, sh) = part.map_or((dem.elevation.width(), dem.elevation.height()), |p| p.full);
     if sw < 2 || sh < 2 {
         return Err(TerrainError::InvalidParameter(format!(
             "the DEM must be at least 2x2 cells, got {sw}x{sh}"
@@ -731,7 +818,7 @@ fn build(
                 });
                 return Ok(None);
             }
-            Sub::Window(w) => {
+            Sub::Window(w) | Sub::Need(w, _) => {
                 let w = clamp_sub(*w, whole.width(), whole.height())?;
                 Window {
                     c0: whole.c0 + w.c0,
@@ -783,11 +870,12 @@ fn build(
                 });
                 return Ok(None);
             }
-            Sub::Window(w) => {
+            Sub::Window(w) | Sub::Need(w, _) => {
+                let w = *w;
                 if w_out * h_out > 1e15 {
                     return Err(too_many(w_out, h_out));
                 }
-                let w = clamp_sub(*w, w_out as usize, h_out as usize)?;
+                let w = clamp_sub(w, w_out as usize, h_out as usize)?;
                 if w.cells() as u64 > MAX_CELLS {
                     return Err(too_many(w.width() as f64, w.height() as f64));
                 }
@@ -821,7 +909,7 @@ fn build(
             })
         };
         whole_need = source_window(target)?;
-        let need = match sub {
+        let need = match &sub {
             Sub::Whole => whole_need,
             _ => source_window((
                 g.x0,
@@ -839,6 +927,30 @@ fn build(
             crop_desc()
         )));
     }
+    if let Sub::Need(_, out) = &mut sub {
+        **out = Some((need.c0, need.r0, need.c1, need.r1));
+        return Ok(None);
+    }
+    // A part of a larger raster: grid operations below work in the part's cells.
+    let (ox, oy) = part.map_or((0, 0), |p| p.offset);
+    let (lw, lh) = (dem.elevation.width(), dem.elevation.height());
+    let local = |w: Window| -> Option<Window> {
+        (w.c0 >= ox && w.r0 >= oy && w.c1 <= ox + lw && w.r1 <= oy + lh).then(|| Window {
+            c0: w.c0 - ox,
+            r0: w.r0 - oy,
+            c1: w.c1 - ox,
+            r1: w.r1 - oy,
+        })
+    };
+    let short = || {
+        if let Some(p) = part {
+            p.short.set(true);
+        }
+        TerrainError::InvalidParameter(
+            "the part of the source read does not cover the window (internal)".into(),
+        )
+    };
+    let need_l = local(need).ok_or_else(short)?;
 
     // 3. Nodata on the native window.
     progress.start("nodata", 0);
@@ -860,25 +972,48 @@ fn build(
     };
     // The objective's reference range: that of the (plausible) source samples the whole
     // workspace is built from, the same for the whole workspace and for every window of it.
-    let reference = {
-        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
-        for r in whole_need.r0..whole_need.r1 {
-            for &v in &src_elev.row(r)[whole_need.c0..whole_need.c1] {
-                if v.is_finite() {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
+    let reference = match part.and_then(|p| p.reference) {
+        Some(r) => r,
+        None => {
+            let wn = local(whole_need).ok_or_else(short)?;
+            let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+            for r in wn.r0..wn.r1 {
+                for &v in &src_elev.row(r)[wn.c0..wn.c1] {
+                    if v.is_finite() {
+                        lo = lo.min(v);
+                        hi = hi.max(v);
+                    }
                 }
             }
+            (f64::from(lo), f64::from(hi))
         }
-        (f64::from(lo), f64::from(hi))
     };
-    let (work, forced) = grow_window_for_voids(src_elev, need, max_fill);
-    let mut grid = copy_window(src_elev, work);
+    let (work_l, forced) = grow_window_for_voids(src_elev, need_l, max_fill);
+    // A void reaching a cut edge of the part may continue beyond it: read more.
+    if (work_l.c0 == 0 && ox > 0)
+        || (work_l.r0 == 0 && oy > 0)
+        || (work_l.c1 == lw && ox + lw < sw)
+        || (work_l.r1 == lh && oy + lh < sh)
+    {
+        if let Some(p) = part
+            && max_fill > 0
+        {
+            p.short.set(true);
+            return Err(short());
+        }
+    }
+    let work = Window {
+        c0: work_l.c0 + ox,
+        r0: work_l.r0 + oy,
+        c1: work_l.c1 + ox,
+        r1: work_l.r1 + oy,
+    };
+    let mut grid = copy_window(src_elev, work_l);
     let forced_local: Vec<usize> = forced
         .iter()
         .map(|&i| {
-            let (c, r) = (i % sw, i / sw);
-            (r - work.r0) * work.width() + (c - work.c0)
+            let (c, r) = (i % lw, i / lw);
+            (r - work_l.r0) * work.width() + (c - work_l.c0)
         })
         .collect();
     let stats = fill_small_voids(&mut grid, max_fill, &forced_local);
@@ -937,7 +1072,7 @@ fn build(
         terrain.vertical_datum = Some("EGM96 geoid (SRTM .hgt)".into());
     }
     terrain.set_source(crate::terrain::SourceDem::new(
-        copy_window(&dem.elevation, work),
+        copy_window(&dem.elevation, work_l),
         (work.c0, work.r0),
         (sw, sh),
         t,

@@ -50,6 +50,38 @@ pub enum CorridorError {
     /// Valley detection failed.
     #[error(transparent)]
     Valley(#[from] ValleyError),
+    /// Reading the source failed (the message names the file).
+    #[error(transparent)]
+    Source(#[from] crate::dem::DemError),
+}
+
+/// What a corridor is cut from: a DEM in memory, or a [`crate::source::Source`] that reads only
+/// the part a window needs.
+pub trait WindowSource {
+    /// The workspace grid of the whole source ([`Terrain::frame_of`]).
+    fn frame(&self, params: &TerrainParams) -> Result<Frame, TerrainError>;
+    /// The cells `window` of that grid ([`Terrain::from_dem_window`]).
+    fn window(
+        &self,
+        params: &TerrainParams,
+        window: CellWindow,
+        progress: &mut dyn Progress,
+    ) -> Result<Terrain, CorridorError>;
+}
+
+impl WindowSource for Dem {
+    fn frame(&self, params: &TerrainParams) -> Result<Frame, TerrainError> {
+        Terrain::frame_of(self, params)
+    }
+
+    fn window(
+        &self,
+        params: &TerrainParams,
+        window: CellWindow,
+        progress: &mut dyn Progress,
+    ) -> Result<Terrain, CorridorError> {
+        Ok(Terrain::from_dem_window(self, params, window, progress)?)
+    }
 }
 
 /// The terrain and valley map of a corridor.
@@ -92,7 +124,7 @@ pub struct CorridorPlan {
 /// (for the alignment). Each growth is reported through `progress.note`.
 #[allow(clippy::too_many_arguments)]
 pub fn plan(
-    dem: &Dem,
+    dem: &dyn WindowSource,
     params: &TerrainParams,
     start: (f64, f64),
     goal: (f64, f64),
@@ -104,7 +136,7 @@ pub fn plan(
     plan: &mut PlanFn<'_>,
 ) -> Result<CorridorPlan, CorridorError> {
     corridor.validate().map_err(CorridorError::Invalid)?;
-    let frame = Terrain::frame_of(dem, params)?;
+    let frame = dem.frame(params)?;
     let halo = halo_m(valley, weights, frame.cell_size).ok_or_else(|| {
         CorridorError::Invalid(format!(
             "the {} valley detector is global; a corridor cannot reproduce its valley map",
@@ -133,7 +165,8 @@ pub fn plan(
     .map_err(CorridorError::Invalid)?;
     let mut grown = 0;
     loop {
-        let (terrain, valleys) = build(dem, params, &k, valley, progress)?;
+        let terrain = dem.window(params, k.window, progress)?;
+        let valleys = valley::detect(&terrain, valley, progress)?;
         let result = plan(&terrain, &valleys, progress);
         let why = match &result {
             Err(e) if e.is_outcome() && !matches!(e, PlanError::Cancelled) => {

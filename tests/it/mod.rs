@@ -13,6 +13,7 @@ pub mod regions;
 pub mod render;
 pub mod robust;
 pub mod serve;
+pub mod sources;
 pub mod terrain;
 pub mod trust;
 pub mod valley;
