@@ -990,17 +990,14 @@ fn build(
     };
     let (work_l, forced) = grow_window_for_voids(src_elev, need_l, max_fill);
     // A void reaching a cut edge of the part may continue beyond it: read more.
-    if (work_l.c0 == 0 && ox > 0)
-        || (work_l.r0 == 0 && oy > 0)
-        || (work_l.c1 == lw && ox + lw < sw)
-        || (work_l.r1 == lh && oy + lh < sh)
+    if part.is_some()
+        && max_fill > 0
+        && ((work_l.c0 == 0 && ox > 0)
+            || (work_l.r0 == 0 && oy > 0)
+            || (work_l.c1 == lw && ox + lw < sw)
+            || (work_l.r1 == lh && oy + lh < sh))
     {
-        if let Some(p) = part
-            && max_fill > 0
-        {
-            p.short.set(true);
-            return Err(short());
-        }
+        return Err(short());
     }
     let work = Window {
         c0: work_l.c0 + ox,
