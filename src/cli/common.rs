@@ -71,6 +71,16 @@ pub struct WorkspaceArgs {
         allow_negative_numbers = true
     )]
     pub radius_km: Option<f64>,
+    /// Cache folder (fetched COG tiles); default the platform cache folder (e.g.
+    /// ~/.cache/thalweg).
+    #[arg(long, value_name = "DIR", conflicts_with = "no_cache")]
+    pub cache: Option<PathBuf>,
+    /// Use no cache folder (remote tiles are kept in memory only).
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Timeout of each HTTP request for a remote DEM (s).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub http_timeout: f64,
     /// Nodata voids of at most this many cells are filled; larger ones are no-fly.
     #[arg(long, value_name = "N", default_value_t = NodataPolicy::default().max_fill_cells)]
     pub max_fill_cells: usize,
@@ -102,9 +112,21 @@ impl WorkspaceArgs {
         }
     }
 
-    /// One plain file (not a folder, several files or a VRT): read by the file reader alone.
+    /// The cache folder: `--cache`, else the platform's, none with `--no-cache`.
+    pub fn cache_dir(&self) -> Option<PathBuf> {
+        if self.no_cache {
+            return None;
+        }
+        self.cache
+            .clone()
+            .or_else(thalweg::source::default_cache_dir)
+    }
+
+    /// One plain file (not a folder, several files, a VRT or a URL): read by the file reader
+    /// alone.
     fn single_file(&self) -> bool {
         matches!(self.dem.as_slice(), [one] if !one.is_dir()
+            && !thalweg::source::is_url(one)
             && !one.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("vrt")))
     }
 
@@ -181,7 +203,7 @@ pub fn open_dem(
 ) -> anyhow::Result<(dem::Dem, Option<String>)> {
     let options = args.open_options()?;
     if !args.single_file() {
-        let source = Source::open(&args.dem, &options)?;
+        let source = open_source(args, progress)?;
         let dem = source.read_all()?;
         return Ok((dem, source.vertical_datum().map(str::to_string)));
     }
@@ -205,7 +227,17 @@ fn note_vertical(label: &str, vertical: &dem::Vertical, progress: &mut dyn Progr
 /// single file as [`open_dem`] does.
 pub fn open_source(args: &WorkspaceArgs, progress: &mut dyn Progress) -> anyhow::Result<Source> {
     let options = args.open_options()?;
-    let source = Source::open(&args.dem, &options)?;
+    if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
+        bail!(
+            "--http-timeout must be a positive number of seconds, got {}",
+            args.http_timeout
+        );
+    }
+    let remote = thalweg::source::SourceOptions {
+        cache_dir: args.cache_dir(),
+        http_timeout_s: args.http_timeout,
+    };
+    let source = Source::open_with(&args.dem, &options, &remote)?;
     if let Some(v) = source.vertical() {
         note_vertical(&args.dem_label(), v, progress);
     }

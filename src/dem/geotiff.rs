@@ -240,6 +240,31 @@ pub(crate) struct TiffInfo {
     pub samples: u16,
     /// Byte ranges `(offset, length)` of every chunk (strip or tile), in chunk order.
     pub chunks: Vec<(u64, u64)>,
+    /// `STATISTICS_MINIMUM` / `STATISTICS_MAXIMUM` of band 1 from `GDAL_METADATA` (42112),
+    /// when stated and not approximate.
+    pub stats: Option<(f64, f64)>,
+}
+
+/// The exact band-1 statistics in a `GDAL_METADATA` document.
+fn parse_stats(xml: &str) -> Option<(f64, f64)> {
+    let doc = roxmltree::Document::parse(xml.trim_end_matches('\0')).ok()?;
+    let item = |name: &str| {
+        doc.descendants()
+            .find(|n| {
+                n.has_tag_name("Item")
+                    && n.attribute("name") == Some(name)
+                    && n.attribute("sample").is_none_or(|s| s.trim() == "0")
+                    && n.attribute("role").is_none()
+            })
+            .and_then(|n| n.text())
+            .map(str::trim)
+    };
+    if item("STATISTICS_APPROXIMATE").is_some_and(|v| v.eq_ignore_ascii_case("yes")) {
+        return None;
+    }
+    let lo = item("STATISTICS_MINIMUM")?.parse::<f64>().ok()?;
+    let hi = item("STATISTICS_MAXIMUM")?.parse::<f64>().ok()?;
+    (lo.is_finite() && hi.is_finite() && lo <= hi).then_some((lo, hi))
 }
 
 fn tiff_err(path: &Path, what: &str, e: tiff::TiffError) -> DemError {
@@ -498,7 +523,14 @@ pub(crate) fn inspect<R: std::io::Read + std::io::Seek>(
         .and_then(|v| v.into_string().ok())
         .and_then(|s| parse_nodata(&s));
 
+    let stats = dec
+        .find_tag(Tag::Unknown(42112))
+        .ok()
+        .flatten()
+        .and_then(|v| v.into_string().ok())
+        .and_then(|s| parse_stats(&s));
     Ok(TiffInfo {
+        stats,
         width: w,
         height: h,
         transform,
@@ -511,15 +543,45 @@ pub(crate) fn inspect<R: std::io::Read + std::io::Seek>(
     })
 }
 
+/// The byte ranges of the chunks holding the cells `[c0, c1) x [r0, r1)`.
+fn chunks_of<R: std::io::Read + std::io::Seek>(
+    dec: &Decoder<R>,
+    info: &TiffInfo,
+    (c0, r0, c1, r1): (usize, usize, usize, usize),
+) -> Vec<(u64, u64)> {
+    let (w, h) = (info.width as usize, info.height as usize);
+    let (cw, ch) = dec.chunk_dimensions();
+    let (cw, ch) = (cw.max(1) as usize, ch.max(1) as usize);
+    let across = w.div_ceil(cw);
+    let mut out = Vec::new();
+    for ty in r0 / ch..r1.min(h).div_ceil(ch) {
+        for tx in c0 / cw..c1.min(w).div_ceil(cw) {
+            if let Some(&r) = info.chunks.get(ty * across + tx) {
+                out.push(r);
+            }
+        }
+    }
+    out
+}
+
+/// A reader that can be told which byte ranges are about to be read (a remote reader fetches
+/// them in few requests); files need nothing.
+pub(crate) trait Prefetch {
+    /// Fetch these `(offset, length)` ranges now.
+    fn prefetch(&mut self, _ranges: &[(u64, u64)]) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Prefetch for std::io::BufReader<std::fs::File> {}
+
 /// Band 1 of the cells `[c0, c1) x [r0, r1)` of the raster `info` describes, decoding only the
-/// strips or tiles that hold them (nodata as `NaN`). `fetched` is called with the byte range of
-/// each chunk before it is decoded (a remote reader fetches it).
+/// strips or tiles that hold them (nodata as `NaN`).
 pub(crate) fn read_window<R: std::io::Read + std::io::Seek>(
     path: &Path,
     dec: &mut Decoder<R>,
     info: &TiffInfo,
     (c0, r0, c1, r1): (usize, usize, usize, usize),
-    fetched: &mut dyn FnMut(u64, u64) -> Result<(), DemError>,
 ) -> Result<Grid<f32>, DemError> {
     let corrupt = |reason: String| DemError::Corrupt {
         path: path.to_path_buf(),
@@ -552,8 +614,6 @@ pub(crate) fn read_window<R: std::io::Read + std::io::Seek>(
     for ty in r0 / ch..r1.div_ceil(ch) {
         for tx in c0 / cw..c1.div_ceil(cw) {
             let i = ty * across + tx;
-            let (o, n) = info.chunks[i];
-            fetched(o, n)?;
             let (dw, dh) = dec.chunk_data_dimensions(i as u32);
             let (dw, dh) = (dw as usize, dh as usize);
             let result = dec
@@ -581,11 +641,21 @@ pub(crate) fn read_window<R: std::io::Read + std::io::Seek>(
 }
 
 /// A GeoTIFF opened for windowed reading: the first IFD parsed, pixels read on demand.
-pub(crate) struct TiffFile<R: std::io::Read + std::io::Seek> {
+pub(crate) struct TiffFile<R: std::io::Read + std::io::Seek + Prefetch> {
     path: std::path::PathBuf,
     dec: Decoder<R>,
     /// What the first IFD says.
     pub info: TiffInfo,
+}
+
+impl<R: std::io::Read + std::io::Seek + Prefetch> std::fmt::Debug for TiffFile<R> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TiffFile")
+            .field("path", &self.path)
+            .field("width", &self.info.width)
+            .field("height", &self.info.height)
+            .finish()
+    }
 }
 
 /// Opens a GeoTIFF file for windowed reading (only its header is read).
@@ -607,7 +677,7 @@ pub(crate) fn open_file(
 }
 
 /// Opens a GeoTIFF of `len` bytes behind any reader (a file, an HTTP range reader).
-pub(crate) fn open_reader<R: std::io::Read + std::io::Seek>(
+pub(crate) fn open_reader<R: std::io::Read + std::io::Seek + Prefetch>(
     path: &Path,
     reader: R,
     len: u64,
@@ -623,13 +693,22 @@ pub(crate) fn open_reader<R: std::io::Read + std::io::Seek>(
     })
 }
 
-impl<R: std::io::Read + std::io::Seek> TiffFile<R> {
-    /// Band 1 of the cells `(c0, r0, c1, r1)`, decoding only the chunks that hold them.
+impl<R: std::io::Read + std::io::Seek + Prefetch> TiffFile<R> {
+    /// Band 1 of the cells `(c0, r0, c1, r1)`, decoding only the chunks that hold them (told
+    /// to the reader first, see [`Prefetch`]).
     pub(crate) fn read_window(
         &mut self,
         w: (usize, usize, usize, usize),
     ) -> Result<Grid<f32>, DemError> {
-        read_window(&self.path, &mut self.dec, &self.info, w, &mut |_, _| Ok(()))
+        let ranges = chunks_of(&self.dec, &self.info, w);
+        self.dec
+            .inner()
+            .prefetch(&ranges)
+            .map_err(|source| DemError::Io {
+                path: self.path.clone(),
+                source,
+            })?;
+        read_window(&self.path, &mut self.dec, &self.info, w)
     }
 }
 

@@ -35,6 +35,9 @@
 //! contributes; finding it reads each member once (the range per member is then kept for the
 //! rest of the process).
 
+pub mod cog;
+#[cfg(feature = "http")]
+pub mod remote;
 pub mod vrt;
 
 use std::path::{Path, PathBuf};
@@ -91,6 +94,9 @@ struct Member {
     range: Mutex<Option<Option<(f32, f32)>>>,
     /// Metres per stored unit (GeoTIFF windows; whole decodes convert already).
     unit: f64,
+    /// A COG over HTTP, read tile by tile.
+    #[cfg(feature = "http")]
+    remote: Option<Mutex<crate::dem::geotiff::TiffFile<remote::HttpReader>>>,
 }
 
 /// A DEM source: one file, several files, a folder or a VRT (see the [module docs](self)).
@@ -110,6 +116,26 @@ pub struct Source {
     members: Vec<Member>,
     options: OpenOptions,
     reads: std::sync::atomic::AtomicUsize,
+    #[cfg(feature = "http")]
+    traffic: Option<Arc<remote::Traffic>>,
+}
+
+/// How remote sources are read.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SourceOptions {
+    /// Folder of fetched COG tiles (`None`: memory only).
+    pub cache_dir: Option<PathBuf>,
+    /// Timeout of each HTTP request (s).
+    pub http_timeout_s: f64,
+}
+
+impl Default for SourceOptions {
+    fn default() -> Self {
+        Self {
+            cache_dir: None,
+            http_timeout_s: 30.0,
+        }
+    }
 }
 
 fn corrupt(path: &Path, reason: impl Into<String>) -> DemError {
@@ -269,8 +295,29 @@ fn header(path: &Path, options: &OpenOptions) -> Result<Header, DemError> {
     })
 }
 
-/// Is `s` a URL (remote sources are not read by this module)?
-fn is_url(s: &Path) -> bool {
+/// The platform cache folder for thalweg: `$XDG_CACHE_HOME/thalweg` or `~/.cache/thalweg`
+/// (Linux and other Unix), `~/Library/Caches/thalweg` (macOS), `%LOCALAPPDATA%\thalweg`
+/// (Windows); `None` when the environment names no home.
+pub fn default_cache_dir() -> Option<PathBuf> {
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    if cfg!(windows) {
+        return env("LOCALAPPDATA").map(|p| p.join("thalweg"));
+    }
+    if cfg!(target_os = "macos") {
+        return env("HOME").map(|p| p.join("Library/Caches/thalweg"));
+    }
+    env("XDG_CACHE_HOME")
+        .filter(|p| p.is_absolute())
+        .or_else(|| env("HOME").map(|h| h.join(".cache")))
+        .map(|p| p.join("thalweg"))
+}
+
+/// Is `s` a URL (`http://`, `https://`, `s3://`)?
+pub fn is_url(s: &Path) -> bool {
     let s = s.to_string_lossy();
     s.starts_with("http://") || s.starts_with("https://") || s.starts_with("s3://")
 }
@@ -279,15 +326,24 @@ impl Source {
     /// Opens a source from the command line's inputs: one file, several files, a folder or a
     /// `.vrt`. Only headers are read.
     pub fn open(inputs: &[PathBuf], options: &OpenOptions) -> Result<Source, DemError> {
+        Self::open_with(inputs, options, &SourceOptions::default())
+    }
+
+    /// [`Source::open`], also taking one URL of a COG (`http(s)://`, `s3://bucket/key`) read
+    /// by range requests with `remote`'s cache and timeout.
+    pub fn open_with(
+        inputs: &[PathBuf],
+        options: &OpenOptions,
+        remote: &SourceOptions,
+    ) -> Result<Source, DemError> {
         let Some(first) = inputs.first() else {
             return Err(corrupt(Path::new(""), "no DEM given"));
         };
         if let Some(u) = inputs.iter().find(|p| is_url(p)) {
-            return Err(corrupt(
-                u,
-                "a URL source is not supported by this build (cloud-optimised GeoTIFFs over HTTP \
-                 are read only as a single source)",
-            ));
+            if inputs.len() > 1 {
+                return Err(corrupt(u, "a URL must be given alone (one COG per source)"));
+            }
+            return Self::remote(u, options, remote);
         }
         let is_vrt = |p: &Path| {
             p.extension()
@@ -333,6 +389,112 @@ impl Source {
         Self::mosaic(first, inputs, options)
     }
 
+    #[cfg(not(feature = "http"))]
+    fn remote(u: &Path, _: &OpenOptions, _: &SourceOptions) -> Result<Source, DemError> {
+        Err(corrupt(
+            u,
+            "this build has no HTTP client: rebuild with the `http` cargo feature (on by default)",
+        ))
+    }
+
+    #[cfg(feature = "http")]
+    fn remote(input: &Path, options: &OpenOptions, so: &SourceOptions) -> Result<Source, DemError> {
+        let path = input.to_path_buf();
+        let url = remote::resolve_url(&input.to_string_lossy()).map_err(|e| corrupt(&path, e))?;
+        let ro = remote::RemoteOptions {
+            cache_dir: so.cache_dir.clone(),
+            timeout_s: so.http_timeout_s,
+            ..remote::RemoteOptions::default()
+        };
+        let reader = remote::HttpReader::open(&url, &ro).map_err(|source| DemError::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let head = reader.head();
+        if head.len() < 4 || !(head.starts_with(b"II") || head.starts_with(b"MM")) {
+            return Err(DemError::UnknownFormat {
+                path,
+                detail: format!(
+                    "first bytes {:02x?}; a URL must be a (cloud-optimised) GeoTIFF",
+                    &head[..head.len().min(8)]
+                ),
+            });
+        }
+        crate::dem::geotiff::precheck(&path, head)?;
+        let len = reader.len();
+        let traffic = reader.traffic();
+        let tif = crate::dem::geotiff::open_reader(&path, reader, len)?;
+        let info = &tif.info;
+        let crs = match (&options.crs, &info.file_crs) {
+            (Some(c), _) => c.clone(),
+            (None, crate::dem::read::FileCrs::Known(c))
+            | (None, crate::dem::read::FileCrs::Assumed(c, _)) => c.clone(),
+            (None, crate::dem::read::FileCrs::Absent) => {
+                return Err(DemError::MissingCrs { path });
+            }
+            (None, crate::dem::read::FileCrs::Unresolved(e)) => {
+                return Err(corrupt(&path, e.to_string()));
+            }
+        };
+        let unit = options.z_unit.map_or(1.0, |u| u.metres());
+        let (w, h) = (info.width as usize, info.height as usize);
+        let range = info
+            .stats
+            .map(|(lo, hi)| Some(((lo * unit) as f32, (hi * unit) as f32)));
+        let (transform, nodata, pixel_is) = (info.transform, info.nodata, info.pixel_is);
+        let m = Member {
+            path: path.clone(),
+            format: DemFormat::GeoTiff,
+            width: w,
+            height: h,
+            transform,
+            crs: crs.clone(),
+            place: Place::Rect {
+                src: [0.0, 0.0, w as f64, h as f64],
+                dst: [0.0, 0.0, w as f64, h as f64],
+                bilinear: false,
+            },
+            nodata: None,
+            scale: (1.0, 0.0),
+            bbox: (0, 0, w, h),
+            decoded: Mutex::new(None),
+            range: Mutex::new(range),
+            unit,
+            remote: Some(Mutex::new(tif)),
+        };
+        Ok(Source {
+            label: url,
+            path,
+            width: w,
+            height: h,
+            transform,
+            crs,
+            nodata,
+            pixel_is,
+            format: DemFormat::GeoTiff,
+            datum: None,
+            vertical: None,
+            members: vec![m],
+            options: options.clone(),
+            reads: Default::default(),
+            traffic: Some(traffic),
+        })
+    }
+
+    /// For a COG over HTTP: the requests made, the bytes received and the tiles served from the
+    /// disk cache so far.
+    #[cfg(feature = "http")]
+    pub fn http_traffic(&self) -> Option<(usize, u64, usize)> {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.traffic.as_ref().map(|t| {
+            (
+                t.requests.load(Relaxed),
+                t.bytes.load(Relaxed),
+                t.cache_hits.load(Relaxed),
+            )
+        })
+    }
+
     fn mosaic(label: &Path, files: &[PathBuf], options: &OpenOptions) -> Result<Source, DemError> {
         if files.len() > MAX_MEMBERS {
             return Err(corrupt(
@@ -376,6 +538,8 @@ impl Source {
                 decoded: Mutex::new(h.decoded.map(Arc::new)),
                 range: Mutex::new(None),
                 unit: h.unit,
+                #[cfg(feature = "http")]
+                remote: None,
             };
             return Ok(Source {
                 label: p.display().to_string(),
@@ -392,6 +556,8 @@ impl Source {
                 members: vec![m],
                 options: options.clone(),
                 reads: Default::default(),
+                #[cfg(feature = "http")]
+                traffic: None,
             });
         }
         // The finest member in that CRS gives the grid.
@@ -561,6 +727,8 @@ impl Source {
                 decoded: Mutex::new(h.decoded.map(Arc::new)),
                 range: Mutex::new(None),
                 unit: h.unit,
+                #[cfg(feature = "http")]
+                remote: None,
             });
         }
         let format = if formats.iter().all(|&f| f == formats[0]) {
@@ -583,6 +751,8 @@ impl Source {
             members,
             options: options.clone(),
             reads: Default::default(),
+            #[cfg(feature = "http")]
+            traffic: None,
         })
     }
 
@@ -674,6 +844,8 @@ impl Source {
                 decoded: Mutex::new(h.decoded.map(Arc::new)),
                 range: Mutex::new(None),
                 unit: h.unit,
+                #[cfg(feature = "http")]
+                remote: None,
             });
         }
         let formats: Vec<DemFormat> = members.iter().map(|m| m.format).collect();
@@ -697,6 +869,8 @@ impl Source {
             members,
             options: options.clone(),
             reads: Default::default(),
+            #[cfg(feature = "http")]
+            traffic: None,
         })
     }
 
@@ -813,6 +987,21 @@ impl Source {
         }
         self.reads
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        #[cfg(feature = "http")]
+        if let Some(r) = &m.remote {
+            let mut g = r
+                .lock()
+                .expect("remote lock")
+                .read_window((0, 0, m.width, m.height))?;
+            if m.unit != 1.0 {
+                for z in g.data_mut() {
+                    *z = (f64::from(*z) * m.unit) as f32;
+                }
+            }
+            let mut d = self.dem_with(g);
+            d.transform = m.transform;
+            return Ok(Arc::new(d));
+        }
         let opts = OpenOptions {
             crs: Some(m.crs.clone()),
             z_unit: self.options.z_unit,
@@ -841,6 +1030,18 @@ impl Source {
             w.2.min(m.width),
             w.3.min(m.height),
         );
+        #[cfg(feature = "http")]
+        if let Some(r) = &m.remote {
+            self.reads
+                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let mut g = r.lock().expect("remote lock").read_window(w)?;
+            if m.unit != 1.0 {
+                for z in g.data_mut() {
+                    *z = (f64::from(*z) * m.unit) as f32;
+                }
+            }
+            return Ok((g, (w.0, w.1)));
+        }
         if m.format == DemFormat::GeoTiff && m.decoded.lock().expect("member lock").is_none() {
             self.reads
                 .fetch_add(1, std::sync::atomic::Ordering::Relaxed);

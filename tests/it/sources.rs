@@ -336,3 +336,206 @@ fn a_vrt_made_by_gdalbuildvrt_reads_as_the_file() {
             .all(|(a, b)| a.to_bits() == b.to_bits())
     );
 }
+
+/// A small HTTP/1.1 server on 127.0.0.1 serving one file with range requests (one request per
+/// connection), counting the requests; stops when dropped.
+struct RangeServer {
+    addr: std::net::SocketAddr,
+    hits: std::sync::Arc<std::sync::atomic::AtomicUsize>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+}
+
+impl RangeServer {
+    fn start(body: Vec<u8>) -> RangeServer {
+        use std::io::{BufRead, BufReader, Write};
+        use std::sync::atomic::Ordering;
+        let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let addr = listener.local_addr().unwrap();
+        let hits = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let (h, s) = (hits.clone(), stop.clone());
+        let body = std::sync::Arc::new(body);
+        std::thread::spawn(move || {
+            for conn in listener.incoming() {
+                if s.load(Ordering::Relaxed) {
+                    break;
+                }
+                let Ok(mut conn) = conn else { continue };
+                let body = body.clone();
+                let h = h.clone();
+                std::thread::spawn(move || {
+                    let mut reader = BufReader::new(conn.try_clone().unwrap());
+                    let mut range = None;
+                    let mut first = String::new();
+                    if reader.read_line(&mut first).is_err() {
+                        return;
+                    }
+                    loop {
+                        let mut line = String::new();
+                        if reader.read_line(&mut line).unwrap_or(0) == 0 || line == "\r\n" {
+                            break;
+                        }
+                        let l = line.to_ascii_lowercase();
+                        if let Some(v) = l.strip_prefix("range: bytes=") {
+                            let (a, b) = v.trim().split_once('-').unwrap();
+                            range =
+                                Some((a.parse::<usize>().unwrap(), b.parse::<usize>().unwrap()));
+                        }
+                    }
+                    h.fetch_add(1, Ordering::Relaxed);
+                    if !first.starts_with("GET /cog.tif ") {
+                        let _ = conn.write_all(
+                            b"HTTP/1.1 404 Not Found\r\nContent-Length: 0\r\nConnection: close\r\n\r\n",
+                        );
+                        return;
+                    }
+                    let n = body.len();
+                    let (a, b) = range.unwrap_or((0, n - 1));
+                    let b = b.min(n - 1);
+                    let head = format!(
+                        "HTTP/1.1 206 Partial Content\r\nContent-Range: bytes {a}-{b}/{n}\r\nContent-Length: {}\r\nETag: \"v1\"\r\nConnection: close\r\n\r\n",
+                        b + 1 - a
+                    );
+                    let _ = conn.write_all(head.as_bytes());
+                    let _ = conn.write_all(&body[a..=b]);
+                });
+            }
+        });
+        RangeServer { addr, hits, stop }
+    }
+
+    fn url(&self, name: &str) -> PathBuf {
+        PathBuf::from(format!("http://{}/{name}", self.addr))
+    }
+
+    fn hits(&self) -> usize {
+        self.hits.load(std::sync::atomic::Ordering::Relaxed)
+    }
+}
+
+impl Drop for RangeServer {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        let _ = std::net::TcpStream::connect(self.addr);
+    }
+}
+
+#[test]
+fn a_cog_over_http_plans_as_the_file_fetching_only_its_tiles() {
+    let Some(path) = common::dem("S33W070.hgt") else {
+        return;
+    };
+    let dem = dem::open(&path).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let cog = tmp.path().join("cog.tif");
+    thalweg::source::cog::write_cog(
+        &cog,
+        &dem.elevation,
+        &dem.transform,
+        dem.crs.as_ref(),
+        Some(-32768.0),
+        128,
+    )
+    .unwrap();
+    let bytes = std::fs::read(&cog).unwrap();
+    let tiles = 1201usize.div_ceil(128).pow(2);
+    let server = RangeServer::start(bytes.clone());
+    let file = Source::open(std::slice::from_ref(&path), &dem::OpenOptions::default()).unwrap();
+    let cache = tmp.path().join("cache");
+    let opts = thalweg::source::SourceOptions {
+        cache_dir: Some(cache.clone()),
+        http_timeout_s: 20.0,
+    };
+    let remote = Source::open_with(
+        &[server.url("cog.tif")],
+        &dem::OpenOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    assert_eq!(remote.size(), file.size());
+    assert_eq!(remote.transform(), file.transform());
+    let (ft, fr, _) = plan(&file);
+    let (rt, rr, _) = plan(&remote);
+    same_grid(&ft, &rt, "cog");
+    assert_eq!(rr.samples.len(), fr.samples.len());
+    for (a, b) in rr.samples.iter().zip(&fr.samples) {
+        assert_eq!((a.x, a.y, a.z), (b.x, b.y, b.z), "cog route");
+    }
+    let (requests, got, _) = remote.http_traffic().unwrap();
+    assert_eq!(requests, server.hits());
+    assert!(
+        requests < tiles && (got as usize) < bytes.len() / 2,
+        "{requests} requests for {tiles} tiles, {got} of {} bytes",
+        bytes.len()
+    );
+    // Again, from the tile cache: only the first request (which validates the cache key).
+    let before = server.hits();
+    let again = Source::open_with(
+        &[server.url("cog.tif")],
+        &dem::OpenOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    let (at, _, _) = plan(&again);
+    same_grid(&ft, &at, "cached cog");
+    let (requests, _, hits) = again.http_traffic().unwrap();
+    assert_eq!(server.hits() - before, requests);
+    assert_eq!(requests, 1, "{requests} requests with a warm cache");
+    assert!(hits > 0);
+    // A damaged cache tile is detected and fetched again.
+    let dir = std::fs::read_dir(cache.join("cog"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let tile = std::fs::read_dir(&dir)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let mut b = std::fs::read(&tile).unwrap();
+    let mid = b.len() / 2;
+    b[mid] ^= 0xff;
+    std::fs::write(&tile, &b).unwrap();
+    let third = Source::open_with(
+        &[server.url("cog.tif")],
+        &dem::OpenOptions::default(),
+        &opts,
+    )
+    .unwrap();
+    let (tt, _, _) = plan(&third);
+    same_grid(&ft, &tt, "repaired cache");
+    assert!(third.http_traffic().unwrap().0 >= 2);
+    // Errors name the URL.
+    let e = Source::open_with(
+        &[server.url("missing.tif")],
+        &dem::OpenOptions::default(),
+        &opts,
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("missing.tif") && e.contains("404"), "{e}");
+    let st = common::thalweg()
+        .args(["plan"])
+        .arg(server.url("cog.tif"))
+        .args([
+            "--from",
+            "-32.80,-69.40",
+            "--to",
+            "-32.90,-69.25",
+            "--quality",
+            "fast",
+            "--no-cache",
+            "-o",
+        ])
+        .arg(tmp.path().join("r.geojson"))
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+}
