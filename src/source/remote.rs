@@ -82,6 +82,9 @@ fn fnv(bytes: &[u8]) -> u64 {
 
 const MAGIC: &[u8; 8] = b"TWTILE1\0";
 
+/// A merged request: `[start, end)` and the tile ranges it holds.
+type Merged = (u64, u64, Vec<(u64, u64)>);
+
 /// A COG behind HTTP range requests, as `Read + Seek`.
 pub struct HttpReader {
     url: String,
@@ -349,7 +352,7 @@ impl crate::dem::geotiff::Prefetch for HttpReader {
         }
         need.sort_unstable();
         // Merge ranges that touch (or nearly: a gap under 4 KiB costs less than a request).
-        let mut merged: Vec<(u64, u64, Vec<(u64, u64)>)> = Vec::new();
+        let mut merged: Vec<Merged> = Vec::new();
         for (o, n) in need {
             match merged.last_mut() {
                 Some((_, end, parts)) if o <= *end + 4096 => {
