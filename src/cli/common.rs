@@ -6,6 +6,7 @@ use anyhow::{Context, bail};
 use thalweg::dem::{self, OpenOptions};
 use thalweg::grid::Crs;
 use thalweg::progress::Progress;
+use thalweg::source::Source;
 use thalweg::terrain::{Crop, NodataPolicy, Terrain, TerrainParams};
 
 /// Vertical units on the command line.
@@ -32,8 +33,10 @@ impl From<ZUnitArg> for dem::ZUnit {
 /// Which DEM, in which CRS, cropped how, at what cell size.
 #[derive(Debug, Clone, clap::Args)]
 pub struct WorkspaceArgs {
-    /// DEM file: GeoTIFF, SRTM .hgt, ESRI ASCII grid (.asc) or .npz.
-    pub dem: PathBuf,
+    /// DEM: a file (GeoTIFF, SRTM .hgt, ESRI ASCII grid .asc, .npz), several files, a folder
+    /// of them, or a GDAL VRT mosaic (.vrt); several are mosaicked into one source.
+    #[arg(required = true, num_args = 1..)]
+    pub dem: Vec<PathBuf>,
     /// CRS for a raster that carries none, e.g. EPSG:21781.
     #[arg(long, value_name = "EPSG:N")]
     pub crs: Option<String>,
@@ -68,6 +71,16 @@ pub struct WorkspaceArgs {
         allow_negative_numbers = true
     )]
     pub radius_km: Option<f64>,
+    /// Cache folder (fetched COG tiles); default the platform cache folder (e.g.
+    /// ~/.cache/thalweg).
+    #[arg(long, value_name = "DIR", conflicts_with = "no_cache")]
+    pub cache: Option<PathBuf>,
+    /// Use no cache folder (remote tiles are kept in memory only).
+    #[arg(long)]
+    pub no_cache: bool,
+    /// Timeout of each HTTP request for a remote DEM (s).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub http_timeout: f64,
     /// Nodata voids of at most this many cells are filled; larger ones are no-fly.
     #[arg(long, value_name = "N", default_value_t = NodataPolicy::default().max_fill_cells)]
     pub max_fill_cells: usize,
@@ -90,6 +103,47 @@ fn numbers(flag: &str, s: &str, n: usize) -> anyhow::Result<Vec<f64>> {
 }
 
 impl WorkspaceArgs {
+    /// The DEM as named in messages (the first input, or the folder).
+    pub fn dem_label(&self) -> String {
+        match self.dem.as_slice() {
+            [one] => one.display().to_string(),
+            [first, rest @ ..] => format!("{} (+{} files)", first.display(), rest.len()),
+            [] => String::new(),
+        }
+    }
+
+    /// The cache folder: `--cache`, else the platform's, none with `--no-cache`.
+    pub fn cache_dir(&self) -> Option<PathBuf> {
+        if self.no_cache {
+            return None;
+        }
+        self.cache
+            .clone()
+            .or_else(thalweg::source::default_cache_dir)
+    }
+
+    /// One plain file (not a folder, several files, a VRT or a URL): read by the file reader
+    /// alone.
+    fn single_file(&self) -> bool {
+        matches!(self.dem.as_slice(), [one] if !one.is_dir()
+            && !thalweg::source::is_url(one)
+            && !one.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("vrt")))
+    }
+
+    /// The `--crs` / `--z-unit` overrides.
+    fn open_options(&self) -> anyhow::Result<OpenOptions> {
+        let crs = self
+            .crs
+            .as_deref()
+            .map(Crs::parse)
+            .transpose()
+            .context("--crs")?;
+        Ok(OpenOptions {
+            crs,
+            z_unit: self.z_unit.map(Into::into),
+        })
+    }
+
     /// The crop from `--bbox` or `--center` + `--radius-km`.
     pub fn crop(&self) -> anyhow::Result<Option<Crop>> {
         if let Some(b) = &self.bbox {
@@ -147,29 +201,47 @@ pub fn open_dem(
     args: &WorkspaceArgs,
     progress: &mut dyn Progress,
 ) -> anyhow::Result<(dem::Dem, Option<String>)> {
-    let crs = args
-        .crs
-        .as_deref()
-        .map(Crs::parse)
-        .transpose()
-        .context("--crs")?;
-    let (dem, _, vertical) = dem::open_full(
-        &args.dem,
-        &OpenOptions {
-            crs,
-            z_unit: args.z_unit.map(Into::into),
-        },
-    )?;
+    let options = args.open_options()?;
+    if !args.single_file() {
+        let source = open_source(args, progress)?;
+        let dem = source.read_all()?;
+        return Ok((dem, source.vertical_datum().map(str::to_string)));
+    }
+    let (dem, _, vertical) = dem::open_full(&args.dem[0], &options)?;
+    note_vertical(&args.dem_label(), &vertical, progress);
+    Ok((dem, vertical.datum))
+}
+
+fn note_vertical(label: &str, vertical: &dem::Vertical, progress: &mut dyn Progress) {
     if let Some(w) = vertical.warning() {
-        progress.note(&format!("{}: {w}", args.dem.display()));
+        progress.note(&format!("{label}: {w}"));
     } else if vertical.unit != dem::ZUnit::Metre {
         progress.note(&format!(
-            "{}: elevations in {} converted to metres",
-            args.dem.display(),
+            "{label}: elevations in {} converted to metres",
             vertical.unit
         ));
     }
-    Ok((dem, vertical.datum))
+}
+
+/// Opens the DEM inputs as a [`Source`] (only headers are read); notes the vertical unit of a
+/// single file as [`open_dem`] does.
+pub fn open_source(args: &WorkspaceArgs, progress: &mut dyn Progress) -> anyhow::Result<Source> {
+    let options = args.open_options()?;
+    if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
+        bail!(
+            "--http-timeout must be a positive number of seconds, got {}",
+            args.http_timeout
+        );
+    }
+    let remote = thalweg::source::SourceOptions {
+        cache_dir: args.cache_dir(),
+        http_timeout_s: args.http_timeout,
+    };
+    let source = Source::open_with(&args.dem, &options, &remote)?;
+    if let Some(v) = source.vertical() {
+        note_vertical(&args.dem_label(), v, progress);
+    }
+    Ok(source)
 }
 
 /// Opens the DEM and builds its workspace.
@@ -180,7 +252,7 @@ pub fn load_workspace(
     let params = args.terrain_params()?;
     let (dem, datum) = open_dem(args, progress)?;
     let mut terrain = Terrain::from_dem(&dem, &params, progress)
-        .with_context(|| format!("{}: building the workspace", args.dem.display()))?;
+        .with_context(|| format!("{}: building the workspace", args.dem_label()))?;
     if let Some(d) = datum {
         terrain.vertical_datum = Some(d);
     }
