@@ -225,15 +225,15 @@ fn problem<'a>(
     }
 }
 
-/// What the memory estimate is made from, for a workspace of `workspace_cells` cells.
+/// What the memory estimate is made from, for a workspace of `workspace_cells` cells from a
+/// DEM (or source mosaic, counted whole: an upper bound on what is read) of `dem_cells`.
 fn memory_inputs(
     args: &Args,
-    dem: &thalweg::dem::Dem,
+    dem_cells: u64,
     workspace_cells: u64,
     method: thalweg::valley::Method,
     threats: usize,
 ) -> memory::MemoryInputs {
-    let dem_cells = dem.elevation.width() as u64 * dem.elevation.height() as u64;
     memory::MemoryInputs {
         dem_cells,
         // At most the whole DEM is read for the workspace.
@@ -492,10 +492,10 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         let params = args.workspace.terrain_params()?;
         let (dem, datum) = super::common::open_dem(&args.workspace, bar)?;
         let frame = Terrain::frame_of(&dem, &params)
-            .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
+            .with_context(|| format!("{}: building the workspace", args.workspace.dem_label()))?;
         let inputs = memory_inputs(
             &args,
-            &dem,
+            dem.elevation.width() as u64 * dem.elevation.height() as u64,
             frame.width as u64 * frame.height as u64,
             valley_params.method,
             threat_list.len(),
@@ -503,7 +503,7 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         check_memory(&inputs, memory_budget, args.max_memory.is_some())?;
         bar.set_stage("building the workspace");
         let mut terrain = Terrain::from_dem(&dem, &params, bar)
-            .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
+            .with_context(|| format!("{}: building the workspace", args.workspace.dem_label()))?;
         drop(dem);
         if let Some(d) = datum {
             terrain.vertical_datum = Some(d);
@@ -560,7 +560,8 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
     } else {
         let params = args.workspace.terrain_params()?;
         bar.set_stage("reading the DEM");
-        let (dem, datum) = super::common::open_dem(&args.workspace, bar)?;
+        let source = super::common::open_source(&args.workspace, bar)?;
+        let datum = source.vertical_datum().map(str::to_string);
         // The altitude guide's block size, for the corridor's alignment.
         let block_m = table
             .get("guide")
@@ -569,8 +570,9 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
             .unwrap_or(GuideParams::default().block_m);
         // The endpoints must lie on the source's area; say so in the user's lat/lon (with the
         // swap hint) before any corridor is built.
-        let frame = Terrain::frame_of(&dem, &params)
-            .with_context(|| format!("{}: building the workspace", args.workspace.dem.display()))?;
+        let frame = source
+            .frame(&params)
+            .with_context(|| format!("{}: building the workspace", args.workspace.dem_label()))?;
         frame_on_map(&frame, "from", lat0, lon0)?;
         frame_on_map(&frame, "to", lat1, lon1)?;
         for (i, v) in via_stops.iter().enumerate() {
@@ -586,7 +588,7 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         };
         // The memory budget: the first corridor must fit, and bounds its growth.
         let first = corridor::first(
-            &dem,
+            &source,
             &params,
             box0,
             box1,
@@ -595,10 +597,11 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
             &weights,
             block_m,
         )
-        .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+        .with_context(|| format!("{}: building the corridor", args.workspace.dem_label()))?;
+        let (sw, sh) = source.size();
         let inputs = memory_inputs(
             &args,
-            &dem,
+            sw as u64 * sh as u64,
             first.window.cells() as u64,
             valley_params.method,
             0,
@@ -608,7 +611,7 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         let mut failure = None;
         bar.set_stage("building and planning a corridor");
         let out = corridor::plan(
-            &dem,
+            &source,
             &params,
             box0,
             box1,
@@ -657,7 +660,7 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
                 }
             },
         )
-        .with_context(|| format!("{}: building the corridor", args.workspace.dem.display()))?;
+        .with_context(|| format!("{}: building the corridor", args.workspace.dem_label()))?;
         if let Some(e) = failure {
             return Err(e);
         }
