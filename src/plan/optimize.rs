@@ -135,13 +135,22 @@ struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
-    /// Cost of the element arriving at `b` from `a`.
+    /// Cost of the element arriving at `b` from `a`, the threat exposure term included;
+    /// infinite where `b` is seen and detection must be avoided (the piece is never accepted).
     fn element(&self, a: &Pt, b: &Pt) -> f64 {
         let ds = (b.x - a.x).hypot(b.y - a.y);
         let dv = self.problem.valleys.distance_at(b.x, b.y);
+        let exposure = match self.problem.exposure {
+            Some(e) => match e.element(b.x, b.y, b.z, ds) {
+                Some(c) => c,
+                None => return f64::INFINITY,
+            },
+            None => 0.0,
+        };
         self.problem
             .weights
             .element(ds, b.z - a.z, dv, b.z, self.z_ref)
+            + exposure
     }
 
     fn cost(&self, pts: &[Pt]) -> f64 {
@@ -448,7 +457,7 @@ pub fn optimize(
     }
     let out = ctx.to_route(route, &pts);
     let after = route_cost(&out, problem);
-    let ok = check_flyability(&out, terrain, a).flyable;
+    let ok = check_flyability(&out, terrain, a).flyable && !seen_when_forbidden(&out, problem);
     report.time_s = t0.elapsed().as_secs_f64();
     if ok && (!input_flyable || after < before) {
         report.cost_after = after;
@@ -474,6 +483,17 @@ fn arc_lengths(xy: &[(f64, f64)]) -> Vec<f64> {
         s.push(acc);
     }
     s
+}
+
+/// True when detection must be avoided and some sample of `route` is seen (the hard constraint
+/// the exposure term's cost cannot express; checked on the result like the flyability).
+fn seen_when_forbidden(route: &Route, problem: &Problem<'_>) -> bool {
+    problem.exposure.filter(|e| e.avoid).is_some_and(|e| {
+        route
+            .samples
+            .iter()
+            .any(|s| e.element(s.x, s.y, s.z, 0.0).is_none())
+    })
 }
 
 /// Index of the farthest point within `span` metres after `i`.

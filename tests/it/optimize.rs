@@ -210,3 +210,66 @@ fn repair_makes_most_baseline_routes_flyable() {
         "repaired {repaired} of {tried} unflyable baseline routes"
     );
 }
+
+/// Under `--avoid-detection` the optimiser never returns a route with a seen sample, and with
+/// the exposure cost it never returns a route whose objective (exposure included) is higher.
+/// Threats stand on the valley's walls at several places; routes come from the fast search
+/// (optimiser off), then go through [`optimize`].
+#[test]
+fn optimiser_keeps_threat_constraints() {
+    use thalweg::visibility::{ExposureTerm, Masking, Site, SweepParams};
+    let (t, vm) = valley();
+    let (mut hidden_cases, mut cost_cases) = (0, 0);
+    for (k, &(x, y)) in [
+        (700.0, 1400.0),
+        (1300.0, 1450.0),
+        (1900.0, 150.0),
+        (2300.0, 1400.0),
+        (500.0, 100.0),
+        (1600.0, 200.0),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let site = Site::new(&t, &format!("T{k}"), x, y, 10.0, 4000.0, 1.0).unwrap();
+        let m = Masking::compute(&t, &[site], &SweepParams::default(), &mut NoProgress).unwrap();
+        for avoid in [true, false] {
+            let mut p = Problem::new(&t, &vm, (150.0, 750.0), (2550.0, 900.0));
+            p.exposure = Some(ExposureTerm {
+                masking: &m,
+                w_exposure: 5.0,
+                avoid,
+            });
+            let Ok(r) = fast().plan(&p, &mut NoProgress) else {
+                continue;
+            };
+            let (o, _) = optimize(&r, &p, &OptimizeParams::default()).unwrap();
+            assert!(check_flyability(&o, &t, &p.aircraft).flyable, "T{k}");
+            let e = p.exposure.unwrap();
+            if avoid {
+                hidden_cases += 1;
+                for s in &o.samples {
+                    assert!(
+                        e.element(s.x, s.y, s.z, 0.0).is_some(),
+                        "T{k}: the optimised route is seen at ({:.0}, {:.0}, {:.0})",
+                        s.x,
+                        s.y,
+                        s.z
+                    );
+                }
+            } else {
+                cost_cases += 1;
+                assert!(
+                    route_cost(&o, &p) <= route_cost(&r, &p) + 1e-6,
+                    "T{k}: {} > {}",
+                    route_cost(&o, &p),
+                    route_cost(&r, &p)
+                );
+            }
+        }
+    }
+    assert!(
+        hidden_cases >= 2 && cost_cases >= 5,
+        "{hidden_cases} / {cost_cases}"
+    );
+}
