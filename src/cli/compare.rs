@@ -58,6 +58,16 @@ pub struct Args {
     /// Vertical unit of the scenario DEM's values, overriding what the file states.
     #[arg(long, value_enum, value_name = "UNIT")]
     pub z_unit: Option<super::common::ZUnitArg>,
+    /// Threats for every pair: the exposure term joins the default objective and the tables
+    /// get exposure columns (exposed length and fraction, longest exposure).
+    #[command(flatten)]
+    pub threats: super::viewshed::ThreatArgs,
+    /// Never be seen by a threat (hard constraint).
+    #[arg(long)]
+    pub avoid_detection: bool,
+    /// Objective cost per metre flown while seen, per unit of threat weight.
+    #[arg(long, value_name = "W", default_value_t = thalweg::visibility::exposure::DEFAULT_W_EXPOSURE)]
+    pub w_exposure: f64,
 }
 
 /// The planners to run, by CLI name, with their scenario parameter tables.
@@ -140,6 +150,32 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let valleys = build_valleys(&terrain, &scenario.valley, &mut bar)?;
     let valley_time_s = t1.elapsed().as_secs_f64();
 
+    let threat_list = args.threats.threats()?;
+    if args.avoid_detection && threat_list.is_empty() {
+        anyhow::bail!(
+            "--avoid-detection needs threats: give --threat LAT,LON[,H[,KM]] or --threats FILE"
+        );
+    }
+    let masking = if threat_list.is_empty() {
+        None
+    } else {
+        let sites = args.threats.sites(&terrain)?;
+        Some(thalweg::visibility::Masking::compute(
+            &terrain,
+            &sites,
+            &thalweg::visibility::SweepParams::default(),
+            &mut bar,
+        )?)
+    };
+    let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+        masking: m,
+        w_exposure: args.w_exposure,
+        avoid: args.avoid_detection,
+    });
+    if let Some(e) = &exposure {
+        e.validate().context("--w-exposure")?;
+    }
+
     let problems = scenario
         .pairs
         .iter()
@@ -147,7 +183,11 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             Ok(NamedProblem {
                 name: pair.name.clone(),
                 distance_m: pair.distance_m(),
-                problem: scenario.problem(pair, &terrain, &valleys)?,
+                problem: {
+                    let mut p = scenario.problem(pair, &terrain, &valleys)?;
+                    p.exposure = exposure;
+                    p
+                },
             })
         })
         .collect::<anyhow::Result<Vec<_>>>()?;

@@ -18,6 +18,8 @@ use crate::plan::bounds::LowerBounds;
 use crate::plan::hybrid_astar::route_cost;
 use crate::plan::{PlanError, Planner, Problem, Route};
 use crate::progress::Progress;
+use crate::visibility::ThreatExposure;
+use crate::visibility::exposure::{self, RandomObservers};
 
 /// One start–goal problem with its name.
 #[derive(Debug, Clone)]
@@ -72,6 +74,12 @@ pub struct PlannerRun {
     /// The planner's own bound on the optimum of its explored lattice
     /// ([`crate::plan::SearchStats::lattice_bound`]), if it has one.
     pub bound: Option<f64>,
+    /// The route's mean seen fraction over the pair's random ground observers
+    /// ([`crate::visibility::exposure::mean_seen_fraction`], observers
+    /// [`RandomObservers::default`]): the threat-free masking metric, 0 = hidden from all.
+    pub observer_seen_fraction: Option<f64>,
+    /// Exposure to the problem's threats (seen by any), when it has threats.
+    pub exposure: Option<ThreatExposure>,
 }
 
 impl PlannerRun {
@@ -103,6 +111,9 @@ pub struct PairResult {
     pub runs: Vec<PlannerRun>,
     /// Lower bounds of the problem (default objective).
     pub bounds: LowerBounds,
+    /// The random ground observers of [`PlannerRun::observer_seen_fraction`] (`None` when
+    /// they could not be placed).
+    pub observers: Option<RandomObservers>,
 }
 
 /// Why the matrix stopped.
@@ -217,6 +228,11 @@ pub fn run_pair(
         runs.push(PlannerRun {
             cost,
             bound,
+            observer_seen_fraction: None,
+            exposure: route.and_then(|r| {
+                p.exposure
+                    .map(|e| exposure::evaluate(r, e.masking, p.aircraft.airspeed_mps).total)
+            }),
             planner: planner.name().to_string(),
             runs: times.len(),
             time_s: median(&times),
@@ -225,11 +241,27 @@ pub fn run_pair(
             outcome,
         });
     }
+    // The threat-free masking metric: the same seeded observers for every planner of the pair.
+    let observers = RandomObservers::default();
+    let mut placed = None;
+    if runs.iter().any(|r| r.route().is_some()) {
+        if let Ok(m) = observers.masking(p.terrain, (p.start.x, p.start.y), (p.goal.x, p.goal.y)) {
+            if !m.is_empty() {
+                for r in &mut runs {
+                    r.observer_seen_fraction = r
+                        .route()
+                        .map(|route| exposure::mean_seen_fraction(route, &m));
+                }
+                placed = Some(observers);
+            }
+        }
+    }
     Ok(PairResult {
         pair: problem.name.clone(),
         distance_m: problem.distance_m,
         runs,
         bounds: LowerBounds::of(p),
+        observers: placed,
     })
 }
 

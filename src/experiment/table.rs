@@ -42,6 +42,14 @@ pub struct Row {
     pub cost: Option<f64>,
     /// The planner's bound on the optimum of its explored lattice, if any.
     pub bound: Option<f64>,
+    /// Mean fraction of the route seen by the pair's random ground observers.
+    pub observer_seen_fraction: Option<f64>,
+    /// Length seen by any threat (m), when the problem has threats.
+    pub exposed_length_m: Option<f64>,
+    /// Fraction of the route seen by any threat.
+    pub exposed_fraction: Option<f64>,
+    /// Longest continuous exposure to any threat (s at the airspeed).
+    pub longest_exposure_s: Option<f64>,
 }
 
 /// The table of one pair.
@@ -59,6 +67,8 @@ pub struct PairTable {
     pub rows: Vec<Row>,
     /// Lower bounds of the pair's problem.
     pub bounds: LowerBounds,
+    /// The random ground observers behind [`Row::observer_seen_fraction`].
+    pub observers: Option<crate::visibility::exposure::RandomObservers>,
 }
 
 fn finite(v: f64) -> Option<f64> {
@@ -89,6 +99,10 @@ impl PairTable {
                         max_climb_deg: finite(f.max_climb_deg),
                         cost: r.cost,
                         bound: r.bound,
+                        observer_seen_fraction: r.observer_seen_fraction,
+                        exposed_length_m: r.exposure.as_ref().map(|e| e.exposed_length_m),
+                        exposed_fraction: r.exposure.as_ref().map(|e| e.exposed_fraction),
+                        longest_exposure_s: r.exposure.as_ref().map(|e| e.longest_exposure_s),
                     }
                 }
                 Outcome::Failed { message, .. } => Row {
@@ -106,6 +120,10 @@ impl PairTable {
                     max_climb_deg: None,
                     cost: None,
                     bound: None,
+                    observer_seen_fraction: None,
+                    exposed_length_m: None,
+                    exposed_fraction: None,
+                    longest_exposure_s: None,
                 },
             })
             .collect();
@@ -116,6 +134,7 @@ impl PairTable {
             repeats,
             rows,
             bounds: result.bounds,
+            observers: result.observers,
         }
     }
 
@@ -140,16 +159,37 @@ impl PairTable {
             "| Method | Average Elevation (m) | Path Length (m) | Valley Point Deviation (m) \
              | Time Cost (s) | Preprocessing (s) | Flyable | Min Clearance (m) \
              | Min Turn Radius (m) | Max Climb (°) | Cost | Cost / h(start) | Cost / 2D opt. \
-             | Cost / lattice bound |\n",
+             | Cost / lattice bound | Seen by Observers |",
         );
-        s.push_str("|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|\n");
+        let threats = self.rows.iter().any(|r| r.exposed_length_m.is_some());
+        if threats {
+            s.push_str(" Exposed Length (m) | Exposed Fraction | Longest Exposure (s) |");
+        }
+        s.push_str("\n|---|---:|---:|---:|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+        if threats {
+            s.push_str("---:|---:|---:|");
+        }
+        s.push('\n');
+        let extra = |r: &Row| {
+            let mut e = format!(" {} |", fmt(r.observer_seen_fraction, 4));
+            if threats {
+                e.push_str(&format!(
+                    " {} | {} | {} |",
+                    fmt(r.exposed_length_m, 0),
+                    fmt(r.exposed_fraction, 3),
+                    fmt(r.longest_exposure_s, 1)
+                ));
+            }
+            e
+        };
         for r in &self.rows {
             if r.outcome != "ok" {
                 s.push_str(&format!(
-                    "| {} | {} | | | {} | | | | | | | | | |\n",
+                    "| {} | {} | | | {} | | | | | | | | | |{}\n",
                     md_escape(&r.method),
                     md_escape(&r.outcome),
-                    fmt(r.time_s, 3)
+                    fmt(r.time_s, 3),
+                    extra(r)
                 ));
                 continue;
             }
@@ -168,7 +208,7 @@ impl PairTable {
                 _ => String::new(),
             };
             s.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |{}\n",
                 md_escape(&r.method),
                 fmt(r.avg_elevation_m, 1),
                 fmt(r.length_m, 0),
@@ -183,6 +223,19 @@ impl PairTable {
                 ratio(lb_h),
                 ratio(lb_2d),
                 ratio(r.bound),
+                extra(r),
+            ));
+        }
+        if let Some(o) = &self.observers {
+            s.push_str(&format!(
+                "\nSeen by Observers: mean fraction of the route seen by {} random ground observers \
+                 {:.0} m above the terrain, placed uniformly within {:.0} km of the start–goal \
+                 segment and seeing {:.0} km far (seed {}; the same for every planner).\n",
+                o.count,
+                o.height_agl_m,
+                o.radius_m / 1000.0,
+                o.radius_m / 1000.0,
+                o.seed
             ));
         }
         s
@@ -191,7 +244,8 @@ impl PairTable {
     /// CSV header row.
     pub const CSV_HEADER: &'static str = "scenario,pair,distance_m,method,outcome,avg_elevation_m,\
 length_m,valley_deviation_m,time_s,preprocess_s,flyable,violation,min_clearance_m,\
-min_turn_radius_m,max_climb_deg,cost,lattice_bound,lower_bound_heuristic,dijkstra_valley_cost";
+min_turn_radius_m,max_climb_deg,cost,lattice_bound,lower_bound_heuristic,dijkstra_valley_cost,\
+observer_seen_fraction,exposed_length_m,exposed_fraction,longest_exposure_s";
 
     /// CSV rows without the header.
     pub fn csv_rows(&self) -> String {
@@ -217,6 +271,10 @@ min_turn_radius_m,max_climb_deg,cost,lattice_bound,lower_bound_heuristic,dijkstr
                 fmt(r.bound, 3),
                 fmt(self.bounds.heuristic, 3),
                 fmt(self.bounds.dijkstra_valley, 3),
+                fmt(r.observer_seen_fraction, 6),
+                fmt(r.exposed_length_m, 3),
+                fmt(r.exposed_fraction, 6),
+                fmt(r.longest_exposure_s, 3),
             ];
             s.push_str(&fields.join(","));
             s.push('\n');

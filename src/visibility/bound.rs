@@ -10,30 +10,32 @@
 //! exposure cost over `C`, whatever the route does there.
 //!
 //! Precisely, for cell `C` ([`ExposureTerm::rate_floor`]):
-//! - `z_low(C)` = the minimum terrain over the 3×3 neighbourhood of `C`, plus the margin;
-//! - `m_t(C)` = the maximum of threat `t`'s cell-centre mask values over the same 3×3
-//!   neighbourhood (`+∞` outside its stored box, `NaN` counts as `+∞`);
-//! - `t` is **certain** over `C` when `m_t(C) ≤ z_low(C) − 1 mm` and the centre of `C` is
-//!   within `range − 0.75·√2·cell` of the threat;
+//! - `D_t(c) = mask_t(c) − terrain(c)` at every cell centre `c` (the masking height above
+//!   ground; `+∞` outside the threat's stored box or where either value is NaN);
+//! - `t` is **certain** over `C` when `max D_t ≤ margin − 1 mm` over the 3×3 neighbourhood of
+//!   `C` and the centre of `C` is within `range − 0.75·√2·cell` of the threat;
 //! - the raw floor `e(C)` is `w_exposure · Σ weight(t)` over the certain threats (default
 //!   objective), or `+∞` (the cell is closed) under `--avoid-detection` when some threat is
-//!   certain with the avoidance margin (`m_t(C) ≤ z_low(C) + AVOID_MARGIN_M − 1 mm`);
+//!   certain with the avoidance margin (`max D_t ≤ margin + AVOID_MARGIN_M − 1 mm`);
 //! - the floor is the minimum of `e` over the 3×3 neighbourhood of `C`.
 //!
 //! # Why it is a lower bound (admissibility)
 //! The planners charge the exposure of a flight element at its check point `p` (at most a
 //! quarter cell from every point of the element) as `w_exposure · Σ weight(t) · ds` over the
-//! threats with `distance(t, p) ≤ range` and `z ≥ mask_t(p)`, `mask_t(p)` being a bilinear
-//! value or the minimum of the four cell centres around `p`. Let the element touch cell `C`,
-//! so `p` lies in `C` grown by a quarter cell. Then
+//! threats with `distance(t, p) ≤ range` and `z ≥ mask_t(p)`. The lookup `mask_t(p)` is the
+//! bilinear value `B_m(p)` of the four cell centres around `p`, or their minimum (≤ `B_m(p)`);
+//! the terrain `terrain(p)` is the bilinear value `B_t(p)` of the *same* four centres with the
+//! *same* weights (both lookups use the same lattice, clamping and corner rule). Let the
+//! element touch cell `C`, so `p` lies in `C` grown by a quarter cell. Then
 //! 1. the four cell centres around `p` lie in the 3×3 neighbourhood of `C` (also at the grid
-//!    edges, where lookups clamp), so `mask_t(p) ≤ m_t(C)` and the bilinear terrain at `p` is
-//!    `≥` the 3×3 terrain minimum, hence `z ≥ terrain(p) + margin − 1e-6 ≥ z_low(C) − 1e-6`;
-//! 2. `p` is within `0.75·√2·cell` of the centre of `C`, so within range of every certain
-//!    threat;
-//! 3. so `z ≥ z_low(C) − 1e-6 > m_t(C) ≥ mask_t(p)`: every certain threat sees `p`, and the
-//!    element pays at least `e(C)` per metre (under `--avoid-detection`, the element is
-//!    rejected: no route touches a cell with `e = +∞`).
+//!    edges, where lookups clamp), so `B_m(p) − B_t(p)`, a convex combination of their `D_t`,
+//!    is `≤ margin − 1 mm`;
+//! 2. the clearance check gives `z ≥ terrain(p) + margin − 1e-6`, hence
+//!    `z > B_m(p) ≥ mask_t(p)`;
+//! 3. `p` is within `0.75·√2·cell` of the centre of `C`, so within range of every certain
+//!    threat: every certain threat sees `p`, and the element pays at least `e(C)` per metre
+//!    (under `--avoid-detection`, the element is rejected: no route touches a cell with
+//!    `e = +∞`).
 //! 4. The cost-to-go's Dijkstra follows a route by grid moves through cells within one cell
 //!    of the cells the route touches (its proof, step 2). The 3×3 minimum makes the floor of
 //!    each such cell `C'` at most `e(C)` of the route's cell `C` next to it, so the grid path
@@ -60,7 +62,8 @@ const TOL_M: f64 = 1e-3;
 impl ExposureTerm<'_> {
     /// Per workspace cell (row-major), the lower bound of the exposure cost per horizontal
     /// metre flown over the cell (`+∞`: closed under `--avoid-detection`), given the 3×3
-    /// minimum terrain `tmin3` (NaN = no-fly) and the safety `margin`; see the module docs.
+    /// minimum terrain `tmin3` (NaN = no-fly, skipped) and the safety `margin`; see the
+    /// module docs.
     /// `None` when the bound is 0 everywhere (no weight and no hard constraint) or the fields
     /// were computed on another grid.
     pub fn rate_floor(&self, terrain: &Terrain, tmin3: &[f32], margin: f64) -> Option<Vec<f64>> {
@@ -69,6 +72,7 @@ impl ExposureTerm<'_> {
             return None;
         }
         let cell = terrain.cell_size();
+        let elev = terrain.elevation().data();
         let reach = 0.75 * std::f64::consts::SQRT_2 * cell;
         let mut out = vec![0.0f64; w * h];
         for f in self.masking.fields() {
@@ -89,23 +93,19 @@ impl ExposureTerm<'_> {
                     if site.distance(x, y) + reach > site.range_m {
                         continue;
                     }
-                    let mut m = f64::NEG_INFINITY;
+                    // Largest masking height above ground over the 3×3 neighbourhood.
+                    let mut d = f64::NEG_INFINITY;
                     for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
                         for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
-                            let v = f.at_cell(cc, rr);
-                            m = m.max(if v.is_nan() {
-                                f64::INFINITY
-                            } else {
-                                f64::from(v)
-                            });
+                            let v = f64::from(f.at_cell(cc, rr)) - f64::from(elev[rr * w + cc]);
+                            d = d.max(if v.is_nan() { f64::INFINITY } else { v });
                         }
                     }
-                    let z_low = f64::from(t) + margin;
                     if self.avoid {
-                        if m <= z_low + AVOID_MARGIN_M - TOL_M {
+                        if d <= margin + AVOID_MARGIN_M - TOL_M {
                             out[i] = f64::INFINITY;
                         }
-                    } else if m <= z_low - TOL_M {
+                    } else if d <= margin - TOL_M {
                         out[i] += add;
                     }
                 }

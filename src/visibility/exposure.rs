@@ -221,7 +221,10 @@ pub fn mean_seen_fraction(route: &Route, masking: &Masking) -> f64 {
 }
 
 /// Default cost per metre flown while seen, per unit of threat weight (equivalent metres).
-pub const DEFAULT_W_EXPOSURE: f64 = 20.0;
+/// Chosen by measurement on the scenario pairs (`docs/MASKING.md`, `docs/DECISIONS.md`): at 20
+/// the search ran out of its budget on most pairs with ridge threats and the routes detoured
+/// by up to 44 %; at 5 exposure still falls by far more than 60 %.
+pub const DEFAULT_W_EXPOSURE: f64 = 5.0;
 
 /// Under `--avoid-detection` a point counts as seen from this far (m) below the masking
 /// altitude: a margin for the lookup's tolerance against the oracle (see `docs/MASKING.md`).

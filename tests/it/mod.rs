@@ -8,6 +8,7 @@ pub mod experiment;
 pub mod export;
 pub mod hybrid_astar;
 pub mod legs;
+pub mod masking;
 pub mod mission;
 pub mod optimize;
 pub mod regions;
