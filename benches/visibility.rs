@@ -42,6 +42,64 @@ fn benches(c: &mut Criterion) {
         });
     }
     g.finish();
+    plan_with_threats(c);
+}
+
+/// Hybrid A* plan time on the San Gabriel scenario pairs (ws1) with no threats and with three
+/// ridge threats beside the route (placed by `tests/it/masking.rs`'s picker), default weight.
+fn plan_with_threats(c: &mut Criterion) {
+    use serde::Deserialize;
+    use thalweg::experiment::Scenario;
+    use thalweg::plan::{HybridAStar, Planner};
+    use thalweg::visibility::{ExposureTerm, Masking, Threat};
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenarios");
+    let sc = Scenario::load(root.join("ws1-sangabriel.toml")).expect("scenario");
+    let data = thalweg::data_dir();
+    let Ok(dem) = thalweg::dem::open(sc.dem_path(&data)) else {
+        eprintln!("skipping plan-with-threats benchmarks: ws1 DEM not found");
+        return;
+    };
+    let terrain = Terrain::from_dem(&dem, &sc.terrain_params(), &mut NoProgress).expect("terrain");
+    let vp = thalweg::valley::ValleyParams::deserialize(toml::Value::Table(sc.valley.clone()))
+        .expect("valley");
+    let valleys = thalweg::valley::detect(&terrain, &vp, &mut NoProgress).expect("valleys");
+    let mut g = c.benchmark_group("plan_threats");
+    g.sample_size(10);
+    for (pair, threats) in [("upper-canyon", UPPER), ("lower-canyon", LOWER)] {
+        let pair = sc.pairs.iter().find(|p| p.name == pair).expect("pair");
+        let sites: Vec<_> = threats
+            .iter()
+            .enumerate()
+            .map(|(i, &(lat, lon))| {
+                Threat::new(format!("T{}", i + 1), lat, lon)
+                    .site(&terrain)
+                    .expect("site")
+            })
+            .collect();
+        let masking = Masking::compute(&terrain, &sites, &SweepParams::default(), &mut NoProgress)
+            .expect("masking");
+        let blind = sc.problem(pair, &terrain, &valleys).expect("problem");
+        let mut masked = blind.clone();
+        masked.exposure = Some(ExposureTerm::new(&masking));
+        let planner = HybridAStar::default();
+        for (name, p) in [("none", &blind), ("three", &masked)] {
+            let r = planner.plan(p, &mut NoProgress).expect("route");
+            eprintln!(
+                "ws1/{}/{name}: {} expansions, {:.3} s",
+                pair.name, r.stats.expanded, r.stats.plan_time_s
+            );
+            g.bench_function(format!("ws1/{}/{name}", pair.name), |b| {
+                b.iter(|| planner.plan(p, &mut NoProgress).expect("route"))
+            });
+        }
+        g.bench_function(format!("ws1/{}/three/masking_fields", pair.name), |b| {
+            b.iter(|| {
+                Masking::compute(&terrain, &sites, &SweepParams::default(), &mut NoProgress)
+                    .expect("masking")
+            })
+        });
+    }
+    g.finish();
 }
 
 criterion_group!(visibility, benches);
