@@ -45,8 +45,15 @@ fn benches(c: &mut Criterion) {
     plan_with_threats(c);
 }
 
-/// Hybrid A* plan time on the San Gabriel scenario pairs (ws1) with no threats and with three
-/// ridge threats beside the route (placed by `tests/it/masking.rs`'s picker), default weight.
+/// The ridge threats `tests/it/masking.rs`'s picker placed beside the ws1 routes (lat, lon).
+const THREE: [(f64, f64); 3] = [
+    (34.3007, -118.1415),
+    (34.3144, -118.1990),
+    (34.2873, -118.2586),
+];
+
+/// Hybrid A* plan time on the San Gabriel scenario pairs (ws1) with no threats and with the
+/// three ridge threats of [`THREE`] (all within range of both pairs), default weight.
 fn plan_with_threats(c: &mut Criterion) {
     use serde::Deserialize;
     use thalweg::experiment::Scenario;
@@ -65,7 +72,7 @@ fn plan_with_threats(c: &mut Criterion) {
     let valleys = thalweg::valley::detect(&terrain, &vp, &mut NoProgress).expect("valleys");
     let mut g = c.benchmark_group("plan_threats");
     g.sample_size(10);
-    for (pair, threats) in [("upper-canyon", UPPER), ("lower-canyon", LOWER)] {
+    for (pair, threats) in [("upper-canyon", THREE), ("lower-canyon", THREE)] {
         let pair = sc.pairs.iter().find(|p| p.name == pair).expect("pair");
         let sites: Vec<_> = threats
             .iter()

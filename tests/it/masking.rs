@@ -32,7 +32,7 @@ fn workspace(file: &str) -> Option<Workspace> {
     let scenario =
         Scenario::load(format!("{}/scenarios/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
     let dem = thalweg::dem::open_with(
-        &scenario.dem_path(&dir),
+        scenario.dem_path(&dir),
         &thalweg::dem::OpenOptions {
             crs: scenario.crs().unwrap(),
             z_unit: None,
@@ -90,7 +90,7 @@ fn ridge_threats(
             }
             let top = (r - 2..=r + 2)
                 .flat_map(|rr| (c - 2..=c + 2).map(move |cc| (cc, rr)))
-                .all(|(cc, rr)| !(elev(cc, rr) > z));
+                .all(|(cc, rr)| elev(cc, rr).partial_cmp(&z) != Some(std::cmp::Ordering::Greater));
             if top {
                 cands.push((z, x, y));
             }
