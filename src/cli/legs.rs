@@ -139,3 +139,72 @@ pub fn plan(
         }
     }
 }
+
+/// Reads the `--no-fly` GeoJSON files.
+pub fn load_zones(
+    paths: &[std::path::PathBuf],
+) -> anyhow::Result<Vec<thalweg::mission::airspace::Zone>> {
+    use anyhow::Context;
+    let mut zones = Vec::new();
+    for p in paths {
+        let meta = std::fs::metadata(p)
+            .with_context(|| format!("--no-fly {}: cannot read the file", p.display()))?;
+        if meta.len() > 256 << 20 {
+            bail!(
+                "--no-fly {}: {} bytes is too large for a zone file (at most 256 MiB)",
+                p.display(),
+                meta.len()
+            );
+        }
+        let text = std::fs::read_to_string(p)
+            .with_context(|| format!("--no-fly {}: cannot read the file", p.display()))?;
+        let name = p
+            .file_name()
+            .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into());
+        zones.extend(thalweg::mission::airspace::parse_geojson(&text, &name)?);
+        if zones.len() > thalweg::mission::airspace::MAX_ZONES {
+            bail!(
+                "--no-fly: more than {} zones in all",
+                thalweg::mission::airspace::MAX_ZONES
+            );
+        }
+    }
+    Ok(zones)
+}
+
+/// `terrain` restricted by the airspace: the no-fly `zones` closed (and kept for the checker)
+/// and, with a maximum altitude MSL, the terrain whose margin reaches above it closed. `None`
+/// when there is nothing to restrict. A point of `named` (`(what, x, y)`) inside a zone is bad
+/// input naming the point and the zone.
+pub fn restrict(
+    terrain: &Terrain,
+    zones: &[thalweg::mission::airspace::Zone],
+    aircraft: &thalweg::plan::Aircraft,
+    named: &[(String, f64, f64)],
+) -> anyhow::Result<Option<Terrain>> {
+    use thalweg::mission::airspace;
+    if zones.is_empty() && aircraft.max_msl_m.is_none() {
+        return Ok(None);
+    }
+    let projected = airspace::Zones::project(terrain, zones)?;
+    for (what, x, y) in named {
+        if let Some(z) = projected.containing(*x, *y) {
+            bail!("{what} lies inside the no-fly zone '{}'", z.name);
+        }
+    }
+    let mut t = terrain.clone();
+    t.set_airspace(projected);
+    if let Some(c) = aircraft.max_msl_m {
+        airspace::close_above(&mut t, c, aircraft.safety_margin_m);
+    }
+    for (what, x, y) in named {
+        if t.elevation_at(*x, *y).is_none() && terrain.elevation_at(*x, *y).is_some() {
+            bail!(
+                "{what} is in a cell closed by the airspace: within a cell of a no-fly zone \
+                 (zones are closed conservatively: every cell they touch) or where the terrain \
+                 plus the safety margin reaches above --max-altitude-msl"
+            );
+        }
+    }
+    Ok(Some(t))
+}

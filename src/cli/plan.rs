@@ -51,6 +51,15 @@ pub struct Args {
     /// with.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub via: Vec<String>,
+    /// No-fly zones: a GeoJSON file of Polygons/MultiPolygons (properties: optional name,
+    /// floor_m, ceiling_m, reference MSL|AGL); repeat for several. The planners avoid every
+    /// cell a zone touches; the checker tests the route against the polygons exactly.
+    #[arg(long = "no-fly", value_name = "FILE.geojson")]
+    pub no_fly: Vec<PathBuf>,
+    /// Maximum altitude above mean sea level (m), a hard constraint (the aircraft file's
+    /// `max_msl_m`).
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    pub max_altitude_msl: Option<f64>,
     /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
     /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
@@ -295,6 +304,21 @@ fn frame_on_map(
     )
 }
 
+/// The start, via-points and goal with their names for messages.
+fn named_points(
+    (x0, y0, x1, y1): (f64, f64, f64, f64),
+    via: &[Endpoint],
+) -> Vec<(String, f64, f64)> {
+    let mut out = vec![("the start (--from)".to_string(), x0, y0)];
+    out.extend(
+        via.iter()
+            .enumerate()
+            .map(|(i, v)| (format!("via-point {}", i + 1), v.x, v.y)),
+    );
+    out.push(("the goal (--to)".to_string(), x1, y1));
+    out
+}
+
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     // Every output path and format is checked before any work, so a bad one (say `.shp`
@@ -321,6 +345,12 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         }
         None => Aircraft::default(),
     };
+    let mut aircraft = aircraft;
+    if let Some(c) = args.max_altitude_msl {
+        aircraft.max_msl_m = Some(c);
+        aircraft.validate().context("--max-altitude-msl")?;
+    }
+    let zones = super::legs::load_zones(&args.no_fly)?;
     let (lat0, lon0, alt0) = parse_point(&args.from, "from")?;
     let (lat1, lon1, alt1) = parse_point(&args.to, "to")?;
     let via_stops = super::legs::parse_via(&args.via)?;
@@ -429,6 +459,12 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             if let Some(e) = &exposure {
                 e.validate().context("--w-exposure")?;
             }
+            let via = super::legs::place(&terrain, &via_stops, &on_map)?;
+            let named = named_points(ends, &via);
+            let terrain = match super::legs::restrict(&terrain, &zones, &aircraft, &named)? {
+                Some(t) => t,
+                None => terrain,
+            };
             let mut prob = problem(
                 &args,
                 aircraft,
@@ -439,7 +475,6 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                 ends,
             );
             prob.exposure = exposure;
-            let via = super::legs::place(&terrain, &via_stops, &on_map)?;
             let result = super::legs::plan(planner.as_ref(), &prob, &via, &mut bar, &mut legs_out);
             (terrain, valleys, masking, result)
         } else {
@@ -499,6 +534,18 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                             ));
                         }
                     };
+                    let named = named_points(ends, &via);
+                    let restricted =
+                        match super::legs::restrict(terrain, &zones, &aircraft, &named) {
+                            Ok(t) => t,
+                            Err(e) => {
+                                failure = Some(e);
+                                return Err(thalweg::plan::PlanError::InvalidParameter(
+                                    "airspace".into(),
+                                ));
+                            }
+                        };
+                    let terrain = restricted.as_ref().unwrap_or(terrain);
                     super::legs::plan(
                         planner.as_ref(),
                         &problem(
@@ -523,6 +570,12 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             let mut terrain = out.terrain;
             if let Some(d) = datum {
                 terrain.vertical_datum = Some(d);
+            }
+            let ends = ends_of(&terrain)?;
+            let via = super::legs::place(&terrain, &via_stops, &on_map)?;
+            let named = named_points(ends, &via);
+            if let Some(t) = super::legs::restrict(&terrain, &zones, &aircraft, &named)? {
+                terrain = t;
             }
             (terrain, out.valleys, None, out.result)
         };

@@ -77,6 +77,11 @@ pub struct Flyability {
     pub max_altitude_step_m: f64,
     /// True when some part of the route is off the map or over no-fly cells.
     pub leaves_map: bool,
+    /// True when the route enters a no-fly zone of the workspace's airspace (exact polygon
+    /// test, [`crate::mission::airspace::route_entry`]).
+    pub enters_no_fly: bool,
+    /// Highest altitude MSL along the route (m).
+    pub max_altitude_msl_m: f64,
     /// The worst violation in words, if any.
     pub worst_violation: Option<&'static str>,
 }
@@ -144,6 +149,8 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
         max_dive_deg: 0.0,
         max_altitude_step_m: 0.0,
         leaves_map: false,
+        enters_no_fly: false,
+        max_altitude_msl_m: s.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max),
         worst_violation: None,
     };
     if s.is_empty() {
@@ -209,8 +216,16 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     for w in route.waypoints.windows(2) {
         f.max_altitude_step_m = f.max_altitude_step_m.max((w[1][2] - w[0][2]).abs());
     }
+    f.enters_no_fly = crate::mission::airspace::route_entry(route, terrain).is_some();
     let r = aircraft.turn_radius_m();
-    let checks: [(bool, &'static str); 6] = [
+    let checks: [(bool, &'static str); 8] = [
+        (f.enters_no_fly, "enters a no-fly zone"),
+        (
+            aircraft
+                .max_msl_m
+                .is_some_and(|c| f.max_altitude_msl_m > c + CLEARANCE_TOLERANCE_M),
+            "above the maximum altitude MSL",
+        ),
         (f.leaves_map, "leaves the map or crosses no-fly cells"),
         (
             f.min_clearance_m < aircraft.safety_margin_m - CLEARANCE_TOLERANCE_M,

@@ -2,11 +2,14 @@
 //!
 //! - [`mod@reduce`]: a small set of waypoints whose fly-by path stays within a tolerance of the route
 //!   and keeps the clearance ([`reduce::reduce`], checked by [`reduce::verify`]);
+//! - [`airspace`]: no-fly zones (GeoJSON), closed conservatively for the planners and checked
+//!   exactly by the flyability checker;
 //! - [`legs`]: one route through ordered via-points, planned leg by leg with any planner
 //!   ([`legs::plan_through`]);
 //! - [`flyby`]: the simulator that re-expands waypoints into the flown path (straight legs,
 //!   fly-by turns at the aircraft's radius, altitude linear between waypoint passages).
 
+pub mod airspace;
 pub mod flyby;
 pub mod legs;
 pub mod reduce;

@@ -28,6 +28,9 @@ pub struct Aircraft {
     pub safety_margin_m: f64,
     /// Optional ceiling above ground (m): stay below terrain + this ("stay low").
     pub max_agl_m: Option<f64>,
+    /// Optional maximum altitude above mean sea level (m): stay at or below it (airspace
+    /// ceiling). Terrain whose margin reaches above it is closed to the planners.
+    pub max_msl_m: Option<f64>,
 }
 
 /// The default aircraft's airspeed (m/s).
@@ -57,6 +60,7 @@ impl Default for Aircraft {
             max_altitude_step_m: 60.0,
             safety_margin_m: 50.0,
             max_agl_m: None,
+            max_msl_m: None,
         }
     }
 }
@@ -190,6 +194,14 @@ impl Aircraft {
             self.safety_margin_m >= 0.0 && self.safety_margin_m < 10_000.0,
             "must be in [0, 10000) m",
         )?;
+        if let Some(c) = self.max_msl_m {
+            check(
+                "max_msl_m",
+                c,
+                c.is_finite() && c > -500.0 + self.safety_margin_m && c < 100_000.0,
+                "must be a finite altitude above the lowest terrain plus the margin and below 100 km",
+            )?;
+        }
         if let Some(c) = self.max_agl_m {
             check(
                 "max_agl_m",

@@ -8,7 +8,8 @@
 //!
 //! A point is valid when it is inside the map, every bilinear corner is valid terrain (not a
 //! no-fly `NaN` cell), its altitude is at least terrain + `H_safe` and, when the aircraft has a
-//! ceiling above ground, at most terrain + ceiling. Cheapest checks come first: bounds, then one
+//! ceiling above ground, at most terrain + ceiling (and at most its maximum altitude MSL).
+//! No-fly zones ([`crate::mission::airspace`]) reach the checks as `NaN` cells. Cheapest checks come first: bounds, then one
 //! terrain lookup, then the comparisons.
 //!
 //! Between check points the terrain along a straight horizontal chord is piecewise quadratic
@@ -33,7 +34,7 @@ pub enum Violation {
         /// Height above terrain (m).
         clearance_m: f64,
     },
-    /// Above the optional ceiling above ground.
+    /// Above the optional ceiling above ground or the maximum altitude MSL.
     AboveCeiling {
         /// Height above terrain (m).
         agl_m: f64,
@@ -59,6 +60,8 @@ pub struct Clearance {
     pub margin_m: f64,
     /// Maximum height above terrain (m), if any.
     pub ceiling_agl_m: Option<f64>,
+    /// Maximum altitude MSL (m), if any.
+    pub ceiling_msl_m: Option<f64>,
 }
 
 impl Clearance {
@@ -67,6 +70,7 @@ impl Clearance {
         Self {
             margin_m: aircraft.safety_margin_m,
             ceiling_agl_m: aircraft.max_agl_m,
+            ceiling_msl_m: aircraft.max_msl_m,
         }
     }
 
@@ -92,6 +96,11 @@ impl Clearance {
         }
         if let Some(c) = self.ceiling_agl_m {
             if z - 1e-6 > ground + c {
+                return Err(Violation::AboveCeiling { agl_m: z - ground });
+            }
+        }
+        if let Some(c) = self.ceiling_msl_m {
+            if z - 1e-6 > c {
                 return Err(Violation::AboveCeiling { agl_m: z - ground });
             }
         }
@@ -569,6 +578,7 @@ mod tests {
         let c = Clearance {
             margin_m: 50.0,
             ceiling_agl_m: None,
+            ceiling_msl_m: None,
         };
         let s = check_spacing(&t);
         assert!(
@@ -586,6 +596,7 @@ mod tests {
         let ceiling = Clearance {
             margin_m: 50.0,
             ceiling_agl_m: Some(80.0),
+            ceiling_msl_m: None,
         };
         assert!(matches!(
             ceiling.check_point(&t, 100.0, 100.0, 100.0),

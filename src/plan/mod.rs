@@ -277,6 +277,16 @@ pub fn resolve_endpoint(
         )
     })?;
     let floor = ground + aircraft.safety_margin_m;
+    if let Some(c) = aircraft.max_msl_m {
+        let z = e.z.unwrap_or(floor);
+        if z > c + 1e-6 {
+            return Err(format!(
+                "{what} altitude {z:.1} m is above the maximum altitude of {c:.0} m MSL \
+                 (terrain {ground:.1} m + safety margin {:.1} m)",
+                aircraft.safety_margin_m
+            ));
+        }
+    }
     match e.z {
         None => Ok((e.x, e.y, floor)),
         Some(z) if z + 1e-6 >= floor => Ok((e.x, e.y, z)),

@@ -16,7 +16,6 @@ use serde_json::{Value, json};
 use super::AppState;
 use super::workspace::{LatLonBox, Workspace};
 use crate::export::{self, Format, GeoRoute};
-use crate::grid::Grid;
 use crate::metrics;
 use crate::plan::{Aircraft, Budget, Endpoint, ObjectiveKind, PlanError, Problem, Route, registry};
 use crate::progress::Progress;
@@ -452,66 +451,46 @@ fn locate_all(state: &AppState, points: &[(f64, f64, Option<f64>)]) -> Result<us
     )))
 }
 
-/// Even-odd point-in-polygon test in workspace metres.
-fn inside(poly: &[(f64, f64)], x: f64, y: f64) -> bool {
-    let mut c = false;
-    let n = poly.len();
-    let mut j = n - 1;
-    for i in 0..n {
-        let (xi, yi) = poly[i];
-        let (xj, yj) = poly[j];
-        if (yi > y) != (yj > y) && x < (xj - xi) * (y - yi) / (yj - yi) + xi {
-            c = !c;
-        }
-        j = i;
-    }
-    c
-}
-
-/// A copy of `terrain` with the cells whose centres lie in a polygon marked no-fly (`NaN`).
-fn with_no_fly(terrain: &Terrain, polys: &[Vec<(f64, f64)>]) -> Result<Terrain, ApiError> {
-    let mut g: Grid<f32> = terrain.elevation().clone();
-    for poly in polys {
-        let mut ws = Vec::with_capacity(poly.len());
-        for &(lat, lon) in poly {
-            ws.push(
-                terrain
-                    .from_latlon(lat, lon)
-                    .map_err(|e| ApiError::bad_request(format!("no_fly: {e}")))?,
-            );
-        }
-        let cs = terrain.cell_size();
-        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-        for &(x, y) in &ws {
-            x0 = x0.min(x);
-            y0 = y0.min(y);
-            x1 = x1.max(x);
-            y1 = y1.max(y);
-        }
-        let (w, h) = (terrain.width(), terrain.height());
-        let c0 = ((x0 / cs).floor().max(0.0) as usize).min(w);
-        let c1 = ((x1 / cs).ceil().max(0.0) as usize).min(w);
-        let r0 = ((h as f64 - y1 / cs).floor().max(0.0) as usize).min(h);
-        let r1 = ((h as f64 - y0 / cs).ceil().max(0.0) as usize).min(h);
-        for r in r0..r1 {
-            for c in c0..c1 {
-                let (x, y) = terrain.cell_center(c, r);
-                if inside(&ws, x, y) {
-                    *g.at_mut(c, r) = f32::NAN;
-                }
-            }
+/// A copy of `terrain` with the no-fly polygons as airspace ([`crate::mission::airspace`]):
+/// every cell a polygon touches is closed and the checker tests the route against the polygons
+/// exactly. A start, via-point or goal inside a polygon is bad input naming both.
+fn with_no_fly(
+    terrain: &Terrain,
+    polys: &[Vec<(f64, f64)>],
+    points: &[(f64, f64, Option<f64>)],
+) -> Result<Terrain, ApiError> {
+    use crate::mission::airspace::{Zone, Zones};
+    let zones: Vec<Zone> = polys
+        .iter()
+        .enumerate()
+        .map(|(i, ring)| Zone {
+            name: format!("no_fly[{i}]"),
+            polygons: vec![vec![ring.clone()]],
+            floor: None,
+            ceiling: None,
+        })
+        .collect();
+    let zones = Zones::project(terrain, &zones)
+        .map_err(|e| ApiError::bad_request(format!("no_fly: {e}")))?;
+    let n = points.len();
+    for (i, &(lat, lon, _)) in points.iter().enumerate() {
+        let what = match i {
+            0 => "start".to_string(),
+            i if i + 1 == n => "goal".to_string(),
+            i => format!("via[{}]", i - 1),
+        };
+        let (x, y) = terrain
+            .from_latlon(lat, lon)
+            .map_err(|e| ApiError::bad_request(format!("{what}: {e}")))?;
+        if let Some(z) = zones.containing(x, y) {
+            return Err(ApiError::bad_request(format!(
+                "{what} ({lat}, {lon}) lies inside the no-fly zone {}",
+                z.name
+            )));
         }
     }
-    let mut t = Terrain::from_grid(
-        g,
-        terrain.cell_size(),
-        terrain.origin().0,
-        terrain.origin().1,
-        terrain.crs().clone(),
-        terrain.name.clone(),
-    )
-    .map_err(|e| ApiError::bad_request(format!("no_fly: {e}")))?;
-    t.nodata = terrain.nodata;
+    let mut t = terrain.clone();
+    t.set_airspace(zones);
     Ok(t)
 }
 
@@ -601,7 +580,7 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
     let terrain = if job.no_fly.is_empty() {
         &ws.terrain
     } else {
-        masked = with_no_fly(&ws.terrain, &job.no_fly)?;
+        masked = with_no_fly(&ws.terrain, &job.no_fly, &job.points)?;
         &masked
     };
     let route = plan_legs(&job, terrain, &ws, &mut progress)?;
@@ -1050,10 +1029,17 @@ mod tests {
     }
 
     #[test]
-    fn polygon_membership() {
-        let sq = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
-        assert!(inside(&sq, 5.0, 5.0));
-        assert!(!inside(&sq, 15.0, 5.0));
-        assert!(!inside(&sq, -1.0, -1.0));
+    fn no_fly_polygons_close_the_terrain_and_endpoints_inside_are_named() {
+        let t = Terrain::from_fn(40, 40, 30.0, "flat", |_, _| 100.0).unwrap();
+        let ll = |x: f64, y: f64| t.to_latlon(x, y).unwrap();
+        let sq = vec![ll(300.0, 300.0), ll(900.0, 300.0), ll(900.0, 900.0), ll(300.0, 900.0)];
+        let (a, b, c) = (ll(100.0, 100.0), ll(1100.0, 1100.0), ll(600.0, 600.0));
+        let ends = [(a.0, a.1, None), (b.0, b.1, None)];
+        let m = with_no_fly(&t, std::slice::from_ref(&sq), &ends).unwrap();
+        assert!(m.elevation_at(600.0, 600.0).is_none());
+        assert!(m.elevation_at(100.0, 100.0).is_some());
+        assert!(m.airspace().is_some());
+        let e = with_no_fly(&t, &[sq], &[ends[0], (c.0, c.1, None), ends[1]]).unwrap_err();
+        assert!(e.message.contains("via[0]") && e.message.contains("no_fly[0]"), "{}", e.message);
     }
 }

@@ -82,6 +82,8 @@ pub struct Terrain {
     pub vertical_datum: Option<String>,
     /// The source DEM behind the workspace ([`Terrain::source`]).
     source: Option<std::sync::Arc<SourceDem>>,
+    /// No-fly zones over the workspace ([`Terrain::airspace`]).
+    airspace: Option<std::sync::Arc<crate::mission::airspace::Zones>>,
 }
 
 /// Errors from building or querying a workspace.
@@ -162,7 +164,22 @@ impl Terrain {
             envelope: EnvelopeReport::default(),
             vertical_datum: None,
             source: None,
+            airspace: None,
         })
+    }
+
+    /// Closes the cells the no-fly `zones` touch ([`crate::mission::airspace::close_zones`])
+    /// and keeps the zones for the flyability checker's exact test ([`Terrain::airspace`]).
+    /// Returns how many cells were closed.
+    pub fn set_airspace(&mut self, zones: crate::mission::airspace::Zones) -> usize {
+        let closed = crate::mission::airspace::close_zones(self, &zones);
+        self.airspace = (!zones.is_empty()).then(|| std::sync::Arc::new(zones));
+        closed
+    }
+
+    /// The no-fly zones set on this workspace ([`Terrain::set_airspace`]), if any.
+    pub fn airspace(&self) -> Option<&crate::mission::airspace::Zones> {
+        self.airspace.as_deref()
     }
 
     /// Attaches the source DEM the workspace was built from (see [`source`]).

@@ -78,3 +78,20 @@ fn via_points_are_visited_in_order_on_a_real_tile() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("via (point 1)"), "{err}");
 }
+
+/// A lat/lon square zone as GeoJSON, with its centre and half-sides in degrees.
+fn square(name: &str, lat: f64, lon: f64, half_m: f64) -> (String, [f64; 4]) {
+    let dlat = half_m / 111_320.0;
+    let dlon = half_m / (111_320.0 * lat.to_radians().cos());
+    let (s, n, w, e) = (lat - dlat, lat + dlat, lon - dlon, lon + dlon);
+    let json = format!(
+        r#"{{"type":"Feature","properties":{{"name":"{name}"}},"geometry":{{"type":"Polygon","coordinates":[[[{w},{s}],[{e},{s}],[{e},{n}],[{w},{n}],[{w},{s}]]]}}}}"#
+    );
+    (json, [s, n, w, e])
+}
+
+/// Independent test: is `(lat, lon)` inside the lat/lon box `[s, n, w, e]` (shrunk by `eps`
+/// degrees, for the difference between straight edges in lat/lon and in the workspace)?
+fn in_box(b: &[f64; 4], lat: f64, lon: f64, eps: f64) -> bool {
+    lat > b[0] + eps && lat < b[1] - eps && lon > b[2] + eps && lon < b[3] - eps
+}

@@ -550,6 +550,7 @@ impl<'a> Ctx<'a> {
         let mut bs = vec![0.0; n_s];
         let margin = self.clearance.margin_m;
         let ceiling = self.clearance.ceiling_agl_m.unwrap_or(f64::INFINITY);
+        let ceiling_msl = self.clearance.ceiling_msl_m.unwrap_or(f64::INFINITY);
         let step = self.prims.step_m;
         let ds = step / n_s as f64;
         let exhausted = |expanded: usize, detail: String| PlanError::BudgetExhausted {
@@ -670,12 +671,16 @@ impl<'a> Ctx<'a> {
                     let psi_end = node.psi + turn.dpsi;
                     'pitch: for (pi, p) in self.prims.pitches.iter().enumerate() {
                         let z_end = node.z + step * p.tan;
-                        if z_end + 1e-6 < gs[last] + margin || z_end - 1e-6 > gs[last] + ceiling {
+                        if z_end + 1e-6 < gs[last] + margin
+                            || z_end - 1e-6 > gs[last] + ceiling
+                            || z_end - 1e-6 > ceiling_msl
+                        {
                             continue;
                         }
                         for (l, &g) in turn.samples[..last].iter().zip(&gs[..last]) {
                             let z = node.z + l.u * p.tan;
-                            if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling {
+                            if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling || z - 1e-6 > ceiling_msl
+                            {
                                 continue 'pitch;
                             }
                         }
