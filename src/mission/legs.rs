@@ -4,8 +4,10 @@
 //! A leg starts where the previous one ended, at its final altitude and with its final heading
 //! (a smooth joint: continuous in heading and altitude). When no route leaves a via-point with
 //! that heading (an outcome error of the planner, not bad input), the leg is planned again with
-//! a free heading and the flyability checker judges the joint (a corner there shows up as a turn
-//! tighter than the aircraft's radius). A via-point's own altitude and heading, when given, are
+//! a free heading, and then the previous leg is planned again to arrive with the heading the new
+//! leg leaves with (kept when that succeeds: the joint is smooth again). Otherwise the
+//! flyability checker judges the joint (a corner there shows up as a turn tighter than the
+//! aircraft's radius) and the leg says so ([`Leg::free_heading_retry`]). A via-point's own altitude and heading, when given, are
 //! the goal of the leg arriving there, and so the start of the next.
 //!
 //! The legs share one time budget (each leg gets what is left); the expansion budget applies to
@@ -96,12 +98,15 @@ pub fn plan_through(
     stops.push(problem.goal);
     let t0 = Instant::now();
     let total_s = problem.budget.max_time_s;
-    let mut joined: Option<Route> = None;
-    let mut out = Vec::with_capacity(legs);
+    let left = |t0: Instant| (total_s - t0.elapsed().as_secs_f64()).max(1e-3);
+    // Each leg's route and the start it was planned from.
+    let mut routes: Vec<Route> = Vec::with_capacity(legs);
+    let mut starts: Vec<Endpoint> = Vec::with_capacity(legs);
+    let mut out: Vec<Leg> = Vec::with_capacity(legs);
     for leg in 0..legs {
         let (a, b) = (stops[leg], stops[leg + 1]);
         let mut p = problem.clone();
-        p.start = match &joined {
+        p.start = match routes.last() {
             None => a,
             Some(r) => {
                 let last = r.samples.last().copied();
@@ -114,14 +119,14 @@ pub fn plan_through(
             }
         };
         p.goal = b;
-        p.budget.max_time_s = (total_s - t0.elapsed().as_secs_f64()).max(1e-3);
+        p.budget.max_time_s = left(t0);
         let first = planner.plan(&p, progress);
         let retry = leg > 0
             && p.start.heading.is_some()
             && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
         let result = if retry {
             p.start.heading = None;
-            p.budget.max_time_s = (total_s - t0.elapsed().as_secs_f64()).max(1e-3);
+            p.budget.max_time_s = left(t0);
             planner.plan(&p, progress)
         } else {
             first
@@ -139,33 +144,69 @@ pub fn plan_through(
             };
             fail(leg, e)
         })?;
-        if route.samples.is_empty() {
+        if route.samples.len() < 2 {
             return Err(fail(
                 leg,
                 PlanError::NoRoute("the planner returned an empty route".into()),
             ));
         }
-        let first_sample = joined.as_ref().map_or(0, |r| r.samples.len() - 1);
-        let n = route.samples.len();
+        let mut joint_repaired = false;
+        if retry && b_heading_free(&stops[leg]) {
+            // The leg leaves the via-point with a heading of its own: plan the previous leg
+            // again to arrive with it, so the joint stays smooth. Kept only when it succeeds.
+            let mut q = problem.clone();
+            q.start = starts[leg - 1];
+            q.goal = Endpoint {
+                heading: Some(route.samples[0].heading),
+                ..stops[leg]
+            };
+            q.budget.max_time_s = left(t0);
+            if let Ok(r) = planner.plan(&q, progress) {
+                let end = r.samples.last().copied();
+                let z_ok = end.is_some_and(|e| (e.z - route.samples[0].z).abs() < 1e-6);
+                if r.samples.len() >= 2 && (z_ok || stops[leg].z.is_some()) {
+                    out[leg - 1] = Leg {
+                        plan_time_s: out[leg - 1].plan_time_s + r.stats.plan_time_s,
+                        expanded: out[leg - 1].expanded + r.stats.expanded,
+                        ..out[leg - 1]
+                    };
+                    routes[leg - 1] = r;
+                    joint_repaired = true;
+                }
+            }
+        }
         out.push(Leg {
-            first_sample,
-            last_sample: first_sample + n - 1,
+            first_sample: 0,
+            last_sample: 0,
             plan_time_s: route.stats.plan_time_s,
             expanded: route.stats.expanded,
-            free_heading_retry: retry,
+            free_heading_retry: retry && !joint_repaired,
         });
-        joined = Some(match joined {
-            None => route,
-            Some(acc) => append(acc, route),
-        });
+        starts.push(p.start);
+        routes.push(route);
     }
-    let mut route = joined.expect("at least one leg");
+    // Join, and place the legs on the joined route.
+    let mut it = routes.into_iter();
+    let mut route = it.next().expect("at least one leg");
+    out[0].last_sample = route.samples.len() - 1;
+    for (k, r) in it.enumerate() {
+        let first = route.samples.len() - 1;
+        let n = r.samples.len();
+        route = append(route, r);
+        out[k + 1].first_sample = first;
+        out[k + 1].last_sample = first + n - 1;
+    }
     if legs > 1 {
         // The legs' bounds hold for their own joint headings, not for the whole route.
         route.stats.bound = 0.0;
         route.stats.lattice_bound = 0.0;
     }
     Ok(MultiLeg { route, legs: out })
+}
+
+/// True when the via-point leaves its heading to the planner.
+fn b_heading_free(e: &Endpoint) -> bool {
+    e.heading.is_none()
 }
 
 /// `acc` followed by `next` (whose first sample is `acc`'s last point).

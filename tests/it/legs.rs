@@ -95,3 +95,105 @@ fn square(name: &str, lat: f64, lon: f64, half_m: f64) -> (String, [f64; 4]) {
 fn in_box(b: &[f64; 4], lat: f64, lon: f64, eps: f64) -> bool {
     lat > b[0] + eps && lat < b[1] - eps && lon > b[2] + eps && lon < b[3] - eps
 }
+
+/// The proof: a mission with three via-points and two no-fly zones along Big Tujunga
+/// Canyon (17 km of a real valley network). The route visits the via-points in order, never
+/// enters a zone (an independent lat/lon box test, densified between samples), and every leg
+/// and the whole are flyable; a via-point inside a zone is bad input naming the zone.
+#[test]
+fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
+    let Some(dem) = crate::it::common::dem(TILE) else {
+        return;
+    };
+    let (from, to) = ("34.30047,-118.27088", "34.30745,-118.10863");
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[String], out: &Path| {
+        crate::it::common::thalweg()
+            .arg("plan")
+            .arg(&dem)
+            .args(["--from", from, "--to", to])
+            .args(extra)
+            .arg("-o")
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let direct = dir.path().join("direct.csv");
+    let o = run(&[], &direct);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = csv_points(&direct);
+    let at = |f: f64| d[(f * d.len() as f64) as usize];
+    // Via-points on the canyon floor (points of the direct route), zones across the direct
+    // route between them: the route must go around the zones within the canyon.
+    let vias: Vec<(f64, f64)> = [0.31, 0.54, 0.70]
+        .iter()
+        .map(|&f| (at(f).0, at(f).1))
+        .collect();
+    let mut boxes = Vec::new();
+    let mut args = Vec::new();
+    for (name, f) in [("A", 0.18), ("B", 0.44)] {
+        let (json, b) = square(name, at(f).0, at(f).1, 75.0);
+        let path = dir.path().join(format!("{name}.geojson"));
+        std::fs::write(&path, json).unwrap();
+        args.push("--no-fly".to_string());
+        args.push(path.display().to_string());
+        boxes.push(b);
+    }
+    // The direct route crosses both zones (so they constrain the mission).
+    for b in &boxes {
+        assert!(d.iter().any(|p| in_box(b, p.0, p.1, 0.0)));
+    }
+    let mut with_via = args.clone();
+    for v in &vias {
+        with_via.push("--via".to_string());
+        with_via.push(format!("{:.7},{:.7}", v.0, v.1));
+    }
+    let out = dir.path().join("mission.csv");
+    let o = run(&with_via, &out);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let leg_lines: Vec<&str> = err.lines().filter(|l| l.contains("note: leg ")).collect();
+    assert_eq!(leg_lines.len(), 4, "{err}");
+    for l in &leg_lines {
+        assert!(l.contains("flyable: true"), "{l}");
+    }
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("note: hybrid-astar:") && l.ends_with("flyable: true")),
+        "{err}"
+    );
+    let p = csv_points(&out);
+    // In order.
+    let mut last = 0;
+    for v in &vias {
+        let (k, dist) = p
+            .iter()
+            .enumerate()
+            .skip(last)
+            .map(|(i, q)| (i, (q.0 - v.0).hypot(q.1 - v.1)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        assert!(dist < 2e-6, "via {v:?} missed by {dist} degrees");
+        assert!(k > last, "via {v:?} out of order");
+        last = k;
+    }
+    // Never inside a zone, at the samples and every metre between them (1e-7 degrees ≈ 1 cm
+    // for the CSV rounding and the projection of straight edges).
+    for w in p.windows(2) {
+        for k in 0..=20 {
+            let t = k as f64 / 20.0;
+            let (lat, lon) = (w[0].0 + t * (w[1].0 - w[0].0), w[0].1 + t * (w[1].1 - w[0].1));
+            for b in &boxes {
+                assert!(!in_box(b, lat, lon, 1e-7), "({lat}, {lon}) is inside a zone");
+            }
+        }
+    }
+    // A via-point inside a zone is bad input naming the zone.
+    let mut bad = args.clone();
+    bad.push("--via".to_string());
+    bad.push(format!("{:.7},{:.7}", at(0.18).0, at(0.18).1));
+    let o = run(&bad, &out);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("via-point 1") && err.contains("'A'"), "{err}");
+}
