@@ -433,7 +433,7 @@ impl Workspace {
     }
 
     /// Plans one route (GIL released). See `thalweg.Workspace.plan` for the arguments.
-    #[pyo3(signature = (start, goal, via=Vec::new(), aircraft_json=None, planner="hybrid-astar".to_string(), objective="default".to_string(), planner_params_json=None, epsilon=None, valleys_json="{}".to_string(), max_expansions=None, max_time=None, seed=0, start_heading=None, goal_heading=None))]
+    #[pyo3(signature = (start, goal, via=Vec::new(), aircraft_json=None, planner="hybrid-astar".to_string(), objective="default".to_string(), planner_params_json=None, epsilon=None, valleys_json="{}".to_string(), max_expansions=None, max_time=None, seed=0, start_heading=None, goal_heading=None, no_fly_json=None))]
     #[allow(clippy::too_many_arguments)]
     fn plan(
         &self,
@@ -452,6 +452,7 @@ impl Workspace {
         seed: u64,
         start_heading: Option<f64>,
         goal_heading: Option<f64>,
+        no_fly_json: Option<String>,
     ) -> PyResult<NativeRoute> {
         let t0 = Instant::now();
         if via.len() > thalweg::mission::legs::MAX_VIA {
@@ -506,7 +507,30 @@ impl Workspace {
                 budget.max_time_s
             )));
         }
-        let terrain = &self.inner.terrain;
+        let mut terrain = &self.inner.terrain;
+        let restricted;
+        if let Some(j) = &no_fly_json {
+            use thalweg::mission::airspace::{Zones, parse_geojson};
+            let zones = parse_geojson(j, "no_fly").map_err(|e| bad(e.to_string()))?;
+            let zones = Zones::project(terrain, &zones).map_err(|e| bad(e.to_string()))?;
+            let mut named = vec![(start, "start".to_string())];
+            named.extend(via.iter().enumerate().map(|(i, v)| (*v, format!("via[{i}]"))));
+            named.push((goal, "goal".to_string()));
+            for (p, what) in &named {
+                let (x, y) = latlon_to_ws(terrain, p.0, p.1, what)?;
+                if let Some(z) = zones.containing(x, y) {
+                    return Err(bad(format!(
+                        "{what} ({}, {}) lies inside the no-fly zone '{}'",
+                        p.0, p.1, z.name
+                    )));
+                }
+            }
+            let mut t = terrain.clone();
+            t.set_airspace(zones);
+            restricted = t;
+            terrain = &restricted;
+        }
+        let terrain = terrain;
         let (x0, y0) = latlon_to_ws(terrain, start.0, start.1, "start")?;
         let (x1, y1) = latlon_to_ws(terrain, goal.0, goal.1, "goal")?;
         let mut via_ws = Vec::with_capacity(via.len());

@@ -57,6 +57,33 @@ def test_via_points_are_visited_in_order(demo_ws, demo_pair):
         demo_ws.plan(start, goal, via=[(0.0, 0.0)])
 
 
+def test_no_fly_zones_are_avoided(demo_ws, demo_pair):
+    start, goal = demo_pair
+    direct = demo_ws.plan(start, goal).samples
+    k = len(direct) // 2
+    lat, lon = float(direct["lat"][k]), float(direct["lon"][k])
+    d = 0.002
+    square = {"type": "Polygon", "coordinates": [[
+        [lon - d, lat - d], [lon + d, lat - d], [lon + d, lat + d], [lon - d, lat + d],
+        [lon - d, lat - d]]]}
+
+    class Shape:  # a shapely-like object
+        __geo_interface__ = square
+
+    for zones in (square, Shape(), [{"type": "Feature", "properties": {"name": "sq"},
+                                     "geometry": square}]):
+        r = demo_ws.plan(start, goal, no_fly=zones)
+        s = r.samples
+        inside = ((np.abs(s["lat"] - lat) < d * 0.99) & (np.abs(s["lon"] - lon) < d * 0.99))
+        assert not inside.any()
+        assert r.flyable
+    with pytest.raises(ValueError, match="inside the no-fly zone 'sq'"):
+        demo_ws.plan((lat, lon), goal, no_fly={"type": "Feature", "properties": {"name": "sq"},
+                                                "geometry": square})
+    with pytest.raises(ValueError, match="no_fly"):
+        demo_ws.plan(start, goal, no_fly=[42])
+
+
 def test_bad_input_is_value_error(demo_ws, demo_pair):
     start, goal = demo_pair
     with pytest.raises(ValueError, match="off the map"):

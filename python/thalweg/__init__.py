@@ -241,14 +241,20 @@ class Workspace:
              valleys: Optional[Dict[str, Any]] = None, max_expansions: Optional[int] = None,
              max_time: Optional[float] = None, seed: int = 0,
              start_heading: Optional[float] = None,
-             goal_heading: Optional[float] = None) -> "Route":
+             goal_heading: Optional[float] = None,
+             no_fly: Any = None) -> "Route":
         """Plans a route from ``start`` to ``goal`` (``(lat, lon)`` or ``(lat, lon, alt_msl_m)``;
         default altitude terrain + safety margin).
 
         ``aircraft`` holds fields of the aircraft file (``airspeed_mps``, ``max_bank_deg``,
         ``max_climb_deg``, ``safety_margin_m``, ...); ``planner`` one of ``hybrid-astar``,
         ``dijkstra``, ``dijkstra-valley``, ``apf``, ``trrt``, ``trrt-shortcut``; ``valleys`` the
-        valley detector (``{"method": "flow"}``). Headings are compass degrees. Raises
+        valley detector (``{"method": "flow"}``). Headings are compass degrees. ``via`` are
+        points flown in order (one route, leg by leg, continuous in heading). ``no_fly`` are
+        no-fly zones: a GeoJSON dict (FeatureCollection, Feature, Polygon, MultiPolygon; zone
+        properties ``name``, ``floor_m``, ``ceiling_m``, ``reference`` ``"MSL"``/``"AGL"``), an
+        object with ``__geo_interface__`` (shapely, geopandas), or a list of them; the planners
+        avoid every cell a zone touches and the checker tests the route exactly. Raises
         ``ValueError`` for bad input and :class:`NoRoute` when no route is found."""
         vias = [_point(p, f"via[{i}]") for i, p in enumerate(via)]
         native = self._native.plan(
@@ -256,7 +262,7 @@ class Workspace:
             None if aircraft is None else json.dumps(aircraft), planner, objective,
             None if planner_params is None else json.dumps(planner_params), epsilon,
             json.dumps(valleys or {}), max_expansions, max_time, int(seed),
-            start_heading, goal_heading,
+            start_heading, goal_heading, _zones_json(no_fly),
         )
         return Route(native)
 
@@ -433,6 +439,27 @@ class Route:
         m = self.metrics
         return (f"Route({self.planner}, {m['length_m']:.0f} m, valley deviation "
                 f"{m['valley_deviation_m']:.0f} m, flyable={self.flyable})")
+
+
+def _zones_json(no_fly: Any) -> Optional[str]:
+    """No-fly zones as one GeoJSON FeatureCollection (text), or None."""
+    if no_fly is None:
+        return None
+    items = list(no_fly) if isinstance(no_fly, (list, tuple)) else [no_fly]
+    feats = []
+    for i, z in enumerate(items):
+        g = getattr(z, "__geo_interface__", z)
+        if not isinstance(g, dict):
+            raise ValueError(f"no_fly[{i}]: expected a GeoJSON dict or an object with "
+                             f"__geo_interface__, got {type(z).__name__}")
+        kind = g.get("type")
+        if kind == "FeatureCollection":
+            feats.extend(g.get("features") or [])
+        elif kind == "Feature":
+            feats.append(g)
+        else:
+            feats.append({"type": "Feature", "properties": {}, "geometry": g})
+    return json.dumps({"type": "FeatureCollection", "features": feats})
 
 
 def open(sources: Union[PathLike, Sequence[PathLike]], crs: Optional[Any] = None,

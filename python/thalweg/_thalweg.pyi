@@ -39,6 +39,7 @@ class Workspace:
         seed: int = ...,
         start_heading: Optional[float] = ...,
         goal_heading: Optional[float] = ...,
+        no_fly_json: Optional[str] = ...,
     ) -> NativeRoute: ...
 
 class NativeRoute:

@@ -88,9 +88,10 @@ pub fn leg_lines(legs: &[thalweg::mission::legs::Leg], metrics: &[Metrics]) -> V
         .enumerate()
         .map(|(i, (l, m))| {
             format!(
-                "leg {}/{n}: {:.0} m, min clearance {:.1} m, {} expansions, {:.3} s{}, flyable: {}{}",
+                "leg {}/{n}: {:.0} m, flight time {}, min clearance {:.1} m, {} expansions, {:.3} s{}, flyable: {}{}",
                 i + 1,
                 m.length_m,
+                duration(m.flight_time_s),
                 m.flyability.min_clearance_m,
                 l.expanded,
                 l.plan_time_s,
@@ -207,4 +208,39 @@ pub fn restrict(
         }
     }
     Ok(Some(t))
+}
+
+/// Reads a `--mission` file ([`thalweg::mission::file`]).
+pub fn read_mission(p: &std::path::Path) -> anyhow::Result<thalweg::mission::file::MissionFile> {
+    use anyhow::Context;
+    let meta = std::fs::metadata(p)
+        .with_context(|| format!("--mission {}: cannot read the file", p.display()))?;
+    if meta.len() > thalweg::mission::file::MAX_FILE_BYTES {
+        bail!(
+            "--mission {}: {} bytes is too large for a mission file (at most {})",
+            p.display(),
+            meta.len(),
+            thalweg::mission::file::MAX_FILE_BYTES
+        );
+    }
+    let text = std::fs::read_to_string(p)
+        .with_context(|| format!("--mission {}: cannot read the file", p.display()))?;
+    let name = p
+        .file_name()
+        .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into());
+    Ok(thalweg::mission::file::parse(&text, &name)?)
+}
+
+/// A duration in seconds as `H:MM:SS` (or `M:SS` under an hour).
+pub fn duration(s: f64) -> String {
+    if !s.is_finite() {
+        return "unknown".into();
+    }
+    let t = s.round() as u64;
+    let (h, m, sec) = (t / 3600, t / 60 % 60, t % 60);
+    if h > 0 {
+        format!("{h}:{m:02}:{sec:02}")
+    } else {
+        format!("{m}:{sec:02}")
+    }
 }

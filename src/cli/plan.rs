@@ -41,11 +41,26 @@ pub struct Args {
     #[command(flatten)]
     pub workspace: WorkspaceArgs,
     /// Start as LAT,LON or LAT,LON,ALT (degrees, metres MSL; default altitude terrain + margin).
-    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
-    pub from: String,
+    #[arg(
+        long,
+        value_name = "LAT,LON[,ALT]",
+        allow_hyphen_values = true,
+        required_unless_present = "mission"
+    )]
+    pub from: Option<String>,
     /// Goal as LAT,LON or LAT,LON,ALT.
-    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
-    pub to: String,
+    #[arg(
+        long,
+        value_name = "LAT,LON[,ALT]",
+        allow_hyphen_values = true,
+        required_unless_present = "mission"
+    )]
+    pub to: Option<String>,
+    /// A mission file (.toml or .geojson, see docs/MISSIONS.md): start, ordered waypoints with
+    /// optional altitude and heading, goal, aircraft, constraints, no-fly zones. Replaces
+    /// --from/--to/--via/--heading/--goal-heading.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["from", "to", "via", "heading", "goal_heading"])]
+    pub mission: Option<PathBuf>,
     /// A via-point as LAT,LON or LAT,LON,ALT; repeat for several, visited in the order given.
     /// The route is planned leg by leg, each leg starting with the heading the previous ended
     /// with.
@@ -56,6 +71,10 @@ pub struct Args {
     /// cell a zone touches; the checker tests the route against the polygons exactly.
     #[arg(long = "no-fly", value_name = "FILE.geojson")]
     pub no_fly: Vec<PathBuf>,
+    /// Departure time, ISO-8601 (e.g. 2026-06-01T08:30:00Z or 2026-06-01; default 00:00Z of
+    /// today): the GPX track points, CSV rows and KML track carry UTC times from it.
+    #[arg(long, value_name = "ISO-8601")]
+    pub departure: Option<String>,
     /// Maximum altitude above mean sea level (m), a hard constraint (the aircraft file's
     /// `max_msl_m`).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
@@ -321,6 +340,22 @@ fn named_points(
 
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
+    let mut args = args;
+    let mission = match &args.mission {
+        Some(p) => Some(super::legs::read_mission(p)?),
+        None => None,
+    };
+    if let Some(m) = &mission {
+        // The file's points stand for the point flags (exact round-trip formatting).
+        let text = |s: &thalweg::mission::file::Stop| match s.alt_m {
+            Some(a) => format!("{},{},{a}", s.lat, s.lon),
+            None => format!("{},{}", s.lat, s.lon),
+        };
+        args.from = Some(text(&m.start));
+        args.to = Some(text(&m.goal));
+        args.heading = m.start.heading_deg;
+        args.goal_heading = m.goal.heading_deg;
+    }
     // Every output path and format is checked before any work, so a bad one (say `.shp`
     // after a good `.geojson`) leaves every file untouched.
     for out in &args.output {
@@ -346,14 +381,39 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         None => Aircraft::default(),
     };
     let mut aircraft = aircraft;
+    if let Some(m) = &mission {
+        if m.aircraft.is_some() && args.aircraft.is_some() {
+            bail!("the mission file gives an aircraft; --aircraft would replace it: give one of them");
+        }
+        aircraft = m.aircraft_or(aircraft)?;
+    }
     if let Some(c) = args.max_altitude_msl {
         aircraft.max_msl_m = Some(c);
         aircraft.validate().context("--max-altitude-msl")?;
     }
-    let zones = super::legs::load_zones(&args.no_fly)?;
-    let (lat0, lon0, alt0) = parse_point(&args.from, "from")?;
-    let (lat1, lon1, alt1) = parse_point(&args.to, "to")?;
-    let via_stops = super::legs::parse_via(&args.via)?;
+    let departure = args
+        .departure
+        .as_deref()
+        .map(thalweg::mission::timing::parse_iso8601)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--departure: {e}"))?;
+    let mut zones = super::legs::load_zones(&args.no_fly)?;
+    let (lat0, lon0, alt0) = parse_point(args.from.as_deref().unwrap_or_default(), "from")?;
+    let (lat1, lon1, alt1) = parse_point(args.to.as_deref().unwrap_or_default(), "to")?;
+    let mut via_stops = super::legs::parse_via(&args.via)?;
+    if let Some(m) = &mission {
+        via_stops = m
+            .waypoints
+            .iter()
+            .map(|w| super::legs::Stop {
+                lat: w.lat,
+                lon: w.lon,
+                alt: w.alt_m,
+                heading_deg: w.heading_deg,
+            })
+            .collect();
+        zones.extend(m.no_fly.iter().cloned());
+    }
     let mut legs_out = super::legs::Outcome::default();
     for h in [args.heading, args.goal_heading].into_iter().flatten() {
         if !h.is_finite() {
@@ -632,6 +692,9 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     }
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
+    if let Some(d) = departure {
+        geo.departure_unix_s = d;
+    }
     geo.altitude_frame = match args.mission_altitude {
         MissionAltitude::Amsl => thalweg::export::waypoints::AltitudeFrame::Amsl,
         MissionAltitude::Terrain => thalweg::export::waypoints::AltitudeFrame::Terrain,
@@ -735,9 +798,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         ));
     }
     bar.note(&format!(
-        "{}: {:.0} m, avg elevation {:.0} m, valley deviation {:.0} m, {} expansions, {:.3} s (+{:.3} s preprocessing), flyable: {}",
+        "{}: {:.0} m, flight time {}, avg elevation {:.0} m, valley deviation {:.0} m, {} expansions, {:.3} s (+{:.3} s preprocessing), flyable: {}",
         route.planner,
         m.length_m,
+        super::legs::duration(m.flight_time_s),
         m.avg_elevation_m,
         m.valley_deviation_m,
         m.expanded_nodes,

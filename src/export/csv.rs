@@ -1,6 +1,9 @@
 //! CSV writer: one row per dense route sample, with a header row:
 //!
-//! `distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m`
+//! `distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m,time_s,time_utc`
+//!
+//! `time_s` is the time from departure (s, at the aircraft's airspeed), `time_utc` the
+//! ISO-8601 UTC timestamp (departure `--departure`, default 00:00Z of the day).
 //!
 //! Distances and altitudes in metres (2 decimals), angles in degrees (heading: **true**
 //! bearing, 0 = true north, clockwise), lat/lon in WGS 84 degrees (7 decimals). A valley
@@ -17,7 +20,7 @@ use super::GeoRoute;
 
 /// The header row.
 pub const HEADER: &str =
-    "distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m";
+    "distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m,time_s,time_utc";
 
 fn num(v: f64, decimals: usize) -> String {
     if v.is_finite() {
@@ -62,7 +65,7 @@ pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
     for (i, p) in route.samples.iter().enumerate() {
         write!(
             w,
-            "{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{}",
             num(p.s_m, 2),
             num(p.lat_deg, 7),
             num(p.lon_deg, 7),
@@ -71,7 +74,9 @@ pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
             num(p.agl_m, 2),
             num(p.heading_deg, 2),
             num(p.pitch_deg, 3),
-            num(p.valley_distance_m, 2)
+            num(p.valley_distance_m, 2),
+            num(p.time_s, 3),
+            route.timestamp(p)
         )?;
         if threats {
             write!(w, ",{}", route.seen_by[i])?;

@@ -39,6 +39,9 @@ pub struct GeoSample {
     pub pitch_deg: f64,
     /// Distance to the nearest valley point (m); `f64::INFINITY` when the map has no valleys.
     pub valley_distance_m: f64,
+    /// Time from departure (s), flown at the aircraft's airspeed along the 3D route
+    /// ([`crate::mission::timing::sample_times`]).
+    pub time_s: f64,
 }
 
 /// One waypoint in geographic coordinates.
@@ -86,6 +89,9 @@ pub struct GeoRoute {
     /// Write mission formats (`.plan`) even when the route is not flyable (default `false`:
     /// [`super::write_route`] refuses them).
     pub allow_unflyable: bool,
+    /// Departure time (Unix seconds, UTC): sample `k` is at `departure_unix_s +
+    /// samples[k].time_s`. Default 00:00 UTC of the day the route was made.
+    pub departure_unix_s: f64,
 }
 
 /// What every altitude in the exports is, for the outputs' metadata.
@@ -180,6 +186,7 @@ impl GeoRoute {
             return Err(GeoRouteError::Empty(route.planner.clone()));
         }
         let mut samples = Vec::with_capacity(route.samples.len());
+        let times = crate::mission::timing::sample_times(route, metrics.aircraft.airspeed_mps);
         for (index, p) in route.samples.iter().enumerate() {
             if ![p.x, p.y, p.z, p.heading, p.pitch, p.s]
                 .iter()
@@ -203,6 +210,7 @@ impl GeoRoute {
                 heading_deg: heading_deg(true_heading),
                 pitch_deg: p.pitch.to_degrees(),
                 valley_distance_m: valleys.nearest(p.x, p.y).map_or(f64::INFINITY, |(_, d)| d),
+                time_s: times[index],
             });
         }
         let mut wps: Vec<[f64; 3]> = route.waypoints.clone();
@@ -240,6 +248,7 @@ impl GeoRoute {
             seen_by: Vec::new(),
             vertical_datum: vertical_datum_text(terrain),
             allow_unflyable: false,
+            departure_unix_s: crate::mission::timing::start_of_today_utc(),
         })
     }
 
@@ -251,6 +260,11 @@ impl GeoRoute {
     /// The last sample (the goal); `None` for a route with no samples.
     pub fn goal(&self) -> Option<&GeoSample> {
         self.samples.last()
+    }
+
+    /// The UTC timestamp (ISO-8601) of a sample.
+    pub fn timestamp(&self, p: &GeoSample) -> String {
+        crate::mission::timing::format_utc(self.departure_unix_s + p.time_s)
     }
 
     /// Horizontal length of the route (m): the last sample's distance along the route.

@@ -62,8 +62,11 @@ pub fn write<W: Write + ?Sized>(w: &mut W, route: &GeoRoute) -> io::Result<()> {
     for p in &route.samples {
         writeln!(
             w,
-            r#"      <trkpt lat="{:.7}" lon="{:.7}"><ele>{:.2}</ele></trkpt>"#,
-            p.lat_deg, p.lon_deg, p.alt_msl_m
+            r#"      <trkpt lat="{:.7}" lon="{:.7}"><ele>{:.2}</ele><time>{}</time></trkpt>"#,
+            p.lat_deg,
+            p.lon_deg,
+            p.alt_msl_m,
+            route.timestamp(p)
         )?;
     }
     writeln!(w, "    </trkseg>")?;

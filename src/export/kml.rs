@@ -84,7 +84,10 @@ pub fn write<W: Write + ?Sized>(
 ) -> io::Result<()> {
     let title = format!("thalweg route ({})", route.planner);
     writeln!(w, r#"<?xml version="1.0" encoding="UTF-8"?>"#)?;
-    writeln!(w, r#"<kml xmlns="http://www.opengis.net/kml/2.2">"#)?;
+    writeln!(
+        w,
+        r#"<kml xmlns="http://www.opengis.net/kml/2.2" xmlns:gx="http://www.google.com/kml/ext/2.2">"#
+    )?;
     writeln!(w, "  <Document>")?;
     writeln!(w, "    <name>{}</name>", xml_escape(&title))?;
     writeln!(
@@ -134,6 +137,28 @@ pub fn write<W: Write + ?Sized>(
         point(w, "Start", "start", s.lat_deg, s.lon_deg, s.alt_msl_m)?;
         point(w, "Goal", "goal", g.lat_deg, g.lon_deg, g.alt_msl_m)?;
     }
+    // The same samples with their times, for Google Earth's time slider.
+    writeln!(w, "    <Placemark>")?;
+    writeln!(
+        w,
+        "      <name>{} (timed)</name>",
+        xml_escape(&route.planner)
+    )?;
+    writeln!(w, "      <styleUrl>#route</styleUrl>")?;
+    writeln!(w, "      <gx:Track>")?;
+    writeln!(w, "        <altitudeMode>absolute</altitudeMode>")?;
+    for p in &route.samples {
+        writeln!(w, "        <when>{}</when>", route.timestamp(p))?;
+    }
+    for p in &route.samples {
+        writeln!(
+            w,
+            "        <gx:coord>{:.7} {:.7} {:.2}</gx:coord>",
+            p.lon_deg, p.lat_deg, p.alt_msl_m
+        )?;
+    }
+    writeln!(w, "      </gx:Track>")?;
+    writeln!(w, "    </Placemark>")?;
     writeln!(w, "  </Document>")?;
     writeln!(w, "</kml>")
 }

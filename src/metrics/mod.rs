@@ -51,6 +51,8 @@ pub struct Metrics {
     pub expanded_nodes: usize,
     /// Flyability report.
     pub flyability: Flyability,
+    /// Flight time (s): the 3D length flown at the aircraft's airspeed.
+    pub flight_time_s: f64,
     /// The aircraft the route was checked against (the problem's): its turning radius and
     /// airspeed are the ones every export reports.
     pub aircraft: Aircraft,
@@ -299,6 +301,7 @@ pub fn evaluate(
         preprocess_time_s: route.stats.preprocess_time_s,
         expanded_nodes: route.stats.expanded,
         flyability: check_flyability(route, terrain, aircraft),
+        flight_time_s: length_m / aircraft.airspeed_mps,
         aircraft: *aircraft,
     }
 }

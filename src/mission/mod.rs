@@ -4,15 +4,20 @@
 //!   and keeps the clearance ([`reduce::reduce`], checked by [`reduce::verify`]);
 //! - [`airspace`]: no-fly zones (GeoJSON), closed conservatively for the planners and checked
 //!   exactly by the flyability checker;
+//! - [`mod@file`]: mission files (TOML, GeoJSON): start, waypoints, goal, aircraft, constraints,
+//!   no-fly zones;
 //! - [`legs`]: one route through ordered via-points, planned leg by leg with any planner
 //!   ([`legs::plan_through`]);
+//! - [`timing`]: time along a route and ISO-8601 UTC timestamps for the exports;
 //! - [`flyby`]: the simulator that re-expands waypoints into the flown path (straight legs,
 //!   fly-by turns at the aircraft's radius, altitude linear between waypoint passages).
 
 pub mod airspace;
+pub mod file;
 pub mod flyby;
 pub mod legs;
 pub mod reduce;
+pub mod timing;
 
 pub use flyby::{FlownPath, FlyByError, simulate};
 pub use reduce::{Mission, MissionReport, ReduceError, ReduceParams, Verification, reduce, verify};

@@ -188,7 +188,23 @@ fn kml_parses_back_with_absolute_altitudes() {
         .iter()
         .map(|e| e.text.as_str())
         .collect();
-    assert_eq!(names, ["test-planner <&>", "Start", "Goal"]);
+    assert_eq!(
+        names,
+        [
+            "test-planner <&>",
+            "Start",
+            "Goal",
+            "test-planner <&> (timed)"
+        ]
+    );
+    // The timed track: one <when> and one <gx:coord> per sample, times increasing.
+    let track = "kml/Document/Placemark/gx:Track";
+    let when = find(&els, &format!("{track}/when"));
+    let coord = find(&els, &format!("{track}/gx:coord"));
+    assert_eq!(when.len(), g.samples.len());
+    assert_eq!(coord.len(), g.samples.len());
+    assert!(when.windows(2).all(|w| w[0].text <= w[1].text));
+    assert_eq!(when[0].text, g.timestamp(&g.samples[0]));
     let points = find(&els, "kml/Document/Placemark/Point/coordinates");
     let goal: Vec<f64> = points[1]
         .text
@@ -220,6 +236,15 @@ fn gpx_parses_back_as_gpx_1_1() {
     let ele = find(&els, "gpx/trk/trkseg/trkpt/ele");
     assert_eq!(trk.len(), g.samples.len());
     assert_eq!(ele.len(), g.samples.len());
+    // Every track point has its time (ISO-8601 UTC), increasing at the airspeed.
+    let times = find(&els, "gpx/trk/trkseg/trkpt/time");
+    assert_eq!(times.len(), g.samples.len());
+    for (t, s) in times.iter().zip(&g.samples) {
+        let back = thalweg::mission::timing::parse_iso8601(&t.text).unwrap();
+        assert!((back - g.departure_unix_s - s.time_s).abs() < 1e-3, "{}", t.text);
+    }
+    let last = g.samples.last().unwrap();
+    assert!((last.time_s - g.metrics.flight_time_s).abs() < 1e-6 * g.metrics.flight_time_s);
     for ((t, e), s) in trk.iter().zip(&ele).zip(&g.samples) {
         let lat: f64 = t.attrs["lat"].parse().unwrap();
         let lon: f64 = t.attrs["lon"].parse().unwrap();
@@ -269,10 +294,25 @@ fn csv_parses_back_with_all_columns() {
         assert!(header.contains(&col), "missing column {col}");
     }
     let idx = |c: &str| header.iter().position(|h| *h == c).unwrap();
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+    let text_rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    // Every column is a number except the UTC timestamp.
+    let utc = idx("time_utc");
+    let rows: Vec<Vec<f64>> = text_rows
+        .iter()
+        .map(|r| {
+            r.iter()
+                .enumerate()
+                .map(|(i, v)| if i == utc { 0.0 } else { v.parse().unwrap() })
+                .collect()
+        })
         .collect();
     assert_eq!(rows.len(), g.samples.len());
+    for (r, s) in text_rows.iter().zip(&g.samples) {
+        let t = thalweg::mission::timing::parse_iso8601(r[utc]).unwrap();
+        assert!((t - g.departure_unix_s - s.time_s).abs() < 1e-3, "{}", r[utc]);
+        let ts: f64 = r[idx("time_s")].parse().unwrap();
+        assert!((ts - s.time_s).abs() < 1e-3);
+    }
     let mut last_s = -1.0;
     for (r, s) in rows.iter().zip(&g.samples) {
         assert_eq!(r.len(), header.len());
