@@ -383,7 +383,9 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let mut aircraft = aircraft;
     if let Some(m) = &mission {
         if m.aircraft.is_some() && args.aircraft.is_some() {
-            bail!("the mission file gives an aircraft; --aircraft would replace it: give one of them");
+            bail!(
+                "the mission file gives an aircraft; --aircraft would replace it: give one of them"
+            );
         }
         aircraft = m.aircraft_or(aircraft)?;
     }
@@ -595,16 +597,16 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
                         }
                     };
                     let named = named_points(ends, &via);
-                    let restricted =
-                        match super::legs::restrict(terrain, &zones, &aircraft, &named) {
-                            Ok(t) => t,
-                            Err(e) => {
-                                failure = Some(e);
-                                return Err(thalweg::plan::PlanError::InvalidParameter(
-                                    "airspace".into(),
-                                ));
-                            }
-                        };
+                    let restricted = match super::legs::restrict(terrain, &zones, &aircraft, &named)
+                    {
+                        Ok(t) => t,
+                        Err(e) => {
+                            failure = Some(e);
+                            return Err(thalweg::plan::PlanError::InvalidParameter(
+                                "airspace".into(),
+                            ));
+                        }
+                    };
                     let terrain = restricted.as_ref().unwrap_or(terrain);
                     super::legs::plan(
                         planner.as_ref(),

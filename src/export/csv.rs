@@ -19,8 +19,7 @@ use std::io::{self, Write};
 use super::GeoRoute;
 
 /// The header row.
-pub const HEADER: &str =
-    "distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m,time_s,time_utc";
+pub const HEADER: &str = "distance_m,lat_deg,lon_deg,alt_msl_m,terrain_m,agl_m,heading_deg,pitch_deg,valley_distance_m,time_s,time_utc";
 
 fn num(v: f64, decimals: usize) -> String {
     if v.is_finite() {

@@ -62,6 +62,9 @@ impl Limit {
     }
 }
 
+/// Polygons, each an outer ring followed by holes, each ring a list of 2D points.
+pub type Polygons = Vec<Vec<Vec<(f64, f64)>>>;
+
 /// One no-fly zone in geographic coordinates.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Zone {
@@ -131,12 +134,7 @@ pub fn zones_from_value(v: &Value, source: &str) -> Result<Vec<Zone>, AirspaceEr
     Ok(out)
 }
 
-fn feature(
-    f: &Value,
-    source: &str,
-    i: usize,
-    vertices: &mut usize,
-) -> Result<Zone, AirspaceError> {
+fn feature(f: &Value, source: &str, i: usize, vertices: &mut usize) -> Result<Zone, AirspaceError> {
     let props = f.get("properties").filter(|p| p.is_object());
     let prop = |k: &str| props.and_then(|p| p.get(k)).filter(|v| !v.is_null());
     let name = match prop("name") {
@@ -167,11 +165,14 @@ fn feature(
     let common = reference("reference")?.unwrap_or(Reference::Msl);
     let limit = |k: &str, rk: &str| -> Result<Option<Limit>, AirspaceError> {
         let Some(v) = prop(k) else { return Ok(None) };
-        let m = v.as_f64().filter(|m| m.is_finite() && m.abs() < 1e5).ok_or_else(|| {
-            err(format!(
-                "zone '{name}': {k} must be a number of metres within ±100 km, got {v}"
-            ))
-        })?;
+        let m = v
+            .as_f64()
+            .filter(|m| m.is_finite() && m.abs() < 1e5)
+            .ok_or_else(|| {
+                err(format!(
+                    "zone '{name}': {k} must be a number of metres within ±100 km, got {v}"
+                ))
+            })?;
         Ok(Some(Limit {
             m,
             reference: reference(rk)?.unwrap_or(common),
@@ -195,11 +196,7 @@ fn feature(
     })
 }
 
-fn geometry(
-    g: &Value,
-    name: &str,
-    vertices: &mut usize,
-) -> Result<Vec<Vec<Vec<(f64, f64)>>>, AirspaceError> {
+fn geometry(g: &Value, name: &str, vertices: &mut usize) -> Result<Polygons, AirspaceError> {
     let coords = g
         .get("coordinates")
         .and_then(Value::as_array)
@@ -232,9 +229,11 @@ fn polygon(
     }
     let mut out = Vec::with_capacity(rings.len().min(1024));
     for r in rings {
-        let pts = r
-            .as_array()
-            .ok_or_else(|| err(format!("zone '{name}': a ring must be an array of positions")))?;
+        let pts = r.as_array().ok_or_else(|| {
+            err(format!(
+                "zone '{name}': a ring must be an array of positions"
+            ))
+        })?;
         *vertices += pts.len();
         if *vertices > MAX_VERTICES {
             return Err(err(format!(
@@ -785,9 +784,8 @@ mod tests {
         });
         let zones = Zones::project(&t, &[z]).unwrap();
         let g = |_: f64, _: f64| Some(100.0);
-        let through = |alt: f64| {
-            zones.first_entry(&[[300.0, 500.0, alt], [1000.0, 500.0, alt]], &g)
-        };
+        let through =
+            |alt: f64| zones.first_entry(&[[300.0, 500.0, alt], [1000.0, 500.0, alt]], &g);
         assert!(through(250.0).is_none(), "under the floor (300 m MSL)");
         assert!(through(350.0).is_some());
         assert!(through(600.0).is_none(), "over the ceiling");
@@ -806,8 +804,18 @@ mod tests {
         let z = Zone {
             name: "ring".into(),
             polygons: vec![vec![
-                vec![ll(100.0, 100.0), ll(1700.0, 100.0), ll(1700.0, 1100.0), ll(100.0, 1100.0)],
-                vec![ll(500.0, 400.0), ll(1300.0, 400.0), ll(1300.0, 800.0), ll(500.0, 800.0)],
+                vec![
+                    ll(100.0, 100.0),
+                    ll(1700.0, 100.0),
+                    ll(1700.0, 1100.0),
+                    ll(100.0, 1100.0),
+                ],
+                vec![
+                    ll(500.0, 400.0),
+                    ll(1300.0, 400.0),
+                    ll(1300.0, 800.0),
+                    ll(500.0, 800.0),
+                ],
             ]],
             floor: None,
             ceiling: None,

@@ -113,9 +113,9 @@ fn err(msg: impl Into<String>) -> AirspaceError {
 }
 
 fn check_stop(s: &Stop, what: &str) -> Result<(), AirspaceError> {
-    if !(s.lat.is_finite() && (-90.0..=90.0).contains(&s.lat))
-        || !(s.lon.is_finite() && (-180.0..=180.0).contains(&s.lon))
-    {
+    let lat_ok = s.lat.is_finite() && (-90.0..=90.0).contains(&s.lat);
+    let lon_ok = s.lon.is_finite() && (-180.0..=180.0).contains(&s.lon);
+    if !(lat_ok && lon_ok) {
         return Err(err(format!(
             "{what}: latitude {} / longitude {} out of range",
             s.lat, s.lon
@@ -196,10 +196,7 @@ fn parse_toml(text: &str, name: &str) -> Result<MissionFile, AirspaceError> {
         None => None,
         Some(t) => {
             let text = toml::to_string(&t).map_err(|e| err(format!("{name}: aircraft: {e}")))?;
-            Some(
-                Aircraft::from_toml(&text)
-                    .map_err(|e| err(format!("{name}: aircraft: {e}")))?,
-            )
+            Some(Aircraft::from_toml(&text).map_err(|e| err(format!("{name}: aircraft: {e}")))?)
         }
     };
     if m.no_fly.len() > airspace::MAX_ZONES {
@@ -288,9 +285,10 @@ fn parse_geojson(text: &str, name: &str) -> Result<MissionFile, AirspaceError> {
                 let num = |k: &str| -> Result<Option<f64>, AirspaceError> {
                     match prop(k) {
                         None => Ok(None),
-                        Some(v) => v.as_f64().map(Some).ok_or_else(|| {
-                            err(format!("{what}: {k} must be a number, got {v}"))
-                        }),
+                        Some(v) => v
+                            .as_f64()
+                            .map(Some)
+                            .ok_or_else(|| err(format!("{what}: {k} must be a number, got {v}"))),
                     }
                 };
                 let c = geom
@@ -417,7 +415,10 @@ reference = "AGL"
         assert_eq!(a.waypoints[0].alt_m, Some(900.0));
         assert_eq!(a.start.heading_deg, Some(90.0));
         assert_eq!(a.no_fly[0].name, "range");
-        assert_eq!(a.no_fly[0].floor.unwrap().reference, airspace::Reference::Agl);
+        assert_eq!(
+            a.no_fly[0].floor.unwrap().reference,
+            airspace::Reference::Agl
+        );
         let ac = a.aircraft_or(Aircraft::default()).unwrap();
         assert_eq!(ac.airspeed_mps, 25.0);
         assert_eq!(ac.max_msl_m, Some(2500.0));
@@ -442,7 +443,11 @@ reference = "AGL"
                 "m.toml",
                 "max_climb_deg",
             ),
-            (r#"{"type":"FeatureCollection","features":[]}"#, "m.geojson", "start"),
+            (
+                r#"{"type":"FeatureCollection","features":[]}"#,
+                "m.geojson",
+                "start",
+            ),
             (
                 r#"{"type":"FeatureCollection","features":[{"type":"Feature","properties":{},"geometry":{"type":"Point","coordinates":[1,2]}}]}"#,
                 "m.geojson",

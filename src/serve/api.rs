@@ -1032,7 +1032,12 @@ mod tests {
     fn no_fly_polygons_close_the_terrain_and_endpoints_inside_are_named() {
         let t = Terrain::from_fn(40, 40, 30.0, "flat", |_, _| 100.0).unwrap();
         let ll = |x: f64, y: f64| t.to_latlon(x, y).unwrap();
-        let sq = vec![ll(300.0, 300.0), ll(900.0, 300.0), ll(900.0, 900.0), ll(300.0, 900.0)];
+        let sq = vec![
+            ll(300.0, 300.0),
+            ll(900.0, 300.0),
+            ll(900.0, 900.0),
+            ll(300.0, 900.0),
+        ];
         let (a, b, c) = (ll(100.0, 100.0), ll(1100.0, 1100.0), ll(600.0, 600.0));
         let ends = [(a.0, a.1, None), (b.0, b.1, None)];
         let m = with_no_fly(&t, std::slice::from_ref(&sq), &ends).unwrap();
@@ -1040,6 +1045,10 @@ mod tests {
         assert!(m.elevation_at(100.0, 100.0).is_some());
         assert!(m.airspace().is_some());
         let e = with_no_fly(&t, &[sq], &[ends[0], (c.0, c.1, None), ends[1]]).unwrap_err();
-        assert!(e.message.contains("via[0]") && e.message.contains("no_fly[0]"), "{}", e.message);
+        assert!(
+            e.message.contains("via[0]") && e.message.contains("no_fly[0]"),
+            "{}",
+            e.message
+        );
     }
 }

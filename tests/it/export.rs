@@ -241,7 +241,11 @@ fn gpx_parses_back_as_gpx_1_1() {
     assert_eq!(times.len(), g.samples.len());
     for (t, s) in times.iter().zip(&g.samples) {
         let back = thalweg::mission::timing::parse_iso8601(&t.text).unwrap();
-        assert!((back - g.departure_unix_s - s.time_s).abs() < 1e-3, "{}", t.text);
+        assert!(
+            (back - g.departure_unix_s - s.time_s).abs() < 1e-3,
+            "{}",
+            t.text
+        );
     }
     let last = g.samples.last().unwrap();
     assert!((last.time_s - g.metrics.flight_time_s).abs() < 1e-6 * g.metrics.flight_time_s);
@@ -309,7 +313,11 @@ fn csv_parses_back_with_all_columns() {
     assert_eq!(rows.len(), g.samples.len());
     for (r, s) in text_rows.iter().zip(&g.samples) {
         let t = thalweg::mission::timing::parse_iso8601(r[utc]).unwrap();
-        assert!((t - g.departure_unix_s - s.time_s).abs() < 1e-3, "{}", r[utc]);
+        assert!(
+            (t - g.departure_unix_s - s.time_s).abs() < 1e-3,
+            "{}",
+            r[utc]
+        );
         let ts: f64 = r[idx("time_s")].parse().unwrap();
         assert!((ts - s.time_s).abs() < 1e-3);
     }

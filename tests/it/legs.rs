@@ -182,9 +182,15 @@ fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
     for w in p.windows(2) {
         for k in 0..=20 {
             let t = k as f64 / 20.0;
-            let (lat, lon) = (w[0].0 + t * (w[1].0 - w[0].0), w[0].1 + t * (w[1].1 - w[0].1));
+            let (lat, lon) = (
+                w[0].0 + t * (w[1].0 - w[0].0),
+                w[0].1 + t * (w[1].1 - w[0].1),
+            );
             for b in &boxes {
-                assert!(!in_box(b, lat, lon, 1e-7), "({lat}, {lon}) is inside a zone");
+                assert!(
+                    !in_box(b, lat, lon, 1e-7),
+                    "({lat}, {lon}) is inside a zone"
+                );
             }
         }
     }

@@ -684,7 +684,9 @@ impl<'a> Ctx<'a> {
                         }
                         for (l, &g) in turn.samples[..last].iter().zip(&gs[..last]) {
                             let z = node.z + l.u * p.tan;
-                            if z + 1e-6 < g + margin || z - 1e-6 > g + ceiling || z - 1e-6 > ceiling_msl
+                            if z + 1e-6 < g + margin
+                                || z - 1e-6 > g + ceiling
+                                || z - 1e-6 > ceiling_msl
                             {
                                 continue 'pitch;
                             }
