@@ -203,3 +203,91 @@ fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("via-point 1") && err.contains("'A'"), "{err}");
 }
+
+/// A GeoJSON mission file (start, one waypoint, goal, aircraft, a zone) plans like the flags,
+/// with times from `--departure`; bad departures and an impossible ceiling are bad input.
+#[test]
+fn mission_file_departure_and_ceiling() {
+    let Some(dem) = crate::it::common::dem(TILE) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mission = dir.path().join("m.geojson");
+    // A point of the canyon floor between the ends, and a zone well off the route.
+    let via = (34.3093575, -118.1484190);
+    std::fs::write(
+        &mission,
+        format!(
+            r#"{{"type":"FeatureCollection","aircraft":{{"airspeed_mps":25.0}},"features":[
+  {{"type":"Feature","properties":{{"role":"start"}},"geometry":{{"type":"Point","coordinates":[-118.16110,34.30642]}}}},
+  {{"type":"Feature","properties":{{"role":"waypoint"}},"geometry":{{"type":"Point","coordinates":[{},{}]}}}},
+  {{"type":"Feature","properties":{{"role":"goal"}},"geometry":{{"type":"Point","coordinates":[-118.10863,34.30745]}}}},
+  {{"type":"Feature","properties":{{"name":"far"}},"geometry":{{"type":"Polygon","coordinates":[[[-118.140,34.320],[-118.138,34.320],[-118.138,34.322],[-118.140,34.320]]]}}}}]}}"#,
+            via.1, via.0
+        ),
+    )
+    .unwrap();
+    let gpx = dir.path().join("m.gpx");
+    let csv = dir.path().join("m.csv");
+    let o = crate::it::common::thalweg()
+        .arg("plan")
+        .arg(&dem)
+        .arg("--mission")
+        .arg(&mission)
+        .args(["--departure", "2026-06-01T08:30:00+02:00", "-o"])
+        .arg(&gpx)
+        .arg("-o")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("leg 2/2"), "{err}");
+    let p = csv_points(&csv);
+    assert!(
+        p.iter()
+            .any(|q| (q.0 - via.0).hypot(q.1 - via.1) < 2e-6),
+        "the waypoint is visited"
+    );
+    let text = std::fs::read_to_string(&gpx).unwrap();
+    assert!(text.contains("<time>2026-06-01T06:30:00.000Z</time>"), "first track point at the departure");
+    // The route took the file's airspeed: the last time is the 3D length at 25 m/s.
+    let last = text.rfind("<time>").unwrap();
+    let t_end = thalweg::mission::timing::parse_iso8601(&text[last + 6..last + 30]).unwrap();
+    let t0 = thalweg::mission::timing::parse_iso8601("2026-06-01T06:30:00Z").unwrap();
+    let flight = t_end - t0;
+    let len = flight * 25.0;
+    assert!(len > 5000.0 && len < 9000.0, "{flight} s at 25 m/s");
+
+    let run = |extra: &[&str]| {
+        crate::it::common::thalweg()
+            .arg("plan")
+            .arg(&dem)
+            .args(["--from", FROM, "--to", TO])
+            .args(extra)
+            .arg("-o")
+            .arg(&csv)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["--departure", "yesterday"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--departure"), "{err}");
+    // The canyon floor is at 737-984 m: a 500 m ceiling leaves no room at the start.
+    let o = run(&["--max-altitude-msl", "500"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("max-altitude-msl"), "{err}");
+    // --mission replaces the point flags.
+    let o = crate::it::common::thalweg()
+        .arg("plan")
+        .arg(&dem)
+        .arg("--mission")
+        .arg(&mission)
+        .args(["--from", FROM, "-o"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+}
