@@ -88,9 +88,10 @@ pub fn leg_lines(legs: &[thalweg::mission::legs::Leg], metrics: &[Metrics]) -> V
         .enumerate()
         .map(|(i, (l, m))| {
             format!(
-                "leg {}/{n}: {:.0} m, min clearance {:.1} m, {} expansions, {:.3} s{}, flyable: {}{}",
+                "leg {}/{n}: {:.0} m, flight time {}, min clearance {:.1} m, {} expansions, {:.3} s{}, flyable: {}{}",
                 i + 1,
                 m.length_m,
+                duration(m.flight_time_s),
                 m.flyability.min_clearance_m,
                 l.expanded,
                 l.plan_time_s,
@@ -137,5 +138,109 @@ pub fn plan(
             out.failed = (e.legs > 1).then_some((e.leg, e.legs));
             Err(e.error)
         }
+    }
+}
+
+/// Reads the `--no-fly` GeoJSON files.
+pub fn load_zones(
+    paths: &[std::path::PathBuf],
+) -> anyhow::Result<Vec<thalweg::mission::airspace::Zone>> {
+    use anyhow::Context;
+    let mut zones = Vec::new();
+    for p in paths {
+        let meta = std::fs::metadata(p)
+            .with_context(|| format!("--no-fly {}: cannot read the file", p.display()))?;
+        if meta.len() > 256 << 20 {
+            bail!(
+                "--no-fly {}: {} bytes is too large for a zone file (at most 256 MiB)",
+                p.display(),
+                meta.len()
+            );
+        }
+        let text = std::fs::read_to_string(p)
+            .with_context(|| format!("--no-fly {}: cannot read the file", p.display()))?;
+        let name = p
+            .file_name()
+            .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into());
+        zones.extend(thalweg::mission::airspace::parse_geojson(&text, &name)?);
+        if zones.len() > thalweg::mission::airspace::MAX_ZONES {
+            bail!(
+                "--no-fly: more than {} zones in all",
+                thalweg::mission::airspace::MAX_ZONES
+            );
+        }
+    }
+    Ok(zones)
+}
+
+/// `terrain` restricted by the airspace: the no-fly `zones` closed (and kept for the checker)
+/// and, with a maximum altitude MSL, the terrain whose margin reaches above it closed. `None`
+/// when there is nothing to restrict. A point of `named` (`(what, x, y)`) inside a zone is bad
+/// input naming the point and the zone.
+pub fn restrict(
+    terrain: &Terrain,
+    zones: &[thalweg::mission::airspace::Zone],
+    aircraft: &thalweg::plan::Aircraft,
+    named: &[(String, f64, f64)],
+) -> anyhow::Result<Option<Terrain>> {
+    use thalweg::mission::airspace;
+    if zones.is_empty() && aircraft.max_msl_m.is_none() {
+        return Ok(None);
+    }
+    let projected = airspace::Zones::project(terrain, zones)?;
+    for (what, x, y) in named {
+        if let Some(z) = projected.containing(*x, *y) {
+            bail!("{what} lies inside the no-fly zone '{}'", z.name);
+        }
+    }
+    let mut t = terrain.clone();
+    t.set_airspace(projected);
+    if let Some(c) = aircraft.max_msl_m {
+        airspace::close_above(&mut t, c, aircraft.safety_margin_m);
+    }
+    for (what, x, y) in named {
+        if t.elevation_at(*x, *y).is_none() && terrain.elevation_at(*x, *y).is_some() {
+            bail!(
+                "{what} is in a cell closed by the airspace: within a cell of a no-fly zone \
+                 (zones are closed conservatively: every cell they touch) or where the terrain \
+                 plus the safety margin reaches above --max-altitude-msl"
+            );
+        }
+    }
+    Ok(Some(t))
+}
+
+/// Reads a `--mission` file ([`thalweg::mission::file`]).
+pub fn read_mission(p: &std::path::Path) -> anyhow::Result<thalweg::mission::file::MissionFile> {
+    use anyhow::Context;
+    let meta = std::fs::metadata(p)
+        .with_context(|| format!("--mission {}: cannot read the file", p.display()))?;
+    if meta.len() > thalweg::mission::file::MAX_FILE_BYTES {
+        bail!(
+            "--mission {}: {} bytes is too large for a mission file (at most {})",
+            p.display(),
+            meta.len(),
+            thalweg::mission::file::MAX_FILE_BYTES
+        );
+    }
+    let text = std::fs::read_to_string(p)
+        .with_context(|| format!("--mission {}: cannot read the file", p.display()))?;
+    let name = p
+        .file_name()
+        .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into());
+    Ok(thalweg::mission::file::parse(&text, &name)?)
+}
+
+/// A duration in seconds as `H:MM:SS` (or `M:SS` under an hour).
+pub fn duration(s: f64) -> String {
+    if !s.is_finite() {
+        return "unknown".into();
+    }
+    let t = s.round() as u64;
+    let (h, m, sec) = (t / 3600, t / 60 % 60, t % 60);
+    if h > 0 {
+        format!("{h}:{m:02}:{sec:02}")
+    } else {
+        format!("{m}:{sec:02}")
     }
 }
