@@ -433,7 +433,7 @@ impl Workspace {
     }
 
     /// Plans one route (GIL released). See `thalweg.Workspace.plan` for the arguments.
-    #[pyo3(signature = (start, goal, via=Vec::new(), aircraft_json=None, planner="hybrid-astar".to_string(), objective="default".to_string(), planner_params_json=None, epsilon=None, valleys_json="{}".to_string(), max_expansions=None, max_time=None, seed=0, start_heading=None, goal_heading=None, no_fly_json=None))]
+    #[pyo3(signature = (start, goal, via=Vec::new(), aircraft_json=None, planner="hybrid-astar".to_string(), objective="default".to_string(), planner_params_json=None, epsilon=None, valleys_json="{}".to_string(), max_expansions=None, max_time=None, seed=0, start_heading=None, goal_heading=None, no_fly_json=None, threats_json=None, w_exposure=thalweg::visibility::exposure::DEFAULT_W_EXPOSURE, avoid_detection=false))]
     #[allow(clippy::too_many_arguments)]
     fn plan(
         &self,
@@ -453,6 +453,9 @@ impl Workspace {
         start_heading: Option<f64>,
         goal_heading: Option<f64>,
         no_fly_json: Option<String>,
+        threats_json: Option<String>,
+        w_exposure: f64,
+        avoid_detection: bool,
     ) -> PyResult<NativeRoute> {
         let t0 = Instant::now();
         if via.len() > thalweg::mission::legs::MAX_VIA {
@@ -514,7 +517,11 @@ impl Workspace {
             let zones = parse_geojson(j, "no_fly").map_err(|e| bad(e.to_string()))?;
             let zones = Zones::project(terrain, &zones).map_err(|e| bad(e.to_string()))?;
             let mut named = vec![(start, "start".to_string())];
-            named.extend(via.iter().enumerate().map(|(i, v)| (*v, format!("via[{i}]"))));
+            named.extend(
+                via.iter()
+                    .enumerate()
+                    .map(|(i, v)| (*v, format!("via[{i}]"))),
+            );
             named.push((goal, "goal".to_string()));
             for (p, what) in &named {
                 let (x, y) = latlon_to_ws(terrain, p.0, p.1, what)?;
@@ -531,6 +538,32 @@ impl Workspace {
             terrain = &restricted;
         }
         let terrain = terrain;
+        // Threats: placed on the workspace here (bad input is a ValueError before any work);
+        // their masking fields are computed with the GIL released, below.
+        let threats = match &threats_json {
+            Some(j) => thalweg::visibility::Threat::from_geojson(j, 0)
+                .map_err(|e| bad(format!("threats: {e}")))?,
+            None => Vec::new(),
+        };
+        if threats.len() > MAX_THREATS {
+            return Err(bad(format!(
+                "{} threats (at most {MAX_THREATS})",
+                threats.len()
+            )));
+        }
+        let sites = threats
+            .iter()
+            .map(|t| t.site(terrain))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| bad(format!("threats: {e}")))?;
+        if avoid_detection && sites.is_empty() {
+            return Err(bad("avoid_detection needs threats"));
+        }
+        if !(w_exposure.is_finite() && w_exposure >= 0.0) {
+            return Err(bad(format!(
+                "w_exposure must be a finite number >= 0, got {w_exposure}"
+            )));
+        }
         let (x0, y0) = latlon_to_ws(terrain, start.0, start.1, "start")?;
         let (x1, y1) = latlon_to_ws(terrain, goal.0, goal.1, "goal")?;
         let mut via_ws = Vec::with_capacity(via.len());
@@ -547,7 +580,25 @@ impl Workspace {
             let planner =
                 registry::by_name(&planner, Some(&table)).map_err(|e| bad(e.to_string()))?;
             let valleys = self.valley_map(&valleys_json)?;
+            let masking = if sites.is_empty() {
+                None
+            } else {
+                Some(
+                    thalweg::visibility::Masking::compute(
+                        terrain,
+                        &sites,
+                        &thalweg::visibility::SweepParams::default(),
+                        &mut NoProgress,
+                    )
+                    .map_err(|e| bad(format!("threats: {e}")))?,
+                )
+            };
             let mut problem = Problem::new(terrain, &valleys, (x0, y0), (x1, y1));
+            problem.exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+                masking: m,
+                w_exposure,
+                avoid: avoid_detection,
+            });
             problem.aircraft = aircraft;
             problem.start = Endpoint {
                 x: x0,
@@ -578,6 +629,14 @@ impl Workspace {
             let mut geo = GeoRoute::new(&route, terrain, &valleys, &m)
                 .map_err(|e| bad(format!("converting the route: {e}")))?;
             geo.cruise_speed_mps = aircraft.airspeed_mps;
+            if let Some(mk) = &masking {
+                geo.exposure = Some(thalweg::visibility::exposure::evaluate(
+                    &route,
+                    mk,
+                    aircraft.airspeed_mps,
+                ));
+                geo.seen_by = thalweg::visibility::exposure::seen_by_per_sample(&route, mk);
+            }
             Ok(Ok(NativeRoute {
                 route,
                 geo,
@@ -595,6 +654,9 @@ impl Workspace {
         }
     }
 }
+
+/// Most threats in one plan call (each is one masking sweep over the workspace).
+const MAX_THREATS: usize = 64;
 
 /// Lat/lon → workspace metres, with messages in the user's terms (and a hint when swapped).
 fn latlon_to_ws(terrain: &Terrain, lat: f64, lon: f64, what: &str) -> PyResult<(f64, f64)> {
@@ -684,8 +746,12 @@ impl NativeRoute {
     }
     /// Metrics and search statistics as JSON.
     fn metrics_json(&self) -> PyResult<String> {
+        let mut metrics = serde_json::to_value(self.metrics).map_err(bad)?;
+        if let (Some(m), Some(e)) = (metrics.as_object_mut(), &self.geo.exposure) {
+            m.insert("exposure".into(), serde_json::to_value(e).map_err(bad)?);
+        }
         let v = serde_json::json!({
-            "metrics": self.metrics,
+            "metrics": metrics,
             "stats": self.route.stats,
         });
         serde_json::to_string(&v).map_err(bad)
@@ -713,6 +779,10 @@ impl NativeRoute {
             ("valley_distance_m", col(&|i| g[i].valley_distance_m)),
             ("x_m", col(&|i| r.get(i).map_or(f64::NAN, |p| p.x))),
             ("y_m", col(&|i| r.get(i).map_or(f64::NAN, |p| p.y))),
+            (
+                "seen_by",
+                col(&|i| self.geo.seen_by.get(i).map_or(0.0, |&n| n as f64)),
+            ),
         ];
         cols.into_iter()
             .map(|(n, b)| (n, PyBytes::new(py, &b)))

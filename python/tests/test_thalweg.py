@@ -84,6 +84,51 @@ def test_no_fly_zones_are_avoided(demo_ws, demo_pair):
         demo_ws.plan(start, goal, no_fly=[42])
 
 
+def test_threats_cost_exposure_and_can_be_avoided(demo_ws, demo_pair):
+    start, goal = demo_pair
+    direct = demo_ws.plan(start, goal).samples
+    k = len(direct) // 2
+    lat, lon = float(direct["lat"][k]), float(direct["lon"][k])
+    threat = (lat + 0.012, lon, 10.0, 8.0)
+    # w_exposure = 0: the threat-blind route, with its exposure measured.
+    blind = demo_ws.plan(start, goal, threats=[threat], w_exposure=0.0)
+    seen = blind.metrics["exposure"]["total"]["exposed_length_m"]
+    assert seen > 0, "the threat should see the threat-blind route"
+    assert (blind.samples["seen_by"] > 0).any()
+    masked = demo_ws.plan(start, goal, threats=[threat], w_exposure=20.0)
+    assert masked.flyable
+    assert masked.metrics["exposure"]["total"]["exposed_length_m"] < seen
+    # The same threat as a dict and as GeoJSON gives the same route.
+    as_dict = demo_ws.plan(start, goal, w_exposure=20.0, threats=[
+        {"lat": threat[0], "lon": threat[1], "height_agl_m": 10.0, "range_km": 8.0}])
+    as_geojson = demo_ws.plan(start, goal, w_exposure=20.0, threats={
+        "type": "FeatureCollection", "features": [{
+            "type": "Feature", "properties": {"height_agl_m": 10.0, "range_km": 8.0},
+            "geometry": {"type": "Point", "coordinates": [threat[1], threat[0]]}}]})
+    for r in (as_dict, as_geojson):
+        assert np.array_equal(r.samples["x_m"], masked.samples["x_m"])
+    try:
+        hidden = demo_ws.plan(start, goal, threats=[threat], avoid_detection=True)
+    except thalweg.NoRoute:
+        pass
+    else:
+        assert hidden.flyable
+        assert not (hidden.samples["seen_by"] > 0).any()
+        assert hidden.metrics["exposure"]["total"]["exposed_length_m"] == 0
+    # No threats: no exposure metrics, seen_by all zero.
+    plain = demo_ws.plan(start, goal)
+    assert "exposure" not in plain.metrics
+    assert not plain.samples["seen_by"].any()
+    with pytest.raises(ValueError, match="threats"):
+        demo_ws.plan(start, goal, threats=[(95.0, lon)])
+    with pytest.raises(ValueError, match="avoid_detection needs threats"):
+        demo_ws.plan(start, goal, avoid_detection=True)
+    with pytest.raises(ValueError, match="w_exposure"):
+        demo_ws.plan(start, goal, threats=[threat], w_exposure=-1.0)
+    with pytest.raises(ValueError, match="threats\\[0\\]"):
+        demo_ws.plan(start, goal, threats=[{"lon": lon}])
+
+
 def test_bad_input_is_value_error(demo_ws, demo_pair):
     start, goal = demo_pair
     with pytest.raises(ValueError, match="off the map"):

@@ -59,6 +59,7 @@ SAMPLE_DTYPE = np.dtype(
         ("valley_distance_m", "f8"),
         ("x_m", "f8"),
         ("y_m", "f8"),
+        ("seen_by", "f8"),
     ]
 )
 
@@ -242,7 +243,8 @@ class Workspace:
              max_time: Optional[float] = None, seed: int = 0,
              start_heading: Optional[float] = None,
              goal_heading: Optional[float] = None,
-             no_fly: Any = None) -> "Route":
+             no_fly: Any = None, threats: Any = None, w_exposure: float = 5.0,
+             avoid_detection: bool = False) -> "Route":
         """Plans a route from ``start`` to ``goal`` (``(lat, lon)`` or ``(lat, lon, alt_msl_m)``;
         default altitude terrain + safety margin).
 
@@ -254,15 +256,23 @@ class Workspace:
         no-fly zones: a GeoJSON dict (FeatureCollection, Feature, Polygon, MultiPolygon; zone
         properties ``name``, ``floor_m``, ``ceiling_m``, ``reference`` ``"MSL"``/``"AGL"``), an
         object with ``__geo_interface__`` (shapely, geopandas), or a list of them; the planners
-        avoid every cell a zone touches and the checker tests the route exactly. Raises
-        ``ValueError`` for bad input and :class:`NoRoute` when no route is found."""
+        avoid every cell a zone touches and the checker tests the route exactly. ``threats`` are
+        radars or observers: ``(lat, lon)``, ``(lat, lon, height_agl_m)`` or ``(lat, lon,
+        height_agl_m, range_km)`` tuples, dicts with ``lat``, ``lon`` and optional
+        ``height_agl_m`` (default 10), ``range_km`` (30), ``name``, ``weight`` (1), a GeoJSON
+        dict of Points (the ``--threats`` file format), an object with ``__geo_interface__``, or
+        a list of these. Each flown metre seen costs ``w_exposure`` × the threat's weight;
+        ``avoid_detection=True`` forbids being seen at all. The route's ``metrics`` then carry
+        the exposure and ``samples`` a ``seen_by`` count. Raises ``ValueError`` for bad input and
+        :class:`NoRoute` when no route is found."""
         vias = [_point(p, f"via[{i}]") for i, p in enumerate(via)]
         native = self._native.plan(
             _point(start, "start"), _point(goal, "goal"), vias,
             None if aircraft is None else json.dumps(aircraft), planner, objective,
             None if planner_params is None else json.dumps(planner_params), epsilon,
             json.dumps(valleys or {}), max_expansions, max_time, int(seed),
-            start_heading, goal_heading, _zones_json(no_fly),
+            start_heading, goal_heading, _zones_json(no_fly), _threats_json(threats),
+            float(w_exposure), bool(avoid_detection),
         )
         return Route(native)
 
@@ -459,6 +469,48 @@ def _zones_json(no_fly: Any) -> Optional[str]:
             feats.append(g)
         else:
             feats.append({"type": "Feature", "properties": {}, "geometry": g})
+    return json.dumps({"type": "FeatureCollection", "features": feats})
+
+
+def _threats_json(threats: Any) -> Optional[str]:
+    """Threats as one GeoJSON FeatureCollection of Points (text), or None."""
+    if threats is None:
+        return None
+    geo = getattr(threats, "__geo_interface__", threats)
+    if isinstance(geo, dict) and geo.get("type") in ("FeatureCollection", "Feature", "Point"):
+        items: List[Any] = [geo]
+    elif isinstance(threats, tuple) and threats and isinstance(threats[0], (int, float)):
+        items = [threats]
+    else:
+        items = list(threats)
+    feats = []
+    for i, t in enumerate(items):
+        g = getattr(t, "__geo_interface__", t)
+        if isinstance(g, dict) and g.get("type") == "FeatureCollection":
+            feats.extend(g.get("features") or [])
+        elif isinstance(g, dict) and g.get("type") == "Feature":
+            feats.append(g)
+        elif isinstance(g, dict) and g.get("type") == "Point":
+            feats.append({"type": "Feature", "properties": {}, "geometry": g})
+        elif isinstance(g, dict):
+            if "lat" not in g or "lon" not in g:
+                raise ValueError(f"threats[{i}]: a dict needs 'lat' and 'lon', got {sorted(g)}")
+            props = {k: v for k, v in g.items() if k not in ("lat", "lon")}
+            feats.append({"type": "Feature", "properties": props,
+                          "geometry": {"type": "Point",
+                                       "coordinates": [float(g["lon"]), float(g["lat"])]}})
+        elif isinstance(g, (tuple, list)) and 2 <= len(g) <= 4:
+            lat, lon = float(g[0]), float(g[1])
+            props = {}
+            if len(g) >= 3:
+                props["height_agl_m"] = float(g[2])
+            if len(g) == 4:
+                props["range_km"] = float(g[3])
+            feats.append({"type": "Feature", "properties": props,
+                          "geometry": {"type": "Point", "coordinates": [lon, lat]}})
+        else:
+            raise ValueError(f"threats[{i}]: expected (lat, lon[, height_agl_m[, range_km]]), "
+                             f"a dict, or GeoJSON; got {t!r}")
     return json.dumps({"type": "FeatureCollection", "features": feats})
 
 

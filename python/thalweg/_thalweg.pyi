@@ -40,6 +40,9 @@ class Workspace:
         start_heading: Optional[float] = ...,
         goal_heading: Optional[float] = ...,
         no_fly_json: Optional[str] = ...,
+        threats_json: Optional[str] = ...,
+        w_exposure: float = ...,
+        avoid_detection: bool = ...,
     ) -> NativeRoute: ...
 
 class NativeRoute:
