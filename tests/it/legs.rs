@@ -245,12 +245,14 @@ fn mission_file_departure_and_ceiling() {
     assert!(err.contains("leg 2/2"), "{err}");
     let p = csv_points(&csv);
     assert!(
-        p.iter()
-            .any(|q| (q.0 - via.0).hypot(q.1 - via.1) < 2e-6),
+        p.iter().any(|q| (q.0 - via.0).hypot(q.1 - via.1) < 2e-6),
         "the waypoint is visited"
     );
     let text = std::fs::read_to_string(&gpx).unwrap();
-    assert!(text.contains("<time>2026-06-01T06:30:00.000Z</time>"), "first track point at the departure");
+    assert!(
+        text.contains("<time>2026-06-01T06:30:00.000Z</time>"),
+        "first track point at the departure"
+    );
     // The route took the file's airspeed: the last time is the 3D length at 25 m/s.
     let last = text.rfind("<time>").unwrap();
     let t_end = thalweg::mission::timing::parse_iso8601(&text[last + 6..last + 30]).unwrap();
