@@ -44,16 +44,44 @@ pub struct Args {
     #[command(flatten)]
     pub workspace: WorkspaceArgs,
     /// Start as LAT,LON or LAT,LON,ALT (degrees, metres MSL; default altitude terrain + margin).
-    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
-    pub from: String,
+    #[arg(
+        long,
+        value_name = "LAT,LON[,ALT]",
+        allow_hyphen_values = true,
+        required_unless_present = "mission"
+    )]
+    pub from: Option<String>,
     /// Goal as LAT,LON or LAT,LON,ALT.
-    #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
-    pub to: String,
+    #[arg(
+        long,
+        value_name = "LAT,LON[,ALT]",
+        allow_hyphen_values = true,
+        required_unless_present = "mission"
+    )]
+    pub to: Option<String>,
+    /// A mission file (.toml or .geojson, see docs/MISSIONS.md): start, ordered waypoints with
+    /// optional altitude and heading, goal, aircraft, constraints, no-fly zones. Replaces
+    /// --from/--to/--via/--heading/--goal-heading.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["from", "to", "via", "heading", "goal_heading"])]
+    pub mission: Option<PathBuf>,
     /// A via-point as LAT,LON or LAT,LON,ALT; repeat for several, visited in the order given.
     /// The route is planned leg by leg, each leg starting with the heading the previous ended
     /// with.
     #[arg(long, value_name = "LAT,LON[,ALT]", allow_hyphen_values = true)]
     pub via: Vec<String>,
+    /// No-fly zones: a GeoJSON file of Polygons/MultiPolygons (properties: optional name,
+    /// floor_m, ceiling_m, reference MSL|AGL); repeat for several. The planners avoid every
+    /// cell a zone touches; the checker tests the route against the polygons exactly.
+    #[arg(long = "no-fly", value_name = "FILE.geojson")]
+    pub no_fly: Vec<PathBuf>,
+    /// Departure time, ISO-8601 (e.g. 2026-06-01T08:30:00Z or 2026-06-01; default 00:00Z of
+    /// today): the GPX track points, CSV rows and KML track carry UTC times from it.
+    #[arg(long, value_name = "ISO-8601")]
+    pub departure: Option<String>,
+    /// Maximum altitude above mean sea level (m), a hard constraint (the aircraft file's
+    /// `max_msl_m`).
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    pub max_altitude_msl: Option<f64>,
     /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
     /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
@@ -359,8 +387,39 @@ fn frame_on_map(
     )
 }
 
+/// The start, via-points and goal with their names for messages.
+fn named_points(
+    (x0, y0, x1, y1): (f64, f64, f64, f64),
+    via: &[Endpoint],
+) -> Vec<(String, f64, f64)> {
+    let mut out = vec![("the start (--from)".to_string(), x0, y0)];
+    out.extend(
+        via.iter()
+            .enumerate()
+            .map(|(i, v)| (format!("via-point {}", i + 1), v.x, v.y)),
+    );
+    out.push(("the goal (--to)".to_string(), x1, y1));
+    out
+}
+
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
+    let mut args = args;
+    let mission = match &args.mission {
+        Some(p) => Some(super::legs::read_mission(p)?),
+        None => None,
+    };
+    if let Some(m) = &mission {
+        // The file's points stand for the point flags (exact round-trip formatting).
+        let text = |s: &thalweg::mission::file::Stop| match s.alt_m {
+            Some(a) => format!("{},{},{a}", s.lat, s.lon),
+            None => format!("{},{}", s.lat, s.lon),
+        };
+        args.from = Some(text(&m.start));
+        args.to = Some(text(&m.goal));
+        args.heading = m.start.heading_deg;
+        args.goal_heading = m.goal.heading_deg;
+    }
     // Every output path and format is checked before any work, so a bad one (say `.shp`
     // after a good `.geojson`) leaves every file untouched.
     for out in &args.output {
@@ -379,7 +438,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     // One deadline for the whole call: DEM read, workspace, valleys, planning, checks.
     let deadline = Deadline::new(args.max_time).map_err(|e| anyhow::anyhow!("--max-time: {e}"))?;
     let mut bar = Timed::new(super::progress::Bar::new(ctx.progress), deadline);
-    match run_timed(args, &mut bar) {
+    match run_timed(args, mission, &mut bar) {
         Err(e) if bar.expired() => {
             bar.finish();
             eprintln!("no route: {} (--max-time)", bar.timeout());
@@ -391,7 +450,11 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
 }
 
 /// [`run`] under the deadline of `bar`.
-fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Result<ExitCode> {
+fn run_timed(
+    args: Args,
+    mission: Option<thalweg::mission::file::MissionFile>,
+    bar: &mut Timed<super::progress::Bar>,
+) -> anyhow::Result<ExitCode> {
     let deadline = bar.deadline();
     let aircraft = match &args.aircraft {
         Some(p) => {
@@ -401,9 +464,42 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         }
         None => Aircraft::default(),
     };
-    let (lat0, lon0, alt0) = parse_point(&args.from, "from")?;
-    let (lat1, lon1, alt1) = parse_point(&args.to, "to")?;
-    let via_stops = super::legs::parse_via(&args.via)?;
+    let mut aircraft = aircraft;
+    if let Some(m) = &mission {
+        if m.aircraft.is_some() && args.aircraft.is_some() {
+            bail!(
+                "the mission file gives an aircraft; --aircraft would replace it: give one of them"
+            );
+        }
+        aircraft = m.aircraft_or(aircraft)?;
+    }
+    if let Some(c) = args.max_altitude_msl {
+        aircraft.max_msl_m = Some(c);
+        aircraft.validate().context("--max-altitude-msl")?;
+    }
+    let departure = args
+        .departure
+        .as_deref()
+        .map(thalweg::mission::timing::parse_iso8601)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--departure: {e}"))?;
+    let mut zones = super::legs::load_zones(&args.no_fly)?;
+    let (lat0, lon0, alt0) = parse_point(args.from.as_deref().unwrap_or_default(), "from")?;
+    let (lat1, lon1, alt1) = parse_point(args.to.as_deref().unwrap_or_default(), "to")?;
+    let mut via_stops = super::legs::parse_via(&args.via)?;
+    if let Some(m) = &mission {
+        via_stops = m
+            .waypoints
+            .iter()
+            .map(|w| super::legs::Stop {
+                lat: w.lat,
+                lon: w.lon,
+                alt: w.alt_m,
+                heading_deg: w.heading_deg,
+            })
+            .collect();
+        zones.extend(m.no_fly.iter().cloned());
+    }
     let mut legs_out = super::legs::Outcome::default();
     for h in [args.heading, args.goal_heading].into_iter().flatten() {
         if !h.is_finite() {
@@ -537,6 +633,12 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         if let Some(e) = &exposure {
             e.validate().context("--w-exposure")?;
         }
+        let via = super::legs::place(&terrain, &via_stops, &on_map)?;
+        let named = named_points(ends, &via);
+        let terrain = match super::legs::restrict(&terrain, &zones, &aircraft, &named)? {
+            Some(t) => t,
+            None => terrain,
+        };
         let mut prob = problem(
             &args,
             aircraft,
@@ -548,7 +650,6 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         );
         prob.exposure = exposure;
         prob.budget.max_time_s = deadline.planner_budget_s();
-        let via = super::legs::place(&terrain, &via_stops, &on_map)?;
         bar.set_stage("planning");
         let result = match super::legs::plan(planner.as_ref(), &prob, &via, bar, &mut legs_out) {
             Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
@@ -635,6 +736,15 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
                         return Err(PlanError::InvalidParameter("via-points".into()));
                     }
                 };
+                let named = named_points(ends, &via);
+                let restricted = match super::legs::restrict(terrain, &zones, &aircraft, &named) {
+                    Ok(t) => t,
+                    Err(e) => {
+                        failure = Some(e);
+                        return Err(PlanError::InvalidParameter("airspace".into()));
+                    }
+                };
+                let terrain = restricted.as_ref().unwrap_or(terrain);
                 progress.note(&memory_note(
                     &inputs,
                     (terrain.width() * terrain.height()) as u64,
@@ -667,6 +777,12 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         let mut terrain = out.terrain;
         if let Some(d) = datum {
             terrain.vertical_datum = Some(d);
+        }
+        let ends = ends_of(&terrain)?;
+        let via = super::legs::place(&terrain, &via_stops, &on_map)?;
+        let named = named_points(ends, &via);
+        if let Some(t) = super::legs::restrict(&terrain, &zones, &aircraft, &named)? {
+            terrain = t;
         }
         (terrain, out.valleys, None, out.result)
     };
@@ -729,6 +845,9 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
     }
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
+    if let Some(d) = departure {
+        geo.departure_unix_s = d;
+    }
     geo.altitude_frame = match args.mission_altitude {
         MissionAltitude::Amsl => thalweg::export::waypoints::AltitudeFrame::Amsl,
         MissionAltitude::Terrain => thalweg::export::waypoints::AltitudeFrame::Terrain,
@@ -832,9 +951,10 @@ fn run_timed(args: Args, bar: &mut Timed<super::progress::Bar>) -> anyhow::Resul
         ));
     }
     bar.note(&format!(
-        "{}: {:.0} m, avg elevation {:.0} m, valley deviation {:.0} m, {} expansions, {:.3} s (+{:.3} s preprocessing), flyable: {}",
+        "{}: {:.0} m, flight time {}, avg elevation {:.0} m, valley deviation {:.0} m, {} expansions, {:.3} s (+{:.3} s preprocessing), flyable: {}",
         route.planner,
         m.length_m,
+        super::legs::duration(m.flight_time_s),
         m.avg_elevation_m,
         m.valley_deviation_m,
         m.expanded_nodes,
