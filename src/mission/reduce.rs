@@ -170,11 +170,27 @@ fn add_scaled(a: P2, u: P2, k: f64) -> P2 {
     (a.0 + k * u.0, a.1 + k * u.1)
 }
 fn norm(a: P2) -> f64 {
-    a.0.hypot(a.1)
+    // Not `hypot`: workspace coordinates are metres (no overflow), and libm's hypot was three
+    // quarters of a whole `plan` call in the reducer's nearest-point scans.
+    (a.0 * a.0 + a.1 * a.1).sqrt()
 }
 fn unit(a: P2) -> Option<P2> {
     let l = norm(a);
     (l > 1e-12).then(|| (a.0 / l, a.1 / l))
+}
+
+/// Squared distance from `p` to segment `a`–`b` and the segment parameter of the nearest point.
+#[inline]
+fn seg_dist2(p: P2, a: P2, b: P2) -> (f64, f64) {
+    let ab = sub(b, a);
+    let l2 = dot(ab, ab);
+    let t = if l2 > 0.0 {
+        (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let d = sub(p, add_scaled(a, ab, t));
+    (dot(d, d), t)
 }
 
 /// Distance from `p` to segment `a`–`b` and the segment parameter of the nearest point.
@@ -258,6 +274,27 @@ impl Planned {
         };
         unit(sub(self.xy(b), self.xy(a))).unwrap_or((0.0, 1.0))
     }
+    /// True when some point of the polyline between samples `lo..=hi` lies within `tol` of
+    /// `q` (horizontally): the same answer as `nearest(lo, hi, q).0 <= tol`, found by scanning
+    /// from segment `*hint` (the previous query's hit: consecutive flown points lie near
+    /// consecutive segments) and stopping at the first hit.
+    fn within(&self, lo: usize, hi: usize, q: P2, tol: f64, hint: &mut usize) -> bool {
+        let hi = hi.min(self.len() - 1);
+        if lo >= hi {
+            let p = self.p[lo.min(hi)];
+            return norm(sub(q, (p[0], p[1]))) <= tol;
+        }
+        let h = (*hint).clamp(lo, hi - 1);
+        for j in (h..hi).chain(lo..h) {
+            // The square root keeps the comparison identical to `nearest`'s.
+            if seg_dist2(q, self.xy(j), self.xy(j + 1)).0.sqrt() <= tol {
+                *hint = j;
+                return true;
+            }
+        }
+        false
+    }
+
     /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude).
     fn nearest(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
         let hi = hi.min(self.len() - 1);
@@ -265,14 +302,15 @@ impl Planned {
             let p = self.p[lo.min(hi)];
             return (norm(sub(q, (p[0], p[1]))), p[2]);
         }
+        // Squared distances in the scan, one square root at the end.
         let mut best = (f64::INFINITY, 0.0);
         for j in lo..hi {
-            let (d, t) = seg_dist(q, self.xy(j), self.xy(j + 1));
-            if d < best.0 {
-                best = (d, self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]));
+            let (d2, t) = seg_dist2(q, self.xy(j), self.xy(j + 1));
+            if d2 < best.0 {
+                best = (d2, self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]));
             }
         }
-        best
+        (best.0.sqrt(), best.1)
     }
 }
 
@@ -458,8 +496,9 @@ impl Ctx<'_> {
                 );
             }
         }
+        let mut hint = st.win_lo;
         for &(x, y, _) in pts.iter().chain(&ahead_pts) {
-            if pl.nearest(st.win_lo, hi, (x, y)).0 > self.tol {
+            if !pl.within(st.win_lo, hi, (x, y), self.tol, &mut hint) {
                 return Err("flown path leaves the tolerance");
             }
         }
