@@ -35,6 +35,7 @@
 //! contributes; finding it reads each member once (the range per member is then kept for the
 //! rest of the process).
 
+pub mod cache;
 pub mod cog;
 #[cfg(feature = "http")]
 pub mod remote;
@@ -118,12 +119,17 @@ pub struct Source {
     reads: std::sync::atomic::AtomicUsize,
     #[cfg(feature = "http")]
     traffic: Option<Arc<remote::Traffic>>,
+    /// Identity of a remote member (URL, length, validator) for cache keys.
+    remote_identity: Option<String>,
+    ws_cache: Option<cache::WorkspaceCache>,
+    /// Workspace cache hits, misses and damaged entries rebuilt.
+    ws_stats: [std::sync::atomic::AtomicUsize; 3],
 }
 
 /// How remote sources are read.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SourceOptions {
-    /// Folder of fetched COG tiles (`None`: memory only).
+    /// Cache folder: fetched COG tiles and corridor workspaces (`None`: no cache).
     pub cache_dir: Option<PathBuf>,
     /// Timeout of each HTTP request (s).
     pub http_timeout_s: f64,
@@ -336,6 +342,16 @@ impl Source {
         options: &OpenOptions,
         remote: &SourceOptions,
     ) -> Result<Source, DemError> {
+        let mut s = Self::open_inner(inputs, options, remote)?;
+        s.ws_cache = remote.cache_dir.as_deref().map(cache::WorkspaceCache::new);
+        Ok(s)
+    }
+
+    fn open_inner(
+        inputs: &[PathBuf],
+        options: &OpenOptions,
+        remote: &SourceOptions,
+    ) -> Result<Source, DemError> {
         let Some(first) = inputs.first() else {
             return Err(corrupt(Path::new(""), "no DEM given"));
         };
@@ -423,6 +439,10 @@ impl Source {
         crate::dem::geotiff::precheck(&path, head)?;
         let len = reader.len();
         let traffic = reader.traffic();
+        let identity = format!(
+            "{url} {len} {}",
+            reader.validator().unwrap_or("(no validator)")
+        );
         let tif = crate::dem::geotiff::open_reader(&path, reader, len)?;
         let info = &tif.info;
         let crs = match (&options.crs, &info.file_crs) {
@@ -478,6 +498,9 @@ impl Source {
             options: options.clone(),
             reads: Default::default(),
             traffic: Some(traffic),
+            remote_identity: Some(identity),
+            ws_cache: None,
+            ws_stats: Default::default(),
         })
     }
 
@@ -558,6 +581,9 @@ impl Source {
                 reads: Default::default(),
                 #[cfg(feature = "http")]
                 traffic: None,
+                remote_identity: None,
+                ws_cache: None,
+                ws_stats: Default::default(),
             });
         }
         // The finest member in that CRS gives the grid.
@@ -753,6 +779,9 @@ impl Source {
             reads: Default::default(),
             #[cfg(feature = "http")]
             traffic: None,
+            remote_identity: None,
+            ws_cache: None,
+            ws_stats: Default::default(),
         })
     }
 
@@ -871,7 +900,45 @@ impl Source {
             reads: Default::default(),
             #[cfg(feature = "http")]
             traffic: None,
+            remote_identity: None,
+            ws_cache: None,
+            ws_stats: Default::default(),
         })
+    }
+
+    /// Workspace cache hits, misses and damaged entries rebuilt so far.
+    pub fn workspace_cache_stats(&self) -> (usize, usize, usize) {
+        use std::sync::atomic::Ordering::Relaxed;
+        (
+            self.ws_stats[0].load(Relaxed),
+            self.ws_stats[1].load(Relaxed),
+            self.ws_stats[2].load(Relaxed),
+        )
+    }
+
+    /// What identifies the source's data: every member's path, size and modification time
+    /// (a COG: URL, length and validator), and the overrides.
+    fn identity(&self) -> Result<String, DemError> {
+        let mut s = format!(
+            "crs={:?} z={:?}\n",
+            self.options.crs.as_ref().map(|c| c.proj4().to_string()),
+            self.options.z_unit.map(|u| u.metres())
+        );
+        if let Some(r) = &self.remote_identity {
+            s += r;
+            return Ok(s);
+        }
+        for m in &self.members {
+            let meta = std::fs::metadata(&m.path).map_err(|e| io(&m.path, e))?;
+            let t = meta
+                .modified()
+                .ok()
+                .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+                .map_or(0, |d| d.as_nanos());
+            let p = std::fs::canonicalize(&m.path).unwrap_or_else(|_| m.path.clone());
+            s += &format!("{} {} {t}\n", p.display(), meta.len());
+        }
+        Ok(s)
     }
 
     /// How the source is named in messages.
@@ -1358,5 +1425,50 @@ impl crate::terrain::corridor::WindowSource for Source {
                 SourceError::Dem(d) => d.into(),
                 SourceError::Terrain(t) => t.into(),
             })
+    }
+
+    fn window_and_valleys(
+        &self,
+        params: &TerrainParams,
+        window: CellWindow,
+        valley: &crate::valley::ValleyParams,
+        progress: &mut dyn Progress,
+    ) -> Result<(Terrain, crate::valley::ValleyMap), crate::terrain::corridor::CorridorError> {
+        use std::sync::atomic::Ordering::Relaxed;
+        let build = |progress: &mut dyn Progress| {
+            let t = crate::terrain::corridor::WindowSource::window(self, params, window, progress)?;
+            let v = crate::valley::detect(&t, valley, progress)?;
+            Ok::<_, crate::terrain::corridor::CorridorError>((t, v))
+        };
+        let Some(cache) = &self.ws_cache else {
+            return build(progress);
+        };
+        let key = format!(
+            "thalweg {} workspace v1\n{}{}\n{:?}\n{}",
+            env!("CARGO_PKG_VERSION"),
+            self.identity()?,
+            serde_json::to_string(params).unwrap_or_default(),
+            window,
+            serde_json::to_string(valley).unwrap_or_default()
+        );
+        let (hit, how) = cache.load(&key, &self.crs);
+        if let Some(v) = hit {
+            self.ws_stats[0].fetch_add(1, Relaxed);
+            progress.note(&format!(
+                "workspace and valley map of the {}x{} corridor from the cache ({})",
+                v.0.width(),
+                v.0.height(),
+                cache.dir().display()
+            ));
+            return Ok(v);
+        }
+        self.ws_stats[if how == cache::Lookup::Rebuilt { 2 } else { 1 }].fetch_add(1, Relaxed);
+        let (mut t, v) = build(progress)?;
+        // The stored entry and a later hit carry what this build has.
+        if let Some(d) = &self.datum {
+            t.vertical_datum = Some(d.clone());
+        }
+        let _ = cache.store(&key, &t, &v);
+        Ok((t, v))
     }
 }

@@ -95,6 +95,7 @@ pub struct HttpReader {
     cache: Option<PathBuf>,
     first: u64,
     traffic: Arc<Traffic>,
+    validator: Option<String>,
 }
 
 impl std::fmt::Debug for HttpReader {
@@ -141,10 +142,12 @@ impl HttpReader {
             cache: None,
             first: options.first_range.max(1024),
             traffic: Arc::new(Traffic::default()),
+            validator: None,
         };
         let (body, total, validator) = r.get(0, r.first)?;
         r.len = total;
         r.segs.insert(0, Arc::new(body));
+        r.validator = validator.clone();
         if let Some(dir) = &options.cache_dir {
             let key = format!(
                 "{:016x}",
@@ -156,6 +159,11 @@ impl HttpReader {
             }
         }
         Ok(r)
+    }
+
+    /// The file's `ETag` (or `Last-Modified`), when the server sent one.
+    pub fn validator(&self) -> Option<&str> {
+        self.validator.as_deref()
     }
 
     /// The first bytes of the file.

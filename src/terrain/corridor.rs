@@ -67,6 +67,20 @@ pub trait WindowSource {
         window: CellWindow,
         progress: &mut dyn Progress,
     ) -> Result<Terrain, CorridorError>;
+
+    /// The window's terrain and valley map (a source with a workspace cache may serve them
+    /// from it).
+    fn window_and_valleys(
+        &self,
+        params: &TerrainParams,
+        window: CellWindow,
+        valley: &ValleyParams,
+        progress: &mut dyn Progress,
+    ) -> Result<(Terrain, ValleyMap), CorridorError> {
+        let terrain = self.window(params, window, progress)?;
+        let valleys = valley::detect(&terrain, valley, progress)?;
+        Ok((terrain, valleys))
+    }
 }
 
 impl WindowSource for Dem {
@@ -165,8 +179,7 @@ pub fn plan(
     .map_err(CorridorError::Invalid)?;
     let mut grown = 0;
     loop {
-        let terrain = dem.window(params, k.window, progress)?;
-        let valleys = valley::detect(&terrain, valley, progress)?;
+        let (terrain, valleys) = dem.window_and_valleys(params, k.window, valley, progress)?;
         let result = plan(&terrain, &valleys, progress);
         let why = match &result {
             Err(e) if e.is_outcome() && !matches!(e, PlanError::Cancelled) => {

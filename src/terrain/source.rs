@@ -94,6 +94,29 @@ impl SourceDem {
         }
     }
 
+    /// The stored window, its NW cell, the full raster size, the transform, the workspace
+    /// origin and the spacing (what [`SourceDem::new`] was given; for the workspace cache).
+    #[allow(clippy::type_complexity)]
+    pub(crate) fn parts(
+        &self,
+    ) -> (
+        &Grid<f32>,
+        (usize, usize),
+        (usize, usize),
+        GeoTransform,
+        (f64, f64),
+        f64,
+    ) {
+        (
+            &self.grid,
+            (self.c0, self.r0),
+            self.full,
+            self.transform,
+            self.origin,
+            self.spacing_m,
+        )
+    }
+
     /// Approximate native sample spacing on the ground (m).
     pub fn spacing_m(&self) -> f64 {
         self.spacing_m

@@ -469,6 +469,8 @@ fn a_cog_over_http_plans_as_the_file_fetching_only_its_tiles() {
         bytes.len()
     );
     // Again, from the tile cache: only the first request (which validates the cache key).
+    // (The workspace cache would serve the whole corridor: cleared to exercise the tiles.)
+    let _ = std::fs::remove_dir_all(cache.join("workspaces"));
     let before = server.hits();
     let again = Source::open_with(
         &[server.url("cog.tif")],
@@ -499,6 +501,7 @@ fn a_cog_over_http_plans_as_the_file_fetching_only_its_tiles() {
     let mid = b.len() / 2;
     b[mid] ^= 0xff;
     std::fs::write(&tile, &b).unwrap();
+    let _ = std::fs::remove_dir_all(cache.join("workspaces"));
     let third = Source::open_with(
         &[server.url("cog.tif")],
         &dem::OpenOptions::default(),
@@ -538,4 +541,75 @@ fn a_cog_over_http_plans_as_the_file_fetching_only_its_tiles() {
         "{}",
         String::from_utf8_lossy(&st.stderr)
     );
+}
+
+#[test]
+fn a_second_plan_is_served_from_the_workspace_cache_and_damage_is_rebuilt() {
+    let Some(path) = common::dem("S33W070.hgt") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    // A private copy, so its modification time can be changed.
+    let file = tmp.path().join("S33W070.hgt");
+    std::fs::copy(&path, &file).unwrap();
+    let opts = thalweg::source::SourceOptions {
+        cache_dir: Some(tmp.path().join("cache")),
+        ..Default::default()
+    };
+    let open = || {
+        Source::open_with(
+            std::slice::from_ref(&file),
+            &dem::OpenOptions::default(),
+            &opts,
+        )
+        .unwrap()
+    };
+    let first = open();
+    let (t1, r1, _) = plan(&first);
+    assert_eq!(first.workspace_cache_stats(), (0, 1, 0));
+    let second = open();
+    let (t2, r2, _) = plan(&second);
+    assert_eq!(second.workspace_cache_stats(), (1, 0, 0));
+    assert_eq!(second.member_reads(), 0, "a cached plan reads no DEM");
+    same_grid(&t1, &t2, "cached");
+    assert_eq!(t1.nodata, t2.nodata);
+    assert_eq!(t1.envelope, t2.envelope);
+    assert_eq!(t1.vertical_datum, t2.vertical_datum);
+    assert_eq!(r1.samples.len(), r2.samples.len());
+    assert_eq!(r1.stats.expanded, r2.stats.expanded);
+    for (a, b) in r1.samples.iter().zip(&r2.samples) {
+        assert_eq!((a.x, a.y, a.z), (b.x, b.y, b.z), "cached route");
+    }
+    // Source heights survive the cache (the flyability check uses them).
+    let (x, y) = (r1.samples[3].x, r1.samples[3].y);
+    assert_eq!(t1.source_elevation_at(x, y), t2.source_elevation_at(x, y));
+    assert!(t2.source().is_some());
+    // A damaged entry (one byte flipped, or truncated) is detected and rebuilt.
+    let entry = std::fs::read_dir(tmp.path().join("cache/workspaces"))
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let mut b = std::fs::read(&entry).unwrap();
+    let mid = b.len() / 3;
+    b[mid] ^= 0x40;
+    std::fs::write(&entry, &b).unwrap();
+    let third = open();
+    let (t3, _, _) = plan(&third);
+    assert_eq!(third.workspace_cache_stats(), (0, 0, 1));
+    same_grid(&t1, &t3, "rebuilt");
+    let b = std::fs::read(&entry).unwrap();
+    std::fs::write(&entry, &b[..b.len() - 100]).unwrap();
+    let fourth = open();
+    plan(&fourth);
+    assert_eq!(fourth.workspace_cache_stats(), (0, 0, 1));
+    // A changed source (new modification time) is a miss, not a stale hit.
+    let f = std::fs::File::options().append(true).open(&file).unwrap();
+    f.set_modified(std::time::SystemTime::now() + std::time::Duration::from_secs(5))
+        .unwrap();
+    drop(f);
+    let fifth = open();
+    plan(&fifth);
+    assert_eq!(fifth.workspace_cache_stats(), (0, 1, 0));
 }

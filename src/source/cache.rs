@@ -1,0 +1,307 @@
+//! The workspace cache: a corridor's workspace and valley map, kept on disk so that a second
+//! plan in the same area skips reading, resampling, void filling and valley detection.
+//!
+//! An entry is keyed by everything the result depends on: the identity of every source member
+//! (path, size and modification time; for a COG the URL, length and `ETag`/`Last-Modified`),
+//! the `--crs`/`--z-unit` overrides, the terrain parameters, the window and the valley
+//! detector's parameters, and the crate version. The key text itself is stored in the entry
+//! and compared on reading (the file name is only its hash). An entry is one file: a magic, the
+//! payload length, the payload (a JSON header, then the grids as little-endian bytes) and an
+//! FNV-1a checksum of the payload; it is written atomically (temporary file, fsync, rename).
+//! A truncated, damaged or foreign entry is detected, removed and rebuilt — never trusted.
+//! The valley map is rebuilt from the stored mask and score by [`ValleyMap::from_mask`]
+//! (distance transform and nearest-point index are deterministic). The cache keeps at most
+//! [`MAX_ENTRIES`] entries and [`MAX_BYTES`] bytes, dropping the least recently used.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::{Value, json};
+
+use crate::dem::MAX_CELLS;
+use crate::grid::{Crs, GeoTransform, Grid};
+use crate::terrain::{NodataReport, SourceDem, Terrain};
+use crate::valley::ValleyMap;
+
+/// Largest number of workspace entries kept.
+pub const MAX_ENTRIES: usize = 64;
+
+/// Largest total size of the workspace entries (bytes).
+pub const MAX_BYTES: u64 = 2 << 30;
+
+const MAGIC: &[u8; 8] = b"TWWSC01\0";
+
+/// FNV-1a, 64 bit (file names and checksums; not for security).
+pub(crate) fn fnv(bytes: &[u8]) -> u64 {
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// What happened on a lookup.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lookup {
+    /// Served from the cache.
+    Hit,
+    /// Not in the cache.
+    Miss,
+    /// An entry was there but damaged (or of another key): removed.
+    Rebuilt,
+}
+
+/// A folder of workspace entries.
+#[derive(Debug, Clone)]
+pub struct WorkspaceCache {
+    dir: PathBuf,
+}
+
+fn crs_text(c: &Crs) -> String {
+    match c.epsg() {
+        Some(code) => format!("EPSG:{code}"),
+        None => c.proj4().to_string(),
+    }
+}
+
+/// An `f64` as its bits (JSON numbers do not round-trip every `f64` exactly).
+fn b(v: f64) -> u64 {
+    v.to_bits()
+}
+
+fn fb(v: &Value) -> Option<f64> {
+    v.as_u64().map(f64::from_bits)
+}
+
+fn f32s(g: &Grid<f32>, out: &mut Vec<u8>) {
+    for v in g.data() {
+        out.extend_from_slice(&v.to_le_bytes());
+    }
+}
+
+fn read_f32s(b: &[u8], w: usize, h: usize) -> Option<Grid<f32>> {
+    if b.len() != w.checked_mul(h)?.checked_mul(4)? {
+        return None;
+    }
+    let v: Vec<f32> = b
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    Grid::from_vec(w, h, v)
+}
+
+impl WorkspaceCache {
+    /// The cache under `dir` (its `workspaces` subfolder).
+    pub fn new(dir: &Path) -> WorkspaceCache {
+        WorkspaceCache {
+            dir: dir.join("workspaces"),
+        }
+    }
+
+    /// The folder of the entries.
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    fn file(&self, key: &str) -> PathBuf {
+        self.dir.join(format!("{:016x}.ws", fnv(key.as_bytes())))
+    }
+
+    /// The entry for `key`, if present and intact; `source_crs` is the CRS of the source
+    /// raster (the workspace's source DEM is in it).
+    pub fn load(&self, key: &str, source_crs: &Crs) -> (Option<(Terrain, ValleyMap)>, Lookup) {
+        let p = self.file(key);
+        let Ok(bytes) = std::fs::read(&p) else {
+            return (None, Lookup::Miss);
+        };
+        match decode(&bytes, key, source_crs) {
+            Some(v) => {
+                // Mark it recently used (for the eviction order).
+                let _ = std::fs::File::options()
+                    .append(true)
+                    .open(&p)
+                    .and_then(|f| f.set_modified(std::time::SystemTime::now()));
+                (Some(v), Lookup::Hit)
+            }
+            None => {
+                let _ = std::fs::remove_file(&p);
+                (None, Lookup::Rebuilt)
+            }
+        }
+    }
+
+    /// Stores an entry (atomically), then trims the cache; failures only cost a later rebuild.
+    pub fn store(&self, key: &str, terrain: &Terrain, valleys: &ValleyMap) -> std::io::Result<()> {
+        std::fs::create_dir_all(&self.dir)?;
+        let bytes = encode(key, terrain, valleys);
+        crate::atomic::write(&self.file(key), bytes).map_err(std::io::Error::other)?;
+        self.trim();
+        Ok(())
+    }
+
+    fn trim(&self) {
+        let Ok(rd) = std::fs::read_dir(&self.dir) else {
+            return;
+        };
+        let mut entries: Vec<(std::time::SystemTime, u64, PathBuf)> = rd
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().extension().is_some_and(|x| x == "ws"))
+            .filter_map(|e| {
+                let m = e.metadata().ok()?;
+                Some((m.modified().ok()?, m.len(), e.path()))
+            })
+            .collect();
+        entries.sort_by(|a, b| b.0.cmp(&a.0));
+        let mut total = 0u64;
+        for (i, (_, len, p)) in entries.iter().enumerate() {
+            total += len;
+            if i >= MAX_ENTRIES || total > MAX_BYTES {
+                let _ = std::fs::remove_file(p);
+            }
+        }
+    }
+}
+
+fn encode(key: &str, t: &Terrain, v: &ValleyMap) -> Vec<u8> {
+    let (w, h) = (t.width(), t.height());
+    let (oe, on) = t.origin();
+    let nd = &t.nodata;
+    let src = t.source().map(|s| {
+        let (g, (c0, r0), full, tr, origin, spacing) = s.parts();
+        (
+            g,
+            json!({
+                "w": g.width(), "h": g.height(), "c0": c0, "r0": r0, "full": [full.0, full.1],
+                "transform": tr.0.map(b), "origin": [b(origin.0), b(origin.1)], "spacing": b(spacing),
+            }),
+        )
+    });
+    let (lo, hi) = t.reference_range();
+    let header = json!({
+        "key": key,
+        "w": w, "h": h, "cell": b(t.cell_size()), "origin": [b(oe), b(on)],
+        "crs": crs_text(t.crs()), "name": t.name,
+        "nodata": [nd.source_nodata_cells, nd.void_regions, nd.filled_cells, nd.no_fly_cells,
+                   nd.outside_cells, nd.implausible_cells],
+        "envelope": [t.envelope.raised_nodes, b(t.envelope.max_raise_m)],
+        "reference": [b(lo), b(hi)],
+        "datum": t.vertical_datum,
+        "method": v.method,
+        "source": src.as_ref().map(|s| s.1.clone()),
+    })
+    .to_string();
+    let mut payload = Vec::new();
+    payload.extend_from_slice(&(header.len() as u64).to_le_bytes());
+    payload.extend_from_slice(header.as_bytes());
+    f32s(t.elevation(), &mut payload);
+    payload.extend(v.mask().data().iter().map(|&b| u8::from(b)));
+    f32s(v.score(), &mut payload);
+    if let Some((g, _)) = &src {
+        f32s(g, &mut payload);
+    }
+    let mut out = Vec::with_capacity(payload.len() + 24);
+    out.extend_from_slice(MAGIC);
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&payload);
+    out.extend_from_slice(&fnv(&payload).to_le_bytes());
+    out
+}
+
+fn decode(b: &[u8], key: &str, source_crs: &Crs) -> Option<(Terrain, ValleyMap)> {
+    if b.len() < 24 || &b[..8] != MAGIC {
+        return None;
+    }
+    let n = usize::try_from(u64::from_le_bytes(b[8..16].try_into().ok()?)).ok()?;
+    if b.len() != 16usize.checked_add(n)?.checked_add(8)? {
+        return None;
+    }
+    let payload = &b[16..16 + n];
+    if u64::from_le_bytes(b[16 + n..].try_into().ok()?) != fnv(payload) {
+        return None;
+    }
+    let hn = usize::try_from(u64::from_le_bytes(payload.get(..8)?.try_into().ok()?)).ok()?;
+    let header: Value = serde_json::from_slice(payload.get(8..8usize.checked_add(hn)?)?).ok()?;
+    if header["key"].as_str()? != key {
+        return None;
+    }
+    let us = |v: &Value| v.as_u64().and_then(|x| usize::try_from(x).ok());
+    let (w, h) = (us(&header["w"])?, us(&header["h"])?);
+    if (w as u64).checked_mul(h as u64)? > MAX_CELLS {
+        return None;
+    }
+    let cells = w * h;
+    let mut at = 8 + hn;
+    let mut take = |len: usize| -> Option<&[u8]> {
+        let s = payload.get(at..at.checked_add(len)?)?;
+        at += len;
+        Some(s)
+    };
+    let elevation = read_f32s(take(cells * 4)?, w, h)?;
+    let mask = Grid::from_vec(w, h, take(cells)?.iter().map(|&x| x != 0).collect())?;
+    let score = read_f32s(take(cells * 4)?, w, h)?;
+    let crs = Crs::parse(header["crs"].as_str()?).ok()?;
+    let origin = header["origin"].as_array()?;
+    let mut t = Terrain::from_grid(
+        elevation,
+        fb(&header["cell"])?,
+        fb(origin.first()?)?,
+        fb(origin.get(1)?)?,
+        crs.clone(),
+        header["name"].as_str()?,
+    )
+    .ok()?;
+    let nd: Vec<usize> = header["nodata"]
+        .as_array()?
+        .iter()
+        .map(us)
+        .collect::<Option<_>>()?;
+    if nd.len() != 6 {
+        return None;
+    }
+    t.nodata = NodataReport {
+        source_nodata_cells: nd[0],
+        void_regions: nd[1],
+        filled_cells: nd[2],
+        no_fly_cells: nd[3],
+        outside_cells: nd[4],
+        implausible_cells: nd[5],
+    };
+    let env = header["envelope"].as_array()?;
+    t.envelope = crate::terrain::EnvelopeReport {
+        raised_nodes: us(env.first()?)?,
+        max_raise_m: fb(env.get(1)?)?,
+    };
+    let r = header["reference"].as_array()?;
+    t.set_reference_range(Some((fb(r.first()?)?, fb(r.get(1)?)?)))
+        .ok()?;
+    t.vertical_datum = header["datum"].as_str().map(str::to_string);
+    if let Some(s) = header["source"].as_object() {
+        let (sw, sh) = (us(&s["w"])?, us(&s["h"])?);
+        if (sw as u64).checked_mul(sh as u64)? > MAX_CELLS {
+            return None;
+        }
+        let g = read_f32s(take(sw.checked_mul(sh)?.checked_mul(4)?)?, sw, sh)?;
+        let full = s["full"].as_array()?;
+        let tr: Vec<f64> = s["transform"]
+            .as_array()?
+            .iter()
+            .map(fb)
+            .collect::<Option<_>>()?;
+        let o = s["origin"].as_array()?;
+        t.set_source(SourceDem::new(
+            g,
+            (us(&s["c0"])?, us(&s["r0"])?),
+            (us(full.first()?)?, us(full.get(1)?)?),
+            GeoTransform([*tr.first()?, tr[1], tr[2], tr[3], tr[4], *tr.get(5)?]),
+            source_crs,
+            &crs,
+            (fb(o.first()?)?, fb(o.get(1)?)?),
+            fb(&s["spacing"])?,
+        ));
+    }
+    if at != payload.len() {
+        return None;
+    }
+    let v = ValleyMap::from_mask(&t, mask, score, header["method"].as_str()?);
+    Some((t, v))
+}
