@@ -151,7 +151,7 @@ impl WorkspaceCache {
                 Some((m.modified().ok()?, m.len(), e.path()))
             })
             .collect();
-        entries.sort_by(|a, b| b.0.cmp(&a.0));
+        entries.sort_by_key(|e| std::cmp::Reverse(e.0));
         let mut total = 0u64;
         for (i, (_, len, p)) in entries.iter().enumerate() {
             total += len;
