@@ -314,6 +314,27 @@ impl Planned {
     }
 }
 
+/// True when `q` lies within `tol` of the polyline of 2D points: the same answer as
+/// `dist_to_polyline(pts, q) <= tol`, scanning from segment `*hint` (the previous query's hit)
+/// and stopping at the first hit.
+fn within_polyline(pts: &[P2], q: P2, tol: f64, hint: &mut usize) -> bool {
+    match pts {
+        [] => false,
+        [p] => norm(sub(q, *p)) <= tol,
+        _ => {
+            let n = pts.len() - 1;
+            let h = (*hint).min(n - 1);
+            for j in (h..n).chain(0..h) {
+                if seg_dist2(q, pts[j], pts[j + 1]).0.sqrt() <= tol {
+                    *hint = j;
+                    return true;
+                }
+            }
+            false
+        }
+    }
+}
+
 /// Distance from `q` to a polyline of 2D points.
 fn dist_to_polyline(pts: &[P2], q: P2) -> f64 {
     match pts {
@@ -510,8 +531,9 @@ impl Ctx<'_> {
             let ahead = norm(sub(pb, t2)) + self.tol + 10.0;
             poly.push(add_scaled(t2, next_u, ahead));
         }
+        let mut poly_hint = 0;
         for j in st.a..=b {
-            if dist_to_polyline(&poly, pl.xy(j)) > self.tol {
+            if !within_polyline(&poly, pl.xy(j), self.tol, &mut poly_hint) {
                 return Err("planned route leaves the tolerance of the flown path");
             }
         }
