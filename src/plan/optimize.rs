@@ -193,44 +193,6 @@ impl Ctx<'_> {
         (p.0 - s.x).hypot(p.1 - s.y) < 1e-6 || (p.0 - g.x).hypot(p.1 - g.y) < 1e-6
     }
 
-    /// The lowest altitude at the last of the horizontal points that a profile starting at
-    /// `z0` can reach within the climb and dive limits and above the floors, plus the
-    /// [`Ctx::joint_headroom`] the next link's first chord needs there (leaving `heading`);
-    /// `None` when no profile from `z0` is feasible (a floor ahead is out of reach) or the
-    /// points are invalid.
-    fn lowest_end(&self, xy: &[(f64, f64)], z0: f64, heading: f64) -> Option<f64> {
-        let mut floor = self.floors(xy)?;
-        let s = arc_lengths(xy);
-        floor[0] = floor[0].max(z0);
-        let z = super::profile::lowest_profile(&s, &floor, self.tan_climb, self.tan_dive);
-        if z.first().is_some_and(|&z_start| z_start <= z0 + 1e-6) {
-            let &(x, y) = xy.last()?;
-            Some(z.last()? + self.joint_headroom(x, y, heading)?)
-        } else {
-            None
-        }
-    }
-
-    /// How far the terrain rises above a chord of up to one check spacing leaving `(x, y)`
-    /// within ±0.5 rad of `heading` (the start of the next link, which is tangent to it): a
-    /// link ending this much above its floor can be continued without breaking the margin
-    /// on the next link's first chord. Plus 1 mm against rounding.
-    fn joint_headroom(&self, x: f64, y: f64, heading: f64) -> Option<f64> {
-        let t = self.problem.terrain;
-        let mut h: f64 = 0.0;
-        for da in [-0.5, -0.25, 0.0, 0.25, 0.5] {
-            let (sin, cos) = (heading + da).sin_cos();
-            for f in [0.5, 1.0] {
-                let d = self.spacing * f;
-                let q = (x + d * sin, y + d * cos);
-                if t.contains(q.0, q.1) {
-                    h = h.max(chord_excess(t, (x, y), q).unwrap_or(0.0));
-                }
-            }
-        }
-        Some(h.max(0.0) + 1e-3)
-    }
-
     /// The lowest flyable altitudes over horizontal points with the ends pinned at `z0`, `z1`.
     fn profile(&self, xy: &[(f64, f64)], z0: f64, z1: f64) -> Option<Vec<f64>> {
         let floor = self.floors(xy)?;
@@ -273,9 +235,8 @@ impl Ctx<'_> {
     }
 
     /// The cheapest flyable Dubins connection from `a` to `b` (points after `a`, `b` last)
-    /// costing less than `limit` (INFINITY = any). With `free_end` the altitude at `b` is not
-    /// `b.z` but the lowest one the limits allow from `a.z` (the repair's intermediate links).
-    fn connect(&self, a: &Pt, b: &Pt, limit: f64, free_end: bool) -> Option<(Vec<Pt>, f64)> {
+    /// costing less than `limit` (INFINITY = any).
+    fn connect(&self, a: &Pt, b: &Pt, limit: f64) -> Option<(Vec<Pt>, f64)> {
         let pa = Pose {
             x: a.x,
             y: a.y,
@@ -304,15 +265,7 @@ impl Ctx<'_> {
             if self.lower_cost(&xy, limit).is_none_or(|lb| lb >= limit) {
                 continue;
             }
-            let z1 = if free_end {
-                match self.lowest_end(&xy, a.z, b.heading) {
-                    Some(z1) => z1,
-                    None => continue,
-                }
-            } else {
-                b.z
-            };
-            let Some(z) = self.profile(&xy, a.z, z1) else {
+            let Some(z) = self.profile(&xy, a.z, b.z) else {
                 continue;
             };
             let pts: Vec<Pt> = poses
@@ -543,7 +496,7 @@ fn shortcut(
             let j = i + span;
             *budget -= 1;
             report.connections += 1;
-            if let Some((piece, _)) = ctx.connect(&pts[i], &pts[j], pre[j] - pre[i] - 1e-9, false) {
+            if let Some((piece, _)) = ctx.connect(&pts[i], &pts[j], pre[j] - pre[i] - 1e-9) {
                 accepted = Some((j, piece));
                 break;
             }
@@ -635,7 +588,7 @@ fn repair(
                         heading: dubins::wrap_tau(src[j].heading + off),
                         ..src[j]
                     };
-                    if let Some((piece, _)) = ctx.connect(&cur, &target, f64::INFINITY, false) {
+                    if let Some((piece, _)) = ctx.connect(&cur, &target, f64::INFINITY) {
                         link = Some((j, piece));
                         break 'offsets;
                     }
