@@ -284,15 +284,7 @@ impl Planned {
             let p = self.p[lo.min(hi)];
             return norm(sub(q, (p[0], p[1]))) <= tol;
         }
-        let h = (*hint).clamp(lo, hi - 1);
-        for j in (h..hi).chain(lo..h) {
-            // The square root keeps the comparison identical to `nearest`'s.
-            if seg_dist2(q, self.xy(j), self.xy(j + 1)).0.sqrt() <= tol {
-                *hint = j;
-                return true;
-            }
-        }
-        false
+        first_within(lo, hi, |j| (self.xy(j), self.xy(j + 1)), q, tol, hint)
     }
 
     /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude).
@@ -321,18 +313,30 @@ fn within_polyline(pts: &[P2], q: P2, tol: f64, hint: &mut usize) -> bool {
     match pts {
         [] => false,
         [p] => norm(sub(q, *p)) <= tol,
-        _ => {
-            let n = pts.len() - 1;
-            let h = (*hint).min(n - 1);
-            for j in (h..n).chain(0..h) {
-                if seg_dist2(q, pts[j], pts[j + 1]).0.sqrt() <= tol {
-                    *hint = j;
-                    return true;
-                }
-            }
-            false
+        _ => first_within(0, pts.len() - 1, |j| (pts[j], pts[j + 1]), q, tol, hint),
+    }
+}
+
+/// Whether one of the segments `lo..hi` (`seg(j)` gives segment `j`'s ends) lies within `tol`
+/// of `q`, scanning from `*hint` (then wrapping to `lo`) and recording the hit there. The square
+/// root keeps the comparison identical to the full minimum's (`nearest`, `dist_to_polyline`).
+fn first_within(
+    lo: usize,
+    hi: usize,
+    seg: impl Fn(usize) -> (P2, P2),
+    q: P2,
+    tol: f64,
+    hint: &mut usize,
+) -> bool {
+    let h = (*hint).clamp(lo, hi - 1);
+    for j in (h..hi).chain(lo..h) {
+        let (a, b) = seg(j);
+        if seg_dist2(q, a, b).0.sqrt() <= tol {
+            *hint = j;
+            return true;
         }
     }
+    false
 }
 
 /// Distance from `q` to a polyline of 2D points.
