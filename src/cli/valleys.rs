@@ -195,11 +195,12 @@ fn write_geojson(path: &std::path::Path, terrain: &Terrain, map: &ValleyMap) -> 
 /// no-fly cells.
 fn valley_raster(terrain: &Terrain, map: &ValleyMap) -> thalweg::grid::Grid<f32> {
     let mut g = thalweg::grid::Grid::new(terrain.width(), terrain.height(), 0.0f32);
+    let score = map.score();
     for (i, v) in g.data_mut().iter_mut().enumerate() {
         if terrain.elevation().data()[i].is_nan() {
             *v = f32::NAN;
         } else if map.mask().data()[i] {
-            *v = map.score().data()[i].max(1e-6);
+            *v = score.data()[i].max(1e-6);
         }
     }
     g

@@ -294,33 +294,46 @@ impl ChordBound {
         let (w, h) = (terrain.width(), terrain.height());
         let cell = terrain.cell_size();
         let z = terrain.elevation().data();
-        // Gradient bound per bilinear quad (between centres (c, r) and (c + 1, r + 1)).
+        // Gradient bound per bilinear quad (between centres (c, r) and (c + 1, r + 1)), one
+        // row of quads at a time: a cell's bound reads the quad rows r − 1 and r only, so two
+        // rows are kept (not a second whole grid).
         let (qw, qh) = (w.saturating_sub(1).max(1), h.saturating_sub(1).max(1));
-        let mut quad = vec![f32::INFINITY; qw * qh];
-        if w >= 2 && h >= 2 {
-            for r in 0..qh {
-                for c in 0..qw {
+        let quad_row = |r: usize, out: &mut [f32]| {
+            out.iter_mut().for_each(|q| *q = f32::INFINITY);
+            if w >= 2 && h >= 2 {
+                for (c, q) in out.iter_mut().enumerate() {
                     let i = r * w + c;
                     let (a, b, d, e) = (z[i], z[i + 1], z[i + w], z[i + w + 1]);
                     let gu = (b - a).abs().max((e - d).abs());
                     let gv = (d - a).abs().max((e - b).abs());
                     let g = gu.hypot(gv) / cell as f32;
                     if g.is_finite() {
-                        quad[r * qw + c] = g;
+                        *q = g;
                     }
                 }
             }
-        }
+        };
         // A point of cell (c, r) lies within half a cell of its centre, so a chord of at most
         // half a cell from it stays within one cell of the centre: quads c-1..=c, r-1..=r.
         let half = (0.5 * max_chord_m.min(0.5 * cell)) as f32;
         let mut bound = vec![f32::INFINITY; w * h];
+        let (mut prev, mut cur) = (vec![f32::INFINITY; qw], vec![f32::INFINITY; qw]);
+        quad_row(0, &mut cur);
+        let mut have = 0usize; // quad row held in `cur`
         for r in 0..h {
+            // Rows r − 1 and r of quads (clamped to the last one), as the bound reads them.
+            let want = r.min(qh - 1);
+            if want != have {
+                std::mem::swap(&mut prev, &mut cur);
+                quad_row(want, &mut cur);
+                have = want;
+            }
             for c in 0..w {
                 let mut s = 0f32;
-                for qr in r.saturating_sub(1)..=r.min(qh - 1) {
+                for qr in r.saturating_sub(1)..=want {
+                    let row = if qr == have { &cur } else { &prev };
                     for qc in c.saturating_sub(1)..=c.min(qw - 1) {
-                        s = s.max(quad[qr * qw + qc]);
+                        s = s.max(row[qc]);
                     }
                 }
                 bound[r * w + c] = s * half;
@@ -639,5 +652,56 @@ mod tests {
         // Not uselessly loose either.
         assert!(tight > 50, "{tight}");
         assert!(b.at(-1.0, 5.0).is_infinite());
+    }
+
+    #[test]
+    fn chord_bound_rows_equal_the_whole_quad_grid() {
+        // The two-row pass against the whole quad grid it replaced, with voids and 1-wide maps.
+        for (w, h) in [(23, 17), (2, 5), (6, 2), (2, 2)] {
+            let mut t = Terrain::from_fn(w, h, 10.0, "q", |x, y| {
+                (x * 0.11).sin() * 30.0 + (y * 0.07).cos() * 20.0
+            })
+            .unwrap();
+            if w > 5 && h > 5 {
+                *t.elevation_mut().at_mut(4, 3) = f32::NAN;
+                *t.elevation_mut().at_mut(w - 1, h - 1) = f32::NAN;
+            }
+            let z = t.elevation().data();
+            let (qw, qh) = (w.saturating_sub(1).max(1), h.saturating_sub(1).max(1));
+            let mut quad = vec![f32::INFINITY; qw * qh];
+            if w >= 2 && h >= 2 {
+                for r in 0..qh {
+                    for c in 0..qw {
+                        let i = r * w + c;
+                        let (a, b, d, e) = (z[i], z[i + 1], z[i + w], z[i + w + 1]);
+                        let g = (b - a)
+                            .abs()
+                            .max((e - d).abs())
+                            .hypot((d - a).abs().max((e - b).abs()))
+                            / 10.0f32;
+                        if g.is_finite() {
+                            quad[r * qw + c] = g;
+                        }
+                    }
+                }
+            }
+            let half = (0.5 * 4.0f64.min(5.0)) as f32;
+            let b = ChordBound::new(&t, 4.0);
+            for r in 0..h {
+                for c in 0..w {
+                    let mut s = 0f32;
+                    for qr in r.saturating_sub(1)..=r.min(qh - 1) {
+                        for qc in c.saturating_sub(1)..=c.min(qw - 1) {
+                            s = s.max(quad[qr * qw + qc]);
+                        }
+                    }
+                    assert_eq!(
+                        b.bound[r * w + c].to_bits(),
+                        (s * half).to_bits(),
+                        "{w}x{h} ({c},{r})"
+                    );
+                }
+            }
+        }
     }
 }

@@ -195,7 +195,7 @@ fn encode(key: &str, t: &Terrain, v: &ValleyMap) -> Vec<u8> {
     payload.extend_from_slice(header.as_bytes());
     f32s(t.elevation(), &mut payload);
     payload.extend(v.mask().data().iter().map(|&b| u8::from(b)));
-    f32s(v.score(), &mut payload);
+    f32s(&v.score(), &mut payload);
     if let Some((g, _)) = &src {
         f32s(g, &mut payload);
     }

@@ -47,6 +47,7 @@ use super::detect::{Detection, par_rows};
 use crate::grid::Grid;
 use crate::progress::Progress;
 use crate::terrain::Terrain;
+use rayon::prelude::*;
 
 /// Parameters of the curvature detector.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -147,80 +148,218 @@ fn smooth_line(line: &[f64], out: &mut [f64], k: &[f64], r: usize) {
     }
 }
 
+/// The smoothing kernel, the grid and the curvature constants shared by every band.
+struct Bands<'a> {
+    src: &'a [f32],
+    w: usize,
+    h: usize,
+    k: Vec<f64>,
+    /// Kernel radius (cells).
+    r: usize,
+    /// `1 / cell²`.
+    inv2: f64,
+    /// Output rows per band.
+    band: usize,
+}
+
+impl<'a> Bands<'a> {
+    fn new(elev: &'a Grid<f32>, sigma_cells: f64, cell: f64) -> Self {
+        let k = kernel(sigma_cells);
+        let r = k.len() / 2;
+        let h = elev.height();
+        // A band recomputes the horizontal pass over `2r + 2` extra rows: with at least
+        // `8 (r + 1)` rows per band that is at most a quarter more work, and the scratch of
+        // the bands in flight stays a small fraction of the grid.
+        let band = (8 * (r + 1)).max(64).min(h.max(1));
+        Self {
+            src: elev.data(),
+            w: elev.width(),
+            h,
+            k,
+            r,
+            inv2: 1.0 / (cell * cell),
+            band,
+        }
+    }
+
+    /// Smoothed rows `[z0, z1)` (row-major `f64`), from the horizontal pass over just the rows
+    /// they reach: the same sums in the same order as a whole-grid pass, so the same bits.
+    fn smooth_rows(&self, z0: usize, z1: usize) -> Vec<f64> {
+        let (w, h, r, k) = (self.w, self.h, self.r, &self.k);
+        let src = self.src;
+        // Rows the column pass reads, reflections at the borders included (they read row 0
+        // or `h − 1` and a row within `r` of it, which lie in this window whenever needed).
+        let h0 = z0.saturating_sub(r);
+        let h1 = (z1 + r).min(h);
+        let mut horiz = vec![0.0f64; (h1 - h0) * w];
+        let mut line = vec![0.0f64; w];
+        for (row, out) in (h0..h1).zip(horiz.chunks_mut(w.max(1))) {
+            for (l, &z) in line.iter_mut().zip(&src[row * w..(row + 1) * w]) {
+                *l = f64::from(z);
+            }
+            smooth_line(&line, out, k, r);
+        }
+        let at = |i: usize| -> &[f64] { &horiz[(i - h0) * w..(i - h0 + 1) * w] };
+        let hi = h as isize;
+        let row_of = |i: isize, c: usize| -> f64 {
+            if (0..hi).contains(&i) {
+                at(i as usize)[c]
+            } else if i < 0 {
+                let m = (-i).min(hi - 1) as usize;
+                2.0 * at(0)[c] - at(m)[c]
+            } else {
+                let m = (2 * (hi - 1) - i).max(0) as usize;
+                2.0 * at(h - 1)[c] - at(m)[c]
+            }
+        };
+        // Columns: each output row accumulates whole input rows, so every read is contiguous
+        // (the same sums in the same order as `smooth_line` along a column).
+        let mut out = vec![0.0f64; (z1 - z0) * w];
+        let mut wt = vec![0.0f64; w];
+        for (row, o) in (z0..z1).zip(out.chunks_mut(w.max(1))) {
+            wt.iter_mut().for_each(|v| *v = 0.0);
+            let interior = row >= r && row + r < h;
+            for (t, &kw) in k.iter().enumerate() {
+                let i = row as isize + t as isize - r as isize;
+                if interior {
+                    let line = at(i as usize);
+                    for ((s, wv), &z) in o.iter_mut().zip(wt.iter_mut()).zip(line) {
+                        if z.is_finite() {
+                            *s += kw * z;
+                            *wv += kw;
+                        }
+                    }
+                } else {
+                    for (c, (s, wv)) in o.iter_mut().zip(wt.iter_mut()).enumerate() {
+                        let z = row_of(i, c);
+                        if z.is_finite() {
+                            *s += kw * z;
+                            *wv += kw;
+                        }
+                    }
+                }
+            }
+            for (c, (v, &wv)) in o.iter_mut().zip(&wt).enumerate() {
+                *v = if !src[row * w + c].is_finite() {
+                    f64::NAN
+                } else if wv > 0.0 {
+                    *v / wv
+                } else {
+                    f64::NAN
+                };
+            }
+        }
+        out
+    }
+
+    /// Principal curvatures of the output rows `[c0, c1)`: `put(i, k_max, k_min, t_max)` for
+    /// every cell `i` (band-relative) where they are defined.
+    fn curvature_rows(&self, c0: usize, c1: usize, mut put: impl FnMut(usize, f32, f32, [f32; 2])) {
+        let (w, h, inv2) = (self.w, self.h, self.inv2);
+        let z0 = c0.saturating_sub(1);
+        let z1 = (c1 + 1).min(h);
+        let z = self.smooth_rows(z0, z1);
+        let zrow = |r: usize| &z[(r - z0) * w..(r - z0 + 1) * w];
+        for r in c0..c1 {
+            if r == 0 || r + 1 >= h {
+                continue;
+            }
+            let (up, mid, dn) = (zrow(r - 1), zrow(r), zrow(r + 1)); // north, centre, south
+            for c in 1..w.saturating_sub(1) {
+                let (nw, n, ne) = (up[c - 1], up[c], up[c + 1]);
+                let (wv, ce, ev) = (mid[c - 1], mid[c], mid[c + 1]);
+                let (sw, s, se) = (dn[c - 1], dn[c], dn[c + 1]);
+                let zxx = (ev - 2.0 * ce + wv) * inv2;
+                let zyy = (n - 2.0 * ce + s) * inv2;
+                // y north: (NE - NW - SE + SW) / 4h².
+                let zxy = (ne - nw - se + sw) * 0.25 * inv2;
+                if !(zxx.is_finite() && zyy.is_finite() && zxy.is_finite()) {
+                    continue;
+                }
+                let m = 0.5 * (zxx + zyy);
+                let d = (0.25 * (zxx - zyy) * (zxx - zyy) + zxy * zxy).sqrt();
+                // Eigenvector of the larger eigenvalue λ (x east, y north), from the better
+                // conditioned row of (H − λI) v = 0; no trigonometry in the hot loop.
+                let lam = m + d;
+                let (vx, vy) = if zxx >= zyy {
+                    (lam - zyy, zxy)
+                } else {
+                    (zxy, lam - zxx)
+                };
+                let norm = vx.hypot(vy);
+                let (vx, vy) = if norm > 0.0 {
+                    (vx / norm, vy / norm)
+                } else {
+                    (1.0, 0.0)
+                };
+                let (mut dc, mut dr) = (vx, -vy);
+                if dc < 0.0 || (dc == 0.0 && dr > 0.0) {
+                    dc = -dc;
+                    dr = -dr;
+                }
+                put(
+                    (r - c0) * w + c,
+                    (m + d) as f32,
+                    (m - d) as f32,
+                    [dc as f32, dr as f32],
+                );
+            }
+        }
+    }
+
+    /// Runs `f(first_row, band)` over `bands` (one per `self.band` output rows) in parallel,
+    /// as many at a time as there are threads (so the scratch of at most that many bands is
+    /// alive), reporting progress and honouring cancellation between groups.
+    fn run<S: Send>(
+        &self,
+        mut bands: Vec<S>,
+        phase: &str,
+        progress: &mut dyn Progress,
+        f: impl Fn(usize, &mut S) + Sync,
+    ) -> Result<(), ValleyError> {
+        progress.start(phase, self.h as u64);
+        let group = rayon::current_num_threads().max(1);
+        for (g, chunk) in bands.chunks_mut(group).enumerate() {
+            if progress.is_cancelled() {
+                progress.finish();
+                return Err(ValleyError::Cancelled);
+            }
+            chunk
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(j, s)| f((g * group + j) * self.band, s));
+            let rows = (chunk.len() * self.band).min(self.h - (g * group * self.band).min(self.h));
+            progress.advance(rows as u64);
+        }
+        progress.finish();
+        Ok(())
+    }
+}
+
 /// Gaussian smoothing of `elev` at `sigma_cells`: separable (rows, then columns), each pass
 /// continued across the border by point reflection (planes stay planes up to the edge) and
 /// renormalised over valid samples next to no-fly cells; no-fly cells stay `NaN`. Returns a
-/// row-major `f64` grid.
+/// row-major `f64` grid. (The detector never holds this grid whole: it smooths band by band,
+/// with the same bits.)
 pub fn smooth(
     elev: &Grid<f32>,
     sigma_cells: f64,
     progress: &mut dyn Progress,
 ) -> Result<Vec<f64>, ValleyError> {
-    let (w, h) = (elev.width(), elev.height());
-    let k = kernel(sigma_cells);
-    let r = k.len() / 2;
-    let src = elev.data();
-    let mut horiz = vec![0.0f64; w * h];
-    par_rows(&mut horiz, w, "smoothing (rows)", progress, |row, out| {
-        let line: Vec<f64> = src[row * w..(row + 1) * w]
-            .iter()
-            .map(|&z| f64::from(z))
-            .collect();
-        smooth_line(&line, out, &k, r);
-    })?;
-    // Columns: each output row accumulates whole input rows, so every read is contiguous (the
-    // same sums in the same order as `smooth_line` along a column).
-    let mut out = vec![0.0f64; w * h];
-    let hi = h as isize;
-    let row_of = |i: isize, c: usize| -> f64 {
-        if (0..hi).contains(&i) {
-            horiz[i as usize * w + c]
-        } else if i < 0 {
-            let m = (-i).min(hi - 1) as usize;
-            2.0 * horiz[c] - horiz[m * w + c]
-        } else {
-            let m = (2 * (hi - 1) - i).max(0) as usize;
-            2.0 * horiz[(h - 1) * w + c] - horiz[m * w + c]
-        }
-    };
-    par_rows(&mut out, w, "smoothing (columns)", progress, |row, o| {
-        let mut wt = vec![0.0f64; w];
-        o.iter_mut().for_each(|v| *v = 0.0);
-        let interior = row >= r && row + r < h;
-        for (t, &kw) in k.iter().enumerate() {
-            let i = row as isize + t as isize - r as isize;
-            if interior {
-                let line = &horiz[i as usize * w..(i as usize + 1) * w];
-                for ((s, wv), &z) in o.iter_mut().zip(wt.iter_mut()).zip(line) {
-                    if z.is_finite() {
-                        *s += kw * z;
-                        *wv += kw;
-                    }
-                }
-            } else {
-                for (c, (s, wv)) in o.iter_mut().zip(wt.iter_mut()).enumerate() {
-                    let z = row_of(i, c);
-                    if z.is_finite() {
-                        *s += kw * z;
-                        *wv += kw;
-                    }
-                }
-            }
-        }
-        for (c, (v, &wv)) in o.iter_mut().zip(&wt).enumerate() {
-            *v = if !src[row * w + c].is_finite() {
-                f64::NAN
-            } else if wv > 0.0 {
-                *v / wv
-            } else {
-                f64::NAN
-            };
-        }
+    let b = Bands::new(elev, sigma_cells, 1.0);
+    let w = b.w;
+    let mut out = vec![0.0f64; w * b.h];
+    let bands: Vec<&mut [f64]> = out.chunks_mut((b.band * w).max(1)).collect();
+    b.run(bands, "smoothing", progress, |r0, o| {
+        let r1 = r0 + o.len() / w.max(1);
+        o.copy_from_slice(&b.smooth_rows(r0, r1));
     })?;
     Ok(out)
 }
 
-/// Principal curvatures and `T_max` of the terrain smoothed at `sigma_m` (see module docs).
+/// Principal curvatures and `T_max` of the terrain smoothed at `sigma_m` (see module docs),
+/// computed band by band: the smoothed surface is never held whole (its `f64` rows live only
+/// while their band is processed).
 pub fn principal_curvatures(
     terrain: &Terrain,
     sigma_m: f64,
@@ -228,58 +367,28 @@ pub fn principal_curvatures(
 ) -> Result<Curvatures, ValleyError> {
     let (w, h) = (terrain.width(), terrain.height());
     let cs = terrain.cell_size();
-    let z = smooth(terrain.elevation(), sigma_m / cs, progress)?;
-    let mut cells = vec![(f32::NAN, f32::NAN, [0.0f32; 2]); w * h];
-    let inv2 = 1.0 / (cs * cs);
-    par_rows(&mut cells, w, "curvature", progress, |r, out| {
-        if r == 0 || r + 1 >= h {
-            return;
-        }
-        let up = &z[(r - 1) * w..r * w]; // north
-        let mid = &z[r * w..(r + 1) * w];
-        let dn = &z[(r + 1) * w..(r + 2) * w]; // south
-        for c in 1..w.saturating_sub(1) {
-            let (nw, n, ne) = (up[c - 1], up[c], up[c + 1]);
-            let (wv, ce, ev) = (mid[c - 1], mid[c], mid[c + 1]);
-            let (sw, s, se) = (dn[c - 1], dn[c], dn[c + 1]);
-            let zxx = (ev - 2.0 * ce + wv) * inv2;
-            let zyy = (n - 2.0 * ce + s) * inv2;
-            // y north: (NE - NW - SE + SW) / 4h².
-            let zxy = (ne - nw - se + sw) * 0.25 * inv2;
-            if !(zxx.is_finite() && zyy.is_finite() && zxy.is_finite()) {
-                continue;
-            }
-            let m = 0.5 * (zxx + zyy);
-            let d = (0.25 * (zxx - zyy) * (zxx - zyy) + zxy * zxy).sqrt();
-            // Eigenvector of the larger eigenvalue λ (x east, y north), from the better
-            // conditioned row of (H − λI) v = 0; no trigonometry in the hot loop.
-            let lam = m + d;
-            let (vx, vy) = if zxx >= zyy {
-                (lam - zyy, zxy)
-            } else {
-                (zxy, lam - zxx)
-            };
-            let norm = vx.hypot(vy);
-            let (vx, vy) = if norm > 0.0 {
-                (vx / norm, vy / norm)
-            } else {
-                (1.0, 0.0)
-            };
-            let (mut dc, mut dr) = (vx, -vy);
-            if dc < 0.0 || (dc == 0.0 && dr > 0.0) {
-                dc = -dc;
-                dr = -dr;
-            }
-            out[c] = ((m + d) as f32, (m - d) as f32, [dc as f32, dr as f32]);
-        }
+    let b = Bands::new(terrain.elevation(), sigma_m / cs, cs);
+    let mut kmax = vec![f32::NAN; w * h];
+    let mut kmin = vec![f32::NAN; w * h];
+    let mut tmax = vec![[0.0f32; 2]; w * h];
+    let step = (b.band * w).max(1);
+    let bands: Vec<_> = kmax
+        .chunks_mut(step)
+        .zip(kmin.chunks_mut(step))
+        .zip(tmax.chunks_mut(step))
+        .collect();
+    b.run(bands, "curvature", progress, |r0, ((a, bb), t)| {
+        let r1 = r0 + a.len() / w.max(1);
+        b.curvature_rows(r0, r1, |i, k1, k2, d| {
+            a[i] = k1;
+            bb[i] = k2;
+            t[i] = d;
+        });
     })?;
-    let k_max = Grid::from_vec(w, h, cells.iter().map(|v| v.0).collect()).expect("size");
-    let k_min = Grid::from_vec(w, h, cells.iter().map(|v| v.1).collect()).expect("size");
-    let t_max = Grid::from_vec(w, h, cells.into_iter().map(|v| v.2).collect()).expect("size");
     Ok(Curvatures {
-        k_max,
-        k_min,
-        t_max,
+        k_max: Grid::from_vec(w, h, kmax).expect("size"),
+        k_min: Grid::from_vec(w, h, kmin).expect("size"),
+        t_max: Grid::from_vec(w, h, tmax).expect("size"),
     })
 }
 
@@ -331,29 +440,45 @@ pub fn detect(
     if w < 3 || h < 3 {
         return Ok(Detection::empty(w, h));
     }
-    let k = principal_curvatures(terrain, params.sigma_m, progress)?;
-    let kmax = k.k_max.data();
-    let kmin = k.k_min.data();
-    let dirs = k.t_max.data();
+    // Only what the line test needs is kept: `k_max` (the neighbours' bilinear samples) and
+    // `T_max`, set to NaN where the cell fails `k_max > thr, k_max > |k_min|` (so `k_min` is
+    // never stored): 12 bytes per cell instead of 16, and the smoothed surface only in bands.
     let thr = params.min_curvature_per_m;
+    let cs = terrain.cell_size();
+    let b = Bands::new(terrain.elevation(), params.sigma_m / cs, cs);
+    let mut kmax = vec![f32::NAN; w * h];
+    let mut cand = vec![[f32::NAN; 2]; w * h];
+    let step = (b.band * w).max(1);
+    let bands: Vec<_> = kmax.chunks_mut(step).zip(cand.chunks_mut(step)).collect();
+    b.run(bands, "curvature", progress, |r0, (a, t)| {
+        let r1 = r0 + a.len() / w.max(1);
+        b.curvature_rows(r0, r1, |i, k1, k2, d| {
+            a[i] = k1;
+            let km = f64::from(k1);
+            if km.is_finite() && km > thr && km > f64::from(k2).abs() {
+                t[i] = d;
+            }
+        });
+    })?;
     let mut out = vec![0.0f32; w * h];
     par_rows(&mut out, w, "valley lines", progress, |r, row| {
         for (c, o) in row.iter_mut().enumerate() {
             let i = r * w + c;
-            let km = f64::from(kmax[i]);
-            if !(km.is_finite() && km > thr && km > f64::from(kmin[i]).abs()) {
+            let [dc, dr] = cand[i];
+            if dc.is_nan() {
                 continue;
             }
-            let [dc, dr] = dirs[i];
+            let km = f64::from(kmax[i]);
             let (dc, dr) = (f64::from(dc), f64::from(dr));
-            let ahead = bilinear(kmax, w, h, c as f64 + dc, r as f64 + dr);
-            let behind = bilinear(kmax, w, h, c as f64 - dc, r as f64 - dr);
+            let ahead = bilinear(&kmax, w, h, c as f64 + dc, r as f64 + dr);
+            let behind = bilinear(&kmax, w, h, c as f64 - dc, r as f64 - dr);
             // NaN neighbours (void, border) fail these comparisons: no valley without support.
             if km >= ahead && km > behind {
                 *o = km as f32;
             }
         }
     })?;
+    drop((kmax, cand));
     let mask = Grid::from_vec(w, h, out.iter().map(|&s| s > 0.0).collect()).expect("size");
     Ok(Detection {
         mask,
@@ -384,6 +509,59 @@ mod tests {
         for (c, r) in [(12, 8), (0, 0), (19, 14), (0, 9), (15, 0)] {
             let z = f64::from(*t.elevation().at(c, r));
             assert!((s[r * 20 + c] - z).abs() < 1e-3, "({c},{r})");
+        }
+    }
+
+    /// The whole-grid smoothing the bands must reproduce bit for bit: rows, then columns,
+    /// each by `smooth_line` (a column is gathered into a line).
+    fn smooth_whole(elev: &Grid<f32>, sigma_cells: f64) -> Vec<f64> {
+        let (w, h) = (elev.width(), elev.height());
+        let k = kernel(sigma_cells);
+        let r = k.len() / 2;
+        let mut horiz = vec![0.0f64; w * h];
+        for row in 0..h {
+            let line: Vec<f64> = elev.data()[row * w..(row + 1) * w]
+                .iter()
+                .map(|&z| f64::from(z))
+                .collect();
+            smooth_line(&line, &mut horiz[row * w..(row + 1) * w], &k, r);
+        }
+        let mut out = vec![0.0f64; w * h];
+        let mut col = vec![0.0f64; h];
+        for c in 0..w {
+            let line: Vec<f64> = (0..h).map(|row| horiz[row * w + c]).collect();
+            smooth_line(&line, &mut col, &k, r);
+            for row in 0..h {
+                out[row * w + c] = if elev.data()[row * w + c].is_finite() {
+                    col[row]
+                } else {
+                    f64::NAN
+                };
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn bands_equal_the_whole_grid_smoothing() {
+        // 230 rows: several bands of 64 (σ = 1.5 cells, r = 5), voids inside and at borders.
+        let mut t = Terrain::from_fn(57, 230, 10.0, "b", |x, y| {
+            (x * 0.013).sin() * 40.0 + (y * 0.007).cos() * 25.0 + 0.02 * x * y / 100.0
+        })
+        .unwrap();
+        for (c, r) in [(5, 5), (0, 63), (56, 64), (30, 128), (12, 229), (40, 0)] {
+            *t.elevation_mut().at_mut(c, r) = f32::NAN;
+        }
+        for sigma in [0.6, 1.5, 7.0] {
+            let banded = smooth(t.elevation(), sigma, &mut NoProgress).unwrap();
+            let whole = smooth_whole(t.elevation(), sigma);
+            assert_eq!(banded.len(), whole.len());
+            for (i, (a, b)) in banded.iter().zip(&whole).enumerate() {
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "σ {sigma}: cell {i}: {a} vs {b}"
+                );
+            }
         }
     }
 

@@ -31,7 +31,9 @@ use crate::terrain::Terrain;
 #[derive(Debug, Clone)]
 pub struct ValleyMap {
     mask: Grid<bool>,
-    score: Grid<f32>,
+    /// Detector score of each valley point (same order as `points`); the raster is 0
+    /// elsewhere, so only these are kept (4 bytes per valley cell, not per cell).
+    scores: Vec<f32>,
     /// Distance (m) from each cell centre to the nearest valley cell centre (exact EDT).
     distance: Grid<f32>,
     points: Vec<[f64; 2]>,
@@ -79,6 +81,14 @@ impl ValleyMap {
                 [x, y]
             })
             .collect();
+        let scores: Vec<f32> = mask
+            .data()
+            .iter()
+            .zip(score.data())
+            .filter(|(m, _)| **m)
+            .map(|(_, &s)| s)
+            .collect();
+        drop(score);
         let tree = if points.is_empty() {
             None
         } else {
@@ -86,7 +96,7 @@ impl ValleyMap {
         };
         Self {
             mask,
-            score,
+            scores,
             distance,
             points,
             tree,
@@ -101,9 +111,20 @@ impl ValleyMap {
         &self.mask
     }
 
-    /// The detector score raster.
-    pub fn score(&self) -> &Grid<f32> {
-        &self.score
+    /// The detector score raster: each valley cell's score, 0 elsewhere (built on demand;
+    /// the map keeps the scores of its valley cells only).
+    pub fn score(&self) -> Grid<f32> {
+        let mut g = Grid::new(self.mask.width(), self.mask.height(), 0.0f32);
+        let cells = self.mask.data().iter().enumerate().filter(|(_, m)| **m);
+        for ((i, _), &s) in cells.zip(&self.scores) {
+            g.data_mut()[i] = s;
+        }
+        g
+    }
+
+    /// The detector score of each valley point, in the order of [`ValleyMap::points`].
+    pub fn point_scores(&self) -> &[f32] {
+        &self.scores
     }
 
     /// The distance-to-valley raster in metres (`f32::INFINITY` when there is no valley cell).

@@ -122,7 +122,7 @@ struct Lazy {
     /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding).
     pf: Vec<f64>,
     /// Label per padded cell (INFINITY = not reached yet).
-    pd: Vec<f64>,
+    pd: Labels,
     /// Settled (final) cells, one bit each. The queue key of a cell (label + potential) is
     /// recomputed from its label when popped (the same expression, so the same bits), not
     /// stored: 8 bytes per cell saved.
@@ -194,7 +194,7 @@ impl Lazy {
             let Self { pd, queue, .. } = &mut *self;
             let Some(i) = queue.pop_by(|j| {
                 let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
-                pd[j] + (slope * (c - sc).hypot(r - sr) - base)
+                pd.get(j) + (slope * (c - sc).hypot(r - sr) - base)
             }) else {
                 return;
             };
@@ -206,7 +206,7 @@ impl Lazy {
             if !tick(self.settled) {
                 return;
             }
-            let d = self.pd[i];
+            let d = self.pd.get(i);
             let fi = self.pf[i];
             let ii = i as isize;
             let Self { pf, pd, queue, .. } = self;
@@ -216,8 +216,8 @@ impl Lazy {
                     return; // no-fly target (min with fi would hide it)
                 }
                 let nd = d + len * fi.min(fj);
-                if nd < pd[j] {
-                    pd[j] = nd;
+                if nd < pd.get(j) {
+                    pd.set(j, nd);
                     let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
                     let k = nd + (slope * (c - sc).hypot(r - sr) - base);
                     queue.push(k, j);
@@ -380,7 +380,7 @@ impl CostToGo {
         let field_g = pf[pg];
         let mut lazy = Lazy {
             pw,
-            pd: vec![f64::INFINITY; pf.len()],
+            pd: Labels::new(pf.len()),
             done: Bits::new(pf.len()),
             pf,
             queue,
@@ -393,7 +393,7 @@ impl CostToGo {
         lazy.base = lazy.potential(pg);
         progress.start("cost-to-go", n as u64);
         if field_g.is_finite() {
-            lazy.pd[pg] = 0.0;
+            lazy.pd.set(pg, 0.0);
             let k = lazy.potential(pg);
             lazy.queue.push(k, pg);
         }
@@ -465,12 +465,12 @@ impl CostToGo {
         let (d, f) = {
             let l = self.lazy.borrow();
             if l.done.get(p) || !l.pf[p].is_finite() {
-                (l.pd[p], l.pf[p])
+                (l.pd.get(p), l.pf[p])
             } else {
                 drop(l);
                 let mut l = self.lazy.borrow_mut();
                 l.run(p, &mut |_| true);
-                (l.pd[p], l.pf[p])
+                (l.pd.get(p), l.pf[p])
             }
         };
         if d.is_finite() {
@@ -501,6 +501,31 @@ impl CostToGo {
 
 /// Minimum over the in-grid 3×3 neighbourhood of every cell, ignoring NaN (NaN only where the
 /// whole neighbourhood is NaN).
+/// Dijkstra labels, `f64`, stored as their bits XOR those of `+∞`: a cell never reached
+/// reads as `+∞` from zeroed memory, so the vector is allocated zeroed and the operating
+/// system maps its pages only when a label is written. The lazy Dijkstra writes only the
+/// cells it reaches (often a fraction of the grid), and those pages alone become resident.
+/// Same values, same bits as a `Vec<f64>` filled with `+∞`.
+struct Labels(Vec<u64>);
+
+impl Labels {
+    const INF: u64 = 0x7ff0_0000_0000_0000; // f64::INFINITY.to_bits()
+
+    fn new(n: usize) -> Self {
+        Self(vec![0; n])
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> f64 {
+        f64::from_bits(self.0[i] ^ Self::INF)
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, v: f64) {
+        self.0[i] = v.to_bits() ^ Self::INF;
+    }
+}
+
 fn min3x3(w: usize, h: usize, a: impl Fn(usize) -> f32 + Sync) -> Vec<f32> {
     let mut rows = vec![f32::NAN; w * h];
     rows.par_chunks_exact_mut(w)
@@ -637,6 +662,20 @@ mod tests {
     use super::*;
     use crate::grid::Grid;
     use crate::progress::NoProgress;
+
+    #[test]
+    fn labels_read_infinity_until_written_and_keep_every_bit() {
+        assert_eq!(Labels::INF, f64::INFINITY.to_bits());
+        let mut l = Labels::new(5);
+        assert!((0..5).all(|i| l.get(i) == f64::INFINITY));
+        for (i, v) in [0.0, -0.0, 1.5e-300, 12345.678, f64::MAX]
+            .into_iter()
+            .enumerate()
+        {
+            l.set(i, v);
+            assert_eq!(l.get(i).to_bits(), v.to_bits());
+        }
+    }
 
     #[test]
     fn heuristic_never_exceeds_sampled_straight_paths() {
