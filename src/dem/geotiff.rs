@@ -283,6 +283,18 @@ pub(crate) fn limits() -> Limits {
     limits
 }
 
+/// The limits while the header's tags are read ([`inspect`]): a tag's values must be in the
+/// file, so a tag may hold at most as many values as the file has bytes. The `tiff` crate
+/// allocates a tag's value vector (tens of bytes per value) from the count the file declares
+/// before it reads them, so a tiny file declaring a huge count would otherwise ask for
+/// gigabytes (found by fuzzing); this bounds that allocation by 64 bytes per byte of file.
+pub(crate) fn tag_limits(len: u64) -> Limits {
+    let mut l = limits();
+    let by_file = usize::try_from(len.saturating_mul(64)).unwrap_or(usize::MAX);
+    l.decoding_buffer_size = l.decoding_buffer_size.min(by_file.max(4096));
+    l
+}
+
 /// Checks the first bytes of a TIFF (the first IFD's dimensions and text-tag sizes) before any
 /// decoder is made; `head` may be a prefix of the file.
 pub(crate) fn precheck(path: &Path, head: &[u8]) -> Result<(), DemError> {
@@ -684,8 +696,9 @@ pub(crate) fn open_reader<R: std::io::Read + std::io::Seek + Prefetch>(
 ) -> Result<TiffFile<R>, DemError> {
     let mut dec = Decoder::new(reader)
         .map_err(|e| tiff_err(path, "header", e))?
-        .with_limits(limits());
+        .with_limits(tag_limits(len));
     let info = inspect(path, &mut dec, len)?;
+    let dec = dec.with_limits(limits());
     Ok(TiffFile {
         path: path.to_path_buf(),
         dec,
@@ -721,8 +734,9 @@ pub(crate) fn read(path: &Path, bytes: &[u8]) -> ReadResult {
     precheck(path, bytes)?;
     let mut dec = Decoder::new(Cursor::new(bytes))
         .map_err(|e| tiff_err(path, "header", e))?
-        .with_limits(limits());
+        .with_limits(tag_limits(bytes.len() as u64));
     let info = inspect(path, &mut dec, bytes.len() as u64)?;
+    let mut dec = dec.with_limits(limits());
     let (w, h) = (info.width, info.height);
     let ncells = w as usize * h as usize;
     let result = dec

@@ -38,7 +38,7 @@ fn synthetic_hgt(dir: &Path) -> PathBuf {
 /// `wait4`'s `ru_maxrss` of that child alone). The child is reaped by `wait4`, not by
 /// `Child::wait`.
 #[allow(clippy::zombie_processes)]
-fn run_with_peak(cmd: &mut Command) -> (i32, String, u64) {
+pub(crate) fn run_with_peak(cmd: &mut Command) -> (i32, String, u64) {
     let mut child = cmd
         .stdout(Stdio::null())
         .stderr(Stdio::piped())

@@ -123,6 +123,25 @@ fn impossible_georeferences_and_shared_tiles_are_refused() {
 }
 
 #[test]
+fn tag_value_counts_cannot_ask_for_gigabytes() {
+    // Found by the read_geotiff fuzzer: a 2.4 KB TIFF whose georeference tag declares 2^26
+    // DOUBLE values; the tiff crate sized the value vector (2 GiB) before reading them. Tag
+    // vectors are now bounded by the file's own length.
+    let mut cmd = thalweg();
+    cmd.arg("info").arg(regression("tag_count_bomb.tif"));
+    let (code, err, peak) = super::budget::run_with_peak(&mut cmd);
+    assert!(matches!(code, 0..=2), "exit {code}: {err}");
+    assert!(
+        peak < 256 << 20,
+        "info used {} MiB on a {} byte file: {err}",
+        peak >> 20,
+        std::fs::metadata(regression("tag_count_bomb.tif"))
+            .unwrap()
+            .len()
+    );
+}
+
+#[test]
 fn info_refuses_what_is_not_a_regular_file() {
     let dir = tempfile::tempdir().unwrap();
     let fifo = dir.path().join("pipe");
