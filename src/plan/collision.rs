@@ -332,8 +332,8 @@ impl ChordBound {
                 let mut s = 0f32;
                 for qr in r.saturating_sub(1)..=want {
                     let row = if qr == have { &cur } else { &prev };
-                    for qc in c.saturating_sub(1)..=c.min(qw - 1) {
-                        s = s.max(row[qc]);
+                    for &q in &row[c.saturating_sub(1)..=c.min(qw - 1)] {
+                        s = s.max(q);
                     }
                 }
                 bound[r * w + c] = s * half;
