@@ -17,6 +17,7 @@ pub mod file;
 pub mod flyby;
 pub mod legs;
 pub mod reduce;
+mod seggrid;
 pub mod timing;
 
 pub use flyby::{FlownPath, FlyByError, simulate};

@@ -31,6 +31,7 @@
 use serde::Serialize;
 
 use super::flyby::{self, FlownPath};
+use super::seggrid::{SegGrid, seg_dist2};
 use crate::metrics::{ANGLE_TOLERANCE_DEG, CLEARANCE_TOLERANCE_M};
 use crate::plan::collision::CHORD_TOLERANCE_M;
 use crate::plan::{Aircraft, Route};
@@ -155,7 +156,7 @@ pub enum ReduceError {
     Verification(String),
 }
 
-type P2 = (f64, f64);
+use super::seggrid::P2;
 
 fn sub(a: P2, b: P2) -> P2 {
     (a.0 - b.0, a.1 - b.1)
@@ -179,20 +180,6 @@ fn unit(a: P2) -> Option<P2> {
     (l > 1e-12).then(|| (a.0 / l, a.1 / l))
 }
 
-/// Squared distance from `p` to segment `a`–`b` and the segment parameter of the nearest point.
-#[inline]
-fn seg_dist2(p: P2, a: P2, b: P2) -> (f64, f64) {
-    let ab = sub(b, a);
-    let l2 = dot(ab, ab);
-    let t = if l2 > 0.0 {
-        (dot(sub(p, a), ab) / l2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let d = sub(p, add_scaled(a, ab, t));
-    (dot(d, d), t)
-}
-
 /// Distance from `p` to segment `a`–`b` and the segment parameter of the nearest point.
 fn seg_dist(p: P2, a: P2, b: P2) -> (f64, f64) {
     let ab = sub(b, a);
@@ -211,10 +198,13 @@ struct Planned {
     s: Vec<f64>,
     /// Unwrapped direction angle (rad, counter-clockwise from east) of each sample's tangent.
     theta: Vec<f64>,
+    /// The segments between samples, bucketed for the nearest-point and tolerance tests.
+    grid: SegGrid,
 }
 
 impl Planned {
-    fn new(route: &Route) -> Result<Self, ReduceError> {
+    /// `cell_m`: the grid's cell size (the tolerance: most queries look that far).
+    fn new(route: &Route, cell_m: f64) -> Result<Self, ReduceError> {
         let mut p: Vec<[f64; 3]> = Vec::with_capacity(route.samples.len());
         for q in &route.samples {
             if ![q.x, q.y, q.z].iter().all(|v| v.is_finite()) {
@@ -234,10 +224,12 @@ impl Planned {
         for i in 1..p.len() {
             s[i] = s[i - 1] + (p[i][0] - p[i - 1][0]).hypot(p[i][1] - p[i - 1][1]);
         }
+        let grid = SegGrid::new(p.iter().map(|q| (q[0], q[1])).collect(), cell_m);
         let mut me = Self {
             p,
             s,
             theta: Vec::new(),
+            grid,
         };
         let mut theta = Vec::with_capacity(me.len());
         for i in 0..me.len() {
@@ -275,34 +267,41 @@ impl Planned {
         unit(sub(self.xy(b), self.xy(a))).unwrap_or((0.0, 1.0))
     }
     /// True when some point of the polyline between samples `lo..=hi` lies within `tol` of
-    /// `q` (horizontally): the same answer as `nearest(lo, hi, q).0 <= tol`, found by scanning
-    /// from segment `*hint` (the previous query's hit: consecutive flown points lie near
-    /// consecutive segments) and stopping at the first hit.
+    /// `q` (horizontally): the same answer as `nearest(lo, hi, q).0 <= tol`, tried first on
+    /// segment `*hint` (the previous query's hit: consecutive flown points lie near
+    /// consecutive segments), then through the grid; the hit is recorded in `*hint`.
     fn within(&self, lo: usize, hi: usize, q: P2, tol: f64, hint: &mut usize) -> bool {
         let hi = hi.min(self.len() - 1);
         if lo >= hi {
             let p = self.p[lo.min(hi)];
             return norm(sub(q, (p[0], p[1]))) <= tol;
         }
-        first_within(lo, hi, |j| (self.xy(j), self.xy(j + 1)), q, tol, hint)
+        let h = (*hint).clamp(lo, hi - 1);
+        for j in h..(h + 2).min(hi) {
+            if seg_dist2(q, self.xy(j), self.xy(j + 1)).0.sqrt() <= tol {
+                *hint = j;
+                return true;
+            }
+        }
+        match self.grid.any_within(q, lo, hi, tol) {
+            Some(j) => {
+                *hint = j;
+                true
+            }
+            None => false,
+        }
     }
 
-    /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude).
+    /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude)
+    /// — the first minimum of a scan of its segments in order (found through the grid).
     fn nearest(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
         let hi = hi.min(self.len() - 1);
         if lo >= hi {
             let p = self.p[lo.min(hi)];
             return (norm(sub(q, (p[0], p[1]))), p[2]);
         }
-        // Squared distances in the scan, one square root at the end.
-        let mut best = (f64::INFINITY, 0.0);
-        for j in lo..hi {
-            let (d2, t) = seg_dist2(q, self.xy(j), self.xy(j + 1));
-            if d2 < best.0 {
-                best = (d2, self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]));
-            }
-        }
-        (best.0.sqrt(), best.1)
+        let (d2, j, t) = self.grid.nearest(q, lo, hi);
+        (d2.sqrt(), self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]))
     }
 }
 
@@ -329,10 +328,23 @@ fn first_within(
     hint: &mut usize,
 ) -> bool {
     let h = (*hint).clamp(lo, hi - 1);
-    for j in (h..hi).chain(lo..h) {
+    // Outwards from the hint, both ways: every segment once.
+    let mut test = |j: usize| {
         let (a, b) = seg(j);
         if seg_dist2(q, a, b).0.sqrt() <= tol {
             *hint = j;
+            true
+        } else {
+            false
+        }
+    };
+    for k in 0..(hi - lo) {
+        let up = h + k;
+        let down = h.checked_sub(k + 1).filter(|&j| j >= lo);
+        if up >= hi && down.is_none() {
+            break;
+        }
+        if (up < hi && test(up)) || down.is_some_and(&mut test) {
             return true;
         }
     }
@@ -369,8 +381,8 @@ struct State {
     s_e: f64,
     sigma_prev: f64,
     z_prev: f64,
-    /// Flown points `(x, y, s)` after the last passage, up to `e`.
-    pending: Vec<(f64, f64, f64)>,
+    /// Flown points `(x, y, s, terrain)` after the last passage, up to `e`.
+    pending: Vec<(f64, f64, f64, Option<f64>)>,
 }
 
 struct Piece {
@@ -541,6 +553,11 @@ impl Ctx<'_> {
                 return Err("planned route leaves the tolerance of the flown path");
             }
         }
+        // The terrain under the piece's points (each used by up to two tests below).
+        let gs: Vec<Option<f64>> = pts
+            .iter()
+            .map(|p| self.terrain.elevation_at(p.0, p.1))
+            .collect();
         // Vertical segment from the previous passage to this corner's (and on to the goal).
         let z_c = if goal && d == 0.0 {
             pl.p[b][2]
@@ -567,18 +584,19 @@ impl Ctx<'_> {
         if !(goal && d == 0.0) {
             let ds = sigma_c - st.sigma_prev;
             let floor = self.aircraft.safety_margin_m + 0.05;
-            for &(x, y, sp) in st
-                .pending
-                .iter()
-                .chain(pts.iter().filter(|p| p.2 <= sigma_c))
-            {
+            for (sp, g) in st.pending.iter().map(|p| (p.2, p.3)).chain(
+                pts.iter()
+                    .zip(&gs)
+                    .filter(|(p, _)| p.2 <= sigma_c)
+                    .map(|(p, g)| (p.2, *g)),
+            ) {
                 let f = if ds > 1e-12 {
                     (sp - st.sigma_prev) / ds
                 } else {
                     1.0
                 };
                 if f > 1e-9 {
-                    if let Some(g) = self.terrain.elevation_at(x, y) {
+                    if let Some(g) = g {
                         z_c = z_c.max(st.z_prev + (g + floor - st.z_prev) / f);
                     }
                 }
@@ -630,10 +648,10 @@ impl Ctx<'_> {
             let slack = 0.25 * ANGLE_TOLERANCE_DEG;
             let mut need = z_c - (self.aircraft.max_dive_deg - slack).to_radians().tan() * ds;
             let floor = self.aircraft.safety_margin_m + 0.05;
-            for &(x, y, sp) in pts.iter().filter(|p| p.2 > sigma_c) {
+            for (&(_, _, sp), g) in pts.iter().zip(&gs).filter(|(p, _)| p.2 > sigma_c) {
                 let f = if ds > 1e-12 { (sp - sigma_c) / ds } else { 1.0 };
                 if f > 1e-9 {
-                    if let Some(g) = self.terrain.elevation_at(x, y) {
+                    if let Some(g) = *g {
                         need = need.max(z_c + (g + floor - z_c) / f);
                     }
                 }
@@ -660,11 +678,8 @@ impl Ctx<'_> {
                 z_c + f * (z_goal - z_c)
             }
         };
-        let check_z = |x: f64, y: f64, z: f64| -> Result<(), &'static str> {
-            let g = self
-                .terrain
-                .elevation_at(x, y)
-                .ok_or("flown path leaves the map or crosses no-fly cells")?;
+        let check_z = |x: f64, y: f64, g: Option<f64>, z: f64| -> Result<(), &'static str> {
+            let g = g.ok_or("flown path leaves the map or crosses no-fly cells")?;
             if z - g < self.aircraft.safety_margin_m - CHORD_TOLERANCE_M {
                 return Err("flown path below the safety margin");
             }
@@ -679,15 +694,15 @@ impl Ctx<'_> {
             }
             Ok(())
         };
-        for &(x, y, sp) in st.pending.iter() {
-            check_z(x, y, z_at(sp))?;
+        for &(x, y, sp, g) in st.pending.iter() {
+            check_z(x, y, g, z_at(sp))?;
         }
         let mut pending = Vec::new();
-        for &(x, y, sp) in &pts {
+        for (&(x, y, sp), &g) in pts.iter().zip(&gs) {
             if sp <= sigma_c || goal {
-                check_z(x, y, z_at(sp))?;
+                check_z(x, y, g, z_at(sp))?;
             } else {
-                pending.push((x, y, sp));
+                pending.push((x, y, sp, g));
             }
         }
         let e = if d > 0.0 { t2 } else { corner };
@@ -895,7 +910,7 @@ pub fn reduce(
             params.max_waypoints
         )));
     }
-    let pl = Planned::new(route)?;
+    let pl = Planned::new(route, params.tolerance_m)?;
     let radius = aircraft.turn_radius_m();
     let mut last_error: Option<ReduceError> = None;
     let mut factor = 1.0;
@@ -976,7 +991,7 @@ pub fn verify(
     if let Err(e) = check_params(aircraft, tolerance_m) {
         return fail(report, e.to_string());
     }
-    let pl = match Planned::new(route) {
+    let pl = match Planned::new(route, tolerance_m) {
         Ok(p) => p,
         Err(e) => return fail(report, e.to_string()),
     };
@@ -1075,8 +1090,17 @@ fn verify_flown(
     }
     // Planned samples near the flown path.
     let fpts: Vec<P2> = flown.points.iter().map(|p| (p.x, p.y)).collect();
-    for j in 0..n {
-        hdev = hdev.max(dist_to_polyline(&fpts, pl.xy(j)));
+    if fpts.len() < 2 {
+        for j in 0..n {
+            hdev = hdev.max(dist_to_polyline(&fpts, pl.xy(j)));
+        }
+    } else {
+        // The same minimum as `dist_to_polyline`, through a grid over the flown segments.
+        let fgrid = SegGrid::new(fpts, tol);
+        let last = fgrid.points().len() - 1;
+        for j in 0..n {
+            hdev = hdev.max(fgrid.nearest(pl.xy(j), 0, last).0.sqrt());
+        }
     }
     report.max_horizontal_deviation_m = hdev;
     report.max_vertical_deviation_m = vdev;
