@@ -857,19 +857,23 @@ fn run_timed(
         reduce_params.tolerance_m = t;
     }
     reduce_params.max_waypoints = args.max_waypoints;
-    match thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params) {
+    let reduce_start = std::time::Instant::now();
+    let reduced = thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params);
+    let reduce_s = reduce_start.elapsed().as_secs_f64();
+    match reduced {
         Ok(mission) => {
             thalweg::mission::apply_to_geo(&mut geo, &mission, &terrain)?;
             let r = &mission.report;
             bar.note(&format!(
-                "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m",
+                "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m; reduced in {:.3} s",
                 r.waypoints,
                 r.waypoints_per_100km,
                 r.turn_radius_m,
                 r.max_horizontal_deviation_m,
                 r.max_vertical_deviation_m,
                 r.tolerance_m,
-                r.min_clearance_m
+                r.min_clearance_m,
+                reduce_s
             ));
         }
         Err(e) => {
@@ -890,8 +894,9 @@ fn run_timed(
                 return Ok(ExitCode::from(EXIT_ERROR));
             }
             bar.note(&format!(
-                "mission waypoints not reduced (no fly-by guarantee), the planner's {} are kept: {e}",
-                geo.waypoints.len()
+                "mission waypoints not reduced (no fly-by guarantee), the planner's {} are kept ({:.3} s): {e}",
+                geo.waypoints.len(),
+                reduce_s
             ));
         }
     }

@@ -292,6 +292,20 @@ impl Planned {
         }
     }
 
+    /// [`Self::nearest`], seeded by the segments around `*hint` (updated to the answer).
+    fn nearest_from(&self, lo: usize, hi: usize, q: P2, hint: &mut usize) -> (f64, f64) {
+        let hi = hi.min(self.len() - 1);
+        if lo >= hi {
+            let p = self.p[lo.min(hi)];
+            return (norm(sub(q, (p[0], p[1]))), p[2]);
+        }
+        let (d2, j, t) = self.grid.nearest_from(q, lo, hi, hint);
+        (
+            d2.sqrt(),
+            self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]),
+        )
+    }
+
     /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude)
     /// — the first minimum of a scan of its segments in order (found through the grid).
     fn nearest(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
@@ -301,7 +315,10 @@ impl Planned {
             return (norm(sub(q, (p[0], p[1]))), p[2]);
         }
         let (d2, j, t) = self.grid.nearest(q, lo, hi);
-        (d2.sqrt(), self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]))
+        (
+            d2.sqrt(),
+            self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]),
+        )
     }
 }
 
@@ -678,7 +695,8 @@ impl Ctx<'_> {
                 z_c + f * (z_goal - z_c)
             }
         };
-        let check_z = |x: f64, y: f64, g: Option<f64>, z: f64| -> Result<(), &'static str> {
+        let mut z_hint = st.win_lo;
+        let mut check_z = |x: f64, y: f64, g: Option<f64>, z: f64| -> Result<(), &'static str> {
             let g = g.ok_or("flown path leaves the map or crosses no-fly cells")?;
             if z - g < self.aircraft.safety_margin_m - CHORD_TOLERANCE_M {
                 return Err("flown path below the safety margin");
@@ -688,7 +706,7 @@ impl Ctx<'_> {
                     return Err("flown path above the AGL ceiling");
                 }
             }
-            let zp = pl.nearest(st.win_lo, b, (x, y)).1;
+            let zp = pl.nearest_from(st.win_lo, b, (x, y), &mut z_hint).1;
             if (z - zp).abs() > self.tol {
                 return Err("flown altitude leaves the tolerance");
             }
@@ -1058,10 +1076,11 @@ fn verify_flown(
     let mut hdev = 0.0f64;
     let mut vdev = 0.0f64;
     let mut minc = f64::INFINITY;
+    let mut hint = 0;
     for p in &flown.points {
         let lo = anchor[p.segment.saturating_sub(1)];
         let hi = anchor[(p.segment + 2).min(m - 1)];
-        let (d, zp) = pl.nearest(lo, hi, (p.x, p.y));
+        let (d, zp) = pl.nearest_from(lo, hi, (p.x, p.y), &mut hint);
         hdev = hdev.max(d);
         vdev = vdev.max((p.z - zp).abs());
         match terrain.elevation_at(p.x, p.y) {
@@ -1098,8 +1117,9 @@ fn verify_flown(
         // The same minimum as `dist_to_polyline`, through a grid over the flown segments.
         let fgrid = SegGrid::new(fpts, tol);
         let last = fgrid.points().len() - 1;
+        let mut hint = 0;
         for j in 0..n {
-            hdev = hdev.max(fgrid.nearest(pl.xy(j), 0, last).0.sqrt());
+            hdev = hdev.max(fgrid.nearest_from(pl.xy(j), 0, last, &mut hint).0.sqrt());
         }
     }
     report.max_horizontal_deviation_m = hdev;

@@ -269,6 +269,70 @@ impl SegGrid {
         best
     }
 
+    /// [`Self::nearest`] seeded by the segments around `*hint` (e.g. the previous query's
+    /// answer): their distance bounds the search to the cells within it. The same answer as
+    /// [`Self::nearest`]; the answer's index is stored in `*hint`.
+    pub(crate) fn nearest_from(
+        &self,
+        q: P2,
+        lo: usize,
+        hi: usize,
+        hint: &mut usize,
+    ) -> (f64, usize, f64) {
+        debug_assert!(lo < hi && hi < self.pts.len());
+        let best = self.nearest_seeded(q, lo, hi, *hint);
+        *hint = best.1;
+        best
+    }
+
+    fn nearest_seeded(&self, q: P2, lo: usize, hi: usize, hint: usize) -> (f64, usize, f64) {
+        if hi - lo < LINEAR_BELOW || self.nx == 0 {
+            return self.nearest_linear(q, lo, hi);
+        }
+        let h = hint.clamp(lo, hi - 1);
+        let mut best = (f64::INFINITY, usize::MAX, 0.0);
+        let consider = |j: usize, best: &mut (f64, usize, f64)| {
+            if j >= lo && j < hi {
+                let (a, b) = self.seg(j);
+                let (d2, t) = seg_dist2(q, a, b);
+                if d2 < best.0 || (d2 == best.0 && j < best.1) {
+                    *best = (d2, j, t);
+                }
+            }
+        };
+        for j in h.saturating_sub(1)..(h + 3).min(hi) {
+            consider(j, &mut best);
+        }
+        for &j in &self.long {
+            consider(j as usize, &mut best);
+        }
+        // Every segment at most the seed's distance from q has a point in the box q ± that
+        // distance, whose cell the segment is registered in.
+        let r = best.0.sqrt() + SLACK_M;
+        let (i0, k0) = self.cell_of((q.0 - r, q.1 - r));
+        let (i1, k1) = self.cell_of((q.0 + r, q.1 + r));
+        if i1 < 0 || k1 < 0 || i0 >= self.nx as i64 || k0 >= self.ny as i64 {
+            return best;
+        }
+        let (i0, i1, k0, k1) = (
+            self.clamp_x(i0),
+            self.clamp_x(i1),
+            self.clamp_y(k0),
+            self.clamp_y(k1),
+        );
+        if (i1 - i0 + 1) * (k1 - k0 + 1) > 2 * (hi - lo) {
+            return self.nearest(q, lo, hi);
+        }
+        for k in k0..=k1 {
+            for i in i0..=i1 {
+                for &j in self.cell_segs(i, k) {
+                    consider(j as usize, &mut best);
+                }
+            }
+        }
+        best
+    }
+
     /// Some segment of `lo..hi` within `tol` of `q` (the comparison `sqrt(d²) ≤ tol`), or
     /// `None`; exactly whether a linear scan finds one. `lo < hi ≤ points − 1` is required.
     pub(crate) fn any_within(&self, q: P2, lo: usize, hi: usize, tol: f64) -> Option<usize> {
@@ -354,7 +418,9 @@ mod tests {
             let n = pts.len();
             let mut s = seed;
             let mut rnd = || {
-                s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                s = s
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (s >> 11) as f64 / (1u64 << 53) as f64
             };
             for _ in 0..3000 {
@@ -367,7 +433,19 @@ mod tests {
                 let hi = (lo + 1 + (rnd() * n as f64) as usize).min(n - 1);
                 let a = g.nearest(q, lo, hi);
                 let b = g.nearest_linear(q, lo, hi);
-                assert_eq!((a.0, a.1, a.2), (b.0, b.1, b.2), "q {q:?} window {lo}..{hi}");
+                assert_eq!(
+                    (a.0, a.1, a.2),
+                    (b.0, b.1, b.2),
+                    "q {q:?} window {lo}..{hi}"
+                );
+                let mut hint = (rnd() * n as f64) as usize;
+                let c = g.nearest_from(q, lo, hi, &mut hint);
+                assert_eq!(
+                    (c.0, c.1, c.2),
+                    (b.0, b.1, b.2),
+                    "seeded, q {q:?} {lo}..{hi}"
+                );
+                assert_eq!(hint, b.1);
                 let tol = rnd() * 60.0;
                 let lin = (lo..hi).any(|j| seg_dist2(q, pts[j], pts[j + 1]).0.sqrt() <= tol);
                 assert_eq!(g.any_within(q, lo, hi, tol).is_some(), lin);
