@@ -533,7 +533,27 @@ fn plan_legs(
         ..last
     };
     let via = &xy[1..xy.len() - 1];
-    crate::mission::legs::plan_through(planner.as_ref(), &problem, via, progress)
+    // Hybrid A* on the workspace's own terrain reuses the per-goal preprocessing of earlier
+    // plans (same routes; `crate::plan::hybrid_astar::prepared`). Not with no-fly polygons:
+    // their terrain is a modified copy.
+    let cached;
+    let planner: &dyn crate::plan::Planner =
+        match (job.planner.as_str(), std::ptr::eq(terrain, &ws.terrain)) {
+            ("hybrid-astar", true) => {
+                match toml::Value::Table(job.table.clone()).try_into::<crate::plan::HybridAStar>() {
+                    Ok(p) => {
+                        cached = crate::plan::hybrid_astar::Cached {
+                            planner: p,
+                            cache: &ws.heuristics,
+                        };
+                        &cached
+                    }
+                    Err(_) => planner.as_ref(),
+                }
+            }
+            _ => planner.as_ref(),
+        };
+    crate::mission::legs::plan_through(planner, &problem, via, progress)
         .map(|m| m.route)
         .map_err(|e| {
             let api = plan_error(e.error, &job.budget);

@@ -62,6 +62,9 @@ pub(crate) struct Workspace {
     pub(crate) valleys: ValleyMap,
     /// Wall time to build terrain + valleys (s).
     pub(crate) build_s: f64,
+    /// Per-goal preprocessing of Hybrid A* plans on this workspace (unmodified terrain only),
+    /// so a re-plan with a moved start is a search.
+    pub(crate) heuristics: crate::plan::hybrid_astar::HeuristicCache,
 }
 
 impl Workspace {
@@ -73,6 +76,7 @@ impl Workspace {
             terrain,
             valleys,
             build_s: t.elapsed().as_secs_f64(),
+            heuristics: Default::default(),
         })
     }
 }

@@ -1176,6 +1176,54 @@ fn real_dem_replans_reuse_the_workspace() {
     srv.shutdown().unwrap();
 }
 
+#[test]
+fn replans_with_cached_preprocessing_equal_fresh_plans() {
+    // Server A plans from s1, then from a dragged start s2 (and s1 again) to the same goal,
+    // reusing the goal's cost-to-go (and the guide, when the start block repeats); a fresh
+    // server B plans each from scratch. The routes must be identical.
+    let a = start(Vec::new(), no_rate_limit());
+    let (s, g) = suggested(a.addr());
+    let (lat, lon) = (s[0].as_f64().unwrap(), s[1].as_f64().unwrap());
+    let starts = [
+        json!([lat, lon]),
+        json!([lat + 0.004, lon + 0.003]),
+        json!([lat - 0.003, lon + 0.006]),
+        json!([lat, lon]),
+    ];
+    let geometry = |r: &Resp| {
+        assert_eq!(r.status, 200, "{}", r.text());
+        let v = r.json();
+        let f = &v["features"][0];
+        let p = &f["properties"];
+        (
+            f["geometry"].clone(),
+            p["length_m"].clone(),
+            p["expanded_nodes"].clone(),
+            p["flyable"].clone(),
+        )
+    };
+    let mut reused = Vec::new();
+    for st in &starts {
+        reused.push(geometry(&post_json(
+            a.addr(),
+            "/api/plan",
+            &json!({"start": st, "goal": g}),
+        )));
+    }
+    a.shutdown().unwrap();
+    for (st, want) in starts.iter().zip(&reused) {
+        let b = start(Vec::new(), no_rate_limit());
+        let fresh = geometry(&post_json(
+            b.addr(),
+            "/api/plan",
+            &json!({"start": st, "goal": g}),
+        ));
+        b.shutdown().unwrap();
+        assert_eq!(&fresh, want, "start {st}");
+    }
+    assert_eq!(reused[0], reused[3]);
+}
+
 /// A server for the measurements: the one at `THALWEG_SERVE_ADDR` (e.g. a release build of
 /// `thalweg serve`), else one started in-process.
 fn measured_server(sources: Vec<SourceSpec>, limits: Limits) -> (SocketAddr, Option<Server>) {
@@ -1297,20 +1345,30 @@ fn latency() {
     };
     let (a, srv) = measured_server(vec![SourceSpec::File { path, crs: None }], no_rate_limit());
     let reps = 11;
-    for (name, start, goal) in [
+    for (name, mode, start, goal) in [
         ("baltoro-trunk", [35.65750, 76.09333], [35.73833, 76.51917]),
         (
             "across-the-divide",
             [35.71250, 76.20833],
             [35.86917, 76.74917],
         ),
-    ] {
+    ]
+    .into_iter()
+    .flat_map(|(n, s, g)| [(n, "nudged", s, g), (n, "dragged", s, g)])
+    {
         let mut client = Vec::new();
         let mut server = Vec::new();
+        let mut pre = Vec::new();
         let mut length = 0.0;
         for i in 0..reps {
-            // Nudge the start by up to ~100 m so every request is a new search.
-            let d = 0.0002 * (i % 5) as f64;
+            // Nudged: the start moves by up to ~90 m (every request a new search, mostly in
+            // the same guide block); dragged: by 330 m more each time (a new guide block every
+            // request, the goal's cost-to-go still reused).
+            let d = if mode == "nudged" {
+                0.0002 * (i % 5) as f64
+            } else {
+                0.003 * i as f64
+            };
             let body = json!({"start": [start[0] + d, start[1]], "goal": goal});
             let t = Instant::now();
             let r = post_json(a, "/api/plan", &body);
@@ -1321,9 +1379,10 @@ fn latency() {
             let v = r.json();
             length = route_props(&v)["length_m"].as_f64().unwrap();
             let p = route_props(&v);
+            pre.push(p["preprocess_time_s"].as_f64().unwrap() * 1e3);
             if i == 0 {
                 println!(
-                    "{name}: {:.1} km flown, search {:.1} ms + preprocessing {:.1} ms (planner's own timers)",
+                    "{name} ({mode}), first request: {:.1} km flown, search {:.1} ms + preprocessing {:.1} ms (planner's own timers)",
                     length / 1e3,
                     p["plan_time_s"].as_f64().unwrap() * 1e3,
                     p["preprocess_time_s"].as_f64().unwrap() * 1e3
@@ -1331,11 +1390,12 @@ fn latency() {
             }
         }
         println!(
-            "{name}: re-plan ({reps} runs, {:.1} km): client p50 {:.1} ms (min {:.1}), server p50 {:.1} ms",
+            "{name} ({mode}): re-plan ({reps} runs, {:.1} km): client p50 {:.1} ms (min {:.1}), server p50 {:.1} ms, preprocessing p50 {:.1} ms",
             length / 1e3,
             median(&mut client),
             client.iter().cloned().fold(f64::INFINITY, f64::min),
-            median(&mut server)
+            median(&mut server),
+            median(&mut pre)
         );
     }
     // Tiles: 64 distinct z11..z13 tiles over the workspace, cold then warm (cached).

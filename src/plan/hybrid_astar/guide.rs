@@ -249,18 +249,53 @@ impl AltitudeGuide {
         Ok(Some(guide))
     }
 
+    /// The block index of `(x, y)` in the guide `compute` builds on `terrain` with `params`
+    /// (as its own lookup): the start's block is part of a cached guide's key.
+    pub(crate) fn block_index(
+        terrain: &Terrain,
+        params: &GuideParams,
+        x: f64,
+        y: f64,
+    ) -> Option<usize> {
+        let (w, h) = (terrain.width(), terrain.height());
+        let cell = terrain.cell_size();
+        let block = ((params.block_m / cell).round() as usize).max(1);
+        Self::block_in(block, cell, w, h, w.div_ceil(block), x, y)
+    }
+
     fn block_of(&self, x: f64, y: f64) -> Option<usize> {
+        Self::block_in(
+            self.block,
+            self.cell,
+            self.width,
+            self.height,
+            self.bw,
+            x,
+            y,
+        )
+    }
+
+    #[inline]
+    fn block_in(
+        block: usize,
+        cell: f64,
+        width: usize,
+        height: usize,
+        bw: usize,
+        x: f64,
+        y: f64,
+    ) -> Option<usize> {
         if !(x >= 0.0 && y >= 0.0) {
             return None;
         }
-        let c = (x / self.cell) as usize;
-        let r = (self.height as f64 - y / self.cell).floor();
-        if r < 0.0 || c > self.width {
+        let c = (x / cell) as usize;
+        let r = (height as f64 - y / cell).floor();
+        if r < 0.0 || c > width {
             return None;
         }
-        let r = (r as usize).min(self.height - 1);
-        let c = c.min(self.width - 1);
-        Some((r / self.block) * self.bw + c / self.block)
+        let r = (r as usize).min(height - 1);
+        let c = c.min(width - 1);
+        Some((r / block) * bw + c / block)
     }
 
     /// The estimated cost-to-go at `(x, y, z)`; `None` outside the model (off the map, over

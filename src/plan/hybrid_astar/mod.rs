@@ -37,6 +37,7 @@ pub mod dubins;
 pub mod guide;
 pub mod heuristic;
 pub mod paper;
+pub mod prepared;
 pub mod primitives;
 mod search;
 
@@ -44,6 +45,7 @@ pub use anytime::{AnytimeParams, Quality};
 pub use guide::{AltitudeGuide, GuideParams};
 pub use heuristic::CostToGo;
 pub use paper::PaperWeights;
+pub use prepared::HeuristicCache;
 pub use primitives::Primitives;
 
 use serde::{Deserialize, Serialize};
@@ -162,12 +164,26 @@ impl HybridAStar {
         problem: &Problem<'_>,
         progress: &mut dyn Progress,
     ) -> Result<(Route, Vec<anytime::Iteration>), PlanError> {
+        self.plan_anytime_cached(problem, progress, None)
+    }
+
+    /// [`HybridAStar::plan_anytime`] reusing the per-goal preprocessing (2D cost-to-go,
+    /// altitude guide, chord bounds) kept in `cache` by earlier plans on the same workspace,
+    /// and leaving this plan's there. The route is the one the uncached plan finds (see
+    /// [`prepared`]); `cache` must belong to `problem.terrain` and `problem.valleys`.
+    pub fn plan_anytime_cached(
+        &self,
+        problem: &Problem<'_>,
+        progress: &mut dyn Progress,
+        cache: Option<&HeuristicCache>,
+    ) -> Result<(Route, Vec<anytime::Iteration>), PlanError> {
         self.validate()?;
         let t0 = std::time::Instant::now();
-        let ctx = search::Ctx::new(self, problem, progress)?;
+        let ctx = search::Ctx::new_cached(self, problem, progress, cache)?;
         let pre = t0.elapsed().as_secs_f64();
-        let (mut route, its) =
-            ctx.search(progress, problem.objective == ObjectiveKind::Paper, t0)?;
+        let searched = ctx.search(progress, problem.objective == ObjectiveKind::Paper, t0);
+        ctx.release(cache);
+        let (mut route, its) = searched?;
         route.stats.preprocess_time_s = pre;
         if self.optimize.enabled && problem.objective == ObjectiveKind::Default {
             let (mut out, report) =
@@ -207,6 +223,28 @@ impl Planner for HybridAStar {
 
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
         self.plan_anytime(problem, progress).map(|(route, _)| route)
+    }
+}
+
+/// A [`HybridAStar`] planning with a [`HeuristicCache`] (the server's re-plans): the same
+/// routes as the planner alone, with the per-goal preprocessing reused between plans.
+#[derive(Debug, Clone, Copy)]
+pub struct Cached<'c> {
+    /// The planner's parameters.
+    pub planner: HybridAStar,
+    /// The cache of the workspace planned on.
+    pub cache: &'c HeuristicCache,
+}
+
+impl Planner for Cached<'_> {
+    fn name(&self) -> &'static str {
+        "hybrid-astar"
+    }
+
+    fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
+        self.planner
+            .plan_anytime_cached(problem, progress, Some(self.cache))
+            .map(|(route, _)| route)
     }
 }
 

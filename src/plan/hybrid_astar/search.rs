@@ -10,6 +10,7 @@ use super::anytime::Iteration;
 use super::dubins::{self, DubinsPath, Pose};
 use super::guide::{AltitudeGuide, GuideLimits};
 use super::heuristic::CostToGo;
+use super::prepared::{CtgKey, GuideKey, HeuristicCache, weight_bits};
 use super::primitives::{Primitives, world};
 use super::{HybridAStar, PaperWeights};
 use crate::plan::collision::{
@@ -107,10 +108,12 @@ pub(super) struct Ctx<'a> {
     weights: CostWeights,
     paper: PaperWeights,
     clearance: Clearance,
-    chord: ChordBound,
+    chord: std::sync::Arc<ChordBound>,
     prims: Primitives,
     ctg: CostToGo,
-    guide: Option<AltitudeGuide>,
+    /// The cache key of `ctg` when it came from (and goes back to) a [`HeuristicCache`].
+    ctg_key: Option<CtgKey>,
+    guide: Option<std::sync::Arc<AltitudeGuide>>,
     pub(super) start: (f64, f64, f64),
     start_heading: Option<f64>,
     goal: (f64, f64, f64),
@@ -138,6 +141,18 @@ impl<'a> Ctx<'a> {
         params: &'a HybridAStar,
         problem: &Problem<'a>,
         progress: &mut dyn Progress,
+    ) -> Result<Self, PlanError> {
+        Self::new_cached(params, problem, progress, None)
+    }
+
+    /// [`Ctx::new`], taking the cost-to-go, guide and chord bounds from `cache` when it holds
+    /// them for this goal and these parameters (see [`super::prepared`]); give the cost-to-go
+    /// back with [`Ctx::release`].
+    pub(super) fn new_cached(
+        params: &'a HybridAStar,
+        problem: &Problem<'a>,
+        progress: &mut dyn Progress,
+        cache: Option<&HeuristicCache>,
     ) -> Result<Self, PlanError> {
         params.validate()?;
         let a = &problem.aircraft;
@@ -199,35 +214,79 @@ impl<'a> Ctx<'a> {
         let (lo, hi) = terrain.reference_range();
         let margin = a.safety_margin_m;
         let z_ref = lo + margin;
-        let ctg = CostToGo::compute_with_threats(
-            terrain,
-            problem.valleys,
-            &problem.weights,
-            margin,
-            z_ref,
-            (goal.0, goal.1),
-            Some((start.0, start.1)),
-            problem.exposure.as_ref(),
-            progress,
-        )?;
-        let guide = if params.guide.enabled {
+        // Threats make the field depend on more than the key holds: no cache then.
+        let cache = cache.filter(|_| problem.exposure.is_none());
+        let ctg_key = match (cache, terrain.cell_of(goal.0, goal.1)) {
+            (Some(_), Some(goal_cell)) => Some(CtgKey {
+                goal_cell,
+                weights: weight_bits(&problem.weights),
+                margin: margin.to_bits(),
+                z_ref: z_ref.to_bits(),
+            }),
+            _ => None,
+        };
+        let cached = match (cache, &ctg_key) {
+            (Some(c), Some(k)) => c.take_ctg(k),
+            _ => None,
+        };
+        let ctg = match cached {
+            Some(c) => c,
+            None => CostToGo::compute_with_threats(
+                terrain,
+                problem.valleys,
+                &problem.weights,
+                margin,
+                z_ref,
+                (goal.0, goal.1),
+                Some((start.0, start.1)),
+                problem.exposure.as_ref(),
+                progress,
+            )?,
+        };
+        let limits = GuideLimits {
+            margin_m: margin,
+            tan_climb: a.max_climb_rad().tan(),
+            tan_dive: a.max_dive_rad().tan(),
+        };
+        let build_guide = |progress: &mut dyn Progress| {
             AltitudeGuide::compute(
                 terrain,
                 problem.valleys,
                 &problem.weights,
-                GuideLimits {
-                    margin_m: margin,
-                    tan_climb: a.max_climb_rad().tan(),
-                    tan_dive: a.max_dive_rad().tan(),
-                },
+                limits,
                 z_ref,
                 start,
                 goal,
                 &params.guide,
                 progress,
-            )?
-        } else {
+            )
+        };
+        let guide = if !params.guide.enabled {
             None
+        } else if let Some(c) = cache {
+            let g = &params.guide;
+            let key = GuideKey {
+                goal: [goal.0.to_bits(), goal.1.to_bits(), goal.2.to_bits()],
+                start_block: AltitudeGuide::block_index(terrain, g, start.0, start.1),
+                weights: weight_bits(&problem.weights),
+                limits: [
+                    margin.to_bits(),
+                    limits.tan_climb.to_bits(),
+                    limits.tan_dive.to_bits(),
+                    z_ref.to_bits(),
+                ],
+                params: [
+                    u64::from(g.enabled),
+                    g.block_m.to_bits(),
+                    g.agl_span_m.to_bits(),
+                    g.reach.to_bits(),
+                    g.weight.to_bits(),
+                    g.cap.to_bits(),
+                ],
+            };
+            c.guide(key, || build_guide(progress))?
+        } else {
+            build_guide(progress)?.map(std::sync::Arc::new)
         };
         if !ctg.reachable(start.0, start.1) {
             return Err(PlanError::NoRoute(
@@ -253,12 +312,16 @@ impl<'a> Ctx<'a> {
             weights: problem.weights,
             paper: params.paper,
             clearance,
-            chord: ChordBound::new(terrain, spacing),
+            chord: match cache {
+                Some(c) => c.chord(spacing, || ChordBound::new(terrain, spacing)),
+                None => std::sync::Arc::new(ChordBound::new(terrain, spacing)),
+            },
             analytic_range: params
                 .analytic_range_m
                 .unwrap_or((8.0 * radius).max(8.0 * prims.step_m)),
             prims,
             ctg,
+            ctg_key,
             guide,
             start,
             start_heading: problem.start.heading,
@@ -277,6 +340,14 @@ impl<'a> Ctx<'a> {
             exposure: problem.exposure,
             zero_priority: false,
         })
+    }
+
+    /// Gives the cost-to-go back to the cache it came from (or that it is keyed for), with
+    /// every cell this plan settled.
+    pub(super) fn release(self, cache: Option<&HeuristicCache>) {
+        if let (Some(c), Some(k)) = (cache, self.ctg_key) {
+            c.put_ctg(k, self.ctg);
+        }
     }
 
     /// Admissible heuristic of the default objective at a point: [`Self::heuristic_parts`]
