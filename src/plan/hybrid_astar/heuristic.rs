@@ -119,8 +119,9 @@ const RHO: f64 = 0.5;
 struct Lazy {
     /// Padded width.
     pw: usize,
-    /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding).
-    pf: Vec<f64>,
+    /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding),
+    /// rounded down to `f32` (a lower bound of a lower bound: 4 bytes per cell saved).
+    pf: Vec<f32>,
     /// Label per padded cell (INFINITY = not reached yet).
     pd: Labels,
     /// Settled (final) cells, one bit each. The queue key of a cell (label + potential) is
@@ -207,11 +208,11 @@ impl Lazy {
                 return;
             }
             let d = self.pd.get(i);
-            let fi = self.pf[i];
+            let fi = f64::from(self.pf[i]);
             let ii = i as isize;
             let Self { pf, pd, queue, .. } = self;
             let mut relax = |j: usize, len: f64| {
-                let fj = pf[j];
+                let fj = f64::from(pf[j]);
                 if !fj.is_finite() {
                     return; // no-fly target (min with fi would hide it)
                 }
@@ -325,7 +326,7 @@ impl CostToGo {
         // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
         let pw = w + 2 * PAD;
         let ph = h + 2 * PAD;
-        let mut pf = vec![f64::INFINITY; pw * ph];
+        let mut pf = vec![f32::INFINITY; pw * ph];
         pf.par_chunks_mut(pw)
             .skip(PAD)
             .take(h)
@@ -341,8 +342,10 @@ impl CostToGo {
                     } else {
                         f64::from(dmin3[i])
                     };
-                    row[c + PAD] = weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref)
-                        + floor.as_ref().map_or(0.0, |f| f[i]);
+                    row[c + PAD] = f32_down(
+                        weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref)
+                            + floor.as_ref().map_or(0.0, |f| f[i]),
+                    );
                 }
             });
         drop(dmin3);
@@ -357,7 +360,8 @@ impl CostToGo {
         let (fmin, fmax) = pf
             .par_iter()
             .filter(|f| f.is_finite())
-            .fold(|| (f64::INFINITY, 0f64), |(a, b), &f| (a.min(f), b.max(f)))
+            .map(|&f| f64::from(f))
+            .fold(|| (f64::INFINITY, 0f64), |(a, b), f| (a.min(f), b.max(f)))
             .reduce(
                 || (f64::INFINITY, 0f64),
                 |x, y| (x.0.min(y.0), x.1.max(y.1)),
@@ -377,7 +381,7 @@ impl CostToGo {
             s5_cost(cell, fmax) + 3.0 * slope,
             pw * ph,
         );
-        let field_g = pf[pg];
+        let field_g = f64::from(pf[pg]);
         let mut lazy = Lazy {
             pw,
             pd: Labels::new(pf.len()),
@@ -465,12 +469,12 @@ impl CostToGo {
         let (d, f) = {
             let l = self.lazy.borrow();
             if l.done.get(p) || !l.pf[p].is_finite() {
-                (l.pd.get(p), l.pf[p])
+                (l.pd.get(p), f64::from(l.pf[p]))
             } else {
                 drop(l);
                 let mut l = self.lazy.borrow_mut();
                 l.run(p, &mut |_| true);
-                (l.pd.get(p), l.pf[p])
+                (l.pd.get(p), f64::from(l.pf[p]))
             }
         };
         if d.is_finite() {
@@ -501,6 +505,14 @@ impl CostToGo {
 
 /// Minimum over the in-grid 3×3 neighbourhood of every cell, ignoring NaN (NaN only where the
 /// whole neighbourhood is NaN).
+/// `v` rounded down to `f32` (the largest `f32` ≤ `v`; `+∞` and NaN kept): a per-metre bound
+/// stored this way is still a lower bound.
+#[inline]
+fn f32_down(v: f64) -> f32 {
+    let x = v as f32;
+    if f64::from(x) > v { x.next_down() } else { x }
+}
+
 /// Dijkstra labels, `f64`, stored as their bits XOR those of `+∞`: a cell never reached
 /// reads as `+∞` from zeroed memory, so the vector is allocated zeroed and the operating
 /// system maps its pages only when a label is written. The lazy Dijkstra writes only the
