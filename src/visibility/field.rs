@@ -3,8 +3,10 @@
 //! sweep.
 //!
 //! # Sweep
-//! Rays leave the eye towards points spaced `1 / rays_per_cell` cells apart along the border of
-//! the field's box (the range square clipped to the workspace). A ray closer to the x axis
+//! Rays leave the eye at angular steps small enough that adjacent rays are at most
+//! `1 / rays_per_cell` cells apart everywhere they set cells (within the range and within the
+//! field's box, the range square clipped to the workspace), each aimed at the point where it
+//! leaves the box. A ray closer to the x axis
 //! steps from one column of cell centres to the next (a y-major ray from row to row); at each
 //! step the terrain on that column line is the linear interpolation of the two cells the ray
 //! passes between (which is the bilinear terrain there), minus the curvature drop. The ray
@@ -12,12 +14,15 @@
 //! cell nearest the step point gets `eye + S · d + drop(d)` (`d` = distance to that cell's
 //! centre) — the altitude at which the line of sight to it just clears everything the ray has
 //! passed — kept as the minimum over every ray that reaches the cell. Every cell of the box is
-//! reached: adjacent rays are at most `1 / rays_per_cell` cells apart anywhere inside the box.
-//! Cells within two cells of the eye are computed by the oracle ([`super::los`]).
+//! reached: adjacent rays are at most `1 / rays_per_cell` cells apart anywhere inside the
+//! range disc. Cells within two cells of the eye (and any cell no ray reached) are computed by
+//! the oracle ([`super::los`]).
 //!
-//! Cost: `O(rays × steps)` ≈ `2 · rays_per_cell · (box perimeter) · (range in cells)`, i.e.
-//! ~2 M steps for a 30 km range over 90 m cells. Rays run in parallel (the four sides of the box
-//! each into its own buffer, merged by `min`), so the result is bit-identical for any number of
+//! Cost: `O(rays × steps)` ≈ `2π · rays_per_cell · 0.9 · (range in cells)²`, i.e. ~2.5 M steps
+//! for a 30 km range over 85 m cells, plus the finely sampled near field of every ray. The inner
+//! loop holds no allocation and no data-dependent branch for the cell update (a cell the ray may
+//! not set is lowered to `+∞`). Rays run in parallel (four contiguous runs of directions, each
+//! into its own buffer, merged by `min`), so the result is bit-identical for any number of
 //! threads.
 //!
 //! # Error against the oracle
@@ -110,13 +115,58 @@ fn range_box(oc: f64, or: f64, reach_cells: f64, gw: usize, gh: usize) -> [usize
     ]
 }
 
+/// Ray targets (fractional cell coordinates) around the eye `(oc, or)`: directions at angular
+/// steps small enough that adjacent rays are at most `1 / n` cells apart everywhere they are
+/// used — within the reach (`reach_cells`) and within the box `b` — each target where its ray
+/// leaves the box. Restricting the spacing to the range disc (rather than the box border, whose
+/// corners lie `√2` times farther out) saves a fifth of the rays and steps of an unclipped
+/// range square.
+fn ray_targets(oc: f64, or: f64, b: [usize; 4], reach_cells: f64, n: f64) -> Vec<(f64, f64)> {
+    let (c0, r0, c1, r1) = (b[0] as f64, b[1] as f64, b[2] as f64, b[3] as f64);
+    // Distance (cells) from the eye to the box border along direction `(cx, cy)`.
+    let exit = |cx: f64, cy: f64| -> f64 {
+        let tx = if cx > 1e-12 {
+            (c1 - oc) / cx
+        } else if cx < -1e-12 {
+            (c0 - oc) / cx
+        } else {
+            f64::INFINITY
+        };
+        let ty = if cy > 1e-12 {
+            (r1 - or) / cy
+        } else if cy < -1e-12 {
+            (r0 - or) / cy
+        } else {
+            f64::INFINITY
+        };
+        tx.min(ty).max(0.0)
+    };
+    // The radius (cells) out to which a ray in direction `th` sets cells (at least one cell).
+    let used = |th: f64| exit(th.cos(), th.sin()).min(reach_cells).max(1.0);
+    let tau = std::f64::consts::TAU;
+    let mut out = Vec::with_capacity((tau * n * reach_cells.max(1.0)) as usize + 8);
+    let mut th = 0.0f64;
+    while th < tau {
+        let (cx, cy) = (th.cos(), th.sin());
+        let t = exit(cx, cy);
+        if t > 0.0 {
+            out.push((oc + t * cx, or + t * cy));
+        }
+        // Step by the smaller of the spacings needed here and one tentative step on (the used
+        // radius varies little over one step; the max of both ends bounds it over the step).
+        let r_here = used(th);
+        let r = r_here.max(used(th + 1.0 / (n * r_here)));
+        th += 1.0 / (n * r);
+    }
+    out
+}
+
 /// Within this many cells of the eye, rays also sample the terrain every quarter cell between
 /// column lines, and every 1/32 cell within two cells (slope differences there are amplified
 /// by `d / s` at the target).
 pub const NEAR_FINE_CELLS: f64 = 24.0;
 
 struct Sweep<'a> {
-    terrain: &'a Terrain,
     z: &'a [f32],
     gw: usize,
     gh: usize,
@@ -124,14 +174,56 @@ struct Sweep<'a> {
     or: f64,
     eye: f64,
     cell: f64,
-    reach: f64,
-    refraction: Refraction,
+    /// Reach in cells, squared (cells farther from the eye are not set).
+    reach2_cells: f64,
+    /// Reach in cells (the ray stops past it).
+    reach_cells: f64,
+    /// Curvature drop per squared metre: `1 / (2 k R)`, 0 on a flat Earth.
+    drop_per_m2: f64,
     b: [usize; 4],
     /// Largest lateral offset (cells) at which a ray may set a cell.
     max_off: f64,
+    /// Every near-field sample (within [`NEAR_FINE_CELLS`] of the eye) lies on the cell-centre
+    /// lattice's extent, so [`Sweep::terrain_at`] may skip its bounds test.
+    near_inside: bool,
 }
 
 impl Sweep<'_> {
+    /// Curvature drop (m) at horizontal distance `s` (m), as [`Refraction::drop_m`].
+    #[inline(always)]
+    fn drop(&self, s: f64) -> f64 {
+        s * s * self.drop_per_m2
+    }
+
+    /// Bilinear terrain at fractional cell coordinates `(fc, fr)` (cell centres at integers),
+    /// as [`Terrain::elevation_at`] at the same point: `None` outside the workspace or over
+    /// nodata.
+    #[inline(always)]
+    fn terrain_at(&self, fc: f64, fr: f64) -> Option<f64> {
+        let (fc, fr) = if self.near_inside {
+            (fc, fr)
+        } else {
+            let (w, h) = (self.gw as f64, self.gh as f64);
+            if !(fc >= -0.5 && fr >= -0.5 && fc <= w - 0.5 && fr <= h - 0.5) {
+                return None;
+            }
+            (fc.clamp(0.0, w - 1.0), fr.clamp(0.0, h - 1.0))
+        };
+        let c0 = (fc as usize).min(self.gw - 2);
+        let r0 = (fr as usize).min(self.gh - 2);
+        let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
+        let i = r0 * self.gw + c0;
+        let (top, bottom) = (&self.z[i..i + 2], &self.z[i + self.gw..i + self.gw + 2]);
+        let (a, b, c, e) = (
+            f64::from(top[0]),
+            f64::from(top[1]),
+            f64::from(bottom[0]),
+            f64::from(bottom[1]),
+        );
+        let v = (1.0 - ty) * ((1.0 - tx) * a + tx * b) + ty * ((1.0 - tx) * c + tx * e);
+        v.is_finite().then_some(v)
+    }
+
     /// Marches one ray towards lattice point `(tu, tv)`, lowering `buf` (box-sized).
     fn ray(&self, tu: f64, tv: f64, buf: &mut [f32]) {
         let (du, dv) = (tu - self.oc, tv - self.or);
@@ -146,102 +238,99 @@ impl Sweep<'_> {
             (self.or, self.oc, dv, du, self.b[1], self.b[3], self.gw)
         };
         let (nb_lo, nb_hi) = if x_major {
-            (self.b[1], self.b[3])
+            (self.b[1] as f64, self.b[3] as f64)
         } else {
-            (self.b[0], self.b[2])
+            (self.b[0] as f64, self.b[2] as f64)
         };
+        // Strides of one major / minor step in the elevation grid and in `buf`.
         let bw = self.b[2] - self.b[0] + 1;
-        let sa = da.signum();
-        let len = da.hypot(db);
-        let mut a = if sa > 0.0 {
+        let (a_lo, b_lo) = if x_major {
+            (self.b[0], self.b[1])
+        } else {
+            (self.b[1], self.b[0])
+        };
+        let (zs_a, zs_b, bs_a, bs_b) = if x_major {
+            (1, self.gw, 1, bw)
+        } else {
+            (self.gw, 1, bw, 1)
+        };
+        let step_a: i64 = if da > 0.0 { 1 } else { -1 };
+        let len = (da * da + db * db).sqrt();
+        let inv_da = 1.0 / da;
+        let cell_len = self.cell * len;
+        let mut a = if step_a > 0 {
             oa.floor() as i64 + 1
         } else {
             oa.ceil() as i64 - 1
         };
         let mut best = f64::NEG_INFINITY;
         let mut t_prev = 0.0f64;
-        // Workspace direction of the ray per unit t, and the near-field limit in t.
-        let (ex, ey) = (du * self.cell, -dv * self.cell);
-        let (sx, sy) = (
-            (self.oc + 0.5) * self.cell,
-            (self.gh as f64 - 0.5 - self.or) * self.cell,
-        );
         let t_near = NEAR_FINE_CELLS / len;
         let t_very_near = 2.0 / len;
-        loop {
-            if a < na_lo as i64 || a > na_hi as i64 {
-                break;
-            }
-            let t = (a as f64 - oa) / da;
+        let (fine, coarse) = (1.0 / 32.0 / len, 0.25 / len);
+        let nb_max = (nb - 1) as f64;
+        let (na_lo, na_hi) = (na_lo as i64, na_hi as i64);
+        while a >= na_lo && a <= na_hi {
+            let ka = a as f64 - oa;
+            let t = ka * inv_da;
             if t > 1.0 + 1e-9 {
                 break;
             }
-            // Near the eye: quarter-cell samples strictly between the previous line and this.
+            // Near the eye: quarter-cell samples strictly between the previous line and this
+            // (1/32 cell within two cells).
             if t_prev < t_near {
-                let mut tf = t_prev
-                    + if t_prev < t_very_near {
-                        1.0 / 32.0
-                    } else {
-                        0.25
-                    } / len;
+                let mut tf = t_prev + if t_prev < t_very_near { fine } else { coarse };
                 while tf < t - 1e-12 {
-                    if let Some(g) = self.terrain.elevation_at(sx + tf * ex, sy + tf * ey) {
-                        let sf = self.cell * tf * len;
-                        let slope = (g - self.refraction.drop_m(sf) - self.eye) / sf;
-                        if slope > best {
-                            best = slope;
+                    if let Some(g) = self.terrain_at(self.oc + tf * du, self.or + tf * dv) {
+                        // `rise / sf > best` without dividing unless it holds (sf > 0).
+                        let sf = cell_len * tf;
+                        let rise = g - self.drop(sf) - self.eye;
+                        if rise > best * sf {
+                            best = rise / sf;
                         }
                     }
-                    tf += if tf < t_very_near { 1.0 / 32.0 } else { 0.25 } / len;
+                    tf += if tf < t_very_near { fine } else { coarse };
                 }
             }
             t_prev = t;
             let bpos = ob + t * db;
-            let s = self.cell * t * len;
-            // Assign the nearest cell.
-            let br = bpos.round();
-            if br >= nb_lo as f64 && br <= nb_hi as f64 && (br - bpos).abs() <= self.max_off {
-                let bi = br as usize;
-                let d = self.cell * (a as f64 - oa).hypot(br - ob);
-                if d <= self.reach {
-                    let v = if best == f64::NEG_INFINITY {
-                        f64::NEG_INFINITY
-                    } else {
-                        self.eye + best * d + self.refraction.drop_m(d)
-                    };
-                    let (c, r) = if x_major {
-                        (a as usize, bi)
-                    } else {
-                        (bi, a as usize)
-                    };
-                    let k = (r - self.b[1]) * bw + (c - self.b[0]);
-                    let v = v as f32;
-                    if v < buf[k] {
-                        buf[k] = v;
-                    }
-                }
-            }
-            if s > self.reach {
+            let s = cell_len * t;
+            // The nearest cell on this line (`bpos + 0.5` truncates to the nearest index for
+            // every `bpos > -0.5`; below that the offset test fails anyway), lowered to the
+            // altitude at which the line of sight to it clears everything passed so far —
+            // without a branch: a cell the ray may not set is "lowered" to +∞.
+            let br = (bpos + 0.5).max(0.0) as usize as f64;
+            let kb = br - ob;
+            let d2 = ka * ka + kb * kb;
+            let ok = (br >= nb_lo)
+                & (br <= nb_hi)
+                & ((br - bpos).abs() <= self.max_off)
+                & (d2 <= self.reach2_cells);
+            let d = self.cell * d2.sqrt();
+            // `best` = −∞ (nothing passed yet) gives −∞: seen at any altitude.
+            let v = (self.eye + best * d + self.drop(d)) as f32;
+            let v = if ok { v } else { f32::INFINITY };
+            let bi = br.clamp(nb_lo, nb_hi) as usize;
+            let k = (a as usize - a_lo) * bs_a + (bi - b_lo) * bs_b;
+            let slot = &mut buf[k];
+            *slot = slot.min(v);
+            if t * len > self.reach_cells {
                 break;
             }
             // Terrain on this major line, between the two minor neighbours.
-            let bc = bpos.clamp(0.0, (nb - 1) as f64);
+            let bc = bpos.clamp(0.0, nb_max);
             let b0 = (bc as usize).min(nb - 2);
             let f = bc - b0 as f64;
-            let au = a as usize;
-            let (z0, z1) = if x_major {
-                (self.z[b0 * self.gw + au], self.z[(b0 + 1) * self.gw + au])
-            } else {
-                (self.z[au * self.gw + b0], self.z[au * self.gw + b0 + 1])
-            };
+            let i = a as usize * zs_a + b0 * zs_b;
+            let (z0, z1) = (self.z[i], self.z[i + zs_b]);
             let zt = (1.0 - f) * f64::from(z0) + f * f64::from(z1);
             if zt.is_finite() && s > 0.0 {
-                let slope = (zt - self.refraction.drop_m(s) - self.eye) / s;
-                if slope > best {
-                    best = slope;
+                let rise = zt - self.drop(s) - self.eye;
+                if rise > best * s {
+                    best = rise / s;
                 }
             }
-            a += sa as i64;
+            a += step_a;
         }
     }
 }
@@ -260,8 +349,8 @@ impl MaskingField {
         let reach = site.range_m + 2.0 * cell;
         let b = range_box(oc, or, reach / cell + 1.0, gw, gh);
         let (bw, bh) = (b[2] - b[0] + 1, b[3] - b[1] + 1);
+        let k = params.refraction.k;
         let sweep = Sweep {
-            terrain,
             z: terrain.elevation().data(),
             gw,
             gh,
@@ -269,62 +358,62 @@ impl MaskingField {
             or,
             eye: site.eye_m,
             cell,
-            reach,
-            refraction: params.refraction,
+            reach2_cells: (reach / cell) * (reach / cell),
+            reach_cells: reach / cell,
+            drop_per_m2: if k.is_infinite() {
+                0.0
+            } else {
+                1.0 / (2.0 * k * super::EARTH_RADIUS_M)
+            },
             b,
             max_off: 0.75 / params.rays_per_cell as f64,
+            near_inside: {
+                let m = NEAR_FINE_CELLS + 1.0;
+                oc - m >= 0.0
+                    && or - m >= 0.0
+                    && oc + m <= (gw - 1) as f64
+                    && or + m <= (gh - 1) as f64
+            },
         };
-        let n = params.rays_per_cell as f64;
-        // The four sides of the box border, each a list of ray targets.
-        let side = |from: (f64, f64), to: (f64, f64)| -> Vec<(f64, f64)> {
-            let len = (to.0 - from.0).abs().max((to.1 - from.1).abs());
-            let k = (len * n).ceil().max(1.0) as usize;
-            (0..=k)
-                .map(|i| {
-                    let t = i as f64 / k as f64;
-                    (from.0 + t * (to.0 - from.0), from.1 + t * (to.1 - from.1))
-                })
-                .collect()
-        };
-        let (c0, r0, c1, r1) = (b[0] as f64, b[1] as f64, b[2] as f64, b[3] as f64);
-        let sides = [
-            side((c0, r0), (c1, r0)),
-            side((c1, r0), (c1, r1)),
-            side((c1, r1), (c0, r1)),
-            side((c0, r1), (c0, r0)),
-        ];
-        let bufs: Vec<Vec<f32>> = sides
-            .par_iter()
-            .map(|targets| {
+        let targets = ray_targets(oc, or, b, reach / cell, params.rays_per_cell as f64);
+        // Four contiguous runs of directions, each into its own buffer, merged by `min` (exact:
+        // the field does not depend on how the rays are split).
+        let chunk = targets.len().div_ceil(4).max(1);
+        let bufs: Vec<Vec<f32>> = targets
+            .par_chunks(chunk)
+            .map(|run| {
                 let mut buf = vec![f32::INFINITY; bw * bh];
-                for &(tu, tv) in targets {
+                for &(tu, tv) in run {
                     sweep.ray(tu, tv, &mut buf);
                 }
                 buf
             })
             .collect();
-        let mut data = bufs[0].clone();
-        for other in &bufs[1..] {
-            for (d, &o) in data.iter_mut().zip(other) {
+        let mut bufs = bufs.into_iter();
+        let mut data = bufs.next().unwrap_or_default();
+        for other in bufs {
+            for (d, o) in data.iter_mut().zip(other) {
                 if o < *d {
                     *d = o;
                 }
             }
         }
-        drop(bufs);
-        let elev = terrain.elevation();
+        let elev = terrain.elevation().data();
+        let (reach2, near2) = (reach * reach, 4.0 * cell * cell);
         for r in 0..bh {
-            for c in 0..bw {
-                let (gc, gr) = (b[0] + c, b[1] + r);
-                let k = r * bw + c;
-                let (x, y) = terrain.cell_center(gc, gr);
-                let d = site.distance(x, y);
-                if d <= reach && (d < 2.0 * cell || data[k] == f32::INFINITY) {
-                    data[k] = los::mask_altitude(terrain, site, params.refraction, x, y) as f32;
+            let gr = b[1] + r;
+            let row = &mut data[r * bw..(r + 1) * bw];
+            let erow = &elev[gr * gw + b[0]..gr * gw + b[0] + bw];
+            let dy = (gr as f64 - or) * cell;
+            for (c, (v, &g)) in row.iter_mut().zip(erow).enumerate() {
+                let dx = (b[0] as f64 + c as f64 - oc) * cell;
+                let d2 = dx * dx + dy * dy;
+                if d2 <= reach2 && (d2 < near2 || *v == f32::INFINITY) {
+                    let (x, y) = terrain.cell_center(b[0] + c, gr);
+                    *v = los::mask_altitude(terrain, site, params.refraction, x, y) as f32;
                 }
-                let g = *elev.at(gc, gr);
-                let v = data[k].max(LOW_M);
-                data[k] = if g.is_finite() { v.max(g) } else { v };
+                let m = v.max(LOW_M);
+                *v = if g.is_finite() { m.max(g) } else { m };
             }
         }
         Ok(MaskingField {
@@ -405,7 +494,8 @@ impl MaskingField {
     /// True when the threat sees `(x, y, z)` (within range, at or above the mask altitude).
     #[inline]
     pub fn sees(&self, x: f64, y: f64, z: f64) -> bool {
-        self.site.distance(x, y) <= self.site.range_m && z >= self.mask_at(x, y)
+        let (dx, dy) = (x - self.site.x, y - self.site.y);
+        dx * dx + dy * dy <= self.site.range_m * self.site.range_m && z >= self.mask_at(x, y)
     }
 
     /// The field over the whole workspace grid: `+∞` where the threat never sees (beyond
