@@ -510,7 +510,15 @@ impl CostToGo {
 #[inline]
 fn f32_down(v: f64) -> f32 {
     let x = v as f32;
-    if f64::from(x) > v { x.next_down() } else { x }
+    if f64::from(x) <= v {
+        x
+    } else if x == 0.0 {
+        -f32::from_bits(1)
+    } else if x > 0.0 {
+        f32::from_bits(x.to_bits() - 1)
+    } else {
+        f32::from_bits(x.to_bits() + 1)
+    }
 }
 
 /// Dijkstra labels, `f64`, stored as their bits XOR those of `+∞`: a cell never reached
@@ -674,6 +682,34 @@ mod tests {
     use super::*;
     use crate::grid::Grid;
     use crate::progress::NoProgress;
+
+    #[test]
+    fn f32_down_never_rounds_up() {
+        for v in [
+            0.1f64,
+            1.0 / 3.0,
+            12345.678_901,
+            1e-50,
+            -1e-50,
+            -0.7,
+            1e300,
+            3.0,
+        ] {
+            let x = f32_down(v);
+            assert!(f64::from(x) <= v, "{v} -> {x}");
+            // The largest such f32: the next one up exceeds v.
+            let up = if x >= 0.0 {
+                f32::from_bits(x.to_bits() + 1)
+            } else if x == -f32::from_bits(1) {
+                0.0
+            } else {
+                f32::from_bits(x.to_bits() - 1)
+            };
+            assert!(f64::from(up) > v || x == f32::MAX, "{v} -> {x}");
+        }
+        assert_eq!(f32_down(f64::INFINITY), f32::INFINITY);
+        assert_eq!(f32_down(3.0), 3.0);
+    }
 
     #[test]
     fn labels_read_infinity_until_written_and_keep_every_bit() {
