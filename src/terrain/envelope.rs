@@ -173,6 +173,9 @@ pub fn raise_to_source(
     Some(report)
 }
 
+/// Most lattice values per axis of a square in [`square_deficit`] (`k ≤ 16`).
+const AXIS_MAX: usize = 40;
+
 /// Node rows per band of [`raise_to_source`].
 pub const BAND_ROWS: usize = 64;
 
@@ -295,19 +298,32 @@ fn square_deficit(z: &Grid<f32>, src: &Grid<f32>, c: usize, r: usize, p: [P; 4])
         ((2.0 * span(b).max(span((p11.0 - p10.0, p11.1 - p10.1)))).ceil() as usize).clamp(2, 16);
     // The interior lattice is the same whatever the workspace's extent (so a crop is raised
     // like the full workspace); border strips get their own points.
-    let axis = |k: usize, lo: f64, hi: f64| -> Vec<f64> {
-        let mut t: Vec<f64> = (0..=k).map(|i| i as f64 / k as f64).collect();
+    // (On the stack: k ≤ 16 gives at most 17 + 2 · 9 values; no allocation per square.)
+    let axis = |k: usize, lo: f64, hi: f64| -> ([f64; AXIS_MAX], usize) {
+        let mut t = [0.0; AXIS_MAX];
+        let mut n = 0;
+        for i in 0..=k {
+            t[n] = i as f64 / k as f64;
+            n += 1;
+        }
         if lo < 0.0 {
-            t.extend((0..k / 2 + 1).map(|i| lo * (1.0 - i as f64 / (k / 2 + 1) as f64)));
+            for i in 0..k / 2 + 1 {
+                t[n] = lo * (1.0 - i as f64 / (k / 2 + 1) as f64);
+                n += 1;
+            }
         }
         if hi > 1.0 {
-            t.extend((1..=k / 2 + 1).map(|i| 1.0 + (hi - 1.0) * i as f64 / (k / 2 + 1) as f64));
+            for i in 1..=k / 2 + 1 {
+                t[n] = 1.0 + (hi - 1.0) * i as f64 / (k / 2 + 1) as f64;
+                n += 1;
+            }
         }
-        t
+        (t, n)
     };
-    let us = axis(ku, u_lo, u_hi);
-    for &v in &axis(kv, v_lo, v_hi) {
-        for &u in &us {
+    let (us, nu) = axis(ku, u_lo, u_hi);
+    let (vs, nv) = axis(kv, v_lo, v_hi);
+    for &v in &vs[..nv] {
+        for &u in &us[..nu] {
             let q = at_uv(u, v);
             if let Some(s) = src_at(src, q.0, q.1) {
                 count(u, v, s - ws_at(u, v));

@@ -149,11 +149,19 @@ impl std::fmt::Debug for Lazy {
     }
 }
 
+/// Euclidean length of `(dx, dy)` for the potential: `sqrt(dx² + dy²)` rather than libm's
+/// `hypot` (a call per queue push and pop; the coordinates are cell counts, far from overflow).
+/// The potential only orders the queue: its rounding never changes a label (module docs).
+#[inline]
+fn dist(dx: f64, dy: f64) -> f64 {
+    (dx * dx + dy * dy).sqrt()
+}
+
 impl Lazy {
     #[inline]
     fn potential(&self, j: usize) -> f64 {
         let (c, r) = ((j % self.pw) as f64, (j / self.pw) as f64);
-        self.slope * (c - self.start_cr.0).hypot(r - self.start_cr.1) - self.base
+        self.slope * dist(c - self.start_cr.0, r - self.start_cr.1) - self.base
     }
 
     /// Settles cells until `target` is settled or the queue runs dry; `tick` is called with
@@ -194,7 +202,7 @@ impl Lazy {
             let Self { pd, queue, .. } = &mut *self;
             let Some(i) = queue.pop_by(|j| {
                 let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
-                pd[j] + (slope * (c - sc).hypot(r - sr) - base)
+                pd[j] + (slope * dist(c - sc, r - sr) - base)
             }) else {
                 return;
             };
@@ -219,7 +227,7 @@ impl Lazy {
                 if nd < pd[j] {
                     pd[j] = nd;
                     let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
-                    let k = nd + (slope * (c - sc).hypot(r - sr) - base);
+                    let k = nd + (slope * dist(c - sc, r - sr) - base);
                     queue.push(k, j);
                 }
             };
