@@ -196,3 +196,94 @@ fn corridor_equals_whole_area_karakoram() {
 fn corridor_equals_whole_area_amazon() {
     corridor_equals_whole("ws3-amazon");
 }
+
+/// Everything of one corridor run that must not depend on the thread count: the workspace
+/// cells, the valley mask and the route (bit patterns).
+type RunBits = (Vec<u32>, Vec<bool>, Vec<[u64; 3]>, usize);
+
+fn corridor_run_bits(
+    dem: &thalweg::dem::Dem,
+    sc: &Scenario,
+    pair: &thalweg::experiment::PairSpec,
+) -> RunBits {
+    let params = sc.terrain_params();
+    let vp = ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley");
+    let planner = HybridAStar::default();
+    let out = corridor::plan(
+        dem,
+        &params,
+        (pair.start.lat, pair.start.lon),
+        (pair.goal.lat, pair.goal.lon),
+        &CorridorParams::default(),
+        &vp,
+        &sc.weights,
+        GuideParams::default().block_m,
+        &mut NoProgress,
+        &mut |t, v, p| {
+            let pr = sc.problem(pair, t, v).expect("problem");
+            planner.plan(&pr, p)
+        },
+    )
+    .expect("corridor");
+    let route = out.result.expect("route");
+    (
+        out.terrain
+            .elevation()
+            .data()
+            .iter()
+            .map(|z| z.to_bits())
+            .collect(),
+        out.valleys.mask().data().to_vec(),
+        route
+            .samples
+            .iter()
+            .map(|s| [s.x.to_bits(), s.y.to_bits(), s.z.to_bits()])
+            .collect(),
+        route.stats.expanded,
+    )
+}
+
+#[test]
+fn corridor_runs_are_identical_for_any_thread_count() {
+    // Resampling, the conservative envelope, valley detection, the cost-to-go's O(cells)
+    // passes and the chord bounds run on rayon; each cell depends on its inputs only, so the
+    // thread count must change nothing. The Karakoram tile is resampled (geographic source).
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let sc = scenario("ws2-baltoro");
+    let dem = dem::open_with(
+        sc.dem_path(&data),
+        &OpenOptions {
+            crs: sc.crs().expect("crs"),
+            ..OpenOptions::default()
+        },
+    )
+    .expect("dem");
+    let pair = &sc.pairs[0];
+    let runs: Vec<RunBits> = [1usize, 2, 3]
+        .into_iter()
+        .map(|n| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .expect("pool")
+                .install(|| corridor_run_bits(&dem, &sc, pair))
+        })
+        .collect();
+    assert!(!runs[0].2.is_empty());
+    for (k, r) in runs.iter().enumerate().skip(1) {
+        assert!(
+            r.0 == runs[0].0,
+            "workspace cells differ with {} threads",
+            k + 1
+        );
+        assert!(
+            r.1 == runs[0].1,
+            "valley mask differs with {} threads",
+            k + 1
+        );
+        assert_eq!(r.3, runs[0].3, "expansions differ with {} threads", k + 1);
+        assert!(r.2 == runs[0].2, "route differs with {} threads", k + 1);
+    }
+}
