@@ -442,6 +442,11 @@ impl CostToGo {
         })
     }
 
+    /// Workspace cells of the field (its memory is about 21 bytes per cell).
+    pub fn cells(&self) -> usize {
+        self.width * self.height
+    }
+
     /// Cells settled so far by the lazy Dijkstra (for reports and tests).
     pub fn settled_cells(&self) -> usize {
         self.lazy.borrow().settled

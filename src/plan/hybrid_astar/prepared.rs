@@ -27,8 +27,8 @@
 //! A cost-to-go is advanced by its queries (interior mutability), so a plan takes it *out* of
 //! the cache for the duration of its search and puts it back after; a concurrent plan for the
 //! same goal misses and builds its own. Guides and chord bounds are immutable and shared
-//! (`Arc`). At most [`MAX_COST_TO_GO`] cost-to-go fields and [`MAX_GUIDES`] guides are kept,
-//! least recently used dropped.
+//! (`Arc`). At most [`MAX_COST_TO_GO`] cost-to-go fields (and [`MAX_CACHED_CELLS`] cells of
+//! them) and [`MAX_GUIDES`] guides are kept, least recently used dropped.
 
 use std::sync::{Arc, Mutex};
 
@@ -39,6 +39,9 @@ use crate::plan::collision::ChordBound;
 
 /// Most cost-to-go fields a cache keeps (each ~21 bytes per workspace cell).
 pub const MAX_COST_TO_GO: usize = 4;
+/// Most workspace cells of cost-to-go a cache keeps in all (~21 bytes each: 12 M cells are
+/// ~250 MB); the newest field is kept whatever its size.
+pub const MAX_CACHED_CELLS: usize = 12_000_000;
 /// Most altitude guides a cache keeps.
 pub const MAX_GUIDES: usize = 16;
 
@@ -157,6 +160,18 @@ impl HeuristicCache {
             g.ctg.retain(|(k, _)| *k != key);
             g.ctg.insert(0, (key, ctg));
             g.ctg.truncate(MAX_COST_TO_GO);
+            // Memory: at most MAX_CACHED_CELLS cells of cost-to-go (the newest is always kept).
+            let mut cells = 0usize;
+            let keep = g
+                .ctg
+                .iter()
+                .take_while(|(_, c)| {
+                    cells += c.cells();
+                    cells <= MAX_CACHED_CELLS
+                })
+                .count()
+                .max(1);
+            g.ctg.truncate(keep);
         }
     }
 
