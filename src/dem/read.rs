@@ -185,6 +185,23 @@ pub(crate) fn check_georeference(dem: &Dem) -> Result<(), String> {
             t.0
         ));
     }
+    // Cell sides (CRS units): a cell thinner than a millimetre, or a thousand times longer
+    // than it is wide, is no elevation model (a fuzzed TIFF with 4e-258° wide cells made the
+    // workspace builder spend a minute and 700 MB on a 32 x 32 grid).
+    let col = t.0[1].hypot(t.0[4]);
+    let row = t.0[2].hypot(t.0[5]);
+    let geographic = dem.crs.as_ref().is_some_and(|c| c.is_geographic());
+    let (min_side, unit) = if geographic {
+        (1e-8, "°")
+    } else {
+        (1e-3, " CRS units")
+    };
+    if col.min(row) < min_side || col.max(row) > 1e4 * col.min(row) {
+        return Err(format!(
+            "impossible georeference: cells of {col:.3e} x {row:.3e}{unit} (sides below \
+             {min_side:e}{unit}, or more than 10000 times longer than wide)"
+        ));
+    }
     let (w, h) = (dem.elevation.width(), dem.elevation.height());
     let b = t.bounds(w, h);
     if ![b.0, b.1, b.2, b.3].iter().all(|v| v.is_finite()) {

@@ -109,6 +109,8 @@ fn impossible_georeferences_and_shared_tiles_are_refused() {
         ("lat_1e20.asc", Some("EPSG:4326"), "beyond the poles"),
         ("zero_cell.asc", None, "cell size"),
         ("same_tile_offsets.tif", None, "hold only 512 bytes"),
+        // Found by the pipeline fuzzer: cells 4.4e-258° wide and 0.0078° tall.
+        ("degenerate_cells.tif", None, "cells of"),
     ] {
         let mut cmd = thalweg();
         cmd.arg("info").arg(regression(name));
