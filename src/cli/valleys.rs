@@ -1,4 +1,5 @@
-//! `thalweg valleys`: detect valleys and write them as GeoJSON (MultiPoint in lon/lat) and a
+//! `thalweg valleys`: detect valleys and write them as GeoJSON (MultiPoint and thalweg
+//! MultiLineString in lon/lat) and a
 //! PNG (hillshade with the valley points in red, like the paper's Figures 6–8).
 
 use std::path::PathBuf;
@@ -38,7 +39,8 @@ pub struct Args {
     method: MethodArg,
     #[command(flatten)]
     detector: DetectorArgs,
-    /// Output GeoJSON (FeatureCollection with one MultiPoint of [lon, lat]); `.geojson`/`.json`.
+    /// Output GeoJSON (FeatureCollection: a MultiPoint of the valley cells and a MultiLineString
+    /// of the thalwegs, [lon, lat]); `.geojson`/`.json`.
     #[arg(short = 'o', long, value_name = "FILE")]
     output: PathBuf,
     /// Also write a PNG: shaded relief with the valley cells in red, legend, graticule.
@@ -163,7 +165,10 @@ fn check_outputs(args: &Args) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes the valley points as a GeoJSON FeatureCollection with one MultiPoint `[lon, lat]`.
+/// Writes the valleys as a GeoJSON FeatureCollection: one MultiPoint `[lon, lat]` of the valley
+/// cell centres, and one MultiLineString of the vectorised thalwegs
+/// ([`thalweg::valley::polyline`]: the mask thinned to a skeleton and traced between ends and
+/// junctions).
 fn write_geojson(path: &std::path::Path, terrain: &Terrain, map: &ValleyMap) -> anyhow::Result<()> {
     let coords: Vec<[f64; 2]> = map
         .points_latlon(terrain)
@@ -171,6 +176,21 @@ fn write_geojson(path: &std::path::Path, terrain: &Terrain, map: &ValleyMap) -> 
         .into_iter()
         .map(|[lat, lon]| [round7(lon), round7(lat)])
         .collect();
+    let w = terrain.width();
+    let mut lines = Vec::new();
+    let mut vertices = 0usize;
+    for line in thalweg::valley::polyline::thalweg_lines(map.mask()) {
+        let mut out = Vec::with_capacity(line.len());
+        for i in line {
+            let (x, y) = terrain.cell_center(i % w, i / w);
+            let (lat, lon) = terrain
+                .to_latlon(x, y)
+                .context("converting thalweg vertices to lat/lon")?;
+            out.push([round7(lon), round7(lat)]);
+        }
+        vertices += out.len();
+        lines.push(out);
+    }
     let doc = serde_json::json!({
         "type": "FeatureCollection",
         "features": [{
@@ -179,6 +199,17 @@ fn write_geojson(path: &std::path::Path, terrain: &Terrain, map: &ValleyMap) -> 
             "properties": {
                 "method": map.method,
                 "points": coords.len(),
+                "terrain": terrain.name,
+                "cell_size_m": terrain.cell_size(),
+            }
+        }, {
+            "type": "Feature",
+            "geometry": { "type": "MultiLineString", "coordinates": lines },
+            "properties": {
+                "kind": "thalwegs",
+                "method": map.method,
+                "lines": lines.len(),
+                "vertices": vertices,
                 "terrain": terrain.name,
                 "cell_size_m": terrain.cell_size(),
             }
@@ -269,6 +300,18 @@ mod tests {
             .unwrap();
         assert_eq!(coords.len(), map.len());
         assert_eq!(doc["features"][0]["geometry"]["type"], "MultiPoint");
+        // The thalwegs: polylines over valley cells, every vertex a valley point.
+        let th = &doc["features"][1];
+        assert_eq!(th["geometry"]["type"], "MultiLineString");
+        let lines = th["geometry"]["coordinates"].as_array().unwrap();
+        assert!(!lines.is_empty());
+        for l in lines {
+            let l = l.as_array().unwrap();
+            assert!(l.len() >= 2);
+            for v in l {
+                assert!(coords.contains(v), "{v} is not a valley point");
+            }
+        }
         // [lon, lat] near 3°E on the equator (the test frame).
         let lon = coords[0][0].as_f64().unwrap();
         let lat = coords[0][1].as_f64().unwrap();

@@ -890,37 +890,7 @@ pub(crate) async fn valleys(
     q: Result<Query<ValleysQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Value>, ApiError> {
     let Query(q) = q.map_err(|e| ApiError::bad_request(e.body_text()))?;
-    let b = match &q.bbox {
-        None => None,
-        Some(s) => {
-            let v: Vec<f64> = s
-                .split(',')
-                .map(|p| p.trim().parse::<f64>())
-                .collect::<Result<_, _>>()
-                .map_err(|_| {
-                    ApiError::bad_request(format!("bbox '{s}': expected 4 comma-separated numbers"))
-                })?;
-            if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
-                return Err(ApiError::bad_request(format!(
-                    "bbox '{s}': expected 4 comma-separated finite numbers"
-                )));
-            }
-            let crop = Crop::BBox {
-                south: v[0],
-                west: v[1],
-                north: v[2],
-                east: v[3],
-            };
-            crop.validate()
-                .map_err(|e| ApiError::bad_request(format!("bbox: {e}")))?;
-            Some(LatLonBox {
-                south: v[0],
-                west: v[1],
-                north: v[2],
-                east: v[3],
-            })
-        }
-    };
+    let b = parse_bbox(&q.bbox)?;
     let mut features = Vec::new();
     let mut count = 0usize;
     for s in &state.sources.list {
@@ -964,6 +934,113 @@ pub(crate) async fn valleys(
     Ok(Json(
         json!({ "type": "FeatureCollection", "features": features }),
     ))
+}
+
+/// `GET /api/thalwegs?bbox=S,W,N,E`: the vectorised thalwegs of every source in the box
+/// ([`crate::valley::polyline`]: the valley mask thinned and traced into polylines), as GeoJSON
+/// (one `MultiLineString` feature per source). A line leaving the box is cut into its runs
+/// inside it (runs of one vertex are dropped).
+pub(crate) async fn thalwegs(
+    State(state): State<Arc<AppState>>,
+    q: Result<Query<ValleysQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Query(q) = q.map_err(|e| ApiError::bad_request(e.body_text()))?;
+    let b = parse_bbox(&q.bbox)?;
+    let mut features = Vec::new();
+    let mut count = 0usize;
+    for s in &state.sources.list {
+        if let Some(b) = &b
+            && !s.bounds.intersects(b)
+        {
+            continue;
+        }
+        let t = &s.base.terrain;
+        let w = t.width();
+        let mut lines = Vec::new();
+        for line in crate::valley::polyline::thalweg_lines(s.base.valleys.mask()) {
+            let mut run: Vec<Value> = Vec::new();
+            for i in line {
+                let (x, y) = t.cell_center(i % w, i / w);
+                let inside = t.to_latlon(x, y).ok().filter(|&(lat, lon)| {
+                    b.as_ref().is_none_or(|b| {
+                        lat >= b.south && lat <= b.north && lon >= b.west && lon <= b.east
+                    })
+                });
+                match inside {
+                    Some((lat, lon)) => {
+                        count += 1;
+                        if count > state.limits.max_valley_points {
+                            return Err(ApiError::bad_request(format!(
+                                "the box holds more than {} thalweg vertices; ask for a smaller bbox",
+                                state.limits.max_valley_points
+                            )));
+                        }
+                        run.push(json!([r7(lon), r7(lat)]));
+                    }
+                    None => {
+                        if run.len() >= 2 {
+                            lines.push(Value::Array(std::mem::take(&mut run)));
+                        }
+                        run.clear();
+                    }
+                }
+            }
+            if run.len() >= 2 {
+                lines.push(Value::Array(run));
+            }
+        }
+        let vertices: usize = lines.iter().map(|l| l.as_array().map_or(0, Vec::len)).sum();
+        features.push(json!({
+            "type": "Feature",
+            "geometry": { "type": "MultiLineString", "coordinates": lines },
+            "properties": {
+                "kind": "thalwegs",
+                "source": s.name,
+                "method": s.base.valleys.method,
+                "cell_size_m": t.cell_size(),
+                "lines": lines.len(),
+                "vertices": vertices,
+            }
+        }));
+    }
+    Ok(Json(
+        json!({ "type": "FeatureCollection", "features": features }),
+    ))
+}
+
+/// Parses the `bbox=S,W,N,E` query of the valley endpoints.
+fn parse_bbox(bbox: &Option<String>) -> Result<Option<LatLonBox>, ApiError> {
+    Ok(match bbox {
+        None => None,
+        Some(s) => {
+            let v: Vec<f64> = s
+                .split(',')
+                .map(|p| p.trim().parse::<f64>())
+                .collect::<Result<_, _>>()
+                .map_err(|_| {
+                    ApiError::bad_request(format!("bbox '{s}': expected 4 comma-separated numbers"))
+                })?;
+            if v.len() != 4 || v.iter().any(|x| !x.is_finite()) {
+                return Err(ApiError::bad_request(format!(
+                    "bbox '{s}': expected 4 comma-separated finite numbers"
+                )));
+            }
+            let crop = Crop::BBox {
+                south: v[0],
+                west: v[1],
+                north: v[2],
+                east: v[3],
+            };
+            crop.validate()
+                .map_err(|e| ApiError::bad_request(format!("bbox: {e}")))?;
+            Some(LatLonBox {
+                south: v[0],
+                west: v[1],
+                north: v[2],
+                east: v[3],
+            })
+        }
+    })
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -15,6 +15,7 @@
 //! | `GET /api/routes/{id}/profile` | its elevation profile (terrain, altitude, clearance) |
 //! | `POST /api/profile` | the terrain profile of any polyline |
 //! | `GET /api/valleys?bbox=S,W,N,E` | valley points in a box, GeoJSON |
+//! | `GET /api/thalwegs?bbox=S,W,N,E` | vectorised thalwegs in a box, GeoJSON MultiLineStrings |
 //! | `GET /tiles/{hillshade,terrain}/{z}/{x}/{y}.png` | Web Mercator XYZ tiles from the DEM |
 //!
 //! Safety: loopback bind by default, a request body limit, a per-client token-bucket rate
@@ -200,6 +201,7 @@ fn router(state: Arc<AppState>) -> Router {
         .route("/api/plan", post(api::plan))
         .route("/api/profile", post(api::profile))
         .route("/api/valleys", get(api::valleys))
+        .route("/api/thalwegs", get(api::thalwegs))
         .route("/api/routes/{id}/{what}", get(api::route_output))
         .route_layer(axum::middleware::from_fn_with_state(
             state.clone(),

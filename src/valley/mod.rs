@@ -16,6 +16,7 @@ pub mod detect;
 pub mod distance;
 pub mod flow;
 pub mod obstruction;
+pub mod polyline;
 
 pub use agreement::{Agreement, agreement, random_mask};
 pub use detect::{Combine, Method, ValleyError, ValleyParams, detect};

@@ -334,6 +334,7 @@ fn page_assets_status_and_spec() {
         "/api/status",
         "/api/profile",
         "/api/valleys",
+        "/api/thalwegs",
         "/api/routes/{id}/{format}",
     ] {
         assert!(doc["paths"][p].is_object(), "{p} documented");
@@ -960,6 +961,47 @@ fn valleys_and_profiles() {
     }
     let far = get(a, "/api/valleys?bbox=40,10,41,11").json();
     assert_eq!(far["features"].as_array().unwrap().len(), 0);
+    // The thalwegs: polylines whose vertices are valley points, cut at the box.
+    let th = get(a, "/api/thalwegs");
+    assert_eq!(th.status, 200);
+    let th = th.json();
+    conforms("/api/thalwegs", "get", 200, "application/json", &th);
+    let pts: Vec<&Value> = v["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .collect();
+    let lines = th["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap();
+    assert!(!lines.is_empty());
+    for l in lines {
+        for p in l.as_array().unwrap() {
+            assert!(pts.contains(&p), "{p} is not a valley point");
+        }
+    }
+    let th_half = get(
+        a,
+        &format!("/api/thalwegs?bbox={s},{w},{},{e}", (s + n) / 2.0),
+    )
+    .json();
+    conforms("/api/thalwegs", "get", 200, "application/json", &th_half);
+    for l in th_half["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap()
+    {
+        for c in l.as_array().unwrap() {
+            assert!(c[1].as_f64().unwrap() <= (s + n) / 2.0 + 1e-6);
+        }
+    }
+    expect_error(
+        &get(a, "/api/thalwegs?bbox=1,2,3"),
+        "/api/thalwegs",
+        "get",
+        400,
+        "bad_request",
+        "expected 4",
+    );
     let vp = "/api/valleys";
     expect_error(
         &get(a, "/api/valleys?bbox=1,2,3"),
