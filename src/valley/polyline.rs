@@ -56,10 +56,11 @@ pub fn skeleton(mask: &Grid<bool>) -> Grid<bool> {
                         continue;
                     }
                     let (n, e, so, we) = (p[0], p[2], p[4], p[6]);
+                    // Pass 1: not (N·E·S) and not (E·S·W); pass 2: not (N·E·W) and not (N·S·W).
                     let ok = if pass == 0 {
-                        !(n && e && so) && !(e && so && we)
+                        !(e && so && (n || we))
                     } else {
-                        !(n && e && we) && !(n && so && we)
+                        !(n && we && (e || so))
                     };
                     if ok {
                         del.push(r * w + c);
@@ -137,8 +138,8 @@ pub fn trace(s: &Grid<bool>) -> Vec<CellLine> {
     };
     // Lines from every end and junction, then the closed loops left.
     for pass in 0..2 {
-        for i in 0..d.len() {
-            if degree[i] == 0 || ((degree[i] == 2) != (pass == 1)) {
+        for (i, &deg) in degree.iter().enumerate() {
+            if deg == 0 || ((deg == 2) != (pass == 1)) {
                 continue;
             }
             neighbours(s, i, &mut nb);
