@@ -1043,10 +1043,22 @@ fn verify_flown(
 ) -> Verification {
     let n = pl.len();
     let m = waypoints.len();
-    // Anchor of each waypoint: the nearest planned sample at or after the previous anchor.
+    // Anchor of each waypoint: the planned sample nearest to where the waypoint is passed (the
+    // middle of its turn, on the route when the mission follows it — not the corner itself,
+    // which a route looping back may pass closer later), at or after the previous anchor.
     let mut anchor = vec![0usize; m];
     let mut from = 0usize;
-    for (i, w) in waypoints.iter().enumerate() {
+    for (i, wp) in waypoints.iter().enumerate() {
+        let k = flown
+            .points
+            .partition_point(|p| p.s < flown.passages[i])
+            .min(flown.points.len().saturating_sub(1));
+        let w = if i == 0 || i == m - 1 || flown.points.is_empty() {
+            *wp
+        } else {
+            let p = &flown.points[k];
+            [p.x, p.y, p.z]
+        };
         let mut best = (f64::INFINITY, from);
         // Only as far along the route as the flown distance since the previous waypoint
         // allows (with room to spare), so that a route passing near itself is not skipped.

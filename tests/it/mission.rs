@@ -432,3 +432,25 @@ fn plan_cli_writes_a_reduced_mission() {
         "{err}"
     );
 }
+
+/// Regression (proptest, issue 12): a near-360° loop (an 859 m arc at 0.92 / 125 m curvature)
+/// between straights, tolerance 38.5 m, must reduce and keep every guarantee.
+#[test]
+fn near_full_loop_reduces() {
+    let t = Terrain::from_fn(400, 400, 25.0, "rolling", |_, _| 200.0).unwrap();
+    let a = Aircraft::default();
+    let xy = dubins_like(
+        5000.0,
+        5000.0,
+        0.0,
+        &[(583.08, 0.0), (859.12, -0.92), (100.0, 0.0)],
+        125.0,
+        6.0,
+    );
+    let route = route_from_xy(&xy, &t, |_, g| (g + 60.0).max(300.0));
+    let mut p = ReduceParams::for_aircraft(&a);
+    p.tolerance_m = 38.5;
+    let m = mission::reduce(&route, &t, &a, &p).expect("the loop reduces");
+    independent_check(&route, &m, &t, &a, p.tolerance_m);
+    assert!(m.waypoints.len() < 12, "{} waypoints", m.waypoints.len());
+}
