@@ -119,10 +119,11 @@ const RHO: f64 = 0.5;
 struct Lazy {
     /// Padded width.
     pw: usize,
-    /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding).
-    pf: Vec<f64>,
+    /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding),
+    /// rounded down to `f32` (a lower bound of a lower bound: 4 bytes per cell saved).
+    pf: Vec<f32>,
     /// Label per padded cell (INFINITY = not reached yet).
-    pd: Vec<f64>,
+    pd: Labels,
     /// Settled (final) cells, one bit each. The queue key of a cell (label + potential) is
     /// recomputed from its label when popped (the same expression, so the same bits), not
     /// stored: 8 bytes per cell saved.
@@ -202,7 +203,7 @@ impl Lazy {
             let Self { pd, queue, .. } = &mut *self;
             let Some(i) = queue.pop_by(|j| {
                 let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
-                pd[j] + (slope * dist(c - sc, r - sr) - base)
+                pd.get(j) + (slope * dist(c - sc, r - sr) - base)
             }) else {
                 return;
             };
@@ -214,18 +215,18 @@ impl Lazy {
             if !tick(self.settled) {
                 return;
             }
-            let d = self.pd[i];
-            let fi = self.pf[i];
+            let d = self.pd.get(i);
+            let fi = f64::from(self.pf[i]);
             let ii = i as isize;
             let Self { pf, pd, queue, .. } = self;
             let mut relax = |j: usize, len: f64| {
-                let fj = pf[j];
+                let fj = f64::from(pf[j]);
                 if !fj.is_finite() {
                     return; // no-fly target (min with fi would hide it)
                 }
                 let nd = d + len * fi.min(fj);
-                if nd < pd[j] {
-                    pd[j] = nd;
+                if nd < pd.get(j) {
+                    pd.set(j, nd);
                     let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
                     let k = nd + (slope * dist(c - sc, r - sr) - base);
                     queue.push(k, j);
@@ -333,7 +334,7 @@ impl CostToGo {
         // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
         let pw = w + 2 * PAD;
         let ph = h + 2 * PAD;
-        let mut pf = vec![f64::INFINITY; pw * ph];
+        let mut pf = vec![f32::INFINITY; pw * ph];
         pf.par_chunks_mut(pw)
             .skip(PAD)
             .take(h)
@@ -349,8 +350,10 @@ impl CostToGo {
                     } else {
                         f64::from(dmin3[i])
                     };
-                    row[c + PAD] = weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref)
-                        + floor.as_ref().map_or(0.0, |f| f[i]);
+                    row[c + PAD] = f32_down(
+                        weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref)
+                            + floor.as_ref().map_or(0.0, |f| f[i]),
+                    );
                 }
             });
         drop(dmin3);
@@ -365,7 +368,8 @@ impl CostToGo {
         let (fmin, fmax) = pf
             .par_iter()
             .filter(|f| f.is_finite())
-            .fold(|| (f64::INFINITY, 0f64), |(a, b), &f| (a.min(f), b.max(f)))
+            .map(|&f| f64::from(f))
+            .fold(|| (f64::INFINITY, 0f64), |(a, b), f| (a.min(f), b.max(f)))
             .reduce(
                 || (f64::INFINITY, 0f64),
                 |x, y| (x.0.min(y.0), x.1.max(y.1)),
@@ -385,10 +389,10 @@ impl CostToGo {
             s5_cost(cell, fmax) + 3.0 * slope,
             pw * ph,
         );
-        let field_g = pf[pg];
+        let field_g = f64::from(pf[pg]);
         let mut lazy = Lazy {
             pw,
-            pd: vec![f64::INFINITY; pf.len()],
+            pd: Labels::new(pf.len()),
             done: Bits::new(pf.len()),
             pf,
             queue,
@@ -401,7 +405,7 @@ impl CostToGo {
         lazy.base = lazy.potential(pg);
         progress.start("cost-to-go", n as u64);
         if field_g.is_finite() {
-            lazy.pd[pg] = 0.0;
+            lazy.pd.set(pg, 0.0);
             let k = lazy.potential(pg);
             lazy.queue.push(k, pg);
         }
@@ -478,12 +482,12 @@ impl CostToGo {
         let (d, f) = {
             let l = self.lazy.borrow();
             if l.done.get(p) || !l.pf[p].is_finite() {
-                (l.pd[p], l.pf[p])
+                (l.pd.get(p), f64::from(l.pf[p]))
             } else {
                 drop(l);
                 let mut l = self.lazy.borrow_mut();
                 l.run(p, &mut |_| true);
-                (l.pd[p], l.pf[p])
+                (l.pd.get(p), f64::from(l.pf[p]))
             }
         };
         if d.is_finite() {
@@ -514,6 +518,47 @@ impl CostToGo {
 
 /// Minimum over the in-grid 3×3 neighbourhood of every cell, ignoring NaN (NaN only where the
 /// whole neighbourhood is NaN).
+/// `v` rounded down to `f32` (the largest `f32` ≤ `v`; `+∞` and NaN kept): a per-metre bound
+/// stored this way is still a lower bound.
+#[inline]
+fn f32_down(v: f64) -> f32 {
+    let x = v as f32;
+    if f64::from(x) <= v {
+        x
+    } else if x == 0.0 {
+        -f32::from_bits(1)
+    } else if x > 0.0 {
+        f32::from_bits(x.to_bits() - 1)
+    } else {
+        f32::from_bits(x.to_bits() + 1)
+    }
+}
+
+/// Dijkstra labels, `f64`, stored as their bits XOR those of `+∞`: a cell never reached
+/// reads as `+∞` from zeroed memory, so the vector is allocated zeroed and the operating
+/// system maps its pages only when a label is written. The lazy Dijkstra writes only the
+/// cells it reaches (often a fraction of the grid), and those pages alone become resident.
+/// Same values, same bits as a `Vec<f64>` filled with `+∞`.
+struct Labels(Vec<u64>);
+
+impl Labels {
+    const INF: u64 = 0x7ff0_0000_0000_0000; // f64::INFINITY.to_bits()
+
+    fn new(n: usize) -> Self {
+        Self(vec![0; n])
+    }
+
+    #[inline]
+    fn get(&self, i: usize) -> f64 {
+        f64::from_bits(self.0[i] ^ Self::INF)
+    }
+
+    #[inline]
+    fn set(&mut self, i: usize, v: f64) {
+        self.0[i] = v.to_bits() ^ Self::INF;
+    }
+}
+
 fn min3x3(w: usize, h: usize, a: impl Fn(usize) -> f32 + Sync) -> Vec<f32> {
     let mut rows = vec![f32::NAN; w * h];
     rows.par_chunks_exact_mut(w)
@@ -650,6 +695,48 @@ mod tests {
     use super::*;
     use crate::grid::Grid;
     use crate::progress::NoProgress;
+
+    #[test]
+    fn f32_down_never_rounds_up() {
+        for v in [
+            0.1f64,
+            1.0 / 3.0,
+            12_345.678_901,
+            1e-50,
+            -1e-50,
+            -0.7,
+            1e300,
+            3.0,
+        ] {
+            let x = f32_down(v);
+            assert!(f64::from(x) <= v, "{v} -> {x}");
+            // The largest such f32: the next one up exceeds v.
+            let up = if x >= 0.0 {
+                f32::from_bits(x.to_bits() + 1)
+            } else if x == -f32::from_bits(1) {
+                0.0
+            } else {
+                f32::from_bits(x.to_bits() - 1)
+            };
+            assert!(f64::from(up) > v || x == f32::MAX, "{v} -> {x}");
+        }
+        assert_eq!(f32_down(f64::INFINITY), f32::INFINITY);
+        assert_eq!(f32_down(3.0), 3.0);
+    }
+
+    #[test]
+    fn labels_read_infinity_until_written_and_keep_every_bit() {
+        assert_eq!(Labels::INF, f64::INFINITY.to_bits());
+        let mut l = Labels::new(5);
+        assert!((0..5).all(|i| l.get(i) == f64::INFINITY));
+        for (i, v) in [0.0, -0.0, 1.5e-300, 12345.678, f64::MAX]
+            .into_iter()
+            .enumerate()
+        {
+            l.set(i, v);
+            assert_eq!(l.get(i).to_bits(), v.to_bits());
+        }
+    }
 
     #[test]
     fn heuristic_never_exceeds_sampled_straight_paths() {
