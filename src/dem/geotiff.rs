@@ -241,7 +241,8 @@ pub(crate) struct TiffInfo {
     /// Byte ranges `(offset, length)` of every chunk (strip or tile), in chunk order.
     pub chunks: Vec<(u64, u64)>,
     /// `STATISTICS_MINIMUM` / `STATISTICS_MAXIMUM` of band 1 from `GDAL_METADATA` (42112),
-    /// when stated and not approximate.
+    /// when stated and not approximate (read by the remote COG source, feature `http`).
+    #[cfg_attr(not(feature = "http"), allow(dead_code))]
     pub stats: Option<(f64, f64)>,
 }
 
