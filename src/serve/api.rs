@@ -906,7 +906,7 @@ pub(crate) async fn valleys(
                 continue;
             };
             if let Some(b) = &b
-                && !(lat >= b.south && lat <= b.north && lon >= b.west && lon <= b.east)
+                && !b.contains(lat, lon)
             {
                 continue;
             }
@@ -961,11 +961,10 @@ pub(crate) async fn thalwegs(
             let mut run: Vec<Value> = Vec::new();
             for i in line {
                 let (x, y) = t.cell_center(i % w, i / w);
-                let inside = t.to_latlon(x, y).ok().filter(|&(lat, lon)| {
-                    b.as_ref().is_none_or(|b| {
-                        lat >= b.south && lat <= b.north && lon >= b.west && lon <= b.east
-                    })
-                });
+                let inside = t
+                    .to_latlon(x, y)
+                    .ok()
+                    .filter(|&(lat, lon)| b.as_ref().is_none_or(|b| b.contains(lat, lon)));
                 match inside {
                     Some((lat, lon)) => {
                         count += 1;

@@ -94,6 +94,11 @@ impl LatLonBox {
     pub(crate) fn intersects(&self, o: &LatLonBox) -> bool {
         self.south <= o.north && o.south <= self.north && self.west <= o.east && o.west <= self.east
     }
+
+    /// True when `(lat, lon)` lies in the box (edges included).
+    pub(crate) fn contains(&self, lat: f64, lon: f64) -> bool {
+        lat >= self.south && lat <= self.north && lon >= self.west && lon <= self.east
+    }
 }
 
 /// A loaded source.
