@@ -278,16 +278,40 @@ pub fn chord_excess(terrain: &Terrain, p: (f64, f64), q: (f64, f64)) -> Option<f
 /// allowed (the terrain along a chord of length `d` rises above the chord by at most `S · d / 2`).
 /// Planners test it first and compute the exact excess only when a chord's end clearances are
 /// within the bound of the margin.
+///
+/// The bounds are stored as `u16` multiples of [`ChordBound::STEP_M`] rounded **up** (2 bytes
+/// per cell instead of 4): a larger bound only sends more chords to the exact test, whose
+/// answer is the same, so planning results do not depend on the rounding; bounds beyond the
+/// largest step (≈ 1 km, cliffs) read as infinite (always tested exactly).
 #[derive(Debug, Clone)]
 pub struct ChordBound {
     width: usize,
     height: usize,
     cell: f64,
-    /// Bound (m) per cell; infinite next to no-fly cells.
-    bound: Vec<f32>,
+    /// Bound per cell in steps, rounded up; [`ChordBound::INF`] next to no-fly cells and
+    /// beyond the range.
+    bound: Vec<u16>,
 }
 
 impl ChordBound {
+    /// The bounds' resolution (m): 1/64 m.
+    pub const STEP_M: f64 = 1.0 / 64.0;
+    /// Stored value read as an infinite bound.
+    const INF: u16 = u16::MAX;
+
+    /// `b` (m) in steps, rounded up; [`ChordBound::INF`] when infinite, NaN or out of range.
+    #[inline]
+    fn encode(b: f32) -> u16 {
+        let q = (f64::from(b) / Self::STEP_M).ceil();
+        if q >= 0.0 && q < f64::from(Self::INF) {
+            q as u16
+        } else if q < 0.0 {
+            0
+        } else {
+            Self::INF
+        }
+    }
+
     /// Bounds for chords of length at most `max_chord_m`, itself at most half a cell, that have
     /// an end in the cell.
     pub fn new(terrain: &Terrain, max_chord_m: f64) -> Self {
@@ -316,7 +340,7 @@ impl ChordBound {
         // A point of cell (c, r) lies within half a cell of its centre, so a chord of at most
         // half a cell from it stays within one cell of the centre: quads c-1..=c, r-1..=r.
         let half = (0.5 * max_chord_m.min(0.5 * cell)) as f32;
-        let mut bound = vec![f32::INFINITY; w * h];
+        let mut bound = vec![Self::INF; w * h];
         let (mut prev, mut cur) = (vec![f32::INFINITY; qw], vec![f32::INFINITY; qw]);
         quad_row(0, &mut cur);
         let mut have = 0usize; // quad row held in `cur`
@@ -336,7 +360,7 @@ impl ChordBound {
                         s = s.max(q);
                     }
                 }
-                bound[r * w + c] = s * half;
+                bound[r * w + c] = Self::encode(s * half);
             }
         }
         Self {
@@ -359,7 +383,10 @@ impl ChordBound {
             return f64::INFINITY;
         }
         let r = (r as usize).min(self.height - 1);
-        f64::from(self.bound[r * self.width + c.min(self.width - 1)])
+        match self.bound[r * self.width + c.min(self.width - 1)] {
+            Self::INF => f64::INFINITY,
+            q => f64::from(q) * Self::STEP_M,
+        }
     }
 }
 
@@ -695,10 +722,17 @@ mod tests {
                             s = s.max(quad[qr * qw + qc]);
                         }
                     }
+                    // The stored bound is the whole-grid one rounded up to the next step.
                     assert_eq!(
-                        b.bound[r * w + c].to_bits(),
-                        (s * half).to_bits(),
+                        b.bound[r * w + c],
+                        ChordBound::encode(s * half),
                         "{w}x{h} ({c},{r})"
+                    );
+                    let at = b.at((c as f64 + 0.5) * 10.0, (h - r) as f64 * 10.0 - 5.0);
+                    let exact = f64::from(s * half);
+                    assert!(
+                        at >= exact && (at - exact < ChordBound::STEP_M || at.is_infinite()),
+                        "{at} vs {exact}"
                     );
                 }
             }

@@ -50,6 +50,11 @@ impl<T: Copy + Ord> QuadHeap<T> {
         }
     }
 
+    /// The items, in heap order (not sorted).
+    pub(crate) fn into_items(self) -> Vec<T> {
+        self.items
+    }
+
     /// Number of items.
     #[cfg(test)] // the searches only push and pop; the tests inspect
     pub(crate) fn len(&self) -> usize {

@@ -146,6 +146,25 @@ impl AnyQueue {
             None => Self::Heap(ExactHeap::new()),
         }
     }
+
+    /// Turns the queue into the exact heap holding every queued cell at `key(cell)` (a cell
+    /// queued more than once, stale entries included, is queued again at its current key as
+    /// often; the caller skips settled cells).
+    pub(crate) fn requeue_exact(&mut self, key: impl Fn(usize) -> f64) {
+        let cells: Vec<u32> = match self {
+            Self::Buckets(b) => b.ring.iter_mut().flat_map(std::mem::take).collect(),
+            Self::Heap(h) => std::mem::take(&mut h.0)
+                .into_items()
+                .into_iter()
+                .map(|e| unpack(e).1)
+                .collect(),
+        };
+        let mut heap = ExactHeap::new();
+        for u in cells {
+            heap.push(key(u as usize), u as usize);
+        }
+        *self = Self::Heap(heap);
+    }
 }
 
 impl Frontier for AnyQueue {

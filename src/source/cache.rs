@@ -13,6 +13,7 @@
 //! (distance transform and nearest-point index are deterministic). The cache keeps at most
 //! [`MAX_ENTRIES`] entries and [`MAX_BYTES`] bytes, dropping the least recently used.
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde_json::{Value, json};
@@ -32,7 +33,13 @@ const MAGIC: &[u8; 8] = b"TWWSC01\0";
 
 /// FNV-1a, 64 bit (file names and checksums; not for security).
 pub(crate) fn fnv(bytes: &[u8]) -> u64 {
-    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    fnv_fold(FNV_OFFSET, bytes)
+}
+
+const FNV_OFFSET: u64 = 0xcbf2_9ce4_8422_2325;
+
+/// The FNV-1a state `h` after `bytes` (so a hash can be computed as data streams).
+fn fnv_fold(mut h: u64, bytes: &[u8]) -> u64 {
     for &b in bytes {
         h ^= u64::from(b);
         h = h.wrapping_mul(0x0100_0000_01b3);
@@ -73,10 +80,11 @@ fn fb(v: &Value) -> Option<f64> {
     v.as_u64().map(f64::from_bits)
 }
 
-fn f32s(g: &Grid<f32>, out: &mut Vec<u8>) {
+fn f32s(g: &Grid<f32>, out: &mut impl Write) -> std::io::Result<()> {
     for v in g.data() {
-        out.extend_from_slice(&v.to_le_bytes());
+        out.write_all(&v.to_le_bytes())?;
     }
+    Ok(())
 }
 
 fn read_f32s(b: &[u8], w: usize, h: usize) -> Option<Grid<f32>> {
@@ -133,8 +141,8 @@ impl WorkspaceCache {
     /// Stores an entry (atomically), then trims the cache; failures only cost a later rebuild.
     pub fn store(&self, key: &str, terrain: &Terrain, valleys: &ValleyMap) -> std::io::Result<()> {
         std::fs::create_dir_all(&self.dir)?;
-        let bytes = encode(key, terrain, valleys);
-        crate::atomic::write(&self.file(key), bytes).map_err(std::io::Error::other)?;
+        crate::atomic::write_with(&self.file(key), |w| encode(key, terrain, valleys, w))
+            .map_err(std::io::Error::other)?;
         self.trim();
         Ok(())
     }
@@ -162,7 +170,27 @@ impl WorkspaceCache {
     }
 }
 
-fn encode(key: &str, t: &Terrain, v: &ValleyMap) -> Vec<u8> {
+/// A writer that passes bytes on and folds them into an FNV-1a hash.
+struct Hashing<'a> {
+    out: &'a mut dyn Write,
+    hash: u64,
+}
+
+impl Write for Hashing<'_> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.out.write(buf)?;
+        self.hash = fnv_fold(self.hash, &buf[..n]);
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// Writes the entry to `out` as it is encoded: the payload's length is known beforehand and
+/// its checksum is folded in while it streams, so no copy of the grids is held in memory.
+fn encode(key: &str, t: &Terrain, v: &ValleyMap, out: &mut dyn Write) -> std::io::Result<()> {
     let (w, h) = (t.width(), t.height());
     let (oe, on) = t.origin();
     let nd = &t.nodata;
@@ -190,21 +218,27 @@ fn encode(key: &str, t: &Terrain, v: &ValleyMap) -> Vec<u8> {
         "source": src.as_ref().map(|s| s.1.clone()),
     })
     .to_string();
-    let mut payload = Vec::new();
-    payload.extend_from_slice(&(header.len() as u64).to_le_bytes());
-    payload.extend_from_slice(header.as_bytes());
-    f32s(t.elevation(), &mut payload);
-    payload.extend(v.mask().data().iter().map(|&b| u8::from(b)));
-    f32s(&v.score(), &mut payload);
-    if let Some((g, _)) = &src {
-        f32s(g, &mut payload);
+    let cells = w * h;
+    let src_cells = src.as_ref().map_or(0, |(g, _)| g.width() * g.height());
+    let len = 8 + header.len() + 4 * cells + cells + 4 * cells + 4 * src_cells;
+    out.write_all(MAGIC)?;
+    out.write_all(&(len as u64).to_le_bytes())?;
+    let mut p = Hashing {
+        out,
+        hash: FNV_OFFSET,
+    };
+    p.write_all(&(header.len() as u64).to_le_bytes())?;
+    p.write_all(header.as_bytes())?;
+    f32s(t.elevation(), &mut p)?;
+    for &m in v.mask().data() {
+        p.write_all(&[u8::from(m)])?;
     }
-    let mut out = Vec::with_capacity(payload.len() + 24);
-    out.extend_from_slice(MAGIC);
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&payload);
-    out.extend_from_slice(&fnv(&payload).to_le_bytes());
-    out
+    f32s(&v.score(), &mut p)?;
+    if let Some((g, _)) = &src {
+        f32s(g, &mut p)?;
+    }
+    let hash = p.hash;
+    out.write_all(&hash.to_le_bytes())
 }
 
 fn decode(b: &[u8], key: &str, source_crs: &Crs) -> Option<(Terrain, ValleyMap)> {

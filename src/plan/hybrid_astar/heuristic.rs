@@ -70,6 +70,20 @@
 //! `[(1 − ρ) · cell · f_min, √5 · cell · f_max + 3 ρ f_min cell]`, so the bucket queue of
 //! [`crate::plan::queue`] applies unchanged.
 //!
+//! *Labels in `f32`, rounded down.* Labels are stored as `f32` (4 bytes per cell): each
+//! relaxation computes `d + w` in `f64` from the stored label `d` and keeps the largest `f32`
+//! not above it, `d ⊕ w = f32_down(d + w)`. By induction every label is at most the exact cost
+//! of the grid path that produced it, so `D_f32(C) ≤ D(C)` and `h` stays admissible (a lower
+//! bound of a lower bound; on the Amazon 30 m corridor the start's bound is 3·10⁻⁵ lower than
+//! with `f64` labels). `⊕` is monotone and `d ⊕ w ≥ d`, so Dijkstra is exact for it (Knuth's
+//! generalisation to superior functions): the labels are the least fixpoint, whatever the
+//! order, and the lazy run's values equal the complete run's bit for bit, as below. The
+//! rounding loses at most one `f32` ulp per relaxation, ≤ label · 2⁻²³; while labels stay
+//! under `2²² ·` the cheapest reduced edge (paths of millions of cells), that loss is below
+//! half of it, so the potential stays consistent and the bucket queue exact with the margins
+//! below. A label beyond switches the run, once, to a plain Dijkstra on the exact heap
+//! (`Lazy::go_plain`), which is exact for `⊕` from any state whose settled labels are final.
+//!
 //! *If one stopped instead of resuming*, a cell `C` not settled when the queue's smallest key
 //! is `K` has `D(C) + π(C) ≥ K`, so `max(D_settled, K − π(C))` would still be a lower bound of
 //! `D(C)` (the "stop value"): every key still queued or to be queued is at least `K` (keys are
@@ -105,7 +119,7 @@ pub struct CostToGo {
     goal_allowance: f64,
     /// Lowest possible peak altitude (m, floored) of a flight from each cell to the goal cell:
     /// the minimax over 8-connected cell paths of `3×3-min terrain + margin` (NaN = unreachable).
-    pass_m: Vec<f32>,
+    pass_m: PassField,
 }
 
 /// Padding (no-fly cells) around the grid of the lazy Dijkstra.
@@ -122,8 +136,13 @@ struct Lazy {
     /// Min-filtered per-metre lower bound per padded cell (INFINITY for no-fly and padding),
     /// rounded down to `f32` (a lower bound of a lower bound: 4 bytes per cell saved).
     pf: Vec<f32>,
-    /// Label per padded cell (INFINITY = not reached yet).
+    /// Label per padded cell (INFINITY = not reached yet), `f32` rounded down.
     pd: Labels,
+    /// Largest label for which the `f32` rounding of a relaxation (at most one `f32` ulp,
+    /// ≤ label · 2⁻²³) stays below half the cheapest reduced edge, so that the queue's order
+    /// and the potential's consistency hold as with exact sums. A label beyond it switches
+    /// the run to a plain Dijkstra on the exact heap ([`Lazy::go_plain`]).
+    limit: f64,
     /// Settled (final) cells, one bit each. The queue key of a cell (label + potential) is
     /// recomputed from its label when popped (the same expression, so the same bits), not
     /// stored: 8 bytes per cell saved.
@@ -196,14 +215,14 @@ impl Lazy {
             };
             (dr * pw + dc, a, b)
         });
-        let (slope, base) = (self.slope, self.base);
-        let (sc, sr) = self.start_cr;
         let pwu = self.pw;
         while !self.done.get(target) {
+            let (slope, base) = (self.slope, self.base);
+            let (sc, sr) = self.start_cr;
             let Self { pd, queue, .. } = &mut *self;
             let Some(i) = queue.pop_by(|j| {
                 let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
-                pd.get(j) + (slope * dist(c - sc, r - sr) - base)
+                f64::from(pd.get(j)) + (slope * dist(c - sc, r - sr) - base)
             }) else {
                 return;
             };
@@ -215,18 +234,24 @@ impl Lazy {
             if !tick(self.settled) {
                 return;
             }
-            let d = self.pd.get(i);
+            let d = f64::from(self.pd.get(i));
             let fi = f64::from(self.pf[i]);
             let ii = i as isize;
+            let limit = self.limit;
+            let mut beyond = false;
             let Self { pf, pd, queue, .. } = self;
             let mut relax = |j: usize, len: f64| {
                 let fj = f64::from(pf[j]);
                 if !fj.is_finite() {
                     return; // no-fly target (min with fi would hide it)
                 }
-                let nd = d + len * fi.min(fj);
+                // Rounded down: every label is at most the exact cost of some grid path, and
+                // `f32_down(d + w) ≥ d` keeps the relaxation monotone (module docs).
+                let nd = f32_down(d + len * fi.min(fj));
                 if nd < pd.get(j) {
                     pd.set(j, nd);
+                    let nd = f64::from(nd);
+                    beyond |= nd > limit;
                     let (c, r) = ((j % pwu) as f64, (j / pwu) as f64);
                     let k = nd + (slope * dist(c - sc, r - sr) - base);
                     queue.push(k, j);
@@ -247,7 +272,26 @@ impl Lazy {
                     relax((ii + off) as usize, s5);
                 }
             }
+            if beyond {
+                self.go_plain();
+            }
         }
+    }
+
+    /// Continues as a plain Dijkstra (no potential) on the exact heap: every queued cell is
+    /// re-queued at its label. Correct at any moment: settled labels are final, and an
+    /// unsettled cell of least tentative label is final under any non-negative relaxation
+    /// (`f32_down(d + w) ≥ d`), whatever order settled the others. Taken only for labels
+    /// beyond [`Lazy::limit`] (paths of millions of cells), so the ordinary runs never do.
+    fn go_plain(&mut self) {
+        self.limit = f64::INFINITY;
+        if self.slope == 0.0 && matches!(self.queue, AnyQueue::Heap(_)) {
+            return; // already plain: no potential, exact order
+        }
+        let pd = &self.pd;
+        self.queue.requeue_exact(|j| f64::from(pd.get(j)));
+        self.slope = 0.0;
+        self.base = 0.0;
     }
 }
 
@@ -393,6 +437,11 @@ impl CostToGo {
         let mut lazy = Lazy {
             pw,
             pd: Labels::new(pf.len()),
+            limit: if fmin.is_finite() {
+                (1.0 - RHO) * cell * fmin * f64::from(1u32 << 22)
+            } else {
+                f64::INFINITY
+            },
             done: Bits::new(pf.len()),
             pf,
             queue,
@@ -446,7 +495,8 @@ impl CostToGo {
         })
     }
 
-    /// Workspace cells of the field (its memory is about 21 bytes per cell).
+    /// Workspace cells of the field (its memory is about 10.2 bytes per cell: per-metre bound
+    /// and label `f32`, pass field `u16`, settled bits).
     pub fn cells(&self) -> usize {
         self.width * self.height
     }
@@ -482,12 +532,12 @@ impl CostToGo {
         let (d, f) = {
             let l = self.lazy.borrow();
             if l.done.get(p) || !l.pf[p].is_finite() {
-                (l.pd.get(p), f64::from(l.pf[p]))
+                (f64::from(l.pd.get(p)), f64::from(l.pf[p]))
             } else {
                 drop(l);
                 let mut l = self.lazy.borrow_mut();
                 l.run(p, &mut |_| true);
-                (l.pd.get(p), f64::from(l.pf[p]))
+                (f64::from(l.pd.get(p)), f64::from(l.pf[p]))
             }
         };
         if d.is_finite() {
@@ -505,7 +555,7 @@ impl CostToGo {
     #[inline]
     pub fn pass_at(&self, x: f64, y: f64) -> f64 {
         match self.index(x, y) {
-            Some(i) if !self.pass_m[i].is_nan() => f64::from(self.pass_m[i]),
+            Some(i) if !self.pass_m.get(i).is_nan() => f64::from(self.pass_m.get(i)),
             _ => f64::NEG_INFINITY,
         }
     }
@@ -534,27 +584,27 @@ fn f32_down(v: f64) -> f32 {
     }
 }
 
-/// Dijkstra labels, `f64`, stored as their bits XOR those of `+∞`: a cell never reached
-/// reads as `+∞` from zeroed memory, so the vector is allocated zeroed and the operating
-/// system maps its pages only when a label is written. The lazy Dijkstra writes only the
-/// cells it reaches (often a fraction of the grid), and those pages alone become resident.
-/// Same values, same bits as a `Vec<f64>` filled with `+∞`.
-struct Labels(Vec<u64>);
+/// Dijkstra labels, `f32` rounded down (see [`Lazy::run`]), stored as their bits XOR those of
+/// `+∞`: a cell never reached reads as `+∞` from zeroed memory, so the vector is allocated
+/// zeroed and the operating system maps its pages only when a label is written. The lazy
+/// Dijkstra writes only the cells it reaches (often a fraction of the grid), and those pages
+/// alone become resident. 4 bytes per cell.
+struct Labels(Vec<u32>);
 
 impl Labels {
-    const INF: u64 = 0x7ff0_0000_0000_0000; // f64::INFINITY.to_bits()
+    const INF: u32 = 0x7f80_0000; // f32::INFINITY.to_bits()
 
     fn new(n: usize) -> Self {
         Self(vec![0; n])
     }
 
     #[inline]
-    fn get(&self, i: usize) -> f64 {
-        f64::from_bits(self.0[i] ^ Self::INF)
+    fn get(&self, i: usize) -> f32 {
+        f32::from_bits(self.0[i] ^ Self::INF)
     }
 
     #[inline]
-    fn set(&mut self, i: usize, v: f64) {
+    fn set(&mut self, i: usize, v: f32) {
         self.0[i] = v.to_bits() ^ Self::INF;
     }
 }
@@ -620,9 +670,13 @@ fn s5_cost(cell: f64, fmax: f64) -> f64 {
 /// goal cell; at a check point in cell `C` the aircraft is at least at bilinear terrain +
 /// margin, and the bilinear value there mixes cell centres of `C`'s 3×3 neighbourhood, so it
 /// is ≥ `tmin(C)`.
-fn pass_field(tmin: impl Fn(usize) -> f64, w: usize, h: usize, margin: f64, g: usize) -> Vec<f32> {
+fn pass_field(tmin: impl Fn(usize) -> f64, w: usize, h: usize, margin: f64, g: usize) -> PassField {
     let n = w * h;
-    let mut out = vec![f32::NAN; n];
+    let mut out = PassField {
+        base: 0.0,
+        step: 1.0,
+        k: vec![PassField::NONE; n],
+    };
     if tmin(g).is_nan() {
         return out;
     }
@@ -639,35 +693,37 @@ fn pass_field(tmin: impl Fn(usize) -> f64, w: usize, h: usize, margin: f64, g: u
     }
     let base = (lo + margin).floor();
     // Bucket width: whole metres, widened so the bucket count stays bounded whatever the
-    // elevation range (flooring to a coarser step only lowers the bound).
-    const MAX_BUCKETS: f64 = (1u32 << 20) as f64;
+    // elevation range (flooring to a coarser step only lowers the bound). 65 534 buckets hold
+    // any real relief (≈ 9 km) in whole metres, and a bucket number fits a `u16`.
+    const MAX_BUCKETS: f64 = (PassField::NONE - 1) as f64;
     let step = ((hi - lo + 2.0) / MAX_BUCKETS).ceil().max(1.0);
-    // Bucket (steps above `base`) of every cell; u32::MAX = no-fly or already queued.
-    const OUT: u32 = u32::MAX;
-    let mut key: Vec<u32> = (0..n)
-        .map(&tmin)
-        .map(|v| {
-            if v.is_nan() {
-                OUT
-            } else {
-                (((v + margin - base) / step).floor() as u32).min(MAX_BUCKETS as u32)
-            }
-        })
-        .collect();
+    out.base = base;
+    out.step = step;
+    // Bucket (steps above `base`) of every cell; NONE = no-fly or already queued.
+    let key = &mut out.k;
+    for (i, k) in key.iter_mut().enumerate() {
+        let v = tmin(i);
+        if !v.is_nan() {
+            *k = (((v + margin - base) / step).floor() as u16).min(MAX_BUCKETS as u16);
+        }
+    }
+    // `key` becomes the output in place: a queued cell's key is replaced by its final bucket
+    // and marked done in `done` (one bit per cell), so no second raster is needed.
+    let mut done = Bits::new(n);
     let nb = key
         .iter()
-        .filter(|&&k| k != OUT)
+        .filter(|&&k| k != PassField::NONE)
         .max()
-        .map_or(0, |&k| k as usize)
+        .map_or(0, |&k| usize::from(k))
         + 1;
     let mut buckets: Vec<Vec<u32>> = vec![Vec::new(); nb];
     let kg = key[g];
-    out[g] = (base + step * f64::from(kg)) as f32;
-    buckets[kg as usize].push(g as u32);
-    key[g] = OUT;
+    buckets[usize::from(kg)].push(g as u32);
+    done.set(g);
     let mut b = 0;
     while b < nb {
         let Some(i) = buckets[b].pop() else {
+            buckets[b] = Vec::new(); // drained for good: give its memory back
             b += 1;
             continue;
         };
@@ -677,17 +733,46 @@ fn pass_field(tmin: impl Fn(usize) -> f64, w: usize, h: usize, margin: f64, g: u
             for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
                 let j = rr * w + cc;
                 let kj = key[j];
-                if kj == OUT {
+                if kj == PassField::NONE || done.get(j) {
                     continue;
                 }
-                key[j] = OUT;
-                let v = kj.max(b as u32);
-                out[j] = (base + step * f64::from(v)) as f32;
-                buckets[v as usize].push(j as u32);
+                done.set(j);
+                let v = kj.max(b as u16);
+                key[j] = v;
+                buckets[usize::from(v)].push(j as u32);
             }
         }
     }
+    // Cells never reached (cut off from the goal by no-fly cells) have no bound.
+    for (i, k) in key.iter_mut().enumerate() {
+        if !done.get(i) {
+            *k = PassField::NONE;
+        }
+    }
     out
+}
+
+/// The pass field of [`pass_field`]: per cell a bucket number (`u16`, 2 bytes per cell) of
+/// `base + step · k` metres, the same `f32` values a raster of them would hold.
+#[derive(Debug)]
+struct PassField {
+    base: f64,
+    step: f64,
+    k: Vec<u16>,
+}
+
+impl PassField {
+    /// No bound: no-fly or not connected to the goal.
+    const NONE: u16 = u16::MAX;
+
+    /// The bound (m) of cell `i`, NaN where there is none.
+    #[inline]
+    fn get(&self, i: usize) -> f32 {
+        match self.k[i] {
+            Self::NONE => f32::NAN,
+            k => (self.base + self.step * f64::from(k)) as f32,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -726,10 +811,10 @@ mod tests {
 
     #[test]
     fn labels_read_infinity_until_written_and_keep_every_bit() {
-        assert_eq!(Labels::INF, f64::INFINITY.to_bits());
+        assert_eq!(Labels::INF, f32::INFINITY.to_bits());
         let mut l = Labels::new(5);
-        assert!((0..5).all(|i| l.get(i) == f64::INFINITY));
-        for (i, v) in [0.0, -0.0, 1.5e-300, 12345.678, f64::MAX]
+        assert!((0..5).all(|i| l.get(i) == f32::INFINITY));
+        for (i, v) in [0.0, -0.0, 1.5e-30, 12345.678, f32::MAX]
             .into_iter()
             .enumerate()
         {
@@ -830,6 +915,30 @@ mod tests {
             assert_eq!(lazy.at(x, y).to_bits(), full.at(x, y).to_bits(), "cell {i}");
         }
         assert!(!lazy.reachable(1400.0, 1200.0) || t.is_flyable(1400.0, 1200.0));
+        // Switched to the plain Dijkstra on the exact heap in the middle of the run (as labels
+        // beyond `Lazy::limit` do): the values stay those of the complete run.
+        let switched = CostToGo::compute(
+            &t,
+            &vm,
+            &w,
+            margin,
+            z_ref,
+            goal,
+            Some(start),
+            &mut NoProgress,
+        )
+        .unwrap();
+        switched.lazy.borrow_mut().limit = 0.0;
+        for &i in order.iter().rev() {
+            let (x, y) = cells[i];
+            assert_eq!(
+                switched.at(x, y).to_bits(),
+                full.at(x, y).to_bits(),
+                "cell {i}"
+            );
+        }
+        let l = switched.lazy.borrow();
+        assert!(matches!(l.queue, AnyQueue::Heap(_)) && l.slope == 0.0 && l.limit.is_infinite());
     }
 
     #[test]
