@@ -44,9 +44,11 @@ pub const TERRAIN_BYTES_PER_CELL: u64 = 4;
 /// their kd-tree for the valley cells).
 pub const VALLEY_MAP_BYTES_PER_CELL: u64 = 12;
 
-/// Bytes per workspace cell of the 2D cost-to-go at its peak (per-metre bound `f64`, labels
-/// `f64`, settled bits, pass field `f32`, and the largest temporaries of its construction).
-pub const COST_TO_GO_BYTES_PER_CELL: u64 = 24;
+/// Bytes per workspace cell of the 2D cost-to-go and the search's per-cell tables at their
+/// peak: per-metre bound `f32` 4, labels `f32` 4, pass field `u16` 2, chord bounds 1, settled
+/// bits, and the largest temporaries of the construction (the pass flood's buckets, ≤ 4),
+/// rounded up.
+pub const COST_TO_GO_BYTES_PER_CELL: u64 = 16;
 
 /// Bytes per expansion of the Hybrid A* search (nodes, the closed/open key map, the heap),
 /// for the planner's expansion budget.

@@ -279,37 +279,56 @@ pub fn chord_excess(terrain: &Terrain, p: (f64, f64), q: (f64, f64)) -> Option<f
 /// Planners test it first and compute the exact excess only when a chord's end clearances are
 /// within the bound of the margin.
 ///
-/// The bounds are stored as `u16` multiples of [`ChordBound::STEP_M`] rounded **up** (2 bytes
-/// per cell instead of 4): a larger bound only sends more chords to the exact test, whose
-/// answer is the same, so planning results do not depend on the rounding; bounds beyond the
-/// largest step (≈ 1 km, cliffs) read as infinite (always tested exactly).
+/// The bounds are stored in one byte per cell, on a logarithmic scale rounded **up**: code `q`
+/// stands for `STEP · (2^(q/16) − 1)` metres ([`ChordBound::STEP_M`] = 1/64 m; steps of
+/// 4.4 %, up to ≈ 920 m; [`ChordBound::INF`] beyond, next to no-fly cells and off the map). A
+/// larger bound only sends more chords to the exact test, whose answer is the same, so
+/// planning results do not depend on the rounding.
 #[derive(Debug, Clone)]
 pub struct ChordBound {
     width: usize,
     height: usize,
     cell: f64,
-    /// Bound per cell in steps, rounded up; [`ChordBound::INF`] next to no-fly cells and
-    /// beyond the range.
-    bound: Vec<u16>,
+    /// Code per cell (see above).
+    bound: Vec<u8>,
+    /// The value (m) of every code.
+    table: [f64; 256],
 }
 
 impl ChordBound {
-    /// The bounds' resolution (m): 1/64 m.
+    /// The scale's first step (m): 1/64 m.
     pub const STEP_M: f64 = 1.0 / 64.0;
-    /// Stored value read as an infinite bound.
-    const INF: u16 = u16::MAX;
+    /// Codes per doubling of `1 + bound / STEP`.
+    const PER_OCTAVE: f64 = 16.0;
+    /// The code read as an infinite bound.
+    const INF: u8 = u8::MAX;
 
-    /// `b` (m) in steps, rounded up; [`ChordBound::INF`] when infinite, NaN or out of range.
-    #[inline]
-    fn encode(b: f32) -> u16 {
-        let q = (f64::from(b) / Self::STEP_M).ceil();
-        if q >= 0.0 && q < f64::from(Self::INF) {
-            q as u16
-        } else if q < 0.0 {
-            0
-        } else {
-            Self::INF
+    fn table() -> [f64; 256] {
+        let mut t = [f64::INFINITY; 256];
+        for (q, v) in t.iter_mut().enumerate().take(usize::from(Self::INF)) {
+            *v = Self::STEP_M * ((q as f64 / Self::PER_OCTAVE).exp2() - 1.0);
         }
+        t
+    }
+
+    /// The smallest code whose value is at least `b` (m); [`ChordBound::INF`] when infinite,
+    /// NaN or beyond the scale.
+    fn encode(table: &[f64; 256], b: f32) -> u8 {
+        let b = f64::from(b);
+        if !(b <= table[usize::from(Self::INF) - 1]) {
+            return Self::INF;
+        }
+        let mut q = (Self::PER_OCTAVE * (1.0 + b.max(0.0) / Self::STEP_M).log2())
+            .ceil()
+            .clamp(0.0, f64::from(Self::INF) - 1.0) as usize;
+        // The logarithm's rounding: step to the exact smallest code (a step at most).
+        while q > 0 && table[q - 1] >= b {
+            q -= 1;
+        }
+        while table[q] < b {
+            q += 1;
+        }
+        q as u8
     }
 
     /// Bounds for chords of length at most `max_chord_m`, itself at most half a cell, that have
@@ -340,6 +359,7 @@ impl ChordBound {
         // A point of cell (c, r) lies within half a cell of its centre, so a chord of at most
         // half a cell from it stays within one cell of the centre: quads c-1..=c, r-1..=r.
         let half = (0.5 * max_chord_m.min(0.5 * cell)) as f32;
+        let table = Self::table();
         let mut bound = vec![Self::INF; w * h];
         let (mut prev, mut cur) = (vec![f32::INFINITY; qw], vec![f32::INFINITY; qw]);
         quad_row(0, &mut cur);
@@ -360,7 +380,7 @@ impl ChordBound {
                         s = s.max(q);
                     }
                 }
-                bound[r * w + c] = Self::encode(s * half);
+                bound[r * w + c] = Self::encode(&table, s * half);
             }
         }
         Self {
@@ -368,6 +388,7 @@ impl ChordBound {
             height: h,
             cell,
             bound,
+            table,
         }
     }
 
@@ -383,10 +404,7 @@ impl ChordBound {
             return f64::INFINITY;
         }
         let r = (r as usize).min(self.height - 1);
-        match self.bound[r * self.width + c.min(self.width - 1)] {
-            Self::INF => f64::INFINITY,
-            q => f64::from(q) * Self::STEP_M,
-        }
+        self.table[usize::from(self.bound[r * self.width + c.min(self.width - 1)])]
     }
 }
 
@@ -682,6 +700,45 @@ mod tests {
     }
 
     #[test]
+    fn chord_bound_codes_round_up_by_at_most_one_step() {
+        let t = ChordBound::table();
+        let mut state = 7u64;
+        for k in 0..20_000 {
+            let b = if k < 10 {
+                [
+                    0.0,
+                    1e-9,
+                    0.015,
+                    0.0157,
+                    1.0,
+                    100.0,
+                    919.0,
+                    921.0,
+                    1e6,
+                    f32::MAX,
+                ][k]
+            } else {
+                (10f64.powf(unit(&mut state) * 6.0 - 3.0)) as f32
+            };
+            let q = ChordBound::encode(&t, b);
+            let v = t[usize::from(q)];
+            assert!(v >= f64::from(b), "{b} -> {q} = {v}");
+            if q != ChordBound::INF && q > 0 {
+                assert!(
+                    t[usize::from(q) - 1] < f64::from(b),
+                    "{b}: code {q} not the smallest"
+                );
+            }
+            if f64::from(b) < 900.0 {
+                assert!(v <= f64::from(b) * 1.045 + ChordBound::STEP_M, "{b} -> {v}");
+            }
+        }
+        assert_eq!(ChordBound::encode(&t, f32::NAN), ChordBound::INF);
+        assert_eq!(ChordBound::encode(&t, f32::INFINITY), ChordBound::INF);
+        assert_eq!(t[0], 0.0);
+    }
+
+    #[test]
     fn chord_bound_rows_equal_the_whole_quad_grid() {
         // The two-row pass against the whole quad grid it replaced, with voids and 1-wide maps.
         for (w, h) in [(23, 17), (2, 5), (6, 2), (2, 2)] {
@@ -725,13 +782,14 @@ mod tests {
                     // The stored bound is the whole-grid one rounded up to the next step.
                     assert_eq!(
                         b.bound[r * w + c],
-                        ChordBound::encode(s * half),
+                        ChordBound::encode(&b.table, s * half),
                         "{w}x{h} ({c},{r})"
                     );
                     let at = b.at((c as f64 + 0.5) * 10.0, (h - r) as f64 * 10.0 - 5.0);
                     let exact = f64::from(s * half);
                     assert!(
-                        at >= exact && (at - exact < ChordBound::STEP_M || at.is_infinite()),
+                        at >= exact
+                            && (at <= exact * 1.045 + ChordBound::STEP_M || at.is_infinite()),
                         "{at} vs {exact}"
                     );
                 }

@@ -230,8 +230,8 @@ fn encode(key: &str, t: &Terrain, v: &ValleyMap, out: &mut dyn Write) -> std::io
     p.write_all(&(header.len() as u64).to_le_bytes())?;
     p.write_all(header.as_bytes())?;
     f32s(t.elevation(), &mut p)?;
-    for &m in v.mask().data() {
-        p.write_all(&[u8::from(m)])?;
+    for i in 0..cells {
+        p.write_all(&[u8::from(v.is_valley_index(i))])?;
     }
     f32s(&v.score(), &mut p)?;
     if let Some((g, _)) = &src {

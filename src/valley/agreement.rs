@@ -77,8 +77,8 @@ pub fn agreement(
         "masks must have the same size"
     );
     let tol_m = tolerance_cells * cell_size_m + 1e-6 * cell_size_m;
-    let (d_to_ref, _) = edt(reference, cell_size_m);
-    let (d_to_det, _) = edt(detected, cell_size_m);
+    let d_to_ref = edt(reference, cell_size_m);
+    let d_to_det = edt(detected, cell_size_m);
     let (nd, precision, mean_d) = one_way(detected, &d_to_ref, tol_m);
     let (nr, recall, mean_back) = one_way(reference, &d_to_det, tol_m);
     Agreement {

@@ -81,59 +81,86 @@ fn nearest_in_columns(mask: &[bool], w: usize, h: usize) -> Vec<u32> {
     fr
 }
 
+/// Distance (metres) from every cell to the nearest `true` cell (`f32::INFINITY` when the mask
+/// is empty). The distance alone: 8 bytes per cell while it runs (the column pass and the
+/// output), not the 12 of [`edt_with_nearest`].
+pub fn edt(mask: &Grid<bool>, cell_size: f64) -> Grid<f32> {
+    edt_impl(mask, cell_size, false).0
+}
+
 /// Distance (metres) from every cell to the nearest `true` cell, and the linear index of that cell
 /// (`u32::MAX` and `f32::INFINITY` when the mask is empty).
-pub fn edt(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
+pub fn edt_with_nearest(mask: &Grid<bool>, cell_size: f64) -> (Grid<f32>, Grid<u32>) {
+    let (d, n) = edt_impl(mask, cell_size, true);
+    (d, n.expect("asked for"))
+}
+
+fn edt_impl(mask: &Grid<bool>, cell_size: f64, nearest: bool) -> (Grid<f32>, Option<Grid<u32>>) {
     let w = mask.width();
     let h = mask.height();
     if !mask.data().iter().any(|&m| m) {
-        return (Grid::new(w, h, f32::INFINITY), Grid::new(w, h, u32::MAX));
+        return (
+            Grid::new(w, h, f32::INFINITY),
+            nearest.then(|| Grid::new(w, h, u32::MAX)),
+        );
     }
     // Pass 1: along each column, the row of the nearest feature (exact for a binary mask).
     let col_fr = nearest_in_columns(mask.data(), w, h);
     // Pass 2: along each row, the lower envelope of the column results (squared cells).
+    let scratch = || {
+        (
+            vec![0.0; w],
+            vec![0.0; w],
+            vec![0usize; w],
+            vec![0usize; w],
+            vec![0.0; w + 1],
+        )
+    };
+    type Scratch = (Vec<f64>, Vec<f64>, Vec<usize>, Vec<usize>, Vec<f64>);
+    let row = |(f, d, arg, v, z): &mut Scratch,
+               r: usize,
+               out_d: &mut [f32],
+               mut out_n: Option<&mut [u32]>| {
+        let fr_row = &col_fr[r * w..(r + 1) * w];
+        for (fc, &fr) in f.iter_mut().zip(fr_row) {
+            *fc = if fr == u32::MAX {
+                FAR
+            } else {
+                let dr = r as f64 - f64::from(fr);
+                dr * dr
+            };
+        }
+        dt1d(f, d, arg, v, z);
+        for c in 0..w {
+            let fc = arg[c];
+            let fr = fr_row[fc] as usize;
+            if d[c] >= FAR {
+                out_d[c] = f32::INFINITY;
+            } else {
+                out_d[c] = (d[c].sqrt() * cell_size) as f32;
+                if let Some(n) = out_n.as_deref_mut() {
+                    n[c] = (fr * w + fc) as u32;
+                }
+            }
+        }
+    };
     let mut dist = vec![0.0f32; w * h];
-    let mut near = vec![u32::MAX; w * h];
-    dist.par_chunks_mut(w)
-        .zip(near.par_chunks_mut(w))
-        .enumerate()
-        .for_each_init(
-            || {
-                (
-                    vec![0.0; w],
-                    vec![0.0; w],
-                    vec![0usize; w],
-                    vec![0usize; w],
-                    vec![0.0; w + 1],
-                )
-            },
-            |(f, d, arg, v, z), (r, (out_d, out_n))| {
-                let fr_row = &col_fr[r * w..(r + 1) * w];
-                for (fc, &fr) in f.iter_mut().zip(fr_row) {
-                    *fc = if fr == u32::MAX {
-                        FAR
-                    } else {
-                        let dr = r as f64 - f64::from(fr);
-                        dr * dr
-                    };
-                }
-                dt1d(f, d, arg, v, z);
-                for c in 0..w {
-                    let fc = arg[c];
-                    let fr = fr_row[fc] as usize;
-                    if d[c] >= FAR {
-                        out_d[c] = f32::INFINITY;
-                    } else {
-                        out_d[c] = (d[c].sqrt() * cell_size) as f32;
-                        out_n[c] = (fr * w + fc) as u32;
-                    }
-                }
-            },
-        );
-    (
-        Grid::from_vec(w, h, dist).expect("size"),
-        Grid::from_vec(w, h, near).expect("size"),
-    )
+    let near = if nearest {
+        let mut near = vec![u32::MAX; w * h];
+        dist.par_chunks_mut(w)
+            .zip(near.par_chunks_mut(w))
+            .enumerate()
+            .for_each_init(scratch, |s, (r, (out_d, out_n))| {
+                row(s, r, out_d, Some(out_n))
+            });
+        Some(Grid::from_vec(w, h, near).expect("size"))
+    } else {
+        dist.par_chunks_mut(w)
+            .enumerate()
+            .for_each_init(scratch, |s, (r, out_d)| row(s, r, out_d, None));
+        None
+    };
+    (Grid::from_vec(w, h, dist).expect("size"), near)
 }
 
 #[cfg(test)]
@@ -236,7 +263,7 @@ mod tests {
             .filter(|&i| mask.data()[i])
             .map(|i| mask.col_row(i))
             .collect();
-        let (d, n) = edt(&mask, 2.0);
+        let (d, n) = edt_with_nearest(&mask, 2.0);
         for r in 0..h {
             for c in 0..w {
                 let best = feats
@@ -258,7 +285,7 @@ mod tests {
 
     #[test]
     fn empty_mask_is_infinite() {
-        let (d, n) = edt(&Grid::new(4, 3, false), 1.0);
+        let (d, n) = edt_with_nearest(&Grid::new(4, 3, false), 1.0);
         assert!(d.data().iter().all(|v| v.is_infinite()));
         assert!(n.data().iter().all(|&v| v == u32::MAX));
     }
@@ -289,9 +316,14 @@ mod tests {
                 continue;
             }
             let (d0, n0) = edt_reference(&mask, 85.0);
-            let (d1, n1) = edt(&mask, 85.0);
+            let (d1, n1) = edt_with_nearest(&mask, 85.0);
             assert_eq!(d0.data(), d1.data(), "{w}x{h}");
             assert_eq!(n0.data(), n1.data(), "{w}x{h}");
+            assert_eq!(
+                edt(&mask, 85.0).data(),
+                d1.data(),
+                "{w}x{h}: distance alone"
+            );
         }
     }
 
@@ -314,7 +346,7 @@ mod tests {
             .unwrap()
             .mask;
         let (d0, n0) = edt_reference(&mask, t.cell_size());
-        let (d1, n1) = edt(&mask, t.cell_size());
+        let (d1, n1) = edt_with_nearest(&mask, t.cell_size());
         assert_eq!(d0.data(), d1.data());
         assert_eq!(n0.data(), n1.data());
     }

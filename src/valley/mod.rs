@@ -31,7 +31,13 @@ use crate::terrain::Terrain;
 /// Valley cells of a workspace with O(1) distance queries.
 #[derive(Debug, Clone)]
 pub struct ValleyMap {
-    mask: Grid<bool>,
+    /// The valley mask, one bit per cell (row-major, row 0 north): 1/8 byte per cell.
+    bits: Vec<u64>,
+    /// Mask width (cells).
+    width: usize,
+    /// The mask as a `Grid<bool>`, built on the first [`ValleyMap::mask`] call (pictures,
+    /// exports); planning never asks for it.
+    mask_grid: std::sync::OnceLock<Grid<bool>>,
     /// Detector score of each valley point (same order as `points`); the raster is 0
     /// elsewhere, so only these are kept (4 bytes per valley cell, not per cell).
     scores: Vec<f32>,
@@ -70,7 +76,6 @@ impl ValleyMap {
                 *m = false;
             }
         }
-        let (distance, _) = distance::edt(&mask, terrain.cell_size());
         let points: Vec<[f64; 2]> = mask
             .data()
             .iter()
@@ -90,13 +95,24 @@ impl ValleyMap {
             .map(|(_, &s)| s)
             .collect();
         drop(score);
+        // After the scores (their raster is dropped first) and the points: the distance
+        // transform's temporaries never overlap the score raster.
+        let distance = distance::edt(&mask, terrain.cell_size());
+        let mut bits = vec![0u64; mask.data().len().div_ceil(64)];
+        for (i, _) in mask.data().iter().enumerate().filter(|(_, m)| **m) {
+            bits[i / 64] |= 1 << (i % 64);
+        }
+        let width = mask.width();
+        drop(mask);
         let tree = if points.is_empty() {
             None
         } else {
             ImmutableKdTree::new_from_slice(&points).ok().map(Arc::new)
         };
         Self {
-            mask,
+            bits,
+            width,
+            mask_grid: std::sync::OnceLock::new(),
             scores,
             distance,
             points,
@@ -107,17 +123,43 @@ impl ValleyMap {
         }
     }
 
-    /// The valley mask (row 0 north).
+    /// The valley mask (row 0 north). The map keeps it as bits; the `Grid<bool>` is built on
+    /// the first call (one byte per cell from then on).
     pub fn mask(&self) -> &Grid<bool> {
-        &self.mask
+        self.mask_grid.get_or_init(|| {
+            Grid::from_fn(self.width, self.height, |c, r| {
+                self.is_valley_index(r * self.width + c)
+            })
+        })
+    }
+
+    /// True when cell `i` (row-major index, row 0 north) is a valley cell.
+    #[inline]
+    pub fn is_valley_index(&self, i: usize) -> bool {
+        self.bits
+            .get(i / 64)
+            .is_some_and(|b| b >> (i % 64) & 1 == 1)
+    }
+
+    /// Row-major indices of the valley cells, in order (the order of [`ValleyMap::points`]).
+    fn valley_indices(&self) -> impl Iterator<Item = usize> + '_ {
+        self.bits.iter().enumerate().flat_map(|(k, &word)| {
+            let mut w = word;
+            std::iter::from_fn(move || {
+                (w != 0).then(|| {
+                    let b = w.trailing_zeros() as usize;
+                    w &= w - 1;
+                    k * 64 + b
+                })
+            })
+        })
     }
 
     /// The detector score raster: each valley cell's score, 0 elsewhere (built on demand;
     /// the map keeps the scores of its valley cells only).
     pub fn score(&self) -> Grid<f32> {
-        let mut g = Grid::new(self.mask.width(), self.mask.height(), 0.0f32);
-        let cells = self.mask.data().iter().enumerate().filter(|(_, m)| **m);
-        for ((i, _), &s) in cells.zip(&self.scores) {
+        let mut g = Grid::new(self.width, self.height, 0.0f32);
+        for (i, &s) in self.valley_indices().zip(&self.scores) {
             g.data_mut()[i] = s;
         }
         g

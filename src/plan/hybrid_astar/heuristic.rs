@@ -347,18 +347,25 @@ impl CostToGo {
             .cell_of(goal.0, goal.1)
             .ok_or_else(|| PlanError::InvalidGoal("goal is outside the workspace".to_string()))?;
         let g = gr * w + gc;
-        // Memory: the grids below are built one after another and dropped as soon as they
-        // are used, so at most the per-metre bound, two 3x3 minima and the pass field are
-        // alive before the labels are allocated (see docs/ROBUSTNESS.md, "Memory per cell").
-        // 3x3 minima of terrain and valley distance over valid cells, separably (rows, then
-        // columns); `f32::min` ignores NaN, so no-fly cells drop out of every minimum.
-        let tmin3 = min3x3(w, h, |i| elev[i]);
+        // Memory: the 3×3 minima of terrain and valley distance over valid cells are computed
+        // where they are used (9 reads per cell, `f32::min` ignoring NaN, so no-fly cells drop
+        // out of every minimum), not stored: before the labels exist only the pass field
+        // (2 bytes per cell) and then the per-metre bound (4) are allocated (see
+        // docs/ROBUSTNESS.md, "Memory per cell"). With threats the terrain minimum is stored
+        // once, for the exposure floor.
+        let tmin3_grid = threats.map(|_| min3x3(w, h, |i| elev[i]));
+        let tmin = |i: usize| -> f32 {
+            match &tmin3_grid {
+                Some(g) => g[i],
+                None => min3_at(w, h, i, |j| elev[j]),
+            }
+        };
         let pass_m = pass_field(
             |i| {
                 if elev[i].is_nan() {
                     f64::NAN
                 } else {
-                    f64::from(tmin3[i])
+                    f64::from(tmin(i))
                 }
             },
             w,
@@ -366,14 +373,20 @@ impl CostToGo {
             margin,
             g,
         );
-        let dmin3 = min3x3(w, h, |i| {
-            if elev[i].is_nan() {
-                f32::NAN
-            } else {
-                vd.get(i).copied().unwrap_or(f32::INFINITY)
-            }
+        let dmin = |i: usize| -> f32 {
+            min3_at(w, h, i, |j| {
+                if elev[j].is_nan() {
+                    f32::NAN
+                } else {
+                    vd.get(j).copied().unwrap_or(f32::INFINITY)
+                }
+            })
+        };
+        let floor = threats.and_then(|e| {
+            tmin3_grid
+                .as_deref()
+                .and_then(|t| e.rate_floor(terrain, t, margin))
         });
-        let floor = threats.and_then(|e| e.rate_floor(terrain, &tmin3, margin));
         // The field, padded by two no-fly (infinite) cells on every side: neighbours are plain
         // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
         let pw = w + 2 * PAD;
@@ -389,20 +402,20 @@ impl CostToGo {
                     if elev[i].is_nan() {
                         continue;
                     }
-                    let dmin = if dmin3[i].is_nan() {
+                    let dm = dmin(i);
+                    let dm = if dm.is_nan() {
                         f64::INFINITY
                     } else {
-                        f64::from(dmin3[i])
+                        f64::from(dm)
                     };
                     row[c + PAD] = f32_down(
-                        weights.cost_2d(dmin, f64::from(tmin3[i]), margin, z_ref)
+                        weights.cost_2d(dm, f64::from(tmin(i)), margin, z_ref)
                             + floor.as_ref().map_or(0.0, |f| f[i]),
                     );
                 }
             });
-        drop(dmin3);
         drop(floor);
-        drop(tmin3);
+        drop(tmin3_grid);
         let pg = (gr + PAD) * pw + gc + PAD;
         // Edge costs lie in [cell · min f, √5 · cell · max f]; the potential changes by at
         // most ρ · f_min per metre, so reduced edge costs are at least (1 − ρ) · cell · f_min
@@ -635,6 +648,21 @@ fn min3x3(w: usize, h: usize, a: impl Fn(usize) -> f32 + Sync) -> Vec<f32> {
     out
 }
 
+/// Minimum over the in-grid 3×3 neighbourhood of cell `i`, ignoring NaN (NaN only where the
+/// whole neighbourhood is NaN): the value [`min3x3`] stores for `i` (min is exact, so the
+/// order of the fold does not matter).
+#[inline]
+fn min3_at(w: usize, h: usize, i: usize, a: impl Fn(usize) -> f32) -> f32 {
+    let (c, r) = (i % w, i / w);
+    let mut m = f32::NAN;
+    for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+        for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+            m = m.min(a(rr * w + cc));
+        }
+    }
+    m
+}
+
 /// A fixed set of bits (the settled cells of the lazy Dijkstra): one bit per cell instead of
 /// a byte.
 struct Bits(Vec<u64>);
@@ -680,14 +708,12 @@ fn pass_field(tmin: impl Fn(usize) -> f64, w: usize, h: usize, margin: f64, g: u
     if tmin(g).is_nan() {
         return out;
     }
-    let lo = (0..n)
+    let (lo, hi) = (0..n)
         .map(&tmin)
         .filter(|v| !v.is_nan())
-        .fold(f64::INFINITY, |a, v| a.min(v));
-    let hi = (0..n)
-        .map(&tmin)
-        .filter(|v| !v.is_nan())
-        .fold(f64::NEG_INFINITY, |a, v| a.max(v));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
     if !(lo.is_finite() && hi.is_finite()) {
         return out; // a workspace holds finite elevations only; no bound rather than a panic
     }
@@ -807,6 +833,26 @@ mod tests {
         }
         assert_eq!(f32_down(f64::INFINITY), f32::INFINITY);
         assert_eq!(f32_down(3.0), 3.0);
+    }
+
+    #[test]
+    fn min3_at_equals_the_separable_minimum() {
+        for (w, h) in [(1, 1), (1, 7), (6, 1), (13, 9)] {
+            let v: Vec<f32> = (0..w * h)
+                .map(|i| match (i * 7919) % 11 {
+                    0 => f32::NAN,
+                    k => (k as f32 - 5.0) * 1.5,
+                })
+                .collect();
+            let grid = min3x3(w, h, |i| v[i]);
+            for (i, g) in grid.iter().enumerate() {
+                assert_eq!(
+                    min3_at(w, h, i, |j| v[j]).to_bits(),
+                    g.to_bits(),
+                    "{w}x{h} {i}"
+                );
+            }
+        }
     }
 
     #[test]
