@@ -315,7 +315,7 @@ impl ChordBound {
     /// NaN or beyond the scale.
     fn encode(table: &[f64; 256], b: f32) -> u8 {
         let b = f64::from(b);
-        if !(b <= table[usize::from(Self::INF) - 1]) {
+        if b.is_nan() || b > table[usize::from(Self::INF) - 1] {
             return Self::INF;
         }
         let mut q = (Self::PER_OCTAVE * (1.0 + b.max(0.0) / Self::STEP_M).log2())

@@ -34,11 +34,82 @@ fn synthetic_hgt(dir: &Path) -> PathBuf {
     p
 }
 
-/// Runs `cmd`, returning its exit code, stderr and peak resident memory (bytes, from
-/// `wait4`'s `ru_maxrss` of that child alone). The child is reaped by `wait4`, not by
-/// `Child::wait`.
-#[allow(clippy::zombie_processes)]
+/// Runs `cmd`, returning its exit code, stderr and peak resident memory (bytes).
+///
+/// The peak comes from `wait4`'s `ru_maxrss`, but not of a child of this process: Linux
+/// carries the resident high-water mark of the memory a process had *before* `exec` into its
+/// `ru_maxrss`, and a child spawned from the test process starts from the test process's own
+/// memory (hundreds of MiB while other tests run beside it). So the test binary re-runs itself
+/// as a small launcher ([`peak_launcher`]), which spawns `cmd` and reports `cmd`'s
+/// `ru_maxrss`: that starts from the launcher's few MiB (an overestimate by at most that).
 pub(crate) fn run_with_peak(cmd: &mut Command) -> (i32, String, u64) {
+    let spec = serde_json::json!({
+        "program": cmd.get_program().to_string_lossy(),
+        "args": cmd.get_args().map(|a| a.to_string_lossy().into_owned()).collect::<Vec<_>>(),
+        "envs": cmd
+            .get_envs()
+            .map(|(k, v)| (k.to_string_lossy().into_owned(), v.map(|v| v.to_string_lossy().into_owned())))
+            .collect::<Vec<_>>(),
+        "dir": cmd.get_current_dir().map(|d| d.to_string_lossy().into_owned()),
+    });
+    let out = Command::new(std::env::current_exe().expect("test binary"))
+        .args([
+            "--exact",
+            "it::budget::peak_launcher",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
+        .env(LAUNCH, spec.to_string())
+        .stdin(Stdio::null())
+        .output()
+        .expect("run the launcher");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let line = stdout
+        .lines()
+        .find_map(|l| l.split_once("PEAK {").map(|(_, r)| r))
+        .unwrap_or_else(|| panic!("launcher gave no result: {stdout}"));
+    let v: serde_json::Value = serde_json::from_str(&format!("{{{line}")).expect("launcher result");
+    assert!(
+        v["exited"].as_bool() == Some(true),
+        "thalweg did not exit normally: {}",
+        v["stderr"]
+    );
+    (
+        v["code"].as_i64().expect("code") as i32,
+        v["stderr"].as_str().unwrap_or_default().to_string(),
+        v["maxrss"].as_u64().expect("maxrss"),
+    )
+}
+
+/// Environment variable that makes [`peak_launcher`] launch a command (JSON spec).
+const LAUNCH: &str = "THALWEG_TEST_PEAK_LAUNCH";
+
+/// Without [`LAUNCH`] in the environment, nothing. With it (set only by [`run_with_peak`]),
+/// runs the command it describes and prints `PEAK {json}`: exit code, stderr and its peak
+/// resident memory (bytes, `wait4`'s `ru_maxrss` of that child alone).
+#[test]
+#[allow(clippy::zombie_processes)]
+fn peak_launcher() {
+    let Ok(spec) = std::env::var(LAUNCH) else {
+        return;
+    };
+    let spec: serde_json::Value = serde_json::from_str(&spec).expect("launch spec");
+    let mut cmd = Command::new(spec["program"].as_str().expect("program"));
+    for a in spec["args"].as_array().expect("args") {
+        cmd.arg(a.as_str().expect("arg"));
+    }
+    for e in spec["envs"].as_array().expect("envs") {
+        let k = e[0].as_str().expect("env name");
+        match e[1].as_str() {
+            Some(v) => cmd.env(k, v),
+            None => cmd.env_remove(k),
+        };
+    }
+    if let Some(d) = spec["dir"].as_str() {
+        cmd.current_dir(d);
+    }
+    cmd.env_remove(LAUNCH);
     let mut child = cmd
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -58,16 +129,14 @@ pub(crate) fn run_with_peak(cmd: &mut Command) -> (i32, String, u64) {
     let r = unsafe { libc::wait4(pid, &mut status, 0, &mut ru) };
     assert_eq!(r, pid, "wait4 failed");
     let stderr = reader.join().expect("stderr reader");
-    assert!(
-        libc::WIFEXITED(status),
-        "thalweg did not exit normally: {stderr}"
-    );
     // Linux reports ru_maxrss in kilobytes.
-    (
-        libc::WEXITSTATUS(status),
-        stderr,
-        ru.ru_maxrss as u64 * 1024,
-    )
+    let result = serde_json::json!({
+        "exited": libc::WIFEXITED(status),
+        "code": libc::WEXITSTATUS(status),
+        "stderr": stderr,
+        "maxrss": ru.ru_maxrss as u64 * 1024,
+    });
+    println!("PEAK {result}");
 }
 
 fn plan_cmd(dem: &Path, out: &Path, extra: &[&str]) -> Command {
