@@ -21,7 +21,7 @@ use thalweg::export::{self, GeoRoute};
 use thalweg::plan::Planner;
 use thalweg::progress::Progress;
 use thalweg::terrain::Terrain;
-use thalweg::valley::{ValleyMap, ValleyParams};
+use thalweg::valley::{Method, PAPER_METHOD, ValleyMap, ValleyParams};
 
 use super::progress::Bar;
 use super::{Ctx, EXIT_NO_ROUTE};
@@ -65,6 +65,14 @@ pub struct Args {
     /// Never be seen by a threat (hard constraint).
     #[arg(long)]
     pub avoid_detection: bool,
+    /// Valley detector, overriding the scenario's `[valley] method` (default: the scenario's,
+    /// else the library default; `curvature`, the paper's, under `search.objective = "paper"`).
+    #[arg(long, value_enum)]
+    pub valleys: Option<super::valleys::MethodArg>,
+    /// The detector's parameters (the same flags as `thalweg valleys`), overriding the
+    /// scenario's `[valley]` values.
+    #[command(flatten)]
+    pub detector: super::detector::DetectorArgs,
     /// Objective cost per metre flown while seen, per unit of threat weight.
     #[arg(long, value_name = "W", default_value_t = thalweg::visibility::exposure::DEFAULT_W_EXPOSURE)]
     pub w_exposure: f64,
@@ -81,17 +89,49 @@ pub fn planners_by_name(
         .collect()
 }
 
-/// Builds the valley map of the workspace from the scenario's `[valley]` table
-/// (fields of [`ValleyParams`]; an empty table means the detector defaults).
+/// The detector parameters of a run: the scenario's `[valley]` table (fields of
+/// [`ValleyParams`]; an empty table means the library defaults, except that a scenario with
+/// the paper objective and no `method` uses the paper's detector, [`PAPER_METHOD`]), then
+/// `method` and the detector flags given on the command line.
+pub fn valley_params(
+    table: &toml::Table,
+    paper_objective: bool,
+    method: Option<Method>,
+    flags: &super::detector::DetectorArgs,
+) -> anyhow::Result<ValleyParams> {
+    let mut params = ValleyParams::deserialize(toml::Value::Table(table.clone()))
+        .context("scenario [valley] table")?;
+    if paper_objective && !table.contains_key("method") {
+        params.method = PAPER_METHOD;
+    }
+    if let Some(m) = method {
+        params.method = m;
+    }
+    flags.apply(&mut params)?;
+    params.validate()?;
+    Ok(params)
+}
+
+/// Builds the valley map of the workspace with `params`, warning (through `progress`) when it
+/// holds no valleys, with the remedy.
 pub fn build_valleys(
     terrain: &Terrain,
-    params: &toml::Table,
+    params: &ValleyParams,
     progress: &mut dyn Progress,
 ) -> anyhow::Result<ValleyMap> {
-    let params = ValleyParams::deserialize(toml::Value::Table(params.clone()))
-        .context("scenario [valley] table")?;
-    params.validate()?;
-    Ok(thalweg::valley::detect(terrain, &params, progress)?)
+    let map = thalweg::valley::detect(terrain, params, progress)?;
+    if map.is_empty() {
+        progress.note(&format!(
+            "warning: the {} detector found no valleys on {}, so valley deviation is infinite \
+             and the planners ignore valleys; try another detector (--valleys flow or \
+             combined, or `method` in the scenario's [valley] table) or its parameters (e.g. \
+             a smaller --min-curvature / [valley.curvature] min_curvature_per_m, a smaller \
+             --min-area-km2 / [valley.flow] min_area_km2)",
+            params.method.name(),
+            terrain.name
+        ));
+    }
+    Ok(map)
 }
 
 /// File-name-safe version of a planner name.
@@ -125,6 +165,12 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let (want_png, want_svg) = super::pictures::parse_formats(&args.pictures)?;
     // Planners first: a typo should not cost a DEM load.
     let planners = planners_by_name(&scenario.planners, &scenario.planner_params)?;
+    let vparams = valley_params(
+        &scenario.valley,
+        scenario.objective()? == thalweg::plan::ObjectiveKind::Paper,
+        args.valleys.map(super::valleys::MethodArg::method),
+        &args.detector,
+    )?;
     let data_dir = args.data_dir.clone().unwrap_or_else(thalweg::data_dir);
     let dem_path = scenario.dem_path(&data_dir);
     let out = args
@@ -147,7 +193,7 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
     let terrain_time_s = t0.elapsed().as_secs_f64();
 
     let t1 = Instant::now();
-    let valleys = build_valleys(&terrain, &scenario.valley, &mut bar)?;
+    let valleys = build_valleys(&terrain, &vparams, &mut bar)?;
     let valley_time_s = t1.elapsed().as_secs_f64();
 
     let threat_list = args.threats.threats()?;

@@ -114,9 +114,10 @@ pub struct Args {
     /// budget). See docs/OPTIMALITY.md.
     #[arg(long, value_name = "fast|balanced|best")]
     pub quality: Option<String>,
-    /// Valley detector for the valley map.
-    #[arg(long, value_enum, default_value = "curvature")]
-    pub valleys: super::valleys::MethodArg,
+    /// Valley detector for the valley map [default: the library default, `combined`;
+    /// `curvature`, the paper's, with --objective paper].
+    #[arg(long, value_enum)]
+    pub valleys: Option<super::valleys::MethodArg>,
     /// The detector's parameters (the same flags as `thalweg valleys`).
     #[command(flatten)]
     pub detector: super::detector::DetectorArgs,
@@ -516,7 +517,12 @@ fn run_timed(
             args.w_exposure
         );
     }
-    let valley_params: ValleyParams = args.detector.params(args.valleys.method());
+    let method = match (args.valleys, args.objective) {
+        (Some(m), _) => m.method(),
+        (None, Objective::Paper) => thalweg::valley::PAPER_METHOD,
+        (None, _) => thalweg::valley::Method::default(),
+    };
+    let valley_params: ValleyParams = args.detector.params(method)?;
     valley_params.validate()?;
     let mut table = match &args.planner_params {
         Some(p) => {

@@ -39,6 +39,12 @@ pub struct Args {
     /// Requests per second per client (0: no rate limit).
     #[arg(long, value_name = "N", default_value_t = Limits::default().rate_per_s)]
     pub rate: f64,
+    /// Valley detector of every workspace [default: the library default, `combined`].
+    #[arg(long, value_enum)]
+    pub valleys: Option<super::valleys::MethodArg>,
+    /// The detector's parameters (the same flags as `thalweg valleys`).
+    #[command(flatten)]
+    pub detector: super::detector::DetectorArgs,
 }
 
 /// Runs the command.
@@ -61,10 +67,14 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             crs: args.crs.clone(),
         })
         .collect();
+    let method = args
+        .valleys
+        .map_or_else(thalweg::valley::Method::default, super::valleys::MethodArg::method);
     let config = ServeConfig {
         sources,
         bind: args.bind,
         limits,
+        valley: args.detector.params(method)?,
     };
     let mut bar = super::progress::Bar::new(ctx.progress);
     serve::run(config, &mut bar, |ready| {

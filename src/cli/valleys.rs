@@ -72,14 +72,14 @@ impl MethodArg {
 
 impl Args {
     /// The detection parameters from the flags.
-    fn params(&self) -> ValleyParams {
+    fn params(&self) -> anyhow::Result<ValleyParams> {
         self.detector.params(self.method.method())
     }
 }
 
 /// Runs the command.
 pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
-    let params = args.params();
+    let params = args.params()?;
     params.validate()?;
     check_outputs(&args)?;
     let mut bar = Bar::new(ctx.progress);

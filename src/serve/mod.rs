@@ -134,6 +134,8 @@ pub struct ServeConfig {
     pub bind: SocketAddr,
     /// Request limits.
     pub limits: Limits,
+    /// The valley detector of every workspace (default: the library default).
+    pub valley: crate::valley::ValleyParams,
 }
 
 impl Default for ServeConfig {
@@ -142,6 +144,7 @@ impl Default for ServeConfig {
             sources: Vec::new(),
             bind: SocketAddr::from(([127, 0, 0, 1], 8080)),
             limits: Limits::default(),
+            valley: crate::valley::ValleyParams::default(),
         }
     }
 }
@@ -180,7 +183,12 @@ pub(crate) struct AppState {
 /// Loads and prepares every source (blocking: reads files, builds workspaces and valley maps).
 fn prepare(config: &ServeConfig, progress: &mut dyn Progress) -> Result<AppState, ServeError> {
     config.limits.validate()?;
-    let sources = workspace::Sources::load(&config.sources, &config.limits, progress)?;
+    config
+        .valley
+        .validate()
+        .map_err(|e| ServeError::Config(e.to_string()))?;
+    let sources =
+        workspace::Sources::load(&config.sources, &config.limits, &config.valley, progress)?;
     Ok(AppState {
         sources,
         gate: limits::PlanGate::new(config.limits.plan_slots, config.limits.plan_queue),

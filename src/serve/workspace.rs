@@ -68,9 +68,13 @@ pub(crate) struct Workspace {
 }
 
 impl Workspace {
-    fn prepare(terrain: Terrain, progress: &mut dyn Progress) -> Result<Self, String> {
+    fn prepare(
+        terrain: Terrain,
+        valley: &ValleyParams,
+        progress: &mut dyn Progress,
+    ) -> Result<Self, String> {
         let t = Instant::now();
-        let valleys = valley::detect(&terrain, &ValleyParams::default(), progress)
+        let valleys = valley::detect(&terrain, valley, progress)
             .map_err(|e| format!("detecting valleys: {e}"))?;
         Ok(Self {
             terrain,
@@ -134,6 +138,8 @@ pub(crate) struct Sources {
     capacity: usize,
     max_cells: usize,
     pub(crate) builds: std::sync::atomic::AtomicUsize,
+    /// The valley detector of every workspace.
+    valley: ValleyParams,
 }
 
 fn outline_bounds(t: &Terrain) -> Result<LatLonBox, String> {
@@ -162,6 +168,7 @@ impl Sources {
     pub(crate) fn load(
         specs: &[SourceSpec],
         limits: &Limits,
+        valley: &ValleyParams,
         progress: &mut dyn Progress,
     ) -> Result<Self, ServeError> {
         let demo = [SourceSpec::demo()];
@@ -172,7 +179,7 @@ impl Sources {
                 name: spec.label(),
                 message,
             };
-            list.push(load_one(spec, limits, progress).map_err(err)?);
+            list.push(load_one(spec, limits, valley, progress).map_err(err)?);
         }
         Ok(Self {
             list,
@@ -180,6 +187,7 @@ impl Sources {
             capacity: limits.workspace_cache,
             max_cells: limits.max_workspace_cells,
             builds: Default::default(),
+            valley: *valley,
         })
     }
 
@@ -189,8 +197,19 @@ impl Sources {
             .iter()
             .map(|s| {
                 let t = &s.base.terrain;
+                let warning = if s.base.valleys.is_empty() {
+                    format!(
+                        "; warning: the {} detector found no valleys here, so plans ignore \
+                         valleys (valley deviation is infinite); restart with another detector \
+                         (--valleys flow or combined) or its parameters (e.g. a smaller \
+                         --min-curvature or --min-area-km2)",
+                        s.base.valleys.method
+                    )
+                } else {
+                    String::new()
+                };
                 format!(
-                    "{}: {} x {} cells of {:.0} m{}, {} valley points, lat {:.4}..{:.4}, lon {:.4}..{:.4}",
+                    "{}: {} x {} cells of {:.0} m{}, {} valley points, lat {:.4}..{:.4}, lon {:.4}..{:.4}{warning}",
                     s.name,
                     t.width(),
                     t.height(),
@@ -297,7 +316,7 @@ impl Sources {
                 self.max_cells
             ));
         }
-        let ws = Arc::new(Workspace::prepare(terrain, progress)?);
+        let ws = Arc::new(Workspace::prepare(terrain, &self.valley, progress)?);
         self.builds
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         if self.capacity > 0
@@ -338,6 +357,7 @@ fn crop_around(pts: &[(f64, f64)], cell_m: f64) -> Crop {
 fn load_one(
     spec: &SourceSpec,
     limits: &Limits,
+    valley: &ValleyParams,
     progress: &mut dyn Progress,
 ) -> Result<Source, String> {
     let (name, kind, dem, terrain, native, base_is_native) = match spec {
@@ -432,7 +452,7 @@ fn load_one(
         };
         [g, g, g]
     });
-    let base = Workspace::prepare(terrain, progress)?;
+    let base = Workspace::prepare(terrain, valley, progress)?;
     let suggested = crate::experiment::demo::pick_start_goal(&base.terrain, &base.valleys)
         .and_then(|(a, b)| {
             let a = base.terrain.to_latlon(a.0, a.1).ok()?;

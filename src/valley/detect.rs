@@ -5,10 +5,14 @@
 //! lateral-obstruction test (Eq. 7–9, [`super::obstruction`]), the hydrological thalweg
 //! reference ([`super::flow`]), or a combination of the three ([`Combine`]): each detector
 //! *supports* a cell when it has a valley cell within `combine_tolerance_cells` (Chebyshev
-//! distance, so that 1-cell lines offset by one cell still agree); a cell is a combined valley
-//! cell when at least one detector found it and enough detectors support it (all for
-//! [`Combine::Intersection`], one for [`Combine::Union`], `k` for [`Combine::Vote`]). The
-//! combined score is the number of supporting detectors.
+//! distance, so that 1-cell lines offset by one cell still agree) and carries its weight
+//! ([`ValleyParams::combine_weights`], curvature, obstruction, flow; a detector of weight 0 is
+//! not run); a cell is a combined valley cell when at least one weighted detector found it and
+//! the supporting weight is enough (all weights for [`Combine::Intersection`], any for
+//! [`Combine::Union`], at least `k` for [`Combine::Vote`]). The combined score is the
+//! supporting weight. Default: weights 1, 1, 2 and a vote of 2, i.e. a flow thalweg, or a cell
+//! both paper detectors support (chosen by measured agreement, docs/VALLEYS.md and
+//! docs/DECISIONS.md).
 //!
 //! Degenerate terrain (all flat, all no-fly) gives an empty map and a note through
 //! [`Progress::note`], never an error or a panic; parameters out of range give
@@ -63,6 +67,10 @@ impl Method {
     }
 }
 
+/// The paper's detector (Eq. 5–6): what the paper objective uses unless a detector is named,
+/// so that paper-reproduction runs do not follow a change of the default.
+pub const PAPER_METHOD: Method = Method::Curvature;
+
 /// How [`Method::Combined`] merges the detectors (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -71,7 +79,8 @@ pub enum Combine {
     Union,
     /// All three detectors must support the cell.
     Intersection,
-    /// At least this many detectors (1–3) must support the cell.
+    /// The supporting detectors' weights must add up to at least this (1 to the sum of the
+    /// weights; with unit weights, the number of detectors).
     Vote(u8),
 }
 
@@ -97,26 +106,48 @@ pub struct ValleyParams {
     pub combine: Combine,
     /// Support distance for combining, in cells (Chebyshev); default 1.
     pub combine_tolerance_cells: Option<usize>,
+    /// Weights of curvature, obstruction and flow in [`Method::Combined`] (0–3 each, not all
+    /// 0); `None` = [`DEFAULT_COMBINE_WEIGHTS`].
+    pub combine_weights: Option<[u8; 3]>,
 }
 
+/// Default weights of curvature, obstruction and flow in [`Method::Combined`].
+pub const DEFAULT_COMBINE_WEIGHTS: [u8; 3] = [1, 1, 2];
+
 impl ValleyParams {
+    /// The combine weights (curvature, obstruction, flow) in effect.
+    pub fn weights(&self) -> [u8; 3] {
+        self.combine_weights.unwrap_or(DEFAULT_COMBINE_WEIGHTS)
+    }
+
     /// Checks the parameters the chosen method uses.
     pub fn validate(&self) -> Result<(), ValleyError> {
-        let uses = |m: Method| self.method == m || self.method == Method::Combined;
-        if uses(Method::Curvature) {
+        let w = self.weights();
+        let uses = |m: Method, i: usize| {
+            self.method == m || (self.method == Method::Combined && w[i] > 0)
+        };
+        if uses(Method::Curvature, 0) {
             self.curvature.validate()?;
         }
-        if uses(Method::Obstruction) {
+        if uses(Method::Obstruction, 1) {
             self.obstruction.validate()?;
         }
-        if uses(Method::Flow) {
+        if uses(Method::Flow, 2) {
             self.flow.validate()?;
         }
         if self.method == Method::Combined {
+            let weights = self.weights();
+            if weights.iter().any(|&x| x > 3) || weights.iter().all(|&x| x == 0) {
+                return Err(ValleyError::InvalidParameter(format!(
+                    "combine weights must be 0-3 each and not all 0, got {weights:?}"
+                )));
+            }
+            let total: u8 = weights.iter().sum();
             if let Combine::Vote(k) = self.combine {
-                if !(1..=3).contains(&k) {
+                if !(1..=total).contains(&k) {
                     return Err(ValleyError::InvalidParameter(format!(
-                        "combine vote must be 1, 2 or 3 detectors, got {k}"
+                        "combine vote must be between 1 and the sum of the weights ({total}), \
+                         got {k}"
                     )));
                 }
             }
@@ -192,18 +223,28 @@ pub fn detect_mask(
         Method::Obstruction => obstruction::detect(terrain, &params.obstruction, progress),
         Method::Flow => flow::detect(terrain, &params.flow, progress),
         Method::Combined => {
-            let parts = [
-                curvature::detect(terrain, &params.curvature, progress)?,
-                obstruction::detect(terrain, &params.obstruction, progress)?,
-                flow::detect(terrain, &params.flow, progress)?,
-            ];
+            let weights = params.weights();
+            let mut parts = Vec::new();
+            let mut used = Vec::new();
+            for (i, &wt) in weights.iter().enumerate() {
+                if wt == 0 {
+                    continue;
+                }
+                parts.push(match i {
+                    0 => curvature::detect(terrain, &params.curvature, progress)?,
+                    1 => obstruction::detect(terrain, &params.obstruction, progress)?,
+                    _ => flow::detect(terrain, &params.flow, progress)?,
+                });
+                used.push(u32::from(wt));
+            }
             let need = match params.combine {
                 Combine::Union => 1,
-                Combine::Intersection => parts.len(),
-                Combine::Vote(k) => usize::from(k),
+                Combine::Intersection => used.iter().sum(),
+                Combine::Vote(k) => u32::from(k),
             };
-            Ok(combine(
+            Ok(combine_weighted(
                 &parts,
+                &used,
                 need,
                 params.combine_tolerance_cells.unwrap_or(1),
             ))
@@ -226,6 +267,20 @@ fn degenerate(terrain: &Terrain) -> Option<&'static str> {
 /// Combines detections: a cell is kept when some detector found it and at least `need`
 /// detectors have a valley cell within `tol` cells (Chebyshev). Score = supporting detectors.
 pub fn combine(parts: &[Detection], need: usize, tol: usize) -> Detection {
+    let ones = vec![1; parts.len()];
+    combine_weighted(parts, &ones, u32::try_from(need).unwrap_or(u32::MAX), tol)
+}
+
+/// Weighted [`combine`]: a cell is kept when some detector of weight > 0 found it and the weights of the
+/// detectors with a valley cell within `tol` cells (Chebyshev) add up to at least `need`.
+/// Score = the supporting weight. `weights` has one entry per part.
+pub fn combine_weighted(
+    parts: &[Detection],
+    weights: &[u32],
+    need: u32,
+    tol: usize,
+) -> Detection {
+    assert_eq!(parts.len(), weights.len(), "one weight per detection");
     let Some(first) = parts.first() else {
         return Detection::empty(0, 0);
     };
@@ -237,10 +292,19 @@ pub fn combine(parts: &[Detection], need: usize, tol: usize) -> Detection {
         .zip(score.par_iter_mut())
         .enumerate()
         .for_each(|(i, (m, s))| {
-            if !parts.iter().any(|p| p.mask.data()[i]) {
+            if !parts
+                .iter()
+                .zip(weights)
+                .any(|(p, &wt)| wt > 0 && p.mask.data()[i])
+            {
                 return;
             }
-            let votes = dilated.iter().filter(|d| d.data()[i]).count();
+            let votes: u32 = dilated
+                .iter()
+                .zip(weights)
+                .filter(|(d, _)| d.data()[i])
+                .map(|(_, &wt)| wt)
+                .sum();
             if votes >= need {
                 *m = true;
                 *s = votes as f32;
@@ -346,6 +410,57 @@ mod tests {
         assert_eq!(*all.score.at(2, 2), 3.0);
         let strict = combine(&parts, 2, 0);
         assert_eq!(strict.count(), 0);
+    }
+
+    #[test]
+    fn weighted_combine_rules() {
+        let mk = |cells: &[(usize, usize)]| {
+            let mut d = Detection::empty(10, 10);
+            for &(c, r) in cells {
+                *d.mask.at_mut(c, r) = true;
+            }
+            d
+        };
+        // Curvature and obstruction agree at (2, 2); flow alone at (7, 7); curvature alone
+        // at (0, 9).
+        let parts = [mk(&[(2, 2), (0, 9)]), mk(&[(2, 3)]), mk(&[(7, 7)])];
+        let d = combine_weighted(&parts, &[1, 1, 2], 2, 1);
+        assert!(*d.mask.at(2, 2) && *d.mask.at(2, 3) && *d.mask.at(7, 7));
+        assert!(!*d.mask.at(0, 9));
+        assert_eq!((*d.score.at(2, 2), *d.score.at(7, 7)), (2.0, 2.0));
+        // Flow confirmed by a paper detector only.
+        let d = combine_weighted(&parts, &[1, 1, 2], 3, 1);
+        assert_eq!(d.count(), 0);
+        // Unit weights are the plain vote.
+        assert_eq!(
+            combine_weighted(&parts, &[1, 1, 1], 2, 1),
+            combine(&parts, 2, 1)
+        );
+    }
+
+    #[test]
+    fn bad_combine_weights_are_errors() {
+        for (weights, vote) in [([0, 0, 0], 1), ([1, 4, 1], 1), ([1, 1, 2], 5)] {
+            let params = ValleyParams {
+                method: Method::Combined,
+                combine: Combine::Vote(vote),
+                combine_weights: Some(weights),
+                ..ValleyParams::default()
+            };
+            let e = params.validate().unwrap_err();
+            assert!(e.to_string().contains("combine"), "{e}");
+        }
+        // A weight-0 detector's parameters are not checked (it is not run).
+        let params = ValleyParams {
+            method: Method::Combined,
+            combine_weights: Some([1, 0, 2]),
+            obstruction: ObstructionParams {
+                radius_m: -1.0,
+                ..ObstructionParams::default()
+            },
+            ..ValleyParams::default()
+        };
+        assert!(params.validate().is_ok());
     }
 
     #[test]

@@ -4,7 +4,9 @@
 //! [`flow`] (Priority-Flood + D8 thalwegs, a hydrological reference); [`detect()`] runs one of
 //! them (or a combination) from [`ValleyParams`]; [`distance`] holds the exact Euclidean
 //! distance transform behind [`ValleyMap::distance_at`]; [`agreement()`] compares two valley
-//! masks (precision / recall within a tolerance, mean distance).
+//! masks (precision / recall within a tolerance, mean distance); [`geomorphon`] classifies
+//! landforms (Jasiewicz & Stepinski 2013), the independent valley reference of the agreement
+//! table (docs/VALLEYS.md).
 //!
 //! Distance queries: [`ValleyMap::distance_at`] is O(1) (bilinear over the exact EDT raster,
 //! distances between cell centres); [`ValleyMap::nearest`] is exact for any query point (a
@@ -15,11 +17,12 @@ pub mod curvature;
 pub mod detect;
 pub mod distance;
 pub mod flow;
+pub mod geomorphon;
 pub mod obstruction;
 pub mod polyline;
 
 pub use agreement::{Agreement, agreement, random_mask};
-pub use detect::{Combine, Method, ValleyError, ValleyParams, detect};
+pub use detect::{Combine, Method, PAPER_METHOD, ValleyError, ValleyParams, detect};
 
 use std::sync::Arc;
 

@@ -257,6 +257,7 @@ fn start(sources: Vec<SourceSpec>, limits: Limits) -> Server {
         sources,
         bind: SocketAddr::from(([127, 0, 0, 1], 0)),
         limits,
+        ..ServeConfig::default()
     };
     Server::start(config, &mut NoProgress).expect("server starts")
 }

@@ -416,12 +416,30 @@ fn real_san_gabriel_detectors_agree_with_thalwegs() {
     check_real(&t);
 }
 
-/// The agreement table for the docs: every real DEM this build can open, each detector vs
-/// the flow thalwegs and a random mask of equal density. Run with
+/// Tiles of low relief, where every detector must still give valleys (docs/VALLEYS.md).
+const LOW_RELIEF: [&str; 3] = ["N57E011", "S05W070", "zurich_dhm25_lv03"];
+
+/// The detectors of the agreement table: name, combine weights (curvature, obstruction, flow)
+/// and the vote; a single detector is one weight and a vote of 1.
+const TABLE_DETECTORS: [(&str, [u32; 3], u32); 6] = [
+    ("curvature", [1, 0, 0], 1),
+    ("obstruction", [0, 1, 0], 1),
+    ("flow", [0, 0, 1], 1),
+    ("combined 1-1-1 >=2", [1, 1, 1], 2),
+    ("combined 1-1-2 >=2", [1, 1, 2], 2),
+    ("combined 1-1-2 >=3", [1, 1, 2], 3),
+];
+
+/// The agreement table for the docs: every real DEM this build can open, each detector (and
+/// the combinations of [`TABLE_DETECTORS`]) against two references, the D8 flow thalwegs
+/// (1 km²) and the geomorphon valley forms (valley, hollow, pit; L = 1000 m, t = 1°), with a
+/// random mask of equal density; then the means over the mountain tiles. Run with
 /// `cargo test --release --test tests valley_agreement_table -- --ignored --nocapture`.
 #[test]
 #[ignore = "prints the agreement table for the docs; slow in debug builds"]
 fn valley_agreement_table() {
+    use thalweg::valley::detect::combine_weighted;
+    use thalweg::valley::geomorphon::{self, GeomorphonParams};
     let Some(dir) = crate::it::common::data_dir() else {
         return;
     };
@@ -431,34 +449,98 @@ fn valley_agreement_table() {
         .filter(|n| !n.ends_with(".md"))
         .collect();
     names.sort();
+    // (detector, reference) -> per mountain tile (precision, recall, f1, mean m, random f1)
+    let mut sums: std::collections::BTreeMap<(usize, usize), Vec<[f64; 5]>> = Default::default();
+    let mut low_empty: Vec<String> = Vec::new();
     println!(
-        "| DEM | detector | cells | thalweg cells | precision | recall | mean dist (m) | random precision | random recall | random mean (m) |"
+        "| DEM | detector | reference | cells | ref cells | precision | recall | F1 | mean dist (m) | random precision | random recall | random F1 | circular |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let f1 = |p: f64, r: f64| {
+        let v = 2.0 * p * r / (p + r);
+        if v.is_finite() { v } else { 0.0 }
+    };
     for name in names {
         let Some(t) = real_terrain(&name) else {
             continue;
         };
-        let flow = detect(&t, &real_params(Method::Flow), &mut NoProgress).unwrap();
+        let parts: Vec<_> = [Method::Curvature, Method::Obstruction, Method::Flow]
+            .iter()
+            .map(|&m| detect_mask(&t, &real_params(m), &mut NoProgress).unwrap())
+            .collect();
         let valid = t.elevation().map(|z| z.is_finite());
-        for m in [Method::Curvature, Method::Obstruction, Method::Combined] {
-            let vm = detect(&t, &real_params(m), &mut NoProgress).unwrap();
-            let a = agreement(vm.mask(), flow.mask(), 2.0, t.cell_size());
-            let rnd = thalweg::valley::random_mask(vm.mask(), &valid, 42);
-            let b = agreement(&rnd, flow.mask(), 2.0, t.cell_size());
-            println!(
-                "| {} | {} | {} | {} | {:.3} | {:.3} | {:.0} | {:.3} | {:.3} | {:.0} |",
-                t.name,
-                m.name(),
-                a.detected_cells,
-                a.reference_cells,
-                a.precision,
-                a.recall,
-                a.mean_distance_m,
-                b.precision,
-                b.recall,
-                b.mean_distance_m
-            );
+        let refs = [
+            ("D8 thalwegs", parts[2].mask.clone()),
+            (
+                "geomorphon",
+                geomorphon::reference(&t, &GeomorphonParams::default(), &mut NoProgress).unwrap(),
+            ),
+        ];
+        let low = LOW_RELIEF.contains(&t.name.as_str());
+        for (di, (dname, weights, need)) in TABLE_DETECTORS.iter().enumerate() {
+            let det = combine_weighted(&parts, weights, *need, 1);
+            if low && det.count() == 0 {
+                low_empty.push(format!("{} {dname}", t.name));
+            }
+            let rnd = thalweg::valley::random_mask(&det.mask, &valid, 42);
+            for (ri, (rname, reference)) in refs.iter().enumerate() {
+                let a = agreement(&det.mask, reference, 2.0, t.cell_size());
+                let b = agreement(&rnd, reference, 2.0, t.cell_size());
+                let circular = match (ri, weights[2] > 0) {
+                    (0, true) if weights[..2].iter().all(|&x| x == 0) => "yes",
+                    (0, true) => "partly",
+                    _ => "",
+                };
+                println!(
+                    "| {} | {} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.0} | {:.3} | {:.3} | {:.3} | {} |",
+                    t.name,
+                    dname,
+                    rname,
+                    a.detected_cells,
+                    a.reference_cells,
+                    a.precision,
+                    a.recall,
+                    f1(a.precision, a.recall),
+                    a.mean_distance_m,
+                    b.precision,
+                    b.recall,
+                    f1(b.precision, b.recall),
+                    circular
+                );
+                if !low {
+                    sums.entry((di, ri)).or_default().push([
+                        a.precision,
+                        a.recall,
+                        f1(a.precision, a.recall),
+                        a.mean_distance_m,
+                        f1(b.precision, b.recall),
+                    ]);
+                }
+            }
         }
     }
+    println!();
+    println!(
+        "| detector | reference | tiles | mean precision | mean recall | mean F1 | min F1 | mean dist (m) | random F1 |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|");
+    for ((di, ri), rows) in &sums {
+        let n = rows.len() as f64;
+        let mean = |k: usize| rows.iter().map(|r| r[k]).sum::<f64>() / n;
+        let min_f1 = rows.iter().map(|r| r[2]).fold(f64::INFINITY, f64::min);
+        println!(
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.3} |",
+            TABLE_DETECTORS[*di].0,
+            ["D8 thalwegs", "geomorphon"][*ri],
+            rows.len(),
+            mean(0),
+            mean(1),
+            mean(2),
+            min_f1,
+            mean(3),
+            mean(4)
+        );
+    }
+    println!();
+    println!("low-relief tiles without valleys: {low_empty:?}");
 }
