@@ -795,8 +795,8 @@ fn run_timed(
     if valleys.is_empty() {
         bar.note(&format!(
             "warning: the {} detector found no valleys on this workspace, so the route ignores \
-             valleys (valley deviation is infinite); try another detector (--valleys flow, \
-             --valleys obstruction) or its parameters (e.g. a smaller --sigma-m or \
+             valleys (valley deviation is infinite); try another detector (--valleys combined, \
+             --valleys flow) or its parameters (e.g. a smaller --sigma-m or \
              --min-curvature, a smaller --min-area-km2)",
             valley_params.method.name()
         ));

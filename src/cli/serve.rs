@@ -67,9 +67,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
             crs: args.crs.clone(),
         })
         .collect();
-    let method = args
-        .valleys
-        .map_or_else(thalweg::valley::Method::default, super::valleys::MethodArg::method);
+    let method = args.valleys.map_or_else(
+        thalweg::valley::Method::default,
+        super::valleys::MethodArg::method,
+    );
     let config = ServeConfig {
         sources,
         bind: args.bind,

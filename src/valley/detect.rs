@@ -44,14 +44,17 @@ pub enum ValleyError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    /// Principal-curvature valley lines (paper Eq. 5–6, after Page et al.).
-    #[default]
+    /// Principal-curvature valley lines (paper Eq. 5–6, after Page et al.); the paper's
+    /// detector ([`PAPER_METHOD`]).
     Curvature,
     /// Lateral obstruction on both sides over a set of headings (paper Eq. 7–9).
     Obstruction,
     /// Hydrological thalwegs: Priority-Flood, D8, flow accumulation above a threshold.
     Flow,
-    /// The three detectors combined by [`ValleyParams::combine`].
+    /// The three detectors combined by [`ValleyParams::combine`] and
+    /// [`ValleyParams::combine_weights`]: the default, chosen by measured agreement with
+    /// independent references on the real tiles (docs/VALLEYS.md, docs/DECISIONS.md).
+    #[default]
     Combined,
 }
 
@@ -123,9 +126,8 @@ impl ValleyParams {
     /// Checks the parameters the chosen method uses.
     pub fn validate(&self) -> Result<(), ValleyError> {
         let w = self.weights();
-        let uses = |m: Method, i: usize| {
-            self.method == m || (self.method == Method::Combined && w[i] > 0)
-        };
+        let uses =
+            |m: Method, i: usize| self.method == m || (self.method == Method::Combined && w[i] > 0);
         if uses(Method::Curvature, 0) {
             self.curvature.validate()?;
         }
@@ -232,7 +234,16 @@ pub fn detect_mask(
                 }
                 parts.push(match i {
                     0 => curvature::detect(terrain, &params.curvature, progress)?,
-                    1 => obstruction::detect(terrain, &params.obstruction, progress)?,
+                    1 => {
+                        // Probes beyond the map are skipped anyway: on a map smaller than the
+                        // radius, combining probes to the larger map side instead of failing.
+                        let (wm, hm) = terrain.extent();
+                        let o = ObstructionParams {
+                            radius_m: params.obstruction.radius_m.min(wm.max(hm)),
+                            ..params.obstruction
+                        };
+                        obstruction::detect(terrain, &o, progress)?
+                    }
                     _ => flow::detect(terrain, &params.flow, progress)?,
                 });
                 used.push(u32::from(wt));
@@ -274,12 +285,7 @@ pub fn combine(parts: &[Detection], need: usize, tol: usize) -> Detection {
 /// Weighted [`combine`]: a cell is kept when some detector of weight > 0 found it and the weights of the
 /// detectors with a valley cell within `tol` cells (Chebyshev) add up to at least `need`.
 /// Score = the supporting weight. `weights` has one entry per part.
-pub fn combine_weighted(
-    parts: &[Detection],
-    weights: &[u32],
-    need: u32,
-    tol: usize,
-) -> Detection {
+pub fn combine_weighted(parts: &[Detection], weights: &[u32], need: u32, tol: usize) -> Detection {
     assert_eq!(parts.len(), weights.len(), "one weight per detection");
     let Some(first) = parts.first() else {
         return Detection::empty(0, 0);

@@ -35,13 +35,21 @@
 //! Earth curvature is ignored (`L` is a few km at most).
 //!
 //! # The valley reference
-//! [`valley_mask`] keeps the concave forms [`VALLEY_FORMS`]: **valley**, **hollow** (valley
-//! heads and concave slopes) and **pit** (closed depressions, in real DEMs mostly small sinks on
-//! valley floors). Defaults: `L` = 1000 m (the obstruction detector's radius; 11 cells on SRTM3,
-//! 33 on 30 m data) and `t` = 1° (the `r.geomorphon` default).
+//! [`valley_mask`] keeps the cells of given forms; the reference is [`VALLEY_FORMS`], the
+//! **valley** and **pit** forms (pits in real DEMs are mostly small sinks on valley floors).
+//! Valley forms are valley *bottoms*, areas several cells wide (a quarter of a mountain tile),
+//! while the detectors and the D8 thalwegs are lines, so [`reference`] thins them to their
+//! one-cell skeleton ([`super::polyline::skeleton`], Zhang–Suen): the **valley axes**. Measured
+//! against the areas with a 2-cell tolerance, a random mask of equal density is already 58–67 %
+//! precise (docs/VALLEYS.md), so the areas do not tell detectors apart; the axes do (random
+//! F1 0.34 against 0.59–0.78 for the detectors). Adding the **hollow** form (valley heads)
+//! was measured too and rejected for the same reason (random F1 0.43–0.55). Defaults: `L` =
+//! 1000 m (the obstruction detector's radius; 11 cells on SRTM3, 33 on 30 m data) and `t` =
+//! 1° (the `r.geomorphon` default).
 //!
-//! Cost: O(cells · 8 · L / cell) with two `atan` per direction (the extreme slopes are found
-//! first); rows in parallel (rayon), each row written by one task, so the result does not
+//! Cost: O(cells · 8 · L / cell), no trigonometry per cell (the extreme slopes are found
+//! first and compared with the threshold through the tangent addition formula); rows in
+//! parallel (rayon), each row written by one task, so the result does not
 //! depend on the thread count.
 
 use serde::{Deserialize, Serialize};
@@ -135,8 +143,8 @@ pub const LANDFORMS: [Landform; 10] = [
     Landform::Pit,
 ];
 
-/// The forms [`valley_mask`] counts as valley: valley, hollow and pit.
-pub const VALLEY_FORMS: [Landform; 3] = [Landform::Valley, Landform::Hollow, Landform::Pit];
+/// The forms of the valley reference: valley and pit.
+pub const VALLEY_FORMS: [Landform; 2] = [Landform::Valley, Landform::Pit];
 
 impl Landform {
     /// The landform of `code` (1–10), if any.
@@ -165,10 +173,18 @@ impl Landform {
     pub fn from_counts(minus: usize, plus: usize) -> Self {
         use Landform::*;
         const T: [[Landform; 9]; 9] = [
-            [Flat, Flat, Flat, Footslope, Footslope, Valley, Valley, Valley, Pit],
-            [Flat, Flat, Footslope, Footslope, Footslope, Valley, Valley, Valley, Pit],
-            [Flat, Shoulder, Slope, Slope, Hollow, Hollow, Valley, Pit, Pit],
-            [Shoulder, Shoulder, Slope, Slope, Slope, Hollow, Pit, Pit, Pit],
+            [
+                Flat, Flat, Flat, Footslope, Footslope, Valley, Valley, Valley, Pit,
+            ],
+            [
+                Flat, Flat, Footslope, Footslope, Footslope, Valley, Valley, Valley, Pit,
+            ],
+            [
+                Flat, Shoulder, Slope, Slope, Hollow, Hollow, Valley, Pit, Pit,
+            ],
+            [
+                Shoulder, Shoulder, Slope, Slope, Slope, Hollow, Pit, Pit, Pit,
+            ],
             [Shoulder, Shoulder, Spur, Slope, Slope, Pit, Pit, Pit, Pit],
             [Ridge, Ridge, Spur, Spur, Pit, Pit, Pit, Pit, Pit],
             [Ridge, Ridge, Ridge, Pit, Pit, Pit, Pit, Pit, Pit],
@@ -203,50 +219,58 @@ pub fn classify(
     params.validate(cs)?;
     let (w, h) = (terrain.width(), terrain.height());
     let g = terrain.elevation().data();
-    let t = params.flat_deg.to_radians();
-    // Steps per direction and step length (m).
-    let steps: [(usize, f64); 8] = DIRS.map(|(dc, dr)| {
-        let len = if dc != 0 && dr != 0 {
-            cs * std::f64::consts::SQRT_2
-        } else {
-            cs
-        };
-        (((params.lookup_m / len) + 1e-9).floor().max(1.0) as usize, len)
-    });
+    let tan_t = params.flat_deg.to_radians().tan();
+    // Per direction: the steps, the index offset and 1 / distance of each step.
+    let dirs: Vec<(isize, isize, isize, Vec<f64>)> = DIRS
+        .iter()
+        .map(|&(dc, dr)| {
+            let len = if dc != 0 && dr != 0 {
+                cs * std::f64::consts::SQRT_2
+            } else {
+                cs
+            };
+            let n = ((params.lookup_m / len) + 1e-9).floor().max(1.0) as usize;
+            let inv = (1..=n).map(|k| 1.0 / (k as f64 * len)).collect();
+            (dc, dr, dr * w as isize + dc, inv)
+        })
+        .collect();
+    // Steps from `pos` to the map edge in direction `d` (−1, 0, 1) on an axis of `size`.
+    let room = |d: isize, pos: usize, size: usize| match d {
+        1 => size - 1 - pos,
+        -1 => pos,
+        _ => usize::MAX,
+    };
     let mut out = vec![0u8; w * h];
     par_rows(&mut out, w, "geomorphons", progress, |r, row| {
         for (c, o) in row.iter_mut().enumerate() {
-            let z0 = g[r * w + c];
+            let base = r * w + c;
+            let z0 = f64::from(g[base]);
             if !z0.is_finite() {
                 continue;
             }
             let (mut plus, mut minus) = (0usize, 0usize);
-            for (&(dc, dr), &(n, len)) in DIRS.iter().zip(&steps) {
+            for (dc, dr, off, inv) in &dirs {
+                let n = inv.len().min(room(*dc, c, w)).min(room(*dr, r, h));
                 // Largest and smallest slope Δz / distance along the line.
                 let (mut hi, mut lo) = (f64::NEG_INFINITY, f64::INFINITY);
-                let (mut cc, mut rr) = (c as isize, r as isize);
-                for k in 1..=n {
-                    cc += dc;
-                    rr += dr;
-                    if cc < 0 || rr < 0 || cc >= w as isize || rr >= h as isize {
-                        break;
-                    }
-                    let z = g[rr as usize * w + cc as usize];
+                let mut idx = base as isize;
+                for &inv_d in &inv[..n] {
+                    idx += off;
+                    let z = f64::from(g[idx as usize]);
                     if !z.is_finite() {
                         break;
                     }
-                    let s = f64::from(z - z0) / (k as f64 * len);
+                    let s = (z - z0) * inv_d;
                     hi = hi.max(s);
                     lo = lo.min(s);
                 }
                 if hi == f64::NEG_INFINITY {
                     continue; // no sample: level
                 }
-                let d = hi.atan() + lo.atan();
-                if d > t {
-                    plus += 1;
-                } else if d < -t {
-                    minus += 1;
+                match ternary(hi, lo, tan_t) {
+                    1 => plus += 1,
+                    -1 => minus += 1,
+                    _ => {}
                 }
             }
             *o = Landform::from_counts(minus, plus) as u8;
@@ -255,22 +279,42 @@ pub fn classify(
     Ok(Grid::from_vec(w, h, out).expect("size"))
 }
 
+/// The ternary value of a direction whose extreme slopes (tangents of the elevation angles)
+/// are `hi` and `lo`: the sign of `atan(hi) + atan(lo)` (= ψ − φ) where its size exceeds the
+/// threshold of tangent `tan_t`, else 0. Without `atan`: when `hi · lo < 1` the sum lies in
+/// (−90°, 90°) and its tangent is `(hi + lo) / (1 − hi · lo)`, so the test is on `hi + lo`
+/// against `± tan_t · (1 − hi · lo)`; otherwise both angles have the same sign and the sum is
+/// at least 90° in size, beyond any threshold (≤ 45°).
+fn ternary(hi: f64, lo: f64, tan_t: f64) -> i8 {
+    let p = hi * lo;
+    if p >= 1.0 {
+        return if hi > 0.0 { 1 } else { -1 };
+    }
+    let sum = hi + lo;
+    let bound = tan_t * (1.0 - p);
+    if sum > bound {
+        1
+    } else if sum < -bound {
+        -1
+    } else {
+        0
+    }
+}
+
 /// Cells whose landform is one of `forms` (e.g. [`VALLEY_FORMS`]).
 pub fn valley_mask(classes: &Grid<u8>, forms: &[Landform]) -> Grid<bool> {
     classes.map(|&c| Landform::from_code(c).is_some_and(|l| forms.contains(&l)))
 }
 
-/// The geomorphon valley reference of `terrain`: [`classify`] then [`valley_mask`] with
-/// [`VALLEY_FORMS`].
+/// The geomorphon valley reference of `terrain`, the valley axes: [`classify`], then
+/// [`valley_mask`] with [`VALLEY_FORMS`], thinned to its skeleton.
 pub fn reference(
     terrain: &Terrain,
     params: &GeomorphonParams,
     progress: &mut dyn Progress,
 ) -> Result<Grid<bool>, ValleyError> {
-    Ok(valley_mask(
-        &classify(terrain, params, progress)?,
-        &VALLEY_FORMS,
-    ))
+    let forms = valley_mask(&classify(terrain, params, progress)?, &VALLEY_FORMS);
+    Ok(super::polyline::skeleton(&forms))
 }
 
 #[cfg(test)]
@@ -291,6 +335,31 @@ mod tests {
     /// The landform of the cell at (c, r).
     fn at(g: &Grid<u8>, c: usize, r: usize) -> Landform {
         Landform::from_code(*g.at(c, r)).unwrap()
+    }
+
+    #[test]
+    fn ternary_matches_the_angles() {
+        let t = 1.0f64.to_radians();
+        let vals = [
+            -20.0, -1.5, -1.0, -0.3, -0.02, -0.017, 0.0, 0.01, 0.0175, 0.4, 1.0, 3.0, 50.0,
+        ];
+        for &a in &vals {
+            for &b in &vals {
+                let (hi, lo) = (f64::max(a, b), f64::min(a, b));
+                let d = hi.atan() + lo.atan();
+                if (d.abs() - t).abs() < 1e-9 {
+                    continue;
+                }
+                let want = if d > t {
+                    1
+                } else if d < -t {
+                    -1
+                } else {
+                    0
+                };
+                assert_eq!(ternary(hi, lo, t.tan()), want, "{hi} {lo}");
+            }
+        }
     }
 
     #[test]
@@ -335,14 +404,20 @@ mod tests {
             assert_eq!(at(&g, 20, r), Landform::Valley, "row {r}");
             assert_eq!(at(&g, 8, r), Landform::Slope, "flank row {r}");
         }
-        let ridge = Terrain::from_fn(w, h, CS, "r", |x, y| -0.2 * (x - xc).abs() + 0.01 * y).unwrap();
+        let ridge =
+            Terrain::from_fn(w, h, CS, "r", |x, y| -0.2 * (x - xc).abs() + 0.01 * y).unwrap();
         let g = classes(&ridge);
         for r in 5..h - 5 {
             assert_eq!(at(&g, 20, r), Landform::Ridge, "row {r}");
         }
         // A level plane is flat, a tilted one slope.
         let flat = Terrain::from_fn(w, h, CS, "f", |x, _| 100.0 + 1e-4 * x).unwrap();
-        assert!(classes(&flat).data().iter().all(|&c| c == Landform::Flat as u8));
+        assert!(
+            classes(&flat)
+                .data()
+                .iter()
+                .all(|&c| c == Landform::Flat as u8)
+        );
         let tilted = Terrain::from_fn(w, h, CS, "t", |x, y| 0.1 * x + 0.05 * y).unwrap();
         let g = classes(&tilted);
         for r in 1..h - 1 {
@@ -371,6 +446,22 @@ mod tests {
         let g = classes(&dome);
         assert_eq!(at(&g, 15, 15), Landform::Peak);
         assert!(!*valley_mask(&g, &VALLEY_FORMS).at(15, 15));
+    }
+
+    #[test]
+    fn reference_is_the_valley_axis() {
+        let (w, h) = (41, 31);
+        let xc = 20.5 * CS;
+        let v = Terrain::from_fn(w, h, CS, "v", |x, y| 0.2 * (x - xc).abs() + 0.01 * y).unwrap();
+        let p = GeomorphonParams {
+            lookup_m: 300.0,
+            flat_deg: 1.0,
+        };
+        let axes = reference(&v, &p, &mut NoProgress).unwrap();
+        for r in 5..h - 5 {
+            let cells: Vec<usize> = (0..w).filter(|&c| *axes.at(c, r)).collect();
+            assert_eq!(cells, vec![20], "row {r}");
+        }
     }
 
     #[test]

@@ -37,7 +37,12 @@ fn corridor_equals_whole(name: &str) {
     .expect("dem");
     let params = sc.terrain_params();
     let whole = Terrain::from_dem(&dem, &params, &mut NoProgress).expect("terrain");
-    let vp = ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley");
+    // Corridors need a local detector: the paper's curvature (the default, combined, includes
+    // the global flow detector, for which the whole area is used).
+    let vp = ValleyParams {
+        method: thalweg::valley::Method::Curvature,
+        ..ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley")
+    };
     let wv = valley::detect(&whole, &vp, &mut NoProgress).expect("valleys");
     let frame = Terrain::frame_of(&dem, &params).expect("frame");
     assert_eq!((frame.width, frame.height), (whole.width(), whole.height()));
@@ -207,7 +212,12 @@ fn corridor_run_bits(
     pair: &thalweg::experiment::PairSpec,
 ) -> RunBits {
     let params = sc.terrain_params();
-    let vp = ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley");
+    // Corridors need a local detector: the paper's curvature (the default, combined, includes
+    // the global flow detector, for which the whole area is used).
+    let vp = ValleyParams {
+        method: thalweg::valley::Method::Curvature,
+        ..ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley")
+    };
     let planner = HybridAStar::default();
     let out = corridor::plan(
         dem,

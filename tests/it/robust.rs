@@ -400,7 +400,17 @@ fn messages_name_what_the_user_typed() {
 #[test]
 fn plan_warns_when_no_valleys_are_found() {
     let dir = tempfile::tempdir().unwrap();
-    let out = plan_cmd(dir.path(), &["--min-curvature", "1", "-o", "r.geojson"]);
+    let out = plan_cmd(
+        dir.path(),
+        &[
+            "--valleys",
+            "curvature",
+            "--min-curvature",
+            "1",
+            "-o",
+            "r.geojson",
+        ],
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(

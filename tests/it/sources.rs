@@ -86,7 +86,11 @@ fn plan(source: &Source) -> (Terrain, thalweg::plan::Route, usize) {
         FROM,
         TO,
         &CorridorParams::default(),
-        &ValleyParams::default(),
+        // A local detector, so that the corridor is a corridor (see regions.rs).
+        &ValleyParams {
+            method: thalweg::valley::Method::Curvature,
+            ..ValleyParams::default()
+        },
         &CostWeights::default(),
         GuideParams::default().block_m,
         &mut NoProgress,

@@ -432,7 +432,8 @@ const TABLE_DETECTORS: [(&str, [u32; 3], u32); 6] = [
 
 /// The agreement table for the docs: every real DEM this build can open, each detector (and
 /// the combinations of [`TABLE_DETECTORS`]) against two references, the D8 flow thalwegs
-/// (1 km²) and the geomorphon valley forms (valley, hollow, pit; L = 1000 m, t = 1°), with a
+/// (1 km²) and the geomorphon valley axes (skeleton of the valley and pit forms; L = 1000 m,
+/// t = 1°), with a
 /// random mask of equal density; then the means over the mountain tiles. Run with
 /// `cargo test --release --test tests valley_agreement_table -- --ignored --nocapture`.
 #[test]
@@ -472,7 +473,7 @@ fn valley_agreement_table() {
         let refs = [
             ("D8 thalwegs", parts[2].mask.clone()),
             (
-                "geomorphon",
+                "geomorphon axes",
                 geomorphon::reference(&t, &GeomorphonParams::default(), &mut NoProgress).unwrap(),
             ),
         ];
@@ -531,7 +532,7 @@ fn valley_agreement_table() {
         println!(
             "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} | {:.3} |",
             TABLE_DETECTORS[*di].0,
-            ["D8 thalwegs", "geomorphon"][*ri],
+            ["D8 thalwegs", "geomorphon axes"][*ri],
             rows.len(),
             mean(0),
             mean(1),
@@ -543,4 +544,176 @@ fn valley_agreement_table() {
     }
     println!();
     println!("low-relief tiles without valleys: {low_empty:?}");
+}
+
+/// Before/after of the valley detector on the scenario pairs: for each scenario, pair and
+/// valley planner, the route planned with the paper's curvature detector (the previous
+/// default) and with the library default, each measured by route cost (on its own valley map,
+/// so not comparable across detectors), length, valley deviation (its own map), the mean
+/// distance of the route (resampled every 10 m) to the two independent references (D8
+/// thalwegs of 1 km², geomorphon valley forms) and the random-observer seen fraction
+/// (`RandomObservers::default()`, docs/MASKING.md); the shortest surface path (`dijkstra`)
+/// and the straight line as references. Run with
+/// `cargo test --release --test tests detector_route_comparison -- --ignored --nocapture`.
+#[test]
+#[ignore = "plans every scenario pair with two detectors; minutes in release builds"]
+fn detector_route_comparison() {
+    use serde::Deserialize;
+    use thalweg::experiment::Scenario;
+    use thalweg::metrics::{self, RESAMPLE_M};
+    use thalweg::plan::registry;
+    use thalweg::valley::geomorphon::{self, GeomorphonParams};
+    use thalweg::visibility::exposure::{self, RandomObservers};
+    let Some(dir) = crate::it::common::data_dir() else {
+        return;
+    };
+    let only = std::env::var("THALWEG_SCENARIOS").unwrap_or_default();
+    println!(
+        "| scenario | pair | planner | detector | cost | length (m) | valley dev (m) | to D8 (m) | to geomorphon (m) | seen by observers | plan (s) |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for file in ["ws1-sangabriel", "ws2-baltoro", "ws3-amazon"] {
+        if !only.is_empty() && !only.split(',').any(|s| s == file) {
+            continue;
+        }
+        let scenario = Scenario::load(format!(
+            "{}/scenarios/{file}.toml",
+            env!("CARGO_MANIFEST_DIR")
+        ))
+        .unwrap();
+        let dem = thalweg::dem::open_with(
+            scenario.dem_path(&dir),
+            &thalweg::dem::OpenOptions {
+                crs: scenario.crs().unwrap(),
+                z_unit: None,
+            },
+        )
+        .unwrap();
+        let t = Terrain::from_dem(&dem, &scenario.terrain_params(), &mut NoProgress).unwrap();
+        let new_p = ValleyParams::deserialize(toml::Value::Table(scenario.valley.clone())).unwrap();
+        let old_p = ValleyParams {
+            method: Method::Curvature,
+            ..new_p
+        };
+        let d8 = detect(&t, &real_params(Method::Flow), &mut NoProgress).unwrap();
+        let geo_mask =
+            geomorphon::reference(&t, &GeomorphonParams::default(), &mut NoProgress).unwrap();
+        let geo = ValleyMap::from_mask(&t, geo_mask, Grid::new(t.width(), t.height(), 0.0), "geo");
+        let maps: Vec<(String, ValleyMap)> = [old_p, new_p]
+            .iter()
+            .map(|p| {
+                let name = if p.method == Method::Combined {
+                    format!("combined {:?} {:?}", p.weights(), p.combine)
+                } else {
+                    p.method.name().to_string()
+                };
+                (name, detect(&t, p, &mut NoProgress).unwrap())
+            })
+            .collect();
+        for pair in &scenario.pairs {
+            let p0 = scenario.problem(pair, &t, &maps[0].1).unwrap();
+            let obs = RandomObservers::default()
+                .masking(&t, (p0.start.x, p0.start.y), (p0.goal.x, p0.goal.y))
+                .unwrap();
+            let (a, b) = ((p0.start.x, p0.start.y), (p0.goal.x, p0.goal.y));
+            let n = ((b.0 - a.0).hypot(b.1 - a.1) / RESAMPLE_M).ceil() as usize;
+            let line: Vec<(f64, f64)> = (0..=n)
+                .map(|i| {
+                    let u = i as f64 / n as f64;
+                    (a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1))
+                })
+                .collect();
+            println!(
+                "| {file} | {} | straight line | — | — | {:.0} | — | {:.0} | {:.0} | — | — |",
+                pair.name,
+                (b.0 - a.0).hypot(b.1 - a.1),
+                d8.mean_deviation(line.iter().copied()),
+                geo.mean_deviation(line.iter().copied()),
+            );
+            let runs: Vec<(&str, usize)> = vec![
+                ("dijkstra", 0),
+                ("hybrid-astar", 0),
+                ("hybrid-astar", 1),
+                ("dijkstra-valley", 0),
+                ("dijkstra-valley", 1),
+            ];
+            for (name, mi) in runs {
+                let (dname, vm) = &maps[mi];
+                let p = scenario.problem(pair, &t, vm).unwrap();
+                let planner = registry::by_name(name, scenario.planner_params.get(name)).unwrap();
+                let t0 = std::time::Instant::now();
+                let route = match planner.plan(&p, &mut NoProgress) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        println!("| {file} | {} | {name} | {dname} | {e} |", pair.name);
+                        continue;
+                    }
+                };
+                let secs = t0.elapsed().as_secs_f64();
+                let m = metrics::evaluate(&route, &t, vm, &p.aircraft);
+                let pts: Vec<(f64, f64)> = metrics::resample(&route, RESAMPLE_M)
+                    .iter()
+                    .map(|q| (q[0], q[1]))
+                    .collect();
+                println!(
+                    "| {file} | {} | {name} | {} | {:.0} | {:.0} | {:.0} | {:.0} | {:.0} | {:.4} | {:.1} |",
+                    pair.name,
+                    if name == "dijkstra" { "—" } else { dname },
+                    route.stats.cost,
+                    m.length_m,
+                    m.valley_deviation_m,
+                    d8.mean_deviation(pts.iter().copied()),
+                    geo.mean_deviation(pts.iter().copied()),
+                    exposure::mean_seen_fraction(&route, &obs),
+                    secs
+                );
+            }
+        }
+    }
+}
+
+/// Timing of the geomorphon pass and of the default detector on a 1201² SRTM3 tile
+/// (S33W070), median of 5 interleaved runs. Run with
+/// `cargo test --release --test tests detector_timing -- --ignored --nocapture`.
+#[test]
+#[ignore = "timing for the docs"]
+fn detector_timing() {
+    use thalweg::valley::geomorphon::{self, GeomorphonParams};
+    let Some(t) = real_terrain("S33W070.hgt") else {
+        return;
+    };
+    let mut times: [Vec<f64>; 5] = Default::default();
+    let methods = [
+        Method::Curvature,
+        Method::Obstruction,
+        Method::Flow,
+        Method::Combined,
+    ];
+    for _ in 0..5 {
+        let t0 = std::time::Instant::now();
+        let g = geomorphon::classify(&t, &GeomorphonParams::default(), &mut NoProgress).unwrap();
+        times[0].push(t0.elapsed().as_secs_f64());
+        assert_eq!((g.width(), g.height()), (t.width(), t.height()));
+        for (k, &m) in methods.iter().enumerate() {
+            let t0 = std::time::Instant::now();
+            detect(&t, &real_params(m), &mut NoProgress).unwrap();
+            times[k + 1].push(t0.elapsed().as_secs_f64());
+        }
+    }
+    println!(
+        "{}: {} x {} workspace cells of {:.1} m (a 1201 x 1201 sample tile)",
+        t.name,
+        t.width(),
+        t.height(),
+        t.cell_size()
+    );
+    for (k, v) in times.iter_mut().enumerate() {
+        v.sort_by(f64::total_cmp);
+        let name = if k == 0 {
+            "geomorphon"
+        } else {
+            methods[k - 1].name()
+        };
+        println!("{name}: median {:.3} s of {:?}", v[2], v);
+    }
 }
