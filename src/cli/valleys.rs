@@ -25,7 +25,8 @@ pub enum MethodArg {
     Obstruction,
     /// Hydrological thalwegs (Priority-Flood, D8, accumulation).
     Flow,
-    /// All three, combined by --combine.
+    /// The three, weighted and combined by --combine-weights, --combine and --votes (the
+    /// default).
     Combined,
 }
 
@@ -34,8 +35,8 @@ pub enum MethodArg {
 pub struct Args {
     #[command(flatten)]
     workspace: WorkspaceArgs,
-    /// Detector.
-    #[arg(long, value_enum, default_value = "curvature")]
+    /// Detector (the default, `combined`, is the library's: docs/DECISIONS.md).
+    #[arg(long, value_enum, default_value = "combined")]
     method: MethodArg,
     #[command(flatten)]
     detector: DetectorArgs,
