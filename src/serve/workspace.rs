@@ -497,4 +497,37 @@ mod tests {
             assert!(((v / 0.05).round() * 0.05 - v).abs() < 1e-9, "{v}");
         }
     }
+
+    #[test]
+    fn a_source_without_valleys_is_described_with_a_warning_and_the_remedy() {
+        let mut valley = ValleyParams {
+            method: crate::valley::Method::Curvature,
+            ..ValleyParams::default()
+        };
+        valley.curvature.min_curvature_per_m = 1.0;
+        let sources = Sources::load(
+            &[SourceSpec::demo()],
+            &Limits::default(),
+            &valley,
+            &mut crate::progress::NoProgress,
+        )
+        .unwrap();
+        let d = sources.describe();
+        assert!(
+            d[0].contains("0 valley points")
+                && d[0].contains("warning")
+                && d[0].contains("--valleys"),
+            "{d:?}"
+        );
+        // The default detector finds valleys on the demo terrain: no warning.
+        let sources = Sources::load(
+            &[SourceSpec::demo()],
+            &Limits::default(),
+            &ValleyParams::default(),
+            &mut crate::progress::NoProgress,
+        )
+        .unwrap();
+        let d = sources.describe();
+        assert!(!d[0].contains("warning"), "{d:?}");
+    }
 }

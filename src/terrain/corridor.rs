@@ -541,10 +541,15 @@ mod tests {
     #[test]
     fn halo_follows_the_detector() {
         let w = CostWeights::default();
-        let mut v = ValleyParams::default();
+        let mut v = ValleyParams {
+            method: Method::Curvature,
+            ..ValleyParams::default()
+        };
         let h = halo_m(&v, &w, 30.0).unwrap();
         assert!((h - (27.0 * 30.0 + 500.0 + 90.0)).abs() < 1e-9, "{h}");
         v.method = Method::Flow;
         assert!(halo_m(&v, &w, 30.0).is_none());
+        // The default, combined, includes the global flow detector.
+        assert!(halo_m(&ValleyParams::default(), &w, 30.0).is_none());
     }
 }

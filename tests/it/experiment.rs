@@ -485,3 +485,45 @@ fn compare_reports_missing_pieces_and_bad_input() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("repeats"));
 }
+
+#[test]
+fn compare_takes_the_detector_and_warns_without_valleys() {
+    if crate::it::common::data_dir().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = crate::it::common::thalweg()
+        .arg("compare")
+        .arg(scenario_path("ws1-sangabriel.toml"))
+        .args([
+            "--planners",
+            "dijkstra",
+            "--repeat",
+            "1",
+            "--pictures",
+            "none",
+            "--valleys",
+            "curvature",
+            "--min-curvature",
+            "1",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("found no valleys") && err.contains("--valleys"),
+        "{err}"
+    );
+    let out = crate::it::common::thalweg()
+        .arg("compare")
+        .arg(scenario_path("ws1-sangabriel.toml"))
+        .args(["--combine-weights", "1,2", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--combine-weights"));
+}
