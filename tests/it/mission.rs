@@ -256,7 +256,13 @@ fn synthetic_route() -> (Terrain, thalweg::valley::ValleyMap, Route, Aircraft) {
         ..SyntheticParams::default()
     })
     .unwrap();
-    let valleys = valley::detect(&terrain, &ValleyParams::default(), &mut NoProgress).unwrap();
+    // The curvature detector (the default until issue 13 item 6): with the combined default
+    // this route is not reducible to fly-by waypoints (docs/MISSIONS.md, "Not done").
+    let vp = ValleyParams {
+        method: valley::Method::Curvature,
+        ..ValleyParams::default()
+    };
+    let valleys = valley::detect(&terrain, &vp, &mut NoProgress).unwrap();
     let (s, g) = thalweg::experiment::demo::pick_start_goal(&terrain, &valleys).unwrap();
     let aircraft = Aircraft::default();
     let route = {
@@ -390,6 +396,10 @@ fn plan_cli_writes_a_reduced_mission() {
             "34.30745,-118.10863",
             "--waypoint-tolerance",
             "20",
+            // The route of the curvature detector (the default until issue 13 item 6); the
+            // combined default's route here has overlapping fly-by turns (not reducible).
+            "--valleys",
+            "curvature",
             "-o",
         ])
         .arg(&out)
@@ -420,6 +430,8 @@ fn plan_cli_writes_a_reduced_mission() {
             "34.30745,-118.10863",
             "--max-waypoints",
             "2",
+            "--valleys",
+            "curvature",
             "-o",
         ])
         .arg(&out)

@@ -172,7 +172,13 @@ fn repair_makes_most_baseline_routes_flyable() {
             ..SyntheticParams::default()
         })
         .unwrap();
-        let vm = valley::detect(&t, &ValleyParams::default(), &mut NoProgress).unwrap();
+        // The inputs were calibrated with the curvature detector (the default until issue 13
+        // item 6); with the combined default only 2 of the 20 are repaired (docs/VALLEYS.md).
+        let vp = ValleyParams {
+            method: valley::Method::Curvature,
+            ..ValleyParams::default()
+        };
+        let vm = valley::detect(&t, &vp, &mut NoProgress).unwrap();
         let (s, g) = pick_start_goal(&t, &vm).unwrap();
         let mut p = Problem::new(&t, &vm, s, g);
         p.seed = seed;
