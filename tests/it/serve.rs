@@ -1179,13 +1179,25 @@ fn real_dem_replans_reuse_the_workspace() {
         return;
     };
     // A small workspace limit forces a coarse overview plus cropped planning workspaces (LRU).
-    let srv = start(
-        vec![SourceSpec::File { path, crs: None }],
-        Limits {
-            max_workspace_cells: 200_000,
-            ..no_rate_limit()
+    // The curvature detector (the default until issue 13 item 6): with the combined default
+    // this plan takes 1.0 M expansions instead of 0.27 M (22 s instead of 4 s alone, over the
+    // 30 s plan limit under a loaded test run; docs/VALLEYS.md).
+    let srv = Server::start(
+        ServeConfig {
+            sources: vec![SourceSpec::File { path, crs: None }],
+            bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+            limits: Limits {
+                max_workspace_cells: 200_000,
+                ..no_rate_limit()
+            },
+            valley: thalweg::valley::ValleyParams {
+                method: thalweg::valley::Method::Curvature,
+                ..Default::default()
+            },
         },
-    );
+        &mut NoProgress,
+    )
+    .expect("server starts");
     let a = srv.addr();
     let st = get(a, "/api/status").json();
     conforms("/api/status", "get", 200, "application/json", &st);
