@@ -575,7 +575,8 @@ fn run_timed(
         corridor::halo_m(&valley_params, &weights, 1.0).is_none() && !args.no_corridor;
     if global_valleys && !forced_area {
         bar.note(&format!(
-            "the {} valley detector is global: planning on the whole DEM, not a corridor",
+            "the {} valley detector is global: planning on the whole DEM, not a corridor \
+             (--valleys curvature or obstruction, local detectors, plan in a corridor)",
             valley_params.method.name()
         ));
     }

@@ -41,13 +41,17 @@ pub struct ValleyMap {
     /// The mask as a `Grid<bool>`, built on the first [`ValleyMap::mask`] call (pictures,
     /// exports); planning never asks for it.
     mask_grid: std::sync::OnceLock<Grid<bool>>,
-    /// Detector score of each valley point (same order as `points`); the raster is 0
+    /// Detector score of each valley point (same order as `cells`); the raster is 0
     /// elsewhere, so only these are kept (4 bytes per valley cell, not per cell).
     scores: Vec<f32>,
     /// Distance (m) from each cell centre to the nearest valley cell centre (exact EDT).
     distance: Grid<f32>,
-    points: Vec<[f64; 2]>,
-    /// Exact nearest-point index over `points` (`None` when there are none).
+    /// Row-major index of every valley cell, in order (4 bytes per valley cell; the points
+    /// are their centres, rebuilt by [`ValleyMap::points`]; the kd-tree holds its own copy of
+    /// the coordinates).
+    cells: Vec<u32>,
+    /// Exact nearest-point index over the valley cell centres, items in the order of `cells`
+    /// (`None` when there are none).
     tree: Option<Arc<ImmutableKdTree<f64, 2>>>,
     cell_size: f64,
     height: usize,
@@ -79,16 +83,13 @@ impl ValleyMap {
                 *m = false;
             }
         }
-        let points: Vec<[f64; 2]> = mask
+        // Workspaces hold at most `dem::MAX_CELLS` (< 2^32) cells.
+        let cells: Vec<u32> = mask
             .data()
             .iter()
             .enumerate()
             .filter(|(_, m)| **m)
-            .map(|(i, _)| {
-                let (c, r) = mask.col_row(i);
-                let (x, y) = terrain.cell_center(c, r);
-                [x, y]
-            })
+            .map(|(i, _)| i as u32)
             .collect();
         let scores: Vec<f32> = mask
             .data()
@@ -98,7 +99,7 @@ impl ValleyMap {
             .map(|(_, &s)| s)
             .collect();
         drop(score);
-        // After the scores (their raster is dropped first) and the points: the distance
+        // After the scores (their raster is dropped first) and the cells: the distance
         // transform's temporaries never overlap the score raster.
         let distance = distance::edt(&mask, terrain.cell_size());
         let mut bits = vec![0u64; mask.data().len().div_ceil(64)];
@@ -107,23 +108,34 @@ impl ValleyMap {
         }
         let width = mask.width();
         drop(mask);
-        let tree = if points.is_empty() {
-            None
-        } else {
-            ImmutableKdTree::new_from_slice(&points).ok().map(Arc::new)
-        };
-        Self {
+        let mut map = Self {
             bits,
             width,
             mask_grid: std::sync::OnceLock::new(),
             scores,
             distance,
-            points,
-            tree,
+            cells,
+            tree: None,
             cell_size: terrain.cell_size(),
             height: terrain.height(),
             method: method.to_string(),
+        };
+        if !map.cells.is_empty() {
+            map.tree = ImmutableKdTree::new_from_slice(&map.points())
+                .ok()
+                .map(Arc::new);
         }
+        map
+    }
+
+    /// The centre `(x, y)` of row-major cell `i` (as [`Terrain::cell_center`]).
+    #[inline]
+    fn centre(&self, i: u32) -> [f64; 2] {
+        let (c, r) = (i as usize % self.width, i as usize / self.width);
+        [
+            (c as f64 + 0.5) * self.cell_size,
+            (self.height as f64 - r as f64 - 0.5) * self.cell_size,
+        ]
     }
 
     /// The valley mask (row 0 north). The map keeps it as bits; the `Grid<bool>` is built on
@@ -144,26 +156,12 @@ impl ValleyMap {
             .is_some_and(|b| b >> (i % 64) & 1 == 1)
     }
 
-    /// Row-major indices of the valley cells, in order (the order of [`ValleyMap::points`]).
-    fn valley_indices(&self) -> impl Iterator<Item = usize> + '_ {
-        self.bits.iter().enumerate().flat_map(|(k, &word)| {
-            let mut w = word;
-            std::iter::from_fn(move || {
-                (w != 0).then(|| {
-                    let b = w.trailing_zeros() as usize;
-                    w &= w - 1;
-                    k * 64 + b
-                })
-            })
-        })
-    }
-
     /// The detector score raster: each valley cell's score, 0 elsewhere (built on demand;
     /// the map keeps the scores of its valley cells only).
     pub fn score(&self) -> Grid<f32> {
         let mut g = Grid::new(self.width, self.height, 0.0f32);
-        for (i, &s) in self.valley_indices().zip(&self.scores) {
-            g.data_mut()[i] = s;
+        for (&i, &s) in self.cells.iter().zip(&self.scores) {
+            g.data_mut()[i as usize] = s;
         }
         g
     }
@@ -178,14 +176,15 @@ impl ValleyMap {
         &self.distance
     }
 
-    /// Valley points: workspace `(x, y)` of every valley cell centre.
-    pub fn points(&self) -> &[[f64; 2]] {
-        &self.points
+    /// Valley points: workspace `(x, y)` of every valley cell centre, in raster order (built
+    /// on each call from the valley cells: 16 bytes per point).
+    pub fn points(&self) -> Vec<[f64; 2]> {
+        self.cells.iter().map(|&i| self.centre(i)).collect()
     }
 
     /// True when there is at least one valley point.
     pub fn has_valleys(&self) -> bool {
-        !self.points.is_empty()
+        !self.cells.is_empty()
     }
 
     /// Bilinearly interpolated distance (m) from `(x, y)` to the nearest valley point;
@@ -218,26 +217,29 @@ impl ValleyMap {
             .query(&[x, y])
             .nearest_one::<SquaredEuclidean<f64>>()
             .execute();
-        let p = *self.points.get(hit.item as usize)?;
+        let p = self.centre(*self.cells.get(hit.item as usize)?);
         Some((p, hit.distance.max(0.0).sqrt()))
     }
 
     /// Valley points as WGS 84 `[lat, lon]` degrees (for output).
     pub fn points_latlon(&self, terrain: &Terrain) -> Result<Vec<[f64; 2]>, CrsError> {
-        self.points
+        self.cells
             .iter()
-            .map(|p| terrain.to_latlon(p[0], p[1]).map(|(lat, lon)| [lat, lon]))
+            .map(|&i| {
+                let p = self.centre(i);
+                terrain.to_latlon(p[0], p[1]).map(|(lat, lon)| [lat, lon])
+            })
             .collect()
     }
 
     /// Number of valley points.
     pub fn len(&self) -> usize {
-        self.points.len()
+        self.cells.len()
     }
 
     /// True when there are no valley points.
     pub fn is_empty(&self) -> bool {
-        self.points.is_empty()
+        self.cells.is_empty()
     }
 
     /// Mean valley-point deviation of a polyline (paper Eq. 12–14): the mean over the points of
