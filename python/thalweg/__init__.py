@@ -249,7 +249,7 @@ class Workspace:
         default altitude terrain + safety margin).
 
         ``aircraft`` holds fields of the aircraft file (``airspeed_mps``, ``max_bank_deg``,
-        ``max_climb_deg``, ``safety_margin_m``, ...); ``planner`` one of ``hybrid-astar``,
+        ``max_climb_deg``, ``safety_margin_m``, ``max_pullup_g``, ``max_pushover_g``, ...); ``planner`` one of ``hybrid-astar``,
         ``dijkstra``, ``dijkstra-valley``, ``apf``, ``trrt``, ``trrt-shortcut``; ``valleys`` the
         valley detector (``{"method": "flow"}``). Headings are compass degrees. ``via`` are
         points flown in order (one route, leg by leg, continuous in heading). ``no_fly`` are

@@ -82,6 +82,14 @@ pub struct Args {
     /// `max_msl_m`).
     #[arg(long, value_name = "M", allow_negative_numbers = true)]
     pub max_altitude_msl: Option<f64>,
+    /// Largest total vertical load factor pulling up (g, > 1; default 2): the aircraft
+    /// field `max_pullup_g`. Every pitch change becomes an arc that respects it.
+    #[arg(long, value_name = "G")]
+    pub max_pullup_g: Option<f64>,
+    /// Largest load-factor reduction below 1 g pushing over (g; default 0.5, i.e. n >= 0.5):
+    /// the aircraft field `max_pushover_g`.
+    #[arg(long, value_name = "G")]
+    pub max_pushover_g: Option<f64>,
     /// Start heading in degrees: true bearing, clockwise from geographic north (converted to
     /// the workspace grid with the meridian convergence at the start); default free.
     #[arg(long, value_name = "DEG", allow_negative_numbers = true)]
@@ -476,6 +484,14 @@ fn run_timed(
     if let Some(c) = args.max_altitude_msl {
         aircraft.max_msl_m = Some(c);
         aircraft.validate().context("--max-altitude-msl")?;
+    }
+    if let Some(g) = args.max_pullup_g {
+        aircraft.max_pullup_g = g;
+        aircraft.validate().context("--max-pullup-g")?;
+    }
+    if let Some(g) = args.max_pushover_g {
+        aircraft.max_pushover_g = g;
+        aircraft.validate().context("--max-pushover-g")?;
     }
     let departure = args
         .departure

@@ -59,6 +59,8 @@ pub fn to_value(route: &GeoRoute) -> Value {
                 "max_altitude_step_m": m.aircraft.max_altitude_step_m,
                 "safety_margin_m": m.aircraft.safety_margin_m,
                 "max_agl_m": m.aircraft.max_agl_m,
+                "max_pullup_g": m.aircraft.max_pullup_g,
+                "max_pushover_g": m.aircraft.max_pushover_g,
             },
             "workspace": route.workspace,
             "avg_elevation_m": finite(m.avg_elevation_m),
@@ -83,6 +85,8 @@ pub fn to_value(route: &GeoRoute) -> Value {
             "max_climb_deg": finite(f.max_climb_deg),
             "max_dive_deg": finite(f.max_dive_deg),
             "max_altitude_step_m": finite(f.max_altitude_step_m),
+            "max_pullup_g": finite(f.max_pullup_g),
+            "max_pushover_g": finite(f.max_pushover_g),
             "samples": route.samples.len(),
             "waypoints": route.waypoints.len(),
             "exposure": route.exposure.as_ref().map_or(Value::Null, |e| {

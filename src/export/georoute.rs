@@ -131,12 +131,15 @@ impl GeoRoute {
         let a = &self.metrics.aircraft;
         format!(
             "airspeed {:.1} m/s, max bank {:.3} deg, min turn radius {:.1} m, climb <= {:.1} deg, \
-             dive <= {:.1} deg, h_max {:.0} m, safety margin {:.0} m{}",
+             dive <= {:.1} deg, load factor {:.2} to {:.2} g, h_max {:.0} m, safety margin \
+             {:.0} m{}",
             a.airspeed_mps,
             a.max_bank_deg,
             a.turn_radius_m(),
             a.max_climb_deg,
             a.max_dive_deg,
+            1.0 - a.max_pushover_g,
+            a.max_pullup_g,
             a.max_altitude_step_m,
             a.safety_margin_m,
             a.max_agl_m

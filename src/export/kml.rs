@@ -36,7 +36,7 @@ fn description(route: &GeoRoute) -> String {
          Average elevation: {:.1} m MSL\n\
          Mean height above ground: {:.1} m\nValley-point deviation: {:.1} m\n\
          Flyable: {}\nMin clearance: {:.1} m (source DEM: {:.1} m)\nMin turn radius: {:.0} m\n\
-         Max climb: {:.1} deg\nAltitudes: {} (vertical datum: {}); altitudeMode absolute",
+         Max climb: {:.1} deg\nLoad factor: {:.2} to {:.2} g\nAltitudes: {} (vertical datum: {}); altitudeMode absolute",
         route.planner,
         route.workspace,
         route.verdict(),
@@ -50,6 +50,8 @@ fn description(route: &GeoRoute) -> String {
         f.min_source_clearance_m,
         f.min_turn_radius_m,
         f.max_climb_deg,
+        1.0 - f.max_pushover_g,
+        f.max_pullup_g,
         super::georoute::ALTITUDE_REFERENCE,
         route.vertical_datum
     )

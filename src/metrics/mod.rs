@@ -29,6 +29,11 @@ pub const TURN_RADIUS_TOLERANCE: f64 = 0.01;
 pub const CLEARANCE_TOLERANCE_M: f64 = 0.5;
 /// Tolerance (degrees) on climb and dive angles.
 pub const ANGLE_TOLERANCE_DEG: f64 = 0.05;
+/// Tolerance (g) on the vertical load factor (finite differences of the flight-path angle).
+pub const LOAD_FACTOR_TOLERANCE_G: f64 = 0.02;
+/// Samples closer than this (m, horizontally) are merged before the load factor and the turn
+/// radius are computed from finite differences.
+pub const MIN_DIFFERENCE_GAP_M: f64 = 0.5;
 
 /// Route metrics, as reported in the comparison tables and GeoJSON properties.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -77,6 +82,13 @@ pub struct Flyability {
     pub max_dive_deg: f64,
     /// Largest altitude change between consecutive waypoints (m).
     pub max_altitude_step_m: f64,
+    /// Largest vertical load factor reached (g, total: 1 in level flight), from the change of
+    /// the flight-path angle γ between consecutive chords over their mean 3D length κ:
+    /// n = cos γ + V²κ/g ([`crate::plan::vertical::load_factor_range`]).
+    pub max_pullup_g: f64,
+    /// Largest reduction of the load factor below 1 g reached pushing over (g, ≥ 0): 1 − the
+    /// smallest n along the route.
+    pub max_pushover_g: f64,
     /// True when some part of the route is off the map or over no-fly cells.
     pub leaves_map: bool,
     /// True when the route enters a no-fly zone of the workspace's airspace (exact polygon
@@ -141,6 +153,19 @@ fn circumradius(a: (f64, f64), b: (f64, f64), c: (f64, f64)) -> f64 {
 
 /// Checks a route against the aircraft's limits, independently of the planner that made it.
 pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -> Flyability {
+    check_flyability_with(route, terrain, aircraft, true)
+}
+
+/// [`check_flyability`], with the vertical load factor part of the verdict only when
+/// `vertical_load` is true (it is always measured). The route optimiser judges its candidates
+/// without it: their profile is smoothed under the load limits afterwards
+/// ([`crate::plan::vertical`]) and the result checked in full.
+pub fn check_flyability_with(
+    route: &Route,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    vertical_load: bool,
+) -> Flyability {
     let s = &route.samples;
     let mut f = Flyability {
         flyable: true,
@@ -150,6 +175,8 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
         max_climb_deg: 0.0,
         max_dive_deg: 0.0,
         max_altitude_step_m: 0.0,
+        max_pullup_g: 1.0,
+        max_pushover_g: 0.0,
         leaves_map: false,
         enters_no_fly: false,
         max_altitude_msl_m: s.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max),
@@ -197,7 +224,7 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     for p in s {
         if let Some(&q) = pts.last() {
             let d = (p.x - q.0).hypot(p.y - q.1);
-            if d <= 0.5 {
+            if d <= MIN_DIFFERENCE_GAP_M {
                 continue;
             }
             let n = (d / max_gap).ceil() as usize;
@@ -211,6 +238,14 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     for w in pts.windows(3) {
         f.min_turn_radius_m = f.min_turn_radius_m.min(circumradius(w[0], w[1], w[2]));
     }
+    let xyz: Vec<(f64, f64, f64)> = s.iter().map(|p| (p.x, p.y, p.z)).collect();
+    let (n_hi, n_lo) = crate::plan::vertical::load_factor_range(
+        &xyz,
+        aircraft.airspeed_mps,
+        MIN_DIFFERENCE_GAP_M,
+    );
+    f.max_pullup_g = n_hi;
+    f.max_pushover_g = (1.0 - n_lo).max(0.0);
     if source.is_none() {
         f.min_source_clearance_m = ws_clearance;
     }
@@ -220,7 +255,7 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     }
     f.enters_no_fly = crate::mission::airspace::route_entry(route, terrain).is_some();
     let r = aircraft.turn_radius_m();
-    let checks: [(bool, &'static str); 8] = [
+    let checks: [(bool, &'static str); 10] = [
         (f.enters_no_fly, "enters a no-fly zone"),
         (
             aircraft
@@ -244,6 +279,15 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
         (
             f.max_dive_deg > aircraft.max_dive_deg + ANGLE_TOLERANCE_DEG,
             "dives steeper than the maximum dive angle",
+        ),
+        (
+            vertical_load && f.max_pullup_g > aircraft.max_pullup_g + LOAD_FACTOR_TOLERANCE_G,
+            "pulls up harder than the maximum pull-up load factor",
+        ),
+        (
+            vertical_load
+                && f.max_pushover_g > aircraft.max_pushover_g + LOAD_FACTOR_TOLERANCE_G,
+            "pushes over harder than the maximum push-over load factor",
         ),
         (
             f.max_altitude_step_m > aircraft.max_altitude_step_m + 1e-6,
@@ -392,6 +436,81 @@ mod tests {
         // Off the map.
         let r = route_from(&[(100.0, 100.0, 200.0), (1200.0, 100.0, 200.0)], &t);
         assert!(check_flyability(&r, &t, &a).leaves_map);
+    }
+
+    #[test]
+    fn an_instant_pitch_change_is_unflyable_and_its_smoothed_profile_flyable() {
+        use crate::plan::vertical::{VerticalLimits, smooth_profile};
+        let t = Terrain::from_fn(200, 20, 10.0, "flat", |_, _| 0.0).unwrap();
+        let a = Aircraft::default();
+        let (up, down) = (12f64.to_radians().tan(), 15f64.to_radians().tan());
+        // Samples every 5 m along y = 100: level, +12° from 300 m to 800 m, then -15° at once
+        // down to 1300 m, level again.
+        let xs: Vec<f64> = (0..=360).map(|i| 5.0 + i as f64 * 5.0).collect();
+        let z0 = 100.0;
+        let zc = |x: f64| {
+            let s = (x - 5.0).clamp(300.0, 1300.0) - 300.0;
+            if s <= 500.0 {
+                z0 + up * s
+            } else {
+                z0 + up * 500.0 - down * (s - 500.0)
+            }
+        };
+        let pts: Vec<(f64, f64, f64)> = xs.iter().map(|&x| (x, 100.0, zc(x))).collect();
+        let r = route_from(&pts, &t);
+        let f = check_flyability(&r, &t, &a);
+        assert!(!f.flyable, "{f:?}");
+        // The corners into and out of the climb pull up first; the crest pushes over.
+        assert_eq!(
+            f.worst_violation,
+            Some("pulls up harder than the maximum pull-up load factor")
+        );
+        let lenient = Aircraft {
+            max_pullup_g: 20.0,
+            ..a
+        };
+        assert_eq!(
+            check_flyability(&r, &t, &lenient).worst_violation,
+            Some("pushes over harder than the maximum push-over load factor")
+        );
+        // 27° of pitch over one 5 m sample: far beyond 0.5 g.
+        assert!(f.max_pushover_g > 5.0, "{}", f.max_pushover_g);
+        // The geometry-only verdict (as the optimiser uses it) accepts it.
+        assert!(check_flyability_with(&r, &t, &a, false).flyable);
+        // The smoothed profile is flyable, and never below the original.
+        let s: Vec<f64> = xs.iter().map(|x| x - 5.0).collect();
+        let base: Vec<f64> = pts.iter().map(|p| p.2).collect();
+        let z = smooth_profile(&s, &base, &VerticalLimits::of(&a)).unwrap();
+        let smooth: Vec<(f64, f64, f64)> = xs
+            .iter()
+            .zip(&z)
+            .map(|(&x, &z)| (x, 100.0, z))
+            .collect();
+        let rs = route_from(&smooth, &t);
+        let f = check_flyability(&rs, &t, &a);
+        assert!(f.flyable, "{f:?}");
+        assert!(f.max_pushover_g <= a.max_pushover_g + LOAD_FACTOR_TOLERANCE_G);
+        assert!(f.max_pushover_g > 0.3, "the arc uses the limit: {}", f.max_pushover_g);
+        assert!(z.iter().zip(&base).all(|(a, b)| a >= b));
+        // A pull-up at a valley corner: -15° then +12° at once.
+        let valley: Vec<(f64, f64, f64)> = xs
+            .iter()
+            .map(|&x| {
+                let s = (x - 5.0).clamp(300.0, 1300.0) - 300.0;
+                let z = if s <= 500.0 {
+                    400.0 - down * s
+                } else {
+                    400.0 - down * 500.0 + up * (s - 500.0)
+                };
+                (x, 100.0, z)
+            })
+            .collect();
+        let f = check_flyability(&route_from(&valley, &t), &t, &a);
+        assert_eq!(
+            f.worst_violation,
+            Some("pulls up harder than the maximum pull-up load factor")
+        );
+        assert!(f.max_pullup_g > 5.0 && f.max_pushover_g > 3.0, "{f:?}");
     }
 
     #[test]

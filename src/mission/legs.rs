@@ -197,6 +197,11 @@ pub fn plan_through(
         out[k + 1].last_sample = first + n - 1;
     }
     if legs > 1 {
+        // Each leg was smoothed on its own; the joints between legs are smoothed here, on the
+        // whole route (crate::plan::vertical), with the start and goal altitudes pinned.
+        let t1 = Instant::now();
+        route = crate::plan::vertical::smooth_route(problem, &route, progress).0;
+        route.stats.plan_time_s += t1.elapsed().as_secs_f64();
         // The legs' bounds hold for their own joint headings, not for the whole route.
         route.stats.bound = 0.0;
         route.stats.lattice_bound = 0.0;

@@ -31,7 +31,19 @@ pub struct Aircraft {
     /// Optional maximum altitude above mean sea level (m): stay at or below it (airspace
     /// ceiling). Terrain whose margin reaches above it is closed to the planners.
     pub max_msl_m: Option<f64>,
+    /// Largest total vertical load factor pulling up, `n ≤ max_pullup_g` (g, > 1): the
+    /// minimum pull-up radius in level flight is V²/((max_pullup_g − 1)·g). See
+    /// [`crate::plan::vertical`] for `n = cos γ + V²κ/g`.
+    pub max_pullup_g: f64,
+    /// Largest reduction of the load factor below 1 g pushing over, `n ≥ 1 − max_pushover_g`
+    /// (g, positive): the minimum push-over radius in level flight is V²/(max_pushover_g·g).
+    pub max_pushover_g: f64,
 }
+
+/// The default aircraft's pull-up limit: total load factor 2 g (91.8 m radius at 30 m/s).
+pub const DEFAULT_MAX_PULLUP_G: f64 = 2.0;
+/// The default aircraft's push-over limit: down to 0.5 g (183.5 m radius at 30 m/s).
+pub const DEFAULT_MAX_PUSHOVER_G: f64 = 0.5;
 
 /// The default aircraft's airspeed (m/s).
 pub const DEFAULT_AIRSPEED_MPS: f64 = 30.0;
@@ -61,6 +73,8 @@ impl Default for Aircraft {
             safety_margin_m: 50.0,
             max_agl_m: None,
             max_msl_m: None,
+            max_pullup_g: DEFAULT_MAX_PULLUP_G,
+            max_pushover_g: DEFAULT_MAX_PUSHOVER_G,
         }
     }
 }
@@ -131,6 +145,16 @@ impl Aircraft {
         self.max_dive_deg.to_radians()
     }
 
+    /// Minimum pull-up radius in level flight, V²/((max_pullup_g − 1)·g) (m).
+    pub fn min_pullup_radius_m(&self) -> f64 {
+        self.airspeed_mps.powi(2) / ((self.max_pullup_g - 1.0) * G)
+    }
+
+    /// Minimum push-over radius in level flight, V²/(max_pushover_g·g) (m).
+    pub fn min_pushover_radius_m(&self) -> f64 {
+        self.airspeed_mps.powi(2) / (self.max_pushover_g * G)
+    }
+
     /// Checks every field's range.
     pub fn validate(&self) -> Result<(), AircraftError> {
         let check = |name, value: f64, ok: bool, why| {
@@ -193,6 +217,21 @@ impl Aircraft {
             self.safety_margin_m,
             self.safety_margin_m >= 0.0 && self.safety_margin_m < 10_000.0,
             "must be in [0, 10000) m",
+        )?;
+        check(
+            "max_pullup_g",
+            self.max_pullup_g,
+            self.max_pullup_g > 1.0 && self.max_pullup_g <= 20.0,
+            "must be in (1, 20] g (total load factor pulling up)",
+        )?;
+        // A straight dive at the steepest allowed angle already flies at n = cos(angle) < 1:
+        // the push-over limit must leave room below that.
+        let steep = self.max_climb_deg.max(self.max_dive_deg).to_radians();
+        check(
+            "max_pushover_g",
+            self.max_pushover_g,
+            self.max_pushover_g > 1.0 - steep.cos() && self.max_pushover_g <= 5.0,
+            "must be in (1 - cos(steepest climb/dive angle), 5] g (reduction below 1 g)",
         )?;
         if let Some(c) = self.max_msl_m {
             check(

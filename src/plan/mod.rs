@@ -16,6 +16,7 @@ pub mod optimize;
 pub mod profile;
 pub mod registry;
 pub mod trrt;
+pub mod vertical;
 
 mod queue;
 

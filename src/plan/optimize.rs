@@ -38,7 +38,7 @@ use super::hybrid_astar::dubins::{self, Pose};
 use super::hybrid_astar::route_cost;
 use super::profile::pinned_profile;
 use super::{ObjectiveKind, PlanError, Planner, Problem, Route, RouteSample};
-use crate::metrics::check_flyability;
+use crate::metrics::check_flyability_with;
 use crate::progress::Progress;
 
 /// How much of the safety margin a chord leaving or reaching the problem's start or goal may
@@ -379,7 +379,7 @@ pub fn optimize(
         spacing: check_spacing(terrain),
         z_ref: terrain.reference_range().0 + a.safety_margin_m,
     };
-    let input_flyable = check_flyability(route, terrain, a).flyable;
+    let input_flyable = check_flyability_with(route, terrain, a, false).flyable;
     let mut pts = points(route);
     let mut budget = params.max_connections;
     if !input_flyable {
@@ -410,7 +410,8 @@ pub fn optimize(
     }
     let out = ctx.to_route(route, &pts);
     let after = route_cost(&out, problem);
-    let ok = check_flyability(&out, terrain, a).flyable && !seen_when_forbidden(&out, problem);
+    let ok = check_flyability_with(&out, terrain, a, false).flyable
+        && !seen_when_forbidden(&out, problem);
     report.time_s = t0.elapsed().as_secs_f64();
     if ok && (!input_flyable || after < before) {
         report.cost_after = after;
@@ -624,9 +625,11 @@ impl Planner for Optimized {
 
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
         let route = self.inner.plan(problem, progress)?;
-        let (mut out, report) = optimize(&route, problem, &self.params)?;
+        let (out, report) = optimize(&route, problem, &self.params)?;
+        let t0 = Instant::now();
+        let (mut out, _) = super::vertical::smooth_route(problem, &out, progress);
         out.planner = self.name.to_string();
-        out.stats.plan_time_s += report.time_s;
+        out.stats.plan_time_s += report.time_s + t0.elapsed().as_secs_f64();
         Ok(out)
     }
 }

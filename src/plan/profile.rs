@@ -47,6 +47,11 @@
 //! samples inserted greedily so that consecutive waypoints never differ in altitude by more
 //! than h_max (`max_altitude_step_m`).
 //!
+//! # Transition arcs
+//! The lowest profile changes pitch instantly at its corners; the route returned is smoothed
+//! under the aircraft's vertical load-factor limits by [`super::vertical::smooth_route`] (never
+//! lower than this profile, start and goal pinned).
+//!
 //! # What 2D planners ignore
 //! The horizontal path is whatever the 2D planner produced: **the turning radius is not taken
 //! into account** (grid corners and tree zig-zags turn on the spot). The flyability checker
@@ -494,12 +499,17 @@ pub fn route_from_path(
         .map(|&i| [pts[i][0], pts[i][1], z[i]])
         .collect();
 
-    Ok(Route {
+    let route = Route {
         planner: planner.to_string(),
         samples,
         waypoints,
         stats,
-    })
+    };
+    // Transition arcs under the load-factor limits (crate::plan::vertical).
+    let t0 = std::time::Instant::now();
+    let (mut route, _) = super::vertical::smooth_route(problem, &route, progress);
+    route.stats.plan_time_s += t0.elapsed().as_secs_f64();
+    Ok(route)
 }
 
 #[cfg(test)]

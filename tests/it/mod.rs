@@ -20,4 +20,5 @@ pub mod sources;
 pub mod terrain;
 pub mod trust;
 pub mod valley;
+pub mod vertical;
 pub mod visibility;

@@ -27,7 +27,8 @@
 //!   `ε = 1` the search is exact for the search graph (cell-pruned lattice + analytic
 //!   connections) whatever the guide; otherwise the route costs at most `ε ×` that optimum
 //!   (weighted A*). The [`anytime`] schedule then lowers ε while the budget lasts, and the
-//!   route optimiser ([`crate::plan::optimize`]) smooths the result.
+//!   route optimiser ([`crate::plan::optimize`]) smooths the result, and its altitude profile
+//!   gets transition arcs under the vertical load-factor limits ([`crate::plan::vertical`]).
 //! - [`ObjectiveKind::Paper`]: Eq. 10–18 literally (see [`paper`]), first connection wins.
 //!
 //! Units: metres, radians inside. Deterministic: no randomness, ties broken by insertion order.
@@ -191,7 +192,14 @@ impl HybridAStar {
             out.stats.plan_time_s += report.time_s;
             route = out;
         }
-        Ok((route, its))
+        let t1 = std::time::Instant::now();
+        let (mut out, rep) = crate::plan::vertical::smooth_route(problem, &route, progress);
+        if rep.smoothed && problem.objective == ObjectiveKind::Default {
+            // The cost reported (and its suboptimality) is the smoothed route's.
+            out.stats.cost = route_cost(&out, problem);
+        }
+        out.stats.plan_time_s += t1.elapsed().as_secs_f64();
+        Ok((out, its))
     }
 
     /// The parameters of a quality level ([`Quality`]): the default parameters with that
