@@ -239,11 +239,8 @@ pub fn check_flyability_with(
         f.min_turn_radius_m = f.min_turn_radius_m.min(circumradius(w[0], w[1], w[2]));
     }
     let xyz: Vec<(f64, f64, f64)> = s.iter().map(|p| (p.x, p.y, p.z)).collect();
-    let (n_hi, n_lo) = crate::plan::vertical::load_factor_range(
-        &xyz,
-        aircraft.airspeed_mps,
-        MIN_DIFFERENCE_GAP_M,
-    );
+    let (n_hi, n_lo) =
+        crate::plan::vertical::load_factor_range(&xyz, aircraft.airspeed_mps, MIN_DIFFERENCE_GAP_M);
     f.max_pullup_g = n_hi;
     f.max_pushover_g = (1.0 - n_lo).max(0.0);
     if source.is_none() {
@@ -285,8 +282,7 @@ pub fn check_flyability_with(
             "pulls up harder than the maximum pull-up load factor",
         ),
         (
-            vertical_load
-                && f.max_pushover_g > aircraft.max_pushover_g + LOAD_FACTOR_TOLERANCE_G,
+            vertical_load && f.max_pushover_g > aircraft.max_pushover_g + LOAD_FACTOR_TOLERANCE_G,
             "pushes over harder than the maximum push-over load factor",
         ),
         (
@@ -481,16 +477,17 @@ mod tests {
         let s: Vec<f64> = xs.iter().map(|x| x - 5.0).collect();
         let base: Vec<f64> = pts.iter().map(|p| p.2).collect();
         let z = smooth_profile(&s, &base, &VerticalLimits::of(&a)).unwrap();
-        let smooth: Vec<(f64, f64, f64)> = xs
-            .iter()
-            .zip(&z)
-            .map(|(&x, &z)| (x, 100.0, z))
-            .collect();
+        let smooth: Vec<(f64, f64, f64)> =
+            xs.iter().zip(&z).map(|(&x, &z)| (x, 100.0, z)).collect();
         let rs = route_from(&smooth, &t);
         let f = check_flyability(&rs, &t, &a);
         assert!(f.flyable, "{f:?}");
         assert!(f.max_pushover_g <= a.max_pushover_g + LOAD_FACTOR_TOLERANCE_G);
-        assert!(f.max_pushover_g > 0.3, "the arc uses the limit: {}", f.max_pushover_g);
+        assert!(
+            f.max_pushover_g > 0.3,
+            "the arc uses the limit: {}",
+            f.max_pushover_g
+        );
         assert!(z.iter().zip(&base).all(|(a, b)| a >= b));
         // A pull-up at a valley corner: -15° then +12° at once.
         let valley: Vec<(f64, f64, f64)> = xs

@@ -909,7 +909,9 @@ fn check_params(aircraft: &Aircraft, tol: f64) -> Result<(), ReduceError> {
 
 /// The spacing (m) at which flown paths are checked: a quarter cell, at most half the tolerance.
 pub fn check_step(terrain: &Terrain, tolerance_m: f64) -> f64 {
-    (terrain.cell_size() / 4.0).min(tolerance_m / 2.0).max(0.05)
+    (terrain.cell_size() / 16.0)
+        .min(tolerance_m / 2.0)
+        .max(0.05)
 }
 
 /// Reduces `route` to a mission flown with fly-by turns at the aircraft's radius, within

@@ -441,7 +441,7 @@ fn arc_lengths(xy: &[(f64, f64)]) -> Vec<f64> {
 
 /// True when detection must be avoided and some sample of `route` is seen (the hard constraint
 /// the exposure term's cost cannot express; checked on the result like the flyability).
-fn seen_when_forbidden(route: &Route, problem: &Problem<'_>) -> bool {
+pub(crate) fn seen_when_forbidden(route: &Route, problem: &Problem<'_>) -> bool {
     problem.exposure.filter(|e| e.avoid).is_some_and(|e| {
         route
             .samples

@@ -92,8 +92,12 @@
 //! on the joined route of a multi-leg mission ([`crate::mission::legs::plan_through`]), so the
 //! joints between legs are smoothed too. The paper objective ([`super::ObjectiveKind::Paper`])
 //! is reproduced as published: not smoothed (its instantaneous pitch changes are reported by the
-//! checker). When the smoother cannot keep the endpoints, the route is returned unchanged with a
-//! note and the checker reports what breaks.
+//! checker). When the smoother cannot keep the endpoints even over the floor alone (the planned
+//! profile itself climbs or dives beyond the limits next to an endpoint, as a 2D planner's path
+//! may), everything is smoothed with the ends free, the endpoint altitudes are put back, and the
+//! checker reports the violation there (with a note). Under `--avoid-detection`, when the arcs
+//! would rise into a threat's view, the route is returned unchanged (the constraint wins over the
+//! load factor, which the checker reports).
 
 use super::collision::chord_excess;
 use super::{Aircraft, ObjectiveKind, Problem, Route, RouteSample};
@@ -201,9 +205,22 @@ pub fn smooth_profile(
     base: &[f64],
     lim: &VerticalLimits,
 ) -> Result<Vec<f64>, SmoothError> {
+    smooth_profile_pinned(s, base, lim, true)
+}
+
+/// [`smooth_profile`]; with `pinned` false the two ends are lower bounds like every other
+/// sample (the profile may start and end higher), and no [`SmoothError::Endpoint`] occurs.
+pub fn smooth_profile_pinned(
+    s: &[f64],
+    base: &[f64],
+    lim: &VerticalLimits,
+    pinned: bool,
+) -> Result<Vec<f64>, SmoothError> {
     let n = s.len();
     if base.len() != n {
-        return Err(SmoothError::Input("distances and altitudes differ in length"));
+        return Err(SmoothError::Input(
+            "distances and altitudes differ in length",
+        ));
     }
     if s.iter().chain(base).any(|v| !v.is_finite()) {
         return Err(SmoothError::Input("a distance or altitude is not finite"));
@@ -255,7 +272,10 @@ pub fn smooth_profile(
             a,
             b,
         };
-        k.p = kernel_slope(k, s[0], z_first, s[n - 1], z_last).ok_or(SmoothError::Endpoint(q))?;
+        if pinned {
+            k.p =
+                kernel_slope(k, s[0], z_first, s[n - 1], z_last).ok_or(SmoothError::Endpoint(q))?;
+        }
         let (tl, tr) = (k.t_left(), k.t_right());
         // Cap samples: [s_q − tl, s_q + tr].
         let mut j = q;
@@ -291,15 +311,17 @@ pub fn smooth_profile(
             u[i] = u[i].max(run + a * s[i]);
         }
     }
-    // The endpoints stay pinned (kernel slopes were chosen for it; rounding below the slack).
-    if u[0] > z_first + 1e-6 {
-        return Err(SmoothError::Endpoint(0));
+    if pinned {
+        // The endpoints stay pinned (kernel slopes were chosen for it; rounding below the slack).
+        if u[0] > z_first + 1e-6 {
+            return Err(SmoothError::Endpoint(0));
+        }
+        if u[n - 1] > z_last + 1e-6 {
+            return Err(SmoothError::Endpoint(n - 1));
+        }
+        u[0] = z_first;
+        u[n - 1] = z_last;
     }
-    if u[n - 1] > z_last + 1e-6 {
-        return Err(SmoothError::Endpoint(n - 1));
-    }
-    u[0] = z_first;
-    u[n - 1] = z_last;
 
     // Step 2: pull-up bridges (upper hull of U − k_up·s²/2).
     let k_up = lim.k_up;
@@ -369,9 +391,9 @@ fn kernel_slope(k: Kernel, s_first: f64, z_first: f64, s_last: f64, z_last: f64)
 fn floors(terrain: &Terrain, xy: &[(f64, f64)], margin: f64) -> Option<Vec<f64>> {
     let n = xy.len();
     let source = terrain.source();
-    let step = source
-        .map_or(terrain.cell_size(), |s| s.spacing_m().min(terrain.cell_size()))
-        / 4.0;
+    let step = source.map_or(terrain.cell_size(), |s| {
+        s.spacing_m().min(terrain.cell_size())
+    }) / 4.0;
     let mut ws_excess = vec![0.0f64; n + 1];
     let mut src_excess = vec![0.0f64; n + 1];
     let mut src_g = vec![f64::NEG_INFINITY; n];
@@ -425,7 +447,8 @@ pub struct SmoothReport {
 /// the module docs); the horizontal path, headings and the planner's statistics are kept,
 /// pitch, AGL and waypoint altitudes follow the new profile (waypoints are added where an
 /// altitude step would exceed h_max). Returned unchanged (with a note to `progress`) for the
-/// paper objective, when the route leaves valid terrain, or when the endpoints cannot be kept.
+/// paper objective, when the route leaves valid terrain, when the endpoints cannot be kept, or
+/// when the smoothed route would be seen by a threat that must not see it.
 pub fn smooth_route(
     problem: &Problem<'_>,
     route: &Route,
@@ -478,7 +501,11 @@ pub fn smooth_route(
         .enumerate()
         .map(|(k, &i)| {
             let z = route.samples[i].z;
-            if k == 0 || k == m - 1 { z } else { z.max(floor[k]) }
+            if k == 0 || k == m - 1 {
+                z
+            } else {
+                z.max(floor[k])
+            }
         })
         .collect();
     // The last unique point stands for the route's last sample (its goal altitude).
@@ -496,12 +523,20 @@ pub fn smooth_route(
     let z = match smooth_profile(&s_u, &base, &lim).or_else(|_| by_floor()) {
         Ok(z) => z,
         Err(e) => {
+            // The planned profile itself breaks the climb or dive limit next to an endpoint
+            // (a 2D planner's path into a goal below a ridge): smooth everything else, keep
+            // the endpoint altitudes, and leave that violation to the checker.
+            let Ok(mut z) = smooth_profile_pinned(&s_u, &base, &lim, false) else {
+                return unchanged;
+            };
+            z[0] = base[0];
+            z[m - 1] = base[m - 1];
             progress.note(&format!(
-                "{}: {e}; the profile is left as planned and the checker reports the \
-                 load factor",
+                "{}: {e}; the rest of the profile is smoothed, the endpoint altitudes are \
+                 kept and the checker reports the violation there",
                 route.planner
             ));
-            return unchanged;
+            z
         }
     };
     let mut out = route.clone();
@@ -531,6 +566,18 @@ pub fn smooth_route(
         out.samples[i].pitch = pitch;
     }
     out.waypoints = waypoints_on(&out.samples, &route.waypoints, a.max_altitude_step_m);
+    if super::optimize::seen_when_forbidden(&out, problem)
+        && !super::optimize::seen_when_forbidden(route, problem)
+    {
+        // Raised into a threat's view under --avoid-detection: the constraint wins, the load
+        // factor is left for the checker to report.
+        progress.note(&format!(
+            "{}: the transition arcs would be seen by a threat (--avoid-detection); the \
+             profile is left as planned and the checker reports the load factor",
+            route.planner
+        ));
+        return unchanged;
+    }
     (out, report)
 }
 
@@ -543,9 +590,9 @@ fn waypoints_on(samples: &[RouteSample], old: &[[f64; 3]], h_max: f64) -> Vec<[f
     for w in old {
         let d = |k: usize| (samples[k].x - w[0]).hypot(samples[k].y - w[1]);
         // The first sample at the waypoint, else the nearest one from here on.
-        let k = (from..samples.len()).find(|&k| d(k) < 1e-6).or_else(|| {
-            (from..samples.len()).min_by(|&a, &b| d(a).total_cmp(&d(b)))
-        });
+        let k = (from..samples.len())
+            .find(|&k| d(k) < 1e-6)
+            .or_else(|| (from..samples.len()).min_by(|&a, &b| d(a).total_cmp(&d(b))));
         if let Some(k) = k {
             idx.push(k);
             from = k;
@@ -580,7 +627,11 @@ fn waypoints_on(samples: &[RouteSample], old: &[[f64; 3]], h_max: f64) -> Vec<[f
 /// with `κ = (γ_{i+1} − γ_i) / l̄` the change of the chords' flight-path angles over the mean of
 /// their 3D lengths and `γ̄` their mean; samples closer than `min_gap_m` horizontally are merged.
 /// Returns `(largest n, smallest n)`, `(1, 1)` for fewer than two chords.
-pub fn load_factor_range(points: &[(f64, f64, f64)], airspeed_mps: f64, min_gap_m: f64) -> (f64, f64) {
+pub fn load_factor_range(
+    points: &[(f64, f64, f64)],
+    airspeed_mps: f64,
+    min_gap_m: f64,
+) -> (f64, f64) {
     // (horizontal length, dz) of each kept chord.
     let mut chords: Vec<(f64, f64)> = Vec::with_capacity(points.len());
     let mut last = match points.first() {
@@ -627,17 +678,34 @@ mod tests {
         assert_eq!(z[0], base[0]);
         assert_eq!(z[n - 1], base[n - 1]);
         for i in 0..n {
-            assert!(z[i] >= base[i] - eps, "floor at {i}: {} < {}", z[i], base[i]);
+            assert!(
+                z[i] >= base[i] - eps,
+                "floor at {i}: {} < {}",
+                z[i],
+                base[i]
+            );
         }
-        let m: Vec<f64> = (1..n).map(|i| (z[i] - z[i - 1]) / (s[i] - s[i - 1])).collect();
+        let m: Vec<f64> = (1..n)
+            .map(|i| (z[i] - z[i - 1]) / (s[i] - s[i - 1]))
+            .collect();
         for (i, &mi) in m.iter().enumerate() {
-            assert!(mi <= lim.tan_climb + eps && mi >= -lim.tan_dive - eps, "slope {i}: {mi}");
+            assert!(
+                mi <= lim.tan_climb + eps && mi >= -lim.tan_dive - eps,
+                "slope {i}: {mi}"
+            );
         }
         for i in 1..n - 1 {
             let h = 0.5 * (s[i + 1] - s[i - 1]);
             let d2 = (m[i] - m[i - 1]) / h;
-            assert!(d2 <= lim.k_up * (1.0 + 1e-9) + eps, "pull-up at {i}: {d2} > {}", lim.k_up);
-            assert!(d2 >= -lim.k_down * (1.0 + 1e-9) - eps, "push-over at {i}: {d2}");
+            assert!(
+                d2 <= lim.k_up * (1.0 + 1e-9) + eps,
+                "pull-up at {i}: {d2} > {}",
+                lim.k_up
+            );
+            assert!(
+                d2 >= -lim.k_down * (1.0 + 1e-9) - eps,
+                "push-over at {i}: {d2}"
+            );
         }
     }
 
@@ -656,7 +724,14 @@ mod tests {
 
     #[test]
     fn kernel_is_a_tangent_cap_then_straight() {
-        let k = Kernel { s0: 100.0, z0: 50.0, p: 0.0, c: 0.01, a: 0.2, b: 0.3 };
+        let k = Kernel {
+            s0: 100.0,
+            z0: 50.0,
+            p: 0.0,
+            c: 0.01,
+            a: 0.2,
+            b: 0.3,
+        };
         assert_eq!(k.at(100.0), 50.0);
         // Parabolic cap: 50 - 0.005 t² until the slope reaches the limits.
         assert!((k.at(110.0) - 49.5).abs() < 1e-12);
@@ -698,20 +773,31 @@ mod tests {
         // The arc passes through the crest point with the mean slope and lies above either arm
         // by at most the symmetric cap's Δ²/(8 k_down), reached Δ/(2 k_down) from the corner.
         let bulge = (60..100).map(|i| z[i] - base[i]).fold(0.0, f64::max);
-        assert!(bulge > 0.8 * sym && bulge <= sym * (1.0 + 1e-9), "{bulge} vs {sym}");
+        assert!(
+            bulge > 0.8 * sym && bulge <= sym * (1.0 + 1e-9),
+            "{bulge} vs {sym}"
+        );
         let worst = z.iter().zip(&base).map(|(z, b)| z - b).fold(0.0, f64::max);
         assert!(worst <= sym * (1.0 + 1e-9), "{worst} vs {sym}");
         // Farther than a cap width from every corner, the profile is the base.
         for x in [100.0, 390.0, 795.0, 1150.0, 1600.0] {
             let i = (x / 7.5) as usize;
-            assert!((z[i] - base[i]).abs() < 1e-9, "{x}: {} vs {}", z[i], base[i]);
+            assert!(
+                (z[i] - base[i]).abs() < 1e-9,
+                "{x}: {} vs {}",
+                z[i],
+                base[i]
+            );
         }
         // The valley arcs lie above the V's (never below the base), the pull-up ones touching
         // both arms: the rise over the valley corner is at most Δ²/(8 k_up).
         // (Up to k_up·h² for the corner falling between samples h = 7.5 m apart.)
         let v = (125..140).map(|i| z[i] - base[i]).fold(0.0, f64::max);
         let want = delta * delta / (8.0 * lim.k_up);
-        assert!(v > 0.5 * want && v <= want + lim.k_up * 7.5 * 7.5, "{v} vs {want}");
+        assert!(
+            v > 0.5 * want && v <= want + lim.k_up * 7.5 * 7.5,
+            "{v} vs {want}"
+        );
     }
 
     #[test]
@@ -722,18 +808,37 @@ mod tests {
         let s: Vec<f64> = (0..=200).map(|i| i as f64 * 7.5).collect();
         let base: Vec<f64> = s
             .iter()
-            .map(|&x| if x <= 500.0 { lim.tan_climb * x } else { lim.tan_climb * 500.0 })
+            .map(|&x| {
+                if x <= 500.0 {
+                    lim.tan_climb * x
+                } else {
+                    lim.tan_climb * 500.0
+                }
+            })
             .collect();
         let z = smooth_profile(&s, &base, &lim).unwrap();
         assert_feasible(&s, &base, &z, &lim, 1e-9);
-        assert!(z.iter().zip(&base).take(67).all(|(z, b)| (z - b).abs() < 1e-6));
+        assert!(
+            z.iter()
+                .zip(&base)
+                .take(67)
+                .all(|(z, b)| (z - b).abs() < 1e-6)
+        );
         // Levelling off from +12° at 0.5 g takes tan(12°)/k_down ≈ 42 m and rises by at most
         // tan²(12°)/(2·k_down) ≈ 4.5 m (less the climb left between the last sample and 500 m).
         let rise = z.iter().zip(&base).map(|(z, b)| z - b).fold(0.0, f64::max);
         let want = lim.tan_climb.powi(2) / (2.0 * lim.k_down);
-        assert!(rise > 0.6 * want && rise <= want * (1.0 + 1e-9), "{rise} vs {want}");
+        assert!(
+            rise > 0.6 * want && rise <= want * (1.0 + 1e-9),
+            "{rise} vs {want}"
+        );
         // Back on the level after the arc.
-        assert!(z[120..].iter().zip(&base[120..]).all(|(z, b)| (z - b).abs() < 1e-6));
+        assert!(
+            z[120..]
+                .iter()
+                .zip(&base[120..])
+                .all(|(z, b)| (z - b).abs() < 1e-6)
+        );
     }
 
     #[test]
@@ -742,7 +847,10 @@ mod tests {
         // The base climbs at 30° right after the start: no kernel slope keeps the start.
         let s = [0.0, 10.0, 20.0, 30.0];
         let base = [0.0, 5.77, 11.5, 11.5];
-        assert!(matches!(smooth_profile(&s, &base, &lim), Err(SmoothError::Endpoint(_))));
+        assert!(matches!(
+            smooth_profile(&s, &base, &lim),
+            Err(SmoothError::Endpoint(_))
+        ));
         assert!(matches!(
             smooth_profile(&[0.0, 0.0, 1.0], &[0.0; 3], &lim),
             Err(SmoothError::Input(_))
@@ -766,7 +874,8 @@ mod tests {
         let (hi, lo) = load_factor_range(&pts, 30.0, 1e-6);
         assert!((hi - (1.0 + 900.0 / (G * r))).abs() < 0.01, "{hi}");
         assert!(lo > (0.3f64).cos() + 900.0 / (G * r) - 0.01, "{lo}");
-        let line: Vec<(f64, f64, f64)> = (0..10).map(|i| (i as f64 * 10.0, 0.0, i as f64)).collect();
+        let line: Vec<(f64, f64, f64)> =
+            (0..10).map(|i| (i as f64 * 10.0, 0.0, i as f64)).collect();
         let (hi, lo) = load_factor_range(&line, 30.0, 1e-6);
         assert!((hi - lo).abs() < 1e-12 && (hi - (0.1f64).atan().cos()).abs() < 1e-12);
     }

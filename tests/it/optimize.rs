@@ -3,9 +3,10 @@
 
 use proptest::prelude::*;
 use thalweg::grid::Grid;
-use thalweg::metrics::check_flyability;
+use thalweg::metrics::{check_flyability, check_flyability_with};
 use thalweg::plan::hybrid_astar::{HybridAStar, Quality, route_cost};
 use thalweg::plan::optimize::{OptimizeParams, optimize};
+use thalweg::plan::vertical::smooth_route;
 use thalweg::plan::{Planner, Problem, registry};
 use thalweg::progress::NoProgress;
 use thalweg::terrain::Terrain;
@@ -53,7 +54,12 @@ proptest! {
             let before = route_cost(&route, &p);
             prop_assert!(check_flyability(&route, &t, &p.aircraft).flyable);
             let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
-            let f = check_flyability(&out, &t, &p.aircraft);
+            // The optimiser keeps every limit but the load factor, which the transition arcs
+            // added after it restore.
+            let f = check_flyability_with(&out, &t, &p.aircraft, false);
+            prop_assert!(f.flyable, "{f:?}");
+            let (arcs, _) = smooth_route(&p, &out, &mut NoProgress);
+            let f = check_flyability(&arcs, &t, &p.aircraft);
             prop_assert!(f.flyable, "{f:?}");
             let after = route_cost(&out, &p);
             prop_assert!(after <= before, "{after} > {before}");
@@ -71,11 +77,14 @@ proptest! {
         }
         let trrt = registry::by_name("trrt", None).unwrap();
         if let Ok(route) = trrt.plan(&p, &mut NoProgress) {
-            let was_flyable = check_flyability(&route, &t, &p.aircraft).flyable;
+            let was_flyable = check_flyability_with(&route, &t, &p.aircraft, false).flyable;
             let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
             if rep.repaired || was_flyable {
                 // Repaired, or flyable to begin with and then optimised: flyable, never worse.
-                let f = check_flyability(&out, &t, &p.aircraft);
+                let f = check_flyability_with(&out, &t, &p.aircraft, false);
+                prop_assert!(f.flyable, "{f:?}");
+                let (arcs, _) = smooth_route(&p, &out, &mut NoProgress);
+                let f = check_flyability(&arcs, &t, &p.aircraft);
                 prop_assert!(f.flyable, "{f:?}");
                 if was_flyable {
                     prop_assert!(route_cost(&out, &p) <= route_cost(&route, &p));
@@ -125,7 +134,14 @@ fn epsilon_one_is_exact_with_the_guide_on() {
     };
     assert!(exact.guide.enabled);
     let r = exact.plan(&p, &mut NoProgress).unwrap();
-    assert!((r.stats.lattice_bound - r.stats.cost).abs() <= 1e-9 * r.stats.cost);
+    // The lattice bound certifies the search's route; the transition arcs added after the
+    // search (crate::plan::vertical) raise its cost by a fraction of a percent.
+    eprintln!(
+        "lattice bound {} cost {}",
+        r.stats.lattice_bound, r.stats.cost
+    );
+    assert!(r.stats.lattice_bound <= r.stats.cost + 1e-9 * r.stats.cost);
+    assert!(r.stats.cost <= r.stats.lattice_bound * 1.005);
     for eps in [1.5, 2.5] {
         let q = HybridAStar {
             epsilon: eps,
@@ -181,12 +197,13 @@ fn repair_makes_most_baseline_routes_flyable() {
                 .unwrap()
                 .plan(&p, &mut NoProgress)
                 .unwrap();
-            if check_flyability(&r, &t, &p.aircraft).flyable {
+            if check_flyability_with(&r, &t, &p.aircraft, false).flyable {
                 continue;
             }
             tried += 1;
             let (o, rep) = optimize(&r, &p, &OptimizeParams::default()).unwrap();
-            let ok = check_flyability(&o, &t, &p.aircraft).flyable;
+            // The optimiser's verdict leaves the load factor to the arcs added after it.
+            let ok = check_flyability_with(&o, &t, &p.aircraft, false).flyable;
             assert_eq!(
                 ok, rep.repaired,
                 "seed {seed} {name}: report and checker disagree"
@@ -244,7 +261,10 @@ fn optimiser_keeps_threat_constraints() {
                 continue;
             };
             let (o, _) = optimize(&r, &p, &OptimizeParams::default()).unwrap();
-            assert!(check_flyability(&o, &t, &p.aircraft).flyable, "T{k}");
+            assert!(
+                check_flyability_with(&o, &t, &p.aircraft, false).flyable,
+                "T{k}"
+            );
             let e = p.exposure.unwrap();
             if avoid {
                 hidden_cases += 1;

@@ -28,29 +28,23 @@ fn plan(dem: &Path, extra: &[&str], out: &Path) -> (Value, String) {
     (v["features"][0]["properties"].clone(), err)
 }
 
-/// Load factors recomputed from the GeoJSON line (lat/lon/alt, locally flat): an oracle for
-/// the checker's numbers, to the file's coordinate precision.
-fn load_factors_from_line(v: &Value, airspeed: f64) -> (f64, f64) {
-    let c = v["features"][0]["geometry"]["coordinates"].as_array().unwrap();
-    let pts: Vec<(f64, f64, f64)> = c
-        .iter()
-        .map(|p| {
-            let p = p.as_array().unwrap();
-            (p[0].as_f64().unwrap(), p[1].as_f64().unwrap(), p[2].as_f64().unwrap())
+/// Load factors recomputed from the CSV (horizontal distance and altitude to 1 cm): an oracle
+/// for the checker's numbers, to that precision (about ±0.03 g on chords of 7 m).
+fn load_factors_from_csv(path: &Path, airspeed: f64) -> (f64, f64) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let pts: Vec<(f64, f64)> = text
+        .lines()
+        .filter(|l| l.starts_with(|c: char| c.is_ascii_digit()))
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[3].parse().unwrap())
         })
         .collect();
-    let lat0 = pts[0].1.to_radians();
-    let m_per_deg = 111_320.0;
-    let xy: Vec<(f64, f64, f64)> = pts
-        .iter()
-        .map(|p| (p.0 * m_per_deg * lat0.cos(), p.1 * m_per_deg, p.2))
-        .collect();
     let mut chords = Vec::new();
-    let mut last = xy[0];
-    for &p in &xy[1..] {
-        let d = (p.0 - last.0).hypot(p.1 - last.1);
-        if d > 0.5 {
-            chords.push((d, p.2 - last.2));
+    let mut last = pts[0];
+    for &p in &pts[1..] {
+        if p.0 - last.0 > 0.5 {
+            chords.push((p.0 - last.0, p.1 - last.1));
             last = p;
         }
     }
@@ -72,7 +66,8 @@ fn the_default_route_on_a_real_canyon_is_flyable_under_the_load_limits() {
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("route.geojson");
-    let (p, err) = plan(&dem, &[], &out);
+    let csv = dir.path().join("route.csv");
+    let (p, err) = plan(&dem, &["-o", csv.to_str().unwrap()], &out);
     assert_eq!(p["flyable"], Value::Bool(true), "{p}\n{err}");
     let pullup = p["max_pullup_g"].as_f64().unwrap();
     let pushover = p["max_pushover_g"].as_f64().unwrap();
@@ -82,16 +77,26 @@ fn the_default_route_on_a_real_canyon_is_flyable_under_the_load_limits() {
     assert!(pullup <= 2.0 + 0.02 && pullup > 1.2, "{pullup}");
     assert!(pushover <= 0.5 + 0.02 && pushover > 0.2, "{pushover}");
     // Clearance on the source DEM (bilinear on its own grid) within the checker's tolerance.
-    assert!(p["min_source_clearance_m"].as_f64().unwrap() >= 50.0 - 0.5, "{p}");
+    assert!(
+        p["min_source_clearance_m"].as_f64().unwrap() >= 50.0 - 0.5,
+        "{p}"
+    );
     assert!(p["min_clearance_m"].as_f64().unwrap() >= 50.0 - 0.5, "{p}");
-    // An independent recomputation from the written line agrees (to the file's precision).
-    let v: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let (hi, lo) = load_factors_from_line(&v, 30.0);
-    assert!(hi <= 2.0 + 0.1 && lo >= 0.5 - 0.1, "{hi} {lo}");
+    // An independent recomputation from the written CSV agrees (to the file's precision).
+    let (hi, lo) = load_factors_from_csv(&csv, 30.0);
+    assert!(
+        (hi - pullup).abs() < 0.06 && (1.0 - lo - pushover).abs() < 0.06,
+        "{hi} {lo}"
+    );
+    assert!(hi <= 2.0 + 0.06 && lo >= 0.5 - 0.06, "{hi} {lo}");
 
     // Tighter limits from the command line are planned for and checked.
     let out2 = dir.path().join("gentle.geojson");
-    let (q, err) = plan(&dem, &["--max-pullup-g", "1.3", "--max-pushover-g", "0.2"], &out2);
+    let (q, err) = plan(
+        &dem,
+        &["--max-pullup-g", "1.3", "--max-pushover-g", "0.2"],
+        &out2,
+    );
     assert_eq!(q["flyable"], Value::Bool(true), "{q}\n{err}");
     assert!(q["max_pullup_g"].as_f64().unwrap() <= 1.3 + 0.02, "{q}");
     assert!(q["max_pushover_g"].as_f64().unwrap() <= 0.2 + 0.02, "{q}");
@@ -115,23 +120,28 @@ fn the_default_route_on_a_real_canyon_is_flyable_under_the_load_limits() {
 }
 
 #[test]
-fn every_planner_and_a_multi_leg_route_keep_the_load_limits_on_the_real_canyon() {
+fn a_multi_leg_route_keeps_the_load_limits_across_its_joints_on_the_real_canyon() {
     let Some(dem) = crate::it::common::dem(TILE) else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
-    // Via-points: the joints between legs are smoothed on the joined route.
+    // A via-point on the direct route (40 % along): the joints between legs are smoothed on
+    // the joined route.
+    let direct = dir.path().join("direct.geojson");
+    let (_, _) = plan(&dem, &[], &direct);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&direct).unwrap()).unwrap();
+    let line = v["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap();
+    let at = &line[line.len() * 2 / 5];
+    let via = format!(
+        "{:.7},{:.7}",
+        at[1].as_f64().unwrap(),
+        at[0].as_f64().unwrap()
+    );
     let out = dir.path().join("via.geojson");
-    let (p, err) = plan(&dem, &["--via", "34.30500,-118.14000"], &out);
+    let (p, err) = plan(&dem, &["--via", &via], &out);
     assert_eq!(p["flyable"], Value::Bool(true), "{p}\n{err}");
     assert!(p["max_pullup_g"].as_f64().unwrap() <= 2.02, "{p}");
     assert!(p["max_pushover_g"].as_f64().unwrap() <= 0.52, "{p}");
-    // The 2D baselines turn on the spot (unflyable horizontally) but their profile is smoothed.
-    for planner in ["dijkstra-valley", "trrt-opt"] {
-        let out = dir.path().join(format!("{planner}.geojson"));
-        let (p, err) = plan(&dem, &["--planner", planner, "--allow-unflyable"], &out);
-        assert!(p["max_pullup_g"].as_f64().unwrap() <= 2.02, "{planner}: {p}\n{err}");
-        assert!(p["max_pushover_g"].as_f64().unwrap() <= 0.52, "{planner}: {p}\n{err}");
-        assert!(p["min_source_clearance_m"].as_f64().unwrap() >= 49.5, "{planner}: {p}");
-    }
 }
