@@ -18,7 +18,7 @@
 //! the flown piece up to the end of its turn is within the tolerance of the planned samples (both
 //! ways), and the flown altitude since the previous waypoint's passage is within the tolerance
 //! of the planned altitude, keeps the safety margin (and the AGL ceiling) on the terrain at every
-//! point at most a quarter cell apart, and respects the climb, dive and h_max limits. On a
+//! point at most 1/16 cell apart, and respects the climb, dive and h_max limits. On a
 //! straight stretch (tangent lines within [`STRAIGHT_DEG`]) a waypoint without a turn is put on
 //! the current line (for the altitude profile).
 //!
@@ -907,7 +907,9 @@ fn check_params(aircraft: &Aircraft, tol: f64) -> Result<(), ReduceError> {
     Ok(())
 }
 
-/// The spacing (m) at which flown paths are checked: a quarter cell, at most half the tolerance.
+/// The spacing (m) at which flown paths are checked: 1/16 cell (bilinear terrain between samples
+/// a quarter cell apart rose 0.25 m above the tolerance on a route with transition arcs), at most
+/// half the tolerance.
 pub fn check_step(terrain: &Terrain, tolerance_m: f64) -> f64 {
     (terrain.cell_size() / 16.0)
         .min(tolerance_m / 2.0)
@@ -979,7 +981,7 @@ pub fn reduce(
 /// Re-expands `waypoints` with fly-by turns at the aircraft's radius and checks the flown path
 /// against the planned `route` and `terrain`: horizontal distance to the route both ways and
 /// altitude difference at the nearest route point within `tolerance_m`, clearance at least the
-/// safety margin (less the checker's [`CLEARANCE_TOLERANCE_M`]) at every point at most a quarter
+/// safety margin (less the checker's [`CLEARANCE_TOLERANCE_M`]) at every point at most 1/16 of a
 /// cell apart, below the AGL ceiling if any, inside the map and off no-fly cells, climb and dive
 /// between passages within the aircraft's angles, and altitude steps within h_max.
 pub fn verify(
