@@ -234,8 +234,10 @@ pub fn d8_receivers(
     Ok(rec)
 }
 
-/// Contributing area of each cell (in units of one cell) by topological accumulation.
-pub fn accumulate(receivers: &[u32], valid: impl Fn(usize) -> bool) -> Vec<f64> {
+/// Contributing area of each cell (in units of one cell) by topological accumulation. Counts
+/// of cells, exact in `u32` (a workspace has fewer than 2³² cells): 4 bytes per cell, and the
+/// same values an `f64` sum of ones gives.
+pub fn accumulate(receivers: &[u32], valid: impl Fn(usize) -> bool) -> Vec<u32> {
     let n = receivers.len();
     let mut donors = vec![0u8; n];
     for &r in receivers {
@@ -243,7 +245,7 @@ pub fn accumulate(receivers: &[u32], valid: impl Fn(usize) -> bool) -> Vec<f64> 
             donors[r as usize] += 1;
         }
     }
-    let mut acc: Vec<f64> = (0..n).map(|i| if valid(i) { 1.0 } else { 0.0 }).collect();
+    let mut acc: Vec<u32> = (0..n).map(|i| u32::from(valid(i))).collect();
     let mut stack: Vec<u32> = (0..n as u32).filter(|&i| donors[i as usize] == 0).collect();
     while let Some(i) = stack.pop() {
         let r = receivers[i as usize];
@@ -281,7 +283,7 @@ pub fn flow_accumulation(
             if z.is_nan() {
                 f32::NAN
             } else {
-                (a * cell_km2) as f32
+                (f64::from(a) * cell_km2) as f32
             }
         })
         .collect();
@@ -480,8 +482,8 @@ mod tests {
         assert!(z[4 * 12 + 6] >= 93.0);
         // Everything drains: total accumulation at outlets = all cells.
         let acc = accumulate(&rec, |_| true);
-        let at_outlets: f64 = (0..z.len()).filter(|&i| outlet[i]).map(|i| acc[i]).sum();
-        assert!((at_outlets - z.len() as f64).abs() < 1e-9);
+        let at_outlets: u32 = (0..z.len()).filter(|&i| outlet[i]).map(|i| acc[i]).sum();
+        assert_eq!(at_outlets as usize, z.len());
     }
 
     #[test]
