@@ -11,6 +11,19 @@ pub mod crs;
 
 pub use crs::{Crs, CrsError};
 
+/// The eight neighbour steps `(d_col, d_row)` clockwise from north (row 0 is north): N, NE,
+/// E, SE, S, SW, W, NW — the order of D8 flow directions and of geomorphon patterns.
+pub const COMPASS_8: [(isize, isize); 8] = [
+    (0, -1),
+    (1, -1),
+    (1, 0),
+    (1, 1),
+    (0, 1),
+    (-1, 1),
+    (-1, 0),
+    (-1, -1),
+];
+
 /// The 8-neighbourhood as `(dc, dr, length in cells)`: the four axis moves, then the four
 /// diagonals (√2).
 pub const EIGHT_MOVES: [(isize, isize, f64); 8] = [

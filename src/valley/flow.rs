@@ -73,16 +73,7 @@ impl FlowParams {
 pub const NO_RECEIVER: u32 = u32::MAX;
 
 /// D8 neighbour offsets `(d_col, d_row)`: N, NE, E, SE, S, SW, W, NW.
-const D8: [(isize, isize); 8] = [
-    (0, -1),
-    (1, -1),
-    (1, 0),
-    (1, 1),
-    (0, 1),
-    (-1, 1),
-    (-1, 0),
-    (-1, -1),
-];
+const D8: [(isize, isize); 8] = crate::grid::COMPASS_8;
 
 /// The next representable `f64` above `x` (finite `x`), without the newer std method.
 #[inline]

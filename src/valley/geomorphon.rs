@@ -198,16 +198,7 @@ impl Landform {
 }
 
 /// Direction steps `(d_col, d_row)`: N, NE, E, SE, S, SW, W, NW.
-const DIRS: [(isize, isize); 8] = [
-    (0, -1),
-    (1, -1),
-    (1, 0),
-    (1, 1),
-    (0, 1),
-    (-1, 1),
-    (-1, 0),
-    (-1, -1),
-];
+const DIRS: [(isize, isize); 8] = crate::grid::COMPASS_8;
 
 /// Classifies every cell: landform codes 1–10 ([`Landform`] as `u8`), 0 on no-fly cells.
 pub fn classify(

@@ -37,3 +37,31 @@ pub fn dem(name: &str) -> Option<PathBuf> {
 pub fn thalweg() -> std::process::Command {
     std::process::Command::new(env!("CARGO_BIN_EXE_thalweg"))
 }
+
+/// A scenario (`scenarios/<file>`, e.g. `ws1-sangabriel.toml`) and its workspace terrain, built
+/// from the DEM in the data folder; `None` when the folder is absent.
+pub fn scenario_terrain(
+    file: &str,
+) -> Option<(thalweg::experiment::Scenario, thalweg::terrain::Terrain)> {
+    let dir = data_dir()?;
+    let scenario = thalweg::experiment::Scenario::load(format!(
+        "{}/scenarios/{file}",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let dem = thalweg::dem::open_with(
+        scenario.dem_path(&dir),
+        &thalweg::dem::OpenOptions {
+            crs: scenario.crs().unwrap(),
+            z_unit: None,
+        },
+    )
+    .unwrap();
+    let terrain = thalweg::terrain::Terrain::from_dem(
+        &dem,
+        &scenario.terrain_params(),
+        &mut thalweg::progress::NoProgress,
+    )
+    .unwrap();
+    Some((scenario, terrain))
+}

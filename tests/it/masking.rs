@@ -28,18 +28,7 @@ struct Workspace {
 }
 
 fn workspace(file: &str) -> Option<Workspace> {
-    let dir = crate::it::common::data_dir()?;
-    let scenario =
-        Scenario::load(format!("{}/scenarios/{file}", env!("CARGO_MANIFEST_DIR"))).unwrap();
-    let dem = thalweg::dem::open_with(
-        scenario.dem_path(&dir),
-        &thalweg::dem::OpenOptions {
-            crs: scenario.crs().unwrap(),
-            z_unit: None,
-        },
-    )
-    .unwrap();
-    let terrain = Terrain::from_dem(&dem, &scenario.terrain_params(), &mut NoProgress).unwrap();
+    let (scenario, terrain) = crate::it::common::scenario_terrain(file)?;
     let vp = ValleyParams::deserialize(toml::Value::Table(scenario.valley.clone())).unwrap();
     let valleys = thalweg::valley::detect(&terrain, &vp, &mut NoProgress).unwrap();
     Some(Workspace {

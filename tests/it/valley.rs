@@ -559,14 +559,13 @@ fn valley_agreement_table() {
 #[ignore = "plans every scenario pair with two detectors; minutes in release builds"]
 fn detector_route_comparison() {
     use serde::Deserialize;
-    use thalweg::experiment::Scenario;
     use thalweg::metrics::{self, RESAMPLE_M};
     use thalweg::plan::registry;
     use thalweg::valley::geomorphon::{self, GeomorphonParams};
     use thalweg::visibility::exposure::{self, RandomObservers};
-    let Some(dir) = crate::it::common::data_dir() else {
+    if crate::it::common::data_dir().is_none() {
         return;
-    };
+    }
     let only = std::env::var("THALWEG_SCENARIOS").unwrap_or_default();
     println!(
         "| scenario | pair | planner | detector | cost | length (m) | valley dev (m) | to D8 (m) | to geomorphon (m) | seen by observers | plan (s) |"
@@ -576,20 +575,7 @@ fn detector_route_comparison() {
         if !only.is_empty() && !only.split(',').any(|s| s == file) {
             continue;
         }
-        let scenario = Scenario::load(format!(
-            "{}/scenarios/{file}.toml",
-            env!("CARGO_MANIFEST_DIR")
-        ))
-        .unwrap();
-        let dem = thalweg::dem::open_with(
-            scenario.dem_path(&dir),
-            &thalweg::dem::OpenOptions {
-                crs: scenario.crs().unwrap(),
-                z_unit: None,
-            },
-        )
-        .unwrap();
-        let t = Terrain::from_dem(&dem, &scenario.terrain_params(), &mut NoProgress).unwrap();
+        let (scenario, t) = crate::it::common::scenario_terrain(&format!("{file}.toml")).unwrap();
         let new_p = ValleyParams::deserialize(toml::Value::Table(scenario.valley.clone())).unwrap();
         let old_p = ValleyParams {
             method: Method::Curvature,

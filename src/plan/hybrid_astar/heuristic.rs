@@ -934,19 +934,11 @@ mod tests {
         let (margin, z_ref) = (50.0, 150.0);
         let goal = (2500.0, 1800.0);
         let start = (2000.0, 1500.0);
-        let full =
-            CostToGo::compute(&t, &vm, &w, margin, z_ref, goal, None, &mut NoProgress).unwrap();
-        let lazy = CostToGo::compute(
-            &t,
-            &vm,
-            &w,
-            margin,
-            z_ref,
-            goal,
-            Some(start),
-            &mut NoProgress,
-        )
-        .unwrap();
+        let compute = |start| {
+            CostToGo::compute(&t, &vm, &w, margin, z_ref, goal, start, &mut NoProgress).unwrap()
+        };
+        let full = compute(None);
+        let lazy = compute(Some(start));
         let early = lazy.settled_cells();
         assert!(early > 0 && early < 90 * 70 / 2, "{early}");
         let cells: Vec<(f64, f64)> = (0..70)
@@ -963,17 +955,7 @@ mod tests {
         assert!(!lazy.reachable(1400.0, 1200.0) || t.is_flyable(1400.0, 1200.0));
         // Switched to the plain Dijkstra on the exact heap in the middle of the run (as labels
         // beyond `Lazy::limit` do): the values stay those of the complete run.
-        let switched = CostToGo::compute(
-            &t,
-            &vm,
-            &w,
-            margin,
-            z_ref,
-            goal,
-            Some(start),
-            &mut NoProgress,
-        )
-        .unwrap();
+        let switched = compute(Some(start));
         switched.lazy.borrow_mut().limit = 0.0;
         for &i in order.iter().rev() {
             let (x, y) = cells[i];
