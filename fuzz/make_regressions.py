@@ -123,4 +123,8 @@ tiff("float_neg_max.tif", w, h, 3, 32, [struct.pack(f"<{w*h}f", *vals)])
 t = 16
 tile = struct.pack(f"<{t*t}h", *([1200] * (t * t)))
 tiff("same_tile_offsets.tif", 40 * t, 40 * t, 2, 16, [tile] * 1600, tile=t, offsets_same=True)
+# 7. A BigTIFF whose first IFD offset is 2^64 - 1 (found by the read_geotiff fuzzer, session 6:
+#    the header peek added 8 to it, an overflow panic in a build with overflow checks).
+with open(os.path.join(OUT, "bigtiff_ifd_at_end.tif"), "wb") as f:
+    f.write(b"II+\x00\x08\x00\x00\x00" + b"\xff" * 8 + b"\x00y\n")
 print("wrote", sorted(os.listdir(OUT)))

@@ -122,8 +122,8 @@ pub struct Args {
     /// budget). See docs/OPTIMALITY.md.
     #[arg(long, value_name = "fast|balanced|best")]
     pub quality: Option<String>,
-    /// Valley detector for the valley map [default: the library default, `combined`;
-    /// `curvature`, the paper's, with --objective paper].
+    /// Valley detector for the valley map [default: the library default, `curvature`, the
+    /// paper's; `combined` agrees best with real drainage but is global: no corridor].
     #[arg(long, value_enum)]
     pub valleys: Option<super::valleys::MethodArg>,
     /// The detector's parameters (the same flags as `thalweg valleys`).

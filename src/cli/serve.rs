@@ -39,7 +39,7 @@ pub struct Args {
     /// Requests per second per client (0: no rate limit).
     #[arg(long, value_name = "N", default_value_t = Limits::default().rate_per_s)]
     pub rate: f64,
-    /// Valley detector of every workspace [default: the library default, `combined`].
+    /// Valley detector of every workspace [default: the library default, `curvature`].
     #[arg(long, value_enum)]
     pub valleys: Option<super::valleys::MethodArg>,
     /// The detector's parameters (the same flags as `thalweg valleys`).

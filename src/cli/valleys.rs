@@ -35,8 +35,8 @@ pub enum MethodArg {
 pub struct Args {
     #[command(flatten)]
     workspace: WorkspaceArgs,
-    /// Detector (the default, `combined`, is the library's: docs/DECISIONS.md).
-    #[arg(long, value_enum, default_value = "combined")]
+    /// Detector (the default, `curvature`, is the library's: docs/DECISIONS.md).
+    #[arg(long, value_enum, default_value = "curvature")]
     method: MethodArg,
     #[command(flatten)]
     detector: DetectorArgs,

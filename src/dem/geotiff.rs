@@ -53,7 +53,7 @@ fn peek_dimensions(bytes: &[u8]) -> Option<(u64, u64)> {
         _ => return None,
     };
     let u16_at = |o: usize| -> Option<u64> {
-        let b: [u8; 2] = bytes.get(o..o + 2)?.try_into().ok()?;
+        let b: [u8; 2] = bytes.get(o..o.checked_add(2)?)?.try_into().ok()?;
         Some(u64::from(if le {
             u16::from_le_bytes(b)
         } else {
@@ -61,7 +61,7 @@ fn peek_dimensions(bytes: &[u8]) -> Option<(u64, u64)> {
         }))
     };
     let u32_at = |o: usize| -> Option<u64> {
-        let b: [u8; 4] = bytes.get(o..o + 4)?.try_into().ok()?;
+        let b: [u8; 4] = bytes.get(o..o.checked_add(4)?)?.try_into().ok()?;
         Some(u64::from(if le {
             u32::from_le_bytes(b)
         } else {
@@ -69,7 +69,7 @@ fn peek_dimensions(bytes: &[u8]) -> Option<(u64, u64)> {
         }))
     };
     let u64_at = |o: usize| -> Option<u64> {
-        let b: [u8; 8] = bytes.get(o..o + 8)?.try_into().ok()?;
+        let b: [u8; 8] = bytes.get(o..o.checked_add(8)?)?.try_into().ok()?;
         Some(if le {
             u64::from_le_bytes(b)
         } else {
@@ -83,17 +83,20 @@ fn peek_dimensions(bytes: &[u8]) -> Option<(u64, u64)> {
     };
     let ifd = usize::try_from(if big { u64_at(8)? } else { u32_at(4)? }).ok()?;
     let (count, first, entry_len) = if big {
-        (u64_at(ifd)?, ifd + 8, 20)
+        (u64_at(ifd)?, ifd.checked_add(8)?, 20)
     } else {
-        (u16_at(ifd)?, ifd + 2, 12)
+        (u16_at(ifd)?, ifd.checked_add(2)?, 12)
     };
     let (mut w, mut h) = (None, None);
     for i in 0..usize::try_from(count.min(4096)).ok()? {
-        let e = first + i * entry_len;
+        // Offsets come from the file: checked, so a header pointing near the end of the address
+        // space is "not a TIFF we can read", not an overflow.
+        let e = first.checked_add(i.checked_mul(entry_len)?)?;
         let tag = u16_at(e)?;
-        let ty = u16_at(e + 2)?;
+        let ty = u16_at(e.checked_add(2)?)?;
         if ty == 2 {
-            let n = if big { u64_at(e + 4)? } else { u32_at(e + 4)? };
+            let n4 = e.checked_add(4)?;
+            let n = if big { u64_at(n4)? } else { u32_at(n4)? };
             if n > MAX_ASCII_TAG {
                 // The decoder would refuse it too, but printing a debug line on stderr.
                 return Some((u64::MAX, n));
@@ -102,7 +105,7 @@ fn peek_dimensions(bytes: &[u8]) -> Option<(u64, u64)> {
         if tag != 256 && tag != 257 {
             continue;
         }
-        let v = if big { e + 12 } else { e + 8 };
+        let v = e.checked_add(if big { 12 } else { 8 })?;
         let value = match ty {
             3 => u16_at(v)?,
             4 => u32_at(v)?,

@@ -549,7 +549,9 @@ mod tests {
         assert!((h - (27.0 * 30.0 + 500.0 + 90.0)).abs() < 1e-9, "{h}");
         v.method = Method::Flow;
         assert!(halo_m(&v, &w, 30.0).is_none());
-        // The default, combined, includes the global flow detector.
-        assert!(halo_m(&ValleyParams::default(), &w, 30.0).is_none());
+        // Combined includes the global flow detector; the default (curvature) is local.
+        v.method = Method::Combined;
+        assert!(halo_m(&v, &w, 30.0).is_none());
+        assert!(halo_m(&ValleyParams::default(), &w, 30.0).is_some());
     }
 }

@@ -45,16 +45,17 @@ pub enum ValleyError {
 #[serde(rename_all = "snake_case")]
 pub enum Method {
     /// Principal-curvature valley lines (paper Eq. 5–6, after Page et al.); the paper's
-    /// detector ([`PAPER_METHOD`]).
+    /// detector ([`PAPER_METHOD`]) and the default: a local detector, so `plan` can build a
+    /// corridor (docs/DECISIONS.md, "Default valley detector").
+    #[default]
     Curvature,
     /// Lateral obstruction on both sides over a set of headings (paper Eq. 7–9).
     Obstruction,
     /// Hydrological thalwegs: Priority-Flood, D8, flow accumulation above a threshold.
     Flow,
     /// The three detectors combined by [`ValleyParams::combine`] and
-    /// [`ValleyParams::combine_weights`]: the default, chosen by measured agreement with
-    /// independent references on the real tiles (docs/VALLEYS.md, docs/DECISIONS.md).
-    #[default]
+    /// [`ValleyParams::combine_weights`]: the best agreement with independent references on
+    /// the real tiles (docs/VALLEYS.md), but global (it includes `Flow`): `--valleys combined`.
     Combined,
 }
 
