@@ -281,7 +281,7 @@ pub fn chord_excess(terrain: &Terrain, p: (f64, f64), q: (f64, f64)) -> Option<f
 ///
 /// The bounds are stored in one byte per cell, on a logarithmic scale rounded **up**: code `q`
 /// stands for `STEP · (2^(q/16) − 1)` metres ([`ChordBound::STEP_M`] = 1/64 m; steps of
-/// 4.4 %, up to ≈ 920 m; [`ChordBound::INF`] beyond, next to no-fly cells and off the map). A
+/// 4.4 %, up to ≈ 920 m; the last code, infinite, beyond, next to no-fly cells and off the map). A
 /// larger bound only sends more chords to the exact test, whose answer is the same, so
 /// planning results do not depend on the rounding.
 #[derive(Debug, Clone)]

@@ -38,7 +38,7 @@
 //! [`valley_mask`] keeps the cells of given forms; the reference is [`VALLEY_FORMS`], the
 //! **valley** and **pit** forms (pits in real DEMs are mostly small sinks on valley floors).
 //! Valley forms are valley *bottoms*, areas several cells wide (a quarter of a mountain tile),
-//! while the detectors and the D8 thalwegs are lines, so [`reference`] thins them to their
+//! while the detectors and the D8 thalwegs are lines, so [`reference()`] thins them to their
 //! one-cell skeleton ([`super::polyline::skeleton`], Zhang–Suen): the **valley axes**. Measured
 //! against the areas with a 2-cell tolerance, a random mask of equal density is already 58–67 %
 //! precise (docs/VALLEYS.md), so the areas do not tell detectors apart; the axes do (random
