@@ -9,7 +9,8 @@
 //! source DEM's vertical datum (e.g. EGM96 for SRTM), not the height above the WGS 84
 //! ellipsoid that RFC 7946 §4 describes (they differ by the geoid undulation, −106..+85 m).
 //! The route's properties say so (`altitude_reference`, `vertical_datum`), and carry the
-//! checker's verdict, the planner and the aircraft.
+//! checker's verdict, the planner and the aircraft. A route planned against threats also
+//! carries its `exposure` metrics and `seen_by`: per coordinate, how many threats see it.
 
 use std::io::Write;
 
@@ -101,6 +102,10 @@ pub fn to_value(route: &GeoRoute) -> Value {
             }),
         }
     })];
+    // Routes planned against threats: how many threats see each coordinate of the line.
+    if route.exposure.is_some() && route.seen_by.len() == route.samples.len() {
+        features[0]["properties"]["seen_by"] = json!(route.seen_by);
+    }
     for (i, w) in route.waypoints.iter().enumerate() {
         features.push(json!({
             "type": "Feature",

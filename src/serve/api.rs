@@ -20,6 +20,8 @@ use crate::metrics;
 use crate::plan::{Aircraft, Budget, Endpoint, ObjectiveKind, PlanError, Problem, Route, registry};
 use crate::progress::Progress;
 use crate::terrain::{Crop, Terrain};
+use crate::visibility::exposure::DEFAULT_W_EXPOSURE;
+use crate::visibility::{ExposureTerm, Masking, Threat};
 
 /// An error answer: status, a machine-readable kind and the message shown to the user.
 #[derive(Debug)]
@@ -232,10 +234,106 @@ pub(crate) struct PlanRequest {
     constraints: Constraints,
     #[serde(default)]
     seed: Option<u64>,
+    /// Threats (radars, observers): an array of [`ThreatSpec`] objects, or a GeoJSON
+    /// FeatureCollection of Points as `thalweg plan --threats FILE.geojson` reads.
+    #[serde(default)]
+    threats: Option<Value>,
+    /// Objective cost per metre flown while seen, per unit of threat weight (`--w-exposure`).
+    #[serde(default)]
+    w_exposure: Option<f64>,
+    /// Never be seen by a threat (`--avoid-detection`).
+    #[serde(default)]
+    avoid_detection: Option<bool>,
+}
+
+/// One threat of a plan request: the fields of `--threat LAT,LON[,HEIGHT_AGL_M[,RANGE_KM]]`
+/// and of the `--threats` GeoJSON properties.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ThreatSpec {
+    /// `[lat, lon]`.
+    position: Vec<f64>,
+    #[serde(default)]
+    height_agl_m: Option<f64>,
+    #[serde(default)]
+    range_km: Option<f64>,
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    weight: Option<f64>,
 }
 
 /// Most vertices over all no-fly polygons of one request.
 const MAX_NO_FLY_VERTICES: usize = 10_000;
+
+/// Longest threat name (characters).
+const MAX_THREAT_NAME: usize = 100;
+
+/// The threats of a request, checked as the CLI checks `--threat` and `--threats`: at most
+/// `max` of them, each named `T1`, `T2`, … unless it has a name.
+fn threats_of(v: Option<Value>, max: usize) -> Result<Vec<Threat>, ApiError> {
+    let bad = |m: String| ApiError::bad_request(m);
+    let out = match v {
+        None | Some(Value::Null) => Vec::new(),
+        Some(Value::Array(items)) => {
+            if items.len() > max {
+                return Err(bad(format!(
+                    "too many threats: {} (limit {max})",
+                    items.len()
+                )));
+            }
+            let mut out = Vec::with_capacity(items.len());
+            for (i, item) in items.into_iter().enumerate() {
+                let spec: ThreatSpec =
+                    serde_json::from_value(item).map_err(|e| bad(format!("threats[{i}]: {e}")))?;
+                if spec.position.len() != 2 {
+                    return Err(bad(format!(
+                        "threats[{i}].position must be [lat, lon], got {} numbers",
+                        spec.position.len()
+                    )));
+                }
+                let name = spec.name.unwrap_or_else(|| format!("T{}", i + 1));
+                let mut t = Threat::new(name, spec.position[0], spec.position[1]);
+                if let Some(h) = spec.height_agl_m {
+                    t.height_agl_m = h;
+                }
+                if let Some(r) = spec.range_km {
+                    t.range_m = r * 1000.0;
+                }
+                if let Some(w) = spec.weight {
+                    t.weight = w;
+                }
+                t.validate()
+                    .map_err(|e| bad(format!("threats[{i}]: {e}")))?;
+                out.push(t);
+            }
+            out
+        }
+        Some(doc @ Value::Object(_)) => {
+            let n = doc["features"].as_array().map_or(1, Vec::len);
+            if n > max {
+                return Err(bad(format!("too many threats: {n} (limit {max})")));
+            }
+            Threat::from_geojson(&doc.to_string(), 0).map_err(|e| bad(format!("threats: {e}")))?
+        }
+        Some(_) => {
+            return Err(bad(
+                "threats must be an array of {\"position\": [lat, lon], \"height_agl_m\", \"range_km\", \"name\", \"weight\"} objects or a GeoJSON FeatureCollection of Points".into(),
+            ));
+        }
+    };
+    if let Some((i, t)) = out
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.name.chars().count() > MAX_THREAT_NAME)
+    {
+        return Err(bad(format!(
+            "threats[{i}]: the name has {} characters (limit {MAX_THREAT_NAME})",
+            t.name.chars().count()
+        )));
+    }
+    Ok(out)
+}
 
 /// A checked plan request.
 struct PlanJob {
@@ -250,10 +348,26 @@ struct PlanJob {
     objective: ObjectiveKind,
     budget: Budget,
     seed: u64,
+    threats: Vec<Threat>,
+    w_exposure: f64,
+    avoid_detection: bool,
 }
 
 fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> {
     let mut points = vec![point(&req.start, "start")?];
+    let threats = threats_of(req.threats, limits.max_threats)?;
+    let avoid_detection = req.avoid_detection.unwrap_or(false);
+    if avoid_detection && threats.is_empty() {
+        return Err(ApiError::bad_request(
+            "avoid_detection needs threats: give threats [{\"position\": [lat, lon]}, ...]",
+        ));
+    }
+    let w_exposure = req.w_exposure.unwrap_or(DEFAULT_W_EXPOSURE);
+    if !(w_exposure.is_finite() && w_exposure >= 0.0) {
+        return Err(ApiError::bad_request(format!(
+            "w_exposure must be a finite number >= 0, got {w_exposure}"
+        )));
+    }
     if req.via.len() > limits.max_via {
         return Err(ApiError::bad_request(format!(
             "too many via-points: {} (limit {})",
@@ -357,6 +471,9 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
             max_time_s,
         },
         seed: req.seed.unwrap_or(0),
+        threats,
+        w_exposure,
+        avoid_detection,
     })
 }
 
@@ -500,6 +617,7 @@ fn plan_legs(
     job: &PlanJob,
     terrain: &Terrain,
     ws: &Workspace,
+    masking: Option<&Masking>,
     progress: &mut Cancel,
 ) -> Result<Route, ApiError> {
     let planner = registry::by_name(&job.planner, Some(&job.table))
@@ -524,6 +642,11 @@ fn plan_legs(
     problem.objective = job.objective;
     problem.seed = job.seed;
     problem.budget = job.budget;
+    problem.exposure = masking.map(|m| ExposureTerm {
+        masking: m,
+        w_exposure: job.w_exposure,
+        avoid: job.avoid_detection,
+    });
     problem.start = Endpoint {
         heading: job.start_heading,
         ..first
@@ -573,6 +696,29 @@ struct Planned {
     body: Value,
     cached: bool,
     total_ms: f64,
+    /// Threats given and masking fields computed for this plan (the rest were kept).
+    masking: Option<(usize, usize)>,
+}
+
+/// Checks that every threat lies on source `src` (the route's), naming the first that does not.
+fn locate_threats(state: &AppState, src: usize, threats: &[Threat]) -> Result<(), ApiError> {
+    let s = &state.sources.list[src];
+    for (i, t) in threats.iter().enumerate() {
+        if s.locate(t.lat, t.lon).is_none() {
+            return Err(ApiError::bad_request(format!(
+                "threats[{i}] '{}' ({}, {}) is off the map of the route's source ({}: lat {:.4}..{:.4}, lon {:.4}..{:.4})",
+                t.name,
+                t.lat,
+                t.lon,
+                s.name,
+                s.bounds.south,
+                s.bounds.north,
+                s.bounds.west,
+                s.bounds.east
+            )));
+        }
+    }
+    Ok(())
 }
 
 fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<Planned, ApiError> {
@@ -582,7 +728,15 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
         deadline: t0 + std::time::Duration::from_secs_f64(job.budget.max_time_s + 1.0),
     };
     let src = locate_all(state, &job.points)?;
-    let pts: Vec<(f64, f64)> = job.points.iter().map(|p| (p.0, p.1)).collect();
+    locate_threats(state, src, &job.threats)?;
+    // A cropped workspace holds the threats too: a masking field needs the terrain between a
+    // threat and the route (a box holds every sight line between two points inside it).
+    let pts: Vec<(f64, f64)> = job
+        .points
+        .iter()
+        .map(|p| (p.0, p.1))
+        .chain(job.threats.iter().map(|t| (t.lat, t.lon)))
+        .collect();
     let (ws, cached) = state
         .sources
         .workspace_for(src, &pts, &mut progress)
@@ -603,11 +757,40 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
         masked = with_no_fly(&ws.terrain, &job.no_fly, &job.points)?;
         &masked
     };
-    let route = plan_legs(&job, terrain, &ws, &mut progress)?;
+    let masking = if job.threats.is_empty() {
+        None
+    } else {
+        let m = ws.masking(&job.threats, &mut progress).map_err(|e| {
+            if progress.is_cancelled() {
+                ApiError::no_route(format!(
+                    "no route: the plan was stopped at its time budget of {} s",
+                    job.budget.max_time_s
+                ))
+            } else {
+                ApiError::bad_request(format!("threats: {e}"))
+            }
+        })?;
+        Some(m)
+    };
+    let route = plan_legs(
+        &job,
+        terrain,
+        &ws,
+        masking.as_ref().map(|m| &m.0),
+        &mut progress,
+    )?;
     let m = metrics::evaluate(&route, terrain, &ws.valleys, &job.aircraft);
     let mut geo = GeoRoute::new(&route, terrain, &ws.valleys, &m)
         .map_err(|e| ApiError::internal(e.to_string()))?;
     geo.cruise_speed_mps = job.aircraft.airspeed_mps;
+    if let Some((mk, _)) = &masking {
+        geo.exposure = Some(crate::visibility::exposure::evaluate(
+            &route,
+            mk,
+            job.aircraft.airspeed_mps,
+        ));
+        geo.seen_by = crate::visibility::exposure::seen_by_per_sample(&route, mk);
+    }
     let body = export::geojson::to_value(&geo);
     let id = state.routes.insert(StoredRoute {
         geo,
@@ -618,6 +801,7 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
         body,
         cached,
         total_ms: t0.elapsed().as_secs_f64() * 1e3,
+        masking: masking.map(|(mk, computed)| (mk.len(), computed)),
     })
 }
 
@@ -671,6 +855,11 @@ pub(crate) async fn plan(
         );
         if let Ok(v) = HeaderValue::from_str(&format!("{:.3}", p.total_ms)) {
             h.insert("x-plan-ms", v);
+        }
+        if let Some((n, computed)) = p.masking
+            && let Ok(v) = HeaderValue::from_str(&format!("{n} threats, {computed} computed"))
+        {
+            h.insert("x-masking", v);
         }
         h.insert(
             header::CONTENT_TYPE,
@@ -1073,6 +1262,7 @@ pub(crate) async fn status(State(state): State<Arc<AppState>>) -> Json<Value> {
     let l = &state.limits;
     let (tiles, tile_bytes, hits, misses) = state.tiles.stats();
     let c = &state.counters;
+    let masking = state.sources.masking_stats();
     Json(json!({
         "name": "thalweg",
         "version": env!("CARGO_PKG_VERSION"),
@@ -1088,6 +1278,7 @@ pub(crate) async fn status(State(state): State<Arc<AppState>>) -> Json<Value> {
             "max_body_bytes": l.max_body_bytes,
             "max_workspace_cells": l.max_workspace_cells,
             "max_via": l.max_via,
+            "max_threats": l.max_threats,
             "rate_per_s": l.rate_per_s,
             "rate_burst": l.rate_burst,
         },
@@ -1102,6 +1293,7 @@ pub(crate) async fn status(State(state): State<Arc<AppState>>) -> Json<Value> {
             "built": state.sources.builds.load(Ordering::Relaxed),
         },
         "tiles": { "cached": tiles, "bytes": tile_bytes, "hits": hits, "misses": misses },
+        "masking": { "fields": masking.0, "bytes": masking.1 },
     }))
 }
 

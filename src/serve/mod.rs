@@ -77,6 +77,11 @@ pub struct Limits {
     pub max_profile_samples: usize,
     /// Most valley points in one valleys response.
     pub max_valley_points: usize,
+    /// Most threats in one plan request (each costs a masking field: ~0.1–0.2 s on a 1201²
+    /// tile the first time, a lookup after).
+    pub max_threats: usize,
+    /// Bytes of masking fields each workspace keeps for later plans with the same threats.
+    pub masking_cache_bytes: usize,
 }
 
 impl Default for Limits {
@@ -99,6 +104,8 @@ impl Default for Limits {
             max_profile_vertices: 10_000,
             max_profile_samples: 20_000,
             max_valley_points: 200_000,
+            max_threats: 16,
+            masking_cache_bytes: 256 << 20,
         }
     }
 }

@@ -19,6 +19,7 @@ use crate::progress::Progress;
 use crate::terrain::synthetic::{self, SyntheticParams};
 use crate::terrain::{Crop, Terrain, TerrainParams, hillshade};
 use crate::valley::{self, ValleyMap, ValleyParams};
+use crate::visibility::{Masking, MaskingField, SweepParams, Threat, VisibilityError};
 
 use super::{Limits, ServeError};
 
@@ -65,12 +66,79 @@ pub(crate) struct Workspace {
     /// Per-goal preprocessing of Hybrid A* plans on this workspace (unmodified terrain only),
     /// so a re-plan with a moved start is a search.
     pub(crate) heuristics: crate::plan::hybrid_astar::HeuristicCache,
+    /// Masking fields of the threats plans on this workspace were given.
+    masking: MaskingCache,
+}
+
+/// What a masking field depends on: the threat's latitude, longitude, eye height above ground
+/// and range (the bits of each; the sweep parameters are the server's, fixed). Name and weight
+/// are not part of it ([`MaskingField::relabelled`]).
+type ThreatKey = [u64; 4];
+
+fn threat_key(t: &Threat) -> ThreatKey {
+    [
+        t.lat.to_bits(),
+        t.lon.to_bits(),
+        t.height_agl_m.to_bits(),
+        t.range_m.to_bits(),
+    ]
+}
+
+/// The masking fields computed on one workspace, most recently used first, at most
+/// `max_bytes` of them (a field larger than that is not kept).
+#[derive(Debug)]
+struct MaskingCache {
+    fields: Mutex<Vec<(ThreatKey, Arc<MaskingField>)>>,
+    max_bytes: usize,
+}
+
+impl MaskingCache {
+    fn new(max_bytes: usize) -> Self {
+        Self {
+            fields: Mutex::new(Vec::new()),
+            max_bytes,
+        }
+    }
+
+    fn get(&self, key: &ThreatKey) -> Option<Arc<MaskingField>> {
+        let mut g = self.fields.lock().unwrap_or_else(|p| p.into_inner());
+        let i = g.iter().position(|(k, _)| k == key)?;
+        let entry = g.remove(i);
+        let f = entry.1.clone();
+        g.insert(0, entry);
+        Some(f)
+    }
+
+    fn put(&self, key: ThreatKey, field: Arc<MaskingField>) {
+        if field.heap_bytes() > self.max_bytes {
+            return;
+        }
+        let mut g = self.fields.lock().unwrap_or_else(|p| p.into_inner());
+        g.retain(|(k, _)| *k != key);
+        g.insert(0, (key, field));
+        let mut total = 0usize;
+        let keep = g
+            .iter()
+            .take_while(|(_, f)| {
+                total += f.heap_bytes();
+                total <= self.max_bytes
+            })
+            .count();
+        g.truncate(keep.max(1));
+    }
+
+    /// Fields kept and their bytes.
+    fn stats(&self) -> (usize, usize) {
+        let g = self.fields.lock().unwrap_or_else(|p| p.into_inner());
+        (g.len(), g.iter().map(|(_, f)| f.heap_bytes()).sum())
+    }
 }
 
 impl Workspace {
     fn prepare(
         terrain: Terrain,
         valley: &ValleyParams,
+        masking_bytes: usize,
         progress: &mut dyn Progress,
     ) -> Result<Self, String> {
         let t = Instant::now();
@@ -81,7 +149,68 @@ impl Workspace {
             valleys,
             build_s: t.elapsed().as_secs_f64(),
             heuristics: Default::default(),
+            masking: MaskingCache::new(masking_bytes),
         })
+    }
+
+    /// The masking fields of `threats` on this workspace's terrain, in their order, under
+    /// their names and weights, and how many had to be computed (the others were kept from
+    /// earlier plans). Fields are computed on the workspace's own terrain (no-fly areas do not
+    /// hide anything) with the default sweep parameters.
+    pub(crate) fn masking(
+        &self,
+        threats: &[Threat],
+        progress: &mut dyn Progress,
+    ) -> Result<(Masking, usize), VisibilityError> {
+        let mut fields: Vec<Option<MaskingField>> = Vec::with_capacity(threats.len());
+        let mut missing = Vec::new();
+        for (i, t) in threats.iter().enumerate() {
+            match self.masking.get(&threat_key(t)) {
+                Some(f) => fields.push(Some((*f).clone().relabelled(&t.name, t.weight))),
+                None => {
+                    fields.push(None);
+                    missing.push(i);
+                }
+            }
+        }
+        // One computation per distinct missing threat (a request may repeat one).
+        let mut distinct: Vec<usize> = Vec::new();
+        for &i in &missing {
+            if !distinct
+                .iter()
+                .any(|&j| threat_key(&threats[j]) == threat_key(&threats[i]))
+            {
+                distinct.push(i);
+            }
+        }
+        if !distinct.is_empty() {
+            let sites = distinct
+                .iter()
+                .map(|&i| threats[i].site(&self.terrain))
+                .collect::<Result<Vec<_>, _>>()?;
+            let computed =
+                Masking::compute(&self.terrain, &sites, &SweepParams::default(), progress)?;
+            for (&i, f) in distinct.iter().zip(computed.fields()) {
+                self.masking
+                    .put(threat_key(&threats[i]), Arc::new(f.clone()));
+            }
+            for &i in &missing {
+                let k = threat_key(&threats[i]);
+                let at = distinct
+                    .iter()
+                    .position(|&j| threat_key(&threats[j]) == k)
+                    .expect("every missing threat has a computed field");
+                let t = &threats[i];
+                fields[i] = Some(computed.fields()[at].clone().relabelled(&t.name, t.weight));
+            }
+        }
+        let fields = fields.into_iter().map(|f| f.expect("filled")).collect();
+        Ok((Masking::from_fields(fields)?, distinct.len()))
+    }
+
+    /// Masking fields kept on this workspace and their bytes.
+    pub(crate) fn masking_stats(&self) -> (usize, usize) {
+        self.masking.stats()
     }
 }
 
@@ -145,6 +274,8 @@ pub(crate) struct Sources {
     pub(crate) builds: std::sync::atomic::AtomicUsize,
     /// The valley detector of every workspace.
     valley: ValleyParams,
+    /// Bytes of masking fields each workspace keeps.
+    masking_bytes: usize,
 }
 
 fn outline_bounds(t: &Terrain) -> Result<LatLonBox, String> {
@@ -193,6 +324,7 @@ impl Sources {
             max_cells: limits.max_workspace_cells,
             builds: Default::default(),
             valley: *valley,
+            masking_bytes: limits.masking_cache_bytes,
         })
     }
 
@@ -228,6 +360,25 @@ impl Sources {
                 )
             })
             .collect()
+    }
+
+    /// Masking fields kept over every workspace (bases and cropped ones) and their bytes.
+    pub(crate) fn masking_stats(&self) -> (usize, usize) {
+        let mut out = (0, 0);
+        let mut add = |w: &Workspace| {
+            let (n, b) = w.masking_stats();
+            out.0 += n;
+            out.1 += b;
+        };
+        for s in &self.list {
+            add(&s.base);
+        }
+        if let Ok(c) = self.cache.lock() {
+            for (_, w) in c.iter() {
+                add(w);
+            }
+        }
+        out
     }
 
     /// Cropped workspaces held in the LRU.
@@ -321,7 +472,12 @@ impl Sources {
                 self.max_cells
             ));
         }
-        let ws = Arc::new(Workspace::prepare(terrain, &self.valley, progress)?);
+        let ws = Arc::new(Workspace::prepare(
+            terrain,
+            &self.valley,
+            self.masking_bytes,
+            progress,
+        )?);
         self.builds
             .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         if self.capacity > 0
@@ -457,7 +613,7 @@ fn load_one(
         };
         [g, g, g]
     });
-    let base = Workspace::prepare(terrain, valley, progress)?;
+    let base = Workspace::prepare(terrain, valley, limits.masking_cache_bytes, progress)?;
     let suggested = crate::experiment::demo::pick_start_goal(&base.terrain, &base.valleys)
         .and_then(|(a, b)| {
             let a = base.terrain.to_latlon(a.0, a.1).ok()?;
@@ -481,6 +637,61 @@ fn load_one(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn masking_fields_are_kept_by_geometry_and_bounded_by_bytes() {
+        let terrain = Terrain::from_fn(60, 60, 30.0, "bumps", |x, y| {
+            200.0 + 40.0 * (x / 190.0).sin() * (y / 230.0).cos()
+        })
+        .unwrap();
+        let ll = |x: f64, y: f64| terrain.to_latlon(x, y).unwrap();
+        let ws = Workspace::prepare(
+            terrain.clone(),
+            &ValleyParams::default(),
+            1 << 30,
+            &mut crate::progress::NoProgress,
+        )
+        .unwrap();
+        let (a, b) = (ll(500.0, 600.0), ll(1300.0, 1100.0));
+        let mut t1 = Threat::new("T1", a.0, a.1);
+        t1.range_m = 800.0;
+        let mut t2 = Threat::new("T2", b.0, b.1);
+        t2.range_m = 800.0;
+        let np = &mut crate::progress::NoProgress;
+        let (m, computed) = ws.masking(&[t1.clone(), t2.clone()], np).unwrap();
+        assert_eq!((m.len(), computed), (2, 2));
+        // Renamed and re-weighted, in another order, once repeated: nothing computed.
+        let mut t1b = t1.clone();
+        t1b.name = "radar".into();
+        t1b.weight = 4.0;
+        let (m2, computed) = ws.masking(&[t2.clone(), t1b.clone(), t1b], np).unwrap();
+        assert_eq!((m2.len(), computed), (3, 0));
+        assert_eq!(m2.fields()[1].site().name, "radar");
+        assert_eq!(m2.fields()[1].site().weight, 4.0);
+        assert_eq!(m2.fields()[1].to_grid(), m.fields()[0].to_grid());
+        assert_eq!(ws.masking_stats().0, 2);
+        // Another height is another field.
+        let mut t3 = t1.clone();
+        t3.height_agl_m = 25.0;
+        assert_eq!(ws.masking(&[t3], np).unwrap().1, 1);
+        assert_eq!(ws.masking_stats().0, 3);
+        // A budget for one field: the most recent is kept.
+        let small = Workspace::prepare(
+            terrain,
+            &ValleyParams::default(),
+            m.fields()[0].heap_bytes().max(m.fields()[1].heap_bytes()) + 16,
+            &mut crate::progress::NoProgress,
+        )
+        .unwrap();
+        small.masking(&[t1.clone()], np).unwrap();
+        small.masking(&[t2.clone()], np).unwrap();
+        assert!(small.masking_stats().0 <= 1);
+        assert_eq!(small.masking(&[t2], np).unwrap().1, 0);
+        // A threat off the workspace is an error naming it.
+        let off = Threat::new("far", a.0 + 1.0, a.1);
+        let e = small.masking(&[off], np).unwrap_err().to_string();
+        assert!(e.contains("far") && e.contains("off the map"), "{e}");
+    }
 
     #[test]
     fn crops_snap_and_keep_a_margin() {

@@ -435,6 +435,20 @@ impl MaskingField {
         &self.site
     }
 
+    /// The same field for a threat of another name and objective weight: the field depends
+    /// on the threat's position, eye height and range only, so a server can compute it once
+    /// and reuse it under whatever name and weight a later request gives.
+    pub fn relabelled(mut self, name: &str, weight: f64) -> MaskingField {
+        self.site.name = name.to_string();
+        self.site.weight = weight;
+        self
+    }
+
+    /// Bytes the field holds (its altitude box), for cache budgets.
+    pub fn heap_bytes(&self) -> usize {
+        self.data.len() * std::mem::size_of::<f32>() + std::mem::size_of::<MaskingField>()
+    }
+
     /// The refraction model the field was computed with.
     pub fn refraction(&self) -> Refraction {
         self.refraction
@@ -578,6 +592,18 @@ impl Masking {
         Ok(Masking { fields })
     }
 
+    /// The masking of fields computed separately (e.g. kept from earlier computations on the
+    /// same workspace), in the order given; at most [`MAX_THREATS`].
+    pub fn from_fields(fields: Vec<MaskingField>) -> Result<Masking, VisibilityError> {
+        if fields.len() > MAX_THREATS {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "{} threats given; at most {MAX_THREATS} are supported",
+                fields.len()
+            )));
+        }
+        Ok(Masking { fields })
+    }
+
     /// The per-threat fields.
     pub fn fields(&self) -> &[MaskingField] {
         &self.fields
@@ -674,5 +700,37 @@ mod tests {
         let g = m.combined(&t);
         assert_eq!(*g.at(15, 15), 100.0);
         assert!(g.at(0, 0).is_infinite());
+    }
+
+    #[test]
+    fn relabelled_fields_rebuild_a_masking_under_new_names_and_weights() {
+        let t = bumpy();
+        let a = Site::new(&t, "a", 700.0, 600.0, 12.0, 1200.0, 1.0).unwrap();
+        let b = Site::new(&t, "b", 1400.0, 1200.0, 5.0, 900.0, 1.0).unwrap();
+        let p = SweepParams::default();
+        let m = Masking::compute(&t, &[a, b], &p, &mut crate::progress::NoProgress).unwrap();
+        let fields: Vec<MaskingField> = m
+            .fields()
+            .iter()
+            .rev()
+            .zip([("B", 3.0), ("A", 0.5)])
+            .map(|(f, (n, w))| f.clone().relabelled(n, w))
+            .collect();
+        let r = Masking::from_fields(fields).unwrap();
+        assert_eq!(r.fields()[0].site().name, "B");
+        assert_eq!(r.fields()[1].site().weight, 0.5);
+        assert!(r.fields()[0].heap_bytes() > 4 * 10);
+        for (x, y, z) in [
+            (700.0, 650.0, 360.0),
+            (1400.0, 1150.0, 330.0),
+            (1000.0, 900.0, 500.0),
+        ] {
+            assert_eq!(r.seen_count(x, y, z), m.seen_count(x, y, z));
+            let want = 3.0 * f64::from(u8::from(m.fields()[1].sees(x, y, z)))
+                + 0.5 * f64::from(u8::from(m.fields()[0].sees(x, y, z)));
+            assert_eq!(r.seen_weight(x, y, z), want);
+        }
+        let many = vec![m.fields()[0].clone(); MAX_THREATS + 1];
+        assert!(Masking::from_fields(many).is_err());
     }
 }

@@ -1503,3 +1503,181 @@ fn latency() {
         srv.shutdown().unwrap();
     }
 }
+
+/// A point `frac` of the way along the route of a plan answer, as `[lat, lon]`.
+fn along(fc: &Value, frac: f64) -> Value {
+    let c = fc["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap();
+    let p = &c[((c.len() - 1) as f64 * frac).round() as usize];
+    json!([p[1], p[0]])
+}
+
+#[test]
+fn threats_are_planned_around_reported_and_their_masking_kept() {
+    let a = start(Vec::new(), no_rate_limit());
+    let addr = a.addr();
+    let (s, g) = suggested(addr);
+    let plan = |extra: Value| {
+        let mut b = json!({ "start": s, "goal": g });
+        for (k, v) in extra.as_object().unwrap() {
+            b[k] = v.clone();
+        }
+        post_json(addr, "/api/plan", &b)
+    };
+    let blind = plan(json!({}));
+    assert_eq!(blind.status, 200, "{}", blind.text());
+    let blind = blind.json();
+    assert!(route_props(&blind)["exposure"].is_null());
+    assert!(route_props(&blind).get("seen_by").is_none());
+    // An observer 30 m above the ground on the threat-blind route, 40 % along it.
+    let threat = json!({"position": along(&blind, 0.4), "height_agl_m": 30.0, "range_km": 4.0, "name": "ridge radar"});
+    let exposure_of = |r: &Resp| {
+        assert_eq!(r.status, 200, "{}", r.text());
+        let v = r.json();
+        conforms("/api/plan", "post", 200, "application/geo+json", &v);
+        v
+    };
+    // Weight 0: the same route as without threats, with its exposure measured.
+    let r0 = plan(json!({"threats": [threat], "w_exposure": 0.0}));
+    assert_eq!(r0.header("x-masking"), Some("1 threats, 1 computed"));
+    let v0 = exposure_of(&r0);
+    assert_eq!(
+        v0["features"][0]["geometry"], blind["features"][0]["geometry"],
+        "threats of no weight do not move the route"
+    );
+    let p0 = route_props(&v0);
+    let e0 = &p0["exposure"];
+    assert_eq!(e0["per_threat"][0]["threat"], "ridge radar", "{e0}");
+    let exposed0 = e0["total"]["exposed_length_m"].as_f64().unwrap();
+    assert!(exposed0 > 0.0, "the observer on the route sees it: {e0}");
+    assert!(e0["total"]["longest_exposure_s"].as_f64().unwrap() > 0.0);
+    let seen = p0["seen_by"].as_array().unwrap();
+    let coords = v0["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap();
+    assert_eq!(seen.len(), coords.len());
+    assert!(seen.iter().any(|v| v.as_u64() == Some(1)));
+    assert!(seen.iter().all(|v| v.as_u64().unwrap() <= 1));
+    // The default weight: the masking field is kept (a search only), less exposure.
+    let r1 = plan(json!({"threats": [threat]}));
+    assert_eq!(
+        r1.header("x-masking"),
+        Some("1 threats, 0 computed"),
+        "a re-plan with the same threat reuses its masking field"
+    );
+    let v1 = exposure_of(&r1);
+    let exposed1 = route_props(&v1)["exposure"]["total"]["exposed_length_m"]
+        .as_f64()
+        .unwrap();
+    assert!(exposed1 <= exposed0 + 1e-6, "{exposed1} vs {exposed0}");
+    // The same threat as GeoJSON (as `--threats FILE`), with a second one: one more field.
+    let pos = along(&blind, 0.4);
+    let fc = json!({"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [pos[1], pos[0]]},
+         "properties": {"height_agl_m": 30.0, "range_km": 4.0, "weight": 2.0}},
+        {"type": "Feature", "geometry": {"type": "Point", "coordinates": [along(&blind, 0.7)[1], along(&blind, 0.7)[0]]},
+         "properties": {"name": "post"}}
+    ]});
+    let r2 = plan(json!({"threats": fc}));
+    assert_eq!(r2.header("x-masking"), Some("2 threats, 1 computed"));
+    let v2 = exposure_of(&r2);
+    let per = &route_props(&v2)["exposure"]["per_threat"];
+    assert_eq!(
+        (per[0]["threat"].as_str(), per[1]["threat"].as_str()),
+        (Some("T1"), Some("post"))
+    );
+    let st = get(addr, "/api/status").json();
+    conforms("/api/status", "get", 200, "application/json", &st);
+    assert_eq!(st["masking"]["fields"], 2, "{st}");
+    // The CSV export has the per-sample seen_by column.
+    let id = r1.header("x-route-id").unwrap().to_string();
+    let csv = get(addr, &format!("/api/routes/{id}/csv")).text();
+    let header = csv.lines().find(|l| !l.starts_with('#')).unwrap();
+    assert!(header.ends_with(",seen_by"), "{header}");
+    // A hard constraint that cannot hold: the start itself is seen.
+    let at_start = json!([{"position": s, "height_agl_m": 20.0, "range_km": 5.0}]);
+    expect_error(
+        &plan(json!({"threats": at_start, "avoid_detection": true})),
+        "/api/plan",
+        "post",
+        422,
+        "no_route",
+        "detection cannot be avoided",
+    );
+    a.shutdown().unwrap();
+}
+
+#[test]
+fn bad_threats_are_4xx_naming_the_field() {
+    let a = demo();
+    let (s, g) = suggested(a);
+    let p = "/api/plan";
+    let with = |extra: Value| {
+        let mut b = json!({ "start": s, "goal": g });
+        for (k, v) in extra.as_object().unwrap() {
+            b[k] = v.clone();
+        }
+        post_json(a, p, &b)
+    };
+    let on = s.clone();
+    let cases = [
+        (json!({"threats": 5}), "threats must be an array"),
+        (
+            json!({"threats": [{"height_agl_m": 10}]}),
+            "threats[0]: missing field `position`",
+        ),
+        (
+            json!({"threats": [{"position": [1.0]}]}),
+            "threats[0].position must be [lat, lon]",
+        ),
+        (
+            json!({"threats": [{"position": on, "color": "red"}]}),
+            "threats[0]: unknown field `color`",
+        ),
+        (
+            json!({"threats": [{"position": on}, {"position": on, "range_km": 5000.0}]}),
+            "threats[1]: invalid threat: 'T2': range 5000 km",
+        ),
+        (
+            json!({"threats": [{"position": on, "height_agl_m": -3.0}]}),
+            "height above ground -3 m",
+        ),
+        (
+            json!({"threats": [{"position": on, "weight": -1.0}]}),
+            "weight -1",
+        ),
+        (
+            json!({"threats": [{"position": [95.0, 0.0]}]}),
+            "latitude 95",
+        ),
+        (
+            json!({"threats": [{"position": [0.0, 0.0]}]}),
+            "threats[0] 'T1' (0, 0) is off the map",
+        ),
+        (
+            json!({"threats": [{"position": on, "name": "x".repeat(101)}]}),
+            "threats[0]: the name has 101 characters",
+        ),
+        (
+            json!({"threats": (0..17).map(|_| json!({"position": on})).collect::<Vec<_>>()}),
+            "too many threats: 17 (limit 16)",
+        ),
+        (
+            json!({"threats": {"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": []}}]}}),
+            "threats: invalid threat: feature 0: geometry must be a Point",
+        ),
+        (
+            json!({"avoid_detection": true}),
+            "avoid_detection needs threats",
+        ),
+        (
+            json!({"threats": [{"position": on}], "w_exposure": -2.0}),
+            "w_exposure must be a finite number >= 0, got -2",
+        ),
+        (json!({"avoid_detection": "yes"}), "invalid request body"),
+    ];
+    for (extra, needle) in cases {
+        expect_error(&with(extra), p, "post", 400, "bad_request", needle);
+    }
+}
