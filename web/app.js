@@ -4,9 +4,9 @@
   const $ = (id) => document.getElementById(id);
   const PLANNER_COLORS = ['#1f5fd6', '#e0531f', '#7a3fc4', '#0f9a8a', '#c4307a', '#6b6b00'];
   const state = {
-    status: null, start: null, goal: null, via: [], noFly: [], drawing: [],
+    status: null, start: null, goal: null, via: [], noFly: [], drawing: [], threats: [], threatSeq: 0,
     routes: [], selected: 0, planSeq: 0, planning: false, hoverIndex: -1,
-    markers: { start: null, goal: null, via: [], vertices: [] },
+    markers: { start: null, goal: null, via: [], vertices: [], threats: [] },
     firstRouteMs: null,
   };
   window.thalweg = state; // for tests and the console
@@ -56,6 +56,9 @@
     map.addSource('nofly', { type: 'geojson', data: { type: 'FeatureCollection', features: [] } });
     map.addLayer({ id: 'nofly-fill', type: 'fill', source: 'nofly', paint: { 'fill-color': '#a01060', 'fill-opacity': 0.25 } });
     map.addLayer({ id: 'nofly-line', type: 'line', source: 'nofly', paint: { 'line-color': '#a01060', 'line-width': 2 } });
+    map.addSource('threats', { type: 'geojson', data: { type: 'FeatureCollection', features: [] } });
+    map.addLayer({ id: 'threats-fill', type: 'fill', source: 'threats', paint: { 'fill-color': '#e010a0', 'fill-opacity': 0.07 } });
+    map.addLayer({ id: 'threats-line', type: 'line', source: 'threats', paint: { 'line-color': '#e010a0', 'line-width': 1.5, 'line-dasharray': [3, 2] } });
     map.addSource('others', { type: 'geojson', data: { type: 'FeatureCollection', features: [] } });
     map.addLayer({ id: 'route-others', type: 'line', source: 'others', paint: { 'line-color': ['get', 'color'], 'line-width': 3, 'line-opacity': 0.85, 'line-dasharray': [2, 1] } });
     map.addSource('route', { type: 'geojson', data: { type: 'FeatureCollection', features: [] } });
@@ -64,6 +67,9 @@
       id: 'route', type: 'line', source: 'route', layout: { 'line-cap': 'round', 'line-join': 'round' },
       paint: { 'line-width': 4, 'line-color': ['interpolate', ['linear'], ['get', 'agl'], 0, '#d7191c', 50, '#fdae61', 150, '#a6d96a', 400, '#1a9641', 1000, '#2b83ba'] },
     });
+    // Stretches of the selected route a threat sees, over the route.
+    map.addSource('exposed', { type: 'geojson', data: { type: 'FeatureCollection', features: [] } });
+    map.addLayer({ id: 'route-exposed', type: 'line', source: 'exposed', layout: { 'line-cap': 'butt' }, paint: { 'line-color': '#e010a0', 'line-width': 4, 'line-dasharray': [1.2, 0.8] } });
     map.fitBounds([[bounds[0], bounds[1]], [bounds[2], bounds[3]]], { padding: 20, duration: 0 });
   }
 
@@ -103,6 +109,53 @@
       () => { state.via.splice(i, 1); refreshVia(); changed(); }));
   }
 
+  // A circle of `km` around [lng, lat] (spherical, 72 vertices) as a GeoJSON ring.
+  function circle(lng, lat, km) {
+    const ring = [], R = 6371.0088, d = km / R, la = lat * Math.PI / 180, lo = lng * Math.PI / 180;
+    for (let k = 0; k <= 72; k++) {
+      const b = (k / 72) * 2 * Math.PI;
+      const la2 = Math.asin(Math.sin(la) * Math.cos(d) + Math.cos(la) * Math.sin(d) * Math.cos(b));
+      const lo2 = lo + Math.atan2(Math.sin(b) * Math.sin(d) * Math.cos(la), Math.cos(d) - Math.sin(la) * Math.sin(la2));
+      ring.push([lo2 * 180 / Math.PI, la2 * 180 / Math.PI]);
+    }
+    return ring;
+  }
+
+  function refreshThreats() {
+    map.getSource('threats').setData({
+      type: 'FeatureCollection',
+      features: state.threats.map((t) => ({ type: 'Feature', properties: { name: t.name }, geometry: { type: 'Polygon', coordinates: [circle(t.lng, t.lat, t.range)] } })),
+    });
+    state.markers.threats.forEach((m) => m.remove());
+    state.markers.threats = state.threats.map((t, i) => {
+      const mk = makeMarker('threat', [t.lng, t.lat],
+        (ll) => { t.lng = ll.lng; t.lat = ll.lat; refreshThreats(); changed(); },
+        () => { state.threats.splice(i, 1); refreshThreats(); changed(); });
+      mk.getElement().title = t.name + ': ' + t.height + ' m above ground, ' + t.range + ' km';
+      return mk;
+    });
+    const list = $('threat-list');
+    list.innerHTML = '';
+    if (!state.threats.length) {
+      list.innerHTML = 'none: choose <i>threat</i> and click the map';
+      return;
+    }
+    state.threats.forEach((t, i) => {
+      const row = document.createElement('div');
+      row.className = 'threat-row';
+      row.dataset.threat = t.name;
+      row.innerHTML = '<b></b><label>h <input class="threat-h" type="number" min="0" max="20000" step="5"> m</label>' +
+        '<label>r <input class="threat-r" type="number" min="0.1" max="1000" step="1"> km</label><button type="button" title="remove">×</button>';
+      row.querySelector('b').textContent = t.name;
+      const h = row.querySelector('.threat-h'), r = row.querySelector('.threat-r');
+      h.value = t.height; r.value = t.range;
+      h.onchange = () => { const v = parseFloat(h.value); if (Number.isFinite(v) && v >= 0) { t.height = v; refreshThreats(); changed(); } };
+      r.onchange = () => { const v = parseFloat(r.value); if (Number.isFinite(v) && v > 0) { t.range = v; refreshThreats(); changed(); } };
+      row.querySelector('button').onclick = () => { state.threats.splice(i, 1); refreshThreats(); changed(); };
+      list.appendChild(row);
+    });
+  }
+
   function setEnd(which, lngLat) {
     state[which] = [lngLat.lng, lngLat.lat];
     if (state.markers[which]) state.markers[which].setLngLat(lngLat);
@@ -115,6 +168,10 @@
       setEnd(m, e.lngLat);
       // After the start, the next click sets the goal.
       if (m === 'start' && !state.goal) document.querySelector('input[name=mode][value=goal]').checked = true;
+      changed();
+    } else if (m === 'threat') {
+      state.threats.push({ name: 'T' + (++state.threatSeq), lng: e.lngLat.lng, lat: e.lngLat.lat, height: 10, range: 10 });
+      refreshThreats();
       changed();
     } else if (m === 'via') {
       state.via.push([e.lngLat.lng, e.lngLat.lat]);
@@ -140,7 +197,7 @@
   $('close-nofly').onclick = closePolygon;
   $('clear').onclick = () => {
     for (const w of ['start', 'goal']) { if (state.markers[w]) state.markers[w].remove(); state.markers[w] = null; state[w] = null; }
-    state.via = []; state.noFly = []; state.drawing = []; refreshVia(); refreshNoFly();
+    state.via = []; state.noFly = []; state.drawing = []; state.threats = []; refreshVia(); refreshNoFly(); refreshThreats();
     document.querySelector('input[name=mode][value=start]').checked = true;
   };
 
@@ -155,6 +212,7 @@
     return [...document.querySelectorAll('#planners input:checked')].map((i) => i.value);
   }
   document.querySelectorAll('#panel input[type=number]').forEach((i) => i.addEventListener('change', changed));
+  $('avoid').addEventListener('change', changed);
 
   let timer = null;
   function changed() {
@@ -191,6 +249,12 @@
       no_fly: state.noFly.map((ring) => ring.map((v) => [v[1], v[0]])),
       aircraft: aircraft(),
     };
+    if (state.threats.length) {
+      body.threats = state.threats.map((t) => ({ position: [t.lat, t.lng], height_agl_m: t.height, range_km: t.range, name: t.name }));
+      const w = parseFloat($('w-exposure').value);
+      if (Number.isFinite(w)) body.w_exposure = w;
+      body.avoid_detection = $('avoid').checked;
+    }
     state.planning = true;
     $('progress').hidden = false;
     const t0 = performance.now();
@@ -233,6 +297,19 @@
       }
     }
     map.getSource('route').setData({ type: 'FeatureCollection', features: feats });
+    // Exposed stretches: consecutive coordinates both seen by some threat.
+    const exposed = [];
+    const rf = sel && !sel.error ? routeFeature(sel) : null;
+    if (rf && Array.isArray(rf.properties.seen_by)) {
+      const c = rf.geometry.coordinates, seen = rf.properties.seen_by;
+      let run = [];
+      for (let i = 0; i < c.length; i++) {
+        if (seen[i] > 0) run.push([c[i][0], c[i][1]]);
+        else { if (run.length >= 2) exposed.push(run); run = []; }
+      }
+      if (run.length >= 2) exposed.push(run);
+    }
+    map.getSource('exposed').setData({ type: 'FeatureCollection', features: exposed.map((line) => ({ type: 'Feature', properties: {}, geometry: { type: 'LineString', coordinates: line } })) });
     const others = [];
     state.routes.forEach((r, i) => {
       if (i === state.selected || r.error) return;
@@ -249,22 +326,46 @@
       if (i === state.selected) tr.className = 'selected';
       const sw = '<span class="swatch" style="background:' + PLANNER_COLORS[i % PLANNER_COLORS.length] + '"></span>';
       if (r.error) {
-        tr.innerHTML = '<td>' + sw + r.name + '</td><td colspan="6" class="muted">' + (r.status === 422 ? 'no route' : 'error') + '</td>';
+        tr.innerHTML = '<td>' + sw + r.name + '</td><td colspan="7" class="muted">' + (r.status === 422 ? 'no route' : 'error') + '</td>';
       } else {
         const p = routeFeature(r).properties;
         const f1 = (v, d) => (v === null || v === undefined ? '–' : v.toFixed(d));
         tr.innerHTML = '<td>' + sw + r.name + '</td><td>' + f1(p.length_m / 1000, 2) + '</td><td>' + f1(p.mean_agl_m, 0) + '</td><td>' + f1(p.min_clearance_m, 0) +
-          '</td><td>' + f1(p.valley_deviation_m, 0) + '</td><td>' + f1(r.ms, 0) + '</td><td>' + (p.flyable ? 'yes' : 'NO') + '</td>';
+          '</td><td>' + f1(p.valley_deviation_m, 0) + '</td><td class="exposed">' + exposedText(p.exposure) + '</td><td>' + f1(r.ms, 0) + '</td><td>' + (p.flyable ? 'yes' : 'NO') + '</td>';
         tr.onclick = () => { state.selected = i; showRoutes(); };
       }
       tb.appendChild(tr);
     });
     $('metrics').hidden = false;
+    showExposure(rf ? rf.properties.exposure : null);
     if (sel && !sel.error) {
       $('downloads').hidden = false;
       document.querySelectorAll('#downloads a').forEach((a) => { a.href = '/api/routes/' + sel.id + '/' + a.dataset.format; });
     }
     drawProfile();
+  }
+
+  // Exposed length (km) and fraction of a route's exposure metrics, '–' without threats.
+  function exposedText(e) {
+    if (!e || !e.total || e.total.exposed_length_m === null) return '–';
+    return (e.total.exposed_length_m / 1000).toFixed(2) + ' km<br><span class="small">' + (100 * e.total.exposed_fraction).toFixed(1) + ' %</span>';
+  }
+
+  function showExposure(e) {
+    const box = $('exposure');
+    if (!e || !e.total) { box.hidden = true; box.innerHTML = ''; return; }
+    const line = (t, cls) => {
+      const d = document.createElement('div');
+      if (cls) d.className = cls;
+      const s = t.longest_exposure_s === null ? '–' : t.longest_exposure_s.toFixed(0);
+      d.textContent = (t.threat === 'all' ? 'seen by any threat' : t.threat) + ': ' + (t.exposed_length_m / 1000).toFixed(2) + ' km, ' +
+        (100 * t.exposed_fraction).toFixed(1) + ' % of the route, longest ' + s + ' s';
+      return d;
+    };
+    box.innerHTML = '';
+    box.appendChild(line(e.total, 'total'));
+    e.per_threat.forEach((t) => box.appendChild(line(t)));
+    box.hidden = false;
   }
 
   // ---------------------------------------------------------------- profile chart
@@ -302,6 +403,15 @@
     g.beginPath();
     s.forEach((p, i) => (i ? g.lineTo : g.moveTo).call(g, X(p.s_m), Y(p.alt_msl_m)));
     g.strokeStyle = '#1f5fd6'; g.lineWidth = 2; g.stroke();
+    // where a threat sees the aircraft
+    if (s.some((p) => p.seen_by > 0)) {
+      g.strokeStyle = '#e010a0'; g.lineWidth = 3;
+      for (let i = 0; i + 1 < s.length; i++) {
+        if (s[i].seen_by > 0 && s[i + 1].seen_by > 0) {
+          g.beginPath(); g.moveTo(X(s[i].s_m), Y(s[i].alt_msl_m)); g.lineTo(X(s[i + 1].s_m), Y(s[i + 1].alt_msl_m)); g.stroke();
+        }
+      }
+    }
     // axes
     g.fillStyle = '#444'; g.font = '11px system-ui'; g.strokeStyle = '#ccc'; g.lineWidth = 1;
     for (let k = 0; k <= 4; k++) {

@@ -933,17 +933,22 @@ fn r7(v: f64) -> Value {
 fn route_profile(id: u64, r: &StoredRoute, max: usize) -> Value {
     let n = r.geo.samples.len();
     let step = n.div_ceil(max.max(2)).max(1);
+    let seen = (r.geo.exposure.is_some() && r.geo.seen_by.len() == n).then_some(&r.geo.seen_by);
     let samples: Vec<Value> = r
         .geo
         .samples
         .iter()
         .enumerate()
         .filter(|(i, _)| i % step == 0 || *i + 1 == n)
-        .map(|(_, s)| {
-            json!({
+        .map(|(i, s)| {
+            let mut v = json!({
                 "s_m": r1(s.s_m), "lat": r7(s.lat_deg), "lon": r7(s.lon_deg),
                 "alt_msl_m": r1(s.alt_msl_m), "terrain_m": r1(s.terrain_m), "agl_m": r1(s.agl_m),
-            })
+            });
+            if let Some(seen) = seen {
+                v["seen_by"] = json!(seen[i]);
+            }
+            v
         })
         .collect();
     json!({

@@ -1593,6 +1593,21 @@ fn threats_are_planned_around_reported_and_their_masking_kept() {
     // The CSV export has the per-sample seen_by column.
     let id = r1.header("x-route-id").unwrap().to_string();
     let csv = get(addr, &format!("/api/routes/{id}/csv")).text();
+    let prof = get(addr, &format!("/api/routes/{id}/profile")).json();
+    conforms(
+        "/api/routes/{id}/{format}",
+        "get",
+        200,
+        "application/json",
+        &prof,
+    );
+    assert!(
+        prof["samples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|s| s["seen_by"].is_u64())
+    );
     let header = csv.lines().find(|l| !l.starts_with('#')).unwrap();
     assert!(header.ends_with(",seen_by"), "{header}");
     // A hard constraint that cannot hold: the start itself is seen.

@@ -1,8 +1,8 @@
 // End-to-end test of the `thalweg serve` page in a real browser: Debian's Chromium, headless,
 // driven by playwright-core. Starts the server on the demo terrain (THALWEG_BIN, default the
 // debug build), clicks a start and a goal, waits for the route, checks the route layer, the
-// profile and the metrics, downloads the GeoJSON and parses it, and keeps screenshots in
-// artifacts/.
+// profile and the metrics, downloads the GeoJSON and parses it, places a threat on the route
+// and checks its exposure is reported, and keeps screenshots in artifacts/.
 import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { spawn } from 'node:child_process';
@@ -105,6 +105,64 @@ test('plan a route on the demo terrain in the browser', { timeout: 240000 }, asy
     assert.ok(route.geometry.coordinates.length > 10);
     assert.equal(route.properties.flyable, true);
     fs.copyFileSync(file, path.join(artifacts, 'route.geojson'));
+    // A threat on the route: threat mode, one click; the re-plan reports its exposure.
+    const onRoute = await page.evaluate(() => {
+      const s = window.thalweg.routes[window.thalweg.selected].profile.samples;
+      const p = s[Math.floor(s.length * 0.4)];
+      return [p.lat, p.lon];
+    });
+    const seqBefore = await page.evaluate(() => window.thalweg.planSeq);
+    await page.check('input[name=mode][value=threat]');
+    const tp = await px(onRoute);
+    await page.mouse.click(tp.x, tp.y);
+    await page.waitForFunction((n) => {
+      const st = window.thalweg;
+      if (st.planSeq <= n || st.planning) return false;
+      const r = st.routes[st.selected];
+      const f = r && r.geojson && r.geojson.features.find((x) => x.properties.kind === 'route');
+      return !!(f && f.properties.exposure);
+    }, seqBefore, { timeout: 90000 });
+    const threat = await page.evaluate(() => {
+      const st = window.thalweg, r = st.routes[st.selected];
+      const p = r.geojson.features.find((x) => x.properties.kind === 'route').properties;
+      return {
+        threats: [...document.querySelectorAll('#threat-list .threat-row')].map((d) => d.dataset.threat),
+        markers: document.querySelectorAll('.marker.threat').length,
+        cell: document.querySelector('#metrics tbody tr td.exposed').innerText,
+        summary: document.getElementById('exposure').hidden ? '' : document.getElementById('exposure').innerText,
+        exposure: p.exposure,
+        seen: Array.isArray(p.seen_by) ? p.seen_by.length : -1,
+        coords: r.geojson.features.find((x) => x.properties.kind === 'route').geometry.coordinates.length,
+      };
+    });
+    assert.deepEqual(threat.threats, ['T1'], 'the threat is listed');
+    assert.equal(threat.markers, 1, 'one threat marker');
+    assert.match(threat.cell, /^\d+\.\d\d km\s+\d+\.\d %$/, 'exposure in the metrics table: ' + threat.cell);
+    assert.match(threat.summary, /seen by any threat: .* km/, 'exposure summary: ' + threat.summary);
+    assert.match(threat.summary, /T1: /, 'per-threat exposure: ' + threat.summary);
+    assert.equal(threat.exposure.per_threat[0].threat, 'T1');
+    assert.equal(threat.seen, threat.coords, 'seen_by per route coordinate');
+    // The threat's range circle is drawn.
+    await page.waitForFunction(() => window.thalwegMap.queryRenderedFeatures({ layers: ['threats-line'] }).length > 0, null, { timeout: 30000 });
+    // Raised to a 300 m mast, at exposure weight 0 (the threat-blind route, measured), it sees
+    // part of the route: the exposed stretches are drawn.
+    await page.fill('#w-exposure', '0');
+    const seqMast = await page.evaluate(() => window.thalweg.planSeq);
+    await page.fill('#threat-list .threat-h', '300');
+    await page.dispatchEvent('#threat-list .threat-h', 'change');
+    await page.waitForFunction((n) => {
+      const st = window.thalweg;
+      if (st.planSeq <= n || st.planning) return false;
+      const r = st.routes[st.selected];
+      return !!(r && r.geojson && !r.error);
+    }, seqMast, { timeout: 90000 });
+    const mast = await page.evaluate(() => {
+      const st = window.thalweg, r = st.routes[st.selected];
+      return r.geojson.features.find((x) => x.properties.kind === 'route').properties.exposure.total.exposed_length_m;
+    });
+    assert.ok(mast > 0, 'a 300 m mast on the route sees some of it (' + mast + ' m)');
+    await page.waitForFunction(() => window.thalwegMap.queryRenderedFeatures({ layers: ['route-exposed'] }).length > 0, null, { timeout: 30000 });
+    await page.screenshot({ path: path.join(artifacts, 'page-threat.png') });
     // 3D terrain view with the route.
     await page.click('#view3d');
     await page.waitForTimeout(1500);
