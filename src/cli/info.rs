@@ -1,6 +1,8 @@
-//! `thalweg info`: describe a DEM file (format, size, sample type, CRS and where it came from,
+//! `thalweg info`: describe a DEM (format, size, sample type, CRS and where it came from,
 //! pixel convention, bounds native and lon/lat, cell size in metres, elevation statistics,
-//! nodata) as text or JSON.
+//! nodata) as text or JSON. Takes the sources `thalweg plan` takes: one file, several files
+//! (their mosaic), a folder, a GDAL VRT or a COG URL; anything but one plain file is described
+//! as the virtual raster [`thalweg::source::Source`] makes of it, with its members.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -15,8 +17,10 @@ use super::Ctx;
 /// Arguments of `thalweg info`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// DEM file: GeoTIFF, SRTM .hgt, ESRI ASCII grid (.asc) or .npz.
-    pub file: PathBuf,
+    /// DEM: a file (GeoTIFF, SRTM .hgt, ESRI ASCII grid .asc, .npz), several files (their
+    /// mosaic), a folder, a GDAL .vrt, or the URL of a COG (http(s)://, s3://bucket/key).
+    #[arg(required = true, value_name = "DEM")]
+    pub file: Vec<PathBuf>,
     /// CRS for a raster that carries none (or to override a wrong one), e.g. EPSG:21781.
     #[arg(long, value_name = "EPSG:N")]
     pub crs: Option<String>,
@@ -26,6 +30,24 @@ pub struct Args {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Cache folder for COG tiles fetched over HTTP [default: the platform cache folder].
+    #[arg(long, value_name = "DIR")]
+    pub cache: Option<PathBuf>,
+    /// No cache folder.
+    #[arg(long, conflicts_with = "cache")]
+    pub no_cache: bool,
+    /// Timeout of each HTTP request for a COG (s).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub http_timeout: f64,
+}
+
+/// The members of a source that is not one plain file.
+#[derive(Debug, Serialize)]
+struct Members {
+    /// `mosaic` (several files or a folder), `vrt` or `cog`.
+    kind: &'static str,
+    /// The files (or the URL).
+    members: Vec<String>,
 }
 
 /// The JSON document printed by `thalweg info --json`.
@@ -42,7 +64,16 @@ struct Report {
     nodata_value: Option<f64>,
     vertical: thalweg::dem::Vertical,
     #[serde(flatten)]
+    source: Option<Members>,
+    #[serde(flatten)]
     summary: Summary,
+}
+
+/// One plain file (not several, a folder, a VRT or a URL): read by the file reader alone.
+fn single_file(inputs: &[PathBuf]) -> bool {
+    matches!(inputs, [one] if !one.is_dir()
+        && !thalweg::source::is_url(one)
+        && !one.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("vrt")))
 }
 
 fn fmt_bounds(b: (f64, f64, f64, f64), geographic: bool) -> String {
@@ -59,23 +90,81 @@ fn fmt_bounds(b: (f64, f64, f64, f64), geographic: bool) -> String {
 
 /// Runs the command.
 pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
+    let label = match args.file.as_slice() {
+        [one] => one.display().to_string(),
+        [first, rest @ ..] => format!("{} (+{} files)", first.display(), rest.len()),
+        [] => anyhow::bail!("no DEM given"),
+    };
     let crs = args
         .crs
         .as_deref()
         .map(Crs::parse)
         .transpose()
-        .with_context(|| format!("{}: --crs", args.file.display()))?;
-    let (dem, source, vertical) = dem::open_full(
-        &args.file,
-        &OpenOptions {
-            crs,
-            z_unit: args.z_unit.map(Into::into),
-        },
-    )?;
+        .with_context(|| format!("{label}: --crs"))?;
+    let user_crs = crs.is_some();
+    let options = OpenOptions {
+        crs,
+        z_unit: args.z_unit.map(Into::into),
+    };
+    let (dem, source, vertical, members) = if single_file(&args.file) {
+        let (dem, source, vertical) = dem::open_full(&args.file[0], &options)?;
+        (dem, source, vertical, None)
+    } else {
+        if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
+            anyhow::bail!(
+                "--http-timeout must be a positive number of seconds, got {}",
+                args.http_timeout
+            );
+        }
+        let remote = thalweg::source::SourceOptions {
+            cache_dir: if args.no_cache {
+                None
+            } else {
+                args.cache
+                    .clone()
+                    .or_else(thalweg::source::default_cache_dir)
+            },
+            http_timeout_s: args.http_timeout,
+        };
+        let src = thalweg::source::Source::open_with(&args.file, &options, &remote)?;
+        let dem = src.read_all()?;
+        let kind = match args.file.as_slice() {
+            [one] if thalweg::source::is_url(one) => "cog",
+            [one] if !one.is_dir() => "vrt",
+            _ => "mosaic",
+        };
+        let members = Members {
+            kind,
+            members: src
+                .members()
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect(),
+        };
+        // What the members state (a mosaic's first member for the datum); a source converts
+        // every member to metres.
+        let vertical = src.vertical().cloned().unwrap_or(thalweg::dem::Vertical {
+            unit: thalweg::dem::ZUnit::Metre,
+            source: match options.z_unit {
+                Some(_) => thalweg::dem::UnitSource::User,
+                None => thalweg::dem::UnitSource::File {
+                    what: "each member's own unit, converted to metres".into(),
+                },
+            },
+            declared: None,
+            datum: src.vertical_datum().map(str::to_string),
+        });
+        let crs_source = if user_crs {
+            CrsSource::User
+        } else {
+            CrsSource::File
+        };
+        (dem, crs_source, vertical, Some(members))
+    };
     let summary = dem.summary()?;
     let geographic = dem.crs.as_ref().map(Crs::is_geographic);
     let report = Report {
-        file: args.file.display().to_string(),
+        file: label,
         format: dem.format,
         sample_type: dem.sample_type.clone(),
         crs: dem.crs.as_ref().map(|c| c.to_string()),
@@ -85,6 +174,7 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
         geotransform: dem.transform.0,
         nodata_value: dem.nodata.filter(|v| v.is_finite()),
         vertical,
+        source: members,
         summary,
     };
     if args.json {
@@ -95,6 +185,22 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
     let mut out = String::new();
     let mut line = |k: &str, v: String| out.push_str(&format!("{k:<14}{v}\n"));
     line("file", report.file.clone());
+    if let Some(m) = &report.source {
+        line(
+            "source",
+            format!(
+                "{} of {} member(s), read as one virtual raster",
+                m.kind,
+                m.members.len()
+            ),
+        );
+        for p in m.members.iter().take(20) {
+            line("  member", p.clone());
+        }
+        if m.members.len() > 20 {
+            line("  member", format!("… and {} more", m.members.len() - 20));
+        }
+    }
     line("format", format!("{:?}", report.format));
     line("sample type", report.sample_type.clone());
     line(

@@ -12,9 +12,23 @@ use super::Ctx;
 /// Arguments of `thalweg serve`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// DEM files to plan on (GeoTIFF, .hgt, .asc, .npz); none: the synthetic demo terrain.
+    /// Sources to plan on, each its own: a DEM file (GeoTIFF, .hgt, .asc, .npz), a folder (the
+    /// mosaic of the DEMs in it), a GDAL .vrt, or the URL of a cloud-optimised GeoTIFF
+    /// (http(s)://, s3://bucket/key); none: the synthetic demo terrain.
     #[arg(value_name = "SOURCES")]
     pub sources: Vec<PathBuf>,
+    /// Serve all SOURCES as one mosaic (as `thalweg plan` reads several files).
+    #[arg(long)]
+    pub mosaic: bool,
+    /// Cache folder for COG tiles fetched over HTTP [default: the platform cache folder].
+    #[arg(long, value_name = "DIR")]
+    pub cache: Option<PathBuf>,
+    /// No cache folder: COG tiles are fetched again after a restart.
+    #[arg(long, conflicts_with = "cache")]
+    pub no_cache: bool,
+    /// Timeout of each HTTP request for a COG (s).
+    #[arg(long, value_name = "S", default_value_t = 30.0)]
+    pub http_timeout: f64,
     /// Address to listen on. The default is loopback only; give e.g. 0.0.0.0:8080 to expose it.
     #[arg(long, default_value = "127.0.0.1:8080", value_name = "ADDR:PORT")]
     pub bind: SocketAddr,
@@ -59,14 +73,35 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         rate_per_s: args.rate,
         ..defaults
     };
-    let sources = args
-        .sources
-        .iter()
-        .map(|p| SourceSpec::File {
-            path: p.clone(),
-            crs: args.crs.clone(),
-        })
-        .collect();
+    if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
+        anyhow::bail!(
+            "--http-timeout must be a positive number of seconds, got {}",
+            args.http_timeout
+        );
+    }
+    if args.mosaic && args.sources.is_empty() {
+        anyhow::bail!("--mosaic needs SOURCES: give the files to serve as one mosaic");
+    }
+    let remote = thalweg::source::SourceOptions {
+        cache_dir: if args.no_cache {
+            None
+        } else {
+            args.cache
+                .clone()
+                .or_else(thalweg::source::default_cache_dir)
+        },
+        http_timeout_s: args.http_timeout,
+    };
+    let spec = |inputs: Vec<PathBuf>| SourceSpec::Inputs {
+        inputs,
+        crs: args.crs.clone(),
+        remote: remote.clone(),
+    };
+    let sources = if args.mosaic {
+        vec![spec(args.sources.clone())]
+    } else {
+        args.sources.iter().map(|p| spec(vec![p.clone()])).collect()
+    };
     let method = args.valleys.map_or_else(
         thalweg::valley::Method::default,
         super::valleys::MethodArg::method,

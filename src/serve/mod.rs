@@ -1,6 +1,6 @@
 //! `thalweg serve`: an HTTP planner with a map page, on axum + tokio (cargo feature `serve`).
 //!
-//! The sources (DEM files, or the embedded synthetic demo terrain) are fixed when the server
+//! The sources (DEM files, folders, VRTs, COG URLs, or the embedded demo terrain) are fixed when the server
 //! starts; clients never name files. Each source is prepared once (workspace, valley map,
 //! shaded relief) and larger areas are cropped into workspaces kept in a small LRU
 //! ([`workspace`]), so a re-plan in a loaded area is a search, not a rebuild.

@@ -1,6 +1,7 @@
 //! The server's sources and their prepared workspaces.
 //!
-//! Each source (a DEM file, or the embedded synthetic demo terrain) is read once at start and
+//! Each source (a DEM file, a mosaic, a VRT or a COG through [`crate::source::Source`], or the
+//! embedded synthetic demo terrain) is read once at start and
 //! given a *base* workspace: the whole source at its native cell size when that fits
 //! [`Limits::max_workspace_cells`](super::Limits::max_workspace_cells), else a coarser overview
 //! (used for tiles, profiles and valleys only). Plans on a base at native resolution use it
@@ -13,9 +14,10 @@ use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use crate::dem::{self, Dem, OpenOptions};
+use crate::dem::OpenOptions;
 use crate::grid::{Crs, Grid};
 use crate::progress::Progress;
+use crate::source::{Source as DemSource, SourceOptions};
 use crate::terrain::synthetic::{self, SyntheticParams};
 use crate::terrain::{Crop, Terrain, TerrainParams, hillshade};
 use crate::valley::{self, ValleyMap, ValleyParams};
@@ -38,6 +40,17 @@ pub enum SourceSpec {
         /// CRS for a raster that carries none (e.g. `EPSG:21781`).
         crs: Option<String>,
     },
+    /// Any source `thalweg plan` takes, read through [`crate::source::Source`]: one file,
+    /// several files (one mosaic), a folder (the mosaic of its DEMs), a GDAL VRT, or the URL
+    /// of a cloud-optimised GeoTIFF (`http(s)://`, `s3://`) read by range requests.
+    Inputs {
+        /// The inputs, as `thalweg plan` takes them.
+        inputs: Vec<PathBuf>,
+        /// CRS for rasters that carry none (e.g. `EPSG:21781`).
+        crs: Option<String>,
+        /// How remote sources are read (tile cache folder, HTTP timeout).
+        remote: SourceOptions,
+    },
 }
 
 impl SourceSpec {
@@ -52,7 +65,54 @@ impl SourceSpec {
         match self {
             SourceSpec::Demo { seed } => format!("demo (seed {seed})"),
             SourceSpec::File { path, .. } => path.display().to_string(),
+            SourceSpec::Inputs { inputs, .. } => match inputs.as_slice() {
+                [one] => one.display().to_string(),
+                [first, rest @ ..] => format!("{} (+{} files)", first.display(), rest.len()),
+                [] => "(no input)".into(),
+            },
         }
+    }
+}
+
+/// What kind of source `inputs` are: `file`, `mosaic` (several files or a folder), `vrt` or
+/// `cog` (a URL).
+fn kind_of(inputs: &[PathBuf]) -> &'static str {
+    match inputs {
+        [one] if crate::source::is_url(one) => "cog",
+        [one] if one.is_dir() => "mosaic",
+        [one]
+            if one
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| e.eq_ignore_ascii_case("vrt")) =>
+        {
+            "vrt"
+        }
+        [_] => "file",
+        _ => "mosaic",
+    }
+}
+
+/// The name a source is shown by: the file's (or folder's, or URL's last segment's) stem, and
+/// how many more files a mosaic of several has.
+fn name_of(inputs: &[PathBuf]) -> String {
+    let Some(first) = inputs.first() else {
+        return "dem".into();
+    };
+    let stem = if crate::source::is_url(first) {
+        let s = first.to_string_lossy();
+        let last = s.trim_end_matches('/').rsplit('/').next().unwrap_or("cog");
+        let last = last.split(['?', '#']).next().unwrap_or(last);
+        last.rsplit_once('.').map_or(last, |(a, _)| a).to_string()
+    } else {
+        first
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "dem".into())
+    };
+    match inputs.len() {
+        0 | 1 => stem,
+        n => format!("{stem}+{}", n - 1),
     }
 }
 
@@ -238,8 +298,9 @@ impl LatLonBox {
 pub(crate) struct Source {
     pub(crate) name: String,
     pub(crate) kind: &'static str,
-    /// The raster, kept for cropped workspaces (`None` for the demo, whose base is complete).
-    dem: Option<Dem>,
+    /// The source, kept for cropped workspaces (`None` when the base is complete); windows of
+    /// it are read on demand.
+    raster: Option<DemSource>,
     /// The base workspace (whole source).
     pub(crate) base: Arc<Workspace>,
     /// True when the base is at native resolution (plans use it directly).
@@ -454,24 +515,29 @@ impl Sources {
                 self.max_cells
             ));
         }
-        let dem = source
-            .dem
+        let raster = source
+            .raster
             .as_ref()
             .ok_or_else(|| "this source cannot be cropped".to_string())?;
         let params = TerrainParams {
             crop: Some(crop),
             ..TerrainParams::default()
         };
-        let terrain = Terrain::from_dem(dem, &params, progress)
+        // The grid from the headers first: refuse before reading a sample.
+        let frame = raster
+            .frame(&params)
             .map_err(|e| format!("building the workspace: {e}"))?;
-        if terrain.width() * terrain.height() > self.max_cells {
+        if frame.width * frame.height > self.max_cells {
             return Err(format!(
                 "the route area needs {} x {} cells, over the server's workspace limit of {} cells",
-                terrain.width(),
-                terrain.height(),
-                self.max_cells
+                frame.width, frame.height, self.max_cells
             ));
         }
+        // Only the part of the source the crop needs is read (for a GeoTIFF or a COG, only
+        // the strips or tiles it meets).
+        let terrain = raster
+            .terrain_window(&params, frame.full(), progress)
+            .map_err(|e| format!("building the workspace: {e}"))?;
         let ws = Arc::new(Workspace::prepare(
             terrain,
             &self.valley,
@@ -515,13 +581,75 @@ fn crop_around(pts: &[(f64, f64)], cell_m: f64) -> Crop {
     }
 }
 
+/// What [`load_source`] makes: name, kind, the source when the base is an overview, the base
+/// terrain, the native cell size and whether the base is native.
+type Loaded = (String, &'static str, Option<DemSource>, Terrain, f64, bool);
+
+/// Opens `inputs` as one [`DemSource`] and builds its base: the whole source at its native
+/// cell size when that workspace fits the cell limit, else a coarser overview (the source is
+/// then kept for cropped workspaces, read window by window).
+fn load_source(
+    inputs: &[PathBuf],
+    crs: Option<&str>,
+    remote: &SourceOptions,
+    limits: &Limits,
+    progress: &mut dyn Progress,
+) -> Result<Loaded, String> {
+    let crs = crs
+        .map(Crs::parse)
+        .transpose()
+        .map_err(|e| format!("--crs: {e}"))?;
+    let source = DemSource::open_with(
+        inputs,
+        &OpenOptions {
+            crs,
+            ..Default::default()
+        },
+        remote,
+    )
+    .map_err(|e| e.to_string())?;
+    let name = name_of(inputs);
+    let frame = source
+        .frame(&TerrainParams::default())
+        .map_err(|e| e.to_string())?;
+    let native = frame.cell_size;
+    let cells = frame.width * frame.height;
+    // The native workspace when it fits, else an overview of about the limit's cells.
+    let (params, is_native) = if cells <= limits.max_workspace_cells {
+        (TerrainParams::default(), true)
+    } else {
+        let f = (cells as f64 / limits.max_workspace_cells as f64).sqrt() * 1.05;
+        (
+            TerrainParams {
+                cell_size_m: Some((native * f).ceil()),
+                ..TerrainParams::default()
+            },
+            false,
+        )
+    };
+    let mut t = source
+        .terrain(&params, progress)
+        .map_err(|e| e.to_string())?;
+    if t.width() * t.height() > limits.max_workspace_cells {
+        return Err(format!(
+            "its workspace of {} x {} cells exceeds the limit of {} cells",
+            t.width(),
+            t.height(),
+            limits.max_workspace_cells
+        ));
+    }
+    t.name = name.clone();
+    let keep = (!is_native).then_some(source);
+    Ok((name, kind_of(inputs), keep, t, native, is_native))
+}
+
 fn load_one(
     spec: &SourceSpec,
     limits: &Limits,
     valley: &ValleyParams,
     progress: &mut dyn Progress,
 ) -> Result<Source, String> {
-    let (name, kind, dem, terrain, native, base_is_native) = match spec {
+    let (name, kind, raster, terrain, native, base_is_native) = match spec {
         SourceSpec::Demo { seed } => {
             let params = SyntheticParams {
                 seed: *seed,
@@ -531,77 +659,18 @@ fn load_one(
             let cs = t.cell_size();
             ("demo".to_string(), "demo", None, t, cs, true)
         }
-        SourceSpec::File { path, crs } => {
-            let crs = crs
-                .as_deref()
-                .map(Crs::parse)
-                .transpose()
-                .map_err(|e| format!("--crs: {e}"))?;
-            let dem = dem::open_with(
-                path,
-                &OpenOptions {
-                    crs,
-                    ..Default::default()
-                },
-            )
-            .map_err(|e| e.to_string())?;
-            let name = path
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned())
-                .unwrap_or_else(|| "dem".into());
-            let src_cells = dem.elevation.width() * dem.elevation.height();
-            // The native workspace cell size, from a small crop at the centre.
-            let probe_cell = || -> Result<f64, String> {
-                let (cw, ch) = (
-                    dem.elevation.width() as f64 / 2.0,
-                    dem.elevation.height() as f64 / 2.0,
-                );
-                let (e, n) = dem.transform.apply(cw, ch);
-                let (lon, lat) = dem
-                    .crs
-                    .as_ref()
-                    .ok_or("the DEM has no CRS; name one (e.g. --crs EPSG:21781)")?
-                    .to_lonlat(e, n)
-                    .map_err(|e| e.to_string())?;
-                let p = TerrainParams {
-                    crop: Some(Crop::Center {
-                        lat,
-                        lon,
-                        radius_m: 500.0,
-                    }),
-                    ..TerrainParams::default()
-                };
-                let t = Terrain::from_dem(&dem, &p, &mut crate::progress::NoProgress)
-                    .map_err(|e| e.to_string())?;
-                Ok(t.cell_size())
-            };
-            let native = probe_cell()?;
-            // Roughly as many workspace cells as source cells (resampling keeps the spacing).
-            let (params, is_native) = if src_cells <= limits.max_workspace_cells {
-                (TerrainParams::default(), true)
-            } else {
-                let f = (src_cells as f64 / limits.max_workspace_cells as f64).sqrt() * 1.05;
-                (
-                    TerrainParams {
-                        cell_size_m: Some((native * f).ceil()),
-                        ..TerrainParams::default()
-                    },
-                    false,
-                )
-            };
-            let mut t = Terrain::from_dem(&dem, &params, progress).map_err(|e| e.to_string())?;
-            if t.width() * t.height() > limits.max_workspace_cells {
-                return Err(format!(
-                    "its workspace of {} x {} cells exceeds the limit of {} cells",
-                    t.width(),
-                    t.height(),
-                    limits.max_workspace_cells
-                ));
-            }
-            t.name = name.clone();
-            let keep = (!is_native).then_some(dem);
-            (name, "file", keep, t, native, is_native)
-        }
+        SourceSpec::File { path, crs } => load_source(
+            std::slice::from_ref(path),
+            crs.as_deref(),
+            &SourceOptions::default(),
+            limits,
+            progress,
+        )?,
+        SourceSpec::Inputs {
+            inputs,
+            crs,
+            remote,
+        } => load_source(inputs, crs.as_deref(), remote, limits, progress)?,
     };
     let bounds = outline_bounds(&terrain)?;
     let relief = hillshade::shaded_relief(&terrain, 1.5);
@@ -623,7 +692,7 @@ fn load_one(
     Ok(Source {
         name,
         kind,
-        dem,
+        raster,
         base: Arc::new(base),
         base_is_native,
         native_cell_m: native,

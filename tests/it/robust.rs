@@ -151,18 +151,19 @@ fn info_refuses_what_is_not_a_regular_file() {
         .arg(&fifo)
         .status()
         .is_ok_and(|s| s.success());
-    let mut paths = vec![dir.path().to_path_buf()];
+    // A folder is a source (the mosaic of its DEMs): an empty one says it holds none.
+    let mut paths = vec![(dir.path().to_path_buf(), "holding no DEM")];
     if Path::new("/dev/zero").exists() {
-        paths.push("/dev/zero".into());
+        paths.push(("/dev/zero".into(), "regular file"));
     }
     if made {
-        paths.push(fifo);
+        paths.push((fifo, "regular file"));
     }
-    for p in paths {
+    for (p, needle) in paths {
         let out = thalweg().arg("info").arg(&p).output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{}: {err}", p.display());
-        assert!(err.contains("regular file"), "{}: {err}", p.display());
+        assert!(err.contains(needle), "{}: {err}", p.display());
     }
 }
 

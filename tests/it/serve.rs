@@ -1696,3 +1696,136 @@ fn bad_threats_are_4xx_naming_the_field() {
         expect_error(&with(extra), p, "post", 400, "bad_request", needle);
     }
 }
+
+/// A server on `sources` with the curvature detector and a workspace cell limit.
+fn source_server(sources: Vec<SourceSpec>, max_cells: usize) -> Server {
+    Server::start(
+        ServeConfig {
+            sources,
+            bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+            limits: Limits {
+                max_workspace_cells: max_cells,
+                ..no_rate_limit()
+            },
+            valley: thalweg::valley::ValleyParams {
+                method: thalweg::valley::Method::Curvature,
+                ..Default::default()
+            },
+        },
+        &mut NoProgress,
+    )
+    .expect("server starts")
+}
+
+#[test]
+fn vrt_folder_and_cog_sources_serve_and_plan_as_the_file() {
+    let Some(path) = crate::it::common::dem("S33W070.hgt") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dem = thalweg::dem::open(&path).unwrap();
+    // Two pieces sharing a column (as adjacent tiles share their edge), a VRT of them, and a COG.
+    let (w, h) = (dem.elevation.width(), dem.elevation.height());
+    let pieces = tmp.path().join("pieces");
+    std::fs::create_dir_all(&pieces).unwrap();
+    let t = dem.transform.0;
+    let mut vrt_sources = Vec::new();
+    for (i, (c0, c1)) in [(0, 601), (600, w)].into_iter().enumerate() {
+        let g = thalweg::grid::Grid::from_fn(c1 - c0, h, |c, r| *dem.elevation.at(c0 + c, r));
+        let pt = thalweg::grid::GeoTransform::north_up(t[0] + c0 as f64 * t[1], t[3], t[1], -t[5]);
+        let p = pieces.join(format!("half_{i}.tif"));
+        thalweg::dem::write_geotiff(&p, &g, &pt, dem.crs.as_ref(), Some(-32768.0)).unwrap();
+        vrt_sources.push((
+            format!("pieces/half_{i}.tif"),
+            true,
+            [0, 0, c1 - c0, h],
+            [c0, 0, c1 - c0, h],
+        ));
+    }
+    let vrt = tmp.path().join("halves.vrt");
+    let xml = thalweg::source::vrt::to_xml(
+        w,
+        h,
+        &dem.transform,
+        Some(4326),
+        Some(-32768.0),
+        &vrt_sources,
+    );
+    std::fs::write(&vrt, xml).unwrap();
+    let cog = tmp.path().join("tile.tif");
+    thalweg::source::cog::write_cog(
+        &cog,
+        &dem.elevation,
+        &dem.transform,
+        dem.crs.as_ref(),
+        Some(-32768.0),
+        128,
+    )
+    .unwrap();
+    let http = crate::it::sources::RangeServer::start(std::fs::read(&cog).unwrap());
+    let inputs = |inputs: Vec<std::path::PathBuf>| SourceSpec::Inputs {
+        inputs,
+        crs: None,
+        remote: thalweg::source::SourceOptions::default(),
+    };
+    // A route across the pieces' shared column (lon -69.5).
+    let body = json!({"start": [-32.45, -69.56], "goal": [-32.56, -69.43]});
+    let planned = |srv: &Server, kind: &str, native: bool| {
+        let st = get(srv.addr(), "/api/status").json();
+        conforms("/api/status", "get", 200, "application/json", &st);
+        let s = &st["sources"][0];
+        assert_eq!(s["kind"], kind, "{s}");
+        assert_eq!(s["full_resolution"], native, "{s}");
+        let r = post_json(srv.addr(), "/api/plan", &body);
+        assert_eq!(r.status, 200, "{kind}: {}", r.text());
+        let v = r.json();
+        let f = &v["features"][0];
+        (f["geometry"].clone(), f["properties"]["length_m"].clone())
+    };
+    // Whole-tile workspaces: the file, the VRT of the halves, the COG over HTTP.
+    let file = source_server(vec![inputs(vec![path.clone()])], 6_000_000);
+    let want = planned(&file, "file", true);
+    file.shutdown().unwrap();
+    let srv = source_server(vec![inputs(vec![vrt.clone()])], 6_000_000);
+    assert_eq!(
+        planned(&srv, "vrt", true),
+        want,
+        "the VRT plans as the file"
+    );
+    srv.shutdown().unwrap();
+    let srv = source_server(vec![inputs(vec![http.url("cog.tif")])], 6_000_000);
+    assert_eq!(
+        planned(&srv, "cog", true),
+        want,
+        "the COG plans as the file"
+    );
+    srv.shutdown().unwrap();
+    // A cell limit below the tile: an overview plus workspaces cropped from the source, read
+    // window by window; the folder of the halves (one mosaic) plans as the file.
+    let file = source_server(vec![inputs(vec![path.clone()])], 400_000);
+    let want = planned(&file, "file", false);
+    file.shutdown().unwrap();
+    let srv = source_server(vec![inputs(vec![pieces.clone()])], 400_000);
+    assert_eq!(
+        planned(&srv, "mosaic", false),
+        want,
+        "the folder plans as the file"
+    );
+    let again = post_json(
+        srv.addr(),
+        "/api/plan",
+        &json!({"start": [-32.46, -69.55], "goal": [-32.56, -69.43]}),
+    );
+    assert_eq!(again.status, 200, "{}", again.text());
+    assert_eq!(again.header("x-workspace"), Some("cached"));
+    srv.shutdown().unwrap();
+    // The two halves named as files, with `--mosaic`'s spec: one source.
+    let halves: Vec<_> = (0..2)
+        .map(|i| pieces.join(format!("half_{i}.tif")))
+        .collect();
+    let srv = source_server(vec![inputs(halves)], 6_000_000);
+    let st = get(srv.addr(), "/api/status").json();
+    assert_eq!(st["sources"].as_array().unwrap().len(), 1);
+    assert_eq!(st["sources"][0]["name"], "half_0+1");
+    srv.shutdown().unwrap();
+}

@@ -25,7 +25,7 @@ const TO: (f64, f64) = (-32.90, -69.25);
 /// Cuts `dem` into `n x n` GeoTIFF pieces whose edge rows and columns are shared with their
 /// neighbours (as adjacent SRTM tiles share theirs); returns the pieces' paths with their
 /// `(c0, r0, w, h)`.
-fn cut(dem: &Dem, n: usize, dir: &Path) -> Vec<(PathBuf, [usize; 4])> {
+pub(crate) fn cut(dem: &Dem, n: usize, dir: &Path) -> Vec<(PathBuf, [usize; 4])> {
     std::fs::create_dir_all(dir).unwrap();
     let (w, h) = (dem.elevation.width(), dem.elevation.height());
     let edges = |len: usize| -> Vec<usize> { (0..=n).map(|k| k * (len - 1) / n).collect() };
@@ -343,14 +343,14 @@ fn a_vrt_made_by_gdalbuildvrt_reads_as_the_file() {
 
 /// A small HTTP/1.1 server on 127.0.0.1 serving one file with range requests (one request per
 /// connection), counting the requests; stops when dropped.
-struct RangeServer {
+pub(crate) struct RangeServer {
     addr: std::net::SocketAddr,
     hits: std::sync::Arc<std::sync::atomic::AtomicUsize>,
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
 }
 
 impl RangeServer {
-    fn start(body: Vec<u8>) -> RangeServer {
+    pub(crate) fn start(body: Vec<u8>) -> RangeServer {
         use std::io::{BufRead, BufReader, Write};
         use std::sync::atomic::Ordering;
         let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
@@ -408,11 +408,11 @@ impl RangeServer {
         RangeServer { addr, hits, stop }
     }
 
-    fn url(&self, name: &str) -> PathBuf {
+    pub(crate) fn url(&self, name: &str) -> PathBuf {
         PathBuf::from(format!("http://{}/{name}", self.addr))
     }
 
-    fn hits(&self) -> usize {
+    pub(crate) fn hits(&self) -> usize {
         self.hits.load(std::sync::atomic::Ordering::Relaxed)
     }
 }
@@ -616,4 +616,98 @@ fn a_second_plan_is_served_from_the_workspace_cache_and_damage_is_rebuilt() {
     let fifth = open();
     plan(&fifth);
     assert_eq!(fifth.workspace_cache_stats(), (0, 1, 0));
+}
+
+#[test]
+fn info_describes_a_vrt_a_folder_several_files_and_a_cog_as_the_file() {
+    let Some(path) = common::dem("S33W070.hgt") else {
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let dem = dem::open(&path).unwrap();
+    let pieces = cut(&dem, 2, &tmp.path().join("pieces"));
+    let sources: Vec<(String, bool, [usize; 4], [usize; 4])> = pieces
+        .iter()
+        .map(|(p, [c0, r0, w, h])| {
+            (
+                format!("pieces/{}", p.file_name().unwrap().to_string_lossy()),
+                true,
+                [0, 0, *w, *h],
+                [*c0, *r0, *w, *h],
+            )
+        })
+        .collect();
+    let xml = vrt::to_xml(
+        dem.elevation.width(),
+        dem.elevation.height(),
+        &dem.transform,
+        Some(4326),
+        Some(-32768.0),
+        &sources,
+    );
+    let vrt_path = tmp.path().join("pieces.vrt");
+    std::fs::write(&vrt_path, xml).unwrap();
+    let cog = tmp.path().join("cog.tif");
+    thalweg::source::cog::write_cog(
+        &cog,
+        &dem.elevation,
+        &dem.transform,
+        dem.crs.as_ref(),
+        Some(-32768.0),
+        128,
+    )
+    .unwrap();
+    let server = RangeServer::start(std::fs::read(&cog).unwrap());
+    let info = |inputs: &[PathBuf]| -> serde_json::Value {
+        let out = common::thalweg()
+            .arg("info")
+            .args(inputs)
+            .args(["--json", "--no-cache"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{inputs:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let file = info(std::slice::from_ref(&path));
+    assert!(file.get("members").is_none(), "{file}");
+    let files: Vec<PathBuf> = pieces.iter().map(|(p, _)| p.clone()).collect();
+    for (inputs, kind, members) in [
+        (vec![vrt_path.clone()], "vrt", 4),
+        (vec![tmp.path().join("pieces")], "mosaic", 4),
+        (files, "mosaic", 4),
+        (vec![server.url("cog.tif")], "cog", 1),
+    ] {
+        let j = info(&inputs);
+        assert_eq!(j["kind"], kind, "{j}");
+        assert_eq!(j["members"].as_array().unwrap().len(), members, "{j}");
+        for k in [
+            "width",
+            "height",
+            "geotransform",
+            "crs",
+            "valid_cells",
+            "nodata_cells",
+            "min_m",
+            "max_m",
+            "mean_m",
+            "bounds_lonlat_deg",
+        ] {
+            assert_eq!(j[k], file[k], "{kind} {inputs:?}: {k}");
+        }
+    }
+    // The text form names the members.
+    let out = common::thalweg()
+        .arg("info")
+        .arg(&vrt_path)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("vrt of 4 member(s)") && text.contains("piece_0_0.tif"),
+        "{text}"
+    );
 }
