@@ -22,6 +22,13 @@
 //! straight stretch (tangent lines within [`STRAIGHT_DEG`]) a waypoint without a turn is put on
 //! the current line (for the altitude profile).
 //!
+//! When no piece is valid from a state because the vertical segment since the last passage
+//! cannot follow the planned profile (a level stretch then a climb at the limit, a climb of
+//! more than h_max before the next corner, clearance over a crest), turn-free waypoints are
+//! put on the current line *behind* its tangent point, between the end of the last turn and
+//! it, each the farthest valid one, until the search finds a piece again
+//! (`Ctx::vertical_chain`); only then does the construction backtrack.
+//!
 //! # Guarantee
 //! The result is then re-expanded by [`super::flyby::simulate`] and checked as a whole by
 //! [`verify`]; only a mission that passes is returned (the construction is retried with a
@@ -438,15 +445,40 @@ fn line_points(out: &mut Vec<(f64, f64, f64)>, from: P2, to: P2, s0: f64, step: 
 }
 
 impl Ctx<'_> {
+    /// The piece from `st` whose waypoint is the corner with the tangent line at sample `b`
+    /// (or, on a straight stretch, a turn-free waypoint abeam `b`).
     fn try_piece(&self, st: &State, b: usize) -> Result<Piece, &'static str> {
+        self.try_piece_kind(st, b, false)
+    }
+
+    /// A turn-free waypoint on the current line abeam sample `b`, which may lie *behind* the
+    /// current tangent point (`b ≤ st.a`): it only ends the vertical segment there, so that
+    /// the altitude can follow a kink of the planned profile (a climb at the limit after a
+    /// level stretch, say) that the segment ending at the next corner cannot. The line and
+    /// its tangent point stay.
+    fn try_vertical(&self, st: &State, b: usize) -> Result<Piece, &'static str> {
+        self.try_piece_kind(st, b, true)
+    }
+
+    fn try_piece_kind(&self, st: &State, b: usize, vertical: bool) -> Result<Piece, &'static str> {
         let pl = self.pl;
         let n = pl.len();
-        let goal = b == n - 1;
+        let goal = b == n - 1 && !vertical;
         let pb = pl.xy(b);
         let ub = pl.tangent(b);
+        // The planned samples the current line covers: up to the tangent point, or `b`.
+        let b_hi = if vertical { b.max(st.a) } else { b };
+        let z_lo = if vertical {
+            st.win_lo
+        } else {
+            st.a.saturating_sub(1)
+        };
         // The heading change along the route, not modulo a full turn (routes may loop).
         let delta = pl.theta[b] - st.theta;
-        let (corner, d, next_p, next_u) = if delta.abs() < STRAIGHT_DEG.to_radians() {
+        let (corner, d, next_p, next_u) = if vertical {
+            let c = add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u));
+            (c, 0.0, st.p, st.u)
+        } else if delta.abs() < STRAIGHT_DEG.to_radians() {
             let lateral = cross(st.u, sub(pb, st.p));
             let lim = if goal {
                 (self.tol / 2.0).min(0.5)
@@ -536,7 +568,7 @@ impl Ctx<'_> {
         // Horizontal: flown piece near the planned window, including the straight along the
         // new line up to the tangent point (the flown path follows it at least that far unless
         // the next turn starts earlier).
-        let hi = b;
+        let hi = b_hi;
         let mut ahead_pts = Vec::new();
         if !goal {
             let along_b = dot(sub(pb, t2), next_u);
@@ -592,7 +624,7 @@ impl Ctx<'_> {
             // climbs and dives at the limit stay within it.
             let total = pl.s[n - 1];
             let taper = (0.01 * pl.s[b].min(total - pl.s[b])).max(0.0);
-            pl.nearest(st.a.saturating_sub(1), b, m).1 + (self.tol / 3.0).min(taper)
+            pl.nearest(z_lo, b_hi, m).1 + (self.tol / 3.0).min(taper)
         };
         let sigma_c = if goal && d == 0.0 { s_end } else { sigma_c };
         // Raise the corner as far as the clearance of the segment since the last passage needs
@@ -630,7 +662,7 @@ impl Ctx<'_> {
             // distance kept back for corner cutting, and the goal waypoint raised by at most
             // half the tolerance), and not below the planned profile by more than a tenth of it.
             let rem = 0.95 * (pl.s[n - 1] - pl.s[b]);
-            let zp = pl.nearest(st.a.saturating_sub(1), b, corner).1;
+            let zp = pl.nearest(z_lo, b_hi, corner).1;
             let z_goal = pl.p[n - 1][2];
             let lo = (st.z_prev - down)
                 .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
@@ -706,7 +738,7 @@ impl Ctx<'_> {
                     return Err("flown path above the AGL ceiling");
                 }
             }
-            let zp = pl.nearest_from(st.win_lo, b, (x, y), &mut z_hint).1;
+            let zp = pl.nearest_from(st.win_lo, b_hi, (x, y), &mut z_hint).1;
             if (z - zp).abs() > self.tol {
                 return Err("flown altitude leaves the tolerance");
             }
@@ -735,13 +767,14 @@ impl Ctx<'_> {
                 theta: if d == 0.0 { st.theta } else { pl.theta[b] },
                 c_prev: corner,
                 d_prev: d,
-                a: b,
+                // A vertical waypoint keeps the line's tangent point.
+                a: b_hi,
                 // The next segment's flown path starts at this corner's turn, which may lie
                 // behind the current tangent point: its window starts at the corner's nearest
                 // planned sample.
                 win_lo: {
                     let mut best = (f64::INFINITY, st.win_lo);
-                    for j in st.win_lo..=b {
+                    for j in st.win_lo..=b.max(st.win_lo) {
                         let dd = norm(sub(pl.xy(j), corner));
                         if dd < best.0 {
                             best = (dd, j);
@@ -819,6 +852,45 @@ impl Ctx<'_> {
         best
     }
 
+    /// Turn-free waypoints on the current line abeam samples between the end of the last turn
+    /// and the tangent point ([`Self::try_vertical`]), after which [`Self::search`] finds a
+    /// valid piece: a chain along the line (a long climb at the limit needs one every h_max),
+    /// each the farthest valid one unless one of the [`VERTICAL_LOOKAHEAD`] farthest valid ones
+    /// already lets the search continue. `budget` bounds the pieces tried.
+    fn vertical_chain(&self, st: &State, cap: usize, budget: &mut usize) -> Option<Vec<Piece>> {
+        let mut chain: Vec<Piece> = Vec::new();
+        loop {
+            let cur = chain.last().map_or(st, |p| &p.next);
+            let mut farthest: Option<Piece> = None;
+            let mut looked = 0;
+            for b in (cur.win_lo..=cur.a).rev() {
+                if *budget == 0 {
+                    return None;
+                }
+                *budget -= 1;
+                let Ok(p) = self.try_vertical(cur, b) else {
+                    continue;
+                };
+                let mut why = "";
+                if self.search(&p.next, cap, &mut why).is_some() {
+                    chain.push(p);
+                    return Some(chain);
+                }
+                *budget = budget.saturating_sub(8);
+                if farthest.is_none() {
+                    farthest = Some(p);
+                }
+                looked += 1;
+                if looked >= VERTICAL_LOOKAHEAD {
+                    break;
+                }
+            }
+            // Each waypoint lies strictly ahead of the previous one on the line (the piece's
+            // own check), so the chain ends.
+            chain.push(farthest?);
+        }
+    }
+
     fn construct(&self) -> Result<(Vec<[f64; 3]>, Vec<f64>), ReduceError> {
         let pl = self.pl;
         let n = pl.len();
@@ -870,6 +942,18 @@ impl Ctx<'_> {
                     cap = n - 1;
                 }
                 None => {
+                    // A turn-free waypoint behind the tangent point, ending the vertical segment
+                    // where the profile needs it, when some piece is valid after it.
+                    let mut budget = VERTICAL_BUDGET;
+                    if let Some(chain) = self.vertical_chain(&st, cap, &mut budget) {
+                        for piece in chain {
+                            wps.push(piece.corner);
+                            turns.push(0.0);
+                            let b = st.a;
+                            stack.push((std::mem::replace(&mut st, piece.next), b));
+                        }
+                        continue;
+                    }
                     // Backtrack: end the previous piece earlier.
                     backtracks += 1;
                     let Some((prev, b_prev)) = stack.pop().filter(|_| backtracks <= MAX_BACKTRACKS)
@@ -891,6 +975,11 @@ impl Ctx<'_> {
         })
     }
 }
+
+/// Pieces [`Ctx::vertical_chain`] may try from one state (a search counts 9).
+const VERTICAL_BUDGET: usize = 2000;
+/// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
+const VERTICAL_LOOKAHEAD: usize = 4;
 
 /// Backtracking steps the construction may take before giving up.
 const MAX_BACKTRACKS: usize = 200;

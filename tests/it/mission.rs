@@ -466,3 +466,56 @@ fn near_full_loop_reduces() {
     independent_check(&route, &m, &t, &a, p.tolerance_m);
     assert!(m.waypoints.len() < 12, "{} waypoints", m.waypoints.len());
 }
+
+/// Regression (issue 12, session 7): on the Baltoro trunk pair (SRTM3, 42 km) the planned
+/// profile climbs at the climb limit after level stretches and by more than h_max between the
+/// lattice's corners; the reducer used to give up ("the altitude cannot follow the planned
+/// profile") and keep the planner's 343 waypoints. It must now reduce, with its guarantee (the
+/// mission it returns passed `mission::verify`: within the tolerance both ways, clearance on
+/// the source DEM, climb/dive limits), and read back.
+#[test]
+fn baltoro_trunk_pair_reduces() {
+    let Some(dem) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("b.waypoints");
+    let o = crate::it::common::thalweg()
+        .args(["plan"])
+        .arg(&dem)
+        .args([
+            "--from",
+            "35.6575,76.09333",
+            "--to",
+            "35.73833,76.51917",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("not reduced"), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("note: mission:"))
+        .unwrap_or_else(|| panic!("no mission line: {err}"));
+    // "within H m horizontally and V m vertically of the route (tolerance 25 m)".
+    let num_before = |key: &str| -> f64 {
+        let head = &line[..line.find(key).unwrap_or_else(|| panic!("{key}: {line}"))];
+        head.split_whitespace()
+            .rev()
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(num_before("horizontally") <= 25.0, "{line}");
+    assert!(num_before("vertically") <= 25.0, "{line}");
+    let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(
+        items.len() >= 10 && items.len() < 250,
+        "{} items: {line}",
+        items.len()
+    );
+}
