@@ -93,7 +93,7 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
     }
     let s = &report.summary;
     let mut out = String::new();
-    let mut line = |k: &str, v: String| out.push_str(&format!("{k:<14}{v}\n"));
+    let mut line = |k: &str, v: String| out.push_str(&format!("{k:<15}{v}\n"));
     line("file", report.file.clone());
     line("format", format!("{:?}", report.format));
     line("sample type", report.sample_type.clone());

@@ -7,7 +7,8 @@
 //! `ModelPixelScale` (33550) + `ModelTiepoint` (33922); CRS from the `GeoKeyDirectory` (34735):
 //! `GTModelType` (1024), `GTRasterType` (1025), `GeographicType` (2048), `ProjectedCSType`
 //! (3072). A user-defined geographic CRS on the WGS 84 datum (`GeogGeodeticDatum` 2050 = 6326)
-//! is read as EPSG:4326. Nodata from `GDAL_NODATA` (42113, ASCII); nodata cells become `NaN`.
+//! is read as EPSG:4326; a user-defined transverse Mercator on WGS 84 (`ProjCoordTrans` 1, its
+//! parameters in `GeoDoubleParams` 34736) as that projection. Nodata from `GDAL_NODATA` (42113, ASCII); nodata cells become `NaN`.
 //!
 //! `RasterPixelIsPoint` rasters are shifted by half a pixel so that the stored transform names
 //! the outer corner of pixel (0, 0), as GDAL does by default.
@@ -213,6 +214,75 @@ fn convert(
 
 /// Short GeoKey values by key id (keys stored in other tags are skipped: none of the keys used
 /// here is a double or ASCII key).
+/// The double-valued GeoKeys of a directory (`TIFFTagLocation` 34736, count 1): `(key id,
+/// value)` from the `GeoDoubleParams` array `doubles`.
+fn geokeys_f64(dir: &[u16], doubles: &[f64]) -> Vec<(u16, f64)> {
+    let n = dir.get(3).copied().unwrap_or(0) as usize;
+    (0..n)
+        .filter_map(|i| {
+            let k = dir.get(4 + 4 * i..8 + 4 * i)?;
+            if k[1] != 34736 || k[2] != 1 {
+                return None;
+            }
+            doubles.get(k[3] as usize).map(|&v| (k[0], v))
+        })
+        .collect()
+}
+
+/// A user-defined projected CRS from the GeoKeys: a transverse Mercator (`ProjCoordTrans` 1)
+/// on WGS 84 (`GeographicType` 4326 or datum 6326) in metres, with its natural origin, false
+/// easting/northing and scale (`ProjNatOriginLong/Lat` 3080/3081, `ProjFalseEasting/Northing`
+/// 3082/3083, `ProjScaleAtNatOrigin` 3092). The one thalweg writes for workspaces beyond a UTM
+/// zone; GDAL writes the same. Else a message naming what is missing.
+fn user_defined_tm(
+    key: &dyn Fn(u16) -> Option<u16>,
+    dbl: &dyn Fn(u16) -> Option<f64>,
+) -> Result<Crs, String> {
+    if key(3075) != Some(1) {
+        return Err(format!(
+            "the GeoKeys hold a user-defined ProjectedCSType (32767) with coordinate \
+             transformation {:?}; only transverse Mercator (1) is read",
+            key(3075)
+        ));
+    }
+    let wgs84 = key(GEOGRAPHIC_TYPE) == Some(4326) || key(GEOG_GEODETIC_DATUM) == Some(6326);
+    if !wgs84 {
+        return Err("the user-defined transverse Mercator is not on WGS 84".into());
+    }
+    if key(3076).is_some_and(|u| u != 9001) {
+        return Err(format!(
+            "the user-defined transverse Mercator is in linear unit {:?}, not metres (9001)",
+            key(3076)
+        ));
+    }
+    let lon0 = dbl(3080).ok_or("the user-defined transverse Mercator has no central meridian")?;
+    let lat0 = dbl(3081).unwrap_or(0.0);
+    let fe = dbl(3082).unwrap_or(0.0);
+    let fnorth = dbl(3083).unwrap_or(0.0);
+    let k0 = dbl(3092).unwrap_or(1.0);
+    let finite = [lon0, lat0, fe, fnorth, k0].iter().all(|v| v.is_finite());
+    if !(finite && k0 > 0.5 && k0 < 2.0) || lat0.abs() > 90.0 {
+        return Err(format!(
+            "the user-defined transverse Mercator has absurd parameters (lon0 {lon0}, lat0 \
+             {lat0}, k0 {k0})"
+        ));
+    }
+    let exact = lat0 == 0.0
+        && fe == crate::terrain::utm::FALSE_EASTING_M
+        && (fnorth == 0.0 || fnorth == crate::terrain::utm::FALSE_NORTHING_SOUTH_M)
+        && k0 > 0.9
+        && k0 < 1.1;
+    if exact {
+        Crs::transverse_mercator(lon0, k0, fnorth).map_err(|e| e.to_string())
+    } else {
+        Crs::parse(&format!(
+            "+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k={k0} +x_0={fe} +y_0={fnorth} \
+             +datum=WGS84 +units=m +no_defs"
+        ))
+        .map_err(|e| e.to_string())
+    }
+}
+
 fn geokeys(dir: &[u16]) -> Vec<(u16, u16)> {
     let n = dir.get(3).copied().unwrap_or(0) as usize;
     (0..n)
@@ -486,6 +556,20 @@ pub(crate) fn inspect<R: std::io::Read + std::io::Seek>(
         keys.as_ref()
             .and_then(|k| k.iter().find(|(k, _)| *k == id).map(|&(_, v)| v))
     };
+    let double_keys = match (&keys, dec.find_tag(Tag::GeoKeyDirectoryTag)) {
+        (Some(_), Ok(Some(dir))) => {
+            let dir = dir.into_u16_vec().unwrap_or_default();
+            let doubles = dec
+                .find_tag(Tag::GeoDoubleParamsTag)
+                .ok()
+                .flatten()
+                .and_then(|v| v.into_f64_vec().ok())
+                .unwrap_or_default();
+            geokeys_f64(&dir, &doubles)
+        }
+        _ => Vec::new(),
+    };
+    let dbl = |id: u16| double_keys.iter().find(|(k, _)| *k == id).map(|&(_, v)| v);
     let pixel_is = if key(GT_RASTER_TYPE) == Some(2) {
         PixelIs::Point
     } else {
@@ -513,6 +597,13 @@ pub(crate) fn inspect<R: std::io::Read + std::io::Seek>(
             Some((USER_DEFINED, "GeographicType")) if key(GEOG_GEODETIC_DATUM) == Some(6326) => {
                 FileCrs::Known(Crs::wgs84())
             }
+            Some((USER_DEFINED, "ProjectedCSType")) => match user_defined_tm(&key, &dbl) {
+                Ok(crs) => FileCrs::Known(crs),
+                Err(detail) => FileCrs::Unresolved(DemError::UnreadableCrs {
+                    path: path.to_path_buf(),
+                    detail,
+                }),
+            },
             Some((USER_DEFINED, what)) => FileCrs::Unresolved(DemError::UnreadableCrs {
                 path: path.to_path_buf(),
                 detail: format!("the GeoKeys hold a user-defined {what} (32767)"),

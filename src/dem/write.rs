@@ -4,8 +4,10 @@
 //! GeoTIFF: float32, one band, Deflate-compressed strips, `ModelPixelScale` + `ModelTiepoint`
 //! for a north-up transform (else `ModelTransformation`), a `GeoKeyDirectory` with
 //! `GTModelType`, `GTRasterType = PixelIsArea` and the EPSG code (`GeographicType` or
-//! `ProjectedCSType`), and `GDAL_NODATA`. A CRS without an EPSG code is not written (the file
-//! then has no CRS). `NaN` cells are written as the nodata value; with no nodata value given,
+//! `ProjectedCSType`), and `GDAL_NODATA`. A custom transverse Mercator on WGS 84 (the workspace
+//! of an area beyond one UTM zone, [`Crs::transverse_mercator`]) is written as user-defined
+//! GeoKeys ([`geokeys`]); any other CRS without an EPSG code is not written (the file then has
+//! no CRS). `NaN` cells are written as the nodata value; with no nodata value given,
 //! `NaN` stays `NaN` and `GDAL_NODATA` is `nan` if any cell is `NaN`.
 //!
 //! ESRI ASCII: `ncols`, `nrows`, `xllcorner`, `yllcorner`, `cellsize` (or `dx`/`dy` for
@@ -28,6 +30,59 @@ fn werr(path: &Path, reason: impl std::fmt::Display) -> DemError {
         path: path.to_path_buf(),
         reason: reason.to_string(),
     }
+}
+
+/// The GeoTIFF GeoKeys of `crs`: the `GeoKeyDirectory` (34735) and the `GeoDoubleParams`
+/// (34736, empty unless needed), with `GTRasterType = PixelIsArea`.
+///
+/// - an EPSG CRS: `GTModelType` and its code (`GeographicType` 2048 or `ProjectedCSType` 3072);
+/// - a transverse Mercator on WGS 84 without a code ([`Crs::transverse_mercator`]): a
+///   user-defined projected CRS (GeoTIFF 1.1 §7.5): `GeographicType` 4326, `ProjectedCSType`
+///   and `Projection` 32767, `ProjCoordTrans` 1 (transverse Mercator), metres, and the natural
+///   origin's longitude and latitude, false easting and northing and scale as doubles;
+/// - anything else: the raster type only (no CRS).
+pub(crate) fn geokeys(crs: Option<&Crs>) -> Result<(Vec<u16>, Vec<f64>), String> {
+    let mut keys: Vec<u16> = vec![1, 1, 0, 0];
+    let mut doubles = Vec::new();
+    let mut key = |id: u16, v: u16| keys.extend_from_slice(&[id, 0, 1, v]);
+    let tm = crs
+        .filter(|c| c.epsg().is_none())
+        .and_then(crate::terrain::utm::Utm::from_crs);
+    match (
+        crs.and_then(|c| c.epsg().map(|code| (c.is_geographic(), code))),
+        tm,
+    ) {
+        (Some((geographic, code)), _) => {
+            let code =
+                u16::try_from(code).map_err(|_| format!("EPSG:{code} does not fit a GeoKey"))?;
+            key(1024, if geographic { 2 } else { 1 });
+            key(1025, 1);
+            key(if geographic { 2048 } else { 3072 }, code);
+        }
+        (None, Some(tm)) => {
+            key(1024, 1);
+            key(1025, 1);
+            key(2048, 4326);
+            key(3072, 32767);
+            key(3074, 32767);
+            key(3075, 1);
+            key(3076, 9001);
+            let params = [
+                (3080u16, tm.central_meridian_deg()),
+                (3081, 0.0),
+                (3082, crate::terrain::utm::FALSE_EASTING_M),
+                (3083, tm.false_northing_m()),
+                (3092, tm.k0()),
+            ];
+            for (i, (id, v)) in params.into_iter().enumerate() {
+                keys.extend_from_slice(&[id, 34736, 1, i as u16]);
+                doubles.push(v);
+            }
+        }
+        (None, None) => key(1025, 1),
+    }
+    keys[3] = ((keys.len() - 4) / 4) as u16;
+    Ok((keys, doubles))
 }
 
 /// Writes `grid` as a float32 GeoTIFF.
@@ -65,21 +120,13 @@ pub fn write_geotiff(
         dir.write_tag(Tag::ModelTransformationTag, &m[..])
             .map_err(e)?;
     }
-    let mut keys: Vec<u16> = vec![1, 1, 0, 0];
-    let mut key = |id: u16, v: u16| keys.extend_from_slice(&[id, 0, 1, v]);
-    match crs.and_then(|c| c.epsg().map(|code| (c.is_geographic(), code))) {
-        Some((geographic, code)) => {
-            let code = u16::try_from(code)
-                .map_err(|_| werr(path, format!("EPSG:{code} does not fit a GeoKey")))?;
-            key(1024, if geographic { 2 } else { 1 });
-            key(1025, 1);
-            key(if geographic { 2048 } else { 3072 }, code);
-        }
-        None => key(1025, 1),
-    }
-    keys[3] = ((keys.len() - 4) / 4) as u16;
+    let (keys, doubles) = geokeys(crs).map_err(|m| werr(path, m))?;
     dir.write_tag(Tag::GeoKeyDirectoryTag, &keys[..])
         .map_err(e)?;
+    if !doubles.is_empty() {
+        dir.write_tag(Tag::GeoDoubleParamsTag, &doubles[..])
+            .map_err(e)?;
+    }
     let has_nan = grid.data().iter().any(|v| v.is_nan());
     let nd_text = match nodata {
         Some(v) if v.is_nan() => Some("nan".to_string()),

@@ -86,6 +86,47 @@ impl Crs {
         Self::from_epsg(code)
     }
 
+    /// A transverse Mercator on WGS 84 with central meridian `lon0_deg`, central scale `k0`,
+    /// latitude of origin 0, false easting 500 km and false northing `false_northing_m` (0 or
+    /// 10 000 km, as UTM): the projection of a workspace that no single UTM zone holds within
+    /// 0.1 % of true scale ([`crate::terrain::utm::Utm::for_area`]). It has no EPSG code; it
+    /// carries its PROJ string and an OGC WKT (for `.prj` files), and the GeoTIFF writer stores
+    /// it as user-defined GeoKeys.
+    pub fn transverse_mercator(
+        lon0_deg: f64,
+        k0: f64,
+        false_northing_m: f64,
+    ) -> Result<Self, CrsError> {
+        let proj4 = format!(
+            "+proj=tmerc +lat_0=0 +lon_0={lon0_deg} +k={k0} +x_0=500000 +y_0={false_northing_m} \
+             +datum=WGS84 +units=m +no_defs"
+        );
+        let hemi = if lon0_deg < 0.0 { 'W' } else { 'E' };
+        let name = format!(
+            "WGS 84 / Transverse Mercator {:.2}°{hemi} (k0 {k0})",
+            lon0_deg.abs()
+        );
+        let wkt = format!(
+            "PROJCS[\"WGS 84 / TM {lon0_deg} k0 {k0}\",GEOGCS[\"WGS 84\",DATUM[\"WGS_1984\",\
+             SPHEROID[\"WGS 84\",6378137,298.257223563]],PRIMEM[\"Greenwich\",0],\
+             UNIT[\"degree\",0.0174532925199433]],PROJECTION[\"Transverse_Mercator\"],\
+             PARAMETER[\"latitude_of_origin\",0],PARAMETER[\"central_meridian\",{lon0_deg}],\
+             PARAMETER[\"scale_factor\",{k0}],PARAMETER[\"false_easting\",500000],\
+             PARAMETER[\"false_northing\",{false_northing_m}],UNIT[\"metre\",1]]"
+        );
+        let proj = Proj::from_proj_string(&proj4).map_err(|e| CrsError::Unsupported {
+            name: name.clone(),
+            reason: e.to_string(),
+        })?;
+        Ok(Self {
+            epsg: None,
+            proj4,
+            wkt: Some(wkt),
+            name,
+            proj,
+        })
+    }
+
     /// Looks an EPSG code up in the built-in registry.
     pub fn from_epsg(code: u32) -> Result<Self, CrsError> {
         let def = u16::try_from(code)

@@ -123,18 +123,7 @@ pub fn write_cog(
         }
     }
     let c = transform.0;
-    let mut keys: Vec<u16> = vec![1, 1, 0, 0];
-    match crs.and_then(|k| k.epsg().map(|code| (k.is_geographic(), code))) {
-        Some((geographic, code)) => {
-            let code = u16::try_from(code)
-                .map_err(|_| werr(path, format!("EPSG:{code} does not fit a GeoKey")))?;
-            keys.extend_from_slice(&[1024, 0, 1, if geographic { 2 } else { 1 }]);
-            keys.extend_from_slice(&[1025, 0, 1, 1]);
-            keys.extend_from_slice(&[if geographic { 2048 } else { 3072 }, 0, 1, code]);
-        }
-        None => keys.extend_from_slice(&[1025, 0, 1, 1]),
-    }
-    keys[3] = ((keys.len() - 4) / 4) as u16;
+    let (keys, geo_doubles) = crate::dem::write::geokeys(crs).map_err(|m| werr(path, m))?;
     let mut entries = vec![
         longs(256, &[w as u32]),
         longs(257, &[h as u32]),
@@ -155,6 +144,9 @@ pub fn write_cog(
         doubles(33922, &[0.0, 0.0, 0.0, c[0], c[3], 0.0]),
         shorts(34735, &keys),
     ];
+    if !geo_doubles.is_empty() {
+        entries.push(doubles(34736, &geo_doubles));
+    }
     if lo <= hi {
         entries.push(ascii(
             42112,

@@ -221,6 +221,44 @@ fn bbox_of(pts: impl IntoIterator<Item = (f64, f64)>) -> Option<Rect> {
     (b.0 <= b.2 && b.1 <= b.3).then_some(b)
 }
 
+/// The workspace projection for the lon/lat outline `area` around `centre`
+/// ([`Utm::for_area`]): the centre's UTM zone `zone_utm` when it is true to scale within 0.1 %
+/// over the area, else a transverse Mercator centred on it. Says which, with the scale error,
+/// when it is not the zone.
+fn choose_projection(
+    area: &[(f64, f64)],
+    centre: (f64, f64),
+    zone_utm: Utm,
+    progress: &mut dyn Progress,
+) -> Utm {
+    let (utm, err) = Utm::for_area(area, centre);
+    if !utm.is_utm() {
+        let zone_err = area
+            .iter()
+            .map(|&(lo, la)| (zone_utm.scale(lo, la) - 1.0).abs())
+            .fold(0.0f64, f64::max);
+        let name = utm
+            .crs()
+            .map_or_else(|_| "a transverse Mercator".into(), |c| c.to_string());
+        progress.note(&format!(
+            "the area reaches beyond UTM zone {} (scale error up to {:.2} % there); the \
+             workspace is in {name}, true to scale within {:.3} %",
+            zone_utm.zone(),
+            zone_err * 100.0,
+            err * 100.0
+        ));
+    }
+    if err > super::utm::MAX_SCALE_ERROR {
+        progress.note(&format!(
+            "warning: the area is too wide east–west for one transverse Mercator within 0.1 % \
+             of true scale: distances are off by up to {:.2} % at its edges; crop it (--bbox or \
+             --center/--radius-km) for exact lengths",
+            err * 100.0
+        ));
+    }
+    utm
+}
+
 /// How a target CRS point maps to the source CRS.
 #[derive(Clone, Copy)]
 enum Mapping<'a> {
@@ -565,7 +603,9 @@ fn build(
                 "centre latitude {clat:.3} is too close to a pole for a UTM workspace"
             )));
         }
-        let utm = Utm::for_lonlat(clon, clat);
+        // The zone of the centre frames the crop; the workspace projection is chosen below
+        // from the area itself.
+        let zone_utm = Utm::for_lonlat(clon, clat);
         let lon_ref = t.apply(sw as f64 / 2.0, sh as f64 / 2.0).0;
         let shift = |lon: f64| lon + 360.0 * ((lon_ref - lon) / 360.0).round();
         // The lon/lat region of interest: DEM bounds, intersected with the crop's.
@@ -578,10 +618,12 @@ fn build(
                 east,
             }) => Some((shift(west), south, shift(west) + (east - west), north)),
             Some(Crop::Center { lat, lon, radius_m }) => {
-                let (e, n) = utm.forward(lon, lat);
-                let sq = (e - radius_m, n - radius_m, e + radius_m, n + radius_m);
+                let (e, n) = zone_utm.forward(lon, lat);
+                // A little more than the square, so the square in the chosen projection fits.
+                let r = radius_m * 1.01;
+                let sq = (e - r, n - r, e + r, n + r);
                 bbox_of(outline(sq, 16).into_iter().map(|(x, y)| {
-                    let (lo, la) = utm.inverse(x, y);
+                    let (lo, la) = zone_utm.inverse(x, y);
                     (shift(lo), la)
                 }))
             }
@@ -593,13 +635,20 @@ fn build(
             }
             None => ll_bounds,
         };
+        if (roi.2 - roi.0) > 24.0 || roi.1 < -89.5 || roi.3 > 89.5 {
+            return Err(TerrainError::InvalidParameter(format!(
+                "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one transverse \
+                     Mercator workspace; crop it (e.g. --bbox or --center/--radius-km)",
+                roi.0, roi.2, roi.1, roi.3
+            )));
+        }
+        let utm = choose_projection(&outline(roi, 64), (clon, clat), zone_utm, progress);
         let cm = utm.central_meridian_deg();
         let off = |l: f64| ((l - cm + 180.0).rem_euclid(360.0) - 180.0).abs();
-        let dlon_max = off(roi.0).max(off(roi.2));
-        if (roi.2 - roi.0) > 24.0 || dlon_max > 15.0 || roi.1 < -89.5 || roi.3 > 89.5 {
+        if off(roi.0).max(off(roi.2)) > 15.0 {
             return Err(TerrainError::InvalidParameter(format!(
-                "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one UTM zone \
-                     workspace; crop it (e.g. --bbox or --center/--radius-km)",
+                "the area (lon {:.3}..{:.3}, lat {:.3}..{:.3}) is too large for one transverse \
+                     Mercator workspace; crop it (e.g. --bbox or --center/--radius-km)",
                 roi.0, roi.2, roi.1, roi.3
             )));
         }
@@ -636,7 +685,7 @@ fn build(
                 (dx * dy).sqrt().round().max(1.0)
             }
         };
-        let crs = Crs::utm(utm.zone(), utm.is_north())?;
+        let crs = utm.crs()?;
         (
             crs,
             Mapping::InverseUtm { utm, lon_ref },
@@ -665,7 +714,32 @@ fn build(
                 "centre latitude {clat:.3} is outside the UTM range for reprojecting {src_crs}"
             )));
         }
-        let utm = Utm::for_lonlat(clon, clat);
+        let zone_utm = Utm::for_lonlat(clon, clat);
+        // The area in lon/lat: the source's outline, or the crop's when one is given.
+        let mut area = Vec::new();
+        match params.crop {
+            Some(Crop::BBox {
+                south,
+                west,
+                north,
+                east,
+            }) => area.extend(outline((west, south, east, north), 64)),
+            Some(Crop::Center { lat, lon, radius_m }) => {
+                let (e, n) = zone_utm.forward(lon, lat);
+                let r = radius_m * 1.01;
+                area.extend(
+                    outline((e - r, n - r, e + r, n + r), 16)
+                        .into_iter()
+                        .map(|(x, y)| zone_utm.inverse(x, y)),
+                );
+            }
+            None => {
+                for (e, n) in outline(src_bounds, 64) {
+                    area.push(src_crs.to_lonlat(e, n)?);
+                }
+            }
+        }
+        let utm = choose_projection(&area, (clon, clat), zone_utm, progress);
         let mut fp = Vec::new();
         for (e, n) in outline(src_bounds, 64) {
             let (lo, la) = src_crs.to_lonlat(e, n)?;
@@ -700,7 +774,7 @@ fn build(
             let (lo, _) = utm.inverse(e, n);
             if ((lo - cm + 180.0).rem_euclid(360.0) - 180.0).abs() > 15.0 {
                 return Err(TerrainError::InvalidParameter(format!(
-                    "the area is too large for one UTM zone workspace (reprojecting \
+                    "the area is too large for one transverse Mercator workspace (reprojecting \
                      {src_crs}); crop it (e.g. --bbox or --center/--radius-km)"
                 )));
             }
@@ -713,7 +787,7 @@ fn build(
                 (native / k_centre).round().max(1.0)
             }
         };
-        let crs = Crs::utm(utm.zone(), utm.is_north())?;
+        let crs = utm.crs()?;
         progress.note(&format!(
             "{src_crs} departs from true scale by up to {:.2} % here; reprojected into {crs}",
             departure * 100.0

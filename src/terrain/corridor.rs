@@ -230,7 +230,7 @@ pub fn first(
         ))
     })?;
     let to_crs = |(lat, lon): (f64, f64)| -> Result<(f64, f64), CorridorError> {
-        let (x, y) = super::utm::Utm::from_epsg(frame.crs.epsg().unwrap_or(0))
+        let (x, y) = super::utm::Utm::from_crs(&frame.crs)
             .map(|u| Ok(u.forward(lon, lat)))
             .unwrap_or_else(|| frame.crs.from_lonlat(lon, lat))
             .map_err(|e| CorridorError::Invalid(e.to_string()))?;

@@ -145,7 +145,7 @@ impl Terrain {
             return Err(TerrainError::AllNodata);
         }
         let source_nodata_cells = elevation.data().iter().filter(|v| v.is_nan()).count();
-        let utm = crs.epsg().and_then(Utm::from_epsg);
+        let utm = Utm::from_crs(&crs);
         Ok(Self {
             elevation,
             cell_size,

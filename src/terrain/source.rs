@@ -68,10 +68,7 @@ impl SourceDem {
         let frame = if source_crs == workspace_crs {
             Frame::Same
         } else {
-            match (
-                source_crs.is_geographic(),
-                workspace_crs.epsg().and_then(Utm::from_epsg),
-            ) {
+            match (source_crs.is_geographic(), Utm::from_crs(workspace_crs)) {
                 (true, Some(utm)) => Frame::UtmToLonLat {
                     utm,
                     lon_ref: transform.apply(full.0 as f64 / 2.0, full.1 as f64 / 2.0).0,

@@ -20,6 +20,17 @@
 //! a false northing of 10 000 km in the southern hemisphere; scale `k0 = 0.9996`. Zones are the
 //! standard 6° zones from longitude (no Norway/Svalbard exceptions), hemisphere chosen by the
 //! caller (the centre latitude of the area of interest).
+//!
+//! # Areas beyond one zone (issue 11, item 4)
+//! The same series with any central meridian and scale is a *custom* transverse Mercator
+//! ([`Utm::centred`], PROJ `+proj=tmerc +lat_0=0 +lon_0=… +k=… +x_0=500000 +y_0=…` on WGS 84).
+//! [`Utm::for_area`] picks the projection of a workspace: the UTM zone of the area's centre when
+//! its point scale stays within [`MAX_SCALE_ERROR`] of 1 over the whole area (every area inside
+//! one zone, and a little beyond it away from the equator), otherwise a transverse Mercator on
+//! the area's middle meridian with the central scale that splits the error evenly
+//! (`k0 = 2 / (1 + k_max)`, where `k_max` is the largest scale over the area at `k0 = 1`): within
+//! 0.1 % up to about ±400 km from that meridian, whatever the length north–south. The Krüger
+//! series keeps its nanometre accuracy far beyond that (Karney 2011, fig. 1).
 
 use std::f64::consts::PI;
 
@@ -45,12 +56,20 @@ pub fn central_meridian_deg(zone: u8) -> f64 {
     f64::from(zone) * 6.0 - 183.0
 }
 
-/// A UTM projection (one zone and hemisphere) with its series coefficients precomputed.
+/// Largest relative departure of the point scale from 1 accepted over a workspace built from a
+/// geographic (or reprojected) DEM: 0.1 % (issue 11, item 4).
+pub const MAX_SCALE_ERROR: f64 = 1e-3;
+
+/// A transverse Mercator projection on WGS 84 — a UTM zone and hemisphere, or a custom central
+/// meridian and scale ([`Utm::centred`]) — with its series coefficients precomputed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Utm {
+    /// Zone 1..=60, or 0 for a custom central meridian.
     zone: u8,
     north: bool,
+    lon0_deg: f64,
     lon0_rad: f64,
+    k0: f64,
     e: f64,
     e2m: f64,
     k0a: f64,
@@ -65,6 +84,26 @@ impl Utm {
         if !(1..=60).contains(&zone) {
             return None;
         }
+        Some(Self::series(
+            zone,
+            north,
+            central_meridian_deg(zone),
+            UTM_K0,
+        ))
+    }
+
+    /// A custom transverse Mercator: central meridian `lon0_deg`, central scale `k0`, the UTM
+    /// false easting (500 km) and, unless `north`, the UTM false northing (10 000 km). Returns
+    /// `None` for a non-finite meridian or a scale outside (0.9, 1.1).
+    pub fn centred(lon0_deg: f64, k0: f64, north: bool) -> Option<Self> {
+        if !(lon0_deg.is_finite() && k0 > 0.9 && k0 < 1.1) {
+            return None;
+        }
+        let lon0 = (lon0_deg + 180.0).rem_euclid(360.0) - 180.0;
+        Some(Self::series(0, north, lon0, k0))
+    }
+
+    fn series(zone: u8, north: bool, lon0_deg: f64, k0: f64) -> Self {
         let f = WGS84_F;
         let n = f / (2.0 - f);
         let e2 = f * (2.0 - f);
@@ -96,16 +135,145 @@ impl Utm {
             4583.0 / 161_280.0 * n5 - 108_847.0 / 3_991_680.0 * n6,
             20_648_693.0 / 638_668_800.0 * n6,
         ];
-        Some(Self {
+        Self {
             zone,
             north,
-            lon0_rad: central_meridian_deg(zone).to_radians(),
+            lon0_deg,
+            lon0_rad: lon0_deg.to_radians(),
+            k0,
             e: e2.sqrt(),
             e2m: 1.0 - e2,
-            k0a: UTM_K0 * a_rect,
+            k0a: k0 * a_rect,
             alpha,
             beta,
-        })
+        }
+    }
+
+    /// The projection of a workspace over the lon/lat points `area` (its outline, densely
+    /// sampled) around `centre` (lon, lat): the UTM zone of the centre when its point scale stays
+    /// within [`MAX_SCALE_ERROR`] of 1 at every point, else a transverse Mercator on the middle
+    /// meridian of `area` (rounded to 0.01°) with `k0 = 2 / (1 + k_max)` (rounded to 10⁻⁶), see
+    /// the [module docs](self). Also returns the largest `|k − 1|` of the chosen projection over
+    /// `area`.
+    pub fn for_area(area: &[(f64, f64)], centre: (f64, f64)) -> (Self, f64) {
+        let (clon, clat) = centre;
+        let utm = Self::for_lonlat(clon, clat);
+        let worst = |p: &Self| {
+            area.iter()
+                .chain(std::iter::once(&centre))
+                .map(|&(lo, la)| (p.scale(lo, la) - 1.0).abs())
+                .fold(0.0f64, f64::max)
+        };
+        let e_utm = worst(&utm);
+        if e_utm <= MAX_SCALE_ERROR {
+            return (utm, e_utm);
+        }
+        // The middle meridian of the area's longitudes, taken relative to the centre's (so an
+        // area across the antimeridian works).
+        let rel = |lo: f64| (lo - clon + 180.0).rem_euclid(360.0) - 180.0;
+        let (lo_min, lo_max) = area.iter().fold((0.0f64, 0.0f64), |(a, b), &(lo, _)| {
+            (a.min(rel(lo)), b.max(rel(lo)))
+        });
+        let lon0 = ((clon + (lo_min + lo_max) / 2.0) * 100.0).round() / 100.0;
+        let unit = Self::centred(lon0, 1.0, clat >= 0.0).expect("finite meridian, unit scale");
+        let k_max = area
+            .iter()
+            .map(|&(lo, la)| unit.scale(lo, la))
+            .fold(1.0f64, f64::max);
+        let k0 = ((2.0 / (1.0 + k_max)) * 1e6).round() / 1e6;
+        let tm = Self::centred(lon0, k0.max(0.9 + 1e-6), clat >= 0.0).unwrap_or(unit);
+        let e_tm = worst(&tm);
+        if e_tm < e_utm {
+            (tm, e_tm)
+        } else {
+            (utm, e_utm)
+        }
+    }
+
+    /// The point scale `k` at (lon, lat) degrees: projected metres per metre on the ellipsoid
+    /// (the projection is conformal, so one direction gives it), from a 10⁻⁶ rad step in
+    /// longitude.
+    pub fn scale(&self, lon_deg: f64, lat_deg: f64) -> f64 {
+        let d = 1e-6f64;
+        let (e0, n0) = self.forward(lon_deg, lat_deg);
+        let (e1, n1) = self.forward(lon_deg + d.to_degrees(), lat_deg);
+        let (_, nr) = radii_of_curvature(lat_deg);
+        (e1 - e0).hypot(n1 - n0) / (d * nr * lat_deg.to_radians().cos())
+    }
+
+    /// True for a UTM zone, false for a custom central meridian.
+    pub fn is_utm(&self) -> bool {
+        self.zone != 0
+    }
+
+    /// The central scale factor `k0`.
+    pub fn k0(&self) -> f64 {
+        self.k0
+    }
+
+    /// The false northing (m): 0 north, 10 000 km south.
+    pub fn false_northing_m(&self) -> f64 {
+        if self.north {
+            0.0
+        } else {
+            FALSE_NORTHING_SOUTH_M
+        }
+    }
+
+    /// The CRS of this projection: the EPSG code of a UTM zone, or
+    /// [`Crs::transverse_mercator`](crate::grid::Crs::transverse_mercator) for a custom one.
+    pub fn crs(&self) -> Result<crate::grid::Crs, crate::grid::CrsError> {
+        if self.is_utm() {
+            crate::grid::Crs::utm(self.zone, self.north)
+        } else {
+            crate::grid::Crs::transverse_mercator(
+                self.central_meridian_deg(),
+                self.k0,
+                self.false_northing_m(),
+            )
+        }
+    }
+
+    /// The projection behind `crs`: a UTM EPSG code, or a PROJ string of a transverse Mercator
+    /// on WGS 84 with latitude of origin 0, metres and a false easting of 500 km, as
+    /// [`Crs::transverse_mercator`](crate::grid::Crs::transverse_mercator) writes (false
+    /// northing 0 or 10 000 km). `None` for anything else (those go through proj4rs).
+    pub fn from_crs(crs: &crate::grid::Crs) -> Option<Self> {
+        if let Some(code) = crs.epsg() {
+            return Self::from_epsg(code);
+        }
+        let mut proj = None;
+        let (mut lat0, mut lon0, mut k0, mut x0, mut y0) = (0.0, 0.0, 1.0, 0.0, 0.0);
+        let mut wgs84 = false;
+        for tok in crs.proj4().split_whitespace() {
+            let (k, v) = tok.split_once('=').unwrap_or((tok, ""));
+            let num = || v.parse::<f64>().ok();
+            match k {
+                "+proj" => proj = Some(v),
+                "+lat_0" => lat0 = num()?,
+                "+lon_0" => lon0 = num()?,
+                "+k" | "+k_0" => k0 = num()?,
+                "+x_0" => x0 = num()?,
+                "+y_0" => y0 = num()?,
+                "+datum" | "+ellps" if v == "WGS84" => wgs84 = true,
+                "+datum" | "+ellps" | "+towgs84" | "+a" | "+b" | "+rf" | "+f" | "+R" => {
+                    return None;
+                }
+                "+units" if v != "m" => return None,
+                "+to_meter" | "+axis" | "+pm" => return None,
+                _ => {}
+            }
+        }
+        let north = y0 == 0.0;
+        let ok = proj == Some("tmerc")
+            && wgs84
+            && lat0 == 0.0
+            && x0 == FALSE_EASTING_M
+            && (north || y0 == FALSE_NORTHING_SOUTH_M);
+        if !ok {
+            return None;
+        }
+        Self::centred(lon0, k0, north)
     }
 
     /// The zone containing `lon_deg`, hemisphere from `lat_deg` (north when `lat_deg >= 0`).
@@ -113,7 +281,7 @@ impl Utm {
         Self::new(zone_for_lon(lon_deg), lat_deg >= 0.0).expect("zone_for_lon is in 1..=60")
     }
 
-    /// The zone number (1..=60).
+    /// The zone number (1..=60), 0 for a custom central meridian.
     pub fn zone(&self) -> u8 {
         self.zone
     }
@@ -123,10 +291,10 @@ impl Utm {
         self.north
     }
 
-    /// The EPSG code (326zz north, 327zz south).
-    pub fn epsg(&self) -> u32 {
+    /// The EPSG code (326zz north, 327zz south); `None` for a custom central meridian.
+    pub fn epsg(&self) -> Option<u32> {
         let base = if self.north { 32600 } else { 32700 };
-        base + u32::from(self.zone)
+        self.is_utm().then(|| base + u32::from(self.zone))
     }
 
     /// The UTM variant behind an EPSG code 32601..=32660 or 32701..=32760.
@@ -140,7 +308,7 @@ impl Utm {
 
     /// Central meridian in degrees.
     pub fn central_meridian_deg(&self) -> f64 {
-        central_meridian_deg(self.zone)
+        self.lon0_deg
     }
 
     /// Longitude/latitude (degrees) to easting/northing (metres).
@@ -258,7 +426,7 @@ mod tests {
         assert_eq!(zone_for_lon(180.0), 1);
         assert_eq!(central_meridian_deg(19), -69.0);
         assert!(Utm::new(0, true).is_none() && Utm::new(61, true).is_none());
-        assert_eq!(Utm::for_lonlat(-69.5, -32.5).epsg(), 32719);
+        assert_eq!(Utm::for_lonlat(-69.5, -32.5).epsg(), Some(32719));
         assert_eq!(Utm::from_epsg(32643), Utm::new(43, true));
     }
 
@@ -319,5 +487,119 @@ mod tests {
         let s = Utm::new(19, false).unwrap();
         let (_, ns) = s.forward(-69.0, 0.0);
         assert!((ns - 10_000_000.0).abs() < 1e-6);
+    }
+
+    /// Outline of a lon/lat box, `k` points per edge.
+    fn box_outline(w: f64, s: f64, e: f64, n: f64, k: usize) -> Vec<(f64, f64)> {
+        let mut v = Vec::new();
+        for i in 0..=k {
+            let t = i as f64 / k as f64;
+            v.extend([
+                (w + t * (e - w), s),
+                (w + t * (e - w), n),
+                (w, s + t * (n - s)),
+                (e, s + t * (n - s)),
+            ]);
+        }
+        v
+    }
+
+    #[test]
+    fn an_area_inside_a_zone_keeps_its_utm_zone() {
+        // A 1° tile in zone 19 and one at 57° N reaching a hair past the zone 32 edge (N57E011).
+        let (p, err) = Utm::for_area(&box_outline(-70.0, -33.0, -69.0, -32.0, 8), (-69.5, -32.5));
+        assert_eq!(p.epsg(), Some(32719));
+        assert!(err <= MAX_SCALE_ERROR, "{err}");
+        let (p, _) = Utm::for_area(
+            &box_outline(10.9996, 56.9996, 12.0004, 58.0004, 8),
+            (11.5, 57.5),
+        );
+        assert_eq!(p.epsg(), Some(32632));
+    }
+
+    #[test]
+    fn an_area_across_zones_gets_a_centred_transverse_mercator_true_to_a_tenth_of_a_percent() {
+        use geographiclib_rs::{Geodesic, InverseGeodesic};
+        // 4°E..8°E at 44–46°N (zones 31 and 32; 320 km east-west) and 3°E..9.5°E at the
+        // equator (720 km).
+        for (w, s, e, n) in [(4.0, 44.0, 8.0, 46.0), (3.0, -1.0, 9.5, 1.0)] {
+            let centre = ((w + e) / 2.0, (s + n) / 2.0);
+            let area = box_outline(w, s, e, n, 16);
+            let (tm, err) = Utm::for_area(&area, centre);
+            assert!(!tm.is_utm() && tm.epsg().is_none());
+            assert!((tm.central_meridian_deg() - centre.0).abs() < 0.006);
+            assert!(
+                tm.k0() < 1.0 && err <= MAX_SCALE_ERROR,
+                "k0 {} err {err}",
+                tm.k0()
+            );
+            // The old choice, the zone of the centre, is off by more than 0.1 % at an edge.
+            let zone = Utm::for_lonlat(centre.0, centre.1);
+            let zone_err = area
+                .iter()
+                .map(|&(lo, la)| (zone.scale(lo, la) - 1.0).abs())
+                .fold(0.0f64, f64::max);
+            assert!(zone_err > MAX_SCALE_ERROR, "{zone_err}");
+            // Plane distances against geodesic distances (Karney's algorithm), for chords from
+            // 1 to 400 km anywhere in the area.
+            let g = Geodesic::wgs84();
+            let mut state = 12345u64;
+            let mut rnd = || {
+                state = state
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            };
+            for _ in 0..500 {
+                let a = (w + rnd() * (e - w), s + rnd() * (n - s));
+                let b = (w + rnd() * (e - w), s + rnd() * (n - s));
+                let geo: f64 = g.inverse(a.1, a.0, b.1, b.0);
+                if geo < 1000.0 {
+                    continue;
+                }
+                let (pa, pb) = (tm.forward(a.0, a.1), tm.forward(b.0, b.1));
+                let plane = (pb.0 - pa.0).hypot(pb.1 - pa.1);
+                assert!(
+                    (plane / geo - 1.0).abs() <= MAX_SCALE_ERROR,
+                    "{a:?} -> {b:?}: plane {plane} geodesic {geo}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_custom_transverse_mercator_round_trips_through_its_crs() {
+        for (lon0, k0, north) in [
+            (6.0, 0.99985, true),
+            (-69.37, 0.999912, false),
+            (179.5, 1.0, true),
+        ] {
+            let tm = Utm::centred(lon0, k0, north).unwrap();
+            let crs = tm.crs().unwrap();
+            assert!(crs.epsg().is_none() && !crs.is_geographic());
+            assert!(crs.wkt().unwrap().contains("Transverse_Mercator"));
+            assert_eq!(Utm::from_crs(&crs), Some(tm), "{}", crs.proj4());
+            // Forward and inverse agree, and proj4rs reads the same CRS near the meridian.
+            let (lon, lat) = (lon0 + 0.7, if north { 45.3 } else { -33.1 });
+            let (x, y) = tm.forward(lon, lat);
+            let (lo, la) = tm.inverse(x, y);
+            let dlon = (lo - lon + 180.0).rem_euclid(360.0) - 180.0;
+            assert!(dlon.abs() < 1e-9 && (la - lat).abs() < 1e-9, "{lo} {la}");
+            let (px, py) = crs.from_lonlat(lon, lat).unwrap();
+            assert!(
+                (px - x).abs() < 0.01 && (py - y).abs() < 0.01,
+                "{px},{py} vs {x},{y}"
+            );
+        }
+        assert!(Utm::centred(f64::NAN, 1.0, true).is_none());
+        assert!(Utm::centred(0.0, 1.5, true).is_none());
+        // Other transverse Mercators are left to proj4rs.
+        for other in [
+            "+proj=tmerc +lat_0=49 +lon_0=-2 +k=0.9996012717 +x_0=400000 +y_0=-100000 +ellps=airy +units=m",
+            "+proj=tmerc +lat_0=0 +lon_0=9 +k=1 +x_0=500000 +y_0=0 +datum=WGS84 +units=us-ft",
+        ] {
+            let crs = crate::grid::Crs::parse(other).unwrap();
+            assert!(Utm::from_crs(&crs).is_none(), "{other}");
+        }
     }
 }

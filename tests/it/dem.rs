@@ -1040,7 +1040,7 @@ fn info_runs_on_every_real_tile() {
             f.file
         );
         assert!(
-            stdout.contains(&format!("nodata cells  {}", f.voids)),
+            stdout.contains(&format!("nodata cells   {}", f.voids)),
             "{}: {stdout}",
             f.file
         );
@@ -1083,4 +1083,83 @@ fn hgt_read_is_fast() {
     let per = start.elapsed() / 5;
     eprintln!("S33W070.hgt read: {per:?} per open (debug profile, opt-level 1)");
     assert!(per.as_millis() < 200, "reading S33W070.hgt took {per:?}");
+}
+
+#[test]
+fn gdal_user_defined_transverse_mercators_are_read_or_refused_by_name() {
+    if !gdal_tool("gdal_translate") {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let src = tmp.path().join("src.asc");
+    let grid = Grid::from_fn(40, 30, |c, r| 500.0 + c as f32 - r as f32);
+    let t = GeoTransform::north_up(4.0, 46.0, 0.01, 0.01);
+    dem::write::write_asc(&src, &grid, &t, Some(&Crs::wgs84()), None).unwrap();
+    let with_srs = |name: &str, srs: &str| {
+        let p = tmp.path().join(name);
+        let out = Command::new("gdal_translate")
+            .args([
+                "-q", "-a_srs", srs, "-a_ullr", "400000", "5000000", "440000", "4970000",
+            ])
+            .arg(&src)
+            .arg(&p)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        p
+    };
+    // A WGS 84 transverse Mercator with UTM-like false origin: the exact series.
+    let p = with_srs(
+        "tm.tif",
+        "+proj=tmerc +lat_0=0 +lon_0=6 +k=0.9998 +x_0=500000 +y_0=0 +datum=WGS84 +units=m",
+    );
+    let d = dem::open(&p).unwrap();
+    let crs = d.crs.clone().unwrap();
+    let tm = thalweg::terrain::utm::Utm::from_crs(&crs).expect("read as the exact series");
+    assert_eq!((tm.central_meridian_deg(), tm.k0()), (6.0, 0.9998));
+    assert_like_gdal(&p, &d);
+    // Another origin on WGS 84: read, through proj4rs, and placed like PROJ places it.
+    let p = with_srs(
+        "tm_gen.tif",
+        "+proj=tmerc +lat_0=10 +lon_0=-2 +k=0.9996 +x_0=300000 +y_0=0 +datum=WGS84 +units=m",
+    );
+    let d = dem::open(&p).unwrap();
+    let crs = d.crs.clone().unwrap();
+    assert!(crs.proj4().contains("+lat_0=10") && crs.epsg().is_none());
+    let out = Command::new("gdaltransform")
+        .args(["-s_srs", crs.proj4(), "-t_srs", "EPSG:4326", "-output_xy"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .and_then(|mut c| {
+            use std::io::Write as _;
+            c.stdin.take().unwrap().write_all(b"420000 4980000\n")?;
+            c.wait_with_output()
+        })
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Vec<f64> = String::from_utf8_lossy(&out.stdout)
+        .split_whitespace()
+        .map(|s| s.parse().unwrap())
+        .collect();
+    let (lon, lat) = crs.to_lonlat(420_000.0, 4_980_000.0).unwrap();
+    assert!(
+        (lon - v[0]).abs() < 1e-6 && (lat - v[1]).abs() < 1e-6,
+        "{lon},{lat} vs {v:?}"
+    );
+    // Not on WGS 84: refused, naming why.
+    let p = with_srs(
+        "airy.tif",
+        "+proj=tmerc +lat_0=49 +lon_0=-2 +k=0.9996012717 +x_0=400000 +y_0=-100000 +ellps=airy +units=m",
+    );
+    let e = dem::open(&p).unwrap_err().to_string();
+    assert!(e.contains("not on WGS 84") && e.contains("--crs"), "{e}");
 }

@@ -168,3 +168,143 @@ fn synthetic_distances_match_the_geodesic() {
     let e = worst_distance_error(&t, lat, lon);
     assert!(e < 1e-3, "relative distance error {e}");
 }
+
+/// A geographic DEM 4°E–8°E, 44–46°N (30″ samples): across the UTM zone 31/32 boundary at 6°E,
+/// 320 km east–west.
+fn across_zones() -> Dem {
+    let step = 1.0 / 120.0;
+    let t = GeoTransform::north_up(4.0, 46.0, step, step);
+    Dem {
+        elevation: Grid::from_fn(480, 240, |c, r| {
+            let (x, y) = (c as f32 / 480.0, r as f32 / 240.0);
+            800.0 + 600.0 * (9.0 * x).sin() * (7.0 * y).cos() + 200.0 * x
+        }),
+        transform: t,
+        crs: Some(Crs::wgs84()),
+        nodata: None,
+        pixel_is: PixelIs::Area,
+        format: DemFormat::Memory,
+        sample_type: "float32".into(),
+        path: "across_zones.tif".into(),
+    }
+}
+
+#[test]
+fn an_area_across_utm_zones_gets_a_centred_transverse_mercator_true_to_scale() {
+    use thalweg::terrain::utm::{MAX_SCALE_ERROR, Utm};
+    let dem = across_zones();
+    let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+    // Not a UTM zone: a transverse Mercator on the area's middle meridian, scale below 1.
+    assert_eq!(t.crs().epsg(), None, "{}", t.crs());
+    let tm = Utm::from_crs(t.crs()).expect("the workspace CRS is a transverse Mercator");
+    assert!(
+        (tm.central_meridian_deg() - 6.0).abs() < 0.006,
+        "{}",
+        t.crs()
+    );
+    assert!(tm.k0() < 1.0);
+    // Distances agree with the geodesic within 0.1 % everywhere, edges included, where UTM
+    // zone 32 (the zone of the centre, 6.0°E) is off by 0.16 % at 4°E.
+    for (lat, lon) in [
+        (45.0, 6.0),
+        (45.0, 4.5),
+        (45.0, 7.5),
+        (44.5, 4.6),
+        (45.5, 7.4),
+    ] {
+        let e = worst_distance_error(&t, lat, lon);
+        assert!(
+            e < MAX_SCALE_ERROR,
+            "at {lat},{lon}: relative distance error {e}"
+        );
+    }
+    let zone = Utm::for_lonlat(6.0, 45.0);
+    assert!((zone.scale(4.0, 44.0) - 1.0).abs() > MAX_SCALE_ERROR);
+    // A crop inside one zone keeps the zone's EPSG code.
+    let inside = TerrainParams {
+        crop: Some(Crop::BBox {
+            south: 44.5,
+            west: 4.2,
+            north: 45.5,
+            east: 5.2,
+        }),
+        ..TerrainParams::default()
+    };
+    let c = Terrain::from_dem(&dem, &inside, &mut NoProgress).unwrap();
+    assert_eq!(c.crs().epsg(), Some(32631));
+}
+
+#[test]
+fn a_transverse_mercator_workspace_raster_reads_back_and_reads_like_gdal() {
+    let dem = across_zones();
+    let t = Terrain::from_dem(&dem, &TerrainParams::default(), &mut NoProgress).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ws.tif");
+    let gt = t.geotransform();
+    dem::write::write_geotiff(&path, t.elevation(), &gt, Some(t.crs()), None).unwrap();
+    // Our reader gives back the same projection (the exact series, not proj4rs's).
+    let back = dem::open(&path).unwrap();
+    assert_eq!(back.crs.as_ref(), Some(t.crs()));
+    let again = Terrain::from_dem(&back, &TerrainParams::default(), &mut NoProgress).unwrap();
+    assert_eq!(again.crs(), t.crs());
+    assert_eq!(again.cell_size(), t.cell_size());
+    // An ESRI ASCII grid gets the WKT in its .prj.
+    let asc = dir.path().join("ws.asc");
+    dem::write::write_asc(&asc, t.elevation(), &gt, Some(t.crs()), None).unwrap();
+    let prj = std::fs::read_to_string(asc.with_extension("prj")).unwrap();
+    assert!(prj.contains("Transverse_Mercator") && prj.contains("central_meridian"));
+    // GDAL (an independent reader, PROJ's exact transverse Mercator) places the corners at the
+    // same longitudes and latitudes as the workspace does, to a centimetre.
+    let have = std::process::Command::new("gdalinfo")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "gdalinfo (gdal-bin) is required under CI=true"
+        );
+        eprintln!("skipping the GDAL part: gdalinfo (gdal-bin) not installed");
+        return;
+    }
+    let out = std::process::Command::new("gdalinfo")
+        .args(["-json"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let wkt = j["coordinateSystem"]["wkt"].as_str().unwrap();
+    assert!(
+        wkt.contains("Transverse Mercator") || wkt.contains("Transverse_Mercator"),
+        "{wkt}"
+    );
+    let ring = j["wgs84Extent"]["coordinates"][0].as_array().unwrap();
+    let (w, h) = t.extent();
+    // Workspace coordinates: metres from the SW corner.
+    let ours = [(0.0, h), (0.0, 0.0), (w, 0.0), (w, h)];
+    let mut matched = 0;
+    for p in ring {
+        let (lon, lat) = (p[0].as_f64().unwrap(), p[1].as_f64().unwrap());
+        if ours.iter().any(|&(x, y)| {
+            let (la, lo) = t.to_latlon(x, y).unwrap();
+            // gdalinfo prints 7 decimals (1 cm).
+            (la - lat).abs() < 2e-7 && (lo - lon).abs() < 2e-7
+        }) {
+            matched += 1;
+        }
+    }
+    let ours_ll: Vec<_> = ours
+        .iter()
+        .map(|&(x, y)| t.to_latlon(x, y).unwrap())
+        .collect();
+    assert!(
+        matched >= 4,
+        "GDAL's corners {ring:?} vs ours {ours_ll:?} {}",
+        t.crs().proj4()
+    );
+}
