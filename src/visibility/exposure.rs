@@ -294,6 +294,19 @@ impl<'a> ExposureTerm<'a> {
         }
     }
 
+    /// Everything the term's costs depend on besides the terrain, as bits: the weight, the
+    /// hard-constraint flag and every field's [`MaskingField::identity`](super::MaskingField::identity),
+    /// in order. Equal fingerprints on one terrain mean equal terms.
+    pub fn fingerprint(&self) -> Vec<u64> {
+        let mut v = Vec::with_capacity(2 + 7 * self.masking.len());
+        v.push(self.w_exposure.to_bits());
+        v.push(u64::from(self.avoid));
+        for f in self.masking.fields() {
+            v.extend_from_slice(&f.identity());
+        }
+        v
+    }
+
     /// Checks the weight.
     pub fn validate(&self) -> Result<(), VisibilityError> {
         if !(self.w_exposure.is_finite() && self.w_exposure >= 0.0) {

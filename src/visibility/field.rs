@@ -93,6 +93,7 @@ impl SweepParams {
 pub struct MaskingField {
     site: Site,
     refraction: Refraction,
+    rays_per_cell: usize,
     col0: usize,
     row0: usize,
     w: usize,
@@ -419,6 +420,7 @@ impl MaskingField {
         Ok(MaskingField {
             site: site.clone(),
             refraction: params.refraction,
+            rays_per_cell: params.rays_per_cell,
             col0: b[0],
             row0: b[1],
             w: bw,
@@ -442,6 +444,24 @@ impl MaskingField {
         self.site.name = name.to_string();
         self.site.weight = weight;
         self
+    }
+
+    /// What the field's values and their use in an objective depend on besides the terrain:
+    /// the bits of the site's position, eye altitude, range and weight, the refraction factor
+    /// and the rays per cell. Two fields computed on the same terrain with equal identities
+    /// are equal (the sweep is deterministic), so caches of derived values (e.g. Hybrid A\*'s
+    /// exposure-aware cost-to-go) can be keyed by it exactly.
+    pub fn identity(&self) -> [u64; 7] {
+        let s = &self.site;
+        [
+            s.x.to_bits(),
+            s.y.to_bits(),
+            s.eye_m.to_bits(),
+            s.range_m.to_bits(),
+            s.weight.to_bits(),
+            self.refraction.k.to_bits(),
+            self.rays_per_cell as u64,
+        ]
     }
 
     /// Bytes the field holds (its altitude box), for cache budgets.

@@ -1829,3 +1829,74 @@ fn vrt_folder_and_cog_sources_serve_and_plan_as_the_file() {
     assert_eq!(st["sources"][0]["name"], "half_0+1");
     srv.shutdown().unwrap();
 }
+
+/// Re-plan latency with threats on S33W070 (release, ignored): interleaved, a nudged start
+/// with the same threats and weight (masking fields and the exposure-aware cost-to-go reused)
+/// against the same with a weight changed in its last bits each time (masking fields reused,
+/// the cost-to-go rebuilt: what every threat re-plan did before the cost-to-go was cached
+/// with threats). Run with
+/// `cargo test --release --test tests serve::latency_with_threats -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement: run explicitly in release mode"]
+fn latency_with_threats() {
+    let Some(path) = crate::it::common::dem("S33W070.hgt") else {
+        return;
+    };
+    let (a, srv) = measured_server(vec![SourceSpec::File { path, crs: None }], no_rate_limit());
+    let (start, goal) = ([-32.80, -69.40], [-32.90, -69.25]);
+    let threats = json!([
+        {"position": [-32.84, -69.36], "height_agl_m": 10.0, "range_km": 15.0},
+        {"position": [-32.88, -69.30], "height_agl_m": 10.0, "range_km": 15.0}
+    ]);
+    let first = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "threats": threats}),
+    );
+    assert_eq!(first.status, 200, "{}", first.text());
+    println!(
+        "first plan with 2 threats: {} ms ({})",
+        first.header("x-plan-ms").unwrap(),
+        first.header("x-masking").unwrap()
+    );
+    let reps = 9;
+    let (mut reused, mut rebuilt) = (Vec::new(), Vec::new());
+    let (mut pre_reused, mut pre_rebuilt) = (Vec::new(), Vec::new());
+    for i in 0..reps {
+        let d = 0.0002 * (i % 5) as f64;
+        for rebuild in [false, true] {
+            let w = if rebuild {
+                5.0 + 1e-9 * (i + 1) as f64
+            } else {
+                5.0
+            };
+            let body = json!({"start": [start[0] + d, start[1]], "goal": goal, "threats": threats, "w_exposure": w});
+            let t = Instant::now();
+            let r = post_json(a, "/api/plan", &body);
+            let ms = t.elapsed().as_secs_f64() * 1e3;
+            assert_eq!(r.status, 200, "{}", r.text());
+            assert_eq!(r.header("x-masking"), Some("2 threats, 0 computed"));
+            let pre = route_props(&r.json())["preprocess_time_s"]
+                .as_f64()
+                .unwrap()
+                * 1e3;
+            if rebuild {
+                rebuilt.push(ms);
+                pre_rebuilt.push(pre);
+            } else {
+                reused.push(ms);
+                pre_reused.push(pre);
+            }
+        }
+    }
+    println!(
+        "re-plan with 2 threats ({reps} runs each, interleaved): cost-to-go reused: client p50 {:.1} ms (preprocessing p50 {:.1} ms); rebuilt: client p50 {:.1} ms (preprocessing p50 {:.1} ms)",
+        median(&mut reused),
+        median(&mut pre_reused),
+        median(&mut rebuilt),
+        median(&mut pre_rebuilt)
+    );
+    if let Some(srv) = srv {
+        srv.shutdown().unwrap();
+    }
+}

@@ -46,12 +46,16 @@ pub const MAX_CACHED_CELLS: usize = 12_000_000;
 pub const MAX_GUIDES: usize = 16;
 
 /// The key of a cost-to-go field: goal cell and the bits of every parameter it depends on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub(super) struct CtgKey {
     pub(super) goal_cell: (usize, usize),
     pub(super) weights: [u64; 6],
     pub(super) margin: u64,
     pub(super) z_ref: u64,
+    /// The threats' [`crate::visibility::ExposureTerm::fingerprint`] (empty without threats):
+    /// the exposure-aware field adds their per-cell cost bound and closes cells under the
+    /// hard constraint.
+    pub(super) exposure: Vec<u64>,
 }
 
 /// The key of an altitude guide.
@@ -286,6 +290,62 @@ mod tests {
         // The last run repeats the second's start block and goal: its guide is reused.
         assert!(st.guide_hits >= 1, "{st:?}");
         assert_eq!(cache.len().0, 2);
+    }
+
+    #[test]
+    fn cached_replans_with_threats_equal_fresh_plans_and_other_threats_miss() {
+        use crate::visibility::{ExposureTerm, Masking, Site, SweepParams};
+        let t = Terrain::from_fn(90, 80, 30.0, "hills", |x, y| {
+            300.0 + 120.0 * (x / 260.0).sin() * (y / 330.0).cos() + 0.04 * x
+        })
+        .unwrap();
+        let mask = Grid::from_fn(90, 80, |c, r| c == 45 || r == 20 || c + r == 100);
+        let vm = ValleyMap::from_mask(&t, mask, Grid::new(90, 80, 0.0), "t");
+        let site = |x: f64, y: f64, h: f64| Site::new(&t, "s", x, y, h, 1500.0, 1.0).unwrap();
+        let p = SweepParams::default();
+        let np = &mut NoProgress;
+        let m1 = Masking::compute(&t, &[site(1200.0, 1000.0, 20.0)], &p, np).unwrap();
+        // The same threat computed again (as a server computes it for another request).
+        let m1b = Masking::compute(&t, &[site(1200.0, 1000.0, 20.0)], &p, np).unwrap();
+        let m2 = Masking::compute(&t, &[site(1200.0, 1000.0, 60.0)], &p, np).unwrap();
+        let planner = HybridAStar::default();
+        let cache = HeuristicCache::new();
+        let cached = Cached {
+            planner,
+            cache: &cache,
+        };
+        let goal = (2300.0, 1900.0);
+        let term = |m, w| ExposureTerm {
+            masking: m,
+            w_exposure: w,
+            avoid: false,
+        };
+        // (start, masking, weight, expect a cost-to-go hit)
+        let runs = [
+            ((200.0, 300.0), &m1, 5.0, false),
+            ((260.0, 420.0), &m1b, 5.0, true),
+            ((260.0, 420.0), &m1, 20.0, false),
+            ((900.0, 200.0), &m2, 5.0, false),
+            ((900.0, 200.0), &m1, 5.0, true),
+        ];
+        for &(s, m, w, hit) in &runs {
+            let mut pb = Problem::new(&t, &vm, s, goal);
+            pb.exposure = Some(term(m, w));
+            let before = cache.stats().cost_to_go_hits;
+            let fresh = planner.plan(&pb, &mut NoProgress).unwrap();
+            let reused = cached.plan(&pb, &mut NoProgress).unwrap();
+            same(&fresh, &reused);
+            assert_eq!(cache.stats().cost_to_go_hits > before, hit, "{s:?} w {w}");
+        }
+        // Without threats: another field again.
+        let before = cache.stats().cost_to_go_misses;
+        cached
+            .plan(
+                &Problem::new(&t, &vm, (200.0, 300.0), goal),
+                &mut NoProgress,
+            )
+            .unwrap();
+        assert_eq!(cache.stats().cost_to_go_misses, before + 1);
     }
 
     #[test]

@@ -214,14 +214,18 @@ impl<'a> Ctx<'a> {
         let (lo, hi) = terrain.reference_range();
         let margin = a.safety_margin_m;
         let z_ref = lo + margin;
-        // Threats make the field depend on more than the key holds: no cache then.
-        let cache = cache.filter(|_| problem.exposure.is_none());
+        // With threats the field also depends on the exposure term: its fingerprint is part of
+        // the key (the guide and the chord bound do not depend on it).
         let ctg_key = match (cache, terrain.cell_of(goal.0, goal.1)) {
             (Some(_), Some(goal_cell)) => Some(CtgKey {
                 goal_cell,
                 weights: weight_bits(&problem.weights),
                 margin: margin.to_bits(),
                 z_ref: z_ref.to_bits(),
+                exposure: problem
+                    .exposure
+                    .as_ref()
+                    .map_or_else(Vec::new, |e| e.fingerprint()),
             }),
             _ => None,
         };
