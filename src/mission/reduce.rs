@@ -876,7 +876,7 @@ impl Ctx<'_> {
                     chain.push(p);
                     return Some(chain);
                 }
-                *budget = budget.saturating_sub(8);
+                *budget = budget.saturating_sub(VERTICAL_SEARCH_COST - 1);
                 if farthest.is_none() {
                     farthest = Some(p);
                 }
@@ -917,6 +917,8 @@ impl Ctx<'_> {
         let mut backtracks = 0usize;
         let mut why = "no sample ahead";
         let mut furthest = 0usize;
+        // What all vertical chains of this construction may try (bounds the time to give up).
+        let mut vertical_left = VERTICAL_PER_SAMPLE * n;
         // Bound: every step either advances at least one sample or backtracks (limited).
         for _ in 0..(2 * n + MAX_BACKTRACKS) {
             furthest = furthest.max(st.a);
@@ -944,8 +946,10 @@ impl Ctx<'_> {
                 None => {
                     // A turn-free waypoint behind the tangent point, ending the vertical segment
                     // where the profile needs it, when some piece is valid after it.
-                    let mut budget = VERTICAL_BUDGET;
-                    if let Some(chain) = self.vertical_chain(&st, cap, &mut budget) {
+                    let mut budget = VERTICAL_BUDGET.min(vertical_left);
+                    let chain = self.vertical_chain(&st, cap, &mut budget);
+                    vertical_left -= VERTICAL_BUDGET.min(vertical_left) - budget;
+                    if let Some(chain) = chain {
                         for piece in chain {
                             wps.push(piece.corner);
                             turns.push(0.0);
@@ -976,8 +980,15 @@ impl Ctx<'_> {
     }
 }
 
-/// Pieces [`Ctx::vertical_chain`] may try from one state (a search counts 9).
+/// Pieces [`Ctx::vertical_chain`] may try from one state (a search counts
+/// [`VERTICAL_SEARCH_COST`]).
 const VERTICAL_BUDGET: usize = 2000;
+/// What a failed search after a vertical waypoint counts in the budgets (it tries up to
+/// about 80 pieces, most of them failing early; counted low so that long climbs still find
+/// their chain).
+const VERTICAL_SEARCH_COST: usize = 9;
+/// Pieces all of a construction's vertical chains may try, per planned sample.
+const VERTICAL_PER_SAMPLE: usize = 4;
 /// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
 const VERTICAL_LOOKAHEAD: usize = 4;
 
