@@ -426,6 +426,8 @@ struct Ctx<'a> {
     tol: f64,
     step: f64,
     eps: f64,
+    /// Whether the construction may put vertical waypoints ([`Ctx::vertical_chain`]).
+    vertical: bool,
 }
 
 fn line_points(out: &mut Vec<(f64, f64, f64)>, from: P2, to: P2, s0: f64, step: f64) -> f64 {
@@ -475,9 +477,9 @@ impl Ctx<'_> {
         };
         // The heading change along the route, not modulo a full turn (routes may loop).
         let delta = pl.theta[b] - st.theta;
-        let (corner, d, next_p, next_u) = if vertical {
+        let (corner, d, next_p, next_u, delta) = if vertical {
             let c = add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u));
-            (c, 0.0, st.p, st.u)
+            (c, 0.0, st.p, st.u, delta)
         } else if delta.abs() < STRAIGHT_DEG.to_radians() {
             let lateral = cross(st.u, sub(pb, st.p));
             let lim = if goal {
@@ -493,7 +495,7 @@ impl Ctx<'_> {
             } else {
                 add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u))
             };
-            (c, 0.0, c, st.u)
+            (c, 0.0, c, st.u, delta)
         } else {
             if delta.abs() > CONSTRUCT_MAX_TURN_DEG.to_radians() {
                 return Err("turn too sharp for one waypoint");
@@ -515,7 +517,23 @@ impl Ctx<'_> {
                 let lambda = cross(sub(q, st.p), ub) / cross(st.u, ub);
                 c = add_scaled(st.p, st.u, lambda);
             }
-            (c, d, q, ub)
+            if goal && dot(sub(pb, c), ub) < d {
+                // Nearly parallel lines meet far from the goal (or behind it): a dog-leg
+                // instead, a corner on the current line short of the goal with a last leg
+                // straight to it, far enough back for its small turn to fit (x ≥ 2√(R·L) for a
+                // lateral offset L; the checks below judge the flown path).
+                let lateral = cross(st.u, sub(pb, st.p));
+                let x = 2.0 * (self.radius * lateral.abs()).sqrt() + 1.0;
+                let c = add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u) - x);
+                let Some(u2) = unit(sub(pb, c)) else {
+                    return Err("last turn does not fit before the goal");
+                };
+                let dl = cross(st.u, u2).atan2(dot(st.u, u2));
+                let d = self.radius * (dl.abs() / 2.0).tan();
+                (c, d, c, u2, dl)
+            } else {
+                (c, d, q, ub, delta)
+            }
         };
         let delta = if d == 0.0 { 0.0 } else { delta };
         // The turn must fit on the leg behind it (and, for the goal, before the goal).
@@ -523,7 +541,7 @@ impl Ctx<'_> {
         if along < st.d_prev + d - 1e-9 || (d == 0.0 && along < st.d_prev + 1e-6 && !goal) {
             return Err("turns overlap on the leg");
         }
-        if goal && d > 0.0 && dot(sub(pb, corner), ub) < d {
+        if goal && d > 0.0 && dot(sub(pb, corner), next_u) < d {
             return Err("last turn does not fit before the goal");
         }
         // Flown piece from e to the end of the turn (and on to the goal).
@@ -918,7 +936,7 @@ impl Ctx<'_> {
         let mut why = "no sample ahead";
         let mut furthest = 0usize;
         // What all vertical chains of this construction may try (bounds the time to give up).
-        let mut vertical_left = VERTICAL_PER_SAMPLE * n;
+        let mut vertical_left = (VERTICAL_PER_SAMPLE * n).max(4 * VERTICAL_BUDGET);
         // Bound: every step either advances at least one sample or backtracks (limited).
         for _ in 0..(2 * n + MAX_BACKTRACKS) {
             furthest = furthest.max(st.a);
@@ -947,7 +965,11 @@ impl Ctx<'_> {
                     // A turn-free waypoint behind the tangent point, ending the vertical segment
                     // where the profile needs it, when some piece is valid after it.
                     let mut budget = VERTICAL_BUDGET.min(vertical_left);
-                    let chain = self.vertical_chain(&st, cap, &mut budget);
+                    let chain = if self.vertical {
+                        self.vertical_chain(&st, cap, &mut budget)
+                    } else {
+                        None
+                    };
                     vertical_left -= VERTICAL_BUDGET.min(vertical_left) - budget;
                     if let Some(chain) = chain {
                         for piece in chain {
@@ -987,7 +1009,8 @@ const VERTICAL_BUDGET: usize = 2000;
 /// about 80 pieces, most of them failing early; counted low so that long climbs still find
 /// their chain).
 const VERTICAL_SEARCH_COST: usize = 9;
-/// Pieces all of a construction's vertical chains may try, per planned sample.
+/// Pieces all of a construction's vertical chains may try, per planned sample (at least four
+/// chains' worth).
 const VERTICAL_PER_SAMPLE: usize = 4;
 /// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
 const VERTICAL_LOOKAHEAD: usize = 4;
@@ -1046,8 +1069,19 @@ pub fn reduce(
             tol,
             step: check_step(terrain, tol),
             eps: tol / 4.0,
+            vertical: true,
         };
-        let (wps, turns) = match ctx.construct() {
+        // With vertical waypoints first; without them (the greedy's choices differ, and the
+        // backtracking alone finds some missions the vertical waypoints lead away from).
+        let built = ctx.construct().or_else(|e| {
+            Ctx {
+                vertical: false,
+                ..ctx
+            }
+            .construct()
+            .map_err(|_| e)
+        });
+        let (wps, turns) = match built {
             Ok(w) => w,
             Err(e) => {
                 last_error = Some(e);
