@@ -42,6 +42,18 @@
 //! to the goal is within [`GuideParams::reach`] times the start-to-goal cost; elsewhere the
 //! 2D priority stands.
 //!
+//! # Threats
+//! With an exposure term (`Problem::exposure`) each state `(b, j)` also has an exposure rate
+//! per metre: `w · Σ_t weight_t · s_t(b, j)`, where `s_t(b, j)` is the fraction of the block's
+//! valid cells whose masking altitude for threat `t` is at or below the state's altitude (the
+//! share of the block the aircraft would be seen over at that level), and `w` the exposure
+//! weight (under `--avoid-detection`, where seen states are forbidden, `20 ×` the length
+//! weight). A move pays its horizontal length times the mean rate of its two ends. The
+//! admissible 2D bound can only count threats that see *every* flyable altitude of a cell;
+//! where the aircraft could hide by flying lower (dead ground), the search's states are mostly
+//! seen and, without this term, flood the queue; the guide tells it which altitudes are hidden.
+//! It changes the search order only (`G` is an estimate, the bound above still holds).
+//!
 //! Measured on the Karakoram pairs (`benches/plan.rs`): expansions 390 k → 7 k and 840 k → 60 k
 //! on the two that climb over a divide, with lower routes; the 2D bound alone is unchanged on
 //! the low-relief workspaces. Units: metres; cost in the objective's units.
@@ -54,6 +66,7 @@ use crate::plan::{CostWeights, PlanError};
 use crate::progress::Progress;
 use crate::terrain::Terrain;
 use crate::valley::ValleyMap;
+use crate::visibility::exposure::ExposureTerm;
 
 /// Most altitude levels per block the guidance models (more: no guidance).
 pub const MAX_LEVELS: usize = 4096;
@@ -153,6 +166,7 @@ impl AltitudeGuide {
         start: (f64, f64, f64),
         goal: (f64, f64, f64),
         params: &GuideParams,
+        exposure: Option<&ExposureTerm<'_>>,
         progress: &mut dyn Progress,
     ) -> Result<Option<Self>, PlanError> {
         let (w, h) = (terrain.width(), terrain.height());
@@ -243,10 +257,67 @@ impl AltitudeGuide {
             }
         }
         let active = guide.floor.iter().filter(|f| !f.is_nan()).count();
+        let rates = exposure
+            .filter(|e| !e.masking.is_empty() && (e.avoid || e.w_exposure > 0.0))
+            .map(|e| guide.exposure_rates(e, weights));
         progress.start("altitude guide", (active * levels) as u64);
-        guide.backward(gb * levels + jg, &vmin, weights, limits, z_ref, progress)?;
+        guide.backward(
+            gb * levels + jg,
+            &vmin,
+            weights,
+            limits,
+            z_ref,
+            rates.as_deref(),
+            progress,
+        )?;
         progress.finish();
         Ok(Some(guide))
+    }
+
+    /// The exposure rate per metre of every (block, level) state of the model (see the
+    /// [module docs](self)); 0 outside the model.
+    fn exposure_rates(&self, e: &ExposureTerm<'_>, weights: &CostWeights) -> Vec<f64> {
+        let (nl, bw, block) = (self.levels, self.bw, self.block);
+        let w = if e.avoid {
+            20.0 * weights.w_length
+        } else {
+            e.w_exposure
+        };
+        let mut rates = vec![0.0f64; self.floor.len() * nl];
+        let mut masks: Vec<f32> = Vec::with_capacity(block * block);
+        for (b, &f) in self.floor.iter().enumerate() {
+            if f.is_nan() {
+                continue;
+            }
+            let (bc, br) = (b % bw, b / bw);
+            let (c0, r0) = (bc * block, br * block);
+            let (c1, r1) = ((c0 + block).min(self.width), (r0 + block).min(self.height));
+            for field in e.masking.fields() {
+                masks.clear();
+                for r in r0..r1 {
+                    for c in c0..c1 {
+                        let m = field.at_cell(c, r);
+                        // NaN: no valid cell (or no field there); counted as never seen.
+                        masks.push(if m.is_nan() { f32::INFINITY } else { m });
+                    }
+                }
+                if masks.is_empty() {
+                    continue;
+                }
+                masks.sort_unstable_by(f32::total_cmp);
+                let n = masks.len() as f64;
+                let wt = w * field.site().weight;
+                let mut k = 0usize;
+                for j in 0..nl {
+                    let z = (f + j as f64 * self.dz) as f32;
+                    while k < masks.len() && masks[k] <= z {
+                        k += 1;
+                    }
+                    rates[b * nl + j] += wt * k as f64 / n;
+                }
+            }
+        }
+        rates
     }
 
     /// The block index of `(x, y)` in the guide `compute` builds on `terrain` with `params`
@@ -333,9 +404,18 @@ impl AltitudeGuide {
         weights: &CostWeights,
         limits: GuideLimits,
         z_ref: f64,
+        rates: Option<&[f64]>,
         progress: &mut dyn Progress,
     ) -> Result<(), PlanError> {
         let (bw, nl, dz) = (self.bw, self.levels, self.dz);
+        // The exposure of a move of horizontal length `ds` between states `a` and `b`.
+        let rate_max = rates.map_or(0.0, |r| r.iter().fold(0.0f64, |a, &v| a.max(v)));
+        let seen = |ds: f64, a: usize, b: usize| -> f64 {
+            match rates {
+                Some(r) => ds * 0.5 * (r[a] + r[b]),
+                None => 0.0,
+            }
+        };
         let bh = self.floor.len() / bw;
         let l = self.block as f64 * self.cell;
         let inv_dz = 1.0 / dz;
@@ -363,12 +443,13 @@ impl AltitudeGuide {
             .fold(z_ref, |a, &f| a.max(f))
             + nl as f64 * dz;
         let fvmax = fv.iter().fold(0f64, |a, &f| a.max(f));
+        let ds_max = std::f64::consts::SQRT_2 * l + climb_loop + dive_loop;
         let max_edge = mv(
-            std::f64::consts::SQRT_2 * l + climb_loop + dive_loop,
+            ds_max,
             2.0 * dz + std::f64::consts::SQRT_2 * l * (limits.tan_climb + limits.tan_dive),
             fvmax,
             ztop,
-        );
+        ) + ds_max * rate_max;
         let mut queue = AnyQueue::new(min_edge, max_edge, self.cost.len());
         self.cost[goal] = 0.0;
         queue.push(0.0, goal);
@@ -403,10 +484,16 @@ impl AltitudeGuide {
             }
             // Circling in place: climb one level into (b2, j2), or descend one level into it.
             if j2 >= 1 {
-                relax!(s - 1, mv(climb_loop, dz, fv2, z2 - 0.5 * dz));
+                relax!(
+                    s - 1,
+                    mv(climb_loop, dz, fv2, z2 - 0.5 * dz) + seen(climb_loop, s - 1, s)
+                );
             }
             if j2 + 1 < nl {
-                relax!(s + 1, mv(dive_loop, -dz, fv2, z2 + 0.5 * dz));
+                relax!(
+                    s + 1,
+                    mv(dive_loop, -dz, fv2, z2 + 0.5 * dz) + seen(dive_loop, s + 1, s)
+                );
             }
             // Moves from a neighbour block b1 into b2.
             let (c2, r2) = ((b2 % bw) as isize, (b2 / bw) as isize);
@@ -436,7 +523,10 @@ impl AltitudeGuide {
                 let base = b1 * nl;
                 for j1 in lo..=hi {
                     let z1 = f1 + j1 as f64 * dz;
-                    relax!(base + j1, mv(ds, z2 - z1, fvm, 0.5 * (z1 + z2)));
+                    relax!(
+                        base + j1,
+                        mv(ds, z2 - z1, fvm, 0.5 * (z1 + z2)) + seen(ds, base + j1, s)
+                    );
                 }
             }
         }
@@ -525,6 +615,7 @@ mod tests {
                 reach: 1e9,
                 ..GuideParams::default()
             },
+            None,
             &mut NoProgress,
         )
         .unwrap()
@@ -565,5 +656,61 @@ mod tests {
         // The high state saves the climb (400) and the circling, which costs far more than the
         // climb alone.
         assert!(low - high > 2.0 * 400.0, "{low} {high}");
+    }
+
+    #[test]
+    fn threats_price_the_altitudes_they_see() {
+        use crate::visibility::field::{Masking, SweepParams};
+        use crate::visibility::threat::Site;
+        // Flat ground at 100 m and a ridge 400 m high across the middle (x = 1200 m), a threat
+        // on the ground west of it: everything west is seen, the lee east of the ridge is dead
+        // ground up to a few hundred metres.
+        let t = Terrain::from_fn(100, 40, 30.0, "ridge", |x, _| {
+            100.0 + 400.0 * (-((x - 1200.0) / 90.0).powi(2)).exp()
+        })
+        .unwrap();
+        let site = Site::new(&t, "T", 300.0, 600.0, 10.0, 30_000.0, 1.0).unwrap();
+        let m = Masking::compute(&t, &[site], &SweepParams::default(), &mut NoProgress).unwrap();
+        let (w, h) = (t.width(), t.height());
+        let vm = ValleyMap::from_mask(&t, Grid::new(w, h, false), Grid::new(w, h, 0.0), "none");
+        let params = GuideParams {
+            reach: 1e9,
+            ..GuideParams::default()
+        };
+        let e = ExposureTerm {
+            w_exposure: 5.0,
+            ..ExposureTerm::new(&m)
+        };
+        let goal = (2900.0, 600.0, 150.0);
+        let build = |ex: Option<&ExposureTerm<'_>>| {
+            AltitudeGuide::compute(
+                &t,
+                &vm,
+                &CostWeights::default(),
+                limits(),
+                150.0,
+                (0.0, 600.0, 150.0),
+                goal,
+                &params,
+                ex,
+                &mut NoProgress,
+            )
+            .unwrap()
+            .unwrap()
+        };
+        let (plain, seen) = (build(None), build(Some(&e)));
+        // In the lee, low, near the goal: hidden all the way, nearly the same estimate.
+        let (a, b) = (
+            plain.at(2500.0, 600.0, 150.0).unwrap(),
+            seen.at(2500.0, 600.0, 150.0).unwrap(),
+        );
+        assert!(b - a < 0.2 * a, "lee: {a} -> {b}");
+        // West of the ridge, in the threat's view: the estimate grows by about the exposure
+        // weight times the seen distance (some 700-1100 m before the lee).
+        let (a, b) = (
+            plain.at(450.0, 600.0, 150.0).unwrap(),
+            seen.at(450.0, 600.0, 150.0).unwrap(),
+        );
+        assert!(b - a > 5.0 * 500.0, "seen side: {a} -> {b}");
     }
 }

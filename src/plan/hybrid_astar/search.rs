@@ -258,6 +258,7 @@ impl<'a> Ctx<'a> {
                 start,
                 goal,
                 &params.guide,
+                problem.exposure.as_ref(),
                 progress,
             )
         };
