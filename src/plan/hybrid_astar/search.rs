@@ -262,6 +262,7 @@ impl<'a> Ctx<'a> {
                 start,
                 goal,
                 &params.guide,
+                problem.exposure.as_ref(),
                 progress,
             )
         };
