@@ -59,7 +59,7 @@ pub(super) struct CtgKey {
 }
 
 /// The key of an altitude guide.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub(super) struct GuideKey {
     pub(super) goal: [u64; 3],
     pub(super) start_block: Option<usize>,
@@ -68,6 +68,9 @@ pub(super) struct GuideKey {
     pub(super) limits: [u64; 4],
     /// Every field of the guide parameters.
     pub(super) params: [u64; 6],
+    /// The threats' [`crate::visibility::ExposureTerm::fingerprint`] (empty without threats):
+    /// the guide charges exposure too.
+    pub(super) exposure: Vec<u64>,
 }
 
 /// The bit patterns of the weights.

@@ -214,18 +214,19 @@ impl<'a> Ctx<'a> {
         let (lo, hi) = terrain.reference_range();
         let margin = a.safety_margin_m;
         let z_ref = lo + margin;
-        // With threats the field also depends on the exposure term: its fingerprint is part of
-        // the key (the guide and the chord bound do not depend on it).
+        // With threats the cost-to-go and the guide also depend on the exposure term: its
+        // fingerprint is part of their keys (the chord bound does not depend on it).
+        let exposure_key = problem
+            .exposure
+            .as_ref()
+            .map_or_else(Vec::new, |e| e.fingerprint());
         let ctg_key = match (cache, terrain.cell_of(goal.0, goal.1)) {
             (Some(_), Some(goal_cell)) => Some(CtgKey {
                 goal_cell,
                 weights: weight_bits(&problem.weights),
                 margin: margin.to_bits(),
                 z_ref: z_ref.to_bits(),
-                exposure: problem
-                    .exposure
-                    .as_ref()
-                    .map_or_else(Vec::new, |e| e.fingerprint()),
+                exposure: exposure_key.clone(),
             }),
             _ => None,
         };
@@ -288,6 +289,7 @@ impl<'a> Ctx<'a> {
                     g.weight.to_bits(),
                     g.cap.to_bits(),
                 ],
+                exposure: exposure_key,
             };
             c.guide(key, || build_guide(progress))?
         } else {
