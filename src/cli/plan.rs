@@ -154,6 +154,16 @@ pub struct Args {
     /// (default half the safety margin).
     #[arg(long, value_name = "M")]
     pub waypoint_tolerance: Option<f64>,
+    /// Extra height (m) the mission's flown altitude may have above the planned profile, on
+    /// top of the waypoint tolerance (below the profile the tolerance alone applies; the
+    /// safety margin is always kept). Fewer waypoints, less terrain masking.
+    #[arg(
+        long,
+        value_name = "M",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub waypoint_climb_allowance: f64,
     /// Largest number of mission waypoints (start and goal included).
     #[arg(long, value_name = "N", default_value_t = thalweg::mission::reduce::DEFAULT_MAX_WAYPOINTS)]
     pub max_waypoints: usize,
@@ -880,6 +890,7 @@ fn run_timed(
         reduce_params.tolerance_m = t;
     }
     reduce_params.max_waypoints = args.max_waypoints;
+    reduce_params.climb_allowance_m = args.waypoint_climb_allowance;
     let reduce_start = std::time::Instant::now();
     let reduced = thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params);
     let reduce_s = reduce_start.elapsed().as_secs_f64();
@@ -888,7 +899,7 @@ fn run_timed(
             thalweg::mission::apply_to_geo(&mut geo, &mission, &terrain)?;
             let r = &mission.report;
             bar.note(&format!(
-                "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m; reduced in {:.3} s",
+                "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m{}; reduced in {:.3} s",
                 r.waypoints,
                 r.waypoints_per_100km,
                 r.turn_radius_m,
@@ -896,6 +907,14 @@ fn run_timed(
                 r.max_vertical_deviation_m,
                 r.tolerance_m,
                 r.min_clearance_m,
+                if r.climb_allowance_m > 0.0 {
+                    format!(
+                        "; altitude {:.1} m below to {:.1} m above the profile (climb allowance {} m)",
+                        r.max_below_m, r.max_above_m, r.climb_allowance_m
+                    )
+                } else {
+                    String::new()
+                },
                 reduce_s
             ));
         }

@@ -60,6 +60,10 @@ pub struct ReduceParams {
     pub tolerance_m: f64,
     /// Largest number of waypoints (start and goal included).
     pub max_waypoints: usize,
+    /// Extra height (m) the flown altitude may have *above* the planned profile, on top of the
+    /// tolerance (flying higher is safe, only less masked); below the profile the tolerance
+    /// alone applies, and the clearance is always kept. 0 by default.
+    pub climb_allowance_m: f64,
 }
 
 impl ReduceParams {
@@ -68,6 +72,7 @@ impl ReduceParams {
         Self {
             tolerance_m: (DEFAULT_TOLERANCE_FRACTION * aircraft.safety_margin_m).max(1.0),
             max_waypoints: DEFAULT_MAX_WAYPOINTS,
+            climb_allowance_m: 0.0,
         }
     }
 }
@@ -87,6 +92,14 @@ pub struct MissionReport {
     pub max_horizontal_deviation_m: f64,
     /// Largest |flown − planned| altitude at the nearest planned point (m).
     pub max_vertical_deviation_m: f64,
+    /// Largest height of the flown altitude above the planned one at the nearest planned point
+    /// (m; 0 when never above).
+    pub max_above_m: f64,
+    /// Largest depth of the flown altitude below the planned one at the nearest planned point
+    /// (m; 0 when never below).
+    pub max_below_m: f64,
+    /// The extra height allowed above the planned profile (m).
+    pub climb_allowance_m: f64,
     /// Smallest height above terrain along the flown path (m).
     pub min_clearance_m: f64,
     /// Steepest climb between waypoint passages (degrees).
@@ -424,6 +437,8 @@ struct Ctx<'a> {
     aircraft: &'a Aircraft,
     radius: f64,
     tol: f64,
+    /// Extra height allowed above the planned profile (m).
+    above: f64,
     step: f64,
     eps: f64,
     /// Whether the construction may put vertical waypoints ([`Ctx::vertical_chain`]).
@@ -687,7 +702,7 @@ impl Ctx<'_> {
                 .max(zp - 0.1 * self.tol);
             let hi = (st.z_prev + up)
                 .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
-                .min(zp + 0.8 * self.tol);
+                .min(zp + 0.8 * self.tol + self.above);
             if lo > hi {
                 return Err("the altitude cannot follow the planned profile");
             }
@@ -757,7 +772,7 @@ impl Ctx<'_> {
                 }
             }
             let zp = pl.nearest_from(st.win_lo, b_hi, (x, y), &mut z_hint).1;
-            if (z - zp).abs() > self.tol {
+            if z - zp > self.tol + self.above || zp - z > self.tol {
                 return Err("flown altitude leaves the tolerance");
             }
             Ok(())
@@ -1030,6 +1045,15 @@ fn check_params(aircraft: &Aircraft, tol: f64) -> Result<(), ReduceError> {
     Ok(())
 }
 
+fn check_allowance(m: f64) -> Result<(), ReduceError> {
+    if !(m.is_finite() && (0.0..=10_000.0).contains(&m)) {
+        return Err(ReduceError::BadParameter(format!(
+            "the waypoint climb allowance must be between 0 and 10000 m, got {m}"
+        )));
+    }
+    Ok(())
+}
+
 /// The spacing (m) at which flown paths are checked: 1/16 cell (bilinear terrain between samples
 /// a quarter cell apart rose 0.25 m above the tolerance on a route with transition arcs), at most
 /// half the tolerance.
@@ -1055,6 +1079,7 @@ pub fn reduce(
             params.max_waypoints
         )));
     }
+    check_allowance(params.climb_allowance_m)?;
     let pl = Planned::new(route, params.tolerance_m)?;
     let radius = aircraft.turn_radius_m();
     let mut last_error: Option<ReduceError> = None;
@@ -1067,6 +1092,7 @@ pub fn reduce(
             aircraft,
             radius,
             tol,
+            above: params.climb_allowance_m,
             step: check_step(terrain, tol),
             eps: tol / 4.0,
             vertical: true,
@@ -1089,7 +1115,14 @@ pub fn reduce(
                 continue;
             }
         };
-        let v = verify(route, &wps, terrain, aircraft, params.tolerance_m);
+        let v = verify_allowing(
+            route,
+            &wps,
+            terrain,
+            aircraft,
+            params.tolerance_m,
+            params.climb_allowance_m,
+        );
         match v.violation {
             None => {
                 if wps.len() > params.max_waypoints {
@@ -1125,6 +1158,20 @@ pub fn verify(
     aircraft: &Aircraft,
     tolerance_m: f64,
 ) -> Verification {
+    verify_allowing(route, waypoints, terrain, aircraft, tolerance_m, 0.0)
+}
+
+/// [`verify`] with an extra height `climb_allowance_m` allowed above the planned profile (the
+/// flown altitude within `tolerance_m` below it and `tolerance_m + climb_allowance_m` above
+/// it); every other check unchanged.
+pub fn verify_allowing(
+    route: &Route,
+    waypoints: &[[f64; 3]],
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    tolerance_m: f64,
+    climb_allowance_m: f64,
+) -> Verification {
     let radius = aircraft.turn_radius_m();
     let mut report = MissionReport {
         waypoints: waypoints.len(),
@@ -1133,6 +1180,9 @@ pub fn verify(
         waypoints_per_100km: f64::NAN,
         max_horizontal_deviation_m: f64::INFINITY,
         max_vertical_deviation_m: f64::INFINITY,
+        max_above_m: f64::INFINITY,
+        max_below_m: f64::INFINITY,
+        climb_allowance_m,
         min_clearance_m: f64::NEG_INFINITY,
         max_climb_deg: 0.0,
         max_dive_deg: 0.0,
@@ -1145,6 +1195,9 @@ pub fn verify(
         violation: Some(why),
     };
     if let Err(e) = check_params(aircraft, tolerance_m) {
+        return fail(report, e.to_string());
+    }
+    if let Err(e) = check_allowance(climb_allowance_m) {
         return fail(report, e.to_string());
     }
     let pl = match Planned::new(route, tolerance_m) {
@@ -1225,6 +1278,8 @@ fn verify_flown(
     };
     let mut hdev = 0.0f64;
     let mut vdev = 0.0f64;
+    let mut above = 0.0f64;
+    let mut below = 0.0f64;
     let mut minc = f64::INFINITY;
     let mut hint = 0;
     for p in &flown.points {
@@ -1233,6 +1288,8 @@ fn verify_flown(
         let (d, zp) = pl.nearest_from(lo, hi, (p.x, p.y), &mut hint);
         hdev = hdev.max(d);
         vdev = vdev.max((p.z - zp).abs());
+        above = above.max(p.z - zp);
+        below = below.max(zp - p.z);
         match terrain.elevation_at(p.x, p.y) {
             Some(g) => {
                 minc = minc.min(p.z - g);
@@ -1274,6 +1331,8 @@ fn verify_flown(
     }
     report.max_horizontal_deviation_m = hdev;
     report.max_vertical_deviation_m = vdev;
+    report.max_above_m = above;
+    report.max_below_m = below;
     report.min_clearance_m = minc;
     for (i, pitch) in flown.segment_pitch(waypoints).into_iter().enumerate() {
         let deg = pitch.to_degrees();
@@ -1289,10 +1348,21 @@ fn verify_flown(
             format!("flown path {hdev:.1} m from the planned route, over the {tol} m tolerance"),
         );
     }
-    if vdev > tol + 1e-6 {
+    let allowance = report.climb_allowance_m;
+    if below > tol + 1e-6 {
         note(
             &mut violation,
-            format!("flown altitude {vdev:.1} m from the planned one, over the {tol} m tolerance"),
+            format!(
+                "flown altitude {below:.1} m below the planned one, over the {tol} m tolerance"
+            ),
+        );
+    }
+    if above > tol + allowance + 1e-6 {
+        note(
+            &mut violation,
+            format!(
+                "flown altitude {above:.1} m above the planned one, over the {tol} m tolerance + {allowance} m allowance"
+            ),
         );
     }
     if minc < aircraft.safety_margin_m - CLEARANCE_TOLERANCE_M {

@@ -518,4 +518,42 @@ fn baltoro_trunk_pair_reduces() {
         "{} items: {line}",
         items.len()
     );
+    // With a 25 m climb allowance: never more than the tolerance below the profile, at most
+    // tolerance + allowance above it, and fewer waypoints (the profile's dips are bridged).
+    let run = |extra: &[&str]| {
+        crate::it::common::thalweg()
+            .args(["plan"])
+            .arg(&dem)
+            .args(["--from", "35.6575,76.09333", "--to", "35.73833,76.51917"])
+            .args(extra)
+            .arg("-o")
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = run(&["--waypoint-climb-allowance", "25"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("note: mission:"))
+        .unwrap_or_else(|| panic!("no mission line: {err}"));
+    let num_after = |key: &str| -> f64 {
+        let tail = &line[line.find(key).unwrap_or_else(|| panic!("{key}: {line}")) + key.len()..];
+        tail.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    assert!(num_after("altitude ") <= 25.0 + 1e-6, "{line}");
+    assert!(num_after("below to ") <= 50.0 + 1e-6, "{line}");
+    let fewer = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(
+        fewer.len() < items.len(),
+        "{} vs {}: {line}",
+        fewer.len(),
+        items.len()
+    );
+    // A negative allowance is bad input when a mission is asked for.
+    let o = run(&["--waypoint-climb-allowance", "-1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("climb allowance"), "{err}");
 }
