@@ -1397,3 +1397,92 @@ fn verify_flown(
     }
     Verification { report, violation }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::{RouteSample, SearchStats};
+
+    /// A straight 2 km route 100 m above flat terrain at 200 m, sampled every 10 m.
+    fn straight() -> (Terrain, Route) {
+        let t = Terrain::from_fn(120, 40, 25.0, "flat", |_, _| 200.0).unwrap();
+        let samples: Vec<RouteSample> = (0..=200)
+            .map(|i| {
+                let x = 500.0 + 10.0 * i as f64;
+                RouteSample {
+                    x,
+                    y: 500.0,
+                    z: 300.0,
+                    heading: std::f64::consts::FRAC_PI_2,
+                    pitch: 0.0,
+                    terrain: 200.0,
+                    agl: 100.0,
+                    s: 10.0 * i as f64,
+                }
+            })
+            .collect();
+        let route = Route {
+            planner: "test".into(),
+            waypoints: vec![[500.0, 500.0, 300.0], [2500.0, 500.0, 300.0]],
+            samples,
+            stats: SearchStats::default(),
+        };
+        (t, route)
+    }
+
+    #[test]
+    fn climb_allowance_is_upward_only() {
+        let (t, route) = straight();
+        let a = Aircraft::default();
+        let wps = |dz: f64| {
+            vec![
+                [500.0, 500.0, 300.0],
+                [1500.0, 500.0, 300.0 + dz],
+                [2500.0, 500.0, 300.0],
+            ]
+        };
+        // 30 m above: over a 10 m tolerance, within 10 + 25.
+        let v = verify_allowing(&route, &wps(30.0), &t, &a, 10.0, 0.0);
+        assert!(
+            v.violation.as_deref().is_some_and(|w| w.contains("above")),
+            "{v:?}"
+        );
+        let v = verify_allowing(&route, &wps(30.0), &t, &a, 10.0, 25.0);
+        assert_eq!(v.violation, None);
+        assert!((v.report.max_above_m - 30.0).abs() < 1e-6, "{:?}", v.report);
+        assert!(v.report.max_below_m.abs() < 1e-6, "{:?}", v.report);
+        // 15 m below: the allowance does not help.
+        let v = verify_allowing(&route, &wps(-15.0), &t, &a, 10.0, 100.0);
+        assert!(
+            v.violation.as_deref().is_some_and(|w| w.contains("below")),
+            "{v:?}"
+        );
+        // `verify` is the allowance 0.
+        assert_eq!(
+            verify(&route, &wps(30.0), &t, &a, 10.0).violation,
+            verify_allowing(&route, &wps(30.0), &t, &a, 10.0, 0.0).violation
+        );
+        // A bad allowance is a bad parameter.
+        let mut p = ReduceParams::for_aircraft(&a);
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            p.climb_allowance_m = bad;
+            assert!(matches!(
+                reduce(&route, &t, &a, &p),
+                Err(ReduceError::BadParameter(_))
+            ));
+        }
+    }
+
+    #[test]
+    fn straight_route_reduces_to_its_ends_with_any_allowance() {
+        let (t, route) = straight();
+        let a = Aircraft::default();
+        for m in [0.0, 25.0] {
+            let mut p = ReduceParams::for_aircraft(&a);
+            p.climb_allowance_m = m;
+            let mission = reduce(&route, &t, &a, &p).unwrap();
+            assert!(mission.waypoints.len() <= 3, "{:?}", mission.waypoints);
+            assert_eq!(mission.report.climb_allowance_m, m);
+        }
+    }
+}
