@@ -147,7 +147,13 @@ impl Quality {
                 enabled: false,
                 ..base
             },
-            Quality::Balanced => base,
+            // At least 4000 improving expansions (about 30 ms): on short routes over small
+            // workspaces the share of the first call is only ~1000, which left the San Gabriel
+            // lower canyon 4.8 % above the long-budget best (0.9 % with 4000; docs/OPTIMALITY.md).
+            Quality::Balanced => AnytimeParams {
+                min_improve_expansions: 4000,
+                ..base
+            },
             Quality::Best => AnytimeParams {
                 improve_ratio: f64::INFINITY,
                 min_improve_expansions: 0,
