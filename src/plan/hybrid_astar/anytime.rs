@@ -207,7 +207,9 @@ mod tests {
         }
         assert_eq!(*seen.last().unwrap(), 1.0);
         assert!(seen.len() < 12, "{seen:?}");
-        assert_eq!(a.improve_limit(100, 64_000), 100 + 330);
+        // The share of the first call's work, or the floor of 4000 improving expansions.
+        assert_eq!(a.improve_limit(20_000, 64_000), 20_000 + 6_300);
+        assert_eq!(a.improve_limit(100, 64_000), 100 + 4_000);
         assert_eq!(a.improve_limit(100_000, 0), 130_000);
         assert_eq!(Quality::Best.anytime().improve_limit(10, 10), usize::MAX);
         assert!(AnytimeParams { decay: 1.0, ..a }.validate().is_err());
