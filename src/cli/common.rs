@@ -71,8 +71,20 @@ pub struct WorkspaceArgs {
         allow_negative_numbers = true
     )]
     pub radius_km: Option<f64>,
-    /// Cache folder (fetched COG tiles); default the platform cache folder (e.g.
-    /// ~/.cache/thalweg).
+    /// The cache folder and the HTTP timeout.
+    #[command(flatten)]
+    pub remote: RemoteArgs,
+    /// Nodata voids of at most this many cells are filled; larger ones are no-fly.
+    #[arg(long, value_name = "N", default_value_t = NodataPolicy::default().max_fill_cells)]
+    pub max_fill_cells: usize,
+}
+
+/// The cache folder and HTTP timeout of every command that reads DEMs (`plan`, `info`,
+/// `serve`, …).
+#[derive(Debug, Clone, clap::Args)]
+pub struct RemoteArgs {
+    /// Cache folder (fetched COG tiles, preprocessed workspaces); default the platform cache
+    /// folder (e.g. ~/.cache/thalweg).
     #[arg(long, value_name = "DIR", conflicts_with = "no_cache")]
     pub cache: Option<PathBuf>,
     /// Use no cache folder (remote tiles are kept in memory only).
@@ -81,9 +93,32 @@ pub struct WorkspaceArgs {
     /// Timeout of each HTTP request for a remote DEM (s).
     #[arg(long, value_name = "S", default_value_t = 30.0)]
     pub http_timeout: f64,
-    /// Nodata voids of at most this many cells are filled; larger ones are no-fly.
-    #[arg(long, value_name = "N", default_value_t = NodataPolicy::default().max_fill_cells)]
-    pub max_fill_cells: usize,
+}
+
+impl RemoteArgs {
+    /// The cache folder: `--cache`, else the platform's, none with `--no-cache`.
+    pub fn cache_dir(&self) -> Option<PathBuf> {
+        if self.no_cache {
+            return None;
+        }
+        self.cache
+            .clone()
+            .or_else(thalweg::source::default_cache_dir)
+    }
+
+    /// The remote-source options, after checking the timeout.
+    pub fn source_options(&self) -> anyhow::Result<thalweg::source::SourceOptions> {
+        if !(self.http_timeout.is_finite() && self.http_timeout > 0.0) {
+            bail!(
+                "--http-timeout must be a positive number of seconds, got {}",
+                self.http_timeout
+            );
+        }
+        Ok(thalweg::source::SourceOptions {
+            cache_dir: self.cache_dir(),
+            http_timeout_s: self.http_timeout,
+        })
+    }
 }
 
 /// Largest `--cell-size` accepted (m).
@@ -110,16 +145,6 @@ impl WorkspaceArgs {
             [first, rest @ ..] => format!("{} (+{} files)", first.display(), rest.len()),
             [] => String::new(),
         }
-    }
-
-    /// The cache folder: `--cache`, else the platform's, none with `--no-cache`.
-    pub fn cache_dir(&self) -> Option<PathBuf> {
-        if self.no_cache {
-            return None;
-        }
-        self.cache
-            .clone()
-            .or_else(thalweg::source::default_cache_dir)
     }
 
     /// One plain file (not a folder, several files, a VRT or a URL): read by the file reader
@@ -227,16 +252,7 @@ fn note_vertical(label: &str, vertical: &dem::Vertical, progress: &mut dyn Progr
 /// single file as [`open_dem`] does.
 pub fn open_source(args: &WorkspaceArgs, progress: &mut dyn Progress) -> anyhow::Result<Source> {
     let options = args.open_options()?;
-    if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
-        bail!(
-            "--http-timeout must be a positive number of seconds, got {}",
-            args.http_timeout
-        );
-    }
-    let remote = thalweg::source::SourceOptions {
-        cache_dir: args.cache_dir(),
-        http_timeout_s: args.http_timeout,
-    };
+    let remote = args.remote.source_options()?;
     let source = Source::open_with(&args.dem, &options, &remote)?;
     if let Some(v) = source.vertical() {
         note_vertical(&args.dem_label(), v, progress);

@@ -30,15 +30,9 @@ pub struct Args {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Cache folder for COG tiles fetched over HTTP [default: the platform cache folder].
-    #[arg(long, value_name = "DIR")]
-    pub cache: Option<PathBuf>,
-    /// No cache folder.
-    #[arg(long, conflicts_with = "cache")]
-    pub no_cache: bool,
-    /// Timeout of each HTTP request for a COG (s).
-    #[arg(long, value_name = "S", default_value_t = 30.0)]
-    pub http_timeout: f64,
+    /// The cache folder and the HTTP timeout.
+    #[command(flatten)]
+    pub remote: super::common::RemoteArgs,
 }
 
 /// The members of a source that is not one plain file.
@@ -110,22 +104,7 @@ pub fn run(args: Args, _ctx: Ctx) -> anyhow::Result<ExitCode> {
         let (dem, source, vertical) = dem::open_full(&args.file[0], &options)?;
         (dem, source, vertical, None)
     } else {
-        if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
-            anyhow::bail!(
-                "--http-timeout must be a positive number of seconds, got {}",
-                args.http_timeout
-            );
-        }
-        let remote = thalweg::source::SourceOptions {
-            cache_dir: if args.no_cache {
-                None
-            } else {
-                args.cache
-                    .clone()
-                    .or_else(thalweg::source::default_cache_dir)
-            },
-            http_timeout_s: args.http_timeout,
-        };
+        let remote = args.remote.source_options()?;
         let src = thalweg::source::Source::open_with(&args.file, &options, &remote)?;
         let dem = src.read_all()?;
         let kind = match args.file.as_slice() {

@@ -20,15 +20,9 @@ pub struct Args {
     /// Serve all SOURCES as one mosaic (as `thalweg plan` reads several files).
     #[arg(long)]
     pub mosaic: bool,
-    /// Cache folder for COG tiles fetched over HTTP [default: the platform cache folder].
-    #[arg(long, value_name = "DIR")]
-    pub cache: Option<PathBuf>,
-    /// No cache folder: COG tiles are fetched again after a restart.
-    #[arg(long, conflicts_with = "cache")]
-    pub no_cache: bool,
-    /// Timeout of each HTTP request for a COG (s).
-    #[arg(long, value_name = "S", default_value_t = 30.0)]
-    pub http_timeout: f64,
+    /// The cache folder and the HTTP timeout.
+    #[command(flatten)]
+    pub remote: super::common::RemoteArgs,
     /// Address to listen on. The default is loopback only; give e.g. 0.0.0.0:8080 to expose it.
     #[arg(long, default_value = "127.0.0.1:8080", value_name = "ADDR:PORT")]
     pub bind: SocketAddr,
@@ -73,25 +67,10 @@ pub fn run(args: Args, ctx: Ctx) -> anyhow::Result<ExitCode> {
         rate_per_s: args.rate,
         ..defaults
     };
-    if !(args.http_timeout.is_finite() && args.http_timeout > 0.0) {
-        anyhow::bail!(
-            "--http-timeout must be a positive number of seconds, got {}",
-            args.http_timeout
-        );
-    }
     if args.mosaic && args.sources.is_empty() {
         anyhow::bail!("--mosaic needs SOURCES: give the files to serve as one mosaic");
     }
-    let remote = thalweg::source::SourceOptions {
-        cache_dir: if args.no_cache {
-            None
-        } else {
-            args.cache
-                .clone()
-                .or_else(thalweg::source::default_cache_dir)
-        },
-        http_timeout_s: args.http_timeout,
-    };
+    let remote = args.remote.source_options()?;
     let spec = |inputs: Vec<PathBuf>| SourceSpec::Inputs {
         inputs,
         crs: args.crs.clone(),

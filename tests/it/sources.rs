@@ -22,6 +22,38 @@ use super::common;
 const FROM: (f64, f64) = (-32.80, -69.40);
 const TO: (f64, f64) = (-32.90, -69.25);
 
+/// `dem` cut into pieces under `dir/pieces` ([`cut`]) and the VRT `gdalbuildvrt` would write
+/// for them, `dir/pieces.vrt` (EPSG:4326, nodata −32768): the pieces and the VRT's path.
+pub(crate) fn pieces_and_vrt(
+    dem: &Dem,
+    n: usize,
+    dir: &Path,
+) -> (Vec<(PathBuf, [usize; 4])>, PathBuf) {
+    let pieces = cut(dem, n, &dir.join("pieces"));
+    let sources: Vec<(String, bool, [usize; 4], [usize; 4])> = pieces
+        .iter()
+        .map(|(p, [c0, r0, w, h])| {
+            (
+                format!("pieces/{}", p.file_name().unwrap().to_string_lossy()),
+                true,
+                [0, 0, *w, *h],
+                [*c0, *r0, *w, *h],
+            )
+        })
+        .collect();
+    let xml = vrt::to_xml(
+        dem.elevation.width(),
+        dem.elevation.height(),
+        &dem.transform,
+        Some(4326),
+        Some(-32768.0),
+        &sources,
+    );
+    let vrt_path = dir.join("pieces.vrt");
+    std::fs::write(&vrt_path, xml).unwrap();
+    (pieces, vrt_path)
+}
+
 /// Cuts `dem` into `n x n` GeoTIFF pieces whose edge rows and columns are shared with their
 /// neighbours (as adjacent SRTM tiles share theirs); returns the pieces' paths with their
 /// `(c0, r0, w, h)`.
@@ -112,29 +144,7 @@ fn pieces_folder_vrt_and_file_give_one_workspace_and_route() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let dem = dem::open(&path).unwrap();
-    let pieces = cut(&dem, 3, &tmp.path().join("pieces"));
-    // The VRT gdalbuildvrt would write for the pieces.
-    let sources: Vec<(String, bool, [usize; 4], [usize; 4])> = pieces
-        .iter()
-        .map(|(p, [c0, r0, w, h])| {
-            (
-                format!("pieces/{}", p.file_name().unwrap().to_string_lossy()),
-                true,
-                [0, 0, *w, *h],
-                [*c0, *r0, *w, *h],
-            )
-        })
-        .collect();
-    let xml = vrt::to_xml(
-        dem.elevation.width(),
-        dem.elevation.height(),
-        &dem.transform,
-        Some(4326),
-        Some(-32768.0),
-        &sources,
-    );
-    let vrt_path = tmp.path().join("pieces.vrt");
-    std::fs::write(&vrt_path, xml).unwrap();
+    let (pieces, vrt_path) = pieces_and_vrt(&dem, 3, tmp.path());
 
     let opts = dem::OpenOptions::default();
     let file = Source::open(std::slice::from_ref(&path), &opts).unwrap();
@@ -625,28 +635,7 @@ fn info_describes_a_vrt_a_folder_several_files_and_a_cog_as_the_file() {
     };
     let tmp = tempfile::tempdir().unwrap();
     let dem = dem::open(&path).unwrap();
-    let pieces = cut(&dem, 2, &tmp.path().join("pieces"));
-    let sources: Vec<(String, bool, [usize; 4], [usize; 4])> = pieces
-        .iter()
-        .map(|(p, [c0, r0, w, h])| {
-            (
-                format!("pieces/{}", p.file_name().unwrap().to_string_lossy()),
-                true,
-                [0, 0, *w, *h],
-                [*c0, *r0, *w, *h],
-            )
-        })
-        .collect();
-    let xml = vrt::to_xml(
-        dem.elevation.width(),
-        dem.elevation.height(),
-        &dem.transform,
-        Some(4326),
-        Some(-32768.0),
-        &sources,
-    );
-    let vrt_path = tmp.path().join("pieces.vrt");
-    std::fs::write(&vrt_path, xml).unwrap();
+    let (pieces, vrt_path) = pieces_and_vrt(&dem, 2, tmp.path());
     let cog = tmp.path().join("cog.tif");
     thalweg::source::cog::write_cog(
         &cog,
