@@ -6,7 +6,7 @@
 //! `GTModelType`, `GTRasterType = PixelIsArea` and the EPSG code (`GeographicType` or
 //! `ProjectedCSType`), and `GDAL_NODATA`. A custom transverse Mercator on WGS 84 (the workspace
 //! of an area beyond one UTM zone, [`Crs::transverse_mercator`]) is written as user-defined
-//! GeoKeys ([`geokeys`]); any other CRS without an EPSG code is not written (the file then has
+//! GeoKeys (`geokeys`); any other CRS without an EPSG code is not written (the file then has
 //! no CRS). `NaN` cells are written as the nodata value; with no nodata value given,
 //! `NaN` stays `NaN` and `GDAL_NODATA` is `nan` if any cell is `NaN`.
 //!
