@@ -545,27 +545,27 @@ pub(crate) fn inspect<R: std::io::Read + std::io::Seek>(
         )));
     }
 
-    // GeoKeys.
-    let keys = dec
+    // GeoKeys (the directory read once; the double-valued keys only for a user-defined
+    // projected CRS, the one case that needs them).
+    let dir = dec
         .find_tag(Tag::GeoKeyDirectoryTag)
         .ok()
         .flatten()
-        .and_then(|v| v.into_u16_vec().ok())
-        .map(|d| geokeys(&d));
+        .and_then(|v| v.into_u16_vec().ok());
+    let keys = dir.as_deref().map(geokeys);
     let key = |id: u16| {
         keys.as_ref()
             .and_then(|k| k.iter().find(|(k, _)| *k == id).map(|&(_, v)| v))
     };
-    let double_keys = match (&keys, dec.find_tag(Tag::GeoKeyDirectoryTag)) {
-        (Some(_), Ok(Some(dir))) => {
-            let dir = dir.into_u16_vec().unwrap_or_default();
+    let double_keys = match &dir {
+        Some(dir) if key(PROJECTED_CS_TYPE) == Some(USER_DEFINED) => {
             let doubles = dec
                 .find_tag(Tag::GeoDoubleParamsTag)
                 .ok()
                 .flatten()
                 .and_then(|v| v.into_f64_vec().ok())
                 .unwrap_or_default();
-            geokeys_f64(&dir, &doubles)
+            geokeys_f64(dir, &doubles)
         }
         _ => Vec::new(),
     };
@@ -898,5 +898,55 @@ mod tests {
         assert_eq!(peek_dimensions(&b), Some((100_000, 7)));
         assert_eq!(peek_dimensions(&b[..12]), None);
         assert_eq!(peek_dimensions(b"garbage"), None);
+    }
+
+    #[test]
+    fn user_defined_transverse_mercators_are_bounded() {
+        let keys = |extra: &'static [(u16, u16)]| {
+            move |id: u16| {
+                [(3075u16, 1u16), (GEOGRAPHIC_TYPE, 4326), (3076, 9001)]
+                    .iter()
+                    .chain(extra)
+                    .find(|(k, _)| *k == id)
+                    .map(|&(_, v)| v)
+            }
+        };
+        let dbl = |lon0: f64, k0: f64| {
+            move |id: u16| match id {
+                3080 => Some(lon0),
+                3082 => Some(500_000.0),
+                3092 => Some(k0),
+                _ => None,
+            }
+        };
+        let crs = user_defined_tm(&keys(&[]), &dbl(9.0, 0.9996)).unwrap();
+        assert!(crate::terrain::utm::Utm::from_crs(&crs).is_some());
+        for (lon0, k0) in [
+            (f64::NAN, 1.0),
+            (9.0, f64::INFINITY),
+            (9.0, 0.0),
+            (9.0, 1e9),
+        ] {
+            let e = user_defined_tm(&keys(&[]), &dbl(lon0, k0)).unwrap_err();
+            assert!(e.contains("absurd"), "{e}");
+        }
+        let no_meridian = user_defined_tm(&keys(&[]), &|_| None).unwrap_err();
+        assert!(no_meridian.contains("central meridian"), "{no_meridian}");
+        let feet = user_defined_tm(
+            &|id| {
+                if id == 3076 {
+                    Some(9002)
+                } else {
+                    keys(&[])(id)
+                }
+            },
+            &dbl(9.0, 1.0),
+        );
+        assert!(feet.unwrap_err().contains("not metres"));
+        let lcc = user_defined_tm(
+            &|id| if id == 3075 { Some(8) } else { keys(&[])(id) },
+            &dbl(9.0, 1.0),
+        );
+        assert!(lcc.unwrap_err().contains("only transverse Mercator"));
     }
 }

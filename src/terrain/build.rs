@@ -222,29 +222,21 @@ fn bbox_of(pts: impl IntoIterator<Item = (f64, f64)>) -> Option<Rect> {
 }
 
 /// The workspace projection for the lon/lat outline `area` around `centre`
-/// ([`Utm::for_area`]): the centre's UTM zone `zone_utm` when it is true to scale within 0.1 %
+/// ([`Utm::for_area`]): the centre's UTM zone when it is true to scale within 0.1 %
 /// over the area, else a transverse Mercator centred on it. Says which, with the scale error,
 /// when it is not the zone.
-fn choose_projection(
-    area: &[(f64, f64)],
-    centre: (f64, f64),
-    zone_utm: Utm,
-    progress: &mut dyn Progress,
-) -> Utm {
-    let (utm, err) = Utm::for_area(area, centre);
+fn choose_projection(area: &[(f64, f64)], centre: (f64, f64), progress: &mut dyn Progress) -> Utm {
+    let chosen = Utm::for_area(area, centre);
+    let (utm, err) = (chosen.projection, chosen.scale_error);
     if !utm.is_utm() {
-        let zone_err = area
-            .iter()
-            .map(|&(lo, la)| (zone_utm.scale(lo, la) - 1.0).abs())
-            .fold(0.0f64, f64::max);
         let name = utm
             .crs()
             .map_or_else(|_| "a transverse Mercator".into(), |c| c.to_string());
         progress.note(&format!(
             "the area reaches beyond UTM zone {} (scale error up to {:.2} % there); the \
              workspace is in {name}, true to scale within {:.3} %",
-            zone_utm.zone(),
-            zone_err * 100.0,
+            chosen.zone.zone(),
+            chosen.zone_scale_error * 100.0,
             err * 100.0
         ));
     }
@@ -642,7 +634,7 @@ fn build(
                 roi.0, roi.2, roi.1, roi.3
             )));
         }
-        let utm = choose_projection(&outline(roi, 64), (clon, clat), zone_utm, progress);
+        let utm = choose_projection(&outline(roi, 64), (clon, clat), progress);
         let cm = utm.central_meridian_deg();
         let off = |l: f64| ((l - cm + 180.0).rem_euclid(360.0) - 180.0).abs();
         if off(roi.0).max(off(roi.2)) > 15.0 {
@@ -739,7 +731,7 @@ fn build(
                 }
             }
         }
-        let utm = choose_projection(&area, (clon, clat), zone_utm, progress);
+        let utm = choose_projection(&area, (clon, clat), progress);
         let mut fp = Vec::new();
         for (e, n) in outline(src_bounds, 64) {
             let (lo, la) = src_crs.to_lonlat(e, n)?;

@@ -60,6 +60,19 @@ pub fn central_meridian_deg(zone: u8) -> f64 {
 /// geographic (or reprojected) DEM: 0.1 % (issue 11, item 4).
 pub const MAX_SCALE_ERROR: f64 = 1e-3;
 
+/// What [`Utm::for_area`] chose for an area, with the scale errors behind the choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AreaProjection {
+    /// The workspace projection.
+    pub projection: Utm,
+    /// Largest `|k − 1|` of `projection` over the area.
+    pub scale_error: f64,
+    /// The UTM zone of the area's centre.
+    pub zone: Utm,
+    /// Largest `|k − 1|` of `zone` over the area.
+    pub zone_scale_error: f64,
+}
+
 /// A transverse Mercator projection on WGS 84 — a UTM zone and hemisphere, or a custom central
 /// meridian and scale ([`Utm::centred`]) — with its series coefficients precomputed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,9 +166,8 @@ impl Utm {
     /// sampled) around `centre` (lon, lat): the UTM zone of the centre when its point scale stays
     /// within [`MAX_SCALE_ERROR`] of 1 at every point, else a transverse Mercator on the middle
     /// meridian of `area` (rounded to 0.01°) with `k0 = 2 / (1 + k_max)` (rounded to 10⁻⁶), see
-    /// the [module docs](self). Also returns the largest `|k − 1|` of the chosen projection over
-    /// `area`.
-    pub fn for_area(area: &[(f64, f64)], centre: (f64, f64)) -> (Self, f64) {
+    /// the [module docs](self).
+    pub fn for_area(area: &[(f64, f64)], centre: (f64, f64)) -> AreaProjection {
         let (clon, clat) = centre;
         let utm = Self::for_lonlat(clon, clat);
         let worst = |p: &Self| {
@@ -165,8 +177,14 @@ impl Utm {
                 .fold(0.0f64, f64::max)
         };
         let e_utm = worst(&utm);
+        let choice = |projection: Self, scale_error: f64| AreaProjection {
+            projection,
+            scale_error,
+            zone: utm,
+            zone_scale_error: e_utm,
+        };
         if e_utm <= MAX_SCALE_ERROR {
-            return (utm, e_utm);
+            return choice(utm, e_utm);
         }
         // The middle meridian of the area's longitudes, taken relative to the centre's (so an
         // area across the antimeridian works).
@@ -184,9 +202,9 @@ impl Utm {
         let tm = Self::centred(lon0, k0.max(0.9 + 1e-6), clat >= 0.0).unwrap_or(unit);
         let e_tm = worst(&tm);
         if e_tm < e_utm {
-            (tm, e_tm)
+            choice(tm, e_tm)
         } else {
-            (utm, e_utm)
+            choice(utm, e_utm)
         }
     }
 
@@ -507,14 +525,15 @@ mod tests {
     #[test]
     fn an_area_inside_a_zone_keeps_its_utm_zone() {
         // A 1° tile in zone 19 and one at 57° N reaching a hair past the zone 32 edge (N57E011).
-        let (p, err) = Utm::for_area(&box_outline(-70.0, -33.0, -69.0, -32.0, 8), (-69.5, -32.5));
-        assert_eq!(p.epsg(), Some(32719));
-        assert!(err <= MAX_SCALE_ERROR, "{err}");
-        let (p, _) = Utm::for_area(
+        let a = Utm::for_area(&box_outline(-70.0, -33.0, -69.0, -32.0, 8), (-69.5, -32.5));
+        assert_eq!(a.projection.epsg(), Some(32719));
+        assert_eq!(a.projection, a.zone);
+        assert!(a.scale_error <= MAX_SCALE_ERROR, "{}", a.scale_error);
+        let a = Utm::for_area(
             &box_outline(10.9996, 56.9996, 12.0004, 58.0004, 8),
             (11.5, 57.5),
         );
-        assert_eq!(p.epsg(), Some(32632));
+        assert_eq!(a.projection.epsg(), Some(32632));
     }
 
     #[test]
@@ -525,7 +544,8 @@ mod tests {
         for (w, s, e, n) in [(4.0, 44.0, 8.0, 46.0), (3.0, -1.0, 9.5, 1.0)] {
             let centre = ((w + e) / 2.0, (s + n) / 2.0);
             let area = box_outline(w, s, e, n, 16);
-            let (tm, err) = Utm::for_area(&area, centre);
+            let chosen = Utm::for_area(&area, centre);
+            let (tm, err) = (chosen.projection, chosen.scale_error);
             assert!(!tm.is_utm() && tm.epsg().is_none());
             assert!((tm.central_meridian_deg() - centre.0).abs() < 0.006);
             assert!(
@@ -535,10 +555,12 @@ mod tests {
             );
             // The old choice, the zone of the centre, is off by more than 0.1 % at an edge.
             let zone = Utm::for_lonlat(centre.0, centre.1);
+            assert_eq!(chosen.zone, zone);
             let zone_err = area
                 .iter()
                 .map(|&(lo, la)| (zone.scale(lo, la) - 1.0).abs())
                 .fold(0.0f64, f64::max);
+            assert!(chosen.zone_scale_error >= zone_err);
             assert!(zone_err > MAX_SCALE_ERROR, "{zone_err}");
             // Plane distances against geodesic distances (Karney's algorithm), for chords from
             // 1 to 400 km anywhere in the area.

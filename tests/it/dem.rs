@@ -238,7 +238,8 @@ fn real_tile_details() {
 // ---------------------------------------------------------------------------------------------
 // GDAL as an oracle
 
-fn gdal_tool(tool: &str) -> bool {
+/// Whether GDAL's `tool` runs; skips (printing why) outside CI, fails under `CI=true`.
+pub(crate) fn gdal_tool(tool: &str) -> bool {
     let ok = Command::new(tool)
         .arg("--version")
         .output()
@@ -253,7 +254,8 @@ fn gdal_tool(tool: &str) -> bool {
     ok
 }
 
-fn gdalinfo(path: &Path, extra: &[&str]) -> serde_json::Value {
+/// `gdalinfo -json` of `path`.
+pub(crate) fn gdalinfo(path: &Path, extra: &[&str]) -> serde_json::Value {
     let out = Command::new("gdalinfo")
         .arg("-json")
         .args(extra)

@@ -1753,15 +1753,7 @@ fn vrt_folder_and_cog_sources_serve_and_plan_as_the_file() {
     );
     std::fs::write(&vrt, xml).unwrap();
     let cog = tmp.path().join("tile.tif");
-    thalweg::source::cog::write_cog(
-        &cog,
-        &dem.elevation,
-        &dem.transform,
-        dem.crs.as_ref(),
-        Some(-32768.0),
-        128,
-    )
-    .unwrap();
+    crate::it::sources::write_cog_of(&dem, &cog);
     let http = crate::it::sources::RangeServer::start(std::fs::read(&cog).unwrap());
     let inputs = |inputs: Vec<std::path::PathBuf>| SourceSpec::Inputs {
         inputs,

@@ -54,6 +54,19 @@ pub(crate) fn pieces_and_vrt(
     (pieces, vrt_path)
 }
 
+/// Writes `dem` as a COG (128-pixel tiles, nodata −32768) with the repository's own writer.
+pub(crate) fn write_cog_of(dem: &Dem, cog: &Path) {
+    thalweg::source::cog::write_cog(
+        cog,
+        &dem.elevation,
+        &dem.transform,
+        dem.crs.as_ref(),
+        Some(-32768.0),
+        128,
+    )
+    .unwrap();
+}
+
 /// Cuts `dem` into `n x n` GeoTIFF pieces whose edge rows and columns are shared with their
 /// neighbours (as adjacent SRTM tiles share theirs); returns the pieces' paths with their
 /// `(c0, r0, w, h)`.
@@ -442,15 +455,7 @@ fn a_cog_over_http_plans_as_the_file_fetching_only_its_tiles() {
     let dem = dem::open(&path).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let cog = tmp.path().join("cog.tif");
-    thalweg::source::cog::write_cog(
-        &cog,
-        &dem.elevation,
-        &dem.transform,
-        dem.crs.as_ref(),
-        Some(-32768.0),
-        128,
-    )
-    .unwrap();
+    write_cog_of(&dem, &cog);
     let bytes = std::fs::read(&cog).unwrap();
     let tiles = 1201usize.div_ceil(128).pow(2);
     let server = RangeServer::start(bytes.clone());
@@ -637,15 +642,7 @@ fn info_describes_a_vrt_a_folder_several_files_and_a_cog_as_the_file() {
     let dem = dem::open(&path).unwrap();
     let (pieces, vrt_path) = pieces_and_vrt(&dem, 2, tmp.path());
     let cog = tmp.path().join("cog.tif");
-    thalweg::source::cog::write_cog(
-        &cog,
-        &dem.elevation,
-        &dem.transform,
-        dem.crs.as_ref(),
-        Some(-32768.0),
-        128,
-    )
-    .unwrap();
+    write_cog_of(&dem, &cog);
     let server = RangeServer::start(std::fs::read(&cog).unwrap());
     let info = |inputs: &[PathBuf]| -> serde_json::Value {
         let out = common::thalweg()

@@ -255,29 +255,10 @@ fn a_transverse_mercator_workspace_raster_reads_back_and_reads_like_gdal() {
     assert!(prj.contains("Transverse_Mercator") && prj.contains("central_meridian"));
     // GDAL (an independent reader, PROJ's exact transverse Mercator) places the corners at the
     // same longitudes and latitudes as the workspace does, to a centimetre.
-    let have = std::process::Command::new("gdalinfo")
-        .arg("--version")
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !have {
-        assert!(
-            std::env::var("CI").map_or(true, |v| v != "true"),
-            "gdalinfo (gdal-bin) is required under CI=true"
-        );
-        eprintln!("skipping the GDAL part: gdalinfo (gdal-bin) not installed");
+    if !super::dem::gdal_tool("gdalinfo") {
         return;
     }
-    let out = std::process::Command::new("gdalinfo")
-        .args(["-json"])
-        .arg(&path)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let j = super::dem::gdalinfo(&path, &[]);
     let wkt = j["coordinateSystem"]["wkt"].as_str().unwrap();
     assert!(
         wkt.contains("Transverse Mercator") || wkt.contains("Transverse_Mercator"),

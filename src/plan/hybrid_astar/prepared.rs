@@ -253,14 +253,20 @@ mod tests {
         assert_eq!(a.stats.bound.to_bits(), b.stats.bound.to_bits());
     }
 
-    #[test]
-    fn cached_replans_equal_fresh_plans() {
+    /// Rolling hills with three straight valleys, 90 x 80 cells of 30 m.
+    fn hills() -> (Terrain, ValleyMap) {
         let t = Terrain::from_fn(90, 80, 30.0, "hills", |x, y| {
             300.0 + 120.0 * (x / 260.0).sin() * (y / 330.0).cos() + 0.04 * x
         })
         .unwrap();
         let mask = Grid::from_fn(90, 80, |c, r| c == 45 || r == 20 || c + r == 100);
         let vm = ValleyMap::from_mask(&t, mask, Grid::new(90, 80, 0.0), "t");
+        (t, vm)
+    }
+
+    #[test]
+    fn cached_replans_equal_fresh_plans() {
+        let (t, vm) = hills();
         let planner = HybridAStar::default();
         let cache = HeuristicCache::new();
         let cached = Cached {
@@ -298,12 +304,7 @@ mod tests {
     #[test]
     fn cached_replans_with_threats_equal_fresh_plans_and_other_threats_miss() {
         use crate::visibility::{ExposureTerm, Masking, Site, SweepParams};
-        let t = Terrain::from_fn(90, 80, 30.0, "hills", |x, y| {
-            300.0 + 120.0 * (x / 260.0).sin() * (y / 330.0).cos() + 0.04 * x
-        })
-        .unwrap();
-        let mask = Grid::from_fn(90, 80, |c, r| c == 45 || r == 20 || c + r == 100);
-        let vm = ValleyMap::from_mask(&t, mask, Grid::new(90, 80, 0.0), "t");
+        let (t, vm) = hills();
         let site = |x: f64, y: f64, h: f64| Site::new(&t, "s", x, y, h, 1500.0, 1.0).unwrap();
         let p = SweepParams::default();
         let np = &mut NoProgress;
