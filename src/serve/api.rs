@@ -73,7 +73,8 @@ impl ApiError {
             retry_after_s: Some(retry_after_s),
         }
     }
-    fn internal(message: impl Into<String>) -> Self {
+    /// A 500 with `message`: the server's fault, never the request's.
+    pub(crate) fn internal(message: impl Into<String>) -> Self {
         Self {
             status: StatusCode::INTERNAL_SERVER_ERROR,
             kind: "internal",

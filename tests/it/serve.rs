@@ -312,6 +312,30 @@ fn page_assets_status_and_spec() {
         );
         assert!(r.body.len() > 100, "{asset}");
     }
+    // MapLibre is stored gzipped: sent as is to a client accepting gzip, inflated otherwise.
+    let plain = get(a, "/assets/maplibre-gl.js");
+    assert!(plain.body.len() > 1_000_000 && plain.body[..2] != [0x1f, 0x8b]);
+    assert!(plain.header("content-encoding").is_none());
+    let mut s = TcpStream::connect(a).unwrap();
+    s.write_all(
+        format!(
+            "GET /assets/maplibre-gl.js HTTP/1.1\r\nHost: {a}\r\nAccept-Encoding: gzip, br\r\n\
+             Connection: close\r\n\r\n"
+        )
+        .as_bytes(),
+    )
+    .unwrap();
+    let mut raw = Vec::new();
+    let _ = s.read_to_end(&mut raw);
+    let end = raw.windows(4).position(|w| w == b"\r\n\r\n").unwrap();
+    let head = String::from_utf8_lossy(&raw[..end]).to_ascii_lowercase();
+    assert!(head.contains("content-encoding: gzip"), "{head}");
+    let mut inflated = Vec::new();
+    flate2::read::GzDecoder::new(&raw[end + 4..])
+        .read_to_end(&mut inflated)
+        .unwrap();
+    assert_eq!(inflated, plain.body);
+    assert!(raw.len() - end < 400_000);
     assert_eq!(get(a, "/assets/secret.txt").status, 404);
     assert_eq!(get(a, "/assets/..%2FCargo.toml").status, 404);
     let nf = get(a, "/nothing/here");
