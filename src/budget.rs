@@ -122,6 +122,13 @@ pub struct Timed<P> {
     deadline: Deadline,
     stage: String,
     phase: String,
+    /// Wall time spent per stage (and phase), in first-seen order: see [`Timed::timings`].
+    spent: Vec<(String, f64)>,
+    /// When the running stage or phase began (s since the deadline's start).
+    since_s: f64,
+    /// Whether `phase` is running (started and not finished); a finished phase still names
+    /// the place of a timeout, but no longer gets the time.
+    in_phase: bool,
 }
 
 impl<P: Progress> Timed<P> {
@@ -132,7 +139,36 @@ impl<P: Progress> Timed<P> {
             deadline,
             stage: "the call".into(),
             phase: String::new(),
+            spent: Vec::new(),
+            since_s: 0.0,
+            in_phase: false,
         }
+    }
+
+    /// Charges the time since the last change to the stage and phase running, and starts
+    /// the next interval. The labels are few (stages and phases are fixed by the code), so
+    /// the list stays short and a linear search is fine.
+    fn charge(&mut self) {
+        let now = self.deadline.elapsed_s();
+        let label = if self.in_phase {
+            self.stage()
+        } else {
+            self.stage.clone()
+        };
+        let dt = (now - self.since_s).max(0.0);
+        self.since_s = now;
+        match self.spent.iter_mut().find(|(l, _)| *l == label) {
+            Some((_, s)) => *s += dt,
+            None => self.spent.push((label, dt)),
+        }
+    }
+
+    /// Wall time per stage and phase so far, in the order first entered: a stage's own time
+    /// (outside its phases) is under its name, a phase's under "stage (phase)". The running
+    /// stage is charged up to now. The times add up to the call's elapsed time.
+    pub fn timings(&mut self) -> Vec<(String, f64)> {
+        self.charge();
+        self.spent.clone()
     }
 
     /// The deadline.
@@ -143,8 +179,10 @@ impl<P: Progress> Timed<P> {
     /// Names the stage the caller enters (e.g. `"valley detection"`); the library's phases
     /// inside it are recorded by [`Progress::start`].
     pub fn set_stage(&mut self, stage: &str) {
+        self.charge();
         self.stage = stage.to_string();
         self.phase.clear();
+        self.in_phase = false;
     }
 
     /// The stage and phase now running, e.g. `"valley detection (smoothing (rows))"`.
@@ -178,7 +216,9 @@ impl<P: Progress> Timed<P> {
 
 impl<P: Progress> Progress for Timed<P> {
     fn start(&mut self, phase: &str, total: u64) {
+        self.charge();
         self.phase = phase.to_string();
+        self.in_phase = true;
         self.inner.start(phase, total);
     }
 
@@ -187,6 +227,10 @@ impl<P: Progress> Progress for Timed<P> {
     }
 
     fn finish(&mut self) {
+        if self.in_phase {
+            self.charge();
+            self.in_phase = false;
+        }
         self.inner.finish();
     }
 
@@ -242,5 +286,45 @@ mod tests {
 
         let fresh = Timed::new(NoteCollector::default(), Deadline::new(60.0).unwrap());
         assert!(!fresh.is_cancelled());
+    }
+
+    #[test]
+    fn timed_charges_stages_and_phases_and_adds_up() {
+        let mut t = Timed::new(NoteCollector::default(), Deadline::new(60.0).unwrap());
+        let nap = || std::thread::sleep(std::time::Duration::from_millis(5));
+        t.set_stage("reading");
+        nap();
+        t.set_stage("planning");
+        t.start("search", 0);
+        nap();
+        t.finish();
+        nap();
+        t.start("search", 0);
+        nap();
+        t.finish();
+        t.set_stage("writing");
+        let spent = t.timings();
+        let labels: Vec<&str> = spent.iter().map(|(l, _)| l.as_str()).collect();
+        assert_eq!(
+            labels,
+            [
+                "the call",
+                "reading",
+                "planning",
+                "planning (search)",
+                "writing"
+            ]
+        );
+        let get = |l: &str| spent.iter().find(|(x, _)| x == l).unwrap().1;
+        assert!(get("reading") >= 0.005);
+        // Both intervals of the phase add up under one label.
+        assert!(get("planning (search)") >= 0.010);
+        assert!(get("planning") >= 0.005);
+        let total: f64 = spent.iter().map(|(_, s)| s).sum();
+        assert!((total - t.deadline().elapsed_s()).abs() < 0.005, "{total}");
+        // A finished phase still names the place of a timeout.
+        t.start("checks", 0);
+        t.finish();
+        assert_eq!(t.stage(), "writing (checks)");
     }
 }

@@ -101,6 +101,10 @@ pub struct Args {
     /// (without it, such a route is refused as a mission: exit code 1).
     #[arg(long)]
     pub allow_unflyable: bool,
+    /// Print the wall time of every stage of the call (reading, workspace, valleys, cost-to-go,
+    /// search, optimiser, checks, mission reduction, writing) to stderr at the end.
+    #[arg(long)]
+    pub timings: bool,
     /// Aircraft limits as TOML (see `Aircraft`); defaults otherwise.
     #[arg(long, value_name = "FILE")]
     pub aircraft: Option<PathBuf>,
@@ -864,7 +868,7 @@ fn run_timed(
             }));
         }
     };
-    bar.set_stage("checking and writing the route");
+    bar.set_stage("checking the route");
     let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
     if legs_out.legs.len() > 1 {
         let whole = thalweg::mission::legs::MultiLeg {
@@ -891,6 +895,7 @@ fn run_timed(
     }
     reduce_params.max_waypoints = args.max_waypoints;
     reduce_params.climb_allowance_m = args.waypoint_climb_allowance;
+    bar.set_stage("mission reduction");
     let reduce_start = std::time::Instant::now();
     let reduced = thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params);
     let reduce_s = reduce_start.elapsed().as_secs_f64();
@@ -942,6 +947,7 @@ fn run_timed(
             ));
         }
     }
+    bar.set_stage("writing the route");
     if let Some(mk) = &masking {
         let ex = thalweg::visibility::exposure::evaluate(&route, mk, aircraft.airspeed_mps);
         bar.note(&format!(
@@ -968,6 +974,7 @@ fn run_timed(
         export::write_route(out, &geo)?;
     }
     if args.png.is_some() || args.svg.is_some() {
+        bar.set_stage("pictures");
         let title = format!("{} — {}", terrain.name, route.planner);
         let routes = [(route.planner.as_str(), &route)];
         let mut scene = thalweg::render::Scene::new(&terrain, &routes, (x0, y0), (x1, y1), &title);
@@ -1009,5 +1016,22 @@ fn run_timed(
         m.preprocess_time_s,
         m.flyability.flyable
     ));
+    if args.timings {
+        bar.finish();
+        let line = timings_line(&bar.timings());
+        bar.note(&line);
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// The `--timings` note: every stage and phase with its wall time (those under half a
+/// millisecond left out), then the total.
+fn timings_line(spent: &[(String, f64)]) -> String {
+    let total: f64 = spent.iter().map(|(_, s)| s).sum();
+    let parts: Vec<String> = spent
+        .iter()
+        .filter(|(_, s)| *s >= 5e-4)
+        .map(|(label, s)| format!("{label} {:.1} ms", s * 1e3))
+        .collect();
+    format!("timings: {}; total {:.1} ms", parts.join(", "), total * 1e3)
 }

@@ -63,7 +63,8 @@ pub struct OptimizeParams {
     pub max_span_m: f64,
     /// Most Dubins connections tried in all (bounds the work on long routes).
     pub max_connections: usize,
-    /// Samples skipped after a failed shortcut start.
+    /// Samples skipped after a failed shortcut start (6: on the scenario pairs half the
+    /// connections of 3 for the same gain, see docs/OPTIMALITY.md).
     pub stride: usize,
 }
 
@@ -74,7 +75,7 @@ impl Default for OptimizeParams {
             passes: 2,
             max_span_m: 2000.0,
             max_connections: 3000,
-            stride: 3,
+            stride: 6,
         }
     }
 }

@@ -1451,7 +1451,9 @@ impl crate::terrain::corridor::WindowSource for Source {
             window,
             serde_json::to_string(valley).unwrap_or_default()
         );
+        progress.start("workspace cache", 0);
         let (hit, how) = cache.load(&key, &self.crs);
+        progress.finish();
         if let Some(v) = hit {
             self.ws_stats[0].fetch_add(1, Relaxed);
             progress.note(&format!(

@@ -380,3 +380,55 @@ fn memory_estimate_bounds_the_peak_on_the_scenario_pairs() {
     }
     assert_eq!(checked, PAIRS.len());
 }
+
+#[test]
+fn timings_name_every_stage_and_add_up() {
+    let dir = tempfile::tempdir().unwrap();
+    let hgt = synthetic_hgt(dir.path());
+    let out = dir.path().join("r.geojson");
+    let o = plan_cmd(
+        &hgt,
+        &out,
+        &[
+            "--from",
+            "10.40,10.40",
+            "--to",
+            "10.45,10.47",
+            "--no-cache",
+            "--timings",
+        ],
+    )
+    .output()
+    .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    let line = stderr
+        .lines()
+        .find_map(|l| l.strip_prefix("note: timings: "))
+        .unwrap_or_else(|| panic!("no timings line: {stderr}"));
+    for stage in [
+        "cost-to-go",
+        "hybrid A* search",
+        "route optimiser",
+        "checking the route",
+        "mission reduction",
+        "writing the route",
+    ] {
+        assert!(line.contains(stage), "{stage} missing: {line}");
+    }
+    // "<label> <ms> ms" parts, then "total <ms> ms": the parts (those shown, ≥ 0.5 ms) add up
+    // to at most the total, and to within a few ms of it.
+    let (parts, total) = line.rsplit_once("; total ").unwrap();
+    let ms = |s: &str| -> f64 {
+        s.trim()
+            .strip_suffix(" ms")
+            .and_then(|v| v.rsplit(' ').next())
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("not a time: {s}"))
+    };
+    let total = ms(&format!("x {total}"));
+    let sum: f64 = parts.split(", ").map(ms).sum();
+    let shown = parts.split(", ").count() as f64;
+    assert!(sum <= total + 0.05 * shown, "{sum} > {total}: {line}");
+    assert!(total - sum < 0.5 * 20.0 + 1.0, "{sum} vs {total}: {line}");
+}

@@ -347,6 +347,7 @@ impl CostToGo {
             .cell_of(goal.0, goal.1)
             .ok_or_else(|| PlanError::InvalidGoal("goal is outside the workspace".to_string()))?;
         let g = gr * w + gc;
+        progress.start("cost-to-go", n as u64);
         // Memory: the 3×3 minima of terrain and valley distance over valid cells are computed
         // where they are used (9 reads per cell, `f32::min` ignoring NaN, so no-fly cells drop
         // out of every minimum), not stored: before the labels exist only the pass field
@@ -360,151 +361,163 @@ impl CostToGo {
                 None => min3_at(w, h, i, |j| elev[j]),
             }
         };
-        let pass_m = pass_field(
-            |i| {
-                if elev[i].is_nan() {
-                    f64::NAN
-                } else {
-                    f64::from(tmin(i))
-                }
-            },
-            w,
-            h,
-            margin,
-            g,
-        );
-        let dmin = |i: usize| -> f32 {
-            min3_at(w, h, i, |j| {
-                if elev[j].is_nan() {
-                    f32::NAN
-                } else {
-                    vd.get(j).copied().unwrap_or(f32::INFINITY)
-                }
-            })
-        };
-        let floor = threats.and_then(|e| {
-            tmin3_grid
-                .as_deref()
-                .and_then(|t| e.rate_floor(terrain, t, margin))
-        });
-        // The field, padded by two no-fly (infinite) cells on every side: neighbours are plain
-        // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
-        let pw = w + 2 * PAD;
-        let ph = h + 2 * PAD;
-        let mut pf = vec![f32::INFINITY; pw * ph];
-        pf.par_chunks_mut(pw)
-            .skip(PAD)
-            .take(h)
-            .enumerate()
-            .for_each(|(r, row)| {
-                for c in 0..w {
-                    let i = r * w + c;
+        // The pass field (a sequential flood, no cancellation needed: O(cells)) is built on a
+        // second thread while this one builds the per-metre field and runs the Dijkstra to
+        // the start; neither reads the other's result.
+        let pass_of = || {
+            pass_field(
+                |i| {
                     if elev[i].is_nan() {
-                        continue;
-                    }
-                    let dm = dmin(i);
-                    let dm = if dm.is_nan() {
-                        f64::INFINITY
+                        f64::NAN
                     } else {
-                        f64::from(dm)
-                    };
-                    row[c + PAD] = f32_down(
-                        weights.cost_2d(dm, f64::from(tmin(i)), margin, z_ref)
-                            + floor.as_ref().map_or(0.0, |f| f[i]),
-                    );
-                }
-            });
-        drop(floor);
-        drop(tmin3_grid);
-        let pg = (gr + PAD) * pw + gc + PAD;
-        // Edge costs lie in [cell · min f, √5 · cell · max f]; the potential changes by at
-        // most ρ · f_min per metre, so reduced edge costs are at least (1 − ρ) · cell · f_min
-        // and keys stay within the dearest edge plus the potential's span of the current
-        // one: a bucket queue when that ratio is moderate (same labels as a heap, see
-        // `crate::plan::queue`).
-        let (fmin, fmax) = pf
-            .par_iter()
-            .filter(|f| f.is_finite())
-            .map(|&f| f64::from(f))
-            .fold(|| (f64::INFINITY, 0f64), |(a, b), f| (a.min(f), b.max(f)))
-            .reduce(
-                || (f64::INFINITY, 0f64),
-                |x, y| (x.0.min(y.0), x.1.max(y.1)),
-            );
-        let (slope, start_cr) = match start {
-            Some((sx, sy)) if fmin.is_finite() => (
-                RHO * fmin * cell,
-                (
-                    sx / cell - 0.5 + PAD as f64,
-                    h as f64 - 0.5 - sy / cell + PAD as f64,
-                ),
-            ),
-            _ => (0.0, (0.0, 0.0)),
-        };
-        let queue = AnyQueue::new(
-            (1.0 - RHO) * cell * fmin,
-            s5_cost(cell, fmax) + 3.0 * slope,
-            pw * ph,
-        );
-        let field_g = f64::from(pf[pg]);
-        let mut lazy = Lazy {
-            pw,
-            pd: Labels::new(pf.len()),
-            limit: if fmin.is_finite() {
-                (1.0 - RHO) * cell * fmin * f64::from(1u32 << 22)
-            } else {
-                f64::INFINITY
-            },
-            done: Bits::new(pf.len()),
-            pf,
-            queue,
-            slope,
-            start_cr,
-            base: 0.0,
-            cell,
-            settled: 0,
-        };
-        lazy.base = lazy.potential(pg);
-        progress.start("cost-to-go", n as u64);
-        if field_g.is_finite() {
-            lazy.pd.set(pg, 0.0);
-            let k = lazy.potential(pg);
-            lazy.queue.push(k, pg);
-        }
-        // Settle up to the start now (the search needs it first; cancellable).
-        let mut cancelled = false;
-        if let Some((sc, sr)) = start.and_then(|(sx, sy)| terrain.cell_of(sx, sy)) {
-            let ps = (sr + PAD) * pw + sc + PAD;
-            let mut last = 0usize;
-            let mut tick = |settled: usize| {
-                if settled - last >= 65_536 {
-                    progress.advance((settled - last) as u64);
-                    last = settled;
-                    if progress.is_cancelled() {
-                        cancelled = true;
-                        return false;
+                        f64::from(tmin(i))
                     }
-                }
-                true
+                },
+                w,
+                h,
+                margin,
+                g,
+            )
+        };
+        std::thread::scope(|scope| {
+            let pass_thread = scope.spawn(pass_of);
+            let dmin = |i: usize| -> f32 {
+                min3_at(w, h, i, |j| {
+                    if elev[j].is_nan() {
+                        f32::NAN
+                    } else {
+                        vd.get(j).copied().unwrap_or(f32::INFINITY)
+                    }
+                })
             };
-            lazy.run(ps, &mut tick);
-        }
-        progress.finish();
-        if cancelled {
-            return Err(PlanError::Cancelled);
-        }
-        let r = std::f64::consts::FRAC_1_SQRT_2 * cell;
-        Ok(Self {
-            pass_m,
-            width: w,
-            height: h,
-            cell,
-            goal_allowance: if field_g.is_finite() {
-                field_g * r
-            } else {
-                0.0
-            },
-            lazy: RefCell::new(lazy),
+            let floor = threats.and_then(|e| {
+                tmin3_grid
+                    .as_deref()
+                    .and_then(|t| e.rate_floor(terrain, t, margin))
+            });
+            // The field, padded by two no-fly (infinite) cells on every side: neighbours are plain
+            // offsets, and a move into or past no-fly cells fails its tests without bounds checks.
+            let pw = w + 2 * PAD;
+            let ph = h + 2 * PAD;
+            let mut pf = vec![f32::INFINITY; pw * ph];
+            pf.par_chunks_mut(pw)
+                .skip(PAD)
+                .take(h)
+                .enumerate()
+                .for_each(|(r, row)| {
+                    for c in 0..w {
+                        let i = r * w + c;
+                        if elev[i].is_nan() {
+                            continue;
+                        }
+                        let dm = dmin(i);
+                        let dm = if dm.is_nan() {
+                            f64::INFINITY
+                        } else {
+                            f64::from(dm)
+                        };
+                        row[c + PAD] = f32_down(
+                            weights.cost_2d(dm, f64::from(tmin(i)), margin, z_ref)
+                                + floor.as_ref().map_or(0.0, |f| f[i]),
+                        );
+                    }
+                });
+            drop(floor);
+            // (With threats the stored terrain minimum lives until the pass thread has ended:
+            // 4 bytes per cell, within the threats' share of the memory estimate.)
+            let pg = (gr + PAD) * pw + gc + PAD;
+            // Edge costs lie in [cell · min f, √5 · cell · max f]; the potential changes by at
+            // most ρ · f_min per metre, so reduced edge costs are at least (1 − ρ) · cell · f_min
+            // and keys stay within the dearest edge plus the potential's span of the current
+            // one: a bucket queue when that ratio is moderate (same labels as a heap, see
+            // `crate::plan::queue`).
+            let (fmin, fmax) = pf
+                .par_iter()
+                .filter(|f| f.is_finite())
+                .map(|&f| f64::from(f))
+                .fold(|| (f64::INFINITY, 0f64), |(a, b), f| (a.min(f), b.max(f)))
+                .reduce(
+                    || (f64::INFINITY, 0f64),
+                    |x, y| (x.0.min(y.0), x.1.max(y.1)),
+                );
+            let (slope, start_cr) = match start {
+                Some((sx, sy)) if fmin.is_finite() => (
+                    RHO * fmin * cell,
+                    (
+                        sx / cell - 0.5 + PAD as f64,
+                        h as f64 - 0.5 - sy / cell + PAD as f64,
+                    ),
+                ),
+                _ => (0.0, (0.0, 0.0)),
+            };
+            let queue = AnyQueue::new(
+                (1.0 - RHO) * cell * fmin,
+                s5_cost(cell, fmax) + 3.0 * slope,
+                pw * ph,
+            );
+            let field_g = f64::from(pf[pg]);
+            let mut lazy = Lazy {
+                pw,
+                pd: Labels::new(pf.len()),
+                limit: if fmin.is_finite() {
+                    (1.0 - RHO) * cell * fmin * f64::from(1u32 << 22)
+                } else {
+                    f64::INFINITY
+                },
+                done: Bits::new(pf.len()),
+                pf,
+                queue,
+                slope,
+                start_cr,
+                base: 0.0,
+                cell,
+                settled: 0,
+            };
+            lazy.base = lazy.potential(pg);
+            if field_g.is_finite() {
+                lazy.pd.set(pg, 0.0);
+                let k = lazy.potential(pg);
+                lazy.queue.push(k, pg);
+            }
+            // Settle up to the start now (the search needs it first; cancellable).
+            let mut cancelled = false;
+            if let Some((sc, sr)) = start.and_then(|(sx, sy)| terrain.cell_of(sx, sy)) {
+                let ps = (sr + PAD) * pw + sc + PAD;
+                let mut last = 0usize;
+                let mut tick = |settled: usize| {
+                    if settled - last >= 65_536 {
+                        progress.advance((settled - last) as u64);
+                        last = settled;
+                        if progress.is_cancelled() {
+                            cancelled = true;
+                            return false;
+                        }
+                    }
+                    true
+                };
+                lazy.run(ps, &mut tick);
+            }
+            let pass_m = match pass_thread.join() {
+                Ok(p) => p,
+                Err(panic) => std::panic::resume_unwind(panic),
+            };
+            progress.finish();
+            if cancelled {
+                return Err(PlanError::Cancelled);
+            }
+            let r = std::f64::consts::FRAC_1_SQRT_2 * cell;
+            Ok(Self {
+                pass_m,
+                width: w,
+                height: h,
+                cell,
+                goal_allowance: if field_g.is_finite() {
+                    field_g * r
+                } else {
+                    0.0
+                },
+                lazy: RefCell::new(lazy),
+            })
         })
     }
 

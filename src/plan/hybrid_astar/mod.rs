@@ -187,13 +187,17 @@ impl HybridAStar {
         let (mut route, its) = searched?;
         route.stats.preprocess_time_s = pre;
         if self.optimize.enabled && problem.objective == ObjectiveKind::Default {
-            let (mut out, report) =
-                crate::plan::optimize::optimize(&route, problem, &self.optimize)?;
+            progress.start("route optimiser", 0);
+            let optimized = crate::plan::optimize::optimize(&route, problem, &self.optimize);
+            progress.finish();
+            let (mut out, report) = optimized?;
             out.stats.plan_time_s += report.time_s;
             route = out;
         }
         let t1 = std::time::Instant::now();
+        progress.start("vertical smoothing", 0);
         let (mut out, rep) = crate::plan::vertical::smooth_route(problem, &route, progress);
+        progress.finish();
         if rep.smoothed && problem.objective == ObjectiveKind::Default {
             // The cost reported (and its suboptimality) is the smoothed route's.
             out.stats.cost = route_cost(&out, problem);

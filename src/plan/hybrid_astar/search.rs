@@ -234,66 +234,92 @@ impl<'a> Ctx<'a> {
             (Some(c), Some(k)) => c.take_ctg(k),
             _ => None,
         };
-        let ctg = match cached {
-            Some(c) => c,
-            None => CostToGo::compute_with_threats(
-                terrain,
-                problem.valleys,
-                &problem.weights,
-                margin,
-                z_ref,
-                (goal.0, goal.1),
-                Some((start.0, start.1)),
-                problem.exposure.as_ref(),
-                progress,
-            )?,
-        };
         let limits = GuideLimits {
             margin_m: margin,
             tan_climb: a.max_climb_rad().tan(),
             tan_dive: a.max_dive_rad().tan(),
         };
-        let build_guide = |progress: &mut dyn Progress| {
-            AltitudeGuide::compute(
-                terrain,
-                problem.valleys,
-                &problem.weights,
-                limits,
-                z_ref,
-                start,
-                goal,
-                &params.guide,
-                problem.exposure.as_ref(),
-                progress,
-            )
-        };
-        let guide = if !params.guide.enabled {
-            None
-        } else if let Some(c) = cache {
-            let g = &params.guide;
-            let key = GuideKey {
-                goal: [goal.0.to_bits(), goal.1.to_bits(), goal.2.to_bits()],
-                start_block: AltitudeGuide::block_index(terrain, g, start.0, start.1),
-                weights: weight_bits(&problem.weights),
-                limits: [
-                    margin.to_bits(),
-                    limits.tan_climb.to_bits(),
-                    limits.tan_dive.to_bits(),
-                    z_ref.to_bits(),
-                ],
-                params: [
-                    u64::from(g.enabled),
-                    g.block_m.to_bits(),
-                    g.agl_span_m.to_bits(),
-                    g.reach.to_bits(),
-                    g.weight.to_bits(),
-                    g.cap.to_bits(),
-                ],
-                exposure: exposure_key,
+        let spacing = check_spacing(terrain);
+        let valleys = problem.valleys;
+        let weights = &problem.weights;
+        let exposure = problem.exposure.as_ref();
+        // The altitude guide and the chord bounds do not depend on the cost-to-go: they are
+        // built on a second thread meanwhile (the same values as built one after the other).
+        let side = |progress: &mut dyn Progress| {
+            let build_guide = |progress: &mut dyn Progress| {
+                AltitudeGuide::compute(
+                    terrain,
+                    valleys,
+                    weights,
+                    limits,
+                    z_ref,
+                    start,
+                    goal,
+                    &params.guide,
+                    exposure,
+                    progress,
+                )
             };
-            c.guide(key, || build_guide(progress))?
-        } else {
-            build_guide(progress)?.map(std::sync::Arc::new)
+            let guide = if !params.guide.enabled {
+                Ok(None)
+            } else if let Some(c) = cache {
+                let g = &params.guide;
+                let key = GuideKey {
+                    goal: [goal.0.to_bits(), goal.1.to_bits(), goal.2.to_bits()],
+                    start_block: AltitudeGuide::block_index(terrain, g, start.0, start.1),
+                    weights: weight_bits(weights),
+                    limits: [
+                        margin.to_bits(),
+                        limits.tan_climb.to_bits(),
+                        limits.tan_dive.to_bits(),
+                        z_ref.to_bits(),
+                    ],
+                    params: [
+                        u64::from(g.enabled),
+                        g.block_m.to_bits(),
+                        g.agl_span_m.to_bits(),
+                        g.reach.to_bits(),
+                        g.weight.to_bits(),
+                        g.cap.to_bits(),
+                    ],
+                    exposure: exposure_key,
+                };
+                c.guide(key, || build_guide(progress))
+            } else {
+                build_guide(progress).map(|g| g.map(std::sync::Arc::new))
+            };
+            if progress.is_cancelled() {
+                return (Err(PlanError::Cancelled), None);
+            }
+            let chord = match cache {
+                Some(c) => c.chord(spacing, || ChordBound::new(terrain, spacing)),
+                None => std::sync::Arc::new(ChordBound::new(terrain, spacing)),
+            };
+            (guide, Some(chord))
+        };
+        let (ctg, (guide, chord)) = crate::progress::beside(
+            progress,
+            "altitude guide and chord bounds",
+            side,
+            |progress| match cached {
+                Some(c) => Ok(c),
+                None => CostToGo::compute_with_threats(
+                    terrain,
+                    valleys,
+                    weights,
+                    margin,
+                    z_ref,
+                    (goal.0, goal.1),
+                    Some((start.0, start.1)),
+                    exposure,
+                    progress,
+                ),
+            },
+        );
+        let ctg = ctg?;
+        let guide = guide?;
+        let Some(chord) = chord else {
+            return Err(PlanError::Cancelled);
         };
         if !ctg.reachable(start.0, start.1) {
             return Err(PlanError::NoRoute(
@@ -305,7 +331,6 @@ impl<'a> Ctx<'a> {
                 .into(),
             ));
         }
-        let spacing = check_spacing(terrain);
         let radius = a.turn_radius_m();
         // Chord angles of sampled arcs exceed the arc's flight-path angle by the factor
         // 1/sinc(δ/2); shrink the analytic climb limits so the checker's chord angles hold.
@@ -319,10 +344,7 @@ impl<'a> Ctx<'a> {
             weights: problem.weights,
             paper: params.paper,
             clearance,
-            chord: match cache {
-                Some(c) => c.chord(spacing, || ChordBound::new(terrain, spacing)),
-                None => std::sync::Arc::new(ChordBound::new(terrain, spacing)),
-            },
+            chord,
             analytic_range: params
                 .analytic_range_m
                 .unwrap_or((8.0 * radius).max(8.0 * prims.step_m)),
