@@ -50,7 +50,7 @@
 //! # Bounded preprocessing
 //! The Dijkstra does not run over the whole grid up front. Its queue is ordered by the key
 //! `D(C) + π(C)` with the start-directed potential `π(C) = ρ · f_min · |C − start|` (cell
-//! centres, metres; `ρ = 0.5`, `f_min` the smallest field value), minus the goal's potential so
+//! centres, metres; `ρ = 0.9`, `f_min` the smallest field value), minus the goal's potential so
 //! that keys start at 0 — an A* from the goal towards the search's start — and it stops as soon
 //! as the start's cell is settled. Every later [`CostToGo::at`] of a cell not settled yet
 //! resumes it until that cell is settled. Only the cells the search actually asks about, and
@@ -126,7 +126,10 @@ pub struct CostToGo {
 const PAD: usize = 2;
 
 /// Weight of the start-directed potential `ρ · f_min · |p − start|` (see the module docs).
-const RHO: f64 = 0.5;
+/// 0.9 rather than 0.5: on the Amazon corridor (1.14 M cells, a nearly uniform field) the run to
+/// the start settles 218 k cells instead of 675 k, 13–15 % less CPU for the whole call; the
+/// margin `(1 − ρ) · ℓ · f_min` is still ~10⁶ times the `f32` rounding of a label.
+const RHO: f64 = 0.9;
 
 /// A resumable 16-connected Dijkstra from the goal, ordered by label + potential (A* towards
 /// the start with a consistent potential: the labels are the plain Dijkstra's).
