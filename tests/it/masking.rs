@@ -179,15 +179,40 @@ fn length(route: &Route) -> f64 {
         .sum()
 }
 
+/// The target: the masked route's exposed length at least this much lower...
+const MIN_CUT: f64 = 0.6;
+/// ...at most this much longer than the threat-blind route.
+const MAX_LONGER: f64 = 0.25;
+/// The exposure weights the 2D frontier starts from (refined by [`exposure_bound`]).
+const FRONTIER_W: [f64; 10] = [0.25, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0, 200.0];
+
+/// What [`prove`] measured on one pair.
+#[derive(Debug)]
+struct Outcome {
+    pair: String,
+    /// The masked route's exposure cut against the blind route (1 = hidden).
+    cut: f64,
+    /// The masked route's extra length (0.1 = 10 % longer).
+    longer: f64,
+    /// The most any 2D path at terrain + margin within `MAX_LONGER` can cut (the bound).
+    bound_cut: f64,
+    /// The best cut the 2D frontier found within `MAX_LONGER`.
+    best_2d_cut: f64,
+}
+
 /// Per pair: exposed length blind vs masked, lengths, and the avoid route's oracle check.
 /// Always asserted: the masked route exists, is flyable and is not more exposed than the blind
 /// one; every `--avoid-detection` route is hidden from the source-DEM oracle (or refused with
-/// the impossibility proof). With `strict`, also the targets: exposure ≥ 60 % lower at
-/// ≤ 25 % more length (without, they are printed as `target not met` lines).
-fn prove(file: &str, ks: &[usize], strict: bool) {
+/// the impossibility proof). With `strict`, also the targets where they are within
+/// reach: exposure ≥ 60 % lower at ≤ 25 % more length (without `strict`, they are printed as
+/// `target not met` lines). A target is out of reach when the Lagrangian bound of the 2D
+/// exposure frontier ([`exposure_bound`]) shows that no 16-connected path within 25 % of the
+/// blind route's length, flown at the lowest flyable altitude, cuts the exposure by 60 %.
+fn prove(file: &str, ks: &[usize], strict: bool) -> Vec<Outcome> {
     let Some(ws) = workspace(file) else {
-        return;
+        return Vec::new();
     };
+    let mut outcomes = Vec::new();
     let (t, vm) = (&ws.terrain, &ws.valleys);
     let planner = HybridAStar::default();
     let mut failures = Vec::new();
@@ -231,6 +256,29 @@ fn prove(file: &str, ks: &[usize], strict: bool) {
         let m = Masking::compute(t, &sites, &SweepParams::default(), &mut NoProgress).unwrap();
         let a = p0.aircraft.airspeed_mps;
         let e_blind = exposure::evaluate(&blind, &m, a).total;
+        // What hiding is possible at all within the length target: the exposure frontier of
+        // the 2D paths at the lowest flyable altitude, and its Lagrangian bound.
+        let lb = length(&blind);
+        let (bound, frontier) =
+            exposure_bound(&Frontier2d::new(t, &m, &p0), (1.0 + MAX_LONGER) * lb);
+        let bound_cut = 1.0 - bound / e_blind.exposed_length_m;
+        let best_2d = frontier
+            .iter()
+            .filter(|f| f.length_m <= (1.0 + MAX_LONGER) * lb)
+            .map(|f| f.exposed_m)
+            .fold(f64::INFINITY, f64::min);
+        let best_2d_cut = 1.0 - best_2d / e_blind.exposed_length_m;
+        eprintln!(
+            "{file} {}: 2D paths at terrain + margin within +{:.0} % of the blind length: exposed >= {bound:.0} m (cut <= {:.1} %, Lagrangian bound); best found {best_2d:.0} m (cut {:.1} %); frontier (w, length, exposed): {:?}",
+            pair.name,
+            100.0 * MAX_LONGER,
+            100.0 * bound_cut,
+            100.0 * best_2d_cut,
+            frontier
+                .iter()
+                .map(|f| (f.w, f.length_m.round(), f.exposed_m.round()))
+                .collect::<Vec<_>>()
+        );
         let mut p = p0.clone();
         p.exposure = Some(ExposureTerm::new(&m));
         let t1 = std::time::Instant::now();
@@ -251,7 +299,7 @@ fn prove(file: &str, ks: &[usize], strict: bool) {
         let masked_s = t1.elapsed().as_secs_f64();
         let fly = metrics::check_flyability(&masked, t, &p.aircraft);
         let e_masked = exposure::evaluate(&masked, &m, a).total;
-        let (lb, lm) = (length(&blind), length(&masked));
+        let lm = length(&masked);
         let cut = 1.0 - e_masked.exposed_length_m / e_blind.exposed_length_m;
         let longer = lm / lb - 1.0;
         eprintln!(
@@ -286,22 +334,41 @@ fn prove(file: &str, ks: &[usize], strict: bool) {
                 pair.name, e_masked.exposed_length_m, e_blind.exposed_length_m
             ));
         }
+        outcomes.push(Outcome {
+            pair: pair.name.clone(),
+            cut,
+            longer,
+            bound_cut,
+            best_2d_cut,
+        });
         let mut targets = Vec::new();
-        if cut < 0.6 {
-            targets.push(format!(
-                "{}: exposure only {:.1} % lower ({:.0} m vs {:.0} m)",
+        if bound_cut < MIN_CUT {
+            eprintln!(
+                "{file} {}: target out of reach: no 2D path within +{:.0} % of the length cuts the exposure by {:.0} % (at most {:.1} %)",
                 pair.name,
-                100.0 * cut,
-                e_masked.exposed_length_m,
-                e_blind.exposed_length_m
-            ));
-        }
-        if longer > 0.25 {
-            targets.push(format!(
-                "{}: masked route {:.1} % longer",
-                pair.name,
-                100.0 * longer
-            ));
+                100.0 * MAX_LONGER,
+                100.0 * MIN_CUT,
+                100.0 * bound_cut
+            );
+        } else {
+            if cut < MIN_CUT {
+                targets.push(format!(
+                    "{}: exposure only {:.1} % lower ({:.0} m vs {:.0} m; a 2D path within +{:.0} % reaches {:.1} %)",
+                    pair.name,
+                    100.0 * cut,
+                    e_masked.exposed_length_m,
+                    e_blind.exposed_length_m,
+                    100.0 * MAX_LONGER,
+                    100.0 * best_2d_cut
+                ));
+            }
+            if longer > MAX_LONGER {
+                targets.push(format!(
+                    "{}: masked route {:.1} % longer",
+                    pair.name,
+                    100.0 * longer
+                ));
+            }
         }
         for m in &targets {
             eprintln!("{file}: target not met: {m}");
@@ -390,13 +457,32 @@ fn prove(file: &str, ks: &[usize], strict: bool) {
         }
     }
     assert!(failures.is_empty(), "{file}: {failures:#?}");
+    outcomes
 }
 
 /// Workspace 1 (~5 km routes, seconds): the invariants, always run (targets printed; see
-/// `docs/MASKING.md` for the measured numbers, which miss the targets on `upper-canyon`).
+/// `docs/MASKING.md` for the measured numbers). On `upper-canyon` the target is out of reach
+/// (the threat watches the canyon from its rim: no 2D path within +25 % cuts 60 %); on
+/// `lower-canyon` a 2D path at terrain + margin reaches it, and the flyable masked route
+/// stays within a few points of it (measured −55 % at w_exposure 5).
 #[test]
 fn ws1_masked_routes_hide_from_ridge_threats() {
-    prove("ws1-sangabriel.toml", &[1, 3], false);
+    let out = prove("ws1-sangabriel.toml", &[1, 3], false);
+    if out.is_empty() {
+        return;
+    }
+    let of = |name: &str| out.iter().find(|o| o.pair == name).unwrap();
+    let (up, low) = (of("upper-canyon"), of("lower-canyon"));
+    assert!(
+        up.bound_cut < MIN_CUT,
+        "upper-canyon became reachable: {up:?}"
+    );
+    assert!(up.cut >= 0.2 && up.longer <= MAX_LONGER, "{up:?}");
+    assert!(low.best_2d_cut >= MIN_CUT, "{low:?}");
+    assert!(low.cut >= 0.5 && low.longer <= MAX_LONGER, "{low:?}");
+    for o in &out {
+        assert!(o.best_2d_cut <= o.bound_cut + 1e-9, "{o:?}");
+    }
 }
 
 /// Workspace 2 with the targets. Ignored: Hybrid A* with ridge threats exhausts its
@@ -491,4 +577,171 @@ fn compare_tables_carry_exposure_and_observer_columns() {
         md.contains("Seen by Observers") && !md.contains("Exposed Length"),
         "{md}"
     );
+}
+
+/// The exposure frontier of the 2D paths flown at terrain + margin, the lowest flyable
+/// altitude (a threat that sees an altitude sees everything above it, so no route over the
+/// same track is less exposed): 16-connected Dijkstra over the cell centres with cost
+/// `length + w · exposed length` per move, the exposure measured as routes are (the move
+/// resampled every `RESAMPLE_M`, a piece exposed when its end is seen by any threat at
+/// terrain + margin), for each `w` of a sweep.
+struct Frontier2d {
+    w: usize,
+    moves: Vec<(i64, i64)>,
+    /// Per cell and move: (horizontal length, exposed length); NaN length = no move.
+    edges: Vec<(f64, f64)>,
+    start: usize,
+    goal: usize,
+}
+
+impl Frontier2d {
+    fn new(t: &Terrain, m: &Masking, p: &Problem<'_>) -> Frontier2d {
+        let (w, h) = (t.width(), t.height());
+        let margin = p.aircraft.safety_margin_m;
+        let moves: Vec<(i64, i64)> = (-2i64..=2)
+            .flat_map(|dr| (-2i64..=2).map(move |dc| (dc, dr)))
+            .filter(|&(dc, dr)| dc.abs().max(dr.abs()) == 1 || dc.abs() + dr.abs() == 3)
+            .collect();
+        let inside = |c: i64, r: i64| c >= 0 && r >= 0 && c < w as i64 && r < h as i64;
+        let valid = |c: usize, r: usize| t.elevation().at(c, r).is_finite();
+        let edges: Vec<(f64, f64)> = (0..w * h)
+            .flat_map(|i| moves.iter().map(move |&mv| (i, mv)))
+            .map(|(i, (dc, dr))| {
+                let (c, r) = ((i % w) as i64, (i / w) as i64);
+                let (cc, rr) = (c + dc, r + dr);
+                if !inside(cc, rr)
+                    || !valid(c as usize, r as usize)
+                    || !valid(cc as usize, rr as usize)
+                {
+                    return (f64::NAN, 0.0);
+                }
+                let a = t.cell_center(c as usize, r as usize);
+                let b = t.cell_center(cc as usize, rr as usize);
+                let l = (b.0 - a.0).hypot(b.1 - a.1);
+                let n = (l / RESAMPLE_M).ceil().max(1.0) as usize;
+                let seen = (1..=n)
+                    .filter(|&k| {
+                        let u = k as f64 / n as f64;
+                        let (x, y) = (a.0 + u * (b.0 - a.0), a.1 + u * (b.1 - a.1));
+                        t.elevation_at(x, y)
+                            .is_none_or(|g| m.any_sees(x, y, g + margin))
+                    })
+                    .count();
+                (l, l * seen as f64 / n as f64)
+            })
+            .collect();
+        let s = t.cell_of(p.start.x, p.start.y).unwrap();
+        let g = t.cell_of(p.goal.x, p.goal.y).unwrap();
+        let (si, gi) = (s.1 * w + s.0, g.1 * w + g.0);
+        Frontier2d {
+            w,
+            moves,
+            edges,
+            start: si,
+            goal: gi,
+        }
+    }
+
+    /// The path minimising `length + wx · exposed`.
+    fn solve(&self, wx: f64) -> Frontier {
+        use std::cmp::Reverse;
+        use std::collections::BinaryHeap;
+        let (w, moves, edges, si, gi) = (self.w, &self.moves, &self.edges, self.start, self.goal);
+        let n = edges.len() / moves.len();
+        let mut dist = vec![f64::INFINITY; n];
+        let mut prev = vec![(usize::MAX, 0usize); n];
+        let mut q = BinaryHeap::new();
+        dist[si] = 0.0;
+        q.push((Reverse(0u64), si));
+        while let Some((Reverse(dk), i)) = q.pop() {
+            let d = f64::from_bits(dk);
+            if d > dist[i] {
+                continue;
+            }
+            if i == gi {
+                break;
+            }
+            let (c, r) = ((i % w) as i64, (i / w) as i64);
+            for (k, &(dc, dr)) in moves.iter().enumerate() {
+                let (l, e) = edges[i * moves.len() + k];
+                if l.is_nan() {
+                    continue;
+                }
+                let j = (r + dr) as usize * w + (c + dc) as usize;
+                let nd = d + l + wx * e;
+                if nd < dist[j] {
+                    dist[j] = nd;
+                    prev[j] = (i, k);
+                    q.push((Reverse(nd.to_bits()), j));
+                }
+            }
+        }
+        assert!(dist[gi].is_finite(), "no grid path from start to goal");
+        let (mut len, mut exposed, mut at) = (0.0, 0.0, gi);
+        while at != si {
+            let (i, k) = prev[at];
+            let (l, e) = edges[i * moves.len() + k];
+            len += l;
+            exposed += e;
+            at = i;
+        }
+        Frontier {
+            w: wx,
+            cost: dist[gi],
+            length_m: len,
+            exposed_m: exposed,
+        }
+    }
+}
+
+/// One point of the exposure frontier ([`Frontier2d::solve`]).
+struct Frontier {
+    /// The exposure weight.
+    w: f64,
+    /// The path's cost `length + w · exposed`: the minimum over all 16-connected paths.
+    cost: f64,
+    /// Horizontal length (m).
+    length_m: f64,
+    /// Exposed horizontal length (m).
+    exposed_m: f64,
+}
+
+/// Lagrangian lower bound on the exposed length of every 16-connected path at terrain +
+/// margin no longer than `max_len` (horizontal): for every `w`, `len + w · exp ≥ cost(w)`, so
+/// `exp ≥ (cost(w) − max_len) / w`. The best `w` is the breakpoint between the two vertices
+/// of the frontier's lower convex hull around `max_len`, found by repeated intersection
+/// (Newton on the concave, piecewise linear `cost(w)`). Returns the bound and the frontier
+/// points solved (the least exposed of them within `max_len` is a path that achieves its
+/// exposure).
+fn exposure_bound(f2: &Frontier2d, max_len: f64) -> (f64, Vec<Frontier>) {
+    let mut pts: Vec<Frontier> = FRONTIER_W.iter().map(|&w| f2.solve(w)).collect();
+    let bound_of = |pts: &[Frontier]| {
+        pts.iter()
+            .filter(|f| f.w > 0.0)
+            .map(|f| (f.cost - max_len) / f.w)
+            .fold(0.0, f64::max)
+    };
+    for _ in 0..12 {
+        // The longest path within the limit and the shortest beyond it.
+        let a = pts
+            .iter()
+            .filter(|f| f.length_m <= max_len)
+            .max_by(|x, y| x.length_m.total_cmp(&y.length_m));
+        let b = pts
+            .iter()
+            .filter(|f| f.length_m > max_len)
+            .min_by(|x, y| x.length_m.total_cmp(&y.length_m));
+        let (Some(a), Some(b)) = (a, b) else { break };
+        if a.exposed_m <= b.exposed_m {
+            break;
+        }
+        let w = (b.length_m - a.length_m) / (a.exposed_m - b.exposed_m);
+        let c = f2.solve(w);
+        let on_line = c.cost >= a.length_m + w * a.exposed_m - 1e-6 * c.cost;
+        pts.push(c);
+        if on_line {
+            break;
+        }
+    }
+    (bound_of(&pts), pts)
 }
