@@ -75,6 +75,107 @@ impl ExposureTerm<'_> {
         let elev = terrain.elevation().data();
         let reach = 0.75 * std::f64::consts::SQRT_2 * cell;
         let mut out = vec![0.0f64; w * h];
+        // Per field: the masking height above ground `D` over the box grown by one cell, then
+        // its 3×3 maximum (separable: rows, then columns) — the same values as nine lookups
+        // per cell, since `max` is exact.
+        let mut dh: Vec<f64> = Vec::new();
+        let mut rowmax: Vec<f64> = Vec::new();
+        for f in self.masking.fields() {
+            if f.grid_size() != (w, h) {
+                return None;
+            }
+            let site = f.site();
+            let add = self.w_exposure * site.weight;
+            let (c0, r0, bw, bh) = f.cell_box();
+            let (c1, r1) = ((c0 + bw).min(w), (r0 + bh).min(h));
+            if c0 >= c1 || r0 >= r1 {
+                continue;
+            }
+            // The grown box [gc0, gc1) × [gr0, gr1), clipped to the grid.
+            let (gc0, gr0) = (c0.saturating_sub(1), r0.saturating_sub(1));
+            let (gc1, gr1) = ((c1 + 1).min(w), (r1 + 1).min(h));
+            let gw = gc1 - gc0;
+            dh.clear();
+            for rr in gr0..gr1 {
+                for cc in gc0..gc1 {
+                    let v = f64::from(f.at_cell(cc, rr)) - f64::from(elev[rr * w + cc]);
+                    dh.push(if v.is_nan() { f64::INFINITY } else { v });
+                }
+            }
+            rowmax.clear();
+            rowmax.resize(dh.len(), f64::NEG_INFINITY);
+            for r in 0..gr1 - gr0 {
+                let row = &dh[r * gw..(r + 1) * gw];
+                for c in 0..gw {
+                    let (lo, hi) = (c.saturating_sub(1), (c + 1).min(gw - 1));
+                    rowmax[r * gw + c] = row[lo..=hi]
+                        .iter()
+                        .fold(f64::NEG_INFINITY, |m, &v| m.max(v));
+                }
+            }
+            // Range: `distance + reach > range` skips the cell, decided on squared distances
+            // where they are clear by a relative 1e-9 (far beyond rounding), else by the exact
+            // expression.
+            let lim = site.range_m - reach;
+            let (in2, out2) = if lim > 0.0 {
+                (lim * lim * (1.0 - 1e-9), lim * lim * (1.0 + 1e-9))
+            } else {
+                (f64::NEG_INFINITY, f64::INFINITY)
+            };
+            for r in r0..r1 {
+                let (lo, hi) = (r.saturating_sub(1).max(gr0) - gr0, (r + 1).min(h - 1) - gr0);
+                for c in c0..c1 {
+                    let i = r * w + c;
+                    let t = tmin3[i];
+                    if t.is_nan() || out[i] == f64::INFINITY {
+                        continue;
+                    }
+                    let (x, y) = terrain.cell_center(c, r);
+                    let (dx, dy) = (x - site.x, y - site.y);
+                    let d2 = dx * dx + dy * dy;
+                    let outside = if d2 < in2 {
+                        false
+                    } else if d2 > out2 {
+                        true
+                    } else {
+                        site.distance(x, y) + reach > site.range_m
+                    };
+                    if outside {
+                        continue;
+                    }
+                    // Largest masking height above ground over the 3×3 neighbourhood.
+                    let k = c - gc0;
+                    let d = (lo..=hi).fold(f64::NEG_INFINITY, |m, rr| m.max(rowmax[rr * gw + k]));
+                    if self.avoid {
+                        if d <= margin + AVOID_MARGIN_M - TOL_M {
+                            out[i] = f64::INFINITY;
+                        }
+                    } else if d <= margin - TOL_M {
+                        out[i] += add;
+                    }
+                }
+            }
+        }
+        Some(min3x3(&out, w, h))
+    }
+
+    /// [`ExposureTerm::rate_floor`] with nine lookups per cell and the exact range test: the
+    /// reference the faster version is tested against.
+    #[cfg(test)]
+    fn rate_floor_reference(
+        &self,
+        terrain: &Terrain,
+        tmin3: &[f32],
+        margin: f64,
+    ) -> Option<Vec<f64>> {
+        let (w, h) = (terrain.width(), terrain.height());
+        if tmin3.len() != w * h || (!self.avoid && self.w_exposure == 0.0) {
+            return None;
+        }
+        let cell = terrain.cell_size();
+        let elev = terrain.elevation().data();
+        let reach = 0.75 * std::f64::consts::SQRT_2 * cell;
+        let mut out = vec![0.0f64; w * h];
         for f in self.masking.fields() {
             if f.grid_size() != (w, h) {
                 return None;
@@ -250,6 +351,37 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn fast_floor_equals_the_nine_lookup_reference() {
+        let t = Terrain::from_fn(70, 55, 50.0, "bumpy", |x, y| {
+            300.0 + 120.0 * (x / 260.0).sin() * (y / 210.0).cos() + 0.05 * y
+        })
+        .unwrap();
+        // Threats with boxes clipped at every edge, one inside, ranges from 0.4 to 20 km.
+        let sites = [
+            Site::new(&t, "a", 100.0, 100.0, 12.0, 1500.0, 1.0).unwrap(),
+            Site::new(&t, "b", 3400.0, 2700.0, 5.0, 400.0, 2.5).unwrap(),
+            Site::new(&t, "c", 1800.0, 1300.0, 30.0, 20_000.0, 0.75).unwrap(),
+            Site::new(&t, "d", 2900.0, 300.0, 2.0, 2200.0, 1.0).unwrap(),
+        ];
+        let m = Masking::compute(&t, &sites, &SweepParams::default(), &mut NoProgress).unwrap();
+        let tm = tmin3(&t);
+        let mut closed_or_charged = 0;
+        for avoid in [false, true] {
+            for margin in [10.0, 50.0, 150.0] {
+                let e = ExposureTerm {
+                    masking: &m,
+                    w_exposure: 5.0,
+                    avoid,
+                };
+                let fast = e.rate_floor(&t, &tm, margin).unwrap();
+                assert_eq!(fast, e.rate_floor_reference(&t, &tm, margin).unwrap());
+                closed_or_charged += fast.iter().filter(|&&v| v > 0.0).count();
+            }
+        }
+        assert!(closed_or_charged > 1000, "{closed_or_charged}");
     }
 
     #[test]

@@ -331,6 +331,39 @@ impl<'a> ExposureTerm<'a> {
         Some(self.w_exposure * self.masking.seen_weight(x, y, z) * ds)
     }
 
+    /// Per threat, in the masking's order, the altitude from which it sees the vertical through
+    /// `(x, y)` ([`MaskingField::seen_from`](super::MaskingField::seen_from)) into `out`
+    /// (resized to the number of threats), for [`ExposureTerm::element_from`].
+    #[inline]
+    pub fn seen_from(&self, x: f64, y: f64, out: &mut Vec<f64>) {
+        out.clear();
+        out.extend(self.masking.fields().iter().map(|f| f.seen_from(x, y)));
+    }
+
+    /// [`ExposureTerm::element`] at altitude `z` over a point whose
+    /// [`ExposureTerm::seen_from`] altitudes are `seen_from`: the same value, bit for bit
+    /// (the same threats seen, their weights summed in the same order), without looking the
+    /// fields up again — for a planner that tries several altitudes over the same points.
+    #[inline]
+    pub fn element_from(&self, seen_from: &[f64], z: f64, ds: f64) -> Option<f64> {
+        if self.avoid {
+            let z = z + AVOID_MARGIN_M;
+            return (!seen_from.iter().any(|&m| z >= m)).then_some(0.0);
+        }
+        if self.w_exposure == 0.0 {
+            return Some(0.0);
+        }
+        let w: f64 = self
+            .masking
+            .fields()
+            .iter()
+            .zip(seen_from)
+            .filter(|&(_, &m)| z >= m)
+            .map(|(f, _)| f.site().weight)
+            .sum();
+        Some(self.w_exposure * w * ds)
+    }
+
     /// Why `(x, y, z)` may not be used as an endpoint under the hard constraint (the names of
     /// the threats that see it), or `None`.
     pub fn endpoint_violation(&self, x: f64, y: f64, z: f64) -> Option<String> {
@@ -413,6 +446,51 @@ mod tests {
         assert!((e.exposed_fraction - 0.6).abs() < 1e-12);
         assert_eq!(e.longest_exposure_m, 20.0);
         assert_eq!(e.longest_exposure_s, 4.0);
+    }
+
+    #[test]
+    fn element_from_cached_lookups_equals_element() {
+        let t = Terrain::from_fn(60, 50, 50.0, "bumpy", |x, y| {
+            300.0 + 90.0 * (x / 230.0).sin() * (y / 190.0).cos() + 0.04 * y
+        })
+        .unwrap();
+        let sites = [
+            Site::new(&t, "a", 700.0, 600.0, 12.0, 1500.0, 1.0).unwrap(),
+            Site::new(&t, "b", 2100.0, 1800.0, 5.0, 900.0, 2.5).unwrap(),
+            Site::new(&t, "c", 1500.0, 1100.0, 30.0, 20_000.0, 0.75).unwrap(),
+        ];
+        let m = Masking::compute(&t, &sites, &SweepParams::default(), &mut NoProgress).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut buf = Vec::new();
+        let (mut seen, mut hidden) = (0, 0);
+        for avoid in [false, true] {
+            for w_exposure in [0.0, 5.0] {
+                let e = ExposureTerm {
+                    masking: &m,
+                    w_exposure,
+                    avoid,
+                };
+                for _ in 0..3000 {
+                    let x = rng.random::<f64>() * 3000.0;
+                    let y = rng.random::<f64>() * 2500.0;
+                    let g = t.elevation_at(x, y).unwrap();
+                    e.seen_from(x, y, &mut buf);
+                    assert_eq!(buf.len(), 3);
+                    for dz in [0.0, 20.0, 60.0, 150.0, 400.0] {
+                        let z = g + dz;
+                        let want = e.element(x, y, z, 7.5);
+                        assert_eq!(e.element_from(&buf, z, 7.5), want, "{x} {y} {z}");
+                        match want {
+                            Some(v) if v > 0.0 => seen += 1,
+                            None => seen += 1,
+                            _ => hidden += 1,
+                        }
+                    }
+                }
+            }
+        }
+        // Both outcomes occur (the test compares something).
+        assert!(seen > 1000 && hidden > 1000, "{seen} {hidden}");
     }
 
     #[test]

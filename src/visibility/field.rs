@@ -532,6 +532,20 @@ impl MaskingField {
         dx * dx + dy * dy <= self.site.range_m * self.site.range_m && z >= self.mask_at(x, y)
     }
 
+    /// The altitude from which the threat sees the vertical through `(x, y)`: the mask
+    /// altitude within range, `+∞` beyond. For every finite `z`, `z >= seen_from(x, y)` is
+    /// exactly [`MaskingField::sees`]`(x, y, z)`, so a caller testing several altitudes over
+    /// one point looks the field up once.
+    #[inline]
+    pub fn seen_from(&self, x: f64, y: f64) -> f64 {
+        let (dx, dy) = (x - self.site.x, y - self.site.y);
+        if dx * dx + dy * dy <= self.site.range_m * self.site.range_m {
+            self.mask_at(x, y)
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// The field over the whole workspace grid: `+∞` where the threat never sees (beyond
     /// range, measured at cell centres).
     pub fn to_grid(&self) -> Grid<f32> {

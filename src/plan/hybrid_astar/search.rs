@@ -631,6 +631,11 @@ impl<'a> Ctx<'a> {
         let mut dv = vec![0.0; n_s];
         let mut ex = vec![f64::NAN; n_s];
         let mut bs = vec![0.0; n_s];
+        // Per check sample of the current turn, each threat's seen-from altitude (looked up
+        // once per turn, not once per pitch).
+        let n_threats = self.exposure.as_ref().map_or(0, |e| e.masking.len());
+        let mut sf = vec![0.0; n_s * n_threats];
+        let mut sf_one = Vec::with_capacity(n_threats);
         let margin = self.clearance.margin_m;
         let ceiling = self.clearance.ceiling_agl_m.unwrap_or(f64::INFINITY);
         let ceiling_msl = self.clearance.ceiling_msl_m.unwrap_or(f64::INFINITY);
@@ -750,6 +755,7 @@ impl<'a> Ctx<'a> {
                         *b = self.chord.at(x, y);
                     }
                     let mut have_dv = false;
+                    let mut have_sf = false;
                     ex.fill(f64::NAN);
                     let psi_end = node.psi + turn.dpsi;
                     'pitch: for (pi, p) in self.prims.pitches.iter().enumerate() {
@@ -780,10 +786,21 @@ impl<'a> Ctx<'a> {
                             (px, py, pc) = (xs[k], ys[k], c);
                         }
                         let mut exposure = 0.0;
-                        for (k, l) in turn.samples.iter().enumerate() {
-                            match self.exposure_cost(xs[k], ys[k], node.z + l.u * p.tan, ds) {
-                                Some(e) => exposure += e,
-                                None => continue 'pitch,
+                        if let Some(e) = self.exposure.as_ref().filter(|_| n_threats > 0) {
+                            if !have_sf {
+                                for (k, chunk) in sf.chunks_exact_mut(n_threats).enumerate() {
+                                    e.seen_from(xs[k], ys[k], &mut sf_one);
+                                    chunk.copy_from_slice(&sf_one);
+                                }
+                                have_sf = true;
+                            }
+                            for (l, seen_from) in
+                                turn.samples.iter().zip(sf.chunks_exact(n_threats))
+                            {
+                                match e.element_from(seen_from, node.z + l.u * p.tan, ds) {
+                                    Some(c) => exposure += c,
+                                    None => continue 'pitch,
+                                }
                             }
                         }
                         generated += 1;
