@@ -20,8 +20,8 @@
 //!
 //! Cost: `O(rays × steps)` ≈ `2π · rays_per_cell · 0.9 · (range in cells)²`, i.e. ~2.5 M steps
 //! for a 30 km range over 85 m cells, plus the finely sampled near field of every ray. The inner
-//! loop holds no allocation and no data-dependent branch for the cell update (a cell the ray may
-//! not set is lowered to `+∞`). Rays run in parallel (four contiguous runs of directions, each
+//! loop holds no allocation, and computes a cell's value (a square root) only on the steps that
+//! may set it. Rays run in parallel (four contiguous runs of directions, each
 //! into its own buffer, merged by `min`), so the result is bit-identical for any number of
 //! threads.
 //!
@@ -298,8 +298,10 @@ impl Sweep<'_> {
             let s = cell_len * t;
             // The nearest cell on this line (`bpos + 0.5` truncates to the nearest index for
             // every `bpos > -0.5`; below that the offset test fails anyway), lowered to the
-            // altitude at which the line of sight to it clears everything passed so far —
-            // without a branch: a cell the ray may not set is "lowered" to +∞.
+            // altitude at which the line of sight to it clears everything passed so far. Only
+            // a cell the ray may set is computed: most steps pass too far beside the nearest
+            // centre, and skipping their square root saves more than the branch costs
+            // (measured: 14 % of the sweep's CPU time, session 8).
             let br = (bpos + 0.5).max(0.0) as usize as f64;
             let kb = br - ob;
             let d2 = ka * ka + kb * kb;
@@ -307,14 +309,14 @@ impl Sweep<'_> {
                 & (br <= nb_hi)
                 & ((br - bpos).abs() <= self.max_off)
                 & (d2 <= self.reach2_cells);
-            let d = self.cell * d2.sqrt();
-            // `best` = −∞ (nothing passed yet) gives −∞: seen at any altitude.
-            let v = (self.eye + best * d + self.drop(d)) as f32;
-            let v = if ok { v } else { f32::INFINITY };
-            let bi = br.clamp(nb_lo, nb_hi) as usize;
-            let k = (a as usize - a_lo) * bs_a + (bi - b_lo) * bs_b;
-            let slot = &mut buf[k];
-            *slot = slot.min(v);
+            if ok {
+                let d = self.cell * d2.sqrt();
+                // `best` = −∞ (nothing passed yet) gives −∞: seen at any altitude.
+                let v = (self.eye + best * d + self.drop(d)) as f32;
+                let k = (a as usize - a_lo) * bs_a + (br as usize - b_lo) * bs_b;
+                let slot = &mut buf[k];
+                *slot = slot.min(v);
+            }
             if t * len > self.reach_cells {
                 break;
             }
