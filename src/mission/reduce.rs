@@ -326,6 +326,20 @@ impl Planned {
         )
     }
 
+    /// Altitude and distance along the route of [`Self::nearest`]'s point.
+    fn nearest_zs(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
+        let hi = hi.min(self.len() - 1);
+        if lo >= hi {
+            let j = lo.min(hi);
+            return (self.p[j][2], self.s[j]);
+        }
+        let (_, j, t) = self.grid.nearest(q, lo, hi);
+        (
+            self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]),
+            self.s[j] + t * (self.s[j + 1] - self.s[j]),
+        )
+    }
+
     /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude)
     /// — the first minimum of a scan of its segments in order (found through the grid).
     fn nearest(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
@@ -532,7 +546,7 @@ impl Ctx<'_> {
                 let lambda = cross(sub(q, st.p), ub) / cross(st.u, ub);
                 c = add_scaled(st.p, st.u, lambda);
             }
-            if goal && dot(sub(pb, c), ub) < d {
+            if goal && (dot(sub(pb, c), ub) < d || deficit > 0.0) {
                 // Nearly parallel lines meet far from the goal (or behind it): a dog-leg
                 // instead, a corner on the current line short of the goal with a last leg
                 // straight to it, far enough back for its small turn to fit (x ≥ 2√(R·L) for a
@@ -663,6 +677,33 @@ impl Ctx<'_> {
         // Raise the corner as far as the clearance of the segment since the last passage needs
         // (the flown path cuts corners over terrain the planned route does not cross).
         let mut z_c = z_c;
+        if goal && d == 0.0 {
+            // A straight last segment: the goal waypoint may sit up to 0.8 tolerance above the
+            // planned goal, as after a last turn, when the dive limit or the clearance needs it
+            // (a profile diving at the limit onto the goal, followed from slightly above).
+            let ds = sigma_c - st.sigma_prev;
+            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
+            let mut need = st.z_prev - (self.aircraft.max_dive_deg - slack).to_radians().tan() * ds;
+            let floor = self.aircraft.safety_margin_m + 0.05;
+            for (sp, g) in st
+                .pending
+                .iter()
+                .map(|p| (p.2, p.3))
+                .chain(pts.iter().zip(&gs).map(|(p, g)| (p.2, *g)))
+            {
+                let f = if ds > 1e-12 {
+                    (sp - st.sigma_prev) / ds
+                } else {
+                    1.0
+                };
+                if f > 1e-9
+                    && let Some(g) = g
+                {
+                    need = need.max(st.z_prev + (g + floor - st.z_prev) / f);
+                }
+            }
+            z_c = need.clamp(z_c, z_c + 0.8 * self.tol);
+        }
         if !(goal && d == 0.0) {
             let ds = sigma_c - st.sigma_prev;
             let floor = self.aircraft.safety_margin_m + 0.05;
@@ -694,8 +735,9 @@ impl Ctx<'_> {
             // Stay where the goal remains reachable within the angles (with 5 % of the remaining
             // distance kept back for corner cutting, and the goal waypoint raised by at most
             // half the tolerance), and not below the planned profile by more than a tenth of it.
-            let rem = 0.95 * (pl.s[n - 1] - pl.s[b]);
-            let zp = pl.nearest(z_lo, b_hi, corner).1;
+            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner);
+            // A goal's dog-leg corner lies short of the goal: measured from the corner.
+            let rem = 0.95 * (pl.s[n - 1] - if goal { s_corner } else { pl.s[b] });
             let z_goal = pl.p[n - 1][2];
             let lo = (st.z_prev - down)
                 .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
@@ -724,7 +766,12 @@ impl Ctx<'_> {
         // The last waypoint may sit up to 0.8 tolerance above the planned goal altitude when
         // the final segment needs it (clearance over convex terrain, or the dive limit after a
         // corner that had to be raised).
-        let mut z_goal = pl.p[n - 1][2];
+        // (After a straight last segment the goal waypoint is the corner itself, raised above.)
+        let mut z_goal = if goal && d == 0.0 {
+            z_c
+        } else {
+            pl.p[n - 1][2]
+        };
         if goal && d > 0.0 {
             let ds = s_end - sigma_c;
             let slack = 0.25 * ANGLE_TOLERANCE_DEG;
@@ -1471,6 +1518,57 @@ mod tests {
                 Err(ReduceError::BadParameter(_))
             ));
         }
+    }
+
+    /// A straight route over terrain that is level, then falls at exactly the dive limit to
+    /// the goal, flown 50 m above it (the planned profile dives at the limit onto the goal).
+    fn dive_to_goal(level_m: f64, dive_m: f64) -> (Terrain, Route, Aircraft) {
+        let a = Aircraft::default();
+        let td = a.max_dive_rad().tan();
+        let x0 = 500.0;
+        let ground = move |x: f64| {
+            let s = x - x0;
+            if s <= level_m {
+                1000.0
+            } else {
+                1000.0 - td * (s - level_m).min(dive_m)
+            }
+        };
+        let cols = ((level_m + dive_m + 1000.0) / 10.0) as usize;
+        let t = Terrain::from_fn(cols, 100, 10.0, "dive", |x, _| ground(x)).unwrap();
+        let n = ((level_m + dive_m) / 10.0) as usize;
+        let samples: Vec<RouteSample> = (0..=n)
+            .map(|i| {
+                let x = x0 + 10.0 * i as f64;
+                RouteSample {
+                    x,
+                    y: 500.0,
+                    z: ground(x) + 50.0,
+                    heading: std::f64::consts::FRAC_PI_2,
+                    pitch: 0.0,
+                    terrain: ground(x),
+                    agl: 50.0,
+                    s: 10.0 * i as f64,
+                }
+            })
+            .collect();
+        let route = Route {
+            planner: "test".into(),
+            waypoints: vec![],
+            samples,
+            stats: SearchStats::default(),
+        };
+        (t, route, a)
+    }
+
+    #[test]
+    fn dive_at_the_limit_onto_the_goal_reduces() {
+        let (t, route, a) = dive_to_goal(1500.0, 700.0);
+        let p = ReduceParams::for_aircraft(&a);
+        let m = reduce(&route, &t, &a, &p).unwrap();
+        let v = verify(&route, &m.waypoints, &t, &a, p.tolerance_m);
+        assert_eq!(v.violation, None, "{:?}", v.report);
+        assert!(m.waypoints.len() <= 10, "{:?}", m.waypoints);
     }
 
     #[test]

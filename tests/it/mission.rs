@@ -557,3 +557,63 @@ fn baltoro_trunk_pair_reduces() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("climb allowance"), "{err}");
 }
+
+/// ws2 across-the-divide (Karakoram SRTM3, 57 km): the route ends with a 15° dive at the dive
+/// limit onto the goal through a 77° turn at R 82 m before it. The reducer gave up there until
+/// session 8: the last tangent line met the goal's behind the previous turn ("turns overlap"),
+/// the dog-leg to the goal was only tried for lines meeting beyond it, and the dog-leg corner's
+/// reachability of the goal was measured from the goal itself (0 m left to dive the 12 m the
+/// corner sat above the profile). It must now reduce within the default tolerance.
+#[test]
+fn across_the_divide_pair_reduces() {
+    let Some(dem) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("a.waypoints");
+    let o = crate::it::common::thalweg()
+        .args(["plan"])
+        .arg(&dem)
+        .args([
+            "--from",
+            "35.71250,76.20833",
+            "--to",
+            "35.86917,76.74917",
+            "-o",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("not reduced"), "{err}");
+    let line = err
+        .lines()
+        .find(|l| l.contains("note: mission:"))
+        .unwrap_or_else(|| panic!("no mission line: {err}"));
+    let num_before = |key: &str| -> f64 {
+        let head = &line[..line.find(key).unwrap_or_else(|| panic!("{key}: {line}"))];
+        head.split_whitespace()
+            .rev()
+            .nth(1)
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    assert!(num_before("horizontally") <= 25.0, "{line}");
+    assert!(num_before("vertically") <= 25.0, "{line}");
+    let clearance: f64 = line
+        .split("min clearance ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no clearance: {line}"));
+    assert!(clearance >= 49.5, "{line}");
+    let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    // The planner's own waypoints are 460; the reduced mission about 190.
+    assert!(
+        items.len() >= 10 && items.len() < 300,
+        "{} items: {line}",
+        items.len()
+    );
+}
