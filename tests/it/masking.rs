@@ -8,7 +8,9 @@
 //! with 30 km range, are ranked greedily by the length of the blind route they add to the seen
 //! part, and the first `k` are taken. For `--avoid-detection` only those that see neither
 //! endpoint at terrain + margin + 10 m are candidates (an airfield the threat overlooks makes
-//! detection unavoidable by definition).
+//! detection unavoidable by definition), looked for farther (0.5–8 km beside the route, the
+//! 600 highest crests), since on ws1 every crest within 4 km that sees the route also sees an
+//! endpoint.
 
 use serde::Deserialize;
 use thalweg::experiment::Scenario;
@@ -43,6 +45,11 @@ fn samples(route: &Route) -> Vec<[f64; 3]> {
     metrics::resample(route, RESAMPLE_M)
 }
 
+/// How far beside the blind route (m) `--avoid-detection` threats are looked for.
+const AVOID_FAR_M: f64 = 8000.0;
+/// How many of the highest crests are candidates for `--avoid-detection` threats.
+const AVOID_CANDIDATES: usize = 600;
+
 /// Threats on ridges beside `blind` (see the module docs); with `hide_ends`, only those that
 /// see neither endpoint.
 fn ridge_threats(
@@ -74,7 +81,9 @@ fn ridge_threats(
             let de = (x - p.start.x)
                 .hypot(y - p.start.y)
                 .min((x - p.goal.x).hypot(y - p.goal.y));
-            if !(500.0..=4000.0).contains(&d) || de < 1500.0 {
+            // Threats that leave both endpoints hidden are rarer: look farther for them.
+            let far = if hide_ends { AVOID_FAR_M } else { 4000.0 };
+            if !(500.0..=far).contains(&d) || de < 1500.0 {
                 continue;
             }
             let top = (r - 2..=r + 2)
@@ -86,7 +95,7 @@ fn ridge_threats(
         }
     }
     cands.sort_by(|a, b| b.0.total_cmp(&a.0));
-    cands.truncate(160);
+    cands.truncate(if hide_ends { AVOID_CANDIDATES } else { 160 });
     let ends = [
         (p.start.x, p.start.y, p.start.z),
         (p.goal.x, p.goal.y, p.goal.z),
@@ -104,6 +113,16 @@ fn ridge_threats(
         let Ok(s) = Site::new(t, &format!("R{}", i + 1), x, y, 10.0, 30_000.0, 1.0) else {
             continue;
         };
+        // The oracle first (one ray per endpoint): most candidates see an endpoint, and their
+        // fields need not be computed.
+        let refraction = SweepParams::default().refraction;
+        if hide_ends
+            && ends
+                .iter()
+                .any(|e| los::sees(t, &s, refraction, e.0, e.1, e.2))
+        {
+            continue;
+        }
         let f = MaskingField::compute(t, &s, &SweepParams::default()).unwrap();
         if hide_ends && ends.iter().any(|e| f.sees(e.0, e.1, e.2)) {
             continue;
@@ -198,6 +217,9 @@ struct Outcome {
     bound_cut: f64,
     /// The best cut the 2D frontier found within `MAX_LONGER`.
     best_2d_cut: f64,
+    /// Samples of the `--avoid-detection` route checked against the source-DEM oracle (none
+    /// when no route was planned).
+    avoid_checked: Option<usize>,
 }
 
 /// Per pair: exposed length blind vs masked, lengths, and the avoid route's oracle check.
@@ -340,6 +362,7 @@ fn prove(file: &str, ks: &[usize], strict: bool) -> Vec<Outcome> {
             longer,
             bound_cut,
             best_2d_cut,
+            avoid_checked: None,
         });
         let mut targets = Vec::new();
         if bound_cut < MIN_CUT {
@@ -429,6 +452,9 @@ fn prove(file: &str, ks: &[usize], strict: bool) -> Vec<Outcome> {
                     r.samples.len(),
                     fly.flyable
                 );
+                if let Some(o) = outcomes.last_mut() {
+                    o.avoid_checked = Some(r.samples.len());
+                }
                 if seen_src > 0 || !fly.flyable {
                     failures.push(format!(
                         "{}: avoid-detection route seen at {seen_src} samples (source DEM oracle), flyable {}",
@@ -464,7 +490,8 @@ fn prove(file: &str, ks: &[usize], strict: bool) -> Vec<Outcome> {
 /// `docs/MASKING.md` for the measured numbers). On `upper-canyon` the target is out of reach
 /// (the threat watches the canyon from its rim: no 2D path within +25 % cuts 60 %); on
 /// `lower-canyon` a 2D path at terrain + margin reaches it, and the flyable masked route
-/// stays within a few points of it (measured −55 % at w_exposure 5).
+/// stays within a few points of it (measured −55 % at w_exposure 5). On `upper-canyon` an
+/// `--avoid-detection` route is planned and never seen by the source-DEM oracle.
 #[test]
 fn ws1_masked_routes_hide_from_ridge_threats() {
     let out = prove("ws1-sangabriel.toml", &[1, 3], false);
@@ -483,6 +510,9 @@ fn ws1_masked_routes_hide_from_ridge_threats() {
     for o in &out {
         assert!(o.best_2d_cut <= o.bound_cut + 1e-9, "{o:?}");
     }
+    // A hidden route was planned and checked sample by sample against the source-DEM oracle
+    // (prove fails when one is seen).
+    assert!(up.avoid_checked.is_some_and(|n| n > 100), "{up:?}");
 }
 
 /// Workspace 2 with the targets. Ignored: Hybrid A* with ridge threats exhausts its
