@@ -524,11 +524,13 @@ fn ws2_masked_routes_hide_from_ridge_threats() {
     prove("ws2-baltoro.toml", &[2, 3, 1], true);
 }
 
-/// Workspace 3 with the targets. Ignored: the masked route of `trunk-valley` is 28 %
-/// longer (target 25 %) and the runs take minutes (`docs/MASKING.md`); run with
-/// `cargo test --test tests ws3_masked -- --ignored`.
+/// Workspace 3 with the targets. Ignored: measured in session 8, `trunk-valley` cuts
+/// the exposure by 58 % at +9 % length where a 2D path within +25 % reaches 70 %, and
+/// `to-the-east-valley` cuts it by 97 % but at +58 % length, and its `--avoid-detection`
+/// search exhausts the 120 s budget; the run takes about 6 minutes (`docs/MASKING.md`). Run
+/// with `cargo test --test tests ws3_masked -- --ignored`.
 #[test]
-#[ignore = "targets not met: trunk-valley masked route +28 % length (target 25 %); minutes of planning (docs/MASKING.md)"]
+#[ignore = "targets not met: trunk-valley -58 % (a 2D path reaches -70 %), to-the-east-valley +58 % length and avoid-detection out of budget; ~6 minutes (docs/MASKING.md)"]
 fn ws3_masked_routes_hide_from_ridge_threats() {
     prove("ws3-amazon.toml", &[3, 2], true);
 }
