@@ -146,7 +146,7 @@ pub enum ReduceError {
     /// No corner is valid from some point of the route (the route itself cannot be followed by
     /// fly-by turns at the aircraft's radius within the tolerance, e.g. it is not flyable).
     #[error(
-        "the route cannot be flown with fly-by turns of radius {radius_m:.0} m within {tolerance_m} m after {distance_m:.0} m: {why}"
+        "the route cannot be flown with fly-by turns of radius {radius_m:.0} m within {tolerance_m} m after {distance_m:.0} m: {why} (a larger --waypoint-tolerance, or --waypoint-climb-allowance when the altitude is the limit, may allow a mission)"
     )]
     NotReducible {
         /// Distance along the route (m) where the construction stopped.
@@ -457,6 +457,8 @@ struct Ctx<'a> {
     eps: f64,
     /// Whether the construction may put vertical waypoints ([`Ctx::vertical_chain`]).
     vertical: bool,
+    /// Pieces all constructions of one [`reduce`] call may still try ([`WORK_PER_SAMPLE`]).
+    work: &'a std::cell::Cell<usize>,
 }
 
 fn line_points(out: &mut Vec<(f64, f64, f64)>, from: P2, to: P2, s0: f64, step: f64) -> f64 {
@@ -492,6 +494,10 @@ impl Ctx<'_> {
     }
 
     fn try_piece_kind(&self, st: &State, b: usize, vertical: bool) -> Result<Piece, &'static str> {
+        match self.work.get() {
+            0 => return Err(WORK_EXHAUSTED),
+            w => self.work.set(w - 1),
+        }
         let pl = self.pl;
         let n = pl.len();
         let goal = b == n - 1 && !vertical;
@@ -923,7 +929,8 @@ impl Ctx<'_> {
             }
         }
         if best.is_none() {
-            for b in a + 1..=(a + 64).min(cap) {
+            // The doubling tried (and failed at) a + 2^k already.
+            for b in (a + 1..=(a + 64).min(cap)).filter(|b| !(b - a).is_power_of_two()) {
                 if let Ok(p) = self.try_piece(st, b) {
                     return Some(p);
                 }
@@ -1077,6 +1084,17 @@ const VERTICAL_PER_SAMPLE: usize = 4;
 /// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
 const VERTICAL_LOOKAHEAD: usize = 4;
 
+/// Pieces one [`reduce`] call may try, all its constructions together, per planned sample
+/// (plus [`WORK_MIN`]): a mission that exists is found within about 15 per sample on the
+/// measured pairs (Karakoram 42–57 km: 28–32 thousand pieces for 2 000–2 750 samples), and
+/// a route that cannot be reduced is given up after a bounded time (before, ws2
+/// across-the-divide tried eight constructions for 3–5 s).
+const WORK_PER_SAMPLE: usize = 40;
+/// The work floor for short routes.
+const WORK_MIN: usize = 20_000;
+/// Why a piece was refused when the work budget is spent.
+const WORK_EXHAUSTED: &str = "the reducer's work budget is spent";
+
 /// Backtracking steps the construction may take before giving up.
 const MAX_BACKTRACKS: usize = 200;
 
@@ -1130,6 +1148,10 @@ pub fn reduce(
     let pl = Planned::new(route, params.tolerance_m)?;
     let radius = aircraft.turn_radius_m();
     let mut last_error: Option<ReduceError> = None;
+    // The first construction's failure names the user's tolerance and the place where the
+    // route stops being followable: it is the one reported when every attempt fails.
+    let mut first_error: Option<ReduceError> = None;
+    let work = std::cell::Cell::new(WORK_PER_SAMPLE * pl.len() + WORK_MIN);
     let mut factor = 1.0;
     for _ in 0..4 {
         let tol = params.tolerance_m * factor;
@@ -1143,6 +1165,7 @@ pub fn reduce(
             step: check_step(terrain, tol),
             eps: tol / 4.0,
             vertical: true,
+            work: &work,
         };
         // With vertical waypoints first; without them (the greedy's choices differ, and the
         // backtracking alone finds some missions the vertical waypoints lead away from).
@@ -1157,6 +1180,7 @@ pub fn reduce(
         let (wps, turns) = match built {
             Ok(w) => w,
             Err(e) => {
+                first_error.get_or_insert_with(|| e.clone());
                 last_error = Some(e);
                 factor *= 0.6;
                 continue;
@@ -1185,11 +1209,20 @@ pub fn reduce(
                     report: v.report,
                 });
             }
-            Some(w) => last_error = Some(ReduceError::Verification(w)),
+            Some(w) => {
+                let e = ReduceError::Verification(w);
+                first_error.get_or_insert_with(|| e.clone());
+                last_error = Some(e);
+            }
         }
         factor *= 0.6;
+        if work.get() == 0 {
+            break;
+        }
     }
-    Err(last_error.unwrap_or_else(|| ReduceError::Verification("no attempt".into())))
+    Err(first_error
+        .or(last_error)
+        .unwrap_or_else(|| ReduceError::Verification("no attempt".into())))
 }
 
 /// Re-expands `waypoints` with fly-by turns at the aircraft's radius and checks the flown path
@@ -1569,6 +1602,45 @@ mod tests {
         let v = verify(&route, &m.waypoints, &t, &a, p.tolerance_m);
         assert_eq!(v.violation, None, "{:?}", v.report);
         assert!(m.waypoints.len() <= 10, "{:?}", m.waypoints);
+    }
+
+    #[test]
+    fn an_irreducible_route_reports_the_requested_tolerance_within_the_work_budget() {
+        // A right-angle corner on the straight route: no fly-by turn at 120 m follows it
+        // within 1 m.
+        let (t, mut route) = straight();
+        for (i, q) in route.samples.iter_mut().enumerate().skip(100) {
+            q.x = 1500.0;
+            q.y = 500.0 + 10.0 * (i - 100) as f64;
+        }
+        let a = Aircraft::default();
+        let mut p = ReduceParams::for_aircraft(&a);
+        p.tolerance_m = 1.0;
+        let e = reduce(&route, &t, &a, &p).unwrap_err();
+        match &e {
+            ReduceError::NotReducible { tolerance_m, .. } => assert_eq!(*tolerance_m, 1.0),
+            other => panic!("{other:?}"),
+        }
+        assert!(e.to_string().contains("--waypoint-tolerance"), "{e}");
+        // Every construction shares one budget: with none left, each refuses at once.
+        let pl = Planned::new(&route, 1.0).unwrap();
+        let work = std::cell::Cell::new(0);
+        let ctx = Ctx {
+            pl: &pl,
+            terrain: &t,
+            aircraft: &a,
+            radius: a.turn_radius_m(),
+            tol: 1.0,
+            above: 0.0,
+            step: check_step(&t, 1.0),
+            eps: 0.25,
+            vertical: true,
+            work: &work,
+        };
+        match ctx.construct() {
+            Err(ReduceError::NotReducible { why, .. }) => assert_eq!(why, WORK_EXHAUSTED),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
