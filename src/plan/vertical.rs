@@ -385,6 +385,23 @@ fn kernel_slope(k: Kernel, s_first: f64, z_first: f64, s_last: f64, z_last: f64)
     (first_ok(p) && last_ok(p)).then_some(p)
 }
 
+/// The largest rise of the workspace above the chord `p`–`q` over its valid points, sampled
+/// every `step` m (≥ 0); `None` when an end is off valid terrain.
+fn sampled_excess(terrain: &Terrain, p: (f64, f64), q: (f64, f64), step: f64) -> Option<f64> {
+    let g0 = terrain.elevation_at(p.0, p.1)?;
+    let g1 = terrain.elevation_at(q.0, q.1)?;
+    let d = (q.0 - p.0).hypot(q.1 - p.1);
+    let m = ((d / step).ceil() as usize).clamp(1, 1 << 20);
+    let mut rise = 0.0f64;
+    for i in 1..m {
+        let t = i as f64 / m as f64;
+        if let Some(g) = terrain.elevation_at(p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)) {
+            rise = rise.max(g - (g0 + t * (g1 - g0)));
+        }
+    }
+    Some(rise)
+}
+
 /// Floors (m) of the samples' horizontal points: terrain + `margin` + the terrain's largest rise
 /// above the two adjacent chords, the larger of the workspace (exact chord excess) and the source
 /// DEM (sampled every `step` m). `None` where a point or chord leaves valid terrain.
@@ -405,7 +422,14 @@ fn floors(terrain: &Terrain, xy: &[(f64, f64)], margin: f64) -> Option<Vec<f64>>
         }
     }
     for k in 1..n {
-        ws_excess[k] = chord_excess(terrain, xy[k - 1], xy[k])?.max(0.0);
+        ws_excess[k] = match chord_excess(terrain, xy[k - 1], xy[k]) {
+            Some(e) => e.max(0.0),
+            // Both ends valid but the chord grazes a bilinear cell with a no-fly corner (a
+            // route skirting a no-fly zone: the samples are outside it, the cell corner
+            // inside): the rise over the valid part of the chord, sampled every `step` m (the
+            // no-fly cells' own terrain is in the source DEM's rise below when there is one).
+            None => sampled_excess(terrain, xy[k - 1], xy[k], step)?,
+        };
         if let Some(src) = source {
             let (p, q) = (xy[k - 1], xy[k]);
             let d = (q.0 - p.0).hypot(q.1 - p.1);
@@ -707,6 +731,29 @@ mod tests {
                 "push-over at {i}: {d2}"
             );
         }
+    }
+
+    #[test]
+    fn a_chord_grazing_a_no_fly_corner_still_has_a_floor() {
+        // Flat at 250 m, 10 m cells, one no-fly cell centred at (45, 45): the points whose
+        // bilinear cell has it as a corner fill the square 35..55 m in x and y.
+        let t = Terrain::from_fn(10, 10, 10.0, "hole", |x, y| {
+            if (x - 45.0).abs() < 1.0 && (y - 45.0).abs() < 1.0 {
+                f64::NAN
+            } else {
+                250.0
+            }
+        })
+        .unwrap();
+        // Both ends outside the square, the chord through its corner region.
+        let (p, q) = ((33.0, 50.0), (50.0, 33.0));
+        assert!(t.elevation_at(p.0, p.1).is_some() && t.elevation_at(q.0, q.1).is_some());
+        assert!(t.elevation_at(41.5, 41.5).is_none());
+        assert!(chord_excess(&t, p, q).is_none());
+        // Before session 8 the route was then "off valid terrain" and left unsmoothed.
+        assert_eq!(floors(&t, &[p, q], 50.0), Some(vec![300.0, 300.0]));
+        // An end on no-fly terrain still has no floor.
+        assert_eq!(floors(&t, &[p, (45.0, 45.0)], 50.0), None);
     }
 
     #[test]
