@@ -516,10 +516,12 @@ fn ws1_masked_routes_hide_from_ridge_threats() {
 }
 
 /// Workspace 2 with the targets. Ignored: Hybrid A* with ridge threats exhausts its
-/// 120 s budget on `baltoro-trunk` (measured, `docs/MASKING.md`), so this fails and takes
-/// minutes; run with `cargo test --test tests ws2_masked -- --ignored`.
+/// 5 M-expansion budget on `baltoro-trunk` and `godwin-austen` (and with `--avoid-detection`
+/// on `across-the-divide`, whose masked route meets the targets), so this fails and takes
+/// about 6 minutes (measured in session 8, `docs/MASKING.md`); run with
+/// `cargo test --test tests ws2_masked -- --ignored`.
 #[test]
-#[ignore = "targets not met: Hybrid A* exhausts its 120 s budget with ridge threats on baltoro-trunk (docs/MASKING.md)"]
+#[ignore = "targets not met: Hybrid A* exhausts its budget with ridge threats on baltoro-trunk and godwin-austen; ~6 minutes (docs/MASKING.md)"]
 fn ws2_masked_routes_hide_from_ridge_threats() {
     prove("ws2-baltoro.toml", &[2, 3, 1], true);
 }
