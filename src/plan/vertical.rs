@@ -99,7 +99,7 @@
 //! would rise into a threat's view, the route is returned unchanged (the constraint wins over the
 //! load factor, which the checker reports).
 
-use super::collision::chord_excess;
+use super::collision::{CHORD_TOLERANCE_M, chord_excess};
 use super::{Aircraft, ObjectiveKind, Problem, Route, RouteSample};
 use crate::plan::aircraft::G;
 use crate::progress::Progress;
@@ -109,6 +109,11 @@ use crate::terrain::Terrain;
 const DUPLICATE_M: f64 = 1e-6;
 /// Slack (m) when testing whether a kernel passes above a pinned endpoint.
 const PIN_SLACK_M: f64 = 1e-9;
+
+/// Slope slack (degrees) of the last attempt to keep pinned endpoints: above the search's arc
+/// chords' excess over the limit (~0.002°), far below the checker's
+/// [`crate::metrics::ANGLE_TOLERANCE_DEG`] (0.05°).
+const PIN_ANGLE_SLACK_DEG: f64 = 0.01;
 
 /// The limits the smoother keeps, in the `(s, z)` plane.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -406,6 +411,17 @@ fn sampled_excess(terrain: &Terrain, p: (f64, f64), q: (f64, f64), step: f64) ->
 /// above the two adjacent chords, the larger of the workspace (exact chord excess) and the source
 /// DEM (sampled every `step` m). `None` where a point or chord leaves valid terrain.
 fn floors(terrain: &Terrain, xy: &[(f64, f64)], margin: f64) -> Option<Vec<f64>> {
+    floors_with(terrain, xy, margin, 0.0)
+}
+
+/// [`floors`] with each chord's rise reduced by `tolerance` m (not below 0): the chords then keep
+/// the margin less `tolerance`.
+fn floors_with(
+    terrain: &Terrain,
+    xy: &[(f64, f64)],
+    margin: f64,
+    tolerance: f64,
+) -> Option<Vec<f64>> {
     let n = xy.len();
     let source = terrain.source();
     let step = source.map_or(terrain.cell_size(), |s| {
@@ -451,8 +467,8 @@ fn floors(terrain: &Terrain, xy: &[(f64, f64)], margin: f64) -> Option<Vec<f64>>
     let mut f = Vec::with_capacity(n);
     for (k, &(x, y)) in xy.iter().enumerate() {
         let g = terrain.elevation_at(x, y)?;
-        let ws = g + margin + ws_excess[k].max(ws_excess[k + 1]);
-        let src = src_g[k] + margin + src_excess[k].max(src_excess[k + 1]);
+        let ws = g + margin + (ws_excess[k].max(ws_excess[k + 1]) - tolerance).max(0.0);
+        let src = src_g[k] + margin + (src_excess[k].max(src_excess[k + 1]) - tolerance).max(0.0);
         f.push(ws.max(src));
     }
     Some(f)
@@ -544,7 +560,33 @@ pub fn smooth_route(
         f[m - 1] = base[m - 1];
         smooth_profile(&s_u, &f, &lim)
     };
-    let z = match smooth_profile(&s_u, &base, &lim).or_else(|_| by_floor()) {
+    // Failing both, the search's own tolerances: its chords may dip up to CHORD_TOLERANCE_M
+    // into the margin, and its sampled arcs climb or dive a few thousandths of a degree beyond
+    // the limit (a chord is shorter than its arc). A start or goal pinned on terrain + margin
+    // where the terrain rises at the climb limit leaves no room for the exact floors and
+    // slopes; these tolerances are within the checker's (CLEARANCE_TOLERANCE_M,
+    // ANGLE_TOLERANCE_DEG), which judges the result.
+    let tolerant = |e| {
+        let widen = |t: f64| (t.atan() + PIN_ANGLE_SLACK_DEG.to_radians()).tan();
+        let lim = VerticalLimits {
+            tan_climb: widen(lim.tan_climb),
+            tan_dive: widen(lim.tan_dive),
+            ..lim
+        };
+        let Some(ft) = floors_with(problem.terrain, &xy, a.safety_margin_m, CHORD_TOLERANCE_M)
+        else {
+            return Err(e);
+        };
+        let mut bt = base.clone();
+        for k in 1..m - 1 {
+            bt[k] = route.samples[uniq[k]].z.max(ft[k]);
+        }
+        smooth_profile(&s_u, &bt, &lim)
+    };
+    let z = match smooth_profile(&s_u, &base, &lim)
+        .or_else(|_| by_floor())
+        .or_else(tolerant)
+    {
         Ok(z) => z,
         Err(e) => {
             // The planned profile itself breaks the climb or dive limit next to an endpoint

@@ -455,3 +455,24 @@ fn plan_cli_rejects_bad_points_with_exit_code_2() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--from must be LAT,LON"), "{err}");
 }
+
+/// Regression (found by the property test above, session 8): a start pinned on terrain + margin
+/// where the terrain rises at the climb limit. The search's first chord climbs 0.002° beyond the
+/// limit (a sampled arc's chord is shorter than the arc) and the exact floor of the next sample
+/// is 5 mm above its altitude; the smoother could not keep the start pinned and returned a 19.5°
+/// first chord. It now retries within the search's tolerances and the route is flyable.
+#[test]
+fn a_start_on_terrain_rising_at_the_climb_limit_gives_a_flyable_route() {
+    let (sx, sy, gx, gy) = (
+        2220.465224360895,
+        886.2357327474913,
+        100.0,
+        634.7040589182227,
+    );
+    let (t, vm) = corridor();
+    let p = problem(&t, &vm, Endpoint::at(sx, sy), Endpoint::at(gx, gy));
+    let route = HybridAStar::default().plan(&p, &mut NoProgress).unwrap();
+    let f = check_flyability(&route, &t, &p.aircraft);
+    assert!(f.flyable, "{f:?}");
+    assert!(f.max_climb_deg <= p.aircraft.max_climb_deg + 0.02, "{f:?}");
+}

@@ -467,6 +467,42 @@ fn near_full_loop_reduces() {
     assert!(m.waypoints.len() < 12, "{} waypoints", m.waypoints.len());
 }
 
+/// Plans `from` → `to` on `dem` into `out` and returns the "mission:" note, which must say the
+/// waypoints were reduced.
+fn reduced_mission_line(
+    dem: &std::path::Path,
+    from: &str,
+    to: &str,
+    out: &std::path::Path,
+) -> String {
+    let o = crate::it::common::thalweg()
+        .args(["plan"])
+        .arg(dem)
+        .args(["--from", from, "--to", to, "-o"])
+        .arg(out)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(!err.contains("not reduced"), "{err}");
+    err.lines()
+        .find(|l| l.contains("note: mission:"))
+        .unwrap_or_else(|| panic!("no mission line: {err}"))
+        .to_string()
+}
+
+/// The number just before `key` in a "mission:" note: "within H m horizontally and V m
+/// vertically of the route (tolerance 25 m)".
+fn number_before(line: &str, key: &str) -> f64 {
+    let head = &line[..line.find(key).unwrap_or_else(|| panic!("{key}: {line}"))];
+    head.split_whitespace()
+        .rev()
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
 /// Regression (issue 12, session 7): on the Baltoro trunk pair (SRTM3, 42 km) the planned
 /// profile climbs at the climb limit after level stretches and by more than h_max between the
 /// lattice's corners; the reducer used to give up ("the altitude cannot follow the planned
@@ -480,36 +516,8 @@ fn baltoro_trunk_pair_reduces() {
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("b.waypoints");
-    let o = crate::it::common::thalweg()
-        .args(["plan"])
-        .arg(&dem)
-        .args([
-            "--from",
-            "35.6575,76.09333",
-            "--to",
-            "35.73833,76.51917",
-            "-o",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    assert!(!err.contains("not reduced"), "{err}");
-    let line = err
-        .lines()
-        .find(|l| l.contains("note: mission:"))
-        .unwrap_or_else(|| panic!("no mission line: {err}"));
-    // "within H m horizontally and V m vertically of the route (tolerance 25 m)".
-    let num_before = |key: &str| -> f64 {
-        let head = &line[..line.find(key).unwrap_or_else(|| panic!("{key}: {line}"))];
-        head.split_whitespace()
-            .rev()
-            .nth(1)
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
+    let line = reduced_mission_line(&dem, "35.6575,76.09333", "35.73833,76.51917", &out);
+    let num_before = |key: &str| number_before(&line, key);
     assert!(num_before("horizontally") <= 25.0, "{line}");
     assert!(num_before("vertically") <= 25.0, "{line}");
     let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
@@ -571,35 +579,8 @@ fn across_the_divide_pair_reduces() {
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("a.waypoints");
-    let o = crate::it::common::thalweg()
-        .args(["plan"])
-        .arg(&dem)
-        .args([
-            "--from",
-            "35.71250,76.20833",
-            "--to",
-            "35.86917,76.74917",
-            "-o",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{err}");
-    assert!(!err.contains("not reduced"), "{err}");
-    let line = err
-        .lines()
-        .find(|l| l.contains("note: mission:"))
-        .unwrap_or_else(|| panic!("no mission line: {err}"));
-    let num_before = |key: &str| -> f64 {
-        let head = &line[..line.find(key).unwrap_or_else(|| panic!("{key}: {line}"))];
-        head.split_whitespace()
-            .rev()
-            .nth(1)
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
+    let line = reduced_mission_line(&dem, "35.71250,76.20833", "35.86917,76.74917", &out);
+    let num_before = |key: &str| number_before(&line, key);
     assert!(num_before("horizontally") <= 25.0, "{line}");
     assert!(num_before("vertically") <= 25.0, "{line}");
     let clearance: f64 = line
