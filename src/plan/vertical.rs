@@ -390,21 +390,25 @@ fn kernel_slope(k: Kernel, s_first: f64, z_first: f64, s_last: f64, z_last: f64)
     (first_ok(p) && last_ok(p)).then_some(p)
 }
 
-/// The largest rise of the workspace above the chord `p`–`q` over its valid points, sampled
-/// every `step` m (≥ 0); `None` when an end is off valid terrain.
-fn sampled_excess(terrain: &Terrain, p: (f64, f64), q: (f64, f64), step: f64) -> Option<f64> {
-    let g0 = terrain.elevation_at(p.0, p.1)?;
-    let g1 = terrain.elevation_at(q.0, q.1)?;
+/// The largest rise (≥ 0) of the surface `at` above the straight line from `g.0` at `p` to
+/// `g.1` at `q`, sampled every `step` m; points where `at` has no value are skipped.
+fn sampled_rise(
+    p: (f64, f64),
+    q: (f64, f64),
+    g: (f64, f64),
+    step: f64,
+    at: impl Fn(f64, f64) -> Option<f64>,
+) -> f64 {
     let d = (q.0 - p.0).hypot(q.1 - p.1);
-    let m = ((d / step).ceil() as usize).clamp(1, 1 << 20);
+    let m = ((d / step).ceil() as usize).max(1);
     let mut rise = 0.0f64;
     for i in 1..m {
         let t = i as f64 / m as f64;
-        if let Some(g) = terrain.elevation_at(p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)) {
-            rise = rise.max(g - (g0 + t * (g1 - g0)));
+        if let Some(z) = at(p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1)) {
+            rise = rise.max(z - (g.0 + t * (g.1 - g.0)));
         }
     }
-    Some(rise)
+    rise
 }
 
 /// Floors (m) of the samples' horizontal points: terrain + `margin` + the terrain's largest rise
@@ -444,23 +448,20 @@ fn floors_with(
             // route skirting a no-fly zone: the samples are outside it, the cell corner
             // inside): the rise over the valid part of the chord, sampled every `step` m (the
             // no-fly cells' own terrain is in the source DEM's rise below when there is one).
-            None => sampled_excess(terrain, xy[k - 1], xy[k], step)?,
+            None => {
+                let (p, q) = (xy[k - 1], xy[k]);
+                let g = (
+                    terrain.elevation_at(p.0, p.1)?,
+                    terrain.elevation_at(q.0, q.1)?,
+                );
+                sampled_rise(p, q, g, step, |x, y| terrain.elevation_at(x, y))
+            }
         };
         if let Some(src) = source {
-            let (p, q) = (xy[k - 1], xy[k]);
-            let d = (q.0 - p.0).hypot(q.1 - p.1);
-            let m = ((d / step).ceil() as usize).max(1);
-            let (g0, g1) = (src_g[k - 1], src_g[k]);
-            if g0.is_finite() && g1.is_finite() {
-                let mut rise = 0.0f64;
-                for i in 1..m {
-                    let t = i as f64 / m as f64;
-                    if let Some(g) = src.elevation_at(p.0 + t * (q.0 - p.0), p.1 + t * (q.1 - p.1))
-                    {
-                        rise = rise.max(g - (g0 + t * (g1 - g0)));
-                    }
-                }
-                src_excess[k] = rise;
+            let g = (src_g[k - 1], src_g[k]);
+            if g.0.is_finite() && g.1.is_finite() {
+                src_excess[k] =
+                    sampled_rise(xy[k - 1], xy[k], g, step, |x, y| src.elevation_at(x, y));
             }
         }
     }

@@ -261,7 +261,7 @@ impl<'a> Ctx<'a> {
                 )
             };
             let guide = if !params.guide.enabled {
-                Ok(None)
+                None
             } else if let Some(c) = cache {
                 let g = &params.guide;
                 let key = GuideKey {
@@ -284,20 +284,20 @@ impl<'a> Ctx<'a> {
                     ],
                     exposure: exposure_key,
                 };
-                c.guide(key, || build_guide(progress))
+                c.guide(key, || build_guide(progress))?
             } else {
-                build_guide(progress).map(|g| g.map(std::sync::Arc::new))
+                build_guide(progress)?.map(std::sync::Arc::new)
             };
             if progress.is_cancelled() {
-                return (Err(PlanError::Cancelled), None);
+                return Err(PlanError::Cancelled);
             }
             let chord = match cache {
                 Some(c) => c.chord(spacing, || ChordBound::new(terrain, spacing)),
                 None => std::sync::Arc::new(ChordBound::new(terrain, spacing)),
             };
-            (guide, Some(chord))
+            Ok((guide, chord))
         };
-        let (ctg, (guide, chord)) = crate::progress::beside(
+        let (ctg, side) = crate::progress::beside(
             progress,
             "altitude guide and chord bounds",
             side,
@@ -317,10 +317,7 @@ impl<'a> Ctx<'a> {
             },
         );
         let ctg = ctg?;
-        let guide = guide?;
-        let Some(chord) = chord else {
-            return Err(PlanError::Cancelled);
-        };
+        let (guide, chord) = side?;
         if !ctg.reachable(start.0, start.1) {
             return Err(PlanError::NoRoute(
                 if problem.exposure.is_some_and(|e| e.avoid) {
