@@ -17,11 +17,13 @@
     m.textContent = text || '';
   }
 
-  function makeMarker(cls, lngLat, onMove, onDelete) {
+  // `onDrag` (optional) is called while the marker moves; `onMove` when it is dropped.
+  function makeMarker(cls, lngLat, onMove, onDelete, onDrag) {
     const el = document.createElement('div');
     el.className = 'marker ' + cls;
     const mk = new maplibregl.Marker({ element: el, draggable: !!onMove }).setLngLat(lngLat).addTo(map);
     if (onMove) mk.on('dragend', () => onMove(mk.getLngLat()));
+    if (onDrag) mk.on('drag', () => onDrag(mk.getLngLat()));
     if (onDelete) el.addEventListener('contextmenu', (e) => { e.preventDefault(); e.stopPropagation(); onDelete(); });
     return mk;
   }
@@ -106,7 +108,8 @@
     state.markers.via.forEach((m) => m.remove());
     state.markers.via = state.via.map((v, i) => makeMarker('via', v,
       (ll) => { state.via[i] = [ll.lng, ll.lat]; changed(); },
-      () => { state.via.splice(i, 1); refreshVia(); changed(); }));
+      () => { state.via.splice(i, 1); refreshVia(); changed(); },
+      (ll) => { state.via[i] = [ll.lng, ll.lat]; preview(); }));
   }
 
   // A circle of `km` around [lng, lat] (spherical, 72 vertices) as a GeoJSON ring.
@@ -159,7 +162,10 @@
   function setEnd(which, lngLat) {
     state[which] = [lngLat.lng, lngLat.lat];
     if (state.markers[which]) state.markers[which].setLngLat(lngLat);
-    else state.markers[which] = makeMarker(which, lngLat, (ll) => { state[which] = [ll.lng, ll.lat]; changed(); });
+    else {
+      state.markers[which] = makeMarker(which, lngLat, (ll) => { state[which] = [ll.lng, ll.lat]; changed(); }, null,
+        (ll) => { state[which] = [ll.lng, ll.lat]; preview(); });
+    }
   }
 
   map.on('click', (e) => {
@@ -216,6 +222,7 @@
 
   let timer = null;
   function changed() {
+    cancelPreview();
     if (!$('auto').checked) return;
     clearTimeout(timer);
     timer = setTimeout(plan, 150);
@@ -238,11 +245,8 @@
     return { name, id, geojson, profile, ms: performance.now() - t0, seq };
   }
 
-  async function plan() {
-    if (!state.start || !state.goal) { setMessage('click the map to set a start and a goal'); return; }
-    const names = planners();
-    if (!names.length) { setMessage('choose at least one planner'); return; }
-    const seq = ++state.planSeq;
+  // The plan request for the current points, aircraft and threats.
+  function requestBody() {
     const body = {
       start: [state.start[1], state.start[0]], goal: [state.goal[1], state.goal[0]],
       via: state.via.map((v) => [v[1], v[0]]),
@@ -255,6 +259,57 @@
       if (Number.isFinite(w)) body.w_exposure = w;
       body.avoid_detection = $('avoid').checked;
     }
+    return body;
+  }
+
+  // Live preview while a start, goal or via-point is dragged: the `fast` Hybrid A* route (the
+  // first inflated search, no improvement), one request at a time and at most one every
+  // PREVIEW_MS; dropping the point runs the full plan, whose answer replaces the preview. A
+  // preview never shows an error (the full plan reports it) and is dropped once a newer plan
+  // or preview has started.
+  const PREVIEW_MS = 120;
+  const pv = { busy: false, again: false, last: 0, timer: null };
+  // Drops a waiting preview (a drop or any other change plans in full instead).
+  function cancelPreview() {
+    pv.again = false;
+    if (pv.timer) { clearTimeout(pv.timer); pv.timer = null; }
+  }
+  function preview() {
+    if (!$('auto').checked || !state.start || !state.goal || !planners().includes('hybrid-astar')) return;
+    if (pv.busy) { pv.again = true; return; }
+    const wait = pv.last + PREVIEW_MS - performance.now();
+    if (wait > 0) {
+      if (!pv.timer) pv.timer = setTimeout(() => { pv.timer = null; preview(); }, wait);
+      return;
+    }
+    pv.busy = true;
+    pv.again = false;
+    pv.last = performance.now();
+    const seq = ++state.planSeq;
+    state.previews = (state.previews || 0) + 1;
+    planOne('hybrid-astar', { ...requestBody(), quality: 'fast' }, seq)
+      .then((r) => {
+        if (seq !== state.planSeq || r.error) return;
+        r.preview = true;
+        state.routes = [r];
+        state.selected = 0;
+        state.previewsShown = (state.previewsShown || 0) + 1;
+        showRoutes();
+      })
+      .catch(() => { /* the full plan on drop reports problems */ })
+      .finally(() => {
+        pv.busy = false;
+        if (pv.again) preview();
+      });
+  }
+
+  async function plan() {
+    if (!state.start || !state.goal) { setMessage('click the map to set a start and a goal'); return; }
+    const names = planners();
+    if (!names.length) { setMessage('choose at least one planner'); return; }
+    cancelPreview();
+    const seq = ++state.planSeq;
+    const body = requestBody();
     state.planning = true;
     $('progress').hidden = false;
     const t0 = performance.now();
@@ -330,7 +385,8 @@
       } else {
         const p = routeFeature(r).properties;
         const f1 = (v, d) => (v === null || v === undefined ? '–' : v.toFixed(d));
-        tr.innerHTML = '<td>' + sw + r.name + '</td><td>' + f1(p.length_m / 1000, 2) + '</td><td>' + f1(p.mean_agl_m, 0) + '</td><td>' + f1(p.min_clearance_m, 0) +
+        const label = r.preview ? r.name + ' <span class="small muted">(preview)</span>' : r.name;
+        tr.innerHTML = '<td>' + sw + label + '</td><td>' + f1(p.length_m / 1000, 2) + '</td><td>' + f1(p.mean_agl_m, 0) + '</td><td>' + f1(p.min_clearance_m, 0) +
           '</td><td>' + f1(p.valley_deviation_m, 0) + '</td><td class="exposed">' + exposedText(p.exposure) + '</td><td>' + f1(r.ms, 0) + '</td><td>' + (p.flyable ? 'yes' : 'NO') + '</td>';
         tr.onclick = () => { state.selected = i; showRoutes(); };
       }

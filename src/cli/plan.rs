@@ -302,8 +302,24 @@ fn memory_note(inputs: &memory::MemoryInputs, cells: u64, budget: u64) -> String
         workspace_cells: cells,
         ..*inputs
     });
+    // The estimate is a bound for the --max-memory check: in planning it charges the search
+    // its whole expansion budget, which a route seldom needs, so say how much of it that is.
+    let search = if e.peak_stage == "planning" {
+        format!(
+            "; {} of it for the search's whole budget of {} expansions, seldom used",
+            memory::format_bytes(
+                inputs
+                    .max_expansions
+                    .saturating_mul(memory::SEARCH_BYTES_PER_EXPANSION)
+            ),
+            inputs.max_expansions
+        )
+    } else {
+        String::new()
+    };
     format!(
-        "memory: estimated peak {} ({} bytes, in {}) for {} workspace cells; budget {}",
+        "memory: estimated peak at most {} ({} bytes, in {}{search}) for {} workspace cells; \
+         budget {}",
         memory::format_bytes(e.peak_bytes),
         e.peak_bytes,
         e.peak_stage,
@@ -1004,13 +1020,19 @@ fn run_timed(
             m.flyability.worst_violation.unwrap_or("unknown violation")
         ));
     }
+    // With no valley cell at all the deviation is infinite: say so in words (the warning
+    // above names the remedy).
+    let deviation = if m.valley_deviation_m.is_finite() {
+        format!("{:.0} m", m.valley_deviation_m)
+    } else {
+        "none (no valleys found)".to_string()
+    };
     bar.note(&format!(
-        "{}: {:.0} m, flight time {}, avg elevation {:.0} m, valley deviation {:.0} m, {} expansions, {:.3} s (+{:.3} s preprocessing), flyable: {}",
+        "{}: {:.0} m, flight time {}, avg elevation {:.0} m, valley deviation {deviation}, {} expansions, {:.3} s (+{:.3} s preprocessing), flyable: {}",
         route.planner,
         m.length_m,
         super::legs::duration(m.flight_time_s),
         m.avg_elevation_m,
-        m.valley_deviation_m,
         m.expanded_nodes,
         m.plan_time_s,
         m.preprocess_time_s,

@@ -229,6 +229,11 @@ pub(crate) struct PlanRequest {
     planner_params: Option<serde_json::Map<String, Value>>,
     #[serde(default)]
     epsilon: Option<f64>,
+    /// Hybrid A* planning quality, as `thalweg plan --quality`: `fast` (the first inflated
+    /// route, no improvement: for live previews while a point is dragged), `balanced` (the
+    /// default) or `best`.
+    #[serde(default)]
+    quality: Option<String>,
     #[serde(default)]
     objective: Option<ObjectiveArg>,
     #[serde(default)]
@@ -434,6 +439,27 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
             ));
         }
         table.insert("epsilon".into(), toml::Value::Float(eps));
+    }
+    if let Some(q) = &req.quality {
+        if planner != "hybrid-astar" {
+            return Err(ApiError::bad_request(
+                "quality applies to hybrid-astar only",
+            ));
+        }
+        let Some(quality) = crate::plan::hybrid_astar::Quality::from_name(q) else {
+            return Err(ApiError::bad_request(format!(
+                "quality must be fast, balanced or best, got '{}'",
+                q.chars().take(40).collect::<String>()
+            )));
+        };
+        let preset = crate::plan::HybridAStar::with_quality(quality);
+        for (k, v) in [
+            ("anytime", toml::Value::try_from(preset.anytime)),
+            ("optimize", toml::Value::try_from(preset.optimize)),
+        ] {
+            let v = v.map_err(|e| ApiError::internal(format!("quality preset: {e}")))?;
+            table.insert(k.into(), v);
+        }
     }
     let max_exp = limits.max_expansions as u64;
     let max_expansions = match req.constraints.max_expansions {

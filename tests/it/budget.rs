@@ -340,12 +340,12 @@ const PAIRS: [(&str, Option<&str>, &str, &str); 7] = [
     ),
 ];
 
-/// The largest estimate the CLI noted (`memory: estimated peak ... (N bytes`).
+/// The largest estimate the CLI noted (`memory: estimated peak at most ... (N bytes`).
 fn noted_estimate(stderr: &str) -> Option<u64> {
     stderr
         .lines()
         .filter_map(|l| {
-            let rest = l.split("memory: estimated peak ").nth(1)?;
+            let rest = l.split("memory: estimated peak at most ").nth(1)?;
             let n = rest.split('(').nth(1)?.split(' ').next()?;
             n.parse::<u64>().ok()
         })

@@ -418,4 +418,9 @@ fn plan_warns_when_no_valleys_are_found() {
         err.contains("found no valleys") && err.contains("--valleys"),
         "{err}"
     );
+    // The summary line says so in words, not as an infinite distance.
+    assert!(
+        err.contains("valley deviation none (no valleys found)") && !err.contains("inf m"),
+        "{err}"
+    );
 }

@@ -517,6 +517,45 @@ fn plan_returns_the_cli_geojson_and_every_export() {
 }
 
 #[test]
+fn quality_fast_gives_the_first_route_and_balanced_improves_on_it() {
+    let a = demo();
+    let (start, goal) = suggested(a);
+    let plan = |q: &str| {
+        let r = post_json(
+            a,
+            "/api/plan",
+            &json!({ "start": start, "goal": goal, "quality": q }),
+        );
+        assert_eq!(r.status, 200, "{}", r.text());
+        conforms("/api/plan", "post", 200, "application/geo+json", &r.json());
+        r.json()
+    };
+    let fast = plan("fast");
+    let balanced = plan("balanced");
+    let (f, b) = (route_props(&fast), route_props(&balanced));
+    assert_eq!(f["flyable"], true, "{f}");
+    assert_eq!(b["flyable"], true, "{b}");
+    // Fast stops after the first (inflated) iteration; balanced starts from the same one and
+    // only keeps what is better, so its cost is never higher.
+    assert_eq!(f["search_iterations"], 1, "{f}");
+    let cost = |p: &Value| p["cost"].as_f64().expect("cost");
+    assert!(
+        cost(b) <= cost(f) + 1e-9,
+        "balanced {} > fast {}",
+        cost(b),
+        cost(f)
+    );
+    // The same request without a quality is the balanced plan.
+    let default = post_json(a, "/api/plan", &json!({ "start": start, "goal": goal }));
+    assert_eq!(default.status, 200, "{}", default.text());
+    assert_eq!(
+        route_props(&default.json())["cost"],
+        b["cost"],
+        "the default quality is balanced"
+    );
+}
+
+#[test]
 fn bad_plan_requests_are_4xx_with_clear_messages() {
     let a = demo();
     let (start, goal) = suggested(a);
@@ -600,6 +639,30 @@ fn bad_plan_requests_are_4xx_with_clear_messages() {
         400,
         "bad_request",
         "epsilon applies to hybrid-astar only",
+    );
+    expect_error(
+        &with(json!({"planner": "dijkstra", "quality": "fast"})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "quality applies to hybrid-astar only",
+    );
+    expect_error(
+        &with(json!({"quality": "perfect"})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "quality must be fast, balanced or best, got 'perfect'",
+    );
+    expect_error(
+        &with(json!({"quality": 3})),
+        p,
+        "post",
+        400,
+        "bad_request",
+        "quality",
     );
     expect_error(
         &with(json!({"planner_params": {"no_such_field": 1}})),
@@ -1424,7 +1487,7 @@ fn latency() {
     };
     let (a, srv) = measured_server(vec![SourceSpec::File { path, crs: None }], no_rate_limit());
     let reps = 11;
-    for (name, mode, start, goal) in [
+    for (name, mode, start, goal, quality) in [
         ("baltoro-trunk", [35.65750, 76.09333], [35.73833, 76.51917]),
         (
             "across-the-divide",
@@ -1434,6 +1497,7 @@ fn latency() {
     ]
     .into_iter()
     .flat_map(|(n, s, g)| [(n, "nudged", s, g), (n, "dragged", s, g)])
+    .flat_map(|(n, m, s, g)| [(n, m, s, g, "balanced"), (n, m, s, g, "fast")])
     {
         let mut client = Vec::new();
         let mut server = Vec::new();
@@ -1448,7 +1512,7 @@ fn latency() {
             } else {
                 0.003 * i as f64
             };
-            let body = json!({"start": [start[0] + d, start[1]], "goal": goal});
+            let body = json!({"start": [start[0] + d, start[1]], "goal": goal, "quality": quality});
             let t = Instant::now();
             let r = post_json(a, "/api/plan", &body);
             client.push(t.elapsed().as_secs_f64() * 1e3);
@@ -1461,7 +1525,7 @@ fn latency() {
             pre.push(p["preprocess_time_s"].as_f64().unwrap() * 1e3);
             if i == 0 {
                 println!(
-                    "{name} ({mode}), first request: {:.1} km flown, search {:.1} ms + preprocessing {:.1} ms (planner's own timers)",
+                    "{name} ({mode}, {quality}), first request: {:.1} km flown, search {:.1} ms + preprocessing {:.1} ms (planner's own timers)",
                     length / 1e3,
                     p["plan_time_s"].as_f64().unwrap() * 1e3,
                     p["preprocess_time_s"].as_f64().unwrap() * 1e3
@@ -1469,7 +1533,7 @@ fn latency() {
             }
         }
         println!(
-            "{name} ({mode}): re-plan ({reps} runs, {:.1} km): client p50 {:.1} ms (min {:.1}), server p50 {:.1} ms, preprocessing p50 {:.1} ms",
+            "{name} ({mode}, {quality}): re-plan ({reps} runs, {:.1} km): client p50 {:.1} ms (min {:.1}), server p50 {:.1} ms, preprocessing p50 {:.1} ms",
             length / 1e3,
             median(&mut client),
             client.iter().cloned().fold(f64::INFINITY, f64::min),

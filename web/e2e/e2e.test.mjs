@@ -105,6 +105,35 @@ test('plan a route on the demo terrain in the browser', { timeout: 240000 }, asy
     assert.ok(route.geometry.coordinates.length > 10);
     assert.equal(route.properties.flyable, true);
     fs.copyFileSync(file, path.join(artifacts, 'route.geojson'));
+    // Drag the goal: while it moves the page previews fast routes; on the drop the full plan
+    // replaces the preview.
+    const fastBodies = [];
+    page.on('request', (rq) => {
+      if (rq.url().endsWith('/api/plan') && rq.method() === 'POST' && /"quality":"fast"/.test(rq.postData() || '')) fastBodies.push(rq.postData());
+    });
+    const goalBefore = await page.evaluate(() => window.thalweg.goal.slice());
+    const g0 = await px(sug.goal);
+    await page.mouse.move(g0.x, g0.y);
+    await page.mouse.down();
+    for (let i = 1; i <= 12; i++) {
+      await page.mouse.move(g0.x - 3 * i, g0.y + 2 * i);
+      await page.waitForTimeout(60);
+    }
+    await page.waitForFunction(() => (window.thalweg.previewsShown || 0) > 0, null, { timeout: 30000 });
+    const duringDrag = await page.evaluate(() => ({ preview: !!window.thalweg.routes[0].preview, row: document.querySelector('#metrics tbody tr').innerText }));
+    const seqDrop = await page.evaluate(() => window.thalweg.planSeq);
+    await page.mouse.up();
+    await page.waitForFunction((n) => {
+      const st = window.thalweg;
+      const r = st.routes[st.selected];
+      return st.planSeq > n && !st.planning && r && !r.preview && !r.error;
+    }, seqDrop, { timeout: 60000 });
+    const dropped = await page.evaluate(() => ({ goal: window.thalweg.goal.slice(), row: document.querySelector('#metrics tbody tr').innerText }));
+    assert.ok(fastBodies.length >= 1, 'fast previews requested while dragging: ' + fastBodies.length);
+    assert.ok(duringDrag.preview && /preview/.test(duringDrag.row), 'the preview is shown and labelled: ' + duringDrag.row);
+    assert.ok(!/preview/.test(dropped.row) && /yes/.test(dropped.row), 'the full plan replaces the preview: ' + dropped.row);
+    assert.ok(Math.abs(dropped.goal[0] - goalBefore[0]) + Math.abs(dropped.goal[1] - goalBefore[1]) > 1e-6, 'the goal moved');
+    console.log('e2e drag: ' + fastBodies.length + ' fast previews requested');
     // A threat on the route: threat mode, one click; the re-plan reports its exposure.
     const onRoute = await page.evaluate(() => {
       const s = window.thalweg.routes[window.thalweg.selected].profile.samples;
