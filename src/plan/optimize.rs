@@ -113,6 +113,10 @@ pub struct OptimizeReport {
     pub reprofiled: bool,
     /// True when an unflyable input was repaired into a flyable route.
     pub repaired: bool,
+    /// True when the optimised route was dropped by [`optimize_and_smooth`] because its
+    /// altitude profile could not be smoothed within the load-factor limits while the
+    /// input's could (`cost_after` is then the input's).
+    pub undone_for_load_factor: bool,
     /// Wall time (s).
     pub time_s: f64,
 }
@@ -135,7 +139,21 @@ struct Ctx<'a> {
     z_ref: f64,
 }
 
-impl Ctx<'_> {
+impl<'a> Ctx<'a> {
+    /// The context of `problem`, at the aircraft's limits.
+    fn of(problem: &'a Problem<'a>) -> Self {
+        let a = &problem.aircraft;
+        Ctx {
+            problem,
+            clearance: Clearance::of(a),
+            radius: a.turn_radius_m(),
+            tan_climb: a.max_climb_rad().tan(),
+            tan_dive: a.max_dive_rad().tan(),
+            spacing: check_spacing(problem.terrain),
+            z_ref: problem.terrain.reference_range().0 + a.safety_margin_m,
+        }
+    }
+
     /// Cost of the element arriving at `b` from `a`, the threat exposure term included;
     /// infinite where `b` is seen and detection must be avoided (the piece is never accepted).
     fn element(&self, a: &Pt, b: &Pt) -> f64 {
@@ -371,15 +389,7 @@ pub fn optimize(
     if problem.objective != ObjectiveKind::Default || route.samples.len() < 2 {
         return Ok((route.clone(), report));
     }
-    let ctx = Ctx {
-        problem,
-        clearance: Clearance::of(a),
-        radius: a.turn_radius_m(),
-        tan_climb: a.max_climb_rad().tan(),
-        tan_dive: a.max_dive_rad().tan(),
-        spacing: check_spacing(terrain),
-        z_ref: terrain.reference_range().0 + a.safety_margin_m,
-    };
+    let ctx = Ctx::of(problem);
     let input_flyable = check_flyability_with(route, terrain, a, false).flyable;
     let mut pts = points(route);
     let mut budget = params.max_connections;
@@ -425,6 +435,62 @@ pub fn optimize(
         report.reprofiled = false;
         Ok((route.clone(), report))
     }
+}
+
+/// Keeps the notes of a step whose result may be discarded (forwarded if it is used).
+#[derive(Default)]
+struct HeldNotes(Vec<String>);
+
+impl Progress for HeldNotes {
+    fn note(&mut self, message: &str) {
+        self.0.push(message.to_string());
+    }
+}
+
+/// [`optimize`], then the load-factor smoothing of the result's altitude profile
+/// ([`super::vertical::smooth_route`]), as every planner with the optimiser ends. The optimiser
+/// keeps every limit but the load factor (the transition arcs restore it), and its shortcuts
+/// and re-profile may ride the climb and dive limits into a pinned endpoint where no arc fits:
+/// when the optimised route's profile cannot be smoothed within the limits but the (flyable)
+/// input's can, the input's smoothed route is returned instead
+/// ([`OptimizeReport::undone_for_load_factor`]), so the optimiser never costs a flyable
+/// verdict. A repaired route (unflyable input) has no such fallback: its violation is left
+/// for the checker. Returns the route, the optimiser's report and the smoother's. Time: one
+/// smoothing pass, two when the fallback is tried.
+pub fn optimize_and_smooth(
+    route: &Route,
+    problem: &Problem<'_>,
+    params: &OptimizeParams,
+    progress: &mut dyn Progress,
+) -> Result<(Route, OptimizeReport, super::vertical::SmoothReport), PlanError> {
+    progress.start("route optimiser", 0);
+    let optimized = optimize(route, problem, params);
+    progress.finish();
+    let (out, mut report) = optimized?;
+    progress.start("vertical smoothing", 0);
+    let changed = report.shortcuts > 0 || report.reprofiled;
+    let mut notes = HeldNotes::default();
+    let (smoothed, srep) = super::vertical::smooth_route(problem, &out, &mut notes);
+    if srep.violation_left && changed && !report.repaired {
+        let mut notes0 = HeldNotes::default();
+        let (smoothed0, srep0) = super::vertical::smooth_route(problem, route, &mut notes0);
+        if !srep0.violation_left {
+            progress.finish();
+            for n in &notes0.0 {
+                progress.note(n);
+            }
+            report.undone_for_load_factor = true;
+            report.cost_after = report.cost_before;
+            report.shortcuts = 0;
+            report.reprofiled = false;
+            return Ok((smoothed0, report, srep0));
+        }
+    }
+    progress.finish();
+    for n in &notes.0 {
+        progress.note(n);
+    }
+    Ok((smoothed, report, srep))
 }
 
 /// Cumulative horizontal distances along the points (0 at the first).
@@ -626,11 +692,10 @@ impl Planner for Optimized {
 
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
         let route = self.inner.plan(problem, progress)?;
-        let (out, report) = optimize(&route, problem, &self.params)?;
         let t0 = Instant::now();
-        let (mut out, _) = super::vertical::smooth_route(problem, &out, progress);
+        let (mut out, _, _) = optimize_and_smooth(&route, problem, &self.params, progress)?;
         out.planner = self.name.to_string();
-        out.stats.plan_time_s += report.time_s + t0.elapsed().as_secs_f64();
+        out.stats.plan_time_s += t0.elapsed().as_secs_f64();
         Ok(out)
     }
 }

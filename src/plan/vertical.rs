@@ -482,6 +482,11 @@ pub struct SmoothReport {
     pub smoothed: bool,
     /// Largest rise of a sample above the input profile (m).
     pub max_raise_m: f64,
+    /// True when the profile could not be built to the load-factor limits and a violation
+    /// was left for the checker to report (the route leaves valid terrain, the planned
+    /// profile breaks a limit next to a pinned endpoint, or the arcs would be seen under
+    /// `--avoid-detection`). Planners use it to try another route.
+    pub violation_left: bool,
 }
 
 /// The route with its altitude profile smoothed under the aircraft's load-factor limits (see
@@ -496,6 +501,16 @@ pub fn smooth_route(
     progress: &mut dyn Progress,
 ) -> (Route, SmoothReport) {
     let unchanged = (route.clone(), SmoothReport::default());
+    // Unchanged, with the violation left for the checker.
+    let left = |route: &Route| {
+        (
+            route.clone(),
+            SmoothReport {
+                violation_left: true,
+                ..SmoothReport::default()
+            },
+        )
+    };
     if problem.objective == ObjectiveKind::Paper || route.samples.len() < 3 {
         return unchanged;
     }
@@ -534,7 +549,7 @@ pub fn smooth_route(
             "{}: the route leaves valid terrain; its altitude profile is not smoothed",
             route.planner
         ));
-        return unchanged;
+        return left(route);
     };
     let m = uniq.len();
     let base: Vec<f64> = uniq
@@ -584,6 +599,7 @@ pub fn smooth_route(
         }
         smooth_profile(&s_u, &bt, &lim)
     };
+    let mut violation_left = false;
     let z = match smooth_profile(&s_u, &base, &lim)
         .or_else(|_| by_floor())
         .or_else(tolerant)
@@ -593,8 +609,9 @@ pub fn smooth_route(
             // The planned profile itself breaks the climb or dive limit next to an endpoint
             // (a 2D planner's path into a goal below a ridge): smooth everything else, keep
             // the endpoint altitudes, and leave that violation to the checker.
+            violation_left = true;
             let Ok(mut z) = smooth_profile_pinned(&s_u, &base, &lim, false) else {
-                return unchanged;
+                return left(route);
             };
             z[0] = base[0];
             z[m - 1] = base[m - 1];
@@ -610,6 +627,7 @@ pub fn smooth_route(
     let mut report = SmoothReport {
         smoothed: true,
         max_raise_m: 0.0,
+        violation_left,
     };
     let n = out.samples.len();
     for i in 0..n {
@@ -643,7 +661,7 @@ pub fn smooth_route(
              profile is left as planned and the checker reports the load factor",
             route.planner
         ));
-        return unchanged;
+        return left(route);
     }
     (out, report)
 }

@@ -476,3 +476,23 @@ fn a_start_on_terrain_rising_at_the_climb_limit_gives_a_flyable_route() {
     assert!(f.flyable, "{f:?}");
     assert!(f.max_climb_deg <= p.aircraft.max_climb_deg + 0.02, "{f:?}");
 }
+
+/// Found by the random-pairs property test (session 9): a goal pinned on terrain + margin where
+/// the floor rises at 20° just before it, on a route that must climb at 11.8° on average. The
+/// search's route can be smoothed within the load factors, but the optimiser's re-profile rode
+/// the 12° climb limit into the goal, where no push-over arc fits (2.7 g against 0.5 g). The
+/// pipeline now keeps the search's smoothed route when the optimised one cannot be smoothed.
+#[test]
+fn a_goal_above_a_steep_kink_gives_a_flyable_route() {
+    let (sx, sy, gx, gy) = (
+        3074.967879099423,
+        834.5847866284159,
+        2286.3640799343307,
+        1584.1674472768286,
+    );
+    let (t, vm) = corridor();
+    let p = problem(&t, &vm, Endpoint::at(sx, sy), Endpoint::at(gx, gy));
+    let route = HybridAStar::default().plan(&p, &mut NoProgress).unwrap();
+    let f = check_flyability(&route, &t, &p.aircraft);
+    assert!(f.flyable, "{f:?}");
+}

@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use thalweg::grid::Grid;
 use thalweg::metrics::{check_flyability, check_flyability_with};
 use thalweg::plan::hybrid_astar::{HybridAStar, Quality, route_cost};
-use thalweg::plan::optimize::{OptimizeParams, optimize};
+use thalweg::plan::optimize::{OptimizeParams, optimize, optimize_and_smooth};
 use thalweg::plan::vertical::smooth_route;
 use thalweg::plan::{Planner, Problem, registry};
 use thalweg::progress::NoProgress;
@@ -55,12 +55,16 @@ proptest! {
             prop_assert!(check_flyability(&route, &t, &p.aircraft).flyable);
             let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
             // The optimiser keeps every limit but the load factor, which the transition arcs
-            // added after it restore.
+            // added after it restore (or, where they cannot be fitted to the optimised
+            // profile, the input's smoothed route stands).
             let f = check_flyability_with(&out, &t, &p.aircraft, false);
             prop_assert!(f.flyable, "{f:?}");
-            let (arcs, _) = smooth_route(&p, &out, &mut NoProgress);
+            let (arcs, _, srep) =
+                optimize_and_smooth(&route, &p, &OptimizeParams::default(), &mut NoProgress)
+                    .unwrap();
             let f = check_flyability(&arcs, &t, &p.aircraft);
             prop_assert!(f.flyable, "{f:?}");
+            prop_assert!(!srep.violation_left);
             let after = route_cost(&out, &p);
             prop_assert!(after <= before, "{after} > {before}");
             prop_assert!((rep.cost_after - after).abs() < 1e-6 * before);
@@ -83,9 +87,22 @@ proptest! {
                 // Repaired, or flyable to begin with and then optimised: flyable, never worse.
                 let f = check_flyability_with(&out, &t, &p.aircraft, false);
                 prop_assert!(f.flyable, "{f:?}");
-                let (arcs, _) = smooth_route(&p, &out, &mut NoProgress);
+                let (arcs, _, srep) =
+                    optimize_and_smooth(&route, &p, &OptimizeParams::default(), &mut NoProgress)
+                        .unwrap();
                 let f = check_flyability(&arcs, &t, &p.aircraft);
-                prop_assert!(f.flyable, "{f:?}");
+                if srep.violation_left {
+                    // No transition arcs fit this baseline's path (a repaired path may have to
+                    // dive at nearly the limit all the way into the goal; an unrepaired one
+                    // whose own profile cannot be smoothed either): reported, never hidden.
+                    prop_assert!(!f.flyable, "{f:?}");
+                    if !rep.repaired {
+                        let (_, s0) = smooth_route(&p, &route, &mut NoProgress);
+                        prop_assert!(s0.violation_left);
+                    }
+                } else {
+                    prop_assert!(f.flyable, "{f:?}");
+                }
                 if was_flyable {
                     prop_assert!(route_cost(&out, &p) <= route_cost(&route, &p));
                 }
@@ -95,6 +112,42 @@ proptest! {
             }
         }
     }
+}
+
+/// Found by the property test above (session 9): T-RRT's unflyable route here (an 11 m turn,
+/// a 65° dive) is repaired by the optimiser into one that keeps every limit but the load
+/// factor; its horizontal path must descend 196 m over its last 762 m (14.4° against the 15°
+/// dive limit), which leaves no room for a push-over arc within 0.5 g. The smoother says so
+/// and the checker reports the route as not flyable: a baseline's limit, never hidden.
+#[test]
+fn a_repaired_route_whose_profile_cannot_be_smoothed_is_reported_not_flyable() {
+    let (t, vm) = valley();
+    let mut p = Problem::new(
+        &t,
+        &vm,
+        (1114.6887068288086, 306.26616260381905),
+        (583.7951301231647, 737.539358676287),
+    );
+    p.seed = 2;
+    p.budget.max_expansions = 300_000;
+    let route = registry::by_name("trrt", None)
+        .unwrap()
+        .plan(&p, &mut NoProgress)
+        .unwrap();
+    assert!(!check_flyability_with(&route, &t, &p.aircraft, false).flyable);
+    let params = OptimizeParams::default();
+    let (out, rep) = optimize(&route, &p, &params).unwrap();
+    assert!(rep.repaired, "{rep:?}");
+    assert!(check_flyability_with(&out, &t, &p.aircraft, false).flyable);
+    let (arcs, rep, srep) = optimize_and_smooth(&route, &p, &params, &mut NoProgress).unwrap();
+    assert!(rep.repaired && !rep.undone_for_load_factor, "{rep:?}");
+    assert!(srep.violation_left, "{srep:?}");
+    let f = check_flyability(&arcs, &t, &p.aircraft);
+    assert!(!f.flyable, "{f:?}");
+    assert!(
+        f.worst_violation.is_some_and(|v| v.contains("load factor")),
+        "{f:?}"
+    );
 }
 
 /// More expansions never give a worse route (anytime search, optimiser off), and the bounds

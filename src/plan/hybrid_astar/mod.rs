@@ -186,18 +186,24 @@ impl HybridAStar {
         ctx.release(cache);
         let (mut route, its) = searched?;
         route.stats.preprocess_time_s = pre;
-        if self.optimize.enabled && problem.objective == ObjectiveKind::Default {
-            progress.start("route optimiser", 0);
-            let optimized = crate::plan::optimize::optimize(&route, problem, &self.optimize);
-            progress.finish();
-            let (mut out, report) = optimized?;
-            out.stats.plan_time_s += report.time_s;
-            route = out;
-        }
         let t1 = std::time::Instant::now();
-        progress.start("vertical smoothing", 0);
-        let (mut out, rep) = crate::plan::vertical::smooth_route(problem, &route, progress);
-        progress.finish();
+        // The optimiser, then the load-factor smoothing (which keeps the search's own route
+        // when the optimised one cannot be smoothed within the limits).
+        let (mut out, rep) = if self.optimize.enabled && problem.objective == ObjectiveKind::Default
+        {
+            let (out, _, rep) = crate::plan::optimize::optimize_and_smooth(
+                &route,
+                problem,
+                &self.optimize,
+                progress,
+            )?;
+            (out, rep)
+        } else {
+            progress.start("vertical smoothing", 0);
+            let r = crate::plan::vertical::smooth_route(problem, &route, progress);
+            progress.finish();
+            r
+        };
         if rep.smoothed && problem.objective == ObjectiveKind::Default {
             // The cost reported (and its suboptimality) is the smoothed route's.
             out.stats.cost = route_cost(&out, problem);
