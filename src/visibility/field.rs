@@ -44,7 +44,7 @@ use serde::Serialize;
 use super::{MAX_THREATS, Refraction, Site, VisibilityError, los};
 use crate::grid::Grid;
 use crate::progress::Progress;
-use crate::terrain::Terrain;
+use crate::terrain::{CellWindow, Terrain};
 
 /// Corner spread (m) above which [`MaskingField::mask_at`] takes the minimum of the four
 /// surrounding cells instead of interpolating.
@@ -168,7 +168,14 @@ fn ray_targets(oc: f64, or: f64, b: [usize; 4], reach_cells: f64, n: f64) -> Vec
 pub const NEAR_FINE_CELLS: f64 = 24.0;
 
 struct Sweep<'a> {
+    /// The obstacle window's elevations (row-major, `zw x zh`), its first column and row in the
+    /// frame.
     z: &'a [f32],
+    zw: usize,
+    zh: usize,
+    zc0: usize,
+    zr0: usize,
+    /// Frame size (cells): every coordinate below is a frame coordinate.
     gw: usize,
     gh: usize,
     oc: f64,
@@ -181,7 +188,10 @@ struct Sweep<'a> {
     reach_cells: f64,
     /// Curvature drop per squared metre: `1 / (2 k R)`, 0 on a flat Earth.
     drop_per_m2: f64,
+    /// The range box (inclusive): the rays' extent.
     b: [usize; 4],
+    /// The target box (inclusive, within `b`): the cells set, and the layout of the buffers.
+    tb: [usize; 4],
     /// Largest lateral offset (cells) at which a ray may set a cell.
     max_off: f64,
     /// Every near-field sample (within [`NEAR_FINE_CELLS`] of the eye) lies on the cell-centre
@@ -196,9 +206,9 @@ impl Sweep<'_> {
         s * s * self.drop_per_m2
     }
 
-    /// Bilinear terrain at fractional cell coordinates `(fc, fr)` (cell centres at integers),
-    /// as [`Terrain::elevation_at`] at the same point: `None` outside the workspace or over
-    /// nodata.
+    /// Bilinear terrain at fractional frame cell coordinates `(fc, fr)` (cell centres at
+    /// integers), as [`Terrain::elevation_at`] of the whole frame at the same point: `None`
+    /// outside the frame, outside the obstacle window or over nodata.
     #[inline(always)]
     fn terrain_at(&self, fc: f64, fr: f64) -> Option<f64> {
         let (fc, fr) = if self.near_inside {
@@ -213,8 +223,12 @@ impl Sweep<'_> {
         let c0 = (fc as usize).min(self.gw - 2);
         let r0 = (fr as usize).min(self.gh - 2);
         let (tx, ty) = (fc - c0 as f64, fr - r0 as f64);
-        let i = r0 * self.gw + c0;
-        let (top, bottom) = (&self.z[i..i + 2], &self.z[i + self.gw..i + self.gw + 2]);
+        let (ci, ri) = (c0.wrapping_sub(self.zc0), r0.wrapping_sub(self.zr0));
+        if ci >= self.zw - 1 || ri >= self.zh - 1 {
+            return None;
+        }
+        let i = ri * self.zw + ci;
+        let (top, bottom) = (&self.z[i..i + 2], &self.z[i + self.zw..i + self.zw + 2]);
         let (a, b, c, e) = (
             f64::from(top[0]),
             f64::from(top[1]),
@@ -225,35 +239,55 @@ impl Sweep<'_> {
         v.is_finite().then_some(v)
     }
 
-    /// Marches one ray towards lattice point `(tu, tv)`, lowering `buf` (box-sized).
-    fn ray(&self, tu: f64, tv: f64, buf: &mut [f32]) {
+    /// Marches one ray towards lattice point `(tu, tv)`, up to its parameter `t_stop` (1 = the
+    /// target), lowering `buf` (target-box-sized).
+    fn ray(&self, tu: f64, tv: f64, t_stop: f64, buf: &mut [f32]) {
         let (du, dv) = (tu - self.oc, tv - self.or);
         if du.abs() < 1e-12 && dv.abs() < 1e-12 {
             return;
         }
         let x_major = du.abs() >= dv.abs();
-        // Major axis: a = column (x-major) or row; minor b.
+        // Major axis: a = column (x-major) or row; minor b. The ray runs over the range box
+        // within the obstacle window (which holds every line of sight to the target box).
         let (oa, ob, da, db, na_lo, na_hi, nb) = if x_major {
-            (self.oc, self.or, du, dv, self.b[0], self.b[2], self.gh)
+            (
+                self.oc,
+                self.or,
+                du,
+                dv,
+                self.b[0].max(self.zc0),
+                self.b[2].min(self.zc0 + self.zw - 1),
+                self.gh,
+            )
         } else {
-            (self.or, self.oc, dv, du, self.b[1], self.b[3], self.gw)
+            (
+                self.or,
+                self.oc,
+                dv,
+                du,
+                self.b[1].max(self.zr0),
+                self.b[3].min(self.zr0 + self.zh - 1),
+                self.gw,
+            )
         };
-        let (nb_lo, nb_hi) = if x_major {
-            (self.b[1] as f64, self.b[3] as f64)
+        // The cells set: the target box.
+        let (ta_lo, ta_hi, nb_lo, nb_hi) = if x_major {
+            (self.tb[0], self.tb[2], self.tb[1] as f64, self.tb[3] as f64)
         } else {
-            (self.b[0] as f64, self.b[2] as f64)
+            (self.tb[1], self.tb[3], self.tb[0] as f64, self.tb[2] as f64)
         };
-        // Strides of one major / minor step in the elevation grid and in `buf`.
-        let bw = self.b[2] - self.b[0] + 1;
+        // Strides of one major / minor step in the obstacle window and in `buf`, and the
+        // window's first major / minor index and minor size.
+        let bw = self.tb[2] - self.tb[0] + 1;
         let (a_lo, b_lo) = if x_major {
-            (self.b[0], self.b[1])
+            (self.tb[0], self.tb[1])
         } else {
-            (self.b[1], self.b[0])
+            (self.tb[1], self.tb[0])
         };
-        let (zs_a, zs_b, bs_a, bs_b) = if x_major {
-            (1, self.gw, 1, bw)
+        let (zs_a, zs_b, bs_a, bs_b, za0, zb0, zbn) = if x_major {
+            (1, self.zw, 1, bw, self.zc0, self.zr0, self.zh)
         } else {
-            (self.gw, 1, bw, 1)
+            (self.zw, 1, bw, 1, self.zr0, self.zc0, self.zw)
         };
         let step_a: i64 = if da > 0.0 { 1 } else { -1 };
         let len = (da * da + db * db).sqrt();
@@ -271,10 +305,11 @@ impl Sweep<'_> {
         let (fine, coarse) = (1.0 / 32.0 / len, 0.25 / len);
         let nb_max = (nb - 1) as f64;
         let (na_lo, na_hi) = (na_lo as i64, na_hi as i64);
+        let (ta_lo, ta_hi) = (ta_lo as i64, ta_hi as i64);
         while a >= na_lo && a <= na_hi {
             let ka = a as f64 - oa;
             let t = ka * inv_da;
-            if t > 1.0 + 1e-9 {
+            if t > t_stop {
                 break;
             }
             // Near the eye: quarter-cell samples strictly between the previous line and this
@@ -305,7 +340,9 @@ impl Sweep<'_> {
             let br = (bpos + 0.5).max(0.0) as usize as f64;
             let kb = br - ob;
             let d2 = ka * ka + kb * kb;
-            let ok = (br >= nb_lo)
+            let ok = (a >= ta_lo)
+                & (a <= ta_hi)
+                & (br >= nb_lo)
                 & (br <= nb_hi)
                 & ((br - bpos).abs() <= self.max_off)
                 & (d2 <= self.reach2_cells);
@@ -324,7 +361,14 @@ impl Sweep<'_> {
             let bc = bpos.clamp(0.0, nb_max);
             let b0 = (bc as usize).min(nb - 2);
             let f = bc - b0 as f64;
-            let i = a as usize * zs_a + b0 * zs_b;
+            // Outside the obstacle window (never on a line of sight to the target box): no
+            // terrain.
+            let bi = b0.wrapping_sub(zb0);
+            if bi >= zbn - 1 {
+                a += step_a;
+                continue;
+            }
+            let i = (a as usize - za0) * zs_a + bi * zs_b;
             let (z0, z1) = (self.z[i], self.z[i + zs_b]);
             let zt = (1.0 - f) * f64::from(z0) + f * f64::from(z1);
             if zt.is_finite() && s > 0.0 {
@@ -338,6 +382,225 @@ impl Sweep<'_> {
     }
 }
 
+/// A window of a workspace grid's terrain seen in the coordinates of the whole grid (the
+/// *frame*, e.g. [`crate::terrain::Terrain::frame_of`] of a source): the terrain a masking
+/// field reads its obstacles from when only part of the frame is built (a corridor and the
+/// ground between it and the threats). Coordinates `(x, y)` are frame workspace metres (from
+/// the frame's SW outer corner) and cells are frame cells; lookups compute exactly what the
+/// whole frame's [`Terrain`] computes at the same point (the same arithmetic on the same
+/// values), so a field computed on a view equals the whole frame's field wherever the view
+/// holds every line of sight ([`MaskingField::compute_on`]).
+#[derive(Debug, Clone, Copy)]
+pub struct FrameView<'a> {
+    terrain: &'a Terrain,
+    c0: usize,
+    r0: usize,
+    fw: usize,
+    fh: usize,
+}
+
+impl<'a> FrameView<'a> {
+    /// The whole of `terrain` as its own frame.
+    pub fn whole(terrain: &'a Terrain) -> Self {
+        Self {
+            terrain,
+            c0: 0,
+            r0: 0,
+            fw: terrain.width(),
+            fh: terrain.height(),
+        }
+    }
+
+    /// `terrain` as the cells `[c0, c0 + width) x [r0, r0 + height)` of a frame of
+    /// `frame_size` cells; an error when they do not fit.
+    pub fn new(
+        terrain: &'a Terrain,
+        (c0, r0): (usize, usize),
+        frame_size: (usize, usize),
+    ) -> Result<Self, VisibilityError> {
+        let (fw, fh) = frame_size;
+        if c0 + terrain.width() > fw || r0 + terrain.height() > fh {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "a {}x{} window at column {c0}, row {r0} does not fit a {fw}x{fh} frame",
+                terrain.width(),
+                terrain.height()
+            )));
+        }
+        Ok(Self {
+            terrain,
+            c0,
+            r0,
+            fw,
+            fh,
+        })
+    }
+
+    /// The window in frame cells.
+    pub fn window(&self) -> CellWindow {
+        CellWindow {
+            c0: self.c0,
+            r0: self.r0,
+            c1: self.c0 + self.terrain.width(),
+            r1: self.r0 + self.terrain.height(),
+        }
+    }
+
+    /// Frame size `(width, height)` in cells.
+    pub fn frame_size(&self) -> (usize, usize) {
+        (self.fw, self.fh)
+    }
+
+    /// Cell size (m).
+    pub fn cell_size(&self) -> f64 {
+        self.terrain.cell_size()
+    }
+
+    /// Fractional frame cell coordinates of frame point `(x, y)` (as [`Terrain::to_cell`]).
+    #[inline]
+    pub fn to_cell(&self, x: f64, y: f64) -> (f64, f64) {
+        let cell = self.cell_size();
+        (x / cell - 0.5, self.fh as f64 - 0.5 - y / cell)
+    }
+
+    /// Frame `(x, y)` of the centre of frame cell `(col, row)` (as [`Terrain::cell_center`]).
+    #[inline]
+    pub fn cell_center(&self, col: usize, row: usize) -> (f64, f64) {
+        let cell = self.cell_size();
+        (
+            (col as f64 + 0.5) * cell,
+            (self.fh as f64 - row as f64 - 0.5) * cell,
+        )
+    }
+
+    /// Elevation of frame cell `(col, row)`; `NaN` outside the window.
+    #[inline]
+    fn at(&self, col: usize, row: usize) -> f32 {
+        let (c, r) = (col.wrapping_sub(self.c0), row.wrapping_sub(self.r0));
+        if c >= self.terrain.width() || r >= self.terrain.height() {
+            return f32::NAN;
+        }
+        self.terrain.elevation().data()[r * self.terrain.width() + c]
+    }
+
+    /// Bilinear elevation at frame point `(x, y)`, as the whole frame's
+    /// [`Terrain::elevation_at`]: `None` outside the frame, next to nodata, or where the four
+    /// cells it interpolates are not all in the window.
+    #[inline]
+    pub fn elevation_at(&self, x: f64, y: f64) -> Option<f64> {
+        let cell = self.cell_size();
+        let (w, h) = (self.fw, self.fh);
+        if !(x >= 0.0 && y >= 0.0 && x <= w as f64 * cell && y <= h as f64 * cell) {
+            return None;
+        }
+        let (fc, fr) = self.to_cell(x, y);
+        let fc = fc.clamp(0.0, (w - 1) as f64);
+        let fr = fr.clamp(0.0, (h - 1) as f64);
+        let c0 = (fc as usize).min(w - 2);
+        let r0 = (fr as usize).min(h - 2);
+        let tx = fc - c0 as f64;
+        let ty = fr - r0 as f64;
+        let tw = self.terrain.width();
+        let (ci, ri) = (c0.wrapping_sub(self.c0), r0.wrapping_sub(self.r0));
+        if ci >= tw - 1 || ri >= self.terrain.height() - 1 {
+            return None;
+        }
+        let d = self.terrain.elevation().data();
+        let i = ri * tw + ci;
+        let (a, b, c, e) = (d[i], d[i + 1], d[i + tw], d[i + tw + 1]);
+        let v = (1.0 - ty) * ((1.0 - tx) * f64::from(a) + tx * f64::from(b))
+            + ty * ((1.0 - tx) * f64::from(c) + tx * f64::from(e));
+        v.is_finite().then_some(v)
+    }
+
+    /// A site at frame point `(x, y)`, `height_agl_m` above the terrain there (as
+    /// [`Site::new`] on the whole frame): errors when it is off the frame, over nodata, or
+    /// outside the window.
+    pub fn site(
+        &self,
+        name: &str,
+        (x, y): (f64, f64),
+        height_agl_m: f64,
+        range_m: f64,
+        weight: f64,
+    ) -> Result<Site, VisibilityError> {
+        let place = |reason: String| VisibilityError::Placement {
+            name: name.to_string(),
+            reason,
+        };
+        let cell = self.cell_size();
+        let (w, h) = (self.fw as f64 * cell, self.fh as f64 * cell);
+        if !(x.is_finite() && y.is_finite() && x >= 0.0 && y >= 0.0 && x <= w && y <= h) {
+            return Err(place(format!(
+                "is off the map ({x:.0} m, {y:.0} m; the DEM's area is {w:.0} m x {h:.0} m)"
+            )));
+        }
+        let ground = self
+            .elevation_at(x, y)
+            .ok_or_else(|| place("is over a nodata area (or outside the window built)".into()))?;
+        let t = super::Threat {
+            name: name.to_string(),
+            lat: 0.0,
+            lon: 0.0,
+            height_agl_m,
+            range_m,
+            weight,
+        };
+        t.validate()?;
+        Ok(Site {
+            name: name.to_string(),
+            x,
+            y,
+            ground_m: ground,
+            eye_m: ground + height_agl_m,
+            range_m,
+            weight,
+        })
+    }
+}
+
+/// The range box (inclusive) of `site` on a `gw x gh` frame of `cell` m cells.
+pub(crate) fn site_box(site: &Site, cell: f64, gh: usize, gw: usize) -> [usize; 4] {
+    let (oc, or) = (site.x / cell - 0.5, gh as f64 - 0.5 - site.y / cell);
+    let reach = site.range_m + 2.0 * cell;
+    range_box(oc, or, reach / cell + 1.0, gw, gh)
+}
+
+/// The part of the inclusive box `b` inside `target` (exclusive ends), inclusive; `None` when
+/// empty.
+fn clip_box(b: [usize; 4], target: CellWindow) -> Option<[usize; 4]> {
+    let c0 = b[0].max(target.c0);
+    let r0 = b[1].max(target.r0);
+    let c1 = b[2].min(target.c1.checked_sub(1)?);
+    let r1 = b[3].min(target.r1.checked_sub(1)?);
+    (c0 <= c1 && r0 <= r1).then_some([c0, r0, c1, r1])
+}
+
+/// The largest parameter `t` in `[0, 1]` at which the segment from `(x0, y0)` to `(x1, y1)` is
+/// inside the rectangle `[c0, c1] x [r0, r1]` (Liang–Barsky), `None` when it never is.
+fn exit_parameter(
+    (x0, y0): (f64, f64),
+    (x1, y1): (f64, f64),
+    [c0, r0, c1, r1]: [f64; 4],
+) -> Option<f64> {
+    let (dx, dy) = (x1 - x0, y1 - y0);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for (p, q) in [(-dx, x0 - c0), (dx, c1 - x0), (-dy, y0 - r0), (dy, r1 - y0)] {
+        if p == 0.0 {
+            if q < 0.0 {
+                return None;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                lo = lo.max(t);
+            } else {
+                hi = hi.min(t);
+            }
+        }
+    }
+    (lo <= hi).then_some(hi)
+}
+
 impl MaskingField {
     /// Computes the field of `site` over `terrain` in one sweep.
     pub fn compute(
@@ -345,16 +608,74 @@ impl MaskingField {
         site: &Site,
         params: &SweepParams,
     ) -> Result<MaskingField, VisibilityError> {
+        let view = FrameView::whole(terrain);
+        let full = view.window();
+        Self::compute_on(&view, site, params, full)
+    }
+
+    /// The field of `site` (frame coordinates, [`FrameView::site`]) over the frame cells
+    /// `target`, on the grid of `target`: the values the whole frame's field
+    /// ([`MaskingField::compute`] on the whole frame's terrain) holds over those cells, bit for
+    /// bit, provided the view holds the terrain every line of sight from the site to the
+    /// target crosses — the bounding box of the target and the site's cell, grown by three
+    /// cells and clipped to the frame and the site's range box, does. Only the rays that pass
+    /// over the target are marched, and only until they leave it. The returned field's site is
+    /// moved into `target`'s workspace coordinates (it may lie outside the target).
+    pub fn compute_on(
+        view: &FrameView<'_>,
+        site: &Site,
+        params: &SweepParams,
+        target: CellWindow,
+    ) -> Result<MaskingField, VisibilityError> {
         params.validate()?;
-        let cell = terrain.cell_size();
-        let (gw, gh) = (terrain.width(), terrain.height());
-        let (oc, or) = terrain.to_cell(site.x, site.y);
+        let cell = view.cell_size();
+        let (gw, gh) = view.frame_size();
+        let win = view.window();
+        if target.width() < 2
+            || target.height() < 2
+            || target.c0 < win.c0
+            || target.r0 < win.r0
+            || target.c1 > win.c1
+            || target.r1 > win.r1
+        {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "the field's target {target:?} is not a window (of at least 2x2 cells) of the \
+                 terrain given ({win:?})"
+            )));
+        }
+        let (oc, or) = view.to_cell(site.x, site.y);
         let reach = site.range_m + 2.0 * cell;
         let b = range_box(oc, or, reach / cell + 1.0, gw, gh);
-        let (bw, bh) = (b[2] - b[0] + 1, b[3] - b[1] + 1);
+        let moved = Site {
+            x: site.x - target.c0 as f64 * cell,
+            y: site.y - (gh - target.r1) as f64 * cell,
+            ..site.clone()
+        };
+        let empty = |moved: Site| MaskingField {
+            site: moved,
+            refraction: params.refraction,
+            rays_per_cell: params.rays_per_cell,
+            col0: 0,
+            row0: 0,
+            w: 0,
+            h: 0,
+            data: Vec::new(),
+            cell,
+            grid_w: target.width(),
+            grid_h: target.height(),
+        };
+        let Some(tb) = clip_box(b, target) else {
+            return Ok(empty(moved));
+        };
+        let (bw, bh) = (tb[2] - tb[0] + 1, tb[3] - tb[1] + 1);
         let k = params.refraction.k;
+        let terrain = view.terrain;
         let sweep = Sweep {
             z: terrain.elevation().data(),
+            zw: terrain.width(),
+            zh: terrain.height(),
+            zc0: win.c0,
+            zr0: win.r0,
             gw,
             gh,
             oc,
@@ -369,6 +690,7 @@ impl MaskingField {
                 1.0 / (2.0 * k * super::EARTH_RADIUS_M)
             },
             b,
+            tb,
             max_off: 0.75 / params.rays_per_cell as f64,
             near_inside: {
                 let m = NEAR_FINE_CELLS + 1.0;
@@ -378,7 +700,28 @@ impl MaskingField {
                     && or + m <= (gh - 1) as f64
             },
         };
-        let targets = ray_targets(oc, or, b, reach / cell, params.rays_per_cell as f64);
+        // Every ray of the whole frame's field; when the target is only part of the range box,
+        // those passing over the target (grown by a cell: a ray sets cells at most
+        // `max_off` < 1 cell beside it), each up to where it leaves it.
+        let targets: Vec<(f64, f64, f64)> = {
+            let all = ray_targets(oc, or, b, reach / cell, params.rays_per_cell as f64);
+            if tb == b {
+                all.into_iter().map(|(u, v)| (u, v, 1.0 + 1e-9)).collect()
+            } else {
+                let rect = [
+                    tb[0] as f64 - 1.0,
+                    tb[1] as f64 - 1.0,
+                    tb[2] as f64 + 1.0,
+                    tb[3] as f64 + 1.0,
+                ];
+                all.into_iter()
+                    .filter_map(|(u, v)| {
+                        exit_parameter((oc, or), (u, v), rect)
+                            .map(|t| (u, v, (t + 1e-9).min(1.0 + 1e-9)))
+                    })
+                    .collect()
+            }
+        };
         // Four contiguous runs of directions, each into its own buffer, merged by `min` (exact:
         // the field does not depend on how the rays are split).
         let chunk = targets.len().div_ceil(4).max(1);
@@ -386,14 +729,14 @@ impl MaskingField {
             .par_chunks(chunk)
             .map(|run| {
                 let mut buf = vec![f32::INFINITY; bw * bh];
-                for &(tu, tv) in run {
-                    sweep.ray(tu, tv, &mut buf);
+                for &(tu, tv, t_stop) in run {
+                    sweep.ray(tu, tv, t_stop, &mut buf);
                 }
                 buf
             })
             .collect();
         let mut bufs = bufs.into_iter();
-        let mut data = bufs.next().unwrap_or_default();
+        let mut data = bufs.next().unwrap_or_else(|| vec![f32::INFINITY; bw * bh]);
         for other in bufs {
             for (d, o) in data.iter_mut().zip(other) {
                 if o < *d {
@@ -401,36 +744,37 @@ impl MaskingField {
                 }
             }
         }
-        let elev = terrain.elevation().data();
         let (reach2, near2) = (reach * reach, 4.0 * cell * cell);
+        let elevation = |px: f64, py: f64| view.elevation_at(px, py);
         for r in 0..bh {
-            let gr = b[1] + r;
+            let gr = tb[1] + r;
             let row = &mut data[r * bw..(r + 1) * bw];
-            let erow = &elev[gr * gw + b[0]..gr * gw + b[0] + bw];
             let dy = (gr as f64 - or) * cell;
-            for (c, (v, &g)) in row.iter_mut().zip(erow).enumerate() {
-                let dx = (b[0] as f64 + c as f64 - oc) * cell;
+            for (c, v) in row.iter_mut().enumerate() {
+                let g = view.at(tb[0] + c, gr);
+                let dx = (tb[0] as f64 + c as f64 - oc) * cell;
                 let d2 = dx * dx + dy * dy;
                 if d2 <= reach2 && (d2 < near2 || *v == f32::INFINITY) {
-                    let (x, y) = terrain.cell_center(b[0] + c, gr);
-                    *v = los::mask_altitude(terrain, site, params.refraction, x, y) as f32;
+                    let (x, y) = view.cell_center(tb[0] + c, gr);
+                    *v = los::mask_altitude_over(&elevation, cell, site, params.refraction, x, y)
+                        as f32;
                 }
                 let m = v.max(LOW_M);
                 *v = if g.is_finite() { m.max(g) } else { m };
             }
         }
         Ok(MaskingField {
-            site: site.clone(),
+            site: moved,
             refraction: params.refraction,
             rays_per_cell: params.rays_per_cell,
-            col0: b[0],
-            row0: b[1],
+            col0: tb[0] - target.c0,
+            row0: tb[1] - target.r0,
             w: bw,
             h: bh,
             data,
             cell,
-            grid_w: gw,
-            grid_h: gh,
+            grid_w: target.width(),
+            grid_h: target.height(),
         })
     }
 
@@ -622,6 +966,47 @@ impl Masking {
         let fields = sites
             .par_iter()
             .map(|s| MaskingField::compute(terrain, s, params))
+            .collect::<Result<Vec<_>, _>>()?;
+        progress.advance(sites.len() as u64);
+        progress.finish();
+        Ok(Masking { fields })
+    }
+
+    /// One field per site over the frame cells `target` of `view` ([`MaskingField::compute_on`]:
+    /// `sites` in frame coordinates, the fields on `target`'s grid), in parallel.
+    pub fn compute_on(
+        view: &FrameView<'_>,
+        sites: &[Site],
+        params: &SweepParams,
+        target: CellWindow,
+        progress: &mut dyn Progress,
+    ) -> Result<Masking, VisibilityError> {
+        params.validate()?;
+        if sites.len() > MAX_THREATS {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "{} threats given; at most {MAX_THREATS} are supported",
+                sites.len()
+            )));
+        }
+        let (gw, gh) = view.frame_size();
+        let total = sites.iter().fold(0usize, |n, s| {
+            let cells = clip_box(site_box(s, view.cell_size(), gh, gw), target)
+                .map_or(0, |b| (b[2] - b[0] + 1) * (b[3] - b[1] + 1));
+            n.saturating_add(cells)
+        });
+        if total > MAX_FIELD_CELLS {
+            return Err(VisibilityError::InvalidParameter(format!(
+                "the masking fields of {} threats would need {total} cells (limit {MAX_FIELD_CELLS}); use fewer threats, shorter ranges or a smaller workspace",
+                sites.len()
+            )));
+        }
+        if progress.is_cancelled() {
+            return Err(VisibilityError::Cancelled);
+        }
+        progress.start("masking fields", sites.len() as u64);
+        let fields = sites
+            .par_iter()
+            .map(|s| MaskingField::compute_on(view, s, params, target))
             .collect::<Result<Vec<_>, _>>()?;
         progress.advance(sites.len() as u64);
         progress.finish();

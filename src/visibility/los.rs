@@ -86,7 +86,7 @@ pub fn sees_on_source(
 }
 
 /// The oracle over any elevation function, sampled every quarter `cell` (1/64 near the eye).
-fn mask_altitude_over(
+pub(crate) fn mask_altitude_over(
     elevation: &dyn Fn(f64, f64) -> Option<f64>,
     cell: f64,
     site: &Site,

@@ -11,6 +11,8 @@
 //! - [`exposure`]: what a route shows to the threats (exposed length, fraction, longest
 //!   continuous exposure, per threat and total), and the threat-free masking metric (random
 //!   ground observers);
+//! - [`window`]: the fields of a corridor workspace, equal to the whole area's there, from
+//!   the terrain between the threats and the corridor only;
 //! - [`bound`]: the per-cell lower bound of the exposure cost that makes Hybrid A\*'s
 //!   cost-to-go aware of the threats (and its admissibility proof).
 //!
@@ -31,9 +33,10 @@ pub mod exposure;
 pub mod field;
 pub mod los;
 pub mod threat;
+pub mod window;
 
 pub use exposure::{ExposureTerm, RouteExposure, ThreatExposure};
-pub use field::{Masking, MaskingField, SweepParams};
+pub use field::{FrameView, Masking, MaskingField, SweepParams};
 pub use threat::{Site, Threat};
 
 /// Mean Earth radius (m) of the 4/3-earth model.
