@@ -610,17 +610,11 @@ fn run_timed(
             valley_params.method.name()
         ));
     }
-    // Threats see from beyond any corridor: their masking field needs the terrain between them
-    // and the route, so planning with threats uses the whole DEM (or the forced area).
-    let with_threats = !threat_list.is_empty();
-    if with_threats && !forced_area && !args.no_corridor {
-        bar.note("threats are given: planning on the whole DEM, not a corridor");
-    }
-    let (terrain, valleys, masking, result) = if args.no_corridor
-        || forced_area
-        || global_valleys
-        || with_threats
-    {
+    // Threats see from beyond any corridor: in a corridor, each attempt computes their masking
+    // fields over its cells from the terrain between them and the corridor
+    // (`visibility::window`), the values a whole-area field holds there.
+    let sweep = thalweg::visibility::SweepParams::default();
+    let (terrain, valleys, masking, result) = if args.no_corridor || forced_area || global_valleys {
         bar.set_stage("reading the DEM");
         let params = args.workspace.terrain_params()?;
         let (dem, datum) = super::common::open_dem(&args.workspace, bar)?;
@@ -656,10 +650,7 @@ fn run_timed(
             None
         } else {
             Some(thalweg::visibility::Masking::compute(
-                &terrain,
-                &sites,
-                &thalweg::visibility::SweepParams::default(),
-                bar,
+                &terrain, &sites, &sweep, bar,
             )?)
         };
         let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
@@ -716,6 +707,10 @@ fn run_timed(
         for (i, v) in via_stops.iter().enumerate() {
             frame_on_map(&frame, &format!("via (point {})", i + 1), v.lat, v.lon)?;
         }
+        // Threats outside the DEM's area: the error before any corridor is built.
+        for t in &threat_list {
+            thalweg::visibility::window::frame_position(&frame, t)?;
+        }
         // With via-points the corridor is built around the box of all points.
         let mut all = vec![(lat0, lon0), (lat1, lon1)];
         all.extend(via_stops.iter().map(|v| (v.lat, v.lon)));
@@ -742,11 +737,13 @@ fn run_timed(
             sw as u64 * sh as u64,
             first.window.cells() as u64,
             valley_params.method,
-            0,
+            threat_list.len(),
         );
         check_memory(&inputs, memory_budget, args.max_memory.is_some())?;
         corridor_params.max_cells = Some(memory::max_workspace_cells(&inputs, memory_budget));
         let mut failure = None;
+        // The masking of the last corridor planned in (each growth computes its own).
+        let mut last_masking = None;
         bar.set_stage("building and planning a corridor");
         let out = corridor::plan(
             &source,
@@ -787,6 +784,46 @@ fn run_timed(
                     (terrain.width() * terrain.height()) as u64,
                     memory_budget,
                 ));
+                last_masking = None;
+                let masking = if threat_list.is_empty() {
+                    None
+                } else {
+                    match thalweg::visibility::window::corridor_masking(
+                        &source,
+                        &params,
+                        terrain,
+                        &threat_list,
+                        &sweep,
+                        progress,
+                    ) {
+                        Ok(m) => Some(m),
+                        Err(e) => {
+                            let cancelled = matches!(
+                                e,
+                                thalweg::visibility::window::WindowMaskingError::Visibility(
+                                    thalweg::visibility::VisibilityError::Cancelled
+                                )
+                            );
+                            failure = Some(anyhow::Error::from(e).context("threat masking"));
+                            return Err(if cancelled {
+                                PlanError::Cancelled
+                            } else {
+                                PlanError::InvalidParameter("threats".into())
+                            });
+                        }
+                    }
+                };
+                let exposure = masking.as_ref().map(|m| thalweg::visibility::ExposureTerm {
+                    masking: m,
+                    w_exposure: args.w_exposure,
+                    avoid: args.avoid_detection,
+                });
+                if let Some(e) = &exposure
+                    && let Err(err) = e.validate()
+                {
+                    failure = Some(anyhow::Error::from(err).context("--w-exposure"));
+                    return Err(PlanError::InvalidParameter("--w-exposure".into()));
+                }
                 let mut prob = problem(
                     &args,
                     aircraft,
@@ -796,15 +833,20 @@ fn run_timed(
                     valleys,
                     ends,
                 );
+                prob.exposure = exposure;
                 prob.budget.max_time_s = deadline.planner_budget_s();
-                match super::legs::plan(planner.as_ref(), &prob, &via, progress, &mut legs_out) {
-                    // Out of time because of the whole call's deadline: a cancellation
-                    // (the corridor is not grown, the caller names the stage).
-                    Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
-                        Err(PlanError::Cancelled)
-                    }
-                    r => r,
-                }
+                let result =
+                    match super::legs::plan(planner.as_ref(), &prob, &via, progress, &mut legs_out)
+                    {
+                        // Out of time because of the whole call's deadline: a cancellation
+                        // (the corridor is not grown, the caller names the stage).
+                        Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
+                            Err(PlanError::Cancelled)
+                        }
+                        r => r,
+                    };
+                last_masking = masking;
+                result
             },
         )
         .with_context(|| format!("{}: building the corridor", args.workspace.dem_label()))?;
@@ -821,7 +863,7 @@ fn run_timed(
         if let Some(t) = super::legs::restrict(&terrain, &zones, &aircraft, &named)? {
             terrain = t;
         }
-        (terrain, out.valleys, None, out.result)
+        (terrain, out.valleys, last_masking, out.result)
     };
     if valleys.is_empty() {
         bar.note(&format!(

@@ -10,6 +10,7 @@ pub mod export;
 pub mod hybrid_astar;
 pub mod legs;
 pub mod masking;
+pub mod masking_corridor;
 pub mod mission;
 pub mod optimize;
 pub mod regions;

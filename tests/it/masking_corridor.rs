@@ -1,0 +1,253 @@
+//! Planning with threats in a corridor (issue 13, session 9): the masking fields a corridor
+//! workspace computes from the terrain between the threats and the corridor
+//! (`visibility::window`) equal the whole area's over the corridor's cells, and `thalweg plan`
+//! with threats in a corridor gives the route `--no-corridor` gives, on the real ws1 pairs.
+
+use serde::Deserialize;
+use thalweg::dem::{self, OpenOptions};
+use thalweg::experiment::Scenario;
+use thalweg::plan::hybrid_astar::GuideParams;
+use thalweg::progress::NoProgress;
+use thalweg::terrain::Terrain;
+use thalweg::terrain::corridor::{self, CorridorParams};
+use thalweg::valley::ValleyParams;
+use thalweg::visibility::{Masking, SweepParams, Threat, window};
+
+use super::common;
+
+/// The ridge threats `tests/it/masking.rs`'s picker placed beside the ws1 routes (lat, lon),
+/// as in `benches/visibility.rs` and docs/MASKING.md's plan-time measurements.
+const THREE: [(f64, f64); 3] = [
+    (34.3007, -118.1415),
+    (34.3144, -118.1990),
+    (34.2873, -118.2586),
+];
+
+fn threats() -> Vec<Threat> {
+    THREE
+        .iter()
+        .enumerate()
+        .map(|(i, &(lat, lon))| Threat::new(format!("T{}", i + 1), lat, lon))
+        .collect()
+}
+
+fn scenario() -> Scenario {
+    Scenario::load(format!(
+        "{}/scenarios/ws1-sangabriel.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("scenario")
+}
+
+#[test]
+fn corridor_masking_fields_equal_the_whole_area_fields_on_ws1() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let sc = scenario();
+    let dem = dem::open_with(
+        sc.dem_path(&data),
+        &OpenOptions {
+            crs: sc.crs().expect("crs"),
+            ..OpenOptions::default()
+        },
+    )
+    .expect("dem");
+    let params = sc.terrain_params();
+    let whole = Terrain::from_dem(&dem, &params, &mut NoProgress).expect("terrain");
+    let ts = threats();
+    let sites: Vec<_> = ts.iter().map(|t| t.site(&whole).expect("site")).collect();
+    let p = SweepParams::default();
+    let reference = Masking::compute(&whole, &sites, &p, &mut NoProgress).expect("masking");
+    let vp = ValleyParams {
+        method: thalweg::valley::Method::Curvature,
+        ..ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley")
+    };
+    for pair in &sc.pairs {
+        let k = corridor::first(
+            &dem,
+            &params,
+            (pair.start.lat, pair.start.lon),
+            (pair.goal.lat, pair.goal.lon),
+            &CorridorParams::default(),
+            &vp,
+            &sc.weights,
+            GuideParams::default().block_m,
+        )
+        .expect("corridor");
+        assert!(k.window.cells() < whole.width() * whole.height());
+        let t = Terrain::from_dem_window(&dem, &params, k.window, &mut NoProgress).expect("window");
+        let m = window::corridor_masking(&dem, &params, &t, &ts, &p, &mut NoProgress)
+            .expect("corridor masking");
+        assert_eq!(m.len(), 3);
+        let cell = t.cell_size();
+        let (dx, dy) = (
+            k.window.c0 as f64 * cell,
+            (whole.height() - k.window.r1) as f64 * cell,
+        );
+        let mut outside = 0;
+        for (f, g) in m.fields().iter().zip(reference.fields()) {
+            assert_eq!(f.grid_size(), (t.width(), t.height()));
+            // The site moved into the corridor's coordinates, the same eye.
+            assert!((f.site().x + dx - g.site().x).abs() < 1e-6);
+            assert!((f.site().y + dy - g.site().y).abs() < 1e-6);
+            assert_eq!(f.site().eye_m.to_bits(), g.site().eye_m.to_bits());
+            outside += usize::from(!t.contains(f.site().x, f.site().y));
+            let mut finite = 0usize;
+            for r in 0..t.height() {
+                for c in 0..t.width() {
+                    let (a, b) = (f.at_cell(c, r), g.at_cell(c + k.window.c0, r + k.window.r0));
+                    assert_eq!(
+                        a.to_bits(),
+                        b.to_bits(),
+                        "{}: {} at corridor cell {c},{r}: {a} vs {b}",
+                        pair.name,
+                        f.site().name
+                    );
+                    finite += usize::from(a.is_finite());
+                }
+            }
+            // Every corridor cell is within the threats' 30 km.
+            assert_eq!(finite, t.width() * t.height(), "{}", pair.name);
+        }
+        // Threats outside the corridor are part of the case (the third lies west of
+        // upper-canyon's corridor, the first east of lower-canyon's).
+        assert!(
+            outside >= 1,
+            "{}: every threat inside the corridor",
+            pair.name
+        );
+        eprintln!(
+            "{}: corridor {}x{} of {}x{} cells, {outside} of 3 threats outside it: fields equal bit for bit",
+            pair.name,
+            t.width(),
+            t.height(),
+            whole.width(),
+            whole.height()
+        );
+    }
+}
+
+/// `thalweg plan` on the ws1 DEM (whole file, no crop) with the three ridge threats; returns
+/// the GeoJSON route feature and stderr.
+fn plan(
+    dem: &std::path::Path,
+    from: &str,
+    to: &str,
+    extra: &[&str],
+) -> (serde_json::Value, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("route.geojson");
+    let mut cmd = common::thalweg();
+    cmd.arg("plan")
+        .arg(dem)
+        .args(["--from", from, "--to", to, "--no-cache", "-o"])
+        .arg(&out);
+    for &(lat, lon) in &THREE {
+        cmd.arg("--threat").arg(format!("{lat},{lon}"));
+    }
+    let o = cmd.args(extra).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    assert!(o.status.success(), "plan {extra:?} failed: {err}");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    (v["features"][0].clone(), err)
+}
+
+#[test]
+fn plan_with_threats_in_a_corridor_gives_the_whole_area_route_on_ws1() {
+    let Some(dem) = common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+        return;
+    };
+    let sc = scenario();
+    for pair in &sc.pairs {
+        let from = format!("{},{}", pair.start.lat, pair.start.lon);
+        let to = format!("{},{}", pair.goal.lat, pair.goal.lon);
+        // The fixed-ε first search (`fast`) is corridor-independent by construction (the
+        // balanced improvement budget scales with the workspace's cells): the same route.
+        let (a, err_a) = plan(&dem, &from, &to, &["--quality", "fast"]);
+        let (b, err_b) = plan(&dem, &from, &to, &["--quality", "fast", "--no-corridor"]);
+        // Planned in a corridor: a workspace of fewer cells (the memory note names them).
+        let cells = |err: &str| -> u64 {
+            let at = err.find(" workspace cells").expect("memory note");
+            let head = &err[..at];
+            head[head.rfind(' ').unwrap() + 1..].parse().unwrap()
+        };
+        assert!(
+            cells(&err_a) * 2 < cells(&err_b),
+            "{}: not planned in a corridor: {err_a}",
+            pair.name
+        );
+        let (ca, cb) = (
+            a["geometry"]["coordinates"].as_array().unwrap(),
+            b["geometry"]["coordinates"].as_array().unwrap(),
+        );
+        assert_eq!(ca.len(), cb.len(), "{}: route samples", pair.name);
+        for (p, q) in ca.iter().zip(cb) {
+            for k in 0..3 {
+                let (x, y) = (p[k].as_f64().unwrap(), q[k].as_f64().unwrap());
+                assert!((x - y).abs() < 1e-6, "{}: {p} vs {q}", pair.name);
+            }
+        }
+        let exposed = |f: &serde_json::Value| {
+            f["properties"]["exposure"]["total"]["exposed_length_m"]
+                .as_f64()
+                .unwrap()
+        };
+        let (ea, eb) = (exposed(&a), exposed(&b));
+        assert!(ea > 100.0, "{}: the threats see the route", pair.name);
+        assert!((ea - eb).abs() <= 1e-6 * eb, "{}: {ea} vs {eb}", pair.name);
+        // The default quality: its improvement budget differs with the workspace's size, so
+        // the route may differ; the stated tolerance is 5 % of the exposure and 2 % of the
+        // length (measured: the same route on both pairs, docs/MASKING.md).
+        let (c, _) = plan(&dem, &from, &to, &[]);
+        let (d, _) = plan(&dem, &from, &to, &["--no-corridor"]);
+        let len = |f: &serde_json::Value| f["properties"]["length_m"].as_f64().unwrap();
+        let (ec, ed) = (exposed(&c), exposed(&d));
+        assert!(
+            (ec - ed).abs() <= 0.05 * ed.max(100.0),
+            "{}: exposure {ec} vs {ed}",
+            pair.name
+        );
+        assert!(
+            (len(&c) - len(&d)).abs() <= 0.02 * len(&d),
+            "{}: length",
+            pair.name
+        );
+        eprintln!(
+            "{}: fast: same route ({} samples, exposed {ea:.0} m); balanced: exposed {ec:.0} vs {ed:.0} m, {:.0} vs {:.0} m long",
+            pair.name,
+            ca.len(),
+            len(&c),
+            len(&d)
+        );
+    }
+}
+
+#[test]
+fn a_threat_outside_the_dem_is_refused_before_planning() {
+    let Some(dem) = common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let o = common::thalweg()
+        .arg("plan")
+        .arg(&dem)
+        .args([
+            "--from",
+            "34.30642,-118.16110",
+            "--to",
+            "34.30745,-118.10863",
+            "--threat",
+            "34.6,-118.2",
+            "--no-cache",
+            "-o",
+        ])
+        .arg(dir.path().join("r.geojson"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("off the map") && err.contains("T1"), "{err}");
+    assert!(!dir.path().join("r.geojson").exists());
+}
