@@ -32,7 +32,7 @@ use crate::terrain::utm::Utm;
 use crate::terrain::{CellWindow, Frame, Terrain, TerrainParams};
 
 /// Cells added around every line-of-sight box (see the module docs).
-const PAD_CELLS: usize = 3;
+pub const PAD_CELLS: usize = 3;
 
 /// Why a corridor's masking could not be computed.
 #[derive(Debug, thiserror::Error)]
