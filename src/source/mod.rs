@@ -1427,6 +1427,11 @@ impl crate::terrain::corridor::WindowSource for Source {
             })
     }
 
+    fn derived_cache(&self) -> Option<(std::path::PathBuf, String)> {
+        let root = self.ws_cache.as_ref()?.dir().parent()?.to_path_buf();
+        Some((root.join("masks"), self.identity().ok()?))
+    }
+
     fn window_and_valleys(
         &self,
         params: &TerrainParams,

@@ -68,6 +68,13 @@ pub trait WindowSource {
         progress: &mut dyn Progress,
     ) -> Result<Terrain, CorridorError>;
 
+    /// The folder where values derived from this source's workspace may be cached (e.g.
+    /// masking fields, [`crate::visibility::cache`]) and the text identifying the source's
+    /// content for their keys; `None` (the default): no such cache.
+    fn derived_cache(&self) -> Option<(std::path::PathBuf, String)> {
+        None
+    }
+
     /// The window's terrain and valley map (a source with a workspace cache may serve them
     /// from it).
     fn window_and_valleys(

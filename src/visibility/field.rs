@@ -778,6 +778,77 @@ impl MaskingField {
         })
     }
 
+    /// The stored parts, for the field cache: the site, refraction, rays per cell, the box
+    /// `(col0, row0, w, h)`, its values, the cell size and the grid size.
+    #[allow(clippy::type_complexity)]
+    pub(super) fn parts(
+        &self,
+    ) -> (
+        &Site,
+        Refraction,
+        usize,
+        [usize; 4],
+        &[f32],
+        f64,
+        (usize, usize),
+    ) {
+        (
+            &self.site,
+            self.refraction,
+            self.rays_per_cell,
+            [self.col0, self.row0, self.w, self.h],
+            &self.data,
+            self.cell,
+            (self.grid_w, self.grid_h),
+        )
+    }
+
+    /// A field from [`MaskingField::parts`]; `None` when they are inconsistent (a box beyond
+    /// the grid, a value count that is not the box's, a bad cell size or parameter).
+    pub(super) fn from_parts(
+        site: Site,
+        refraction: Refraction,
+        rays_per_cell: usize,
+        [col0, row0, w, h]: [usize; 4],
+        data: Vec<f32>,
+        cell: f64,
+        (grid_w, grid_h): (usize, usize),
+    ) -> Option<MaskingField> {
+        let ok = refraction.validate().is_ok()
+            && (1..=8).contains(&rays_per_cell)
+            && cell.is_finite()
+            && cell > 0.0
+            && grid_w >= 2
+            && grid_h >= 2
+            && col0.checked_add(w)? <= grid_w
+            && row0.checked_add(h)? <= grid_h
+            && w.checked_mul(h)? == data.len()
+            && [
+                site.x,
+                site.y,
+                site.eye_m,
+                site.ground_m,
+                site.range_m,
+                site.weight,
+            ]
+            .iter()
+            .all(|v| v.is_finite())
+            && data.iter().all(|v| !v.is_nan());
+        ok.then_some(MaskingField {
+            site,
+            refraction,
+            rays_per_cell,
+            col0,
+            row0,
+            w,
+            h,
+            data,
+            cell,
+            grid_w,
+            grid_h,
+        })
+    }
+
     /// The threat.
     pub fn site(&self) -> &Site {
         &self.site

@@ -11,6 +11,7 @@
 //! - [`exposure`]: what a route shows to the threats (exposed length, fraction, longest
 //!   continuous exposure, per threat and total), and the threat-free masking metric (random
 //!   ground observers);
+//! - [`cache`]: a corridor's masking fields kept on disk across runs;
 //! - [`window`]: the fields of a corridor workspace, equal to the whole area's there, from
 //!   the terrain between the threats and the corridor only;
 //! - [`bound`]: the per-cell lower bound of the exposure cost that makes Hybrid A\*'s
@@ -29,6 +30,7 @@
 //! conservativeness of lookups and the timings.
 
 pub mod bound;
+pub mod cache;
 pub mod exposure;
 pub mod field;
 pub mod los;

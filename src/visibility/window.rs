@@ -23,8 +23,9 @@
 //!
 //! [`MaskingField::compute_on`]: super::MaskingField::compute_on
 
+use super::cache::FieldCache;
 use super::field::{FrameView, site_box};
-use super::{Masking, SweepParams, Threat, VisibilityError};
+use super::{Masking, MaskingField, SweepParams, Threat, VisibilityError};
 use crate::progress::Progress;
 use crate::terrain::build::LATTICE_STEP;
 use crate::terrain::corridor::{CorridorError, WindowSource};
@@ -176,7 +177,9 @@ fn inside(inner: CellWindow, outer: CellWindow) -> bool {
 /// (built with `params`), on `corridor`'s grid: see the module docs. Threats may lie anywhere
 /// on the source's area (outside the corridor too); one outside it is a placement error. The
 /// window of terrain between the threats and the corridor is built from `source` unless the
-/// corridor already covers it.
+/// corridor already covers it. When the source has a cache folder
+/// ([`WindowSource::derived_cache`]), the fields are read from and stored in its
+/// [`super::cache`].
 pub fn corridor_masking(
     source: &dyn WindowSource,
     params: &TerrainParams,
@@ -193,44 +196,102 @@ pub fn corridor_masking(
         positions.push((x, y, t.range_m));
     }
     let need = obstacle_window(&frame, target, &positions);
-    let built;
-    let view = if inside(need, target) {
-        FrameView::new(
-            corridor,
-            (target.c0, target.r0),
-            (frame.width, frame.height),
-        )?
-    } else {
-        if progress.is_cancelled() {
-            return Err(VisibilityError::Cancelled.into());
-        }
-        progress.start("terrain between the threats and the corridor", 0);
-        let t = source.window(params, need, progress)?;
-        progress.finish();
-        if (t.width(), t.height()) != (need.width(), need.height()) {
-            return Err(VisibilityError::InvalidParameter(format!(
-                "the terrain window {need:?} was built with {}x{} cells",
-                t.width(),
-                t.height()
-            ))
-            .into());
-        }
-        built = t;
-        FrameView::new(&built, (need.c0, need.r0), (frame.width, frame.height))?
-    };
-    let sites = threats
+    // The field cache (when the source has one): one entry per threat, keyed by everything
+    // its values depend on (see [`super::cache`]).
+    let cache = source
+        .derived_cache()
+        .map(|(dir, id)| (FieldCache::new(&dir), id));
+    let keys: Vec<Option<String>> = threats
         .iter()
-        .zip(&positions)
-        .map(|(t, &(x, y, _))| view.site(&t.name, (x, y), t.height_agl_m, t.range_m, t.weight))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(Masking::compute_on(&view, &sites, sweep, target, progress)?)
+        .map(|t| {
+            let (_, id) = cache.as_ref()?;
+            Some(format!(
+                "thalweg {} masking field v1\n{id}{}\n{target:?}\n{need:?}\n{} {} {} {}\n{}",
+                env!("CARGO_PKG_VERSION"),
+                serde_json::to_string(params).ok()?,
+                t.lat.to_bits(),
+                t.lon.to_bits(),
+                t.height_agl_m.to_bits(),
+                t.range_m.to_bits(),
+                serde_json::to_string(sweep).ok()?
+            ))
+        })
+        .collect();
+    let mut fields: Vec<Option<MaskingField>> = threats
+        .iter()
+        .zip(&keys)
+        .map(|(t, k)| {
+            let (c, _) = cache.as_ref()?;
+            c.load(k.as_ref()?).map(|f| f.relabelled(&t.name, t.weight))
+        })
+        .collect();
+    let hits = fields.iter().filter(|f| f.is_some()).count();
+    if let Some((c, _)) = &cache
+        && hits > 0
+    {
+        progress.note(&format!(
+            "masking fields of {hits} of {} threats from the cache ({})",
+            threats.len(),
+            c.dir().display()
+        ));
+    }
+    let missing: Vec<usize> = (0..threats.len())
+        .filter(|&i| fields[i].is_none())
+        .collect();
+    if !missing.is_empty() {
+        let built;
+        let view = if inside(need, target) {
+            FrameView::new(
+                corridor,
+                (target.c0, target.r0),
+                (frame.width, frame.height),
+            )?
+        } else {
+            if progress.is_cancelled() {
+                return Err(VisibilityError::Cancelled.into());
+            }
+            progress.start("terrain between the threats and the corridor", 0);
+            let t = source.window(params, need, progress)?;
+            progress.finish();
+            if (t.width(), t.height()) != (need.width(), need.height()) {
+                return Err(VisibilityError::InvalidParameter(format!(
+                    "the terrain window {need:?} was built with {}x{} cells",
+                    t.width(),
+                    t.height()
+                ))
+                .into());
+            }
+            built = t;
+            FrameView::new(&built, (need.c0, need.r0), (frame.width, frame.height))?
+        };
+        let sites = missing
+            .iter()
+            .map(|&i| {
+                let (t, (x, y, _)) = (&threats[i], positions[i]);
+                view.site(&t.name, (x, y), t.height_agl_m, t.range_m, t.weight)
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let computed = Masking::compute_on(&view, &sites, sweep, target, progress)?;
+        for (&i, f) in missing.iter().zip(computed.fields()) {
+            if let (Some((c, _)), Some(k)) = (&cache, &keys[i]) {
+                // A failed store only costs a later recomputation.
+                let _ = c.store(k, f);
+            }
+            fields[i] = Some(f.clone());
+        }
+    }
+    let fields = fields
+        .into_iter()
+        .collect::<Option<Vec<_>>>()
+        .ok_or_else(|| VisibilityError::InvalidParameter("a masking field is missing".into()))?;
+    Ok(Masking::from_fields(fields)?)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::grid::{Crs, Grid};
-    use crate::visibility::{MaskingField, Site};
+    use crate::visibility::Site;
 
     fn hills() -> Terrain {
         Terrain::from_fn(96, 72, 50.0, "hills", |x, y| {

@@ -251,3 +251,66 @@ fn a_threat_outside_the_dem_is_refused_before_planning() {
     assert!(err.contains("off the map") && err.contains("T1"), "{err}");
     assert!(!dir.path().join("r.geojson").exists());
 }
+
+#[test]
+fn masking_fields_come_from_the_cache_on_a_second_plan_and_damage_is_recomputed() {
+    let Some(dem) = common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+        return;
+    };
+    let cache = tempfile::tempdir().unwrap();
+    let run = |name: &str| {
+        let out = cache.path().join(name);
+        let mut cmd = common::thalweg();
+        cmd.arg("plan")
+            .arg(&dem)
+            .args([
+                "--from",
+                "34.30047,-118.27088",
+                "--to",
+                "34.28069,-118.22039",
+                "--quality",
+                "fast",
+                "--cache",
+            ])
+            .arg(cache.path())
+            .arg("-o")
+            .arg(&out);
+        for &(lat, lon) in &THREE {
+            cmd.arg("--threat").arg(format!("{lat},{lon}"));
+        }
+        let o = cmd.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).to_string();
+        assert!(o.status.success(), "{err}");
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        (v["features"][0]["geometry"]["coordinates"].clone(), err)
+    };
+    let (first, err) = run("a.geojson");
+    assert!(!err.contains("from the cache ("), "{err}");
+    let masks = cache.path().join("masks");
+    let mut entries: Vec<_> = std::fs::read_dir(&masks)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    entries.sort();
+    assert_eq!(entries.len(), 3, "one entry per threat");
+    let (second, err) = run("b.geojson");
+    assert!(
+        err.contains("masking fields of 3 of 3 threats from the cache"),
+        "{err}"
+    );
+    assert_eq!(first, second);
+    // A damaged entry is not trusted: recomputed (and stored again), the same route.
+    let mut bytes = std::fs::read(&entries[0]).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x01;
+    std::fs::write(&entries[0], &bytes).unwrap();
+    let (third, err) = run("c.geojson");
+    assert!(
+        err.contains("masking fields of 2 of 3 threats from the cache"),
+        "{err}"
+    );
+    assert_eq!(first, third);
+    let (_, err) = run("d.geojson");
+    assert!(err.contains("3 of 3 threats from the cache"), "{err}");
+}
