@@ -83,8 +83,8 @@ pub struct WorkspaceArgs {
 /// `serve`, …).
 #[derive(Debug, Clone, clap::Args)]
 pub struct RemoteArgs {
-    /// Cache folder (fetched COG tiles, preprocessed workspaces); default the platform cache
-    /// folder (e.g. ~/.cache/thalweg).
+    /// Cache folder (fetched COG tiles, preprocessed workspaces, masking fields); default the
+    /// platform cache folder (e.g. ~/.cache/thalweg).
     #[arg(long, value_name = "DIR", conflicts_with = "no_cache")]
     pub cache: Option<PathBuf>,
     /// Use no cache folder (remote tiles are kept in memory only).
