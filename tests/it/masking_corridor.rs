@@ -314,3 +314,95 @@ fn masking_fields_come_from_the_cache_on_a_second_plan_and_damage_is_recomputed(
     let (_, err) = run("d.geojson");
     assert!(err.contains("3 of 3 threats from the cache"), "{err}");
 }
+
+/// The ws2 Baltoro tile is geographic, so its workspace is resampled and the conservative
+/// envelope is computed per window: the corridor's fields agree with the whole area's only
+/// within what the windows' cells differ by (docs/MASKING.md, "Session 9"), measured here.
+#[test]
+fn corridor_masking_fields_on_a_resampled_dem_agree_with_the_whole_area_within_tolerance() {
+    let Some(data) = common::data_dir() else {
+        return;
+    };
+    let sc = Scenario::load(format!(
+        "{}/scenarios/ws2-baltoro.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .expect("scenario");
+    let dem = dem::open_with(
+        sc.dem_path(&data),
+        &OpenOptions {
+            crs: sc.crs().expect("crs"),
+            ..OpenOptions::default()
+        },
+    )
+    .expect("dem");
+    let params = sc.terrain_params();
+    let whole = Terrain::from_dem(&dem, &params, &mut NoProgress).expect("terrain");
+    let vp = ValleyParams {
+        method: thalweg::valley::Method::Curvature,
+        ..ValleyParams::deserialize(toml::Value::Table(sc.valley.clone())).expect("valley")
+    };
+    // Two threats, one inside and one outside the first pair's corridor.
+    let ts = vec![
+        Threat {
+            range_m: 15_000.0,
+            ..Threat::new("T1", 35.72, 76.30)
+        },
+        Threat {
+            range_m: 20_000.0,
+            ..Threat::new("T2", 35.60, 76.25)
+        },
+    ];
+    let sites: Vec<_> = ts.iter().map(|t| t.site(&whole).expect("site")).collect();
+    let p = SweepParams::default();
+    let reference = Masking::compute(&whole, &sites, &p, &mut NoProgress).expect("masking");
+    let pair = &sc.pairs[0];
+    let k = corridor::first(
+        &dem,
+        &params,
+        (pair.start.lat, pair.start.lon),
+        (pair.goal.lat, pair.goal.lon),
+        &CorridorParams::default(),
+        &vp,
+        &sc.weights,
+        GuideParams::default().block_m,
+    )
+    .expect("corridor");
+    let t = Terrain::from_dem_window(&dem, &params, k.window, &mut NoProgress).expect("window");
+    let m = window::corridor_masking(&dem, &params, &t, &ts, &p, &mut NoProgress)
+        .expect("corridor masking");
+    let (mut cells, mut equal, mut verdicts, mut low, mut worst_low) = (0usize, 0, 0, 0, 0f64);
+    for (f, g) in m.fields().iter().zip(reference.fields()) {
+        for r in 0..t.height() {
+            for c in 0..t.width() {
+                let (a, b) = (f.at_cell(c, r), g.at_cell(c + k.window.c0, r + k.window.r0));
+                let ground = f64::from(*whole.elevation().at(c + k.window.c0, r + k.window.r0));
+                if !b.is_finite() || !ground.is_finite() {
+                    assert_eq!(a.is_finite(), b.is_finite(), "range differs at {c},{r}");
+                    continue;
+                }
+                cells += 1;
+                equal += usize::from(a.to_bits() == b.to_bits());
+                // The verdict at 50 m above the ground.
+                let z = ground + 50.0;
+                verdicts += usize::from((z >= f64::from(a)) == (z >= f64::from(b)));
+                if f64::from(b) - ground <= 300.0 {
+                    low += 1;
+                    worst_low = worst_low.max(f64::from((a - b).abs()));
+                }
+            }
+        }
+    }
+    let raise = whole.envelope.max_raise_m.max(t.envelope.max_raise_m);
+    eprintln!(
+        "ws2 {}: {cells} cells in range, {equal} equal bit for bit ({:.3} %), verdict at 50 m AGL equal on {:.4} %, low band ({low} cells) worst {worst_low:.2} m; envelope raise {raise:.2} m",
+        pair.name,
+        100.0 * equal as f64 / cells as f64,
+        100.0 * verdicts as f64 / cells as f64
+    );
+    // Measured: every cell equal bit for bit (the windows' cells differ only where no sight
+    // line to the corridor passes); the stated tolerance leaves room for DEMs where they do.
+    assert!(cells > 100_000);
+    assert!(verdicts as f64 >= 0.9999 * cells as f64);
+    assert!(equal as f64 >= 0.999 * cells as f64);
+}
