@@ -760,6 +760,9 @@ fn run_timed(
         let mut failure = None;
         // The masking of the last corridor planned in (each growth computes its own).
         let mut last_masking = None;
+        // Under --avoid-detection, an endpoint a threat sees: the same in every corridor (the
+        // fields are the whole area's there), so the corridor is not grown for it.
+        let mut seen_end = None;
         bar.set_stage("building and planning a corridor");
         let out = corridor::plan(
             &source,
@@ -851,6 +854,20 @@ fn run_timed(
                 );
                 prob.exposure = exposure;
                 prob.budget.max_time_s = deadline.planner_budget_s();
+                if let Some(e) = &prob.exposure
+                    && e.avoid
+                {
+                    for (end, what) in [(&prob.start, "start"), (&prob.goal, "goal")] {
+                        if let Ok(p) =
+                            thalweg::plan::resolve_endpoint(terrain, &aircraft, end, what)
+                            && let Some(why) = e.endpoint_violation(p.0, p.1, p.2)
+                        {
+                            seen_end =
+                                Some(format!("detection cannot be avoided: the {what} {why}"));
+                            return Err(PlanError::InvalidParameter("a seen endpoint".into()));
+                        }
+                    }
+                }
                 let result =
                     match super::legs::plan(planner.as_ref(), &prob, &via, progress, &mut legs_out)
                     {
@@ -879,7 +896,11 @@ fn run_timed(
         if let Some(t) = super::legs::restrict(&terrain, &zones, &aircraft, &named)? {
             terrain = t;
         }
-        (terrain, out.valleys, last_masking, out.result)
+        let result = match seen_end {
+            Some(why) => Err(PlanError::NoRoute(why)),
+            None => out.result,
+        };
+        (terrain, out.valleys, last_masking, result)
     };
     if valleys.is_empty() {
         bar.note(&format!(

@@ -364,8 +364,8 @@ impl<'a> ExposureTerm<'a> {
         Some(self.w_exposure * w * ds)
     }
 
-    /// Why `(x, y, z)` may not be used as an endpoint under the hard constraint (the names of
-    /// the threats that see it), or `None`.
+    /// Why `(x, y, z)` may not be used as an endpoint under the hard constraint (`is seen by`
+    /// and the names of the threats that see it), or `None`.
     pub fn endpoint_violation(&self, x: f64, y: f64, z: f64) -> Option<String> {
         if !self.avoid {
             return None;
@@ -377,7 +377,7 @@ impl<'a> ExposureTerm<'a> {
             .filter(|f| f.sees(x, y, z + AVOID_MARGIN_M))
             .map(|f| f.site().name.as_str())
             .collect();
-        (!names.is_empty()).then(|| format!("it is seen by {}", names.join(", ")))
+        (!names.is_empty()).then(|| format!("is seen by {}", names.join(", ")))
     }
 
     /// Under the hard constraint, whether `start` and `goal` are joined through cells whose

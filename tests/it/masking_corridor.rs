@@ -406,3 +406,45 @@ fn corridor_masking_fields_on_a_resampled_dem_agree_with_the_whole_area_within_t
     assert!(verdicts as f64 >= 0.9999 * cells as f64);
     assert!(equal as f64 >= 0.999 * cells as f64);
 }
+
+#[test]
+fn avoid_detection_with_a_seen_endpoint_is_refused_without_growing_the_corridor() {
+    let Some(dem) = common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str]| {
+        let o = common::thalweg()
+            .arg("plan")
+            .arg(&dem)
+            .args([
+                "--from",
+                "34.30047,-118.27088",
+                "--to",
+                "34.28069,-118.22039",
+                "--threat",
+                "34.2873,-118.2586",
+                "--avoid-detection",
+                "--no-cache",
+                "-o",
+            ])
+            .arg(dir.path().join("r.geojson"))
+            .args(extra)
+            .output()
+            .unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).to_string(),
+        )
+    };
+    let (code, err) = run(&[]);
+    let (whole_code, whole_err) = run(&["--no-corridor"]);
+    let why = "detection cannot be avoided: the start is seen by T1";
+    assert!(
+        err.contains(why) && whole_err.contains(why),
+        "{err}\n{whole_err}"
+    );
+    assert_eq!(code, whole_code);
+    assert!(!err.contains("growing it"), "{err}");
+    assert!(!dir.path().join("r.geojson").exists());
+}
