@@ -620,7 +620,9 @@ impl MaskingField {
     /// target crosses — the bounding box of the target and the site's cell, grown by three
     /// cells and clipped to the frame and the site's range box, does. Only the rays that pass
     /// over the target are marched, and only until they leave it. The returned field's site is
-    /// moved into `target`'s workspace coordinates (it may lie outside the target).
+    /// moved into `target`'s workspace coordinates (it may lie outside the target). A site out
+    /// of range of the whole target gives an empty field (and the view need not hold the
+    /// target then).
     pub fn compute_on(
         view: &FrameView<'_>,
         site: &Site,
@@ -631,17 +633,14 @@ impl MaskingField {
         let cell = view.cell_size();
         let (gw, gh) = view.frame_size();
         let win = view.window();
-        if target.width() < 2
-            || target.height() < 2
-            || target.c0 < win.c0
-            || target.r0 < win.r0
-            || target.c1 > win.c1
-            || target.r1 > win.r1
-        {
-            return Err(VisibilityError::InvalidParameter(format!(
+        let bad_target = || {
+            VisibilityError::InvalidParameter(format!(
                 "the field's target {target:?} is not a window (of at least 2x2 cells) of the \
                  terrain given ({win:?})"
-            )));
+            ))
+        };
+        if target.width() < 2 || target.height() < 2 || target.c1 > gw || target.r1 > gh {
+            return Err(bad_target());
         }
         let (oc, or) = view.to_cell(site.x, site.y);
         let reach = site.range_m + 2.0 * cell;
@@ -651,22 +650,25 @@ impl MaskingField {
             y: site.y - (gh - target.r1) as f64 * cell,
             ..site.clone()
         };
-        let empty = |moved: Site| MaskingField {
-            site: moved,
-            refraction: params.refraction,
-            rays_per_cell: params.rays_per_cell,
-            col0: 0,
-            row0: 0,
-            w: 0,
-            h: 0,
-            data: Vec::new(),
-            cell,
-            grid_w: target.width(),
-            grid_h: target.height(),
-        };
+        // Out of range of the whole target: an empty field (the view need not hold the target).
         let Some(tb) = clip_box(b, target) else {
-            return Ok(empty(moved));
+            return Ok(MaskingField {
+                site: moved,
+                refraction: params.refraction,
+                rays_per_cell: params.rays_per_cell,
+                col0: 0,
+                row0: 0,
+                w: 0,
+                h: 0,
+                data: Vec::new(),
+                cell,
+                grid_w: target.width(),
+                grid_h: target.height(),
+            });
         };
+        if target.c0 < win.c0 || target.r0 < win.r0 || target.c1 > win.c1 || target.r1 > win.r1 {
+            return Err(bad_target());
+        }
         let (bw, bh) = (tb[2] - tb[0] + 1, tb[3] - tb[1] + 1);
         let k = params.refraction.k;
         let terrain = view.terrain;

@@ -116,9 +116,11 @@ pub fn frame_position(frame: &Frame, threat: &Threat) -> Result<(f64, f64), Visi
 }
 
 /// The frame cells whose terrain the fields of threats at `positions` (frame coordinates,
-/// with their ranges in m) over `target` need: `target` and, per threat, the bounding box of
-/// its cell and the part of `target` within its range square, grown by [`PAD_CELLS`]; the NW
-/// corner snapped down to the resampling lattice ([`LATTICE_STEP`]), clipped to the frame.
+/// with their ranges in m) over `target` need: `target` and, per threat whose range square
+/// meets it, the bounding box of its cell and the part of `target` within its range square,
+/// grown by [`PAD_CELLS`]; the NW corner snapped down to the resampling lattice
+/// ([`LATTICE_STEP`]), clipped to the frame. (A threat out of range of the whole target has an
+/// empty field; only its ground is read, see [`corridor_masking`].)
 pub fn obstacle_window(
     frame: &Frame,
     target: CellWindow,
@@ -144,17 +146,17 @@ pub fn obstacle_window(
             (oc.ceil().max(0.0) as usize).min(fw - 1),
             (or.ceil().max(0.0) as usize).min(fh - 1),
         );
-        // The target's part within range (inclusive), then the box with the eye's cell.
+        // The target's part within range (inclusive), then the box with the eye's cell; a
+        // threat out of range of the whole target needs nothing (its field is empty).
         let (tc0, tr0) = (target.c0.max(b[0]), target.r0.max(b[1]));
         let (tc1, tr1) = (
             (target.c1.saturating_sub(1)).min(b[2]),
             (target.r1.saturating_sub(1)).min(b[3]),
         );
-        let (bc0, br0, bc1, br1) = if tc0 <= tc1 && tr0 <= tr1 {
-            (ec0.min(tc0), er0.min(tr0), ec1.max(tc1), er1.max(tr1))
-        } else {
-            (ec0, er0, ec1, er1)
-        };
+        if tc0 > tc1 || tr0 > tr1 {
+            continue;
+        }
+        let (bc0, br0, bc1, br1) = (ec0.min(tc0), er0.min(tr0), ec1.max(tc1), er1.max(tr1));
         c0 = c0.min(bc0.saturating_sub(PAD_CELLS));
         r0 = r0.min(br0.saturating_sub(PAD_CELLS));
         c1 = c1.max((bc1 + PAD_CELLS + 1).min(fw));
@@ -264,18 +266,64 @@ pub fn corridor_masking(
             built = t;
             FrameView::new(&built, (need.c0, need.r0), (frame.width, frame.height))?
         };
-        let sites = missing
+        // Threats out of range of the whole corridor: only their ground is read (a few cells
+        // around them), for the same placement checks as on the whole area; empty fields.
+        let in_range = |i: usize| {
+            let (x, y, range_m) = positions[i];
+            let b = site_box(
+                &super::Site {
+                    name: String::new(),
+                    x,
+                    y,
+                    ground_m: 0.0,
+                    eye_m: 0.0,
+                    range_m,
+                    weight: 0.0,
+                },
+                frame.cell_size,
+                frame.height,
+                frame.width,
+            );
+            b[0] < target.c1 && b[2] >= target.c0 && b[1] < target.r1 && b[3] >= target.r0
+        };
+        let mut sites = Vec::with_capacity(missing.len());
+        let mut far = Vec::new();
+        for &i in &missing {
+            let (t, (x, y, _)) = (&threats[i], positions[i]);
+            if in_range(i) {
+                sites.push(view.site(&t.name, (x, y), t.height_agl_m, t.range_m, t.weight)?);
+                continue;
+            }
+            let cell = frame.cell_size;
+            let (oc, or) = (x / cell - 0.5, frame.height as f64 - 0.5 - y / cell);
+            let c0 = (oc.floor().max(0.0) as usize).saturating_sub(2) / LATTICE_STEP * LATTICE_STEP;
+            let r0 = (or.floor().max(0.0) as usize).saturating_sub(2) / LATTICE_STEP * LATTICE_STEP;
+            let small = CellWindow {
+                c0,
+                r0,
+                c1: (oc.ceil().max(0.0) as usize + 3).min(frame.width),
+                r1: (or.ceil().max(0.0) as usize + 3).min(frame.height),
+            };
+            let ground = source.window(params, small, progress)?;
+            let v = FrameView::new(&ground, (small.c0, small.r0), (frame.width, frame.height))?;
+            let site = v.site(&t.name, (x, y), t.height_agl_m, t.range_m, t.weight)?;
+            far.push((i, MaskingField::compute_on(&v, &site, sweep, target)?));
+        }
+        let near: Vec<usize> = missing
             .iter()
-            .map(|&i| {
-                let (t, (x, y, _)) = (&threats[i], positions[i]);
-                view.site(&t.name, (x, y), t.height_agl_m, t.range_m, t.weight)
-            })
-            .collect::<Result<Vec<_>, _>>()?;
+            .copied()
+            .filter(|&i| !far.iter().any(|(j, _)| *j == i))
+            .collect();
         let computed = Masking::compute_on(&view, &sites, sweep, target, progress)?;
-        for (&i, f) in missing.iter().zip(computed.fields()) {
+        let all = near
+            .iter()
+            .copied()
+            .zip(computed.fields().iter().cloned())
+            .chain(far);
+        for (i, f) in all {
             if let (Some((c, _)), Some(k)) = (&cache, &keys[i]) {
                 // A failed store only costs a later recomputation.
-                let _ = c.store(k, f);
+                let _ = c.store(k, &f);
             }
             fields[i] = Some(f.clone());
         }
@@ -358,7 +406,15 @@ mod tests {
             assert!(need.cells() < t.width() * t.height(), "case {i}: {need:?}");
             let part = crop(&t, need);
             let view = FrameView::new(&part, (need.c0, need.r0), (t.width(), t.height())).unwrap();
-            let site = view.site("s", (x, y), h, range, 2.0).unwrap();
+            // (A site out of range of the target lies outside the window: placed on the
+            // whole frame, as `corridor_masking` places it on a window of its own.)
+            let site = match view.site("s", (x, y), h, range, 2.0) {
+                Ok(s) => s,
+                Err(_) if i == 3 => FrameView::whole(&t)
+                    .site("s", (x, y), h, range, 2.0)
+                    .unwrap(),
+                Err(e) => panic!("case {i}: {e}"),
+            };
             assert_eq!(site.eye_m.to_bits(), whole_site.eye_m.to_bits());
             let f = MaskingField::compute_on(&view, &site, &p, target).unwrap();
             assert_eq!(f.grid_size(), (target.width(), target.height()));
@@ -458,10 +514,9 @@ mod tests {
         // Its range square reaches column 20 + 150 + 3 only: the window does not extend past
         // the target on the east.
         assert_eq!(w.c1, 240);
-        // A threat out of range of the target still needs its own cell.
+        // A threat out of range of the whole target needs nothing (only its ground is read).
         let w = obstacle_window(&frame, target, &[(x, y, 1000.0)]);
-        assert_eq!(w.c0, 16);
-        assert!(w.r0 <= 117 && w.r1 >= 160);
+        assert_eq!(w, target);
     }
 
     #[test]

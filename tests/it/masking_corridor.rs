@@ -55,7 +55,13 @@ fn corridor_masking_fields_equal_the_whole_area_fields_on_ws1() {
     .expect("dem");
     let params = sc.terrain_params();
     let whole = Terrain::from_dem(&dem, &params, &mut NoProgress).expect("terrain");
-    let ts = threats();
+    // The three ridge threats, and one out of range of both corridors (500 m range, south of
+    // upper-canyon's corridor and east of lower-canyon's) whose field over them is empty.
+    let mut ts = threats();
+    ts.push(Threat {
+        range_m: 500.0,
+        ..Threat::new("far", 34.258, -118.13)
+    });
     let sites: Vec<_> = ts.iter().map(|t| t.site(&whole).expect("site")).collect();
     let p = SweepParams::default();
     let reference = Masking::compute(&whole, &sites, &p, &mut NoProgress).expect("masking");
@@ -79,7 +85,7 @@ fn corridor_masking_fields_equal_the_whole_area_fields_on_ws1() {
         let t = Terrain::from_dem_window(&dem, &params, k.window, &mut NoProgress).expect("window");
         let m = window::corridor_masking(&dem, &params, &t, &ts, &p, &mut NoProgress)
             .expect("corridor masking");
-        assert_eq!(m.len(), 3);
+        assert_eq!(m.len(), 4);
         let cell = t.cell_size();
         let (dx, dy) = (
             k.window.c0 as f64 * cell,
@@ -107,8 +113,12 @@ fn corridor_masking_fields_equal_the_whole_area_fields_on_ws1() {
                     finite += usize::from(a.is_finite());
                 }
             }
-            // Every corridor cell is within the threats' 30 km.
-            assert_eq!(finite, t.width() * t.height(), "{}", pair.name);
+            // Every corridor cell is within the ridge threats' 30 km, none within the far one's.
+            if f.site().name == "far" {
+                assert_eq!(finite, 0, "{}", pair.name);
+            } else {
+                assert_eq!(finite, t.width() * t.height(), "{}", pair.name);
+            }
         }
         // Threats outside the corridor are part of the case (the third lies west of
         // upper-canyon's corridor, the first east of lower-canyon's).
@@ -118,7 +128,7 @@ fn corridor_masking_fields_equal_the_whole_area_fields_on_ws1() {
             pair.name
         );
         eprintln!(
-            "{}: corridor {}x{} of {}x{} cells, {outside} of 3 threats outside it: fields equal bit for bit",
+            "{}: corridor {}x{} of {}x{} cells, {outside} of 4 threats outside it: fields equal bit for bit",
             pair.name,
             t.width(),
             t.height(),
