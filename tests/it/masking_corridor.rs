@@ -257,7 +257,8 @@ fn a_threat_outside_the_dem_is_refused_before_planning() {
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success());
+    // Bad input, as on the whole area (`--no-corridor` gives the same exit code).
+    assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("off the map") && err.contains("T1"), "{err}");
     assert!(!dir.path().join("r.geojson").exists());
 }
