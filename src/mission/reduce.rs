@@ -579,9 +579,50 @@ impl Ctx<'_> {
         if goal && d > 0.0 && dot(sub(pb, corner), next_u) < d {
             return Err("last turn does not fit before the goal");
         }
+        let t1 = add_scaled(corner, st.u, -d);
+        // The corner's altitude band (climb, dive and h_max limits since the previous passage,
+        // the goal still reachable, not far below the planned profile) depends on the geometry
+        // alone: checked before the flown points are built and tested (the same verdict; a
+        // piece failing the band and a test of its points is refused for the band).
+        let band = if goal && d == 0.0 {
+            None
+        } else {
+            // σ_c as below: the straight to t1, then half the arc.
+            let s_t1 = st.s_e + norm(sub(t1, st.e));
+            let sigma_c = if d > 0.0 {
+                s_t1 + self.radius * delta.abs() / 2.0
+            } else {
+                s_t1
+            };
+            let ds = sigma_c - st.sigma_prev;
+            // Keep the segment within the climb, dive and h_max limits: a corner-cutting path
+            // is shorter than the planned one, so a planned climb at the limit is steeper when
+            // flown; the altitude then lags (checked against the tolerance below).
+            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
+            let up = ((self.aircraft.max_climb_deg + slack).to_radians().tan() * ds)
+                .min(self.aircraft.max_altitude_step_m);
+            let down = ((self.aircraft.max_dive_deg + slack).to_radians().tan() * ds)
+                .min(self.aircraft.max_altitude_step_m);
+            // Stay where the goal remains reachable within the angles (with 5 % of the remaining
+            // distance kept back for corner cutting, and the goal waypoint raised by at most
+            // half the tolerance), and not below the planned profile by more than a tenth of it.
+            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner);
+            // A goal's dog-leg corner lies short of the goal: measured from the corner.
+            let rem = 0.95 * (pl.s[n - 1] - if goal { s_corner } else { pl.s[b] });
+            let z_goal = pl.p[n - 1][2];
+            let lo = (st.z_prev - down)
+                .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
+                .max(zp - 0.1 * self.tol);
+            let hi = (st.z_prev + up)
+                .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
+                .min(zp + 0.8 * self.tol + self.above);
+            if lo > hi {
+                return Err("the altitude cannot follow the planned profile");
+            }
+            Some((lo, hi))
+        };
         // Flown piece from e to the end of the turn (and on to the goal).
         let mut pts: Vec<(f64, f64, f64)> = Vec::new();
-        let t1 = add_scaled(corner, st.u, -d);
         let mut s = line_points(&mut pts, st.e, t1, st.s_e, self.step);
         let t2 = add_scaled(corner, next_u, d);
         let mut sigma_c = s;
@@ -710,7 +751,7 @@ impl Ctx<'_> {
             }
             z_c = need.clamp(z_c, z_c + 0.8 * self.tol);
         }
-        if !(goal && d == 0.0) {
+        if let Some((lo, hi)) = band {
             let ds = sigma_c - st.sigma_prev;
             let floor = self.aircraft.safety_margin_m + 0.05;
             for (sp, g) in st.pending.iter().map(|p| (p.2, p.3)).chain(
@@ -729,30 +770,6 @@ impl Ctx<'_> {
                         z_c = z_c.max(st.z_prev + (g + floor - st.z_prev) / f);
                     }
                 }
-            }
-            // Keep the segment within the climb, dive and h_max limits: a corner-cutting path
-            // is shorter than the planned one, so a planned climb at the limit is steeper when
-            // flown; the altitude then lags (checked against the tolerance below).
-            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
-            let up = ((self.aircraft.max_climb_deg + slack).to_radians().tan() * ds)
-                .min(self.aircraft.max_altitude_step_m);
-            let down = ((self.aircraft.max_dive_deg + slack).to_radians().tan() * ds)
-                .min(self.aircraft.max_altitude_step_m);
-            // Stay where the goal remains reachable within the angles (with 5 % of the remaining
-            // distance kept back for corner cutting, and the goal waypoint raised by at most
-            // half the tolerance), and not below the planned profile by more than a tenth of it.
-            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner);
-            // A goal's dog-leg corner lies short of the goal: measured from the corner.
-            let rem = 0.95 * (pl.s[n - 1] - if goal { s_corner } else { pl.s[b] });
-            let z_goal = pl.p[n - 1][2];
-            let lo = (st.z_prev - down)
-                .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
-                .max(zp - 0.1 * self.tol);
-            let hi = (st.z_prev + up)
-                .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
-                .min(zp + 0.8 * self.tol + self.above);
-            if lo > hi {
-                return Err("the altitude cannot follow the planned profile");
             }
             z_c = z_c.clamp(lo, hi);
         }
@@ -813,8 +830,20 @@ impl Ctx<'_> {
                 z_c + f * (z_goal - z_c)
             }
         };
-        let mut z_hint = st.win_lo;
-        let mut check_z = |x: f64, y: f64, g: Option<f64>, z: f64| -> Result<(), &'static str> {
+        // The flown points of the vertical segment (and on to the goal): the pending ones, then
+        // the piece's up to σ_c; the rest become the next state's pending points.
+        let checked = || {
+            st.pending.iter().copied().chain(
+                pts.iter()
+                    .zip(&gs)
+                    .filter(|(p, _)| p.2 <= sigma_c || goal)
+                    .map(|(&(x, y, sp), &g)| (x, y, sp, g)),
+            )
+        };
+        // On the terrain first (cheap, the terrain is known), then against the planned
+        // profile (a nearest-point query each): the same verdict as both tests point by point.
+        for (_, _, sp, g) in checked() {
+            let z = z_at(sp);
             let g = g.ok_or("flown path leaves the map or crosses no-fly cells")?;
             if z - g < self.aircraft.safety_margin_m - CHORD_TOLERANCE_M {
                 return Err("flown path below the safety margin");
@@ -824,23 +853,21 @@ impl Ctx<'_> {
                     return Err("flown path above the AGL ceiling");
                 }
             }
+        }
+        let mut z_hint = st.win_lo;
+        for (x, y, sp, _) in checked() {
+            let z = z_at(sp);
             let zp = pl.nearest_from(st.win_lo, b_hi, (x, y), &mut z_hint).1;
             if z - zp > self.tol + self.above || zp - z > self.tol {
                 return Err("flown altitude leaves the tolerance");
             }
-            Ok(())
-        };
-        for &(x, y, sp, g) in st.pending.iter() {
-            check_z(x, y, g, z_at(sp))?;
         }
-        let mut pending = Vec::new();
-        for (&(x, y, sp), &g) in pts.iter().zip(&gs) {
-            if sp <= sigma_c || goal {
-                check_z(x, y, g, z_at(sp))?;
-            } else {
-                pending.push((x, y, sp, g));
-            }
-        }
+        let pending: Vec<_> = pts
+            .iter()
+            .zip(&gs)
+            .filter(|(p, _)| !(p.2 <= sigma_c || goal))
+            .map(|(&(x, y, sp), &g)| (x, y, sp, g))
+            .collect();
         let e = if d > 0.0 { t2 } else { corner };
         Ok(Piece {
             corner: [corner.0, corner.1, z_c],
