@@ -459,6 +459,17 @@ struct Ctx<'a> {
     vertical: bool,
     /// Pieces all constructions of one [`reduce`] call may still try ([`WORK_PER_SAMPLE`]).
     work: &'a std::cell::Cell<usize>,
+    /// Buffers reused by every piece tried.
+    scratch: &'a std::cell::RefCell<Scratch>,
+}
+
+/// The buffers of [`Ctx::try_piece_kind`] (cleared by each piece, kept for the next).
+#[derive(Default)]
+struct Scratch {
+    pts: Vec<(f64, f64, f64)>,
+    ahead: Vec<(f64, f64, f64)>,
+    poly: Vec<P2>,
+    gs: Vec<Option<f64>>,
 }
 
 fn line_points(out: &mut Vec<(f64, f64, f64)>, from: P2, to: P2, s0: f64, step: f64) -> f64 {
@@ -621,9 +632,19 @@ impl Ctx<'_> {
             }
             Some((lo, hi))
         };
+        let mut scratch = self.scratch.borrow_mut();
+        let Scratch {
+            pts,
+            ahead: ahead_pts,
+            poly,
+            gs,
+        } = &mut *scratch;
+        pts.clear();
+        ahead_pts.clear();
+        poly.clear();
+        gs.clear();
         // Flown piece from e to the end of the turn (and on to the goal).
-        let mut pts: Vec<(f64, f64, f64)> = Vec::new();
-        let mut s = line_points(&mut pts, st.e, t1, st.s_e, self.step);
+        let mut s = line_points(pts, st.e, t1, st.s_e, self.step);
         let t2 = add_scaled(corner, next_u, d);
         let mut sigma_c = s;
         if d > 0.0 {
@@ -652,7 +673,7 @@ impl Ctx<'_> {
         let mut s_end = s;
         if goal {
             s_end = line_points(
-                &mut pts,
+                pts,
                 if d > 0.0 { t2 } else { corner },
                 pb,
                 s,
@@ -663,12 +684,11 @@ impl Ctx<'_> {
         // new line up to the tangent point (the flown path follows it at least that far unless
         // the next turn starts earlier).
         let hi = b_hi;
-        let mut ahead_pts = Vec::new();
         if !goal {
             let along_b = dot(sub(pb, t2), next_u);
             if along_b > 0.0 {
                 line_points(
-                    &mut ahead_pts,
+                    ahead_pts,
                     t2,
                     add_scaled(t2, next_u, along_b),
                     0.0,
@@ -677,13 +697,13 @@ impl Ctx<'_> {
             }
         }
         let mut hint = st.win_lo;
-        for &(x, y, _) in pts.iter().chain(&ahead_pts) {
+        for &(x, y, _) in pts.iter().chain(ahead_pts.iter()) {
             if !pl.within(st.win_lo, hi, (x, y), self.tol, &mut hint) {
                 return Err("flown path leaves the tolerance");
             }
         }
         // Planned samples near the flown path (pending + piece + the line ahead).
-        let mut poly: Vec<P2> = st.pending.iter().map(|p| (p.0, p.1)).collect();
+        poly.extend(st.pending.iter().map(|p| (p.0, p.1)));
         poly.push(st.e);
         poly.extend(pts.iter().map(|p| (p.0, p.1)));
         if !goal {
@@ -692,15 +712,13 @@ impl Ctx<'_> {
         }
         let mut poly_hint = 0;
         for j in st.a..=b {
-            if !within_polyline(&poly, pl.xy(j), self.tol, &mut poly_hint) {
+            if !within_polyline(poly, pl.xy(j), self.tol, &mut poly_hint) {
                 return Err("planned route leaves the tolerance of the flown path");
             }
         }
         // The terrain under the piece's points (each used by up to two tests below).
-        let gs: Vec<Option<f64>> = pts
-            .iter()
-            .map(|p| self.terrain.elevation_at(p.0, p.1))
-            .collect();
+        gs.extend(pts.iter().map(|p| self.terrain.elevation_at(p.0, p.1)));
+        let (pts, gs): (&[(f64, f64, f64)], &[Option<f64>]) = (pts, gs);
         // Vertical segment from the previous passage to this corner's (and on to the goal).
         let z_c = if goal && d == 0.0 {
             pl.p[b][2]
@@ -736,7 +754,7 @@ impl Ctx<'_> {
                 .pending
                 .iter()
                 .map(|p| (p.2, p.3))
-                .chain(pts.iter().zip(&gs).map(|(p, g)| (p.2, *g)))
+                .chain(pts.iter().zip(gs).map(|(p, g)| (p.2, *g)))
             {
                 let f = if ds > 1e-12 {
                     (sp - st.sigma_prev) / ds
@@ -756,7 +774,7 @@ impl Ctx<'_> {
             let floor = self.aircraft.safety_margin_m + 0.05;
             for (sp, g) in st.pending.iter().map(|p| (p.2, p.3)).chain(
                 pts.iter()
-                    .zip(&gs)
+                    .zip(gs)
                     .filter(|(p, _)| p.2 <= sigma_c)
                     .map(|(p, g)| (p.2, *g)),
             ) {
@@ -800,7 +818,7 @@ impl Ctx<'_> {
             let slack = 0.25 * ANGLE_TOLERANCE_DEG;
             let mut need = z_c - (self.aircraft.max_dive_deg - slack).to_radians().tan() * ds;
             let floor = self.aircraft.safety_margin_m + 0.05;
-            for (&(_, _, sp), g) in pts.iter().zip(&gs).filter(|(p, _)| p.2 > sigma_c) {
+            for (&(_, _, sp), g) in pts.iter().zip(gs).filter(|(p, _)| p.2 > sigma_c) {
                 let f = if ds > 1e-12 { (sp - sigma_c) / ds } else { 1.0 };
                 if f > 1e-9 {
                     if let Some(g) = *g {
@@ -835,7 +853,7 @@ impl Ctx<'_> {
         let checked = || {
             st.pending.iter().copied().chain(
                 pts.iter()
-                    .zip(&gs)
+                    .zip(gs)
                     .filter(|(p, _)| p.2 <= sigma_c || goal)
                     .map(|(&(x, y, sp), &g)| (x, y, sp, g)),
             )
@@ -864,7 +882,7 @@ impl Ctx<'_> {
         }
         let pending: Vec<_> = pts
             .iter()
-            .zip(&gs)
+            .zip(gs)
             .filter(|(p, _)| !(p.2 <= sigma_c || goal))
             .map(|(&(x, y, sp), &g)| (x, y, sp, g))
             .collect();
@@ -1179,6 +1197,7 @@ pub fn reduce(
     // route stops being followable: it is the one reported when every attempt fails.
     let mut first_error: Option<ReduceError> = None;
     let work = std::cell::Cell::new(WORK_PER_SAMPLE * pl.len() + WORK_MIN);
+    let scratch = std::cell::RefCell::new(Scratch::default());
     let mut factor = 1.0;
     for _ in 0..4 {
         let tol = params.tolerance_m * factor;
@@ -1193,6 +1212,7 @@ pub fn reduce(
             eps: tol / 4.0,
             vertical: true,
             work: &work,
+            scratch: &scratch,
         };
         // With vertical waypoints first; without them (the greedy's choices differ, and the
         // backtracking alone finds some missions the vertical waypoints lead away from).
@@ -1652,6 +1672,7 @@ mod tests {
         // Every construction shares one budget: with none left, each refuses at once.
         let pl = Planned::new(&route, 1.0).unwrap();
         let work = std::cell::Cell::new(0);
+        let scratch = std::cell::RefCell::new(Scratch::default());
         let ctx = Ctx {
             pl: &pl,
             terrain: &t,
@@ -1663,6 +1684,7 @@ mod tests {
             eps: 0.25,
             vertical: true,
             work: &work,
+            scratch: &scratch,
         };
         match ctx.construct() {
             Err(ReduceError::NotReducible { why, .. }) => assert_eq!(why, WORK_EXHAUSTED),
