@@ -984,6 +984,33 @@ impl Ctx<'_> {
         best
     }
 
+    /// Whether [`Self::search`] from `st` finds a piece (`search(st, cap, _).is_some()`),
+    /// stopping at the first valid one. The search tries only samples `b` in
+    /// `a + 1 ..= min(a + 64, cap)` (doubling to 64, bisection between two of them, the scan),
+    /// and it returns a piece exactly when one of these is valid: with none valid during the
+    /// doubling, the doubling has tried every power-of-two offset (and `cap`) and the scan
+    /// tries every other. So trying them all, in the search's order, until one is valid gives
+    /// the same answer without the bisection after it.
+    fn exists(&self, st: &State, cap: usize) -> bool {
+        let a = st.a;
+        if cap <= a {
+            return false;
+        }
+        // The doubling's samples (the last one `min(a + 64, cap)`), then the others once.
+        let end = (a + 64).min(cap);
+        let pow2 = (0..=6)
+            .map(|i| a + (1usize << i))
+            .take_while(|&b| b < end)
+            .chain(std::iter::once(end));
+        let rest = (a + 1..end).filter(|b| !(b - a).is_power_of_two());
+        for b in pow2.chain(rest) {
+            if self.try_piece(st, b).is_ok() {
+                return true;
+            }
+        }
+        false
+    }
+
     /// Turn-free waypoints on the current line abeam samples between the end of the last turn
     /// and the tangent point ([`Self::try_vertical`]), after which [`Self::search`] finds a
     /// valid piece: a chain along the line (a long climb at the limit needs one every h_max),
@@ -1003,8 +1030,7 @@ impl Ctx<'_> {
                 let Ok(p) = self.try_vertical(cur, b) else {
                     continue;
                 };
-                let mut why = "";
-                if self.search(&p.next, cap, &mut why).is_some() {
+                if self.exists(&p.next, cap) {
                     chain.push(p);
                     return Some(chain);
                 }

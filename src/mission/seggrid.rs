@@ -25,6 +25,14 @@ pub(crate) fn seg_dist2(p: P2, a: P2, b: P2) -> (f64, f64) {
     (d.0 * d.0 + d.1 * d.1, t)
 }
 
+/// `v.floor() as i64` (saturating, NaN → 0) without the libm call `floor` is on targets
+/// without SSE4.1: the truncation, one less when it lies above `v`.
+#[inline]
+fn floor_i64(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v { t.saturating_sub(1) } else { t }
+}
+
 /// Cells a segment's bounding box may cover before the segment goes on the "long" list
 /// (examined by every query).
 const LONG_CELLS: usize = 16;
@@ -160,8 +168,8 @@ impl SegGrid {
     /// Unclamped cell indices of `p`.
     fn cell_of(&self, p: P2) -> (i64, i64) {
         (
-            ((p.0 - self.x0) / self.cell).floor() as i64,
-            ((p.1 - self.y0) / self.cell).floor() as i64,
+            floor_i64((p.0 - self.x0) / self.cell),
+            floor_i64((p.1 - self.y0) / self.cell),
         )
     }
     fn clamp_x(&self, i: i64) -> usize {
@@ -385,6 +393,40 @@ impl SegGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_i64_is_floor_as_i64() {
+        let mut v = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.0,
+            -1.0,
+            -1.5,
+            2.999_999_999_999,
+            -2.000_000_000_001,
+            1e300,
+            -1e300,
+            9.3e18,
+            -9.3e18,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        let mut x = 0x2545_f491_4f6c_dd1d_u64;
+        for _ in 0..10_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            v.push((x as f64 / u64::MAX as f64 - 0.5) * 1e6);
+        }
+        for v in v {
+            assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
+        }
+    }
 
     /// A deterministic pseudo-random polyline (a wandering walk that crosses itself).
     fn walk(n: usize, seed: u64, step: f64) -> Vec<P2> {
