@@ -461,6 +461,10 @@ struct Ctx<'a> {
     work: &'a std::cell::Cell<usize>,
     /// Buffers reused by every piece tried.
     scratch: &'a std::cell::RefCell<Scratch>,
+    /// The reference order of the checks (session 8's: the altitude band after the tests of the
+    /// flown points, each point on the terrain and the profile in turn, full searches after
+    /// candidate vertical waypoints): slower, the same verdicts; for the tests that say so.
+    reference: bool,
 }
 
 /// The buffers of [`Ctx::try_piece_kind`] (cleared by each piece, kept for the next).
@@ -596,7 +600,7 @@ impl Ctx<'_> {
         // alone: checked before the flown points are built and tested (the same verdict; a
         // piece failing the band and a test of its points is refused for the band).
         let band = if goal && d == 0.0 {
-            None
+            Ok(None)
         } else {
             // σ_c as below: the straight to t1, then half the arc.
             let s_t1 = st.s_e + norm(sub(t1, st.e));
@@ -628,9 +632,17 @@ impl Ctx<'_> {
                 .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
                 .min(zp + 0.8 * self.tol + self.above);
             if lo > hi {
-                return Err("the altitude cannot follow the planned profile");
+                Err("the altitude cannot follow the planned profile")
+            } else {
+                Ok(Some((lo, hi)))
             }
-            Some((lo, hi))
+        };
+        // The reference order refuses the band where it is used, after the tests of the flown
+        // points; here a piece outside its band is refused at once, its reason deferred (the
+        // reference order's, computed when needed: `Ctx::reason`).
+        let band = match band {
+            Err(_) if !self.reference => return Err(DEFERRED),
+            b => b,
         };
         let mut scratch = self.scratch.borrow_mut();
         let Scratch {
@@ -672,13 +684,7 @@ impl Ctx<'_> {
         }
         let mut s_end = s;
         if goal {
-            s_end = line_points(
-                pts,
-                if d > 0.0 { t2 } else { corner },
-                pb,
-                s,
-                self.step,
-            );
+            s_end = line_points(pts, if d > 0.0 { t2 } else { corner }, pb, s, self.step);
         }
         // Horizontal: flown piece near the planned window, including the straight along the
         // new line up to the tangent point (the flown path follows it at least that far unless
@@ -769,7 +775,7 @@ impl Ctx<'_> {
             }
             z_c = need.clamp(z_c, z_c + 0.8 * self.tol);
         }
-        if let Some((lo, hi)) = band {
+        if let Some((lo, hi)) = band? {
             let ds = sigma_c - st.sigma_prev;
             let floor = self.aircraft.safety_margin_m + 0.05;
             for (sp, g) in st.pending.iter().map(|p| (p.2, p.3)).chain(
@@ -858,10 +864,7 @@ impl Ctx<'_> {
                     .map(|(&(x, y, sp), &g)| (x, y, sp, g)),
             )
         };
-        // On the terrain first (cheap, the terrain is known), then against the planned
-        // profile (a nearest-point query each): the same verdict as both tests point by point.
-        for (_, _, sp, g) in checked() {
-            let z = z_at(sp);
+        let on_terrain = |g: Option<f64>, z: f64| -> Result<(), &'static str> {
             let g = g.ok_or("flown path leaves the map or crosses no-fly cells")?;
             if z - g < self.aircraft.safety_margin_m - CHORD_TOLERANCE_M {
                 return Err("flown path below the safety margin");
@@ -871,13 +874,34 @@ impl Ctx<'_> {
                     return Err("flown path above the AGL ceiling");
                 }
             }
-        }
+            Ok(())
+        };
         let mut z_hint = st.win_lo;
-        for (x, y, sp, _) in checked() {
-            let z = z_at(sp);
+        let mut on_profile = |x: f64, y: f64, z: f64| -> Result<(), &'static str> {
             let zp = pl.nearest_from(st.win_lo, b_hi, (x, y), &mut z_hint).1;
             if z - zp > self.tol + self.above || zp - z > self.tol {
                 return Err("flown altitude leaves the tolerance");
+            }
+            Ok(())
+        };
+        if self.reference {
+            for (x, y, sp, g) in checked() {
+                let z = z_at(sp);
+                on_terrain(g, z)?;
+                on_profile(x, y, z)?;
+            }
+        } else {
+            // On the terrain first (cheap, the terrain is known), then against the planned
+            // profile (a nearest-point query each): the same verdict as both tests point by
+            // point. A point off the terrain's limits defers the reason (the reference order
+            // names the profile instead when it fails at an earlier point).
+            for (_, _, sp, g) in checked() {
+                if on_terrain(g, z_at(sp)).is_err() {
+                    return Err(DEFERRED);
+                }
+            }
+            for (x, y, sp, _) in checked() {
+                on_profile(x, y, z_at(sp))?;
             }
         }
         let pending: Vec<_> = pts
@@ -925,7 +949,7 @@ impl Ctx<'_> {
     /// The farthest valid piece from `st` ending at a sample `≤ cap`: doubling (through early
     /// failures, validity is not monotone for short pieces), then bisection between the last
     /// success and the first failure after it, then a short linear scan if nothing was found.
-    fn search(&self, st: &State, cap: usize, why: &mut &'static str) -> Option<Piece> {
+    fn search(&self, st: &State, cap: usize, why: &mut Why) -> Option<Piece> {
         let a = st.a;
         if cap <= a {
             return None;
@@ -943,7 +967,7 @@ impl Ctx<'_> {
                     fail = None;
                 }
                 Err(w) => {
-                    *why = w;
+                    why.set(w, b);
                     if fail.is_none() {
                         fail = Some(b);
                     }
@@ -967,7 +991,7 @@ impl Ctx<'_> {
                         best = Some(p);
                     }
                     Err(w) => {
-                        *why = w;
+                        why.set(w, mid);
                         hi = mid;
                     }
                 }
@@ -982,6 +1006,19 @@ impl Ctx<'_> {
             }
         }
         best
+    }
+
+    /// Why the piece from `st` at sample `b` (not a vertical one) is refused, in the reference
+    /// order of the checks (the reason a refusal with [`DEFERRED`] stands for), outside the
+    /// work budget.
+    fn reason(&self, st: &State, b: usize) -> &'static str {
+        let work = std::cell::Cell::new(1);
+        let ctx = Ctx {
+            work: &work,
+            reference: true,
+            ..*self
+        };
+        ctx.try_piece(st, b).err().unwrap_or(DEFERRED)
     }
 
     /// Whether [`Self::search`] from `st` finds a piece (`search(st, cap, _).is_some()`),
@@ -1030,7 +1067,12 @@ impl Ctx<'_> {
                 let Ok(p) = self.try_vertical(cur, b) else {
                     continue;
                 };
-                if self.exists(&p.next, cap) {
+                let found = if self.reference {
+                    self.search(&p.next, cap, &mut Why::new("")).is_some()
+                } else {
+                    self.exists(&p.next, cap)
+                };
+                if found {
                     chain.push(p);
                     return Some(chain);
                 }
@@ -1073,14 +1115,21 @@ impl Ctx<'_> {
         let mut stack: Vec<(State, usize)> = Vec::new();
         let mut cap = n - 1;
         let mut backtracks = 0usize;
-        let mut why = "no sample ahead";
+        let mut why = Why::new("no sample ahead");
+        // The state of the search that refused the last piece, when its reason is deferred.
+        let mut why_state: Option<State> = None;
         let mut furthest = 0usize;
         // What all vertical chains of this construction may try (bounds the time to give up).
         let mut vertical_left = (VERTICAL_PER_SAMPLE * n).max(4 * VERTICAL_BUDGET);
         // Bound: every step either advances at least one sample or backtracks (limited).
         for _ in 0..(2 * n + MAX_BACKTRACKS) {
             furthest = furthest.max(st.a);
-            match self.search(&st, cap, &mut why) {
+            why.fresh = false;
+            let found = self.search(&st, cap, &mut why);
+            if why.fresh {
+                why_state = (why.text == DEFERRED).then(|| st.clone());
+            }
+            match found {
                 Some(piece) if piece.goal => {
                     if piece.turn != 0.0 {
                         wps.push(piece.corner);
@@ -1137,8 +1186,38 @@ impl Ctx<'_> {
             distance_m: pl.s[furthest],
             radius_m: self.radius,
             tolerance_m: self.tol,
-            why: why.to_string(),
+            why: match why_state {
+                Some(s) if why.text == DEFERRED => self.reason(&s, why.b),
+                _ => why.text,
+            }
+            .to_string(),
         })
+    }
+}
+
+/// The reason of a refused piece left to [`Ctx::reason`] (the reference order's reason).
+const DEFERRED: &str = "(deferred)";
+
+/// The reason the last piece of a search was refused, and its sample.
+struct Why {
+    text: &'static str,
+    b: usize,
+    /// Set by every refusal (the caller clears it).
+    fresh: bool,
+}
+
+impl Why {
+    fn new(text: &'static str) -> Self {
+        Self {
+            text,
+            b: 0,
+            fresh: false,
+        }
+    }
+    fn set(&mut self, text: &'static str, b: usize) {
+        self.text = text;
+        self.b = b;
+        self.fresh = true;
     }
 }
 
@@ -1208,6 +1287,17 @@ pub fn reduce(
     aircraft: &Aircraft,
     params: &ReduceParams,
 ) -> Result<Mission, ReduceError> {
+    reduce_in_order(route, terrain, aircraft, params, false)
+}
+
+/// [`reduce`], with the checks in the reference order when `reference` (see [`Ctx`]).
+fn reduce_in_order(
+    route: &Route,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    params: &ReduceParams,
+    reference: bool,
+) -> Result<Mission, ReduceError> {
     check_params(aircraft, params.tolerance_m)?;
     if params.max_waypoints < 2 {
         return Err(ReduceError::BadParameter(format!(
@@ -1239,6 +1329,7 @@ pub fn reduce(
             vertical: true,
             work: &work,
             scratch: &scratch,
+            reference,
         };
         // With vertical waypoints first; without them (the greedy's choices differ, and the
         // backtracking alone finds some missions the vertical waypoints lead away from).
@@ -1711,11 +1802,96 @@ mod tests {
             vertical: true,
             work: &work,
             scratch: &scratch,
+            reference: false,
         };
         match ctx.construct() {
             Err(ReduceError::NotReducible { why, .. }) => assert_eq!(why, WORK_EXHAUSTED),
             other => panic!("{other:?}"),
         }
+    }
+
+    /// Random routes (straights and arcs of radius ≥ R over rolling terrain, the profile
+    /// following the terrain at about the margin, sometimes steeper than the climb limit):
+    /// the checks in the fast order give exactly the reference order's result — the same
+    /// mission, or the same error with the same reason.
+    #[test]
+    fn the_fast_order_of_the_checks_gives_the_reference_result() {
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as f64 / u64::MAX as f64
+        };
+        let a = Aircraft::default();
+        let (mut ok, mut err) = (0, 0);
+        for case in 0..64 {
+            let amp = 5.0 + 250.0 * rnd();
+            let (kx, ky) = (250.0 + 750.0 * rnd(), 250.0 + 750.0 * rnd());
+            let t = Terrain::from_fn(240, 240, 25.0, "rolling", |x, y| {
+                500.0 + amp * ((x / kx).sin() + (y / ky).cos())
+            })
+            .unwrap();
+            // Straights and arcs (curvature up to 1 / 125 m), sampled every 8 m.
+            let (mut px, mut py, mut h) = (3000.0, 3000.0, std::f64::consts::TAU * rnd());
+            let mut xy = vec![(px, py)];
+            for _ in 0..2 + (rnd() * 4.0) as usize {
+                let len = 150.0 + 600.0 * rnd();
+                let k = if rnd() < 0.3 {
+                    0.0
+                } else {
+                    (2.0 * rnd() - 1.0) / 125.0
+                };
+                for _ in 0..(len / 8.0) as usize {
+                    h += k * 8.0;
+                    px += 8.0 * h.cos();
+                    py += 8.0 * h.sin();
+                    xy.push((px, py));
+                }
+            }
+            if !xy.iter().all(|p| t.contains(p.0, p.1)) {
+                continue;
+            }
+            let lift = 52.0 + 10.0 * rnd();
+            let mut s = 0.0;
+            let samples: Vec<RouteSample> = xy
+                .iter()
+                .enumerate()
+                .map(|(i, &(x, y))| {
+                    if i > 0 {
+                        s += (x - xy[i - 1].0).hypot(y - xy[i - 1].1);
+                    }
+                    let g = t.elevation_at(x, y).unwrap();
+                    RouteSample {
+                        x,
+                        y,
+                        z: g + lift,
+                        heading: 0.0,
+                        pitch: 0.0,
+                        terrain: g,
+                        agl: lift,
+                        s,
+                    }
+                })
+                .collect();
+            let route = Route {
+                planner: "test".into(),
+                waypoints: vec![],
+                samples,
+                stats: SearchStats::default(),
+            };
+            let mut p = ReduceParams::for_aircraft(&a);
+            p.tolerance_m = 1.0 + 37.0 * rnd();
+            let fast = reduce_in_order(&route, &t, &a, &p, false);
+            let reference = reduce_in_order(&route, &t, &a, &p, true);
+            assert_eq!(fast, reference, "case {case}");
+            match fast {
+                Ok(_) => ok += 1,
+                Err(_) => err += 1,
+            }
+        }
+        // Both outcomes were compared.
+        assert!(ok >= 5 && err >= 5, "{ok} reduced, {err} refused");
     }
 
     #[test]

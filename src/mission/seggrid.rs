@@ -30,7 +30,11 @@ pub(crate) fn seg_dist2(p: P2, a: P2, b: P2) -> (f64, f64) {
 #[inline]
 fn floor_i64(v: f64) -> i64 {
     let t = v as i64;
-    if (t as f64) > v { t.saturating_sub(1) } else { t }
+    if (t as f64) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// Cells a segment's bounding box may cover before the segment goes on the "long" list
