@@ -724,7 +724,8 @@ impl Ctx<'_> {
         }
         // The terrain under the piece's points (each used by up to two tests below).
         gs.extend(pts.iter().map(|p| self.terrain.elevation_at(p.0, p.1)));
-        let (pts, gs): (&[(f64, f64, f64)], &[Option<f64>]) = (pts, gs);
+        let pts: &[(f64, f64, f64)] = pts;
+        let gs: &[Option<f64>] = gs;
         // Vertical segment from the previous passage to this corner's (and on to the goal).
         let z_c = if goal && d == 0.0 {
             pl.p[b][2]
