@@ -459,6 +459,21 @@ struct Ctx<'a> {
     vertical: bool,
     /// Pieces all constructions of one [`reduce`] call may still try ([`WORK_PER_SAMPLE`]).
     work: &'a std::cell::Cell<usize>,
+    /// Buffers reused by every piece tried.
+    scratch: &'a std::cell::RefCell<Scratch>,
+    /// The reference order of the checks (session 8's: the altitude band after the tests of the
+    /// flown points, each point on the terrain and the profile in turn, full searches after
+    /// candidate vertical waypoints): slower, the same verdicts; for the tests that say so.
+    reference: bool,
+}
+
+/// The buffers of [`Ctx::try_piece_kind`] (cleared by each piece, kept for the next).
+#[derive(Default)]
+struct Scratch {
+    pts: Vec<(f64, f64, f64)>,
+    ahead: Vec<(f64, f64, f64)>,
+    poly: Vec<P2>,
+    gs: Vec<Option<f64>>,
 }
 
 fn line_points(out: &mut Vec<(f64, f64, f64)>, from: P2, to: P2, s0: f64, step: f64) -> f64 {
@@ -579,10 +594,69 @@ impl Ctx<'_> {
         if goal && d > 0.0 && dot(sub(pb, corner), next_u) < d {
             return Err("last turn does not fit before the goal");
         }
-        // Flown piece from e to the end of the turn (and on to the goal).
-        let mut pts: Vec<(f64, f64, f64)> = Vec::new();
         let t1 = add_scaled(corner, st.u, -d);
-        let mut s = line_points(&mut pts, st.e, t1, st.s_e, self.step);
+        // The corner's altitude band (climb, dive and h_max limits since the previous passage,
+        // the goal still reachable, not far below the planned profile) depends on the geometry
+        // alone: checked before the flown points are built and tested (the same verdict; a
+        // piece failing the band and a test of its points is refused for the band).
+        let band = if goal && d == 0.0 {
+            Ok(None)
+        } else {
+            // σ_c as below: the straight to t1, then half the arc.
+            let s_t1 = st.s_e + norm(sub(t1, st.e));
+            let sigma_c = if d > 0.0 {
+                s_t1 + self.radius * delta.abs() / 2.0
+            } else {
+                s_t1
+            };
+            let ds = sigma_c - st.sigma_prev;
+            // Keep the segment within the climb, dive and h_max limits: a corner-cutting path
+            // is shorter than the planned one, so a planned climb at the limit is steeper when
+            // flown; the altitude then lags (checked against the tolerance below).
+            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
+            let up = ((self.aircraft.max_climb_deg + slack).to_radians().tan() * ds)
+                .min(self.aircraft.max_altitude_step_m);
+            let down = ((self.aircraft.max_dive_deg + slack).to_radians().tan() * ds)
+                .min(self.aircraft.max_altitude_step_m);
+            // Stay where the goal remains reachable within the angles (with 5 % of the remaining
+            // distance kept back for corner cutting, and the goal waypoint raised by at most
+            // half the tolerance), and not below the planned profile by more than a tenth of it.
+            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner);
+            // A goal's dog-leg corner lies short of the goal: measured from the corner.
+            let rem = 0.95 * (pl.s[n - 1] - if goal { s_corner } else { pl.s[b] });
+            let z_goal = pl.p[n - 1][2];
+            let lo = (st.z_prev - down)
+                .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
+                .max(zp - 0.1 * self.tol);
+            let hi = (st.z_prev + up)
+                .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
+                .min(zp + 0.8 * self.tol + self.above);
+            if lo > hi {
+                Err("the altitude cannot follow the planned profile")
+            } else {
+                Ok(Some((lo, hi)))
+            }
+        };
+        // The reference order refuses the band where it is used, after the tests of the flown
+        // points; here a piece outside its band is refused at once, its reason deferred (the
+        // reference order's, computed when needed: `Ctx::reason`).
+        let band = match band {
+            Err(_) if !self.reference => return Err(DEFERRED),
+            b => b,
+        };
+        let mut scratch = self.scratch.borrow_mut();
+        let Scratch {
+            pts,
+            ahead: ahead_pts,
+            poly,
+            gs,
+        } = &mut *scratch;
+        pts.clear();
+        ahead_pts.clear();
+        poly.clear();
+        gs.clear();
+        // Flown piece from e to the end of the turn (and on to the goal).
+        let mut s = line_points(pts, st.e, t1, st.s_e, self.step);
         let t2 = add_scaled(corner, next_u, d);
         let mut sigma_c = s;
         if d > 0.0 {
@@ -610,24 +684,17 @@ impl Ctx<'_> {
         }
         let mut s_end = s;
         if goal {
-            s_end = line_points(
-                &mut pts,
-                if d > 0.0 { t2 } else { corner },
-                pb,
-                s,
-                self.step,
-            );
+            s_end = line_points(pts, if d > 0.0 { t2 } else { corner }, pb, s, self.step);
         }
         // Horizontal: flown piece near the planned window, including the straight along the
         // new line up to the tangent point (the flown path follows it at least that far unless
         // the next turn starts earlier).
         let hi = b_hi;
-        let mut ahead_pts = Vec::new();
         if !goal {
             let along_b = dot(sub(pb, t2), next_u);
             if along_b > 0.0 {
                 line_points(
-                    &mut ahead_pts,
+                    ahead_pts,
                     t2,
                     add_scaled(t2, next_u, along_b),
                     0.0,
@@ -636,13 +703,13 @@ impl Ctx<'_> {
             }
         }
         let mut hint = st.win_lo;
-        for &(x, y, _) in pts.iter().chain(&ahead_pts) {
+        for &(x, y, _) in pts.iter().chain(ahead_pts.iter()) {
             if !pl.within(st.win_lo, hi, (x, y), self.tol, &mut hint) {
                 return Err("flown path leaves the tolerance");
             }
         }
         // Planned samples near the flown path (pending + piece + the line ahead).
-        let mut poly: Vec<P2> = st.pending.iter().map(|p| (p.0, p.1)).collect();
+        poly.extend(st.pending.iter().map(|p| (p.0, p.1)));
         poly.push(st.e);
         poly.extend(pts.iter().map(|p| (p.0, p.1)));
         if !goal {
@@ -651,15 +718,14 @@ impl Ctx<'_> {
         }
         let mut poly_hint = 0;
         for j in st.a..=b {
-            if !within_polyline(&poly, pl.xy(j), self.tol, &mut poly_hint) {
+            if !within_polyline(poly, pl.xy(j), self.tol, &mut poly_hint) {
                 return Err("planned route leaves the tolerance of the flown path");
             }
         }
         // The terrain under the piece's points (each used by up to two tests below).
-        let gs: Vec<Option<f64>> = pts
-            .iter()
-            .map(|p| self.terrain.elevation_at(p.0, p.1))
-            .collect();
+        gs.extend(pts.iter().map(|p| self.terrain.elevation_at(p.0, p.1)));
+        let pts: &[(f64, f64, f64)] = pts;
+        let gs: &[Option<f64>] = gs;
         // Vertical segment from the previous passage to this corner's (and on to the goal).
         let z_c = if goal && d == 0.0 {
             pl.p[b][2]
@@ -695,7 +761,7 @@ impl Ctx<'_> {
                 .pending
                 .iter()
                 .map(|p| (p.2, p.3))
-                .chain(pts.iter().zip(&gs).map(|(p, g)| (p.2, *g)))
+                .chain(pts.iter().zip(gs).map(|(p, g)| (p.2, *g)))
             {
                 let f = if ds > 1e-12 {
                     (sp - st.sigma_prev) / ds
@@ -710,12 +776,12 @@ impl Ctx<'_> {
             }
             z_c = need.clamp(z_c, z_c + 0.8 * self.tol);
         }
-        if !(goal && d == 0.0) {
+        if let Some((lo, hi)) = band? {
             let ds = sigma_c - st.sigma_prev;
             let floor = self.aircraft.safety_margin_m + 0.05;
             for (sp, g) in st.pending.iter().map(|p| (p.2, p.3)).chain(
                 pts.iter()
-                    .zip(&gs)
+                    .zip(gs)
                     .filter(|(p, _)| p.2 <= sigma_c)
                     .map(|(p, g)| (p.2, *g)),
             ) {
@@ -729,30 +795,6 @@ impl Ctx<'_> {
                         z_c = z_c.max(st.z_prev + (g + floor - st.z_prev) / f);
                     }
                 }
-            }
-            // Keep the segment within the climb, dive and h_max limits: a corner-cutting path
-            // is shorter than the planned one, so a planned climb at the limit is steeper when
-            // flown; the altitude then lags (checked against the tolerance below).
-            let slack = 0.25 * ANGLE_TOLERANCE_DEG;
-            let up = ((self.aircraft.max_climb_deg + slack).to_radians().tan() * ds)
-                .min(self.aircraft.max_altitude_step_m);
-            let down = ((self.aircraft.max_dive_deg + slack).to_radians().tan() * ds)
-                .min(self.aircraft.max_altitude_step_m);
-            // Stay where the goal remains reachable within the angles (with 5 % of the remaining
-            // distance kept back for corner cutting, and the goal waypoint raised by at most
-            // half the tolerance), and not below the planned profile by more than a tenth of it.
-            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner);
-            // A goal's dog-leg corner lies short of the goal: measured from the corner.
-            let rem = 0.95 * (pl.s[n - 1] - if goal { s_corner } else { pl.s[b] });
-            let z_goal = pl.p[n - 1][2];
-            let lo = (st.z_prev - down)
-                .max(z_goal - self.aircraft.max_climb_rad().tan() * rem)
-                .max(zp - 0.1 * self.tol);
-            let hi = (st.z_prev + up)
-                .min(z_goal + 0.5 * self.tol + self.aircraft.max_dive_rad().tan() * rem)
-                .min(zp + 0.8 * self.tol + self.above);
-            if lo > hi {
-                return Err("the altitude cannot follow the planned profile");
             }
             z_c = z_c.clamp(lo, hi);
         }
@@ -783,7 +825,7 @@ impl Ctx<'_> {
             let slack = 0.25 * ANGLE_TOLERANCE_DEG;
             let mut need = z_c - (self.aircraft.max_dive_deg - slack).to_radians().tan() * ds;
             let floor = self.aircraft.safety_margin_m + 0.05;
-            for (&(_, _, sp), g) in pts.iter().zip(&gs).filter(|(p, _)| p.2 > sigma_c) {
+            for (&(_, _, sp), g) in pts.iter().zip(gs).filter(|(p, _)| p.2 > sigma_c) {
                 let f = if ds > 1e-12 { (sp - sigma_c) / ds } else { 1.0 };
                 if f > 1e-9 {
                     if let Some(g) = *g {
@@ -813,8 +855,17 @@ impl Ctx<'_> {
                 z_c + f * (z_goal - z_c)
             }
         };
-        let mut z_hint = st.win_lo;
-        let mut check_z = |x: f64, y: f64, g: Option<f64>, z: f64| -> Result<(), &'static str> {
+        // The flown points of the vertical segment (and on to the goal): the pending ones, then
+        // the piece's up to σ_c; the rest become the next state's pending points.
+        let checked = || {
+            st.pending.iter().copied().chain(
+                pts.iter()
+                    .zip(gs)
+                    .filter(|(p, _)| p.2 <= sigma_c || goal)
+                    .map(|(&(x, y, sp), &g)| (x, y, sp, g)),
+            )
+        };
+        let on_terrain = |g: Option<f64>, z: f64| -> Result<(), &'static str> {
             let g = g.ok_or("flown path leaves the map or crosses no-fly cells")?;
             if z - g < self.aircraft.safety_margin_m - CHORD_TOLERANCE_M {
                 return Err("flown path below the safety margin");
@@ -824,23 +875,42 @@ impl Ctx<'_> {
                     return Err("flown path above the AGL ceiling");
                 }
             }
+            Ok(())
+        };
+        let mut z_hint = st.win_lo;
+        let mut on_profile = |x: f64, y: f64, z: f64| -> Result<(), &'static str> {
             let zp = pl.nearest_from(st.win_lo, b_hi, (x, y), &mut z_hint).1;
             if z - zp > self.tol + self.above || zp - z > self.tol {
                 return Err("flown altitude leaves the tolerance");
             }
             Ok(())
         };
-        for &(x, y, sp, g) in st.pending.iter() {
-            check_z(x, y, g, z_at(sp))?;
-        }
-        let mut pending = Vec::new();
-        for (&(x, y, sp), &g) in pts.iter().zip(&gs) {
-            if sp <= sigma_c || goal {
-                check_z(x, y, g, z_at(sp))?;
-            } else {
-                pending.push((x, y, sp, g));
+        if self.reference {
+            for (x, y, sp, g) in checked() {
+                let z = z_at(sp);
+                on_terrain(g, z)?;
+                on_profile(x, y, z)?;
+            }
+        } else {
+            // On the terrain first (cheap, the terrain is known), then against the planned
+            // profile (a nearest-point query each): the same verdict as both tests point by
+            // point. A point off the terrain's limits defers the reason (the reference order
+            // names the profile instead when it fails at an earlier point).
+            for (_, _, sp, g) in checked() {
+                if on_terrain(g, z_at(sp)).is_err() {
+                    return Err(DEFERRED);
+                }
+            }
+            for (x, y, sp, _) in checked() {
+                on_profile(x, y, z_at(sp))?;
             }
         }
+        let pending: Vec<_> = pts
+            .iter()
+            .zip(gs)
+            .filter(|(p, _)| !(p.2 <= sigma_c || goal))
+            .map(|(&(x, y, sp), &g)| (x, y, sp, g))
+            .collect();
         let e = if d > 0.0 { t2 } else { corner };
         Ok(Piece {
             corner: [corner.0, corner.1, z_c],
@@ -880,7 +950,7 @@ impl Ctx<'_> {
     /// The farthest valid piece from `st` ending at a sample `≤ cap`: doubling (through early
     /// failures, validity is not monotone for short pieces), then bisection between the last
     /// success and the first failure after it, then a short linear scan if nothing was found.
-    fn search(&self, st: &State, cap: usize, why: &mut &'static str) -> Option<Piece> {
+    fn search(&self, st: &State, cap: usize, why: &mut Why) -> Option<Piece> {
         let a = st.a;
         if cap <= a {
             return None;
@@ -898,7 +968,7 @@ impl Ctx<'_> {
                     fail = None;
                 }
                 Err(w) => {
-                    *why = w;
+                    why.set(w, b);
                     if fail.is_none() {
                         fail = Some(b);
                     }
@@ -922,7 +992,7 @@ impl Ctx<'_> {
                         best = Some(p);
                     }
                     Err(w) => {
-                        *why = w;
+                        why.set(w, mid);
                         hi = mid;
                     }
                 }
@@ -937,6 +1007,46 @@ impl Ctx<'_> {
             }
         }
         best
+    }
+
+    /// Why the piece from `st` at sample `b` (not a vertical one) is refused, in the reference
+    /// order of the checks (the reason a refusal with [`DEFERRED`] stands for), outside the
+    /// work budget.
+    fn reason(&self, st: &State, b: usize) -> &'static str {
+        let work = std::cell::Cell::new(1);
+        let ctx = Ctx {
+            work: &work,
+            reference: true,
+            ..*self
+        };
+        ctx.try_piece(st, b).err().unwrap_or(DEFERRED)
+    }
+
+    /// Whether [`Self::search`] from `st` finds a piece (`search(st, cap, _).is_some()`),
+    /// stopping at the first valid one. The search tries only samples `b` in
+    /// `a + 1 ..= min(a + 64, cap)` (doubling to 64, bisection between two of them, the scan),
+    /// and it returns a piece exactly when one of these is valid: with none valid during the
+    /// doubling, the doubling has tried every power-of-two offset (and `cap`) and the scan
+    /// tries every other. So trying them all, in the search's order, until one is valid gives
+    /// the same answer without the bisection after it.
+    fn exists(&self, st: &State, cap: usize) -> bool {
+        let a = st.a;
+        if cap <= a {
+            return false;
+        }
+        // The doubling's samples (the last one `min(a + 64, cap)`), then the others once.
+        let end = (a + 64).min(cap);
+        let pow2 = (0..=6)
+            .map(|i| a + (1usize << i))
+            .take_while(|&b| b < end)
+            .chain(std::iter::once(end));
+        let rest = (a + 1..end).filter(|b| !(b - a).is_power_of_two());
+        for b in pow2.chain(rest) {
+            if self.try_piece(st, b).is_ok() {
+                return true;
+            }
+        }
+        false
     }
 
     /// Turn-free waypoints on the current line abeam samples between the end of the last turn
@@ -958,8 +1068,12 @@ impl Ctx<'_> {
                 let Ok(p) = self.try_vertical(cur, b) else {
                     continue;
                 };
-                let mut why = "";
-                if self.search(&p.next, cap, &mut why).is_some() {
+                let found = if self.reference {
+                    self.search(&p.next, cap, &mut Why::new("")).is_some()
+                } else {
+                    self.exists(&p.next, cap)
+                };
+                if found {
                     chain.push(p);
                     return Some(chain);
                 }
@@ -1002,14 +1116,21 @@ impl Ctx<'_> {
         let mut stack: Vec<(State, usize)> = Vec::new();
         let mut cap = n - 1;
         let mut backtracks = 0usize;
-        let mut why = "no sample ahead";
+        let mut why = Why::new("no sample ahead");
+        // The state of the search that refused the last piece, when its reason is deferred.
+        let mut why_state: Option<State> = None;
         let mut furthest = 0usize;
         // What all vertical chains of this construction may try (bounds the time to give up).
         let mut vertical_left = (VERTICAL_PER_SAMPLE * n).max(4 * VERTICAL_BUDGET);
         // Bound: every step either advances at least one sample or backtracks (limited).
         for _ in 0..(2 * n + MAX_BACKTRACKS) {
             furthest = furthest.max(st.a);
-            match self.search(&st, cap, &mut why) {
+            why.fresh = false;
+            let found = self.search(&st, cap, &mut why);
+            if why.fresh {
+                why_state = (why.text == DEFERRED).then(|| st.clone());
+            }
+            match found {
                 Some(piece) if piece.goal => {
                     if piece.turn != 0.0 {
                         wps.push(piece.corner);
@@ -1066,8 +1187,38 @@ impl Ctx<'_> {
             distance_m: pl.s[furthest],
             radius_m: self.radius,
             tolerance_m: self.tol,
-            why: why.to_string(),
+            why: match why_state {
+                Some(s) if why.text == DEFERRED => self.reason(&s, why.b),
+                _ => why.text,
+            }
+            .to_string(),
         })
+    }
+}
+
+/// The reason of a refused piece left to [`Ctx::reason`] (the reference order's reason).
+const DEFERRED: &str = "(deferred)";
+
+/// The reason the last piece of a search was refused, and its sample.
+struct Why {
+    text: &'static str,
+    b: usize,
+    /// Set by every refusal (the caller clears it).
+    fresh: bool,
+}
+
+impl Why {
+    fn new(text: &'static str) -> Self {
+        Self {
+            text,
+            b: 0,
+            fresh: false,
+        }
+    }
+    fn set(&mut self, text: &'static str, b: usize) {
+        self.text = text;
+        self.b = b;
+        self.fresh = true;
     }
 }
 
@@ -1137,6 +1288,17 @@ pub fn reduce(
     aircraft: &Aircraft,
     params: &ReduceParams,
 ) -> Result<Mission, ReduceError> {
+    reduce_in_order(route, terrain, aircraft, params, false)
+}
+
+/// [`reduce`], with the checks in the reference order when `reference` (see [`Ctx`]).
+fn reduce_in_order(
+    route: &Route,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    params: &ReduceParams,
+    reference: bool,
+) -> Result<Mission, ReduceError> {
     check_params(aircraft, params.tolerance_m)?;
     if params.max_waypoints < 2 {
         return Err(ReduceError::BadParameter(format!(
@@ -1152,6 +1314,7 @@ pub fn reduce(
     // route stops being followable: it is the one reported when every attempt fails.
     let mut first_error: Option<ReduceError> = None;
     let work = std::cell::Cell::new(WORK_PER_SAMPLE * pl.len() + WORK_MIN);
+    let scratch = std::cell::RefCell::new(Scratch::default());
     let mut factor = 1.0;
     for _ in 0..4 {
         let tol = params.tolerance_m * factor;
@@ -1166,6 +1329,8 @@ pub fn reduce(
             eps: tol / 4.0,
             vertical: true,
             work: &work,
+            scratch: &scratch,
+            reference,
         };
         // With vertical waypoints first; without them (the greedy's choices differ, and the
         // backtracking alone finds some missions the vertical waypoints lead away from).
@@ -1625,6 +1790,7 @@ mod tests {
         // Every construction shares one budget: with none left, each refuses at once.
         let pl = Planned::new(&route, 1.0).unwrap();
         let work = std::cell::Cell::new(0);
+        let scratch = std::cell::RefCell::new(Scratch::default());
         let ctx = Ctx {
             pl: &pl,
             terrain: &t,
@@ -1636,11 +1802,97 @@ mod tests {
             eps: 0.25,
             vertical: true,
             work: &work,
+            scratch: &scratch,
+            reference: false,
         };
         match ctx.construct() {
             Err(ReduceError::NotReducible { why, .. }) => assert_eq!(why, WORK_EXHAUSTED),
             other => panic!("{other:?}"),
         }
+    }
+
+    /// Random routes (straights and arcs of radius ≥ R over rolling terrain, the profile
+    /// following the terrain at about the margin, sometimes steeper than the climb limit):
+    /// the checks in the fast order give exactly the reference order's result — the same
+    /// mission, or the same error with the same reason.
+    #[test]
+    fn the_fast_order_of_the_checks_gives_the_reference_result() {
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut rnd = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as f64 / u64::MAX as f64
+        };
+        let a = Aircraft::default();
+        let (mut ok, mut err) = (0, 0);
+        for case in 0..64 {
+            let amp = 5.0 + 250.0 * rnd();
+            let (kx, ky) = (250.0 + 750.0 * rnd(), 250.0 + 750.0 * rnd());
+            let t = Terrain::from_fn(240, 240, 25.0, "rolling", |x, y| {
+                500.0 + amp * ((x / kx).sin() + (y / ky).cos())
+            })
+            .unwrap();
+            // Straights and arcs (curvature up to 1 / 125 m), sampled every 8 m.
+            let (mut px, mut py, mut h) = (3000.0, 3000.0, std::f64::consts::TAU * rnd());
+            let mut xy = vec![(px, py)];
+            for _ in 0..2 + (rnd() * 4.0) as usize {
+                let len = 150.0 + 600.0 * rnd();
+                let k = if rnd() < 0.3 {
+                    0.0
+                } else {
+                    (2.0 * rnd() - 1.0) / 125.0
+                };
+                for _ in 0..(len / 8.0) as usize {
+                    h += k * 8.0;
+                    px += 8.0 * h.cos();
+                    py += 8.0 * h.sin();
+                    xy.push((px, py));
+                }
+            }
+            if !xy.iter().all(|p| t.contains(p.0, p.1)) {
+                continue;
+            }
+            let lift = 52.0 + 10.0 * rnd();
+            let mut s = 0.0;
+            let samples: Vec<RouteSample> = xy
+                .iter()
+                .enumerate()
+                .map(|(i, &(x, y))| {
+                    if i > 0 {
+                        s += (x - xy[i - 1].0).hypot(y - xy[i - 1].1);
+                    }
+                    let g = t.elevation_at(x, y).unwrap();
+                    RouteSample {
+                        x,
+                        y,
+                        z: g + lift,
+                        heading: 0.0,
+                        pitch: 0.0,
+                        terrain: g,
+                        agl: lift,
+                        s,
+                    }
+                })
+                .collect();
+            let route = Route {
+                planner: "test".into(),
+                waypoints: vec![],
+                samples,
+                stats: SearchStats::default(),
+            };
+            let mut p = ReduceParams::for_aircraft(&a);
+            p.tolerance_m = 1.0 + 37.0 * rnd();
+            let fast = reduce_in_order(&route, &t, &a, &p, false);
+            let reference = reduce_in_order(&route, &t, &a, &p, true);
+            assert_eq!(fast, reference, "case {case}");
+            match fast {
+                Ok(_) => ok += 1,
+                Err(_) => err += 1,
+            }
+        }
+        // Both outcomes were compared.
+        assert!(ok >= 5 && err >= 5, "{ok} reduced, {err} refused");
     }
 
     #[test]
