@@ -312,7 +312,9 @@ impl Planned {
         }
     }
 
-    /// [`Self::nearest`], seeded by the segments around `*hint` (updated to the answer).
+    /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude)
+    /// — the first minimum of a scan of its segments in order, found through the grid seeded
+    /// by the segments around `*hint` (updated to the answer; the seed changes only the work).
     fn nearest_from(&self, lo: usize, hi: usize, q: P2, hint: &mut usize) -> (f64, f64) {
         let hi = hi.min(self.len() - 1);
         if lo >= hi {
@@ -326,32 +328,18 @@ impl Planned {
         )
     }
 
-    /// Altitude and distance along the route of [`Self::nearest`]'s point.
-    fn nearest_zs(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
+    /// Altitude and distance along the route of [`Self::nearest_from`]'s point (seeded at
+    /// segment `hint`).
+    fn nearest_zs(&self, lo: usize, hi: usize, q: P2, hint: usize) -> (f64, f64) {
         let hi = hi.min(self.len() - 1);
         if lo >= hi {
             let j = lo.min(hi);
             return (self.p[j][2], self.s[j]);
         }
-        let (_, j, t) = self.grid.nearest(q, lo, hi);
+        let (_, j, t) = self.grid.nearest_from(q, lo, hi, &mut { hint });
         (
             self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]),
             self.s[j] + t * (self.s[j + 1] - self.s[j]),
-        )
-    }
-
-    /// Nearest point of the polyline between samples `lo..=hi`: (horizontal distance, altitude)
-    /// — the first minimum of a scan of its segments in order (found through the grid).
-    fn nearest(&self, lo: usize, hi: usize, q: P2) -> (f64, f64) {
-        let hi = hi.min(self.len() - 1);
-        if lo >= hi {
-            let p = self.p[lo.min(hi)];
-            return (norm(sub(q, (p[0], p[1]))), p[2]);
-        }
-        let (d2, j, t) = self.grid.nearest(q, lo, hi);
-        (
-            d2.sqrt(),
-            self.p[j][2] + t * (self.p[j + 1][2] - self.p[j][2]),
         )
     }
 }
@@ -621,7 +609,7 @@ impl Ctx<'_> {
             // Stay where the goal remains reachable within the angles (with 5 % of the remaining
             // distance kept back for corner cutting, and the goal waypoint raised by at most
             // half the tolerance), and not below the planned profile by more than a tenth of it.
-            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner);
+            let (zp, s_corner) = pl.nearest_zs(z_lo, b_hi, corner, b);
             // A goal's dog-leg corner lies short of the goal: measured from the corner.
             let rem = 0.95 * (pl.s[n - 1] - if goal { s_corner } else { pl.s[b] });
             let z_goal = pl.p[n - 1][2];
@@ -743,7 +731,7 @@ impl Ctx<'_> {
             // climbs and dives at the limit stay within it.
             let total = pl.s[n - 1];
             let taper = (0.01 * pl.s[b].min(total - pl.s[b])).max(0.0);
-            pl.nearest(z_lo, b_hi, m).1 + (self.tol / 3.0).min(taper)
+            pl.nearest_from(z_lo, b_hi, m, &mut { b }).1 + (self.tol / 3.0).min(taper)
         };
         let sigma_c = if goal && d == 0.0 { s_end } else { sigma_c };
         // Raise the corner as far as the clearance of the segment since the last passage needs
