@@ -243,8 +243,12 @@ fn encode(key: &str, t: &Terrain, v: &ValleyMap, out: &mut dyn Write) -> std::io
     out.write_all(&hash.to_le_bytes())
 }
 
-fn decode(b: &[u8], key: &str, source_crs: &Crs) -> Option<(Terrain, ValleyMap)> {
-    if b.len() < 24 || &b[..8] != MAGIC {
+/// The payload of a cache entry laid out as `magic · payload length (u64 LE) · payload ·
+/// CRC-32 of the payload (u64 LE)` (this cache's and [`crate::visibility::cache`]'s format);
+/// `None` for another magic, a length that does not match the entry's or a checksum that
+/// does not match the payload.
+pub(crate) fn entry_payload<'a>(b: &'a [u8], magic: &[u8; 8]) -> Option<&'a [u8]> {
+    if b.len() < 24 || &b[..8] != magic {
         return None;
     }
     let n = usize::try_from(u64::from_le_bytes(b[8..16].try_into().ok()?)).ok()?;
@@ -255,18 +259,31 @@ fn decode(b: &[u8], key: &str, source_crs: &Crs) -> Option<(Terrain, ValleyMap)>
     if u64::from_le_bytes(b[16 + n..].try_into().ok()?) != u64::from(crc32fast::hash(payload)) {
         return None;
     }
+    Some(payload)
+}
+
+/// The JSON header at the start of a payload (`header length (u64 LE) · JSON`) and the offset
+/// of what follows it, when the header's `"key"` is `key`.
+pub(crate) fn keyed_header(payload: &[u8], key: &str) -> Option<(Value, usize)> {
     let hn = usize::try_from(u64::from_le_bytes(payload.get(..8)?.try_into().ok()?)).ok()?;
-    let header: Value = serde_json::from_slice(payload.get(8..8usize.checked_add(hn)?)?).ok()?;
+    let end = 8usize.checked_add(hn)?;
+    let header: Value = serde_json::from_slice(payload.get(8..end)?).ok()?;
     if header["key"].as_str()? != key {
         return None;
     }
+    Some((header, end))
+}
+
+fn decode(b: &[u8], key: &str, source_crs: &Crs) -> Option<(Terrain, ValleyMap)> {
+    let payload = entry_payload(b, MAGIC)?;
+    let (header, hend) = keyed_header(payload, key)?;
     let us = |v: &Value| v.as_u64().and_then(|x| usize::try_from(x).ok());
     let (w, h) = (us(&header["w"])?, us(&header["h"])?);
     if (w as u64).checked_mul(h as u64)? > MAX_CELLS {
         return None;
     }
     let cells = w * h;
-    let mut at = 8 + hn;
+    let mut at = hend;
     let mut take = |len: usize| -> Option<&[u8]> {
         let s = payload.get(at..at.checked_add(len)?)?;
         at += len;

@@ -161,23 +161,8 @@ fn encode(key: &str, f: &MaskingField, out: &mut dyn Write) -> std::io::Result<(
 }
 
 fn decode(bytes: &[u8], key: &str) -> Option<MaskingField> {
-    if bytes.len() < 24 || &bytes[..8] != MAGIC {
-        return None;
-    }
-    let n = usize::try_from(u64::from_le_bytes(bytes[8..16].try_into().ok()?)).ok()?;
-    if bytes.len() != 16usize.checked_add(n)?.checked_add(8)? {
-        return None;
-    }
-    let payload = &bytes[16..16 + n];
-    if u64::from_le_bytes(bytes[16 + n..].try_into().ok()?) != u64::from(crc32fast::hash(payload)) {
-        return None;
-    }
-    let hn = usize::try_from(u64::from_le_bytes(payload.get(..8)?.try_into().ok()?)).ok()?;
-    let end = 8usize.checked_add(hn)?;
-    let header: Value = serde_json::from_slice(payload.get(8..end)?).ok()?;
-    if header["key"].as_str()? != key {
-        return None;
-    }
+    let payload = crate::source::cache::entry_payload(bytes, MAGIC)?;
+    let (header, end) = crate::source::cache::keyed_header(payload, key)?;
     let us = |v: &Value| v.as_u64().and_then(|x| usize::try_from(x).ok());
     let s = &header["site"];
     let site = Site {
