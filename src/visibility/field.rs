@@ -537,24 +537,7 @@ impl<'a> FrameView<'a> {
         let ground = self
             .elevation_at(x, y)
             .ok_or_else(|| place("is over a nodata area (or outside the window built)".into()))?;
-        let t = super::Threat {
-            name: name.to_string(),
-            lat: 0.0,
-            lon: 0.0,
-            height_agl_m,
-            range_m,
-            weight,
-        };
-        t.validate()?;
-        Ok(Site {
-            name: name.to_string(),
-            x,
-            y,
-            ground_m: ground,
-            eye_m: ground + height_agl_m,
-            range_m,
-            weight,
-        })
+        Site::on_ground(name, (x, y), ground, height_agl_m, range_m, weight)
     }
 }
 

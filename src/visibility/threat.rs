@@ -258,6 +258,19 @@ impl Site {
         let ground = terrain
             .elevation_at(x, y)
             .ok_or_else(|| place("is over a nodata area".into()))?;
+        Self::on_ground(name, (x, y), ground, height_agl_m, range_m, weight)
+    }
+
+    /// A site at `(x, y)` over terrain at `ground` (m), once its height, range and weight are
+    /// checked ([`Threat::validate`]); the placement is the caller's to check.
+    pub(crate) fn on_ground(
+        name: &str,
+        (x, y): (f64, f64),
+        ground: f64,
+        height_agl_m: f64,
+        range_m: f64,
+        weight: f64,
+    ) -> Result<Site, VisibilityError> {
         let t = Threat {
             name: name.to_string(),
             lat: 0.0,
