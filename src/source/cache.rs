@@ -120,54 +120,78 @@ impl WorkspaceCache {
     /// The entry for `key`, if present and intact; `source_crs` is the CRS of the source
     /// raster (the workspace's source DEM is in it).
     pub fn load(&self, key: &str, source_crs: &Crs) -> (Option<(Terrain, ValleyMap)>, Lookup) {
-        let p = self.file(key);
-        let Ok(bytes) = std::fs::read(&p) else {
-            return (None, Lookup::Miss);
-        };
-        match decode(&bytes, key, source_crs) {
-            Some(v) => {
-                // Mark it recently used (for the eviction order).
-                let _ = std::fs::File::options()
-                    .append(true)
-                    .open(&p)
-                    .and_then(|f| f.set_modified(std::time::SystemTime::now()));
-                (Some(v), Lookup::Hit)
-            }
-            None => {
-                let _ = std::fs::remove_file(&p);
-                (None, Lookup::Rebuilt)
-            }
+        match load_entry(&self.file(key), |b| decode(b, key, source_crs)) {
+            Ok(v) => (Some(v), Lookup::Hit),
+            Err(true) => (None, Lookup::Rebuilt),
+            Err(false) => (None, Lookup::Miss),
         }
     }
 
     /// Stores an entry (atomically), then trims the cache; failures only cost a later rebuild.
     pub fn store(&self, key: &str, terrain: &Terrain, valleys: &ValleyMap) -> std::io::Result<()> {
-        std::fs::create_dir_all(&self.dir)?;
-        crate::atomic::write_with(&self.file(key), |w| encode(key, terrain, valleys, w))
-            .map_err(std::io::Error::other)?;
-        self.trim();
-        Ok(())
+        store_entry(
+            &self.dir,
+            &self.file(key),
+            ("ws", MAX_ENTRIES, MAX_BYTES),
+            |w| encode(key, terrain, valleys, w),
+        )
     }
+}
 
-    fn trim(&self) {
-        let Ok(rd) = std::fs::read_dir(&self.dir) else {
-            return;
-        };
-        let mut entries: Vec<(std::time::SystemTime, u64, PathBuf)> = rd
-            .filter_map(|e| e.ok())
-            .filter(|e| e.path().extension().is_some_and(|x| x == "ws"))
-            .filter_map(|e| {
-                let m = e.metadata().ok()?;
-                Some((m.modified().ok()?, m.len(), e.path()))
-            })
-            .collect();
-        entries.sort_by_key(|e| std::cmp::Reverse(e.0));
-        let mut total = 0u64;
-        for (i, (_, len, p)) in entries.iter().enumerate() {
-            total += len;
-            if i >= MAX_ENTRIES || total > MAX_BYTES {
-                let _ = std::fs::remove_file(p);
-            }
+/// Writes the entry `file` in the cache folder `dir` atomically (creating the folder), then
+/// trims the folder's entries with extension `ext` to `max_entries` and `max_bytes`, the least
+/// recently used dropped first (this cache's and [`crate::visibility::cache`]'s policy).
+pub(crate) fn store_entry(
+    dir: &Path,
+    file: &Path,
+    (ext, max_entries, max_bytes): (&str, usize, u64),
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    crate::atomic::write_with(file, fill).map_err(std::io::Error::other)?;
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return Ok(());
+    };
+    let mut entries: Vec<(std::time::SystemTime, u64, PathBuf)> = rd
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == ext))
+        .filter_map(|e| {
+            let m = e.metadata().ok()?;
+            Some((m.modified().ok()?, m.len(), e.path()))
+        })
+        .collect();
+    entries.sort_by_key(|e| std::cmp::Reverse(e.0));
+    let mut total = 0u64;
+    for (i, (_, len, p)) in entries.iter().enumerate() {
+        total += len;
+        if i >= max_entries || total > max_bytes {
+            let _ = std::fs::remove_file(p);
+        }
+    }
+    Ok(())
+}
+
+/// Reads entry `file` and decodes it; an intact entry is marked recently used (for the
+/// eviction order of [`store_entry`]), a damaged or foreign one is removed. `Err(true)`: the
+/// entry was there but not trusted; `Err(false)`: there was none.
+pub(crate) fn load_entry<T>(
+    file: &Path,
+    decode: impl FnOnce(&[u8]) -> Option<T>,
+) -> Result<T, bool> {
+    let Ok(bytes) = std::fs::read(file) else {
+        return Err(false);
+    };
+    match decode(&bytes) {
+        Some(v) => {
+            let _ = std::fs::File::options()
+                .append(true)
+                .open(file)
+                .and_then(|f| f.set_modified(std::time::SystemTime::now()));
+            Ok(v)
+        }
+        None => {
+            let _ = std::fs::remove_file(file);
+            Err(true)
         }
     }
 }

@@ -79,54 +79,18 @@ impl FieldCache {
     /// The field stored under `key`, if present and intact (a damaged or foreign entry is
     /// removed).
     pub fn load(&self, key: &str) -> Option<MaskingField> {
-        let p = self.file(key);
-        let bytes = std::fs::read(&p).ok()?;
-        match decode(&bytes, key) {
-            Some(f) => {
-                // Mark it recently used (for the eviction order).
-                let _ = std::fs::File::options()
-                    .append(true)
-                    .open(&p)
-                    .and_then(|f| f.set_modified(std::time::SystemTime::now()));
-                Some(f)
-            }
-            None => {
-                let _ = std::fs::remove_file(&p);
-                None
-            }
-        }
+        crate::source::cache::load_entry(&self.file(key), |b| decode(b, key)).ok()
     }
 
     /// Stores `field` under `key` (atomically), then trims the cache; a failure only costs a
     /// later recomputation.
     pub fn store(&self, key: &str, field: &MaskingField) -> std::io::Result<()> {
-        std::fs::create_dir_all(&self.dir)?;
-        crate::atomic::write_with(&self.file(key), |w| encode(key, field, w))
-            .map_err(std::io::Error::other)?;
-        self.trim();
-        Ok(())
-    }
-
-    fn trim(&self) {
-        let Ok(rd) = std::fs::read_dir(&self.dir) else {
-            return;
-        };
-        let mut entries: Vec<(std::time::SystemTime, u64, PathBuf)> = rd
-            .filter_map(|e| e.ok())
-            .filter(|e| e.path().extension().is_some_and(|x| x == EXT))
-            .filter_map(|e| {
-                let m = e.metadata().ok()?;
-                Some((m.modified().ok()?, m.len(), e.path()))
-            })
-            .collect();
-        entries.sort_by_key(|e| std::cmp::Reverse(e.0));
-        let mut total = 0u64;
-        for (i, (_, len, p)) in entries.iter().enumerate() {
-            total += len;
-            if i >= MAX_ENTRIES || total > MAX_BYTES {
-                let _ = std::fs::remove_file(p);
-            }
-        }
+        crate::source::cache::store_entry(
+            &self.dir,
+            &self.file(key),
+            (EXT, MAX_ENTRIES, MAX_BYTES),
+            |w| encode(key, field, w),
+        )
     }
 }
 
