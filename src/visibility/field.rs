@@ -989,43 +989,10 @@ impl Masking {
         params: &SweepParams,
         progress: &mut dyn Progress,
     ) -> Result<Masking, VisibilityError> {
-        params.validate()?;
-        if sites.len() > MAX_THREATS {
-            return Err(VisibilityError::InvalidParameter(format!(
-                "{} threats given; at most {MAX_THREATS} are supported",
-                sites.len()
-            )));
-        }
-        let cell = terrain.cell_size();
-        let mut total = 0usize;
-        for s in sites {
-            let (oc, or) = terrain.to_cell(s.x, s.y);
-            let b = range_box(
-                oc,
-                or,
-                (s.range_m + 2.0 * cell) / cell + 1.0,
-                terrain.width(),
-                terrain.height(),
-            );
-            total = total.saturating_add((b[2] - b[0] + 1) * (b[3] - b[1] + 1));
-        }
-        if total > MAX_FIELD_CELLS {
-            return Err(VisibilityError::InvalidParameter(format!(
-                "the masking fields of {} threats would need {total} cells (limit {MAX_FIELD_CELLS}); use fewer threats, shorter ranges or a smaller workspace",
-                sites.len()
-            )));
-        }
-        if progress.is_cancelled() {
-            return Err(VisibilityError::Cancelled);
-        }
-        progress.start("masking fields", sites.len() as u64);
-        let fields = sites
-            .par_iter()
-            .map(|s| MaskingField::compute(terrain, s, params))
-            .collect::<Result<Vec<_>, _>>()?;
-        progress.advance(sites.len() as u64);
-        progress.finish();
-        Ok(Masking { fields })
+        // The whole terrain as its own frame, window and target (as [`MaskingField::compute`]).
+        let view = FrameView::whole(terrain);
+        let full = view.window();
+        Self::compute_on(&view, sites, params, full, progress)
     }
 
     /// One field per site over the frame cells `target` of `view` ([`MaskingField::compute_on`]:
@@ -1177,6 +1144,25 @@ mod tests {
         let g = m.combined(&t);
         assert_eq!(*g.at(15, 15), 100.0);
         assert!(g.at(0, 0).is_infinite());
+    }
+
+    #[test]
+    fn too_many_threats_or_field_cells_are_refused_before_any_sweep() {
+        let t = Terrain::from_fn(600, 600, 30.0, "flat", |_, _| 100.0).unwrap();
+        let site = |i: usize| Site::new(&t, &format!("T{i}"), 9000.0, 9000.0, 10.0, 30_000.0, 1.0);
+        let many: Vec<Site> = (0..=MAX_THREATS).map(|i| site(i).unwrap()).collect();
+        let p = SweepParams::default();
+        let e = Masking::compute(&t, &many, &p, &mut crate::progress::NoProgress).unwrap_err();
+        assert!(e.to_string().contains("at most 256"), "{e}");
+        // 256 fields over the whole 360 000-cell grid: 92 M cells, beyond MAX_FIELD_CELLS.
+        let e = Masking::compute(
+            &t,
+            &many[..MAX_THREATS],
+            &p,
+            &mut crate::progress::NoProgress,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("would need"), "{e}");
     }
 
     #[test]
