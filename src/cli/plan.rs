@@ -588,14 +588,7 @@ fn run_timed(
         if args.planner != "hybrid-astar" {
             bail!("--quality applies to hybrid-astar only");
         }
-        let Some(quality) = thalweg::plan::hybrid_astar::Quality::from_name(q) else {
-            bail!("--quality must be fast, balanced or best, got '{q}'");
-        };
-        let preset = thalweg::plan::HybridAStar::with_quality(quality);
-        let v = toml::Value::try_from(preset.anytime).context("--quality")?;
-        table.insert("anytime".into(), v);
-        let v = toml::Value::try_from(preset.optimize).context("--quality")?;
-        table.insert("optimize".into(), v);
+        registry::set_quality(&mut table, q).map_err(|e| anyhow::anyhow!("--quality {e}"))?;
     }
     let planner = registry::by_name(&args.planner, Some(&table))?;
     let weights = CostWeights::default();

@@ -50,6 +50,25 @@ fn parse<T: for<'de> Deserialize<'de> + Default>(
     }
 }
 
+/// Sets the Hybrid A\* parameters of the quality level called `name` (`fast`, `balanced`,
+/// `best`: [`super::hybrid_astar::Quality`]) in `params`, replacing their `anytime` and
+/// `optimize` tables (as `thalweg plan --quality` and the server's `"quality"` do). Errors
+/// name the level given (at most 40 characters of it) and the three allowed.
+pub fn set_quality(params: &mut toml::Table, name: &str) -> Result<(), String> {
+    let Some(quality) = super::hybrid_astar::Quality::from_name(name) else {
+        return Err(format!(
+            "must be fast, balanced or best, got '{}'",
+            name.chars().take(40).collect::<String>()
+        ));
+    };
+    let preset = HybridAStar::with_quality(quality);
+    let anytime = toml::Value::try_from(preset.anytime).map_err(|e| e.to_string())?;
+    let optimize = toml::Value::try_from(preset.optimize).map_err(|e| e.to_string())?;
+    params.insert("anytime".into(), anytime);
+    params.insert("optimize".into(), optimize);
+    Ok(())
+}
+
 /// The planner called `name`, configured from `params` (fields of its parameter struct; missing
 /// fields take their defaults).
 pub fn by_name(

@@ -446,20 +446,8 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
                 "quality applies to hybrid-astar only",
             ));
         }
-        let Some(quality) = crate::plan::hybrid_astar::Quality::from_name(q) else {
-            return Err(ApiError::bad_request(format!(
-                "quality must be fast, balanced or best, got '{}'",
-                q.chars().take(40).collect::<String>()
-            )));
-        };
-        let preset = crate::plan::HybridAStar::with_quality(quality);
-        for (k, v) in [
-            ("anytime", toml::Value::try_from(preset.anytime)),
-            ("optimize", toml::Value::try_from(preset.optimize)),
-        ] {
-            let v = v.map_err(|e| ApiError::internal(format!("quality preset: {e}")))?;
-            table.insert(k.into(), v);
-        }
+        crate::plan::registry::set_quality(&mut table, q)
+            .map_err(|e| ApiError::bad_request(format!("quality {e}")))?;
     }
     let max_exp = limits.max_expansions as u64;
     let max_expansions = match req.constraints.max_expansions {

@@ -396,6 +396,19 @@ fn messages_name_what_the_user_typed() {
         &["--sigma-m", "-5", "-o", "r.geojson"],
     ));
     assert!(e.contains("sigma"), "{e}");
+    let e = err(plan_cmd(
+        dir.path(),
+        &["--quality", "perfect", "-o", "r.geojson"],
+    ));
+    assert!(
+        e.contains("--quality must be fast, balanced or best, got 'perfect'"),
+        "{e}"
+    );
+    let e = err(plan_cmd(
+        dir.path(),
+        &["--planner", "apf", "--quality", "fast", "-o", "r.geojson"],
+    ));
+    assert!(e.contains("--quality applies to hybrid-astar only"), "{e}");
 }
 
 #[test]
