@@ -118,6 +118,18 @@ def main():
     for f in os.listdir(mr.OUT):
         for t in targets:
             shutil.copy(os.path.join(mr.OUT, f), os.path.join(CORPUS, t, f))
+    # text_input: the user's other inputs (fuzz/seeds/text_input, also replayed by the unit
+    # tests of thalweg::fuzzing), each behind its selector byte (see
+    # thalweg::fuzzing::text_input): missions, zones, threats, a VRT and the one-line specs.
+    t = os.path.join(CORPUS, "text_input")
+    shutil.rmtree(t, ignore_errors=True)
+    os.makedirs(t)
+    seeds = os.path.join(HERE, "seeds", "text_input")
+    for f in sorted(os.listdir(seeds)):
+        # The file name's leading digit is the selector byte.
+        text = open(os.path.join(seeds, f), "rb").read()
+        open(os.path.join(t, f), "wb").write(bytes([int(f[0])]) + text)
+    targets.append("text_input")
     print("seed corpus:", {t: len(os.listdir(os.path.join(CORPUS, t))) for t in targets})
 
 
