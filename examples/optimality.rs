@@ -3,7 +3,7 @@
 //! `Planner::plan` call (median of `--repeat` runs), expansions, valley deviation and flyability.
 //!
 //! ```sh
-//! cargo run --release --example optimality -- [--repeat N] [--param KEY=VALUE]... [--planner NAME] [SCENARIO...]
+//! cargo run --release --example optimality -- [--repeat N] [--quality Q] [--max-time S] [--param KEY=VALUE]... [--planner NAME] [SCENARIO...]
 //! ```
 //!
 //! `--param` sets a field of the planner's parameter table (TOML value syntax, dotted keys for
@@ -53,6 +53,10 @@ fn main() {
                     .expect("--repeat N")
             }
             "--planner" => planner_name = args.next().expect("--planner NAME"),
+            "--quality" => {
+                let q = args.next().expect("--quality fast|balanced|best");
+                registry::set_quality(&mut table, &q).expect("--quality fast|balanced|best");
+            }
             "--max-time" => max_time = args.next().and_then(|v| v.parse::<f64>().ok()),
             "--param" => {
                 let kv = args.next().expect("--param KEY=VALUE");
