@@ -424,6 +424,28 @@ struct State {
     pending: Vec<(f64, f64, f64, Option<f64>)>,
 }
 
+impl State {
+    /// What tells states apart ([`Ctx::finish`] tries each state once): the line, the end of
+    /// the last turn and the last passage.
+    fn key(&self) -> (usize, usize, [u64; 8]) {
+        (
+            self.a,
+            self.win_lo,
+            [
+                self.p.0,
+                self.p.1,
+                self.u.0,
+                self.u.1,
+                self.e.0,
+                self.e.1,
+                self.sigma_prev,
+                self.z_prev,
+            ]
+            .map(f64::to_bits),
+        )
+    }
+}
+
 struct Piece {
     corner: [f64; 3],
     /// The last waypoint, for a piece that reaches the goal.
@@ -484,7 +506,18 @@ impl Ctx<'_> {
     /// The piece from `st` whose waypoint is the corner with the tangent line at sample `b`
     /// (or, on a straight stretch, a turn-free waypoint abeam `b`).
     fn try_piece(&self, st: &State, b: usize) -> Result<Piece, &'static str> {
-        self.try_piece_kind(st, b, false)
+        self.try_piece_kind(st, b, Kind::Corner)
+    }
+
+    /// Whether the piece of [`Self::try_piece`] from `st` at sample `b` passes the horizontal
+    /// tests (the turns fit, the flown piece and the planned samples within the tolerance of
+    /// each other), whatever its altitudes: a property of the geometry alone, the same in both
+    /// orders of the checks.
+    fn fits_horizontally(&self, st: &State, b: usize) -> bool {
+        matches!(
+            self.try_piece_kind(st, b, Kind::Horizontal),
+            Err(HORIZONTAL_OK)
+        )
     }
 
     /// A turn-free waypoint on the current line abeam sample `b`, which may lie *behind* the
@@ -493,10 +526,12 @@ impl Ctx<'_> {
     /// level stretch, say) that the segment ending at the next corner cannot. The line and
     /// its tangent point stay.
     fn try_vertical(&self, st: &State, b: usize) -> Result<Piece, &'static str> {
-        self.try_piece_kind(st, b, true)
+        self.try_piece_kind(st, b, Kind::Vertical)
     }
 
-    fn try_piece_kind(&self, st: &State, b: usize, vertical: bool) -> Result<Piece, &'static str> {
+    fn try_piece_kind(&self, st: &State, b: usize, kind: Kind) -> Result<Piece, &'static str> {
+        let vertical = kind == Kind::Vertical;
+        let horizontal_only = kind == Kind::Horizontal;
         match self.work.get() {
             0 => return Err(WORK_EXHAUSTED),
             w => self.work.set(w - 1),
@@ -587,7 +622,7 @@ impl Ctx<'_> {
         // the goal still reachable, not far below the planned profile) depends on the geometry
         // alone: checked before the flown points are built and tested (the same verdict; a
         // piece failing the band and a test of its points is refused for the band).
-        let band = if goal && d == 0.0 {
+        let band = if (goal && d == 0.0) || horizontal_only {
             Ok(None)
         } else {
             // σ_c as below: the straight to t1, then half the arc.
@@ -709,6 +744,9 @@ impl Ctx<'_> {
             if !within_polyline(poly, pl.xy(j), self.tol, &mut poly_hint) {
                 return Err("planned route leaves the tolerance of the flown path");
             }
+        }
+        if horizontal_only {
+            return Err(HORIZONTAL_OK);
         }
         // The terrain under the piece's points (each used by up to two tests below).
         gs.extend(pts.iter().map(|p| self.terrain.elevation_at(p.0, p.1)));
@@ -1043,6 +1081,29 @@ impl Ctx<'_> {
     /// each the farthest valid one unless one of the [`VERTICAL_LOOKAHEAD`] farthest valid ones
     /// already lets the search continue. `budget` bounds the pieces tried.
     fn vertical_chain(&self, st: &State, cap: usize, budget: &mut usize) -> Option<Vec<Piece>> {
+        let after = |next: &State| {
+            let found = if self.reference {
+                self.search(next, cap, &mut Why::new("")).is_some()
+            } else {
+                self.exists(next, cap)
+            };
+            found.then_some(())
+        };
+        self.vertical_chain_to(st, budget, VERTICAL_SEARCH_COST, after)
+            .map(|(chain, ())| chain)
+    }
+
+    /// [`Self::vertical_chain`] with another aim: turn-free waypoints on the current line, each
+    /// the farthest valid one unless one of the [`VERTICAL_LOOKAHEAD`] farthest valid ones
+    /// already has `after(next state)` give something, and what it gave. A failed `after`
+    /// counts `cost` pieces in `budget`.
+    fn vertical_chain_to<T>(
+        &self,
+        st: &State,
+        budget: &mut usize,
+        cost: usize,
+        after: impl Fn(&State) -> Option<T>,
+    ) -> Option<(Vec<Piece>, T)> {
         let mut chain: Vec<Piece> = Vec::new();
         loop {
             let cur = chain.last().map_or(st, |p| &p.next);
@@ -1056,16 +1117,11 @@ impl Ctx<'_> {
                 let Ok(p) = self.try_vertical(cur, b) else {
                     continue;
                 };
-                let found = if self.reference {
-                    self.search(&p.next, cap, &mut Why::new("")).is_some()
-                } else {
-                    self.exists(&p.next, cap)
-                };
-                if found {
+                if let Some(t) = after(&p.next) {
                     chain.push(p);
-                    return Some(chain);
+                    return Some((chain, t));
                 }
-                *budget = budget.saturating_sub(VERTICAL_SEARCH_COST - 1);
+                *budget = budget.saturating_sub(cost.saturating_sub(1));
                 if farthest.is_none() {
                     farthest = Some(p);
                 }
@@ -1078,6 +1134,60 @@ impl Ctx<'_> {
             // own check), so the chain ends.
             chain.push(farthest?);
         }
+    }
+
+    /// At a dead end: the mission finished from one of the latest states (the current one,
+    /// then the stack's, newest first, as long as their tangent point lies within
+    /// [`FINISH_REACH`] samples of the goal), with turn-free waypoints on its line before the
+    /// piece to the goal when the altitude needs them (a crest before the last turn).
+    ///
+    /// The case it is for: a route ending in an arc of exactly R into the goal. From a state on
+    /// that arc (its line tangent to the arc, its turn ending there) no fly-by turn reaches the
+    /// goal: every turn of radius R that starts after the state's turn ends has the goal inside
+    /// its circle (it meets the route's circle only where it started), so only a turn starting
+    /// at the state's own end fits, exactly (to rounding). The goal is reached from the
+    /// straight before the arc, with one turn; when the altitude cannot follow from the last
+    /// passage to that turn, the greedy takes a corner on the arc instead (a piece exists after
+    /// it), and the backtracking spends itself on the arc's corners. Each state is tried once
+    /// per construction (`tried`); the vertical waypoints draw on `vertical_left`. Returns the
+    /// stack depth of the state finished from, its vertical waypoints and the goal piece.
+    fn finish(
+        &self,
+        st: &State,
+        stack: &[(State, usize)],
+        tried: &mut Vec<(usize, usize, [u64; 8])>,
+        vertical_left: &mut usize,
+    ) -> Option<(usize, Vec<Piece>, Piece)> {
+        let goal = self.pl.len() - 1;
+        let states = std::iter::once((stack.len(), st))
+            .chain(stack.iter().enumerate().rev().map(|(k, (s, _))| (k, s)));
+        for (k, c) in states {
+            // The stack's tangent points never increase downwards.
+            if c.a + FINISH_REACH < goal {
+                break;
+            }
+            let key = c.key();
+            if tried.contains(&key) {
+                continue;
+            }
+            tried.push(key);
+            if let Ok(g) = self.try_piece(c, goal) {
+                return Some((k, Vec::new(), g));
+            }
+            // Vertical waypoints on the same line do not help a piece refused horizontally.
+            if !self.fits_horizontally(c, goal) {
+                continue;
+            }
+            let mut budget = VERTICAL_BUDGET.min(*vertical_left);
+            let before = budget;
+            let found =
+                self.vertical_chain_to(c, &mut budget, 1, |next| self.try_piece(next, goal).ok());
+            *vertical_left -= before - budget;
+            if let Some((chain, g)) = found {
+                return Some((k, chain, g));
+            }
+        }
+        None
     }
 
     fn construct(&self) -> Result<(Vec<[f64; 3]>, Vec<f64>), ReduceError> {
@@ -1110,6 +1220,16 @@ impl Ctx<'_> {
         let mut furthest = 0usize;
         // What all vertical chains of this construction may try (bounds the time to give up).
         let mut vertical_left = (VERTICAL_PER_SAMPLE * n).max(4 * VERTICAL_BUDGET);
+        // The states `finish` tried.
+        let mut finish_tried = Vec::new();
+        let push_goal = |wps: &mut Vec<[f64; 3]>, turns: &mut Vec<f64>, piece: &Piece| {
+            if piece.turn != 0.0 {
+                wps.push(piece.corner);
+                turns.push(piece.turn.to_degrees());
+            }
+            wps.push(piece.goal_wp);
+            turns.push(0.0);
+        };
         // Bound: every step either advances at least one sample or backtracks (limited).
         for _ in 0..(2 * n + MAX_BACKTRACKS) {
             furthest = furthest.max(st.a);
@@ -1120,12 +1240,7 @@ impl Ctx<'_> {
             }
             match found {
                 Some(piece) if piece.goal => {
-                    if piece.turn != 0.0 {
-                        wps.push(piece.corner);
-                        turns.push(piece.turn.to_degrees());
-                    }
-                    wps.push(piece.goal_wp);
-                    turns.push(0.0);
+                    push_goal(&mut wps, &mut turns, &piece);
                     return Ok((wps, turns));
                 }
                 Some(piece) => {
@@ -1158,6 +1273,24 @@ impl Ctx<'_> {
                         }
                         continue;
                     }
+                    // Finish from a recent state near the goal (the route ends in a tight turn
+                    // that only the straight before it reaches), before backtracking.
+                    let finished = if self.vertical {
+                        self.finish(&st, &stack, &mut finish_tried, &mut vertical_left)
+                    } else {
+                        None
+                    };
+                    if let Some((k, chain, goal)) = finished {
+                        // One waypoint per stack entry after the start.
+                        wps.truncate(k + 1);
+                        turns.truncate(k + 1);
+                        for piece in chain {
+                            wps.push(piece.corner);
+                            turns.push(0.0);
+                        }
+                        push_goal(&mut wps, &mut turns, &goal);
+                        return Ok((wps, turns));
+                    }
                     // Backtrack: end the previous piece earlier.
                     backtracks += 1;
                     let Some((prev, b_prev)) = stack.pop().filter(|_| backtracks <= MAX_BACKTRACKS)
@@ -1186,6 +1319,21 @@ impl Ctx<'_> {
 
 /// The reason of a refused piece left to [`Ctx::reason`] (the reference order's reason).
 const DEFERRED: &str = "(deferred)";
+/// What [`Ctx::try_piece_kind`] returns for a [`Kind::Horizontal`] piece that passed the
+/// horizontal tests (no altitudes are computed, so there is no piece).
+const HORIZONTAL_OK: &str = "(horizontal tests passed)";
+
+/// Which piece [`Ctx::try_piece_kind`] builds and checks.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// The corner with the tangent line at the sample (or, on a straight stretch, a turn-free
+    /// waypoint abeam it; the goal itself at the last sample): [`Ctx::try_piece`].
+    Corner,
+    /// A turn-free waypoint on the current line abeam the sample: [`Ctx::try_vertical`].
+    Vertical,
+    /// A `Corner` piece's horizontal tests only: [`Ctx::fits_horizontally`].
+    Horizontal,
+}
 
 /// The reason the last piece of a search was refused, and its sample.
 struct Why {
@@ -1222,6 +1370,9 @@ const VERTICAL_SEARCH_COST: usize = 9;
 const VERTICAL_PER_SAMPLE: usize = 4;
 /// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
 const VERTICAL_LOOKAHEAD: usize = 4;
+/// How far (samples) before the goal the tangent points of the states [`Ctx::finish`] tries
+/// may lie: the farthest a search from a state looks.
+const FINISH_REACH: usize = 64;
 
 /// Pieces one [`reduce`] call may try, all its constructions together, per planned sample
 /// (plus [`WORK_MIN`]): a mission that exists is found within about 15 per sample on the

@@ -475,10 +475,23 @@ fn reduced_mission_line(
     to: &str,
     out: &std::path::Path,
 ) -> String {
+    reduced_mission_line_with(dem, from, to, &[], out)
+}
+
+/// [`reduced_mission_line`] with more arguments for `plan`.
+fn reduced_mission_line_with(
+    dem: &std::path::Path,
+    from: &str,
+    to: &str,
+    extra: &[&str],
+    out: &std::path::Path,
+) -> String {
     let o = crate::it::common::thalweg()
         .args(["plan"])
         .arg(dem)
-        .args(["--from", from, "--to", to, "-o"])
+        .args(["--from", from, "--to", to])
+        .args(extra)
+        .arg("-o")
         .arg(out)
         .output()
         .unwrap();
@@ -594,6 +607,55 @@ fn across_the_divide_pair_reduces() {
     // The planner's own waypoints are 460; the reduced mission about 190.
     assert!(
         items.len() >= 10 && items.len() < 300,
+        "{} items: {line}",
+        items.len()
+    );
+}
+
+/// Regression (issue 12, session 10): ws1 upper-canyon with three threats (SRTM 30 m, 5.2 km).
+/// The masked route ends in a 38° left turn at exactly R into the goal, after a crest 130 m
+/// before it and a 20 m descent. From any state on that arc no fly-by turn reaches the goal
+/// (the goal lies inside every later turn's circle); from the straight before it, one turn
+/// does, once a turn-free waypoint on the straight ends the vertical segment at the crest.
+/// The greedy took a corner on the arc instead and its backtracking spent itself there: the
+/// reducer gave up at every tolerance ("turns overlap on the leg … after 5171 m") and kept the
+/// planner's 117 waypoints. It must reduce at the default tolerance, with its guarantee (the
+/// mission passed `mission::verify`), and read back.
+#[test]
+fn upper_canyon_with_threats_reduces_into_the_tight_last_turn() {
+    let Some(dem) = crate::it::common::dem("sangabriel_bigtujunga_srtm30m_utm11.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t.waypoints");
+    let line = reduced_mission_line_with(
+        &dem,
+        "34.30642,-118.16110",
+        "34.30745,-118.10863",
+        &[
+            "--threat",
+            "34.3007,-118.1415",
+            "--threat",
+            "34.3144,-118.1990",
+            "--threat",
+            "34.2873,-118.2586",
+        ],
+        &out,
+    );
+    assert!(line.contains("tolerance 25 m"), "{line}");
+    assert!(number_before(&line, "horizontally") <= 25.0, "{line}");
+    assert!(number_before(&line, "vertically") <= 25.0, "{line}");
+    let clearance: f64 = line
+        .split("min clearance ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no clearance: {line}"));
+    assert!(clearance >= 49.5, "{line}");
+    let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    // The planner's own waypoints are 117; the reduced mission about 25.
+    assert!(
+        items.len() >= 5 && items.len() < 60,
         "{} items: {line}",
         items.len()
     );
