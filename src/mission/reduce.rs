@@ -1281,6 +1281,8 @@ impl Ctx<'_> {
                         None
                     };
                     if let Some((k, chain, goal)) = finished {
+                        #[cfg(test)]
+                        FINISHED.with(|f| f.set(f.get() + 1));
                         // One waypoint per stack entry after the start.
                         wps.truncate(k + 1);
                         turns.truncate(k + 1);
@@ -1370,6 +1372,12 @@ const VERTICAL_SEARCH_COST: usize = 9;
 const VERTICAL_PER_SAMPLE: usize = 4;
 /// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
 const VERTICAL_LOOKAHEAD: usize = 4;
+/// Constructions of this thread that ended by [`Ctx::finish`] (for the tests).
+#[cfg(test)]
+thread_local! {
+    static FINISHED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
+}
+
 /// How far (samples) before the goal the tangent points of the states [`Ctx::finish`] tries
 /// may lie: the farthest a search from a state looks.
 const FINISH_REACH: usize = 64;
@@ -1896,6 +1904,125 @@ mod tests {
             stats: SearchStats::default(),
         };
         (t, route, a)
+    }
+
+    /// A straight route east over terrain that is level, climbs at `climb_deg` for `climb_m`,
+    /// stays level for `crest_m`, then falls at `fall_deg` to the goal; `arc_deg` before the
+    /// goal (after `lead_m` of the fall) the route turns left on an arc of exactly the
+    /// aircraft's radius into the goal. Flown 50 m above the terrain, sampled every `step` m.
+    fn crest_then_tight_last_turn(
+        climb_deg: f64,
+        climb_m: f64,
+        crest_m: f64,
+        fall_deg: f64,
+        lead_m: f64,
+        arc_deg: f64,
+        step: f64,
+    ) -> (Terrain, Route, Aircraft) {
+        let a = Aircraft::default();
+        let r = a.turn_radius_m();
+        let (x0, y0, level) = (500.0, 500.0, 800.0);
+        let x_fall = x0 + level + climb_m + crest_m;
+        let top = 1000.0 + climb_deg.to_radians().tan() * climb_m;
+        let ground = move |x: f64| {
+            let u = x - x0;
+            if u <= level {
+                1000.0
+            } else if u <= level + climb_m {
+                1000.0 + climb_deg.to_radians().tan() * (u - level)
+            } else if x <= x_fall {
+                top
+            } else {
+                top - fall_deg.to_radians().tan() * (x - x_fall)
+            }
+        };
+        let t = Terrain::from_fn(250, 100, 10.0, "crest", |x, _| ground(x)).unwrap();
+        let x_arc = x_fall + lead_m;
+        let mut xy = Vec::new();
+        let k = ((x_arc - x0) / step).ceil() as usize;
+        for i in 0..=k {
+            xy.push((x0 + (x_arc - x0) * i as f64 / k as f64, y0));
+        }
+        let arc = arc_deg.to_radians();
+        let m = (r * arc / step).ceil() as usize;
+        for j in 1..=m {
+            let phi = arc * j as f64 / m as f64;
+            xy.push((x_arc + r * phi.sin(), y0 + r * (1.0 - phi.cos())));
+        }
+        let mut s = 0.0;
+        let samples: Vec<RouteSample> = xy
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y))| {
+                if i > 0 {
+                    s += (x - xy[i - 1].0).hypot(y - xy[i - 1].1);
+                }
+                RouteSample {
+                    x,
+                    y,
+                    z: ground(x) + 50.0,
+                    heading: 0.0,
+                    pitch: 0.0,
+                    terrain: ground(x),
+                    agl: 50.0,
+                    s,
+                }
+            })
+            .collect();
+        let route = Route {
+            planner: "test".into(),
+            waypoints: vec![],
+            samples,
+            stats: SearchStats::default(),
+        };
+        (t, route, a)
+    }
+
+    /// Regression (issue 12, session 10; the shape of ws1 upper-canyon with threats): a crest,
+    /// then a fall onto the goal through a last turn at exactly R. The reducer gave up ("turns
+    /// overlap on the leg"): the goal is reached only from the straight before the arc, after a
+    /// turn-free waypoint at the crest, and the greedy took a corner on the arc instead.
+    #[test]
+    fn a_crest_before_a_tight_last_turn_reduces() {
+        for (climb, lead, arc) in [(7.0, 80.0, 38.0), (7.0, 20.0, 60.0), (10.0, 20.0, 60.0)] {
+            let (t, route, a) =
+                crest_then_tight_last_turn(climb, 160.0, 0.0, 12.0, lead, arc, 7.45);
+            let p = ReduceParams::for_aircraft(&a);
+            let before = FINISHED.with(|f| f.get());
+            let m =
+                reduce(&route, &t, &a, &p).unwrap_or_else(|e| panic!("{climb} {lead} {arc}: {e}"));
+            assert!(
+                FINISHED.with(|f| f.get()) > before,
+                "{climb} {lead} {arc}: not finished"
+            );
+            let v = verify(&route, &m.waypoints, &t, &a, p.tolerance_m);
+            assert_eq!(v.violation, None, "{:?}", v.report);
+            assert!(m.waypoints.len() <= 5, "{:?}", m.waypoints);
+        }
+    }
+
+    /// The finish at a dead end ([`Ctx::finish`]) in both orders of the checks: the same
+    /// missions or errors on the crest-and-tight-last-turn family.
+    #[test]
+    fn the_fast_order_of_the_checks_gives_the_reference_result_into_a_tight_last_turn() {
+        let mut finished = 0;
+        for climb in [7.0, 10.0] {
+            for fall in [9.0, 12.0] {
+                for lead in [20.0, 45.0, 80.0] {
+                    for arc in [38.0, 60.0] {
+                        let (t, route, a) =
+                            crest_then_tight_last_turn(climb, 160.0, 0.0, fall, lead, arc, 7.45);
+                        let p = ReduceParams::for_aircraft(&a);
+                        let before = FINISHED.with(|f| f.get());
+                        let fast = reduce_in_order(&route, &t, &a, &p, false);
+                        finished += usize::from(FINISHED.with(|f| f.get()) > before);
+                        let reference = reduce_in_order(&route, &t, &a, &p, true);
+                        assert_eq!(fast, reference, "{climb} {fall} {lead} {arc}");
+                    }
+                }
+            }
+        }
+        assert!(finished >= 3, "{finished} finished");
     }
 
     #[test]
