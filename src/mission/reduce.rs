@@ -27,7 +27,11 @@
 //! more than h_max before the next corner, clearance over a crest), turn-free waypoints are
 //! put on the current line *behind* its tangent point, between the end of the last turn and
 //! it, each the farthest valid one, until the search finds a piece again
-//! (`Ctx::vertical_chain`); only then does the construction backtrack.
+//! (`Ctx::vertical_chain`). At a dead end, before backtracking, the construction tries to
+//! finish from the latest states near the goal (`Ctx::finish`): the piece to the goal, after
+//! turn-free waypoints on the state's line when the altitude needs them (a route ending in a
+//! turn at exactly R is reached only from the straight before that turn); only then does it
+//! backtrack.
 //!
 //! # Guarantee
 //! The result is then re-expanded by [`super::flyby::simulate`] and checked as a whole by
@@ -1372,9 +1376,9 @@ const VERTICAL_SEARCH_COST: usize = 9;
 const VERTICAL_PER_SAMPLE: usize = 4;
 /// Valid vertical waypoints [`Ctx::vertical_chain`] tries the search after, at each step.
 const VERTICAL_LOOKAHEAD: usize = 4;
-/// Constructions of this thread that ended by [`Ctx::finish`] (for the tests).
 #[cfg(test)]
 thread_local! {
+    /// Constructions of this thread that ended by [`Ctx::finish`] (for the tests).
     static FINISHED: std::cell::Cell<usize> = const { std::cell::Cell::new(0) };
 }
 
