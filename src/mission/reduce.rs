@@ -1147,14 +1147,16 @@ impl Ctx<'_> {
     ///
     /// The case it is for: a route ending in an arc of exactly R into the goal. From a state on
     /// that arc (its line tangent to the arc, its turn ending there) no fly-by turn reaches the
-    /// goal: every turn of radius R that starts after the state's turn ends has the goal inside
-    /// its circle (it meets the route's circle only where it started), so only a turn starting
-    /// at the state's own end fits, exactly (to rounding). The goal is reached from the
-    /// straight before the arc, with one turn; when the altitude cannot follow from the last
-    /// passage to that turn, the greedy takes a corner on the arc instead (a piece exists after
-    /// it), and the backtracking spends itself on the arc's corners. Each state is tried once
-    /// per construction (`tried`); the vertical waypoints draw on `vertical_left`. Returns the
-    /// stack depth of the state finished from, its vertical waypoints and the goal piece.
+    /// goal: a turn of radius R starting `t` further along the line has the goal inside its
+    /// circle while `t < 2R·sin Δ` (Δ the arc's angle from the tangent point to the goal), so
+    /// only a turn starting at the state's own end fits, exactly (to rounding), and a later one
+    /// cannot head for the goal (beyond `2R·sin Δ` the path is far off the route). The goal is
+    /// reached from the straight before the arc, with one turn; when the altitude cannot
+    /// follow from the last passage to that turn, the greedy takes a corner on the arc instead
+    /// (a piece exists after it), and the backtracking spends itself on the arc's corners.
+    /// Each state is tried once per construction (`tried`); the vertical waypoints draw on
+    /// `vertical_left`. Returns the stack depth of the state finished from, its vertical
+    /// waypoints and the goal piece.
     fn finish(
         &self,
         st: &State,
