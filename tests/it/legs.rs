@@ -122,17 +122,23 @@ fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
     let o = run(&[], &direct);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let d = csv_points(&direct);
-    let at = |f: f64| d[(f * d.len() as f64) as usize];
-    // Via-points on the canyon floor (points of the direct route), zones across the direct
-    // route between them: the route must go around the zones within the canyon.
-    let vias: Vec<(f64, f64)> = [0.31, 0.54, 0.70]
-        .iter()
-        .map(|&f| (at(f).0, at(f).1))
-        .collect();
+    // Via-points on the canyon floor, zones across the direct route between them: the route
+    // must go around the zones within the canyon. Fixed points (those at 31, 54 and 70 % and
+    // at 18 and 44 % of session 8's direct route), not taken from today's route: a via-point
+    // moved by 30 m can change the mission (docs/MISSIONS.md, session 10).
+    let vias: Vec<(f64, f64)> = vec![
+        (34.2801103, -118.2199869),
+        (34.2942873, -118.1870809),
+        (34.3056183, -118.1616712),
+    ];
+    let zone_centres = [
+        ("A", (34.2933022, -118.2395920)),
+        ("B", (34.2820278, -118.1985926)),
+    ];
     let mut boxes = Vec::new();
     let mut args = Vec::new();
-    for (name, f) in [("A", 0.18), ("B", 0.44)] {
-        let (json, b) = square(name, at(f).0, at(f).1, 75.0);
+    for (name, (lat, lon)) in zone_centres {
+        let (json, b) = square(name, lat, lon, 75.0);
         let path = dir.path().join(format!("{name}.geojson"));
         std::fs::write(&path, json).unwrap();
         args.push("--no-fly".to_string());
@@ -197,7 +203,7 @@ fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
     // A via-point inside a zone is bad input naming the zone.
     let mut bad = args.clone();
     bad.push("--via".to_string());
-    bad.push(format!("{:.7},{:.7}", at(0.18).0, at(0.18).1));
+    bad.push(format!("{:.7},{:.7}", zone_centres[0].1.0, zone_centres[0].1.1));
     let o = run(&bad, &out);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
