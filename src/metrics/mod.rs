@@ -13,6 +13,8 @@
 //!   coordinate path, independent of the planner's view of the terrain). The safety margin must
 //!   hold on both within [`CLEARANCE_TOLERANCE_M`]; the verdict and the report use the smaller.
 
+pub mod hold;
+
 use serde::Serialize;
 
 use crate::plan::{Aircraft, Route};
@@ -156,6 +158,45 @@ pub fn check_flyability(route: &Route, terrain: &Terrain, aircraft: &Aircraft) -
     check_flyability_with(route, terrain, aircraft, true)
 }
 
+/// A stretch of a route flown at its own airspeed (a leg of a mission with per-leg airspeeds):
+/// the chords ending at the samples after the previous stretch's `last_sample` up to this
+/// one's.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stretch {
+    /// Index of the stretch's last sample.
+    pub last_sample: usize,
+    /// The airspeed flown (m/s).
+    pub airspeed_mps: f64,
+    /// The minimum turning radius at that airspeed (m).
+    pub turn_radius_m: f64,
+}
+
+impl Stretch {
+    /// The stretch ending at `last_sample` flown by `aircraft` (its airspeed and radius).
+    pub fn of(last_sample: usize, aircraft: &Aircraft) -> Self {
+        Self {
+            last_sample,
+            airspeed_mps: aircraft.airspeed_mps,
+            turn_radius_m: aircraft.turn_radius_m(),
+        }
+    }
+}
+
+/// [`check_flyability`] of a route whose stretches are flown at their own airspeeds: the turn
+/// radius and the vertical load factor (the limits that depend on the airspeed) are judged
+/// with each stretch's airspeed and radius, a turn or a pitch change across a change of
+/// airspeed with the larger of the two (conservative); every other limit is `aircraft`'s.
+/// Chords after the last stretch use `aircraft`'s airspeed. With no stretches this is
+/// [`check_flyability`].
+pub fn check_flyability_stretches(
+    route: &Route,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    stretches: &[Stretch],
+) -> Flyability {
+    check_core(route, terrain, aircraft, true, stretches)
+}
+
 /// [`check_flyability`], with the vertical load factor part of the verdict only when
 /// `vertical_load` is true (it is always measured). The route optimiser judges its candidates
 /// without it: their profile is smoothed under the load limits afterwards
@@ -166,7 +207,29 @@ pub fn check_flyability_with(
     aircraft: &Aircraft,
     vertical_load: bool,
 ) -> Flyability {
+    check_core(route, terrain, aircraft, vertical_load, &[])
+}
+
+fn check_core(
+    route: &Route,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    vertical_load: bool,
+    stretches: &[Stretch],
+) -> Flyability {
     let s = &route.samples;
+    // The stretch of the chord ending at sample `i` (`stretches.len()` = the aircraft's).
+    let stretch_of = |i: usize| stretches.partition_point(|st| st.last_sample < i);
+    let radius_of = |k: usize| {
+        stretches
+            .get(k)
+            .map_or(aircraft.turn_radius_m(), |st| st.turn_radius_m)
+    };
+    let speed_of = |i: usize| {
+        stretches
+            .get(stretch_of(i))
+            .map_or(aircraft.airspeed_mps, |st| st.airspeed_mps)
+    };
     let mut f = Flyability {
         flyable: true,
         min_clearance_m: f64::INFINITY,
@@ -220,8 +283,10 @@ pub fn check_flyability_with(
     // samples at most half a cell apart; longer segments are split so that a sharp corner
     // between two long straight legs is seen as the corner it is.
     let max_gap = terrain.cell_size() / 2.0;
+    // Each point with the sample index of the chord it ends (the first point: chord 1).
     let mut pts: Vec<(f64, f64)> = Vec::with_capacity(s.len());
-    for p in s {
+    let mut chord: Vec<usize> = Vec::with_capacity(s.len());
+    for (i, p) in s.iter().enumerate() {
         if let Some(&q) = pts.last() {
             let d = (p.x - q.0).hypot(p.y - q.1);
             if d <= MIN_DIFFERENCE_GAP_M {
@@ -231,16 +296,36 @@ pub fn check_flyability_with(
             for k in 1..n {
                 let t = k as f64 / n as f64;
                 pts.push((q.0 + t * (p.x - q.0), q.1 + t * (p.y - q.1)));
+                chord.push(i);
             }
         }
         pts.push((p.x, p.y));
+        chord.push(i.max(1));
     }
-    for w in pts.windows(3) {
-        f.min_turn_radius_m = f.min_turn_radius_m.min(circumradius(w[0], w[1], w[2]));
+    // The radius a triple must keep: the largest of the stretches its chords belong to (one
+    // radius without stretches).
+    let mut radius_short = false;
+    let r = aircraft.turn_radius_m();
+    for (j, w) in pts.windows(3).enumerate() {
+        let c = circumradius(w[0], w[1], w[2]);
+        f.min_turn_radius_m = f.min_turn_radius_m.min(c);
+        let need = if stretches.is_empty() {
+            r
+        } else {
+            let last = s.len() - 1;
+            let (k0, k1) = (
+                stretch_of(chord[j]),
+                stretch_of((chord[j + 2] + 1).min(last)),
+            );
+            (k0..=k1).map(radius_of).fold(0.0, f64::max)
+        };
+        if c < need * (1.0 - TURN_RADIUS_TOLERANCE) {
+            radius_short = true;
+        }
     }
     let xyz: Vec<(f64, f64, f64)> = s.iter().map(|p| (p.x, p.y, p.z)).collect();
     let (n_hi, n_lo) =
-        crate::plan::vertical::load_factor_range(&xyz, aircraft.airspeed_mps, MIN_DIFFERENCE_GAP_M);
+        crate::plan::vertical::load_factor_range_by(&xyz, speed_of, MIN_DIFFERENCE_GAP_M);
     f.max_pullup_g = n_hi;
     f.max_pushover_g = (1.0 - n_lo).max(0.0);
     if source.is_none() {
@@ -251,7 +336,6 @@ pub fn check_flyability_with(
         f.max_altitude_step_m = f.max_altitude_step_m.max((w[1][2] - w[0][2]).abs());
     }
     f.enters_no_fly = crate::mission::airspace::route_entry(route, terrain).is_some();
-    let r = aircraft.turn_radius_m();
     let checks: [(bool, &'static str); 10] = [
         (f.enters_no_fly, "enters a no-fly zone"),
         (
@@ -266,7 +350,7 @@ pub fn check_flyability_with(
             "clearance below the safety margin",
         ),
         (
-            f.min_turn_radius_m < r * (1.0 - TURN_RADIUS_TOLERANCE),
+            radius_short,
             "turns tighter than the minimum turning radius",
         ),
         (

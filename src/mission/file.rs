@@ -10,13 +10,19 @@
 //! # alt_m = 700.0      optional, metres MSL (default terrain + margin)
 //! # heading_deg = 90   optional, true bearing
 //!
+//! # airspeed_mps = 30  optional: the airspeed of the first leg (default the aircraft's)
+//!
 //! [[waypoint]]          # repeat, flown in order
 //! lat = 34.29486
 //! lon = -118.18616
+//! # airspeed_mps = 22   optional: the airspeed of the leg that begins here
+//! # hold_s = 120        optional: loiter here this long (s) before going on
+//! # hold_radius_m = 150 optional: the loiter radius (default the aircraft's turning radius)
 //!
 //! [goal]
 //! lat = 34.30745
 //! lon = -118.10863
+//! # hold_s, hold_radius_m as at a waypoint
 //!
 //! [aircraft]            # optional: fields of the aircraft file
 //! airspeed_mps = 30.0
@@ -33,7 +39,8 @@
 //!
 //! GeoJSON (`.geojson`/`.json`): a FeatureCollection whose Point features carry a `role`
 //! property (`"start"`, `"waypoint"` or `"goal"`; waypoints in the order of the features, or by an
-//! `order` property when all have one) and optional `alt_m`, `heading_deg`; whose Polygon and
+//! `order` property when all have one) and optional `alt_m`, `heading_deg`, `airspeed_mps`,
+//! `hold_s`, `hold_radius_m` (the same rules as in TOML: [`check_stop`]); whose Polygon and
 //! MultiPolygon features are no-fly zones ([`super::airspace`]); and whose optional top-level
 //! members `aircraft` and `constraints` are as in TOML.
 
@@ -60,6 +67,39 @@ pub struct Stop {
     /// True heading (degrees); `None` = free.
     #[serde(default)]
     pub heading_deg: Option<f64>,
+    /// Airspeed (m/s) of the leg that begins here (until the next stop); `None` = the
+    /// aircraft's. Not allowed at the goal (no leg begins there).
+    #[serde(default)]
+    pub airspeed_mps: Option<f64>,
+    /// Hold (loiter) time (s) at this waypoint or the goal before going on; `None` = no hold.
+    /// Not allowed at the start.
+    #[serde(default)]
+    pub hold_s: Option<f64>,
+    /// Loiter radius (m) of the hold; `None` = the aircraft's minimum turning radius (at the
+    /// arriving leg's airspeed). Only with `hold_s`; never below that radius (checked when the
+    /// aircraft is known, [`crate::mission::hold`]).
+    #[serde(default)]
+    pub hold_radius_m: Option<f64>,
+}
+
+/// The slowest airspeed (m/s) a stop may give.
+pub const MIN_AIRSPEED_MPS: f64 = 1.0;
+/// The fastest airspeed (m/s) a stop may give.
+pub const MAX_AIRSPEED_MPS: f64 = 400.0;
+/// The longest hold (s): one day.
+pub const MAX_HOLD_S: f64 = 86_400.0;
+/// The largest loiter radius (m) of a hold.
+pub const MAX_HOLD_RADIUS_M: f64 = 5_000.0;
+
+/// What a stop is, for the rules on its fields.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopRole {
+    /// The start: may set the first leg's airspeed, no hold.
+    Start,
+    /// A waypoint: airspeed of the next leg and a hold.
+    Waypoint,
+    /// The goal: a hold, no airspeed.
+    Goal,
 }
 
 /// Hard constraints of a mission.
@@ -112,7 +152,11 @@ fn err(msg: impl Into<String>) -> AirspaceError {
     AirspaceError(msg.into())
 }
 
-fn check_stop(s: &Stop, what: &str) -> Result<(), AirspaceError> {
+/// Checks a stop's fields (both formats): coordinates in range, numbers finite, airspeed within
+/// [`MIN_AIRSPEED_MPS`]..=[`MAX_AIRSPEED_MPS`], hold 0..=[`MAX_HOLD_S`], radius in
+/// (0, [`MAX_HOLD_RADIUS_M`]] and only with a hold, no hold at the start, no airspeed at the
+/// goal. `what` names the stop in the message.
+pub fn check_stop(s: &Stop, role: StopRole, what: &str) -> Result<(), AirspaceError> {
     let lat_ok = s.lat.is_finite() && (-90.0..=90.0).contains(&s.lat);
     let lon_ok = s.lon.is_finite() && (-180.0..=180.0).contains(&s.lon);
     if !(lat_ok && lon_ok) {
@@ -121,9 +165,55 @@ fn check_stop(s: &Stop, what: &str) -> Result<(), AirspaceError> {
             s.lat, s.lon
         )));
     }
-    for (v, name) in [(s.alt_m, "alt_m"), (s.heading_deg, "heading_deg")] {
+    for (v, name) in [
+        (s.alt_m, "alt_m"),
+        (s.heading_deg, "heading_deg"),
+        (s.airspeed_mps, "airspeed_mps"),
+        (s.hold_s, "hold_s"),
+        (s.hold_radius_m, "hold_radius_m"),
+    ] {
         if v.is_some_and(|v| !v.is_finite()) {
             return Err(err(format!("{what}: {name} must be a finite number")));
+        }
+    }
+    if let Some(v) = s.airspeed_mps {
+        if role == StopRole::Goal {
+            return Err(err(format!(
+                "{what}: airspeed_mps is not allowed at the goal (it sets the airspeed of the leg \
+                 that begins at a stop, and none begins at the goal)"
+            )));
+        }
+        if !(MIN_AIRSPEED_MPS..=MAX_AIRSPEED_MPS).contains(&v) {
+            return Err(err(format!(
+                "{what}: airspeed_mps {v} is out of range ({MIN_AIRSPEED_MPS} to \
+                 {MAX_AIRSPEED_MPS} m/s)"
+            )));
+        }
+    }
+    if role == StopRole::Start && (s.hold_s.is_some() || s.hold_radius_m.is_some()) {
+        return Err(err(format!(
+            "{what}: hold_s / hold_radius_m are not allowed at the start (a hold is flown at a \
+             waypoint or the goal)"
+        )));
+    }
+    if let Some(h) = s.hold_s {
+        if !(0.0..=MAX_HOLD_S).contains(&h) {
+            return Err(err(format!(
+                "{what}: hold_s {h} is out of range (0 to {MAX_HOLD_S} s)"
+            )));
+        }
+    }
+    if let Some(r) = s.hold_radius_m {
+        if s.hold_s.is_none() {
+            return Err(err(format!(
+                "{what}: hold_radius_m {r} without hold_s (give the hold's time)"
+            )));
+        }
+        if !(r > 0.0 && r <= MAX_HOLD_RADIUS_M) {
+            return Err(err(format!(
+                "{what}: hold_radius_m {r} is out of range (more than 0, at most \
+                 {MAX_HOLD_RADIUS_M} m)"
+            )));
         }
     }
     Ok(())
@@ -149,10 +239,14 @@ pub fn parse(text: &str, name: &str) -> Result<MissionFile, AirspaceError> {
             super::legs::MAX_VIA
         )));
     }
-    check_stop(&m.start, &format!("{name}: start"))?;
-    check_stop(&m.goal, &format!("{name}: goal"))?;
+    check_stop(&m.start, StopRole::Start, &format!("{name}: start"))?;
+    check_stop(&m.goal, StopRole::Goal, &format!("{name}: goal"))?;
     for (i, w) in m.waypoints.iter().enumerate() {
-        check_stop(w, &format!("{name}: waypoint {}", i + 1))?;
+        check_stop(
+            w,
+            StopRole::Waypoint,
+            &format!("{name}: waypoint {}", i + 1),
+        )?;
     }
     Ok(m)
 }
@@ -304,6 +398,9 @@ fn parse_geojson(text: &str, name: &str) -> Result<MissionFile, AirspaceError> {
                     lon,
                     alt_m: num("alt_m")?.or(c.get(2).and_then(Value::as_f64)),
                     heading_deg: num("heading_deg")?,
+                    airspeed_mps: num("airspeed_mps")?,
+                    hold_s: num("hold_s")?,
+                    hold_radius_m: num("hold_radius_m")?,
                 };
                 match prop("role").and_then(Value::as_str) {
                     Some("start") if start.is_none() => start = Some(stop),
@@ -372,11 +469,15 @@ mod tests {
 lat = 34.30047
 lon = -118.27088
 heading_deg = 90.0
+airspeed_mps = 30.0
 
 [[waypoint]]
 lat = 34.29
 lon = -118.2
 alt_m = 900.0
+airspeed_mps = 20.0
+hold_s = 60.0
+hold_radius_m = 150.0
 
 [[waypoint]]
 lat = 34.295
@@ -385,6 +486,7 @@ lon = -118.18
 [goal]
 lat = 34.30745
 lon = -118.10863
+hold_s = 0.0
 
 [aircraft]
 airspeed_mps = 25.0
@@ -403,10 +505,10 @@ reference = "AGL"
           "aircraft": {"airspeed_mps": 25.0},
           "constraints": {"max_altitude_msl_m": 2500.0},
           "features":[
-            {"type":"Feature","properties":{"role":"goal"},"geometry":{"type":"Point","coordinates":[-118.10863,34.30745]}},
+            {"type":"Feature","properties":{"role":"goal","hold_s":0.0},"geometry":{"type":"Point","coordinates":[-118.10863,34.30745]}},
             {"type":"Feature","properties":{"role":"waypoint","order":2},"geometry":{"type":"Point","coordinates":[-118.18,34.295]}},
-            {"type":"Feature","properties":{"role":"start","heading_deg":90.0},"geometry":{"type":"Point","coordinates":[-118.27088,34.30047]}},
-            {"type":"Feature","properties":{"role":"waypoint","order":1,"alt_m":900.0},"geometry":{"type":"Point","coordinates":[-118.2,34.29]}},
+            {"type":"Feature","properties":{"role":"start","heading_deg":90.0,"airspeed_mps":30},"geometry":{"type":"Point","coordinates":[-118.27088,34.30047]}},
+            {"type":"Feature","properties":{"role":"waypoint","order":1,"alt_m":900.0,"airspeed_mps":20,"hold_s":60,"hold_radius_m":150},"geometry":{"type":"Point","coordinates":[-118.2,34.29]}},
             {"type":"Feature","properties":{"name":"range","floor_m":100.0,"reference":"AGL"},
              "geometry":{"type":"Polygon","coordinates":[[[-118.24,34.29],[-118.23,34.29],[-118.23,34.30],[-118.24,34.29]]]}}]}"#;
         let b = parse(g, "m.geojson").unwrap();
@@ -421,6 +523,12 @@ reference = "AGL"
         );
         let ac = a.aircraft_or(Aircraft::default()).unwrap();
         assert_eq!(ac.airspeed_mps, 25.0);
+        assert_eq!(a.start.airspeed_mps, Some(30.0));
+        assert_eq!(a.waypoints[0].airspeed_mps, Some(20.0));
+        assert_eq!(a.waypoints[0].hold_s, Some(60.0));
+        assert_eq!(a.waypoints[0].hold_radius_m, Some(150.0));
+        assert_eq!(a.waypoints[1].hold_s, None);
+        assert_eq!(a.goal.hold_s, Some(0.0));
         assert_eq!(ac.max_msl_m, Some(2500.0));
     }
 
@@ -454,6 +562,63 @@ reference = "AGL"
                 "role",
             ),
             ("x", "m.kml", ".toml"),
+            (
+                "[start]\nlat = 1\nlon = 2\nhold_s = 10\n[goal]\nlat = 1\nlon = 2\n",
+                "m.toml",
+                "start: hold_s",
+            ),
+            (
+                "[start]\nlat = 1\nlon = 2\n[goal]\nlat = 1\nlon = 2\nairspeed_mps = 20\n",
+                "m.toml",
+                "goal: airspeed_mps is not allowed",
+            ),
+            (
+                "[start]\nlat = 1\nlon = 2\n[[waypoint]]\nlat = 1\nlon = 2\n[[waypoint]]\nlat = 1\nlon = 2\nairspeed_mps = 0\n[goal]\nlat = 1\nlon = 2\n",
+                "m.toml",
+                "waypoint 2: airspeed_mps 0 is out of range",
+            ),
+            (
+                "[start]\nlat = 1\nlon = 2\n[[waypoint]]\nlat = 1\nlon = 2\nhold_s = -1\n[goal]\nlat = 1\nlon = 2\n",
+                "m.toml",
+                "waypoint 1: hold_s -1 is out of range",
+            ),
+            (
+                "[start]\nlat = 1\nlon = 2\n[goal]\nlat = 1\nlon = 2\nhold_s = 90000\n",
+                "m.toml",
+                "goal: hold_s 90000 is out of range",
+            ),
+            (
+                "[start]\nlat = 1\nlon = 2\n[goal]\nlat = 1\nlon = 2\nhold_radius_m = 100\n",
+                "m.toml",
+                "goal: hold_radius_m 100 without hold_s",
+            ),
+            (
+                "[start]\nlat = 1\nlon = 2\n[goal]\nlat = 1\nlon = 2\nhold_s = 5\nhold_radius_m = 1e9\n",
+                "m.toml",
+                "hold_radius_m 1000000000 is out of range",
+            ),
+            (
+                r#"{"type":"FeatureCollection","features":[
+                  {"type":"Feature","properties":{"role":"start","airspeed_mps":1000},"geometry":{"type":"Point","coordinates":[2,1]}},
+                  {"type":"Feature","properties":{"role":"goal"},"geometry":{"type":"Point","coordinates":[2,1]}}]}"#,
+                "m.geojson",
+                "start: airspeed_mps 1000 is out of range",
+            ),
+            (
+                r#"{"type":"FeatureCollection","features":[
+                  {"type":"Feature","properties":{"role":"start"},"geometry":{"type":"Point","coordinates":[2,1]}},
+                  {"type":"Feature","properties":{"role":"waypoint","hold_s":"long"},"geometry":{"type":"Point","coordinates":[2,1]}},
+                  {"type":"Feature","properties":{"role":"goal"},"geometry":{"type":"Point","coordinates":[2,1]}}]}"#,
+                "m.geojson",
+                "hold_s must be a number",
+            ),
+            (
+                r#"{"type":"FeatureCollection","features":[
+                  {"type":"Feature","properties":{"role":"start"},"geometry":{"type":"Point","coordinates":[2,1]}},
+                  {"type":"Feature","properties":{"role":"goal","airspeed_mps":20},"geometry":{"type":"Point","coordinates":[2,1]}}]}"#,
+                "m.geojson",
+                "goal: airspeed_mps is not allowed",
+            ),
         ] {
             let e = parse(text, name).unwrap_err().to_string();
             assert!(e.contains(what), "{text}: {e}");

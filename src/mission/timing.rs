@@ -26,6 +26,88 @@ pub fn sample_times(route: &crate::plan::Route, airspeed_mps: f64) -> Vec<f64> {
     out
 }
 
+/// One leg of a timed mission: the samples after the previous leg's `last_sample` up to this
+/// one's, flown at `airspeed_mps`, then `hold_s` seconds at the stop that ends it (the hold's
+/// whole added time, [`crate::metrics::hold::Hold::added_time_s`]; 0 without a hold).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct TimedLeg {
+    /// Index of the leg's last sample.
+    pub last_sample: usize,
+    /// Airspeed of the leg (m/s).
+    pub airspeed_mps: f64,
+    /// Time spent holding at the leg's end (s).
+    pub hold_s: f64,
+}
+
+/// The times of a mission with per-leg airspeeds and holds.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Timeline {
+    /// Seconds from departure at each sample. A hold's time comes after the sample that ends
+    /// its leg (its arrival), so the next sample is later by the hold plus its chord: the
+    /// times never decrease.
+    pub sample_s: Vec<f64>,
+    /// Each leg's time (s): from its departure (after the hold at its start stop) to its
+    /// departure from its end stop (after the hold there). They add up to `total_s`.
+    pub leg_s: Vec<f64>,
+    /// The whole mission's time (s), the goal's hold included.
+    pub total_s: f64,
+}
+
+/// The [`Timeline`] of `route` flown leg by leg: each chord at the airspeed of the leg it ends
+/// in (a chord after the last leg at `default_airspeed_mps`), each hold added after its leg's
+/// last sample. Non-positive or non-finite airspeeds count as infinitely fast, negative or
+/// non-finite holds as none (inputs are validated before; this never panics).
+pub fn timeline(
+    route: &crate::plan::Route,
+    legs: &[TimedLeg],
+    default_airspeed_mps: f64,
+) -> Timeline {
+    let speed = |v: f64| {
+        if v.is_finite() && v > 0.0 {
+            v
+        } else {
+            f64::INFINITY
+        }
+    };
+    let hold = |h: f64| if h.is_finite() && h > 0.0 { h } else { 0.0 };
+    let n = route.samples.len();
+    let mut sample_s = Vec::with_capacity(n);
+    let mut leg_s = Vec::with_capacity(legs.len());
+    let mut t = 0.0;
+    let mut leg = 0;
+    let mut departed = 0.0;
+    for (i, p) in route.samples.iter().enumerate() {
+        if i > 0 {
+            let q = route.samples[i - 1];
+            while leg < legs.len() && legs[leg].last_sample < i {
+                leg += 1;
+            }
+            let v = legs
+                .get(leg)
+                .map_or(speed(default_airspeed_mps), |l| speed(l.airspeed_mps));
+            let d = ((p.x - q.x).powi(2) + (p.y - q.y).powi(2) + (p.z - q.z).powi(2)).sqrt();
+            t += d / v;
+        }
+        sample_s.push(t);
+        // The holds of every leg ending here (a zero-length leg may share the sample).
+        for l in legs.iter().filter(|l| l.last_sample == i) {
+            let end = t + hold(l.hold_s);
+            leg_s.push(end - departed);
+            departed = end;
+            t = end;
+        }
+    }
+    // Legs beyond the route's samples (bad input): no time.
+    while leg_s.len() < legs.len() {
+        leg_s.push(0.0);
+    }
+    Timeline {
+        sample_s,
+        leg_s,
+        total_s: t,
+    }
+}
+
 /// Days from 1970-01-01 to the civil date `y-m-d` (H. Hinnant's algorithm).
 fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     let y = if m <= 2 { y - 1 } else { y };
@@ -199,6 +281,57 @@ mod tests {
             assert!(parse_iso8601(bad).is_err(), "{bad}");
         }
         assert_eq!(start_of_today_utc() % 86_400.0, 0.0);
+    }
+
+    #[test]
+    fn per_leg_airspeeds_and_holds() {
+        use crate::plan::{Route, RouteSample, SearchStats};
+        // 0 → 100 → 300 → 600 m along x, level: legs end at samples 1, 2 and 3.
+        let xs = [0.0, 100.0, 300.0, 600.0];
+        let route = Route {
+            planner: "t".into(),
+            samples: xs
+                .iter()
+                .map(|&x| RouteSample {
+                    x,
+                    y: 0.0,
+                    z: 100.0,
+                    heading: 0.0,
+                    pitch: 0.0,
+                    terrain: 0.0,
+                    agl: 100.0,
+                    s: x,
+                })
+                .collect(),
+            waypoints: vec![],
+            stats: SearchStats::default(),
+        };
+        let legs = [
+            TimedLeg {
+                last_sample: 1,
+                airspeed_mps: 10.0,
+                hold_s: 30.0,
+            },
+            TimedLeg {
+                last_sample: 2,
+                airspeed_mps: 20.0,
+                hold_s: 0.0,
+            },
+            TimedLeg {
+                last_sample: 3,
+                airspeed_mps: 30.0,
+                hold_s: 5.0,
+            },
+        ];
+        let tl = timeline(&route, &legs, 25.0);
+        assert_eq!(tl.sample_s, vec![0.0, 10.0, 50.0, 60.0]);
+        assert_eq!(tl.leg_s, vec![40.0, 10.0, 15.0]);
+        assert_eq!(tl.total_s, 65.0);
+        assert!((tl.leg_s.iter().sum::<f64>() - tl.total_s).abs() < 1e-12);
+        // Without legs: the one airspeed of sample_times.
+        let one = timeline(&route, &[], 25.0);
+        assert_eq!(one.sample_s, sample_times(&route, 25.0));
+        assert_eq!(one.total_s, 24.0);
     }
 
     proptest! {

@@ -717,25 +717,42 @@ pub fn load_factor_range(
     airspeed_mps: f64,
     min_gap_m: f64,
 ) -> (f64, f64) {
-    // (horizontal length, dz) of each kept chord.
-    let mut chords: Vec<(f64, f64)> = Vec::with_capacity(points.len());
+    load_factor_range_by(points, |_| airspeed_mps, min_gap_m)
+}
+
+/// [`load_factor_range`] with an airspeed per chord: `airspeed_of(i)` is the airspeed (m/s) of
+/// the chord ending at point `i` (`i ≥ 1`). A merged chord takes the largest airspeed of the
+/// chords it merges, and each pair of consecutive chords is judged at the larger of their two
+/// airspeeds: the load factor's departure from `cos γ̄` grows with V², so at a change of
+/// airspeed the faster side's value bounds both the pull-up and the push-over.
+pub fn load_factor_range_by(
+    points: &[(f64, f64, f64)],
+    airspeed_of: impl Fn(usize) -> f64,
+    min_gap_m: f64,
+) -> (f64, f64) {
+    // (horizontal length, dz, airspeed) of each kept chord.
+    let mut chords: Vec<(f64, f64, f64)> = Vec::with_capacity(points.len());
     let mut last = match points.first() {
         Some(&p) => p,
         None => return (1.0, 1.0),
     };
-    for &p in &points[1..] {
+    let mut v_max = 0.0f64;
+    for (i, &p) in points.iter().enumerate().skip(1) {
+        v_max = v_max.max(airspeed_of(i));
         let d = (p.0 - last.0).hypot(p.1 - last.1);
         if d <= min_gap_m {
             continue;
         }
-        chords.push((d, p.2 - last.2));
+        chords.push((d, p.2 - last.2, v_max));
+        v_max = 0.0;
         last = p;
     }
     let (mut hi, mut lo) = (f64::NEG_INFINITY, f64::INFINITY);
-    let v2g = airspeed_mps * airspeed_mps / G;
     for w in chords.windows(2) {
         let (g0, g1) = (w[0].1.atan2(w[0].0), w[1].1.atan2(w[1].0));
         let l = 0.5 * (w[0].0.hypot(w[0].1) + w[1].0.hypot(w[1].1));
+        let v = w[0].2.max(w[1].2);
+        let v2g = v * v / G;
         let nf = (0.5 * (g0 + g1)).cos() + v2g * (g1 - g0) / l;
         hi = hi.max(nf);
         lo = lo.min(nf);
