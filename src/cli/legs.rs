@@ -119,15 +119,17 @@ pub struct Outcome {
     pub failed: Option<(usize, usize)>,
 }
 
-/// Plans through `via` ([`thalweg::mission::legs::plan_through`]), recording the legs in `out`.
+/// Plans through `via` ([`thalweg::mission::legs::plan_through_with`], each leg with its
+/// aircraft in `leg_aircraft`), recording the legs in `out`.
 pub fn plan(
     planner: &dyn thalweg::plan::Planner,
     problem: &thalweg::plan::Problem<'_>,
     via: &[Endpoint],
+    leg_aircraft: &[thalweg::plan::Aircraft],
     progress: &mut dyn thalweg::progress::Progress,
     out: &mut Outcome,
 ) -> Result<thalweg::plan::Route, thalweg::plan::PlanError> {
-    match thalweg::mission::legs::plan_through(planner, problem, via, progress) {
+    match thalweg::mission::legs::plan_through_with(planner, problem, via, leg_aircraft, progress) {
         Ok(m) => {
             out.legs = m.legs;
             out.failed = None;
@@ -243,4 +245,209 @@ pub fn duration(s: f64) -> String {
     } else {
         format!("{m}:{sec:02}")
     }
+}
+
+/// A hold of a mission file, placed: which stop, its name, time and radius.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HoldSpec {
+    /// The stop (1 = the first via-point, …, the number of legs = the goal).
+    pub stop: usize,
+    /// The stop in words ("waypoint 2", "the goal").
+    pub name: String,
+    /// Time on the circle (s).
+    pub time_s: f64,
+    /// Loiter radius (m).
+    pub radius_m: f64,
+    /// Airspeed of the loiter (m/s): the arriving leg's.
+    pub airspeed_mps: f64,
+}
+
+/// A mission file's per-leg airspeeds and holds (both empty for a plain mission).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Actions {
+    /// The aircraft of each leg (empty when no stop gives an airspeed).
+    pub leg_aircraft: Vec<thalweg::plan::Aircraft>,
+    /// The holds, in stop order.
+    pub holds: Vec<HoldSpec>,
+}
+
+impl Actions {
+    /// True when the mission has neither airspeeds nor holds.
+    pub fn is_empty(&self) -> bool {
+        self.leg_aircraft.is_empty() && self.holds.is_empty()
+    }
+
+    /// The aircraft of leg `k`.
+    pub fn aircraft_of(
+        &self,
+        k: usize,
+        aircraft: &thalweg::plan::Aircraft,
+    ) -> thalweg::plan::Aircraft {
+        self.leg_aircraft.get(k).copied().unwrap_or(*aircraft)
+    }
+}
+
+/// The per-leg aircraft and holds of mission file `m` (named `file`) for `aircraft`: each leg's
+/// aircraft is `aircraft` at the airspeed its first stop gives, validated (a radius given in
+/// the aircraft must still be physical at that airspeed); a hold's radius defaults to the
+/// arriving leg's turning radius and may not be tighter. Errors name the stop.
+pub fn actions(
+    m: &thalweg::mission::file::MissionFile,
+    aircraft: &thalweg::plan::Aircraft,
+    file: &str,
+) -> anyhow::Result<Actions> {
+    let mut stops = Vec::with_capacity(m.waypoints.len() + 2);
+    stops.push(("the start".to_string(), m.start));
+    for (i, w) in m.waypoints.iter().enumerate() {
+        stops.push((format!("waypoint {}", i + 1), *w));
+    }
+    stops.push(("the goal".to_string(), m.goal));
+    let legs = stops.len() - 1;
+    let mut out = Actions::default();
+    if stops.iter().any(|(_, s)| s.airspeed_mps.is_some()) {
+        for (name, s) in &stops[..legs] {
+            let a = thalweg::plan::Aircraft {
+                airspeed_mps: s.airspeed_mps.unwrap_or(aircraft.airspeed_mps),
+                ..*aircraft
+            };
+            if let Err(e) = a.validate() {
+                bail!(
+                    "--mission {file}: {name}: airspeed_mps {}: {e}",
+                    a.airspeed_mps
+                );
+            }
+            out.leg_aircraft.push(a);
+        }
+    }
+    for (k, (name, s)) in stops.iter().enumerate().skip(1) {
+        let Some(time_s) = s.hold_s else { continue };
+        let arriving = out.aircraft_of(k - 1, aircraft);
+        let r_min = arriving.turn_radius_m();
+        let radius_m = s.hold_radius_m.unwrap_or(r_min);
+        if radius_m < r_min {
+            bail!(
+                "--mission {file}: {name}: hold_radius_m {radius_m} is tighter than the \
+                 aircraft's minimum turning radius {r_min:.1} m at {:.1} m/s",
+                arriving.airspeed_mps
+            );
+        }
+        out.holds.push(HoldSpec {
+            stop: k,
+            name: name.clone(),
+            time_s,
+            radius_m,
+            airspeed_mps: arriving.airspeed_mps,
+        });
+    }
+    Ok(out)
+}
+
+/// What [`apply_actions`] found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Applied {
+    /// The checks of the holds, in order.
+    pub holds: Vec<thalweg::metrics::hold::HoldCheck>,
+    /// The mission's times.
+    pub timeline: thalweg::mission::timing::Timeline,
+}
+
+/// Places the mission's airspeed changes and holds on the written waypoints of `geo` (their
+/// workspace positions `wps`: the reduced mission's, or the planner's), checks every hold
+/// ([`thalweg::metrics::hold::check`], `tolerance_m` the waypoint tolerance) and times the
+/// mission; the samples of `geo` get the new times. Errors when a via-point is not a waypoint
+/// (cannot happen with [`thalweg::mission::legs::reduce_legs`] or the planner's waypoints).
+#[allow(clippy::too_many_arguments)]
+pub fn apply_actions(
+    acts: &Actions,
+    route: &thalweg::plan::Route,
+    legs: &[thalweg::mission::legs::Leg],
+    wps: &[[f64; 3]],
+    geo: &mut thalweg::export::GeoRoute,
+    terrain: &Terrain,
+    aircraft: &thalweg::plan::Aircraft,
+    tolerance_m: f64,
+) -> anyhow::Result<Applied> {
+    use thalweg::export::georoute::{HoldItem, WaypointAction};
+    use thalweg::metrics::hold::{self, Hold};
+    // The waypoint of each stop: the first after the previous stop's within 1 m of the sample
+    // that ends the stop's arriving leg.
+    let mut at = vec![0usize; legs.len() + 1];
+    let mut from = 0;
+    for (k, l) in legs.iter().enumerate() {
+        let p = route
+            .samples
+            .get(l.last_sample)
+            .ok_or_else(|| anyhow::anyhow!("leg {} ends outside the route", k + 1))?;
+        let i = (from..wps.len())
+            .find(|&i| (wps[i][0] - p.x).hypot(wps[i][1] - p.y) < 1.0)
+            .ok_or_else(|| anyhow::anyhow!("the end of leg {} is not a mission waypoint", k + 1))?;
+        at[k + 1] = i;
+        from = i;
+    }
+    let mut actions: Vec<WaypointAction> = Vec::new();
+    fn action(actions: &mut Vec<WaypointAction>, w: usize) -> usize {
+        match actions.iter().position(|a| a.waypoint == w) {
+            Some(p) => p,
+            None => {
+                actions.push(WaypointAction {
+                    waypoint: w,
+                    airspeed_mps: None,
+                    hold: None,
+                });
+                actions.len() - 1
+            }
+        }
+    }
+    let mut prev = aircraft.airspeed_mps;
+    for k in 0..legs.len() {
+        let v = acts.aircraft_of(k, aircraft).airspeed_mps;
+        if v != prev {
+            let p = action(&mut actions, at[k]);
+            actions[p].airspeed_mps = Some(v);
+        }
+        prev = v;
+    }
+    let mut checks = Vec::with_capacity(acts.holds.len());
+    let mut added = vec![0.0; legs.len()];
+    for h in &acts.holds {
+        let w = at[h.stop.min(legs.len())];
+        let hold = Hold {
+            name: h.name.clone(),
+            center: wps[w],
+            radius_m: h.radius_m,
+            time_s: h.time_s,
+            airspeed_mps: h.airspeed_mps,
+            next: if h.stop >= legs.len() {
+                None
+            } else {
+                wps.get(w + 1).copied()
+            },
+        };
+        checks.push(hold::check(&hold, terrain, aircraft, tolerance_m));
+        added[h.stop - 1] += hold.added_time_s();
+        let p = action(&mut actions, w);
+        actions[p].hold = Some(HoldItem {
+            time_s: h.time_s,
+            radius_m: h.radius_m,
+        });
+    }
+    actions.sort_by_key(|a| a.waypoint);
+    let timed: Vec<thalweg::mission::timing::TimedLeg> = legs
+        .iter()
+        .enumerate()
+        .map(|(k, l)| thalweg::mission::timing::TimedLeg {
+            last_sample: l.last_sample,
+            airspeed_mps: acts.aircraft_of(k, aircraft).airspeed_mps,
+            hold_s: added[k],
+        })
+        .collect();
+    let timeline = thalweg::mission::timing::timeline(route, &timed, aircraft.airspeed_mps);
+    for (s, t) in geo.samples.iter_mut().zip(&timeline.sample_s) {
+        s.time_s = *t;
+    }
+    geo.actions = actions;
+    Ok(Applied {
+        holds: checks,
+        timeline,
+    })
 }

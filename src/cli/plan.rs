@@ -524,6 +524,16 @@ fn run_timed(
         aircraft.max_pushover_g = g;
         aircraft.validate().context("--max-pushover-g")?;
     }
+    // A mission file's per-leg airspeeds and holds (validated against the final aircraft).
+    let actions = match (&mission, &args.mission) {
+        (Some(m), Some(p)) => {
+            let name = p
+                .file_name()
+                .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into());
+            super::legs::actions(m, &aircraft, &name)?
+        }
+        _ => super::legs::Actions::default(),
+    };
     let departure = args
         .departure
         .as_deref()
@@ -688,7 +698,14 @@ fn run_timed(
         prob.exposure = exposure;
         prob.budget.max_time_s = deadline.planner_budget_s();
         bar.set_stage("planning");
-        let result = match super::legs::plan(planner.as_ref(), &prob, &via, bar, &mut legs_out) {
+        let result = match super::legs::plan(
+            planner.as_ref(),
+            &prob,
+            &via,
+            &actions.leg_aircraft,
+            bar,
+            &mut legs_out,
+        ) {
             Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
                 Err(PlanError::Cancelled)
             }
@@ -861,16 +878,21 @@ fn run_timed(
                         }
                     }
                 }
-                let result =
-                    match super::legs::plan(planner.as_ref(), &prob, &via, progress, &mut legs_out)
-                    {
-                        // Out of time because of the whole call's deadline: a cancellation
-                        // (the corridor is not grown, the caller names the stage).
-                        Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
-                            Err(PlanError::Cancelled)
-                        }
-                        r => r,
-                    };
+                let result = match super::legs::plan(
+                    planner.as_ref(),
+                    &prob,
+                    &via,
+                    &actions.leg_aircraft,
+                    progress,
+                    &mut legs_out,
+                ) {
+                    // Out of time because of the whole call's deadline: a cancellation
+                    // (the corridor is not grown, the caller names the stage).
+                    Err(PlanError::BudgetExhausted { .. }) if deadline.planner_time_spent() => {
+                        Err(PlanError::Cancelled)
+                    }
+                    r => r,
+                };
                 last_masking = masking;
                 result
             },
@@ -941,16 +963,25 @@ fn run_timed(
         }
     };
     bar.set_stage("checking the route");
-    let m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
-    if legs_out.legs.len() > 1 {
-        let whole = thalweg::mission::legs::MultiLeg {
-            route: route.clone(),
-            legs: legs_out.legs.clone(),
-        };
-        let per_leg = thalweg::mission::legs::leg_metrics(&whole, &terrain, &valleys, &aircraft);
-        for line in super::legs::leg_lines(&whole.legs, &per_leg) {
-            bar.note(&line);
-        }
+    let mut m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
+    let whole = thalweg::mission::legs::MultiLeg {
+        route: route.clone(),
+        legs: legs_out.legs.clone(),
+    };
+    if !actions.leg_aircraft.is_empty() {
+        // Each leg with its own airspeed (turn radius, load factor): the flyable verdict.
+        let stretches = thalweg::mission::legs::stretches(&whole, &aircraft, &actions.leg_aircraft);
+        m.flyability = metrics::check_flyability_stretches(&route, &terrain, &aircraft, &stretches);
+    }
+    let mut per_leg = Vec::new();
+    if legs_out.legs.len() > 1 || !actions.is_empty() {
+        per_leg = thalweg::mission::legs::leg_metrics_with(
+            &whole,
+            &terrain,
+            &valleys,
+            &aircraft,
+            &actions.leg_aircraft,
+        );
     }
     let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
     geo.cruise_speed_mps = aircraft.airspeed_mps;
@@ -969,11 +1000,44 @@ fn run_timed(
     reduce_params.climb_allowance_m = args.waypoint_climb_allowance;
     bar.set_stage("mission reduction");
     let reduce_start = std::time::Instant::now();
-    let reduced = thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params);
+    let reduced = if actions.is_empty() {
+        thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params)
+    } else {
+        // Holds and speed changes need a waypoint at every via-point: leg by leg, with the
+        // largest turning radius of the legs' airspeeds.
+        let widest = (0..whole.legs.len())
+            .map(|k| actions.aircraft_of(k, &aircraft))
+            .fold(actions.aircraft_of(0, &aircraft), |a, b| {
+                if b.turn_radius_m() > a.turn_radius_m() {
+                    b
+                } else {
+                    a
+                }
+            });
+        // A hold stops the vehicle: the fly-by guarantee is checked between holds.
+        let stops: Vec<f64> = (1..whole.legs.len())
+            .map(|k| {
+                actions
+                    .holds
+                    .iter()
+                    .find(|h| h.stop == k)
+                    .map_or(0.0, |h| h.radius_m + reduce_params.tolerance_m)
+            })
+            .collect();
+        thalweg::mission::legs::reduce_legs(&whole, &terrain, &widest, &reduce_params, &stops)
+    };
     let reduce_s = reduce_start.elapsed().as_secs_f64();
+    // The workspace positions of the waypoints written.
+    let mut written: Vec<[f64; 3]> = if route.waypoints.is_empty() {
+        let (a, b) = (route.samples[0], route.samples[route.samples.len() - 1]);
+        vec![[a.x, a.y, a.z], [b.x, b.y, b.z]]
+    } else {
+        route.waypoints.clone()
+    };
     match reduced {
         Ok(mission) => {
             thalweg::mission::apply_to_geo(&mut geo, &mission, &terrain)?;
+            written = mission.waypoints.clone();
             let r = &mission.report;
             bar.note(&format!(
                 "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m{}; reduced in {:.3} s",
@@ -1018,6 +1082,56 @@ fn run_timed(
                 reduce_s
             ));
         }
+    }
+    if !actions.is_empty() {
+        let applied = super::legs::apply_actions(
+            &actions,
+            &route,
+            &whole.legs,
+            &written,
+            &mut geo,
+            &terrain,
+            &aircraft,
+            reduce_params.tolerance_m,
+        )?;
+        for c in &applied.holds {
+            match &c.violation {
+                Some(v) => bar.note(&format!("not flyable: {v}")),
+                None => bar.note(&format!(
+                    "hold at {}: loiter circle and exit checked, min clearance {:.1} m",
+                    c.name, c.min_clearance_m
+                )),
+            }
+        }
+        if applied.holds.iter().any(|c| c.violation.is_some()) {
+            m.flyability.flyable = false;
+            m.flyability
+                .worst_violation
+                .get_or_insert("a hold cannot be flown at its waypoint");
+        }
+        m.flight_time_s = applied.timeline.total_s;
+        for (l, t) in per_leg.iter_mut().zip(&applied.timeline.leg_s) {
+            l.flight_time_s = *t;
+        }
+        geo.metrics = m;
+    }
+    for (k, line) in super::legs::leg_lines(&whole.legs, &per_leg)
+        .into_iter()
+        .enumerate()
+    {
+        let extra = if actions.is_empty() {
+            String::new()
+        } else {
+            let a = actions.aircraft_of(k, &aircraft);
+            let hold = actions
+                .holds
+                .iter()
+                .find(|h| h.stop == k + 1)
+                .map(|h| format!(", then hold {:.0} s at {}", h.time_s, h.name))
+                .unwrap_or_default();
+            format!(" [airspeed {:.1} m/s{hold}]", a.airspeed_mps)
+        };
+        bar.note(&format!("{line}{extra}"));
     }
     bar.set_stage("writing the route");
     if let Some(mk) = &masking {

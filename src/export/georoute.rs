@@ -57,6 +57,28 @@ pub struct GeoWaypoint {
     pub terrain_m: f64,
 }
 
+/// A hold (loiter) written into autopilot missions: `MAV_CMD_NAV_LOITER_TIME`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct HoldItem {
+    /// Time on the circle (s).
+    pub time_s: f64,
+    /// Loiter radius (m); flown clockwise.
+    pub radius_m: f64,
+}
+
+/// What the autopilot does at one mission waypoint besides reaching it (a mission file's
+/// holds and per-leg airspeeds).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WaypointAction {
+    /// Index into [`GeoRoute::waypoints`] (0 = the start).
+    pub waypoint: usize,
+    /// The airspeed (m/s) from this waypoint on, when it changes there
+    /// (`MAV_CMD_DO_CHANGE_SPEED` after the waypoint's item).
+    pub airspeed_mps: Option<f64>,
+    /// A hold at the waypoint (its item becomes `MAV_CMD_NAV_LOITER_TIME`).
+    pub hold: Option<HoldItem>,
+}
+
 /// A route in WGS 84 with everything the writers need.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GeoRoute {
@@ -92,6 +114,9 @@ pub struct GeoRoute {
     /// Departure time (Unix seconds, UTC): sample `k` is at `departure_unix_s +
     /// samples[k].time_s`. Default 00:00 UTC of the day the route was made.
     pub departure_unix_s: f64,
+    /// Holds and airspeed changes at mission waypoints, in waypoint order (empty for a plain
+    /// mission).
+    pub actions: Vec<WaypointAction>,
 }
 
 /// What every altitude in the exports is, for the outputs' metadata.
@@ -252,7 +277,13 @@ impl GeoRoute {
             vertical_datum: vertical_datum_text(terrain),
             allow_unflyable: false,
             departure_unix_s: crate::mission::timing::start_of_today_utc(),
+            actions: Vec::new(),
         })
+    }
+
+    /// The action at waypoint `index`, if any.
+    pub fn action_at(&self, index: usize) -> Option<&WaypointAction> {
+        self.actions.iter().find(|a| a.waypoint == index)
     }
 
     /// The first sample (the start); `None` for a route with no samples.

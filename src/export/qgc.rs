@@ -15,6 +15,17 @@
 //!   deg, lat, lon, alt]`; yaw is null (NaN in MAVLink: keep the current heading) and a zero
 //!   acceptance radius leaves the autopilot's default.
 //!
+//! A mission file's holds and per-leg airspeeds ([`super::georoute::WaypointAction`]): a
+//! waypoint with a hold is a `MAV_CMD_NAV_LOITER_TIME` (19) item instead, `params` `[time s,
+//! 1 (heading required: leave once heading toward the next waypoint), radius m (positive:
+//! clockwise), 1 (the track to the next waypoint starts at the exit point), lat, lon, alt]`;
+//! where a leg's airspeed differs from the previous one's (the first leg's from the aircraft's,
+//! which stays the `cruiseSpeed`), a `MAV_CMD_DO_CHANGE_SPEED` (178) item follows the item of
+//! the waypoint that begins the leg (after the takeoff for the first leg): frame 2
+//! (`MAV_FRAME_MISSION`), `params` `[0 (airspeed), speed m/s, -1 (throttle unchanged), 0, 0, 0,
+//! 0]`. PX4 runs a DO item when the mission reaches it, i.e. once the waypoint before it is
+//! reached (and its loiter done), so the speed applies from that waypoint on.
+//!
 //! Altitudes are the DEM's vertical datum (SRTM: EGM96 geoid heights), which is what autopilots
 //! treat as AMSL.
 
@@ -28,6 +39,14 @@ use super::GeoRoute;
 pub const MAV_CMD_NAV_WAYPOINT: u32 = 16;
 /// `MAV_CMD_NAV_TAKEOFF`.
 pub const MAV_CMD_NAV_TAKEOFF: u32 = 22;
+/// `MAV_CMD_NAV_LOITER_TIME`: loiter around a waypoint for a time.
+pub const MAV_CMD_NAV_LOITER_TIME: u32 = 19;
+/// `MAV_CMD_DO_CHANGE_SPEED`.
+pub const MAV_CMD_DO_CHANGE_SPEED: u32 = 178;
+/// `MAV_FRAME_MISSION`: the frame of commands that are not positions.
+pub const MAV_FRAME_MISSION: u32 = 2;
+/// `SPEED_TYPE_AIRSPEED`, `param1` of `MAV_CMD_DO_CHANGE_SPEED`.
+pub const SPEED_TYPE_AIRSPEED: u32 = 0;
 /// `MAV_FRAME_GLOBAL` (altitude above mean sea level).
 pub const MAV_FRAME_GLOBAL: u32 = 0;
 /// QGC's `AltitudeMode` for absolute (AMSL) altitudes.
@@ -74,22 +93,54 @@ pub fn to_value(route: &GeoRoute) -> Value {
             alt,
         ));
     }
-    for w in route.waypoints.iter().skip(1) {
+    let change_speed = |items: &mut Vec<Value>, i: usize| {
+        if let Some(v) = route.action_at(i).and_then(|a| a.airspeed_mps) {
+            items.push(json!({
+                "autoContinue": true,
+                "command": MAV_CMD_DO_CHANGE_SPEED,
+                "doJumpId": items.len() + 1,
+                "frame": MAV_FRAME_MISSION,
+                "params": [SPEED_TYPE_AIRSPEED, round(v, 3), -1, 0, 0, 0, 0],
+                "type": "SimpleItem",
+            }));
+        }
+    };
+    if !route.waypoints.is_empty() {
+        change_speed(&mut items, 0);
+    }
+    for (i, w) in route.waypoints.iter().enumerate().skip(1) {
         let alt = round(w.alt_msl_m, 2);
+        let (command, head) = match route.action_at(i).and_then(|a| a.hold) {
+            Some(h) => (
+                MAV_CMD_NAV_LOITER_TIME,
+                [
+                    json!(round(h.time_s, 3)),
+                    json!(1),
+                    json!(round(h.radius_m, 2)),
+                    json!(1),
+                ],
+            ),
+            None => (
+                MAV_CMD_NAV_WAYPOINT,
+                [json!(0), json!(0), json!(0), Value::Null],
+            ),
+        };
+        let [p1, p2, p3, p4] = head;
         items.push(item(
             items.len() + 1,
-            MAV_CMD_NAV_WAYPOINT,
+            command,
             [
-                json!(0),
-                json!(0),
-                json!(0),
-                Value::Null,
+                p1,
+                p2,
+                p3,
+                p4,
                 json!(w.lat_deg),
                 json!(w.lon_deg),
                 json!(alt),
             ],
             alt,
         ));
+        change_speed(&mut items, i);
     }
     let (hlat, hlon, halt) = home.unwrap_or((0.0, 0.0, 0.0));
     let halt = if halt.is_finite() {

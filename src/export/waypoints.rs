@@ -14,6 +14,12 @@
 //! - items 2.. are `MAV_CMD_NAV_WAYPOINT` (16), one per remaining mission waypoint, hold 0 s,
 //!   acceptance radius 0 (the autopilot's default), pass radius 0 (fly-by), yaw NaN-free 0.
 //!
+//! - a mission file's hold makes its waypoint a `MAV_CMD_NAV_LOITER_TIME` (19) item, params
+//!   `time s, 1, radius m (clockwise), 1`, and a change of airspeed adds a
+//!   `MAV_CMD_DO_CHANGE_SPEED` (178) item (frame 2, params `0, speed m/s, -1, 0`, no position)
+//!   after the item of the waypoint the leg begins at, as in the `.plan`
+//!   ([`super::qgc`] names the semantics).
+//!
 //! Altitude frames ([`AltitudeFrame`]): `MAV_FRAME_GLOBAL` (0, metres above mean sea level, the
 //! DEM's vertical datum; the default) or `MAV_FRAME_GLOBAL_TERRAIN_ALT` (10, metres above the
 //! terrain under the waypoint, for autopilots that follow terrain with their own terrain data).
@@ -28,6 +34,10 @@ use super::GeoRoute;
 pub const MAV_CMD_NAV_WAYPOINT: u32 = 16;
 /// `MAV_CMD_NAV_TAKEOFF`.
 pub const MAV_CMD_NAV_TAKEOFF: u32 = 22;
+/// `MAV_CMD_NAV_LOITER_TIME`.
+pub const MAV_CMD_NAV_LOITER_TIME: u32 = 19;
+/// `MAV_CMD_DO_CHANGE_SPEED`.
+pub const MAV_CMD_DO_CHANGE_SPEED: u32 = 178;
 /// `MAV_FRAME_GLOBAL`: altitude above mean sea level.
 pub const MAV_FRAME_GLOBAL: u32 = 0;
 /// `MAV_FRAME_GLOBAL_TERRAIN_ALT`: altitude above terrain.
@@ -111,13 +121,14 @@ pub fn items(route: &GeoRoute, frame: AltitudeFrame) -> io::Result<Vec<Item>> {
                 )));
             }
         };
-        let (command, params) = if i == 0 {
-            (
+        let action = route.action_at(i);
+        let (command, params) = match (i, action.and_then(|a| a.hold)) {
+            (0, _) => (
                 MAV_CMD_NAV_TAKEOFF,
                 [super::qgc::TAKEOFF_PITCH_DEG, 0.0, 0.0, 0.0],
-            )
-        } else {
-            (MAV_CMD_NAV_WAYPOINT, [0.0; 4])
+            ),
+            (_, Some(h)) => (MAV_CMD_NAV_LOITER_TIME, [h.time_s, 1.0, h.radius_m, 1.0]),
+            _ => (MAV_CMD_NAV_WAYPOINT, [0.0; 4]),
         };
         out.push(Item {
             seq: out.len() as u32,
@@ -130,6 +141,19 @@ pub fn items(route: &GeoRoute, frame: AltitudeFrame) -> io::Result<Vec<Item>> {
             alt_m: alt,
             autocontinue: 1,
         });
+        if let Some(v) = action.and_then(|a| a.airspeed_mps) {
+            out.push(Item {
+                seq: out.len() as u32,
+                current: 0,
+                frame: super::qgc::MAV_FRAME_MISSION,
+                command: MAV_CMD_DO_CHANGE_SPEED,
+                params: [f64::from(super::qgc::SPEED_TYPE_AIRSPEED), v, -1.0, 0.0],
+                lat_deg: 0.0,
+                lon_deg: 0.0,
+                alt_m: 0.0,
+                autocontinue: 1,
+            });
+        }
     }
     Ok(out)
 }

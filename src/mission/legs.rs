@@ -80,6 +80,21 @@ pub fn plan_through(
     via: &[Endpoint],
     progress: &mut dyn Progress,
 ) -> Result<MultiLeg, LegError> {
+    plan_through_with(planner, problem, via, &[], progress)
+}
+
+/// [`plan_through`] with an aircraft per leg (a mission's per-leg airspeeds): leg `k` is planned
+/// with `leg_aircraft[k]` (the problem's aircraft for legs beyond the slice), so its turning
+/// radius and vertical load-factor limits are those of its airspeed. The joints are smoothed
+/// on the whole route with the aircraft of the largest airspeed of all legs (the smallest
+/// load-factor curvature limits, `(n − 1)·g/V²`: conservative on every leg).
+pub fn plan_through_with(
+    planner: &dyn Planner,
+    problem: &Problem<'_>,
+    via: &[Endpoint],
+    leg_aircraft: &[Aircraft],
+    progress: &mut dyn Progress,
+) -> Result<MultiLeg, LegError> {
     let legs = via.len() + 1;
     let fail = |leg: usize, error: PlanError| LegError {
         leg: leg + 1,
@@ -106,6 +121,9 @@ pub fn plan_through(
     for leg in 0..legs {
         let (a, b) = (stops[leg], stops[leg + 1]);
         let mut p = problem.clone();
+        if let Some(a) = leg_aircraft.get(leg) {
+            p.aircraft = *a;
+        }
         p.start = match routes.last() {
             None => a,
             Some(r) => {
@@ -200,7 +218,13 @@ pub fn plan_through(
         // Each leg was smoothed on its own; the joints between legs are smoothed here, on the
         // whole route (crate::plan::vertical), with the start and goal altitudes pinned.
         let t1 = Instant::now();
-        route = crate::plan::vertical::smooth_route(problem, &route, progress).0;
+        let mut whole = problem.clone();
+        for a in leg_aircraft.iter().take(legs) {
+            if a.airspeed_mps > whole.aircraft.airspeed_mps {
+                whole.aircraft = *a;
+            }
+        }
+        route = crate::plan::vertical::smooth_route(&whole, &route, progress).0;
         route.stats.plan_time_s += t1.elapsed().as_secs_f64();
         // The legs' bounds hold for their own joint headings, not for the whole route.
         route.stats.bound = 0.0;
@@ -273,9 +297,170 @@ pub fn leg_metrics(
     valleys: &ValleyMap,
     aircraft: &Aircraft,
 ) -> Vec<Metrics> {
+    leg_metrics_with(whole, terrain, valleys, aircraft, &[])
+}
+
+/// [`leg_metrics`] with an aircraft per leg (`leg_aircraft[k]` for leg `k`, `aircraft` beyond
+/// the slice): each leg is checked with its own airspeed.
+pub fn leg_metrics_with(
+    whole: &MultiLeg,
+    terrain: &Terrain,
+    valleys: &ValleyMap,
+    aircraft: &Aircraft,
+    leg_aircraft: &[Aircraft],
+) -> Vec<Metrics> {
     (0..whole.legs.len())
-        .filter_map(|i| leg_route(whole, i))
-        .map(|r| metrics::evaluate(&r, terrain, valleys, aircraft))
+        .filter_map(|i| leg_route(whole, i).map(|r| (i, r)))
+        .map(|(i, r)| {
+            metrics::evaluate(
+                &r,
+                terrain,
+                valleys,
+                leg_aircraft.get(i).unwrap_or(aircraft),
+            )
+        })
+        .collect()
+}
+
+/// A reduced mission ([`crate::mission::reduce()`]) whose waypoints include every via-point:
+/// each leg is reduced on its own (its end points are mission waypoints, as a route's start and
+/// goal are) and the legs' waypoints are joined (a joint keeps the arriving leg's altitude).
+/// Joints where the vehicle *stops* (`stops[k] > 0` for the joint after leg `k`: a hold, whose
+/// loiter replaces the fly-by turn and is checked on its own, [`crate::metrics::hold`]) split
+/// the mission into pieces, and the next leg's waypoints closer to the joint than `stops[k]`
+/// metres (the loiter radius plus the tolerance: the exit tangent needs its next waypoint
+/// outside the circle) are dropped; each piece (the legs between two stops) is verified as a whole
+/// against its part of the route ([`crate::mission::reduce::verify_allowing`]: fly-by turns at
+/// the aircraft's radius at its joints too). Missions with holds or per-leg airspeeds need a
+/// waypoint at each via-point for their loiter and speed items; a plain multi-leg route is
+/// reduced as one route instead. The report is the first piece's with the whole mission's
+/// counts and the worst deviations and clearance of all pieces.
+pub fn reduce_legs(
+    whole: &MultiLeg,
+    terrain: &Terrain,
+    aircraft: &Aircraft,
+    params: &crate::mission::ReduceParams,
+    stops: &[f64],
+) -> Result<crate::mission::Mission, crate::mission::ReduceError> {
+    use crate::mission::{ReduceError, reduce, reduce::verify_allowing};
+    let n = whole.legs.len();
+    let mut wps: Vec<[f64; 3]> = Vec::new();
+    let mut report: Option<crate::mission::MissionReport> = None;
+    let mut piece_start = 0;
+    let mut piece_first_wp = 0;
+    for k in 0..n {
+        let leg = leg_route(whole, k).ok_or(ReduceError::EmptyRoute)?;
+        let m = reduce(&leg, terrain, aircraft, params)?;
+        let clear = k
+            .checked_sub(1)
+            .and_then(|j| stops.get(j).copied())
+            .unwrap_or(0.0);
+        let first = m.waypoints[0];
+        let last = m.waypoints.len() - 1;
+        let kept = m.waypoints.iter().enumerate().filter(|&(i, w)| {
+            i == 0 || i == last || (w[0] - first[0]).hypot(w[1] - first[1]) >= clear
+        });
+        let skip = usize::from(!wps.is_empty());
+        wps.extend(kept.skip(skip).map(|(_, w)| *w));
+        if wps.len() > params.max_waypoints {
+            return Err(ReduceError::TooMany {
+                needed: wps.len(),
+                max: params.max_waypoints,
+                tolerance_m: params.tolerance_m,
+            });
+        }
+        let piece_ends = k + 1 == n || stops.get(k).is_some_and(|&r| r > 0.0);
+        if !piece_ends {
+            continue;
+        }
+        // Verify the piece (legs piece_start..=k) as one route.
+        let piece = MultiLeg {
+            route: whole.route.clone(),
+            legs: vec![Leg {
+                first_sample: whole.legs[piece_start].first_sample,
+                last_sample: whole.legs[k].last_sample,
+                ..whole.legs[k]
+            }],
+        };
+        let piece_route = leg_route(&piece, 0).ok_or(ReduceError::EmptyRoute)?;
+        let v = verify_allowing(
+            &piece_route,
+            &wps[piece_first_wp..],
+            terrain,
+            aircraft,
+            params.tolerance_m,
+            params.climb_allowance_m,
+        );
+        if let Some(w) = v.violation {
+            return Err(ReduceError::Verification(format!(
+                "the missions of legs {} to {} joined at their via-points: {w}",
+                piece_start + 1,
+                k + 1
+            )));
+        }
+        report = Some(match report {
+            None => v.report,
+            Some(mut r) => {
+                r.planned_length_m += v.report.planned_length_m;
+                r.flown_length_m += v.report.flown_length_m;
+                r.max_horizontal_deviation_m = r
+                    .max_horizontal_deviation_m
+                    .max(v.report.max_horizontal_deviation_m);
+                r.max_vertical_deviation_m = r
+                    .max_vertical_deviation_m
+                    .max(v.report.max_vertical_deviation_m);
+                r.max_above_m = r.max_above_m.max(v.report.max_above_m);
+                r.max_below_m = r.max_below_m.max(v.report.max_below_m);
+                r.min_clearance_m = r.min_clearance_m.min(v.report.min_clearance_m);
+                r.max_climb_deg = r.max_climb_deg.max(v.report.max_climb_deg);
+                r.max_dive_deg = r.max_dive_deg.max(v.report.max_dive_deg);
+                r.max_altitude_step_m = r.max_altitude_step_m.max(v.report.max_altitude_step_m);
+                r
+            }
+        });
+        piece_start = k + 1;
+        piece_first_wp = wps.len() - 1;
+    }
+    let mut report = report.ok_or(ReduceError::EmptyRoute)?;
+    report.waypoints = wps.len();
+    report.waypoints_per_100km = if report.planned_length_m > 0.0 {
+        wps.len() as f64 * 100_000.0 / report.planned_length_m
+    } else {
+        f64::NAN
+    };
+    // The fly-by turn at each waypoint (degrees, positive left), from the joined geometry.
+    let turns_deg = (0..wps.len())
+        .map(|i| {
+            if i == 0 || i + 1 == wps.len() {
+                return 0.0;
+            }
+            let (a, b, c) = (wps[i - 1], wps[i], wps[i + 1]);
+            let h0 = (b[1] - a[1]).atan2(b[0] - a[0]);
+            let h1 = (c[1] - b[1]).atan2(c[0] - b[0]);
+            let d = (h1 - h0 + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            d.to_degrees()
+        })
+        .collect();
+    Ok(crate::mission::Mission {
+        waypoints: wps,
+        turns_deg,
+        report,
+    })
+}
+
+/// The checker's stretches of a multi-leg route flown with `leg_aircraft` (one per leg, the
+/// problem's aircraft beyond the slice): [`metrics::check_flyability_stretches`].
+pub fn stretches(
+    whole: &MultiLeg,
+    aircraft: &Aircraft,
+    leg_aircraft: &[Aircraft],
+) -> Vec<metrics::Stretch> {
+    whole
+        .legs
+        .iter()
+        .enumerate()
+        .map(|(i, l)| metrics::Stretch::of(l.last_sample, leg_aircraft.get(i).unwrap_or(aircraft)))
         .collect()
 }
 
