@@ -194,3 +194,118 @@ pub fn to_string(route: &GeoRoute) -> String {
     write(&mut buf, route).expect("writing to memory cannot fail");
     String::from_utf8(buf).expect("the writer emits UTF-8")
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::export::georoute::{HoldItem, WaypointAction};
+    use crate::export::waypoints::{self, AltitudeFrame};
+    use crate::plan::{Aircraft, Route, RouteSample, SearchStats};
+    use crate::terrain::Terrain;
+    use crate::valley::ValleyMap;
+
+    /// A straight level route with four waypoints, a hold at the second and speed changes at the
+    /// start and the second.
+    fn geo() -> GeoRoute {
+        let t = Terrain::from_fn(100, 20, 10.0, "flat", |_, _| 100.0).unwrap();
+        let v = ValleyMap::from_mask(
+            &t,
+            crate::grid::Grid::from_fn(100, 20, |_, r| r == 10),
+            crate::grid::Grid::new(100, 20, 0.0),
+            "t",
+        );
+        let xs: Vec<f64> = (0..=90).map(|i| 50.0 + 10.0 * i as f64).collect();
+        let route = Route {
+            planner: "t".into(),
+            samples: xs
+                .iter()
+                .map(|&x| RouteSample {
+                    x,
+                    y: 100.0,
+                    z: 200.0,
+                    heading: std::f64::consts::FRAC_PI_2,
+                    pitch: 0.0,
+                    terrain: 100.0,
+                    agl: 100.0,
+                    s: x - 50.0,
+                })
+                .collect(),
+            waypoints: [50.0, 350.0, 650.0, 950.0]
+                .iter()
+                .map(|&x| [x, 100.0, 200.0])
+                .collect(),
+            stats: SearchStats::default(),
+        };
+        let m = crate::metrics::evaluate(&route, &t, &v, &Aircraft::default());
+        let mut g = GeoRoute::new(&route, &t, &v, &m).unwrap();
+        g.actions = vec![
+            WaypointAction {
+                waypoint: 0,
+                airspeed_mps: Some(22.0),
+                hold: None,
+            },
+            WaypointAction {
+                waypoint: 1,
+                airspeed_mps: Some(28.0),
+                hold: Some(HoldItem {
+                    time_s: 90.0,
+                    radius_m: 130.0,
+                }),
+            },
+        ];
+        g
+    }
+
+    #[test]
+    fn holds_and_speed_changes_become_loiter_and_change_speed_items() {
+        let g = geo();
+        let v = to_value(&g);
+        let items = v["mission"]["items"].as_array().unwrap();
+        let cmds: Vec<u64> = items
+            .iter()
+            .map(|i| i["command"].as_u64().unwrap())
+            .collect();
+        assert_eq!(cmds, vec![22, 178, 19, 178, 16, 16]);
+        assert_eq!(items[1]["params"], json!([0, 22.0, -1, 0, 0, 0, 0]));
+        assert_eq!(items[1]["frame"], json!(MAV_FRAME_MISSION));
+        let loiter = &items[2]["params"];
+        assert_eq!(loiter[0], json!(90.0));
+        assert_eq!(loiter[1], json!(1));
+        assert_eq!(loiter[2], json!(130.0));
+        assert_eq!(loiter[3], json!(1));
+        assert_eq!(items[3]["params"][1], json!(28.0));
+        // doJumpIds count every item.
+        for (k, it) in items.iter().enumerate() {
+            assert_eq!(it["doJumpId"].as_u64().unwrap() as usize, k + 1);
+        }
+        // The cruise speed stays the aircraft's.
+        assert_eq!(
+            v["mission"]["cruiseSpeed"],
+            json!(Aircraft::default().airspeed_mps)
+        );
+        // The same items in the .waypoints file, and they read back.
+        let text = waypoints::to_string(&g, AltitudeFrame::Amsl).unwrap();
+        let back = waypoints::parse(&text).unwrap();
+        let cmds: Vec<u32> = back.iter().map(|i| i.command).collect();
+        assert_eq!(cmds, vec![16, 22, 178, 19, 178, 16, 16]);
+        assert_eq!(back[3].params, [90.0, 1.0, 130.0, 1.0]);
+        assert_eq!(back[2].params, [0.0, 22.0, -1.0, 0.0]);
+        assert_eq!(back[2].frame, MAV_FRAME_MISSION);
+        assert!((back[3].lat_deg - g.waypoints[1].lat_deg).abs() < 1e-8);
+        assert_eq!(
+            back.iter().map(|i| i.seq).collect::<Vec<_>>(),
+            (0..7).collect::<Vec<_>>()
+        );
+        // Without actions: the plain mission.
+        let mut plain = g.clone();
+        plain.actions.clear();
+        let v = to_value(&plain);
+        let cmds: Vec<u64> = v["mission"]["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|i| i["command"].as_u64().unwrap())
+            .collect();
+        assert_eq!(cmds, vec![22, 16, 16, 16]);
+    }
+}

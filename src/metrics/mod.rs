@@ -595,6 +595,73 @@ mod tests {
     }
 
     #[test]
+    fn stretches_judge_turns_and_pitch_changes_at_their_own_airspeed() {
+        let t = Terrain::from_fn(200, 200, 10.0, "flat", |_, _| 0.0).unwrap();
+        // The radius follows the airspeed (no fixed radius): 30 m/s → 120 m, 20 m/s → 53 m.
+        let a = Aircraft::default();
+        let slow = Aircraft {
+            airspeed_mps: 20.0,
+            ..a
+        };
+        assert!(slow.turn_radius_m() < 60.0 && a.turn_radius_m() > 115.0);
+        // A straight, then a circle arc of 80 m radius (samples every 5 m), then a straight.
+        let mut pts = vec![];
+        for i in 0..41 {
+            pts.push((200.0 + 5.0 * i as f64, 500.0, 100.0));
+        }
+        let (cx, cy, r) = (400.0, 580.0, 80.0);
+        // Chords of 3.9 m: under the half cell at which the checker splits chords.
+        for k in 1..64 {
+            let th = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / 64.0;
+            pts.push((cx + r * th.cos(), cy + r * th.sin(), 100.0));
+        }
+        for i in 0..40 {
+            pts.push((400.0 - 5.0 * i as f64, 660.0, 100.0));
+        }
+        let route = route_from(&pts, &t);
+        let n = route.samples.len();
+        let whole = check_flyability(&route, &t, &a);
+        assert_eq!(
+            whole.worst_violation,
+            Some("turns tighter than the minimum turning radius")
+        );
+        // The arc flown slowly: flyable; the slow stretch ending before the arc: not.
+        let slow_arc = [Stretch::of(n - 1, &slow)];
+        let f = check_flyability_stretches(&route, &t, &a, &slow_arc);
+        assert!(f.flyable, "{f:?}");
+        let slow_first = [Stretch::of(35, &slow), Stretch::of(n - 1, &a)];
+        assert!(!check_flyability_stretches(&route, &t, &a, &slow_first).flyable);
+        // The change of airspeed inside the arc: the faster radius judges the triples across it.
+        let change_in_arc = [Stretch::of(70, &slow), Stretch::of(n - 1, &a)];
+        assert!(!check_flyability_stretches(&route, &t, &a, &change_in_arc).flyable);
+        // No stretches: the plain checker.
+        assert_eq!(check_flyability_stretches(&route, &t, &a, &[]), whole);
+        // The load factor grows with V²: a pitch change fine at 15 m/s pulls too hard at 40.
+        let xs: Vec<(f64, f64, f64)> = (0..200)
+            .map(|i| {
+                let x = 100.0 + 5.0 * i as f64;
+                let s = (x - 600.0).max(0.0);
+                (x, 1000.0, 100.0 + 0.2 * s * s / 400.0_f64.max(s))
+            })
+            .collect();
+        let r = route_from(&xs, &t);
+        let slow15 = Aircraft {
+            airspeed_mps: 15.0,
+            ..a
+        };
+        let fast40 = Aircraft {
+            airspeed_mps: 40.0,
+            ..a
+        };
+        let m = r.samples.len() - 1;
+        let f15 = check_flyability_stretches(&r, &t, &a, &[Stretch::of(m, &slow15)]);
+        let f40 = check_flyability_stretches(&r, &t, &a, &[Stretch::of(m, &fast40)]);
+        assert!(f40.max_pullup_g > f15.max_pullup_g, "{f15:?} {f40:?}");
+        let (hi15, _) = crate::plan::vertical::load_factor_range(&xs, 15.0, MIN_DIFFERENCE_GAP_M);
+        assert!((f15.max_pullup_g - hi15).abs() < 1e-12);
+    }
+
+    #[test]
     fn circumradius_of_a_circle() {
         let r = 120.0;
         let p = |a: f64| (r * a.cos(), r * a.sin());

@@ -7,6 +7,7 @@ pub mod dem;
 pub mod demo;
 pub mod experiment;
 pub mod export;
+pub mod holds;
 pub mod hybrid_astar;
 pub mod legs;
 pub mod masking;
