@@ -77,7 +77,7 @@ pub struct Stop {
     pub hold_s: Option<f64>,
     /// Loiter radius (m) of the hold; `None` = the aircraft's minimum turning radius (at the
     /// arriving leg's airspeed). Only with `hold_s`; never below that radius (checked when the
-    /// aircraft is known, [`crate::mission::hold`]).
+    /// aircraft is known, [`crate::metrics::hold`]).
     #[serde(default)]
     pub hold_radius_m: Option<f64>,
 }

@@ -5,10 +5,12 @@
 //! - [`airspace`]: no-fly zones (GeoJSON), closed conservatively for the planners and checked
 //!   exactly by the flyability checker;
 //! - [`mod@file`]: mission files (TOML, GeoJSON): start, waypoints, goal, aircraft, constraints,
-//!   no-fly zones;
+//!   no-fly zones, per-leg airspeeds and holds (checked by [`crate::metrics::hold`]);
 //! - [`legs`]: one route through ordered via-points, planned leg by leg with any planner
-//!   ([`legs::plan_through`]);
-//! - [`timing`]: time along a route and ISO-8601 UTC timestamps for the exports;
+//!   ([`legs::plan_through`], with an aircraft per leg [`legs::plan_through_with`]) and reduced
+//!   leg by leg when the via-points must be waypoints ([`legs::reduce_legs`]);
+//! - [`timing`]: time along a route (per-leg airspeeds and holds: [`timing::timeline`]) and
+//!   ISO-8601 UTC timestamps for the exports;
 //! - [`flyby`]: the simulator that re-expands waypoints into the flown path (straight legs,
 //!   fly-by turns at the aircraft's radius, altitude linear between waypoint passages).
 
