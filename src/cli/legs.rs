@@ -399,10 +399,10 @@ pub fn apply_actions(
         }
     }
     let mut prev = aircraft.airspeed_mps;
-    for k in 0..legs.len() {
+    for (k, &w) in at.iter().enumerate().take(legs.len()) {
         let v = acts.aircraft_of(k, aircraft).airspeed_mps;
         if v != prev {
-            let p = action(&mut actions, at[k]);
+            let p = action(&mut actions, w);
             actions[p].airspeed_mps = Some(v);
         }
         prev = v;
