@@ -424,7 +424,9 @@ pub fn apply_actions(
             },
         };
         checks.push(hold::check(&hold, terrain, aircraft, tolerance_m));
-        added[h.stop - 1] += hold.added_time_s();
+        if let Some(a) = h.stop.checked_sub(1).and_then(|k| added.get_mut(k)) {
+            *a += hold.added_time_s();
+        }
         let p = action(&mut actions, w);
         actions[p].hold = Some(HoldItem {
             time_s: h.time_s,

@@ -355,7 +355,9 @@ pub fn reduce_legs(
             .checked_sub(1)
             .and_then(|j| stops.get(j).copied())
             .unwrap_or(0.0);
-        let first = m.waypoints[0];
+        let Some(&first) = m.waypoints.first() else {
+            return Err(ReduceError::EmptyRoute);
+        };
         let last = m.waypoints.len() - 1;
         let kept = m.waypoints.iter().enumerate().filter(|&(i, w)| {
             i == 0 || i == last || (w[0] - first[0]).hypot(w[1] - first[1]) >= clear
