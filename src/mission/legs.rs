@@ -3,8 +3,8 @@
 //!
 //! A leg starts where the previous one ended, at its final altitude and with its final heading
 //! (a smooth joint: continuous in heading and altitude). When no route leaves a via-point with
-//! that heading (an outcome error of the planner, not bad input), the leg is planned again with
-//! a free heading, and then the previous leg is planned again to arrive with the heading the new
+//! that heading (an outcome error of the planner, not bad input, within a bounded share of the
+//! budget: [`KEPT_HEADING_EXPANSIONS`]), the leg is planned again with a free heading, and then the previous leg is planned again to arrive with the heading the new
 //! leg leaves with (kept when that succeeds: the joint is smooth again). Otherwise the
 //! flyability checker judges the joint (a corner there shows up as a turn tighter than the
 //! aircraft's radius) and the leg says so ([`Leg::free_heading_retry`]). A via-point's own altitude and heading, when given, are
@@ -26,6 +26,19 @@ use crate::valley::ValleyMap;
 
 /// Largest number of via-points a mission may have (bounds the work and the allocations).
 pub const MAX_VIA: usize = 1000;
+
+/// Most expansions a leg may spend leaving a via-point with the previous leg's final heading
+/// before it is planned with a free heading (and the previous leg, planned again to arrive
+/// with the free heading, may spend). A heading that points at a canyon wall, at an
+/// altitude too low to turn, can make the search try every state it reaches before it gives
+/// up (measured on Big Tujunga Canyon: the whole 60 s budget, over a million expansions),
+/// while a leg that can leave with its heading needs far fewer (4–25 k expansions for the
+/// 5–57 km scenario pairs).
+pub const KEPT_HEADING_EXPANSIONS: usize = 250_000;
+
+/// Share of the time left that a leg may spend keeping the previous leg's heading (see
+/// [`KEPT_HEADING_EXPANSIONS`]).
+pub const KEPT_HEADING_TIME_SHARE: f64 = 0.5;
 
 /// Where one leg lies on the joined route.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -138,10 +151,17 @@ pub fn plan_through_with(
         };
         p.goal = b;
         p.budget.max_time_s = left(t0);
-        let first = planner.plan(&p, progress);
-        let retry = leg > 0
-            && p.start.heading.is_some()
-            && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
+        // Keeping the previous leg's heading gets a bounded share of the budget, so that a
+        // heading with no way out leaves time for the free-heading retry.
+        let inherited = leg > 0 && p.start.heading.is_some();
+        let mut keep = p.clone();
+        if inherited {
+            keep.budget.max_expansions = keep.budget.max_expansions.min(KEPT_HEADING_EXPANSIONS);
+            keep.budget.max_time_s = KEPT_HEADING_TIME_SHARE * p.budget.max_time_s;
+        }
+        let first = planner.plan(&keep, progress);
+        let retry =
+            inherited && matches!(&first, Err(e) if e.is_outcome() && *e != PlanError::Cancelled);
         let result = if retry {
             p.start.heading = None;
             p.budget.max_time_s = left(t0);
@@ -178,7 +198,9 @@ pub fn plan_through_with(
                 heading: Some(route.samples[0].heading),
                 ..stops[leg]
             };
-            q.budget.max_time_s = left(t0);
+            // Optional (kept only when it succeeds): the same bounded share as above.
+            q.budget.max_expansions = q.budget.max_expansions.min(KEPT_HEADING_EXPANSIONS);
+            q.budget.max_time_s = KEPT_HEADING_TIME_SHARE * left(t0);
             if let Ok(r) = planner.plan(&q, progress) {
                 let end = r.samples.last().copied();
                 let z_ok = end.is_some_and(|e| (e.z - route.samples[0].z).abs() < 1e-6);

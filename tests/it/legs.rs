@@ -203,7 +203,10 @@ fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
     // A via-point inside a zone is bad input naming the zone.
     let mut bad = args.clone();
     bad.push("--via".to_string());
-    bad.push(format!("{:.7},{:.7}", zone_centres[0].1.0, zone_centres[0].1.1));
+    bad.push(format!(
+        "{:.7},{:.7}",
+        zone_centres[0].1.0, zone_centres[0].1.1
+    ));
     let o = run(&bad, &out);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
@@ -298,4 +301,60 @@ fn mission_file_departure_and_ceiling() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
+}
+
+/// A via-point 30 m from one of the mission above's, with the zones 80 m away: the heading
+/// leg 2 arrives with leaves no way out of the canyon at that altitude, and re-planning leg 2
+/// to arrive with leg 3's free heading has none either. Both attempts get a bounded share of
+/// the budget (`mission::legs::KEPT_HEADING_EXPANSIONS`), so the run ends with leg 3 planned
+/// with a free heading and the joint judged by the checker, instead of spending the whole
+/// time budget inside the first attempt ("no route: the time budget of 20 s ran out").
+#[test]
+fn a_via_point_heading_with_no_way_out_is_given_up_within_a_bounded_share() {
+    let Some(dem) = crate::it::common::dem(TILE) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let mut args: Vec<String> = Vec::new();
+    for (name, (lat, lon)) in [
+        ("A", (34.2936078, -118.2402513)),
+        ("B", (34.2818715, -118.1991271)),
+    ] {
+        let (json, _) = square(name, lat, lon, 75.0);
+        let path = dir.path().join(format!("{name}.geojson"));
+        std::fs::write(&path, json).unwrap();
+        args.extend(["--no-fly".to_string(), path.display().to_string()]);
+    }
+    for v in [
+        "34.2801372,-118.2203659",
+        "34.2942128,-118.1870799",
+        "34.3054033,-118.1618119",
+    ] {
+        args.extend(["--via".to_string(), v.to_string()]);
+    }
+    let o = crate::it::common::thalweg()
+        .arg("plan")
+        .arg(&dem)
+        .args([
+            "--from",
+            "34.30047,-118.27088",
+            "--to",
+            "34.30745,-118.10863",
+        ])
+        .args(&args)
+        .args(["--max-time", "20", "--allow-unflyable", "-o"])
+        .arg(dir.path().join("m.csv"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let leg3 = err
+        .lines()
+        .find(|l| l.starts_with("note: leg 3/4"))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(leg3.contains("planned with a free start heading"), "{leg3}");
+    assert_eq!(
+        err.lines().filter(|l| l.starts_with("note: leg ")).count(),
+        4
+    );
 }
