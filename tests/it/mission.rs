@@ -504,6 +504,15 @@ fn reduced_mission_line_with(
         .to_string()
 }
 
+/// The number after "min clearance " in a mission note.
+fn min_clearance(line: &str) -> f64 {
+    line.split("min clearance ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no clearance: {line}"))
+}
+
 /// The number just before `key` in a "mission:" note: "within H m horizontally and V m
 /// vertically of the route (tolerance 25 m)".
 fn number_before(line: &str, key: &str) -> f64 {
@@ -596,13 +605,7 @@ fn across_the_divide_pair_reduces() {
     let num_before = |key: &str| number_before(&line, key);
     assert!(num_before("horizontally") <= 25.0, "{line}");
     assert!(num_before("vertically") <= 25.0, "{line}");
-    let clearance: f64 = line
-        .split("min clearance ")
-        .nth(1)
-        .and_then(|t| t.split_whitespace().next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no clearance: {line}"));
-    assert!(clearance >= 49.5, "{line}");
+    assert!(min_clearance(&line) >= 49.5, "{line}");
     let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
     // The planner's own waypoints are 460; the reduced mission about 190.
     assert!(
@@ -645,13 +648,7 @@ fn upper_canyon_with_threats_reduces_into_the_tight_last_turn() {
     assert!(line.contains("tolerance 25 m"), "{line}");
     assert!(number_before(&line, "horizontally") <= 25.0, "{line}");
     assert!(number_before(&line, "vertically") <= 25.0, "{line}");
-    let clearance: f64 = line
-        .split("min clearance ")
-        .nth(1)
-        .and_then(|t| t.split_whitespace().next())
-        .and_then(|t| t.parse().ok())
-        .unwrap_or_else(|| panic!("no clearance: {line}"));
-    assert!(clearance >= 49.5, "{line}");
+    assert!(min_clearance(&line) >= 49.5, "{line}");
     let items = waypoints::parse(&std::fs::read_to_string(&out).unwrap()).unwrap();
     // The planner's own waypoints are 117; the reduced mission about 25.
     assert!(
