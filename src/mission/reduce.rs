@@ -1399,6 +1399,14 @@ const WORK_MIN: usize = 20_000;
 /// Why a piece was refused when the work budget is spent.
 const WORK_EXHAUSTED: &str = "the reducer's work budget is spent";
 
+/// The internal tolerances [`reduce`] constructs at, as fractions of the user's, in turn until
+/// one gives a mission that passes [`verify`] (all within the one work budget,
+/// [`WORK_PER_SAMPLE`]). The steps 0.9 and 0.8 (session 10): the Karakoram trunk and
+/// godwin-austen routes of the finer altitude guide do not reduce at 25 m (a climb at exactly
+/// the climb limit along terrain at the margin, which the corner altitudes fall behind) but do
+/// at 22.5 m, with 139 and 168 waypoints instead of 161 at 15 m and 232 at 9 m.
+const TOLERANCE_LADDER: [f64; 6] = [1.0, 0.9, 0.8, 0.6, 0.36, 0.216];
+
 /// Backtracking steps the construction may take before giving up.
 const MAX_BACKTRACKS: usize = 200;
 
@@ -1468,8 +1476,7 @@ fn reduce_in_order(
     let mut first_error: Option<ReduceError> = None;
     let work = std::cell::Cell::new(WORK_PER_SAMPLE * pl.len() + WORK_MIN);
     let scratch = std::cell::RefCell::new(Scratch::default());
-    let mut factor = 1.0;
-    for _ in 0..4 {
+    for factor in TOLERANCE_LADDER {
         let tol = params.tolerance_m * factor;
         let ctx = Ctx {
             pl: &pl,
@@ -1500,7 +1507,6 @@ fn reduce_in_order(
             Err(e) => {
                 first_error.get_or_insert_with(|| e.clone());
                 last_error = Some(e);
-                factor *= 0.6;
                 continue;
             }
         };
@@ -1533,7 +1539,6 @@ fn reduce_in_order(
                 last_error = Some(e);
             }
         }
-        factor *= 0.6;
         if work.get() == 0 {
             break;
         }
