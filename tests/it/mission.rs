@@ -579,6 +579,36 @@ fn baltoro_trunk_pair_reduces() {
     assert!(err.contains("climb allowance"), "{err}");
 }
 
+/// Regression (session 10, the finer altitude guide): the Baltoro trunk and godwin-austen
+/// routes climb for 650–850 m at exactly the climb limit along terrain at the safety margin;
+/// the construction's corner altitudes fall behind the profile there (the flown climb cannot be
+/// steeper than the limit) and at the top every piece is below the margin, so the construction
+/// at 25 m fails. The retry went to 15 m (trunk: 161 waypoints) and 9 m (godwin-austen: 232);
+/// with 22.5 m and 20 m on the tolerance ladder they reduce at 22.5 m with 139 and 168.
+#[test]
+fn karakoram_pairs_reduce_before_the_15_m_fallback() {
+    let Some(dem) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("k.waypoints");
+    for (from, to, most) in [
+        ("35.65750,76.09333", "35.73833,76.51917", 155),
+        ("35.67417,76.12667", "35.84583,76.51083", 200),
+    ] {
+        let line = reduced_mission_line(&dem, from, to, &out);
+        assert!(number_before(&line, "horizontally") <= 25.0, "{line}");
+        assert!(number_before(&line, "vertically") <= 25.0, "{line}");
+        let n: usize = line
+            .split("mission: ")
+            .nth(1)
+            .and_then(|t| t.split_whitespace().next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("no count: {line}"));
+        assert!(n <= most, "{from} → {to}: {line}");
+    }
+}
+
 /// ws2 across-the-divide (Karakoram SRTM3, 57 km): the route ends with a 15° dive at the dive
 /// limit onto the goal through a 77° turn at R 82 m before it. The reducer gave up there until
 /// session 8: the last tangent line met the goal's behind the previous turn ("turns overlap"),
