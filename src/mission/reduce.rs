@@ -31,7 +31,7 @@
 //! finish from the latest states near the goal (`Ctx::finish`): the piece to the goal, after
 //! turn-free waypoints on the state's line when the altitude needs them (a route ending in a
 //! turn at exactly R is reached only from the straight before that turn); only then does it
-//! backtrack.
+//! backtrack: one sample at a time, after [`HALVE_AFTER`] steps halfway back.
 //!
 //! # Guarantee
 //! The result is then re-expanded by [`super::flyby::simulate`] and checked as a whole by
@@ -1308,7 +1308,14 @@ impl Ctx<'_> {
                     wps.pop();
                     turns.pop();
                     st = prev;
-                    cap = b_prev - 1;
+                    // After HALVE_AFTER steps, halfway back (the search then takes the
+                    // farthest valid piece before it): a few steps reach pieces much shorter,
+                    // or the corners before.
+                    cap = if backtracks > HALVE_AFTER && b_prev > st.a + 2 {
+                        st.a + (b_prev - st.a) / 2
+                    } else {
+                        b_prev - 1
+                    };
                 }
             }
         }
@@ -1401,11 +1408,22 @@ const WORK_EXHAUSTED: &str = "the reducer's work budget is spent";
 
 /// The internal tolerances [`reduce`] constructs at, as fractions of the user's, in turn until
 /// one gives a mission that passes [`verify`] (all within the one work budget,
-/// [`WORK_PER_SAMPLE`]). The steps 0.9 and 0.8 (session 10): the Karakoram trunk and
-/// godwin-austen routes of the finer altitude guide do not reduce at 25 m (a climb at exactly
-/// the climb limit along terrain at the margin, which the corner altitudes fall behind) but do
-/// at 22.5 m, with 139 and 168 waypoints instead of 161 at 15 m and 232 at 9 m.
+/// [`WORK_PER_SAMPLE`]). The steps 0.9 and 0.8 (session 10) are a fallback finer than 0.6:
+/// without [`HALVE_AFTER`], the Karakoram trunk and godwin-austen routes of the finer altitude
+/// guide reduced at 22.5 m with 139 and 168 waypoints instead of 161 at 15 m and 232 at 9 m.
 const TOLERANCE_LADDER: [f64; 6] = [1.0, 0.9, 0.8, 0.6, 0.36, 0.216];
+
+/// Backtracking steps after which the construction's backtracking halves the piece it refuses
+/// (the previous piece then ends at most halfway from its state's tangent point to where it
+/// ended) instead of ending it one sample earlier (session 10). On the Karakoram trunk and
+/// godwin-austen routes of the finer altitude guide the dead end is at the top of a climb at
+/// exactly the climb limit, and what gets past it is a much shorter piece one or more corners
+/// back; one sample at a time, the 200 steps were spent on the last corner, mostly along one
+/// straight line whose tangent points all give the same corner. After 30 steps (not from the
+/// first: across-the-divide's mission would take one waypoint more) both reduce at 25 m (131
+/// and 167 waypoints; they fell back to 15 m and 9 m, 161 and 232), and the missions of the
+/// other measured pairs, which backtrack less, are byte-identical.
+const HALVE_AFTER: usize = 30;
 
 /// Backtracking steps the construction may take before giving up.
 const MAX_BACKTRACKS: usize = 200;

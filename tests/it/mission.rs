@@ -580,25 +580,29 @@ fn baltoro_trunk_pair_reduces() {
 }
 
 /// Regression (session 10, the finer altitude guide): the Baltoro trunk and godwin-austen
-/// routes climb for 650–850 m at exactly the climb limit along terrain at the safety margin;
-/// the construction's corner altitudes fall behind the profile there (the flown climb cannot be
-/// steeper than the limit) and at the top every piece is below the margin, so the construction
-/// at 25 m fails. The retry went to 15 m (trunk: 161 waypoints) and 9 m (godwin-austen: 232);
-/// with 22.5 m and 20 m on the tolerance ladder they reduce at 22.5 m with 139 and 168.
+/// routes climb for 680–750 m at exactly the climb limit along terrain at the safety margin;
+/// the flown path cuts the route's bends there, so it must climb steeper than the limit to
+/// keep up, falls behind, and at the top every piece is below the margin. The backtracking,
+/// one sample at a time, spent itself on the last corner; the construction at 25 m failed and
+/// the retries went to 15 m (trunk: 161 waypoints) and 9 m (godwin-austen: 232). With the
+/// halving backtracking both reduce at 25 m (131, 167), within the 20 m counts (145, 176).
 #[test]
-fn karakoram_pairs_reduce_before_the_15_m_fallback() {
+fn karakoram_pairs_reduce_at_the_default_tolerance() {
     let Some(dem) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
         return;
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("k.waypoints");
     for (from, to, most) in [
-        ("35.65750,76.09333", "35.73833,76.51917", 155),
-        ("35.67417,76.12667", "35.84583,76.51083", 200),
+        ("35.65750,76.09333", "35.73833,76.51917", 145),
+        ("35.67417,76.12667", "35.84583,76.51083", 176),
     ] {
         let line = reduced_mission_line(&dem, from, to, &out);
         assert!(number_before(&line, "horizontally") <= 25.0, "{line}");
-        assert!(number_before(&line, "vertically") <= 25.0, "{line}");
+        let v = number_before(&line, "vertically");
+        assert!(v <= 25.0, "{line}");
+        // Constructed at 25 m: a mission constructed at 22.5 m stays within 22.5 m.
+        assert!(v > 23.0, "not constructed at 25 m: {line}");
         let n: usize = line
             .split("mission: ")
             .nth(1)
