@@ -31,7 +31,7 @@
 //! finish from the latest states near the goal (`Ctx::finish`): the piece to the goal, after
 //! turn-free waypoints on the state's line when the altitude needs them (a route ending in a
 //! turn at exactly R is reached only from the straight before that turn); only then does it
-//! backtrack: one sample at a time, after [`HALVE_AFTER`] steps halfway back.
+//! backtrack: one sample at a time, after `HALVE_AFTER` steps halfway back.
 //!
 //! # Guarantee
 //! The result is then re-expanded by [`super::flyby::simulate`] and checked as a whole by
