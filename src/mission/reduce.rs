@@ -31,7 +31,7 @@
 //! finish from the latest states near the goal (`Ctx::finish`): the piece to the goal, after
 //! turn-free waypoints on the state's line when the altitude needs them (a route ending in a
 //! turn at exactly R is reached only from the straight before that turn); only then does it
-//! backtrack.
+//! backtrack: one sample at a time, after `HALVE_AFTER` steps halfway back.
 //!
 //! # Guarantee
 //! The result is then re-expanded by [`super::flyby::simulate`] and checked as a whole by
@@ -1308,7 +1308,14 @@ impl Ctx<'_> {
                     wps.pop();
                     turns.pop();
                     st = prev;
-                    cap = b_prev - 1;
+                    // After HALVE_AFTER steps, halfway back (the search then takes the
+                    // farthest valid piece before it): a few steps reach pieces much shorter,
+                    // or the corners before.
+                    cap = if backtracks > HALVE_AFTER && b_prev > st.a + 2 {
+                        st.a + (b_prev - st.a) / 2
+                    } else {
+                        b_prev - 1
+                    };
                 }
             }
         }
@@ -1399,6 +1406,25 @@ const WORK_MIN: usize = 20_000;
 /// Why a piece was refused when the work budget is spent.
 const WORK_EXHAUSTED: &str = "the reducer's work budget is spent";
 
+/// The internal tolerances [`reduce`] constructs at, as fractions of the user's, in turn until
+/// one gives a mission that passes [`verify`] (all within the one work budget,
+/// [`WORK_PER_SAMPLE`]). The steps 0.9 and 0.8 (session 10) are a fallback finer than 0.6:
+/// without [`HALVE_AFTER`], the Karakoram trunk and godwin-austen routes of the finer altitude
+/// guide reduced at 22.5 m with 139 and 168 waypoints instead of 161 at 15 m and 232 at 9 m.
+const TOLERANCE_LADDER: [f64; 6] = [1.0, 0.9, 0.8, 0.6, 0.36, 0.216];
+
+/// Backtracking steps after which the construction's backtracking halves the piece it refuses
+/// (the previous piece then ends at most halfway from its state's tangent point to where it
+/// ended) instead of ending it one sample earlier (session 10). On the Karakoram trunk and
+/// godwin-austen routes of the finer altitude guide the dead end is at the top of a climb at
+/// exactly the climb limit, and what gets past it is a much shorter piece one or more corners
+/// back; one sample at a time, the 200 steps were spent on the last corner, mostly along one
+/// straight line whose tangent points all give the same corner. After 30 steps (not from the
+/// first: across-the-divide's mission would take one waypoint more) both reduce at 25 m (131
+/// and 167 waypoints; they fell back to 15 m and 9 m, 161 and 232), and the missions of the
+/// other measured pairs, which backtrack less, are byte-identical.
+const HALVE_AFTER: usize = 30;
+
 /// Backtracking steps the construction may take before giving up.
 const MAX_BACKTRACKS: usize = 200;
 
@@ -1468,8 +1494,7 @@ fn reduce_in_order(
     let mut first_error: Option<ReduceError> = None;
     let work = std::cell::Cell::new(WORK_PER_SAMPLE * pl.len() + WORK_MIN);
     let scratch = std::cell::RefCell::new(Scratch::default());
-    let mut factor = 1.0;
-    for _ in 0..4 {
+    for factor in TOLERANCE_LADDER {
         let tol = params.tolerance_m * factor;
         let ctx = Ctx {
             pl: &pl,
@@ -1500,7 +1525,6 @@ fn reduce_in_order(
             Err(e) => {
                 first_error.get_or_insert_with(|| e.clone());
                 last_error = Some(e);
-                factor *= 0.6;
                 continue;
             }
         };
@@ -1533,7 +1557,6 @@ fn reduce_in_order(
                 last_error = Some(e);
             }
         }
-        factor *= 0.6;
         if work.get() == 0 {
             break;
         }

@@ -588,6 +588,40 @@ fn baltoro_trunk_pair_reduces() {
     assert!(err.contains("climb allowance"), "{err}");
 }
 
+/// Regression (session 10, the finer altitude guide): the Baltoro trunk and godwin-austen
+/// routes climb for 680–750 m at exactly the climb limit along terrain at the safety margin;
+/// the flown path cuts the route's bends there, so it must climb steeper than the limit to
+/// keep up, falls behind, and at the top every piece is below the margin. The backtracking,
+/// one sample at a time, spent itself on the last corner; the construction at 25 m failed and
+/// the retries went to 15 m (trunk: 161 waypoints) and 9 m (godwin-austen: 232). With the
+/// halving backtracking both reduce at 25 m (131, 167), within the 20 m counts (145, 176).
+#[test]
+fn karakoram_pairs_reduce_at_the_default_tolerance() {
+    let Some(dem) = crate::it::common::dem("karakoram_baltoro_srtm3.tif") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("k.waypoints");
+    for (from, to, most) in [
+        ("35.65750,76.09333", "35.73833,76.51917", 145),
+        ("35.67417,76.12667", "35.84583,76.51083", 176),
+    ] {
+        let line = reduced_mission_line(&dem, from, to, &out);
+        assert!(number_before(&line, "horizontally") <= 25.0, "{line}");
+        let v = number_before(&line, "vertically");
+        assert!(v <= 25.0, "{line}");
+        // Constructed at 25 m: a mission constructed at 22.5 m stays within 22.5 m.
+        assert!(v > 23.0, "not constructed at 25 m: {line}");
+        let n: usize = line
+            .split("mission: ")
+            .nth(1)
+            .and_then(|t| t.split_whitespace().next())
+            .and_then(|t| t.parse().ok())
+            .unwrap_or_else(|| panic!("no count: {line}"));
+        assert!(n <= most, "{from} → {to}: {line}");
+    }
+}
+
 /// ws2 across-the-divide (Karakoram SRTM3, 57 km): the route ends with a 15° dive at the dive
 /// limit onto the goal through a 77° turn at R 82 m before it. The reducer gave up there until
 /// session 8: the last tangent line met the goal's behind the previous turn ("turns overlap"),
