@@ -125,7 +125,7 @@ fn three_via_points_and_two_no_fly_zones_across_a_real_canyon() {
     // Via-points on the canyon floor, zones across the direct route between them: the route
     // must go around the zones within the canyon. Fixed points (those at 31, 54 and 70 % and
     // at 18 and 44 % of session 8's direct route), not taken from today's route: a via-point
-    // moved by 30 m can change the mission (docs/MISSIONS.md, session 10).
+    // moved by 30 m can change the mission (docs/DECISIONS.md, session 10).
     let vias: Vec<(f64, f64)> = vec![
         (34.2801103, -118.2199869),
         (34.2942873, -118.1870809),

@@ -602,11 +602,15 @@ fn karakoram_pairs_reduce_at_the_default_tolerance() {
     };
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("k.waypoints");
+    // The finer guide is a planner option (docs/DECISIONS.md, session 10).
+    let params = dir.path().join("guide.toml");
+    std::fs::write(&params, "[guide]\nblock_m = 200.0\nreach = 1.1\n").unwrap();
+    let params = params.display().to_string();
     for (from, to, most) in [
         ("35.65750,76.09333", "35.73833,76.51917", 145),
         ("35.67417,76.12667", "35.84583,76.51083", 176),
     ] {
-        let line = reduced_mission_line(&dem, from, to, &out);
+        let line = reduced_mission_line_with(&dem, from, to, &["--planner-params", &params], &out);
         assert!(number_before(&line, "horizontally") <= 25.0, "{line}");
         let v = number_before(&line, "vertically");
         assert!(v <= 25.0, "{line}");

@@ -79,15 +79,16 @@ pub const MAX_STATES: usize = 1 << 25;
 pub struct GuideParams {
     /// Use the guidance (default objective only).
     pub enabled: bool,
-    /// Block size (m), rounded to whole cells (at least one). 200 m (2 cells at 90 m, 7 at
-    /// 30 m): 250 m (3 cells at 90 m) hid the way up to a pass and cost 1.5–2.5 % on four of
-    /// the seven scenario pairs (docs/OPTIMALITY.md, session 10).
+    /// Block size (m), rounded to whole cells (at least one). 250 m by default; 200 m (2
+    /// cells at 90 m) finds 0.5–2.5 % cheaper routes on the Karakoram and Amazon scenario
+    /// pairs but makes the search exhaust its budget on a third of the synthetic demo
+    /// terrain's random pairs (docs/OPTIMALITY.md, session 10), so it is an option.
     pub block_m: f64,
     /// Highest level above the block floor (m); states above it take the top level's value.
     pub agl_span_m: f64,
     /// Corridor of the model: blocks whose 2D block cost via them is at most this many times
-    /// the start-to-goal block cost (the rest keep the 2D priority). 1.1 (was 1.2): the same
-    /// routes on the scenario pairs for about 40 % fewer guide states.
+    /// the start-to-goal block cost (the rest keep the 2D priority). With 200 m blocks, 1.1
+    /// gives the same routes on the scenario pairs as 1.2 for 37–40 % fewer guide states.
     pub reach: f64,
     /// Weight `w` of the estimate in the priority.
     pub weight: f64,
@@ -100,9 +101,9 @@ impl Default for GuideParams {
     fn default() -> Self {
         Self {
             enabled: true,
-            block_m: 200.0,
+            block_m: 250.0,
             agl_span_m: 800.0,
-            reach: 1.1,
+            reach: 1.2,
             weight: 1.7,
             cap: 2.5,
         }
