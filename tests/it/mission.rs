@@ -695,3 +695,32 @@ fn upper_canyon_with_threats_reduces_into_the_tight_last_turn() {
         items.len()
     );
 }
+
+/// The random-route property test above drew this route in session 10's CI (two long
+/// straights, then two arcs near R turning about 190° and 230°, tolerance 32.8 m; the same on
+/// the session's first commit): the construction accepts a mission whose re-expansion leaves
+/// the route by 295 m, `verify` refuses it, and no smaller tolerance constructs one. What must
+/// hold is the guarantee: `reduce` returns a mission that passes the independent check, or an
+/// error — never a mission off the route. (The error is the verification's, not one of the
+/// profile errors the property test allows: the known limitation of a route ending in turns of
+/// more than 120° at R, docs/MISSIONS.md "Not done".)
+#[test]
+fn a_route_ending_in_two_loops_at_r_is_reduced_correctly_or_refused() {
+    let t = Terrain::from_fn(400, 400, 25.0, "flat", |_, _| 200.0).unwrap();
+    let a = Aircraft::default();
+    let pieces = [
+        (812.6100598507649, -0.015533793338805939),
+        (678.1182928836859, 0.0),
+        (457.75289763977605, 0.8938298590466215),
+        (583.3101487748193, 0.8615924162577377),
+    ];
+    let tol = 32.8191305362132;
+    let xy = dubins_like(5000.0, 5000.0, 0.0, &pieces, 125.0, 6.0);
+    let route = route_from_xy(&xy, &t, |_, g| (g + 60.0).max(300.0));
+    let mut p = ReduceParams::for_aircraft(&a);
+    p.tolerance_m = tol;
+    match mission::reduce(&route, &t, &a, &p) {
+        Ok(m) => independent_check(&route, &m, &t, &a, tol),
+        Err(e) => assert!(e.to_string().contains("fails its check"), "{e}"),
+    }
+}
