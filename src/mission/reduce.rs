@@ -1894,6 +1894,16 @@ mod tests {
         }
     }
 
+    /// A planner-less route of `samples` (no waypoints, empty statistics).
+    fn test_route(samples: Vec<RouteSample>) -> Route {
+        Route {
+            planner: "test".into(),
+            waypoints: vec![],
+            samples,
+            stats: SearchStats::default(),
+        }
+    }
+
     /// A straight route over terrain that is level, then falls at exactly the dive limit to
     /// the goal, flown 50 m above it (the planned profile dives at the limit onto the goal).
     fn dive_to_goal(level_m: f64, dive_m: f64) -> (Terrain, Route, Aircraft) {
@@ -1926,12 +1936,7 @@ mod tests {
                 }
             })
             .collect();
-        let route = Route {
-            planner: "test".into(),
-            waypoints: vec![],
-            samples,
-            stats: SearchStats::default(),
-        };
+        let route = test_route(samples);
         (t, route, a)
     }
 
@@ -1998,12 +2003,7 @@ mod tests {
                 }
             })
             .collect();
-        let route = Route {
-            planner: "test".into(),
-            waypoints: vec![],
-            samples,
-            stats: SearchStats::default(),
-        };
+        let route = test_route(samples);
         (t, route, a)
     }
 
@@ -2170,12 +2170,7 @@ mod tests {
                     }
                 })
                 .collect();
-            let route = Route {
-                planner: "test".into(),
-                waypoints: vec![],
-                samples,
-                stats: SearchStats::default(),
-            };
+            let route = test_route(samples);
             let mut p = ReduceParams::for_aircraft(&a);
             p.tolerance_m = 1.0 + 37.0 * rnd();
             let fast = reduce_in_order(&route, &t, &a, &p, false);
