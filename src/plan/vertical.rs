@@ -43,7 +43,9 @@
 //! planner's choices, a via-point's altitude, stay lower bounds), except when no profile above
 //! it exists: when a crest lies between a climb and a dive both at the limits all the way from
 //! the pinned start and to the pinned goal, rounding it above would need a steeper climb or dive;
-//! the base is then the floor alone (the lowest smooth profile over the terrain).
+//! the base is then the floor alone (the lowest smooth profile over the terrain). Failing both,
+//! the same two bases are tried within the search's own tolerances (chord rise less
+//! `CHORD_TOLERANCE_M`, slopes 0.01° wider; see [`smooth_route`]).
 //!
 //! The set of profiles with `D² ≥ −k_down` and chord slopes in `[−tan dive, tan climb]` is closed
 //! under pointwise **maximum** (at a sample where `max(u, v) = u`, the left chord slope can only
@@ -92,10 +94,10 @@
 //! on the joined route of a multi-leg mission ([`crate::mission::legs::plan_through`]), so the
 //! joints between legs are smoothed too. The paper objective ([`super::ObjectiveKind::Paper`])
 //! is reproduced as published: not smoothed (its instantaneous pitch changes are reported by the
-//! checker). When the smoother cannot keep the endpoints even over the floor alone (the planned
-//! profile itself climbs or dives beyond the limits next to an endpoint, as a 2D planner's path
-//! may), everything is smoothed with the ends free, the endpoint altitudes are put back, and the
-//! checker reports the violation there (with a note). Under `--avoid-detection`, when the arcs
+//! checker). When the smoother cannot keep the endpoints even over the floor alone at those
+//! tolerances (the planned profile itself climbs or dives beyond the limits next to an endpoint,
+//! as a 2D planner's path may), everything is smoothed with the ends free, the endpoint
+//! altitudes are put back, and the checker reports the violation there (with a note). Under `--avoid-detection`, when the arcs
 //! would rise into a threat's view, the route is returned unchanged (the constraint wins over the
 //! load factor, which the checker reports).
 
@@ -581,7 +583,11 @@ pub fn smooth_route(
     // the limit (a chord is shorter than its arc). A start or goal pinned on terrain + margin
     // where the terrain rises at the climb limit leaves no room for the exact floors and
     // slopes; these tolerances are within the checker's (CLEARANCE_TOLERANCE_M,
-    // ANGLE_TOLERANCE_DEG), which judges the result.
+    // ANGLE_TOLERANCE_DEG), which judges the result. Above the planned profile first, then,
+    // like `by_floor` at the exact limits, above the (tolerant) floor alone: a profile that
+    // already dives at the widened limit all the way into the pinned goal (this smoother's own
+    // output there) leaves no room above a crest before it, and only the floor alone lets the
+    // push-over arc pass below the crest (docs/DECISIONS.md, "The smoother's tolerant floor").
     let tolerant = |e| {
         let widen = |t: f64| (t.atan() + PIN_ANGLE_SLACK_DEG.to_radians()).tan();
         let lim = VerticalLimits {
@@ -597,7 +603,12 @@ pub fn smooth_route(
         for k in 1..m - 1 {
             bt[k] = route.samples[uniq[k]].z.max(ft[k]);
         }
-        smooth_profile(&s_u, &bt, &lim)
+        smooth_profile(&s_u, &bt, &lim).or_else(|_| {
+            let mut f = ft;
+            f[0] = base[0];
+            f[m - 1] = base[m - 1];
+            smooth_profile(&s_u, &f, &lim)
+        })
     };
     let mut violation_left = false;
     let z = match smooth_profile(&s_u, &base, &lim)

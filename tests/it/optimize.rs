@@ -38,80 +38,120 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 8, ..ProptestConfig::default() })]
 
     /// The optimiser never makes a flyable route worse and never makes it unflyable; T-RRT's
-    /// route comes back flyable (repaired) or unchanged.
+    /// route comes back flyable (repaired) or unchanged ([`optimiser_contract`]).
     #[test]
     fn optimiser_never_worse_never_unflyable(
         sx in 100.0f64..2600.0, sy in 300.0f64..1200.0,
         gx in 100.0f64..2600.0, gy in 300.0f64..1200.0,
         seed in 0u64..4,
     ) {
-        prop_assume!((gx - sx).hypot(gy - sy) > 600.0);
-        let (t, vm) = valley();
-        let mut p = Problem::new(&t, &vm, (sx, sy), (gx, gy));
-        p.seed = seed;
-        p.budget.max_expansions = 300_000;
-        if let Ok(route) = fast().plan(&p, &mut NoProgress) {
-            let before = route_cost(&route, &p);
-            prop_assert!(check_flyability(&route, &t, &p.aircraft).flyable);
-            let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
-            // The optimiser keeps every limit but the load factor, which the transition arcs
-            // added after it restore (or, where they cannot be fitted to the optimised
-            // profile, the input's smoothed route stands).
+        optimiser_contract(sx, sy, gx, gy, seed)?;
+    }
+}
+
+/// The body of [`optimiser_never_worse_never_unflyable`] on one input (also run on the inputs
+/// it drew that failed once, as plain tests).
+fn optimiser_contract(sx: f64, sy: f64, gx: f64, gy: f64, seed: u64) -> Result<(), TestCaseError> {
+    prop_assume!((gx - sx).hypot(gy - sy) > 600.0);
+    let (t, vm) = valley();
+    let mut p = Problem::new(&t, &vm, (sx, sy), (gx, gy));
+    p.seed = seed;
+    p.budget.max_expansions = 300_000;
+    if let Ok(route) = fast().plan(&p, &mut NoProgress) {
+        let before = route_cost(&route, &p);
+        prop_assert!(check_flyability(&route, &t, &p.aircraft).flyable);
+        let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
+        // The optimiser keeps every limit but the load factor, which the transition arcs
+        // added after it restore (or, where they cannot be fitted to the optimised
+        // profile, the input's smoothed route stands).
+        let f = check_flyability_with(&out, &t, &p.aircraft, false);
+        prop_assert!(f.flyable, "{f:?}");
+        let (arcs, _, srep) =
+            optimize_and_smooth(&route, &p, &OptimizeParams::default(), &mut NoProgress).unwrap();
+        let f = check_flyability(&arcs, &t, &p.aircraft);
+        prop_assert!(f.flyable, "{f:?}");
+        prop_assert!(!srep.violation_left);
+        let after = route_cost(&out, &p);
+        prop_assert!(after <= before, "{after} > {before}");
+        prop_assert!((rep.cost_after - after).abs() < 1e-6 * before);
+        let first = out.samples[0];
+        let last = out.samples[out.samples.len() - 1];
+        let r0 = route.samples[0];
+        let r1 = route.samples[route.samples.len() - 1];
+        prop_assert!((first.x - r0.x).abs() < 1e-9 && (first.z - r0.z).abs() < 1e-9);
+        prop_assert!((last.x - r1.x).abs() < 1e-9 && (last.z - r1.z).abs() < 1e-9);
+        for w in out.samples.windows(2) {
+            let d = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
+            prop_assert!(d <= t.cell_size() / 2.0 + 1e-6, "samples {d} m apart");
+        }
+    }
+    let trrt = registry::by_name("trrt", None).unwrap();
+    if let Ok(route) = trrt.plan(&p, &mut NoProgress) {
+        let was_flyable = check_flyability_with(&route, &t, &p.aircraft, false).flyable;
+        let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
+        if rep.repaired || was_flyable {
+            // Repaired, or flyable to begin with and then optimised: flyable, never worse.
             let f = check_flyability_with(&out, &t, &p.aircraft, false);
             prop_assert!(f.flyable, "{f:?}");
             let (arcs, _, srep) =
                 optimize_and_smooth(&route, &p, &OptimizeParams::default(), &mut NoProgress)
                     .unwrap();
             let f = check_flyability(&arcs, &t, &p.aircraft);
-            prop_assert!(f.flyable, "{f:?}");
-            prop_assert!(!srep.violation_left);
-            let after = route_cost(&out, &p);
-            prop_assert!(after <= before, "{after} > {before}");
-            prop_assert!((rep.cost_after - after).abs() < 1e-6 * before);
-            let first = out.samples[0];
-            let last = out.samples[out.samples.len() - 1];
-            let r0 = route.samples[0];
-            let r1 = route.samples[route.samples.len() - 1];
-            prop_assert!((first.x - r0.x).abs() < 1e-9 && (first.z - r0.z).abs() < 1e-9);
-            prop_assert!((last.x - r1.x).abs() < 1e-9 && (last.z - r1.z).abs() < 1e-9);
-            for w in out.samples.windows(2) {
-                let d = (w[1].x - w[0].x).hypot(w[1].y - w[0].y);
-                prop_assert!(d <= t.cell_size() / 2.0 + 1e-6, "samples {d} m apart");
-            }
-        }
-        let trrt = registry::by_name("trrt", None).unwrap();
-        if let Ok(route) = trrt.plan(&p, &mut NoProgress) {
-            let was_flyable = check_flyability_with(&route, &t, &p.aircraft, false).flyable;
-            let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
-            if rep.repaired || was_flyable {
-                // Repaired, or flyable to begin with and then optimised: flyable, never worse.
-                let f = check_flyability_with(&out, &t, &p.aircraft, false);
-                prop_assert!(f.flyable, "{f:?}");
-                let (arcs, _, srep) =
-                    optimize_and_smooth(&route, &p, &OptimizeParams::default(), &mut NoProgress)
-                        .unwrap();
-                let f = check_flyability(&arcs, &t, &p.aircraft);
-                if srep.violation_left {
-                    // No transition arcs fit this baseline's path (a repaired path may have to
-                    // dive at nearly the limit all the way into the goal; an unrepaired one
-                    // whose own profile cannot be smoothed either): reported, never hidden.
-                    prop_assert!(!f.flyable, "{f:?}");
-                    if !rep.repaired {
-                        let (_, s0) = smooth_route(&p, &route, &mut NoProgress);
-                        prop_assert!(s0.violation_left);
-                    }
-                } else {
-                    prop_assert!(f.flyable, "{f:?}");
-                }
-                if was_flyable {
-                    prop_assert!(route_cost(&out, &p) <= route_cost(&route, &p));
+            if srep.violation_left {
+                // No transition arcs fit this baseline's path (a repaired path may have to
+                // dive at nearly the limit all the way into the goal; an unrepaired one
+                // whose own profile cannot be smoothed either): reported, never hidden.
+                prop_assert!(!f.flyable, "{f:?}");
+                if !rep.repaired {
+                    let (_, s0) = smooth_route(&p, &route, &mut NoProgress);
+                    prop_assert!(s0.violation_left);
                 }
             } else {
-                // Unflyable and not repaired: comes back unchanged.
-                prop_assert_eq!(out.samples.len(), route.samples.len());
+                prop_assert!(f.flyable, "{f:?}");
             }
+            if was_flyable {
+                prop_assert!(route_cost(&out, &p) <= route_cost(&route, &p));
+            }
+        } else {
+            // Unflyable and not repaired: comes back unchanged.
+            prop_assert_eq!(out.samples.len(), route.samples.len());
         }
     }
+    Ok(())
+}
+
+/// Drawn by the property test above (session 10): the fast search's route here dives at the
+/// smoother's widened limit (15.01°) from s = 548 m all the way into the goal, which sits on
+/// terrain + margin where the floor needs that tolerance. The optimiser's first shortcut ends
+/// on that dive with a 12° climb: a crest with no room above it. The smoother rounded crests
+/// only above the route at its tolerances, so it left the violation with its ends freed and
+/// put back (a 46° dive into the goal, push-over 5.5 g); re-smoothing the search's own route
+/// failed the same way (19.4°), so the fallback to the input had nothing to fall back on. Now
+/// the smoother's tolerant stage also tries the floor alone (the arc passes below the crest):
+/// the contract holds, and re-smoothing a smoothed route keeps it flyable.
+#[test]
+fn an_optimised_crest_before_a_dive_at_the_limit_into_the_goal_is_smoothed_flyable() {
+    let (sx, sy) = (725.4507580743463, 455.9237186958259);
+    let (gx, gy) = (1443.2765858020853, 795.9520219190762);
+    optimiser_contract(sx, sy, gx, gy, 0).unwrap();
+    let (t, vm) = valley();
+    let mut p = Problem::new(&t, &vm, (sx, sy), (gx, gy));
+    p.budget.max_expansions = 300_000;
+    let route = fast().plan(&p, &mut NoProgress).unwrap();
+    assert!(check_flyability(&route, &t, &p.aircraft).flyable);
+    // The case needs the optimiser to have changed the route.
+    let params = OptimizeParams::default();
+    let (arcs, rep, srep) = optimize_and_smooth(&route, &p, &params, &mut NoProgress).unwrap();
+    assert!(rep.shortcuts > 0 && !rep.undone_for_load_factor, "{rep:?}");
+    assert!(!srep.violation_left, "{srep:?}");
+    let f = check_flyability(&arcs, &t, &p.aircraft);
+    assert!(f.flyable && f.max_dive_deg < 15.05, "{f:?}");
+    assert!(route_cost(&arcs, &p) < route_cost(&route, &p));
+    // The smoother on its own output (the search's smoothed route).
+    let (again, srep) = smooth_route(&p, &route, &mut NoProgress);
+    assert!(!srep.violation_left, "{srep:?}");
+    let f = check_flyability(&again, &t, &p.aircraft);
+    assert!(f.flyable, "{f:?}");
 }
 
 /// Found by the property test above (session 9): T-RRT's unflyable route here (an 11 m turn,
