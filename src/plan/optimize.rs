@@ -115,7 +115,8 @@ pub struct OptimizeReport {
     pub repaired: bool,
     /// True when the optimised route was dropped by [`optimize_and_smooth`] because its
     /// altitude profile could not be smoothed within the load-factor limits while the
-    /// input's could (`cost_after` is then the input's).
+    /// input's could, or while the input itself is flyable as it is, load factor included
+    /// (then returned unchanged); `cost_after` is then the input's.
     pub undone_for_load_factor: bool,
     /// Wall time (s).
     pub time_s: f64,
@@ -452,11 +453,13 @@ impl Progress for HeldNotes {
 /// keeps every limit but the load factor (the transition arcs restore it), and its shortcuts
 /// and re-profile may ride the climb and dive limits into a pinned endpoint where no arc fits:
 /// when the optimised route's profile cannot be smoothed within the limits but the (flyable)
-/// input's can, the input's smoothed route is returned instead
-/// ([`OptimizeReport::undone_for_load_factor`]), so the optimiser never costs a flyable
-/// verdict. A repaired route (unflyable input) has no such fallback: its violation is left
-/// for the checker. Returns the route, the optimiser's report and the smoother's. Time: one
-/// smoothing pass, two when the fallback is tried.
+/// input's can, the input's smoothed route is returned instead; failing that, an input the
+/// checker accepts as it is (load factor included) is returned unchanged, with a note and a
+/// default [`super::vertical::SmoothReport`] (nothing smoothed, no violation left). Either
+/// way [`OptimizeReport::undone_for_load_factor`] is set, and the optimiser never costs a
+/// flyable verdict. A repaired route (unflyable input) has no such fallback: its violation is
+/// left for the checker. Returns the route, the optimiser's report and the smoother's. Time:
+/// one smoothing pass, two and a flyability check when the fallback is tried.
 pub fn optimize_and_smooth(
     route: &Route,
     problem: &Problem<'_>,
@@ -474,16 +477,36 @@ pub fn optimize_and_smooth(
     if srep.violation_left && changed && !report.repaired {
         let mut notes0 = HeldNotes::default();
         let (smoothed0, srep0) = super::vertical::smooth_route(problem, route, &mut notes0);
+        let undo = |report: &mut OptimizeReport| {
+            report.undone_for_load_factor = true;
+            report.cost_after = report.cost_before;
+            report.shortcuts = 0;
+            report.reprofiled = false;
+        };
         if !srep0.violation_left {
             progress.finish();
             for n in &notes0.0 {
                 progress.note(n);
             }
-            report.undone_for_load_factor = true;
-            report.cost_after = report.cost_before;
-            report.shortcuts = 0;
-            report.reprofiled = false;
+            undo(&mut report);
             return Ok((smoothed0, report, srep0));
+        }
+        // The last line of defence: an input the checker accepts as it is (load factor
+        // included, e.g. a route smoothed before, within the checker's tolerances but not the
+        // smoother's) is kept unchanged rather than traded for a violation.
+        if crate::metrics::check_flyability(route, problem.terrain, &problem.aircraft).flyable {
+            progress.finish();
+            progress.note(&format!(
+                "{}: the optimised route's altitude profile cannot be smoothed within the \
+                 load-factor limits; the input route, flyable as it is, is kept unchanged",
+                route.planner
+            ));
+            undo(&mut report);
+            return Ok((
+                route.clone(),
+                report,
+                super::vertical::SmoothReport::default(),
+            ));
         }
     }
     progress.finish();

@@ -63,7 +63,7 @@ fn optimiser_contract(sx: f64, sy: f64, gx: f64, gy: f64, seed: u64) -> Result<(
         let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
         // The optimiser keeps every limit but the load factor, which the transition arcs
         // added after it restore (or, where they cannot be fitted to the optimised
-        // profile, the input's smoothed route stands).
+        // profile, the input's smoothed route, or the input itself, stands).
         let f = check_flyability_with(&out, &t, &p.aircraft, false);
         prop_assert!(f.flyable, "{f:?}");
         let (arcs, _, srep) =
@@ -391,4 +391,98 @@ fn optimiser_keeps_threat_constraints() {
         hidden_cases >= 2 && cost_cases >= 5,
         "{hidden_cases} / {cost_cases}"
     );
+}
+
+/// The last line of defence of [`optimize_and_smooth`]: an input the checker accepts as it is,
+/// whose own profile the smoother cannot rebuild, is returned unchanged (and reported) when
+/// the optimised route cannot be smoothed either. Hand-made: a straight route over flat
+/// ground with a hump the optimiser flattens, then a push-over arc onto a dive at 15.03°
+/// (within the checker's 0.05° of the 15° limit, beyond the smoother's 0.01°) that follows
+/// terrain + margin into the goal. Every profile above the floor dives at 15.03° there, so
+/// neither the optimised route nor the input can be smoothed with the goal kept.
+#[test]
+fn a_flyable_input_whose_profile_cannot_be_smoothed_is_kept_when_the_optimised_one_cannot() {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    use thalweg::plan::{Route, RouteSample, SearchStats};
+    let slope = 15.03f64.to_radians().tan();
+    // Push-over arc (z'' = -k, n = cos γ - V²k/g ≈ 0.6 g) from level at `h` to the dive,
+    // ending at x_e; the dive line reaches terrain + margin at x_k, where the slope starts.
+    let (k, h, x_e) = (0.004, 761.7, 1990.0);
+    let x_b = x_e - slope / k;
+    let line = |x: f64| h - slope * slope / (2.0 * k) - slope * (x - x_e);
+    let x_k = x_e + (line(x_e) - 750.0) / slope;
+    let ground = move |x: f64| {
+        if x <= x_k {
+            700.0
+        } else {
+            700.0 - slope * (x - x_k)
+        }
+    };
+    let t = Terrain::from_fn(100, 30, 30.0, "ramp", move |x, _| ground(x)).unwrap();
+    let mask = Grid::from_fn(100, 30, |_, r| r == 15);
+    let vm = ValleyMap::from_mask(&t, mask, Grid::new(100, 30, 0.0), "line");
+    let y = t.cell_center(0, 15).1;
+    let (x0, x1) = (200.0, 2600.0);
+    let p = Problem::new(&t, &vm, (x0, y), (x1, y));
+    let smooth = |u: f64| u * u * (3.0 - 2.0 * u);
+    let z_of = |x: f64| {
+        if x < 600.0 {
+            750.0 + (h - 750.0) * smooth((x - x0) / (600.0 - x0))
+        } else if (700.0..1800.0).contains(&x) {
+            h + 30.0 * (1.0 - (2.0 * PI * (x - 700.0) / 1100.0).cos())
+        } else if x <= x_b {
+            h
+        } else if x <= x_e {
+            h - 0.5 * k * (x - x_b).powi(2)
+        } else {
+            line(x)
+        }
+    };
+    let n = 321;
+    let samples: Vec<RouteSample> = (0..n)
+        .map(|i| {
+            let x = x0 + (x1 - x0) * i as f64 / (n - 1) as f64;
+            let (z, g) = (z_of(x), t.elevation_at(x, y).unwrap());
+            let pitch = if i == 0 {
+                0.0
+            } else {
+                let xp = x - (x1 - x0) / (n - 1) as f64;
+                (z - z_of(xp)).atan2(x - xp)
+            };
+            RouteSample {
+                x,
+                y,
+                z,
+                heading: FRAC_PI_2,
+                pitch,
+                terrain: g,
+                agl: z - g,
+                s: x - x0,
+            }
+        })
+        .collect();
+    let route = Route {
+        planner: "hand-made".into(),
+        waypoints: samples.iter().map(|s| [s.x, s.y, s.z]).collect(),
+        samples,
+        stats: SearchStats::default(),
+    };
+    let f = check_flyability(&route, &t, &p.aircraft);
+    assert!(f.flyable && f.max_dive_deg > 15.02, "{f:?}");
+    let (_, s0) = smooth_route(&p, &route, &mut NoProgress);
+    assert!(s0.violation_left, "{s0:?}");
+    let params = OptimizeParams::default();
+    let (out, rep) = optimize(&route, &p, &params).unwrap();
+    assert!(
+        rep.shortcuts > 0 && rep.cost_after < rep.cost_before,
+        "{rep:?}"
+    );
+    let (_, s1) = smooth_route(&p, &out, &mut NoProgress);
+    assert!(s1.violation_left, "{s1:?}");
+    let (arcs, rep, srep) = optimize_and_smooth(&route, &p, &params, &mut NoProgress).unwrap();
+    assert!(rep.undone_for_load_factor, "{rep:?}");
+    assert_eq!((rep.shortcuts, rep.cost_after), (0, rep.cost_before));
+    assert!(!srep.violation_left && !srep.smoothed, "{srep:?}");
+    assert_eq!(arcs.samples, route.samples);
+    assert!(check_flyability(&arcs, &t, &p.aircraft).flyable);
 }
