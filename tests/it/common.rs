@@ -65,3 +65,14 @@ pub fn scenario_terrain(
     .unwrap();
     Some((scenario, terrain))
 }
+
+/// The number of cases of a property test: `PROPTEST_CASES` when set (a config that names its
+/// cases, as `ProptestConfig { cases: 8, .. }` does, would otherwise ignore the variable), else
+/// `default`.
+#[allow(dead_code)]
+pub fn proptest_cases(default: u32) -> u32 {
+    std::env::var("PROPTEST_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}

@@ -35,7 +35,10 @@ fn fast() -> HybridAStar {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 8, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: super::common::proptest_cases(8),
+        ..ProptestConfig::default()
+    })]
 
     /// The optimiser never makes a flyable route worse and never makes it unflyable; T-RRT's
     /// route comes back flyable (repaired) or unchanged ([`optimiser_contract`]).
