@@ -97,9 +97,9 @@
 //! checker). When the smoother cannot keep the endpoints even over the floor alone at those
 //! tolerances (the planned profile itself climbs or dives beyond the limits next to an endpoint,
 //! as a 2D planner's path may), everything is smoothed with the ends free, the endpoint
-//! altitudes are put back, and the checker reports the violation there (with a note). Under `--avoid-detection`, when the arcs
-//! would rise into a threat's view, the route is returned unchanged (the constraint wins over the
-//! load factor, which the checker reports).
+//! altitudes are put back, and the checker reports the violation there (with a note). Under
+//! `--avoid-detection`, when the arcs would rise into a threat's view, the route is returned
+//! unchanged (the constraint wins over the load factor, which the checker reports).
 
 use super::collision::{CHORD_TOLERANCE_M, chord_excess};
 use super::{Aircraft, ObjectiveKind, Problem, Route, RouteSample};

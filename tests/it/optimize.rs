@@ -63,6 +63,11 @@ fn optimiser_contract(sx: f64, sy: f64, gx: f64, gy: f64, seed: u64) -> Result<(
     if let Ok(route) = fast().plan(&p, &mut NoProgress) {
         let before = route_cost(&route, &p);
         prop_assert!(check_flyability(&route, &t, &p.aircraft).flyable);
+        // The smoother keeps its own (flyable) output flyable: the fallbacks below rely on it.
+        let (again, s0) = smooth_route(&p, &route, &mut NoProgress);
+        prop_assert!(!s0.violation_left, "{s0:?}");
+        let f = check_flyability(&again, &t, &p.aircraft);
+        prop_assert!(f.flyable, "{f:?}");
         let (out, rep) = optimize(&route, &p, &OptimizeParams::default()).unwrap();
         // The optimiser keeps every limit but the load factor, which the transition arcs
         // added after it restore (or, where they cannot be fitted to the optimised
