@@ -287,7 +287,7 @@
     pv.last = performance.now();
     const seq = ++state.planSeq;
     state.previews = (state.previews || 0) + 1;
-    planOne('hybrid-astar', { ...requestBody(), quality: 'fast' }, seq)
+    planOne('hybrid-astar', { ...requestBody(), quality: 'fast', reduce_waypoints: false }, seq)
       .then((r) => {
         if (seq !== state.planSeq || r.error) return;
         r.preview = true;
@@ -394,11 +394,26 @@
     });
     $('metrics').hidden = false;
     showExposure(rf ? rf.properties.exposure : null);
+    showMission(sel && !sel.error ? rf.properties : null);
     if (sel && !sel.error) {
       $('downloads').hidden = false;
       document.querySelectorAll('#downloads a').forEach((a) => { a.href = '/api/routes/' + sel.id + '/' + a.dataset.format; });
     }
     drawProfile();
+  }
+
+  // The selected route's mission: waypoints after reduction and their guarantee, flight time.
+  function showMission(p) {
+    const box = $('mission');
+    if (!p) { box.hidden = true; box.textContent = ''; return; }
+    const t = p.flight_time_s;
+    const time = Number.isFinite(t) ? Math.floor(t / 60) + ' min ' + String(Math.round(t % 60)).padStart(2, '0') + ' s' : '–';
+    const m = p.mission;
+    box.textContent = m
+      ? 'mission: ' + m.waypoints + ' waypoints (' + m.waypoints_per_100km.toFixed(0) + ' per 100 km), fly-by turns at ' + m.turn_radius_m.toFixed(0) +
+        ' m within ' + m.max_horizontal_deviation_m.toFixed(1) + ' m of the route (tolerance ' + m.tolerance_m + ' m); flight time ' + time
+      : 'mission: not reduced' + (p.mission_error ? ' (' + p.mission_error + ')' : '') + '; flight time ' + time;
+    box.hidden = false;
   }
 
   // Exposed length (km) and fraction of a route's exposure metrics, '–' without threats.

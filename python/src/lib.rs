@@ -604,31 +604,51 @@ impl Workspace {
                 x: x0,
                 y: y0,
                 z: start.2,
-                heading: start_heading.map(f64::to_radians),
+                // True bearings to the workspace's grid bearings.
+                heading: start_heading.map(|h| {
+                    terrain
+                        .true_to_grid_bearing(x0, y0, h.to_radians())
+                        .unwrap_or(h.to_radians())
+                }),
             };
             problem.goal = Endpoint {
                 x: x1,
                 y: y1,
                 z: goal.2,
-                heading: goal_heading.map(f64::to_radians),
+                heading: goal_heading.map(|h| {
+                    terrain
+                        .true_to_grid_bearing(x1, y1, h.to_radians())
+                        .unwrap_or(h.to_radians())
+                }),
             };
             problem.objective = objective;
             problem.budget = budget;
             problem.seed = seed;
-            let route = match thalweg::mission::legs::plan_through(
+            let planned = match thalweg::mission::legs::plan_through(
                 planner.as_ref(),
                 &problem,
                 &via_ws,
                 &mut NoProgress,
             ) {
-                Ok(m) => m.route,
+                Ok(m) => m,
                 Err(e) if e.legs == 1 => return Ok(Err((e.is_outcome(), e.error.to_string()))),
                 Err(e) => return Ok(Err((e.is_outcome(), e.to_string()))),
             };
-            let m = metrics::evaluate(&route, terrain, &valleys, &aircraft);
-            let mut geo = GeoRoute::new(&route, terrain, &valleys, &m)
-                .map_err(|e| bad(format!("converting the route: {e}")))?;
-            geo.cruise_speed_mps = aircraft.airspeed_mps;
+            let route = planned.route;
+            // The pipeline of `thalweg plan` after the search: the verdict, the legs' metrics,
+            // the mission reduction (the waypoints of the exports), the times.
+            let delivery = thalweg::mission::deliver::deliver(
+                &route,
+                &planned.legs,
+                terrain,
+                &valleys,
+                &aircraft,
+                &Default::default(),
+                &thalweg::mission::deliver::DeliverParams::for_aircraft(&aircraft),
+            )
+            .map_err(|e| bad(format!("converting the route: {e}")))?;
+            let mut geo = delivery.geo;
+            let m = geo.metrics;
             if let Some(mk) = &masking {
                 geo.exposure = Some(thalweg::visibility::exposure::evaluate(
                     &route,

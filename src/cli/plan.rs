@@ -6,8 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, bail};
 use thalweg::budget::{Deadline, Timed, memory};
-use thalweg::export::{self, GeoRoute};
-use thalweg::metrics;
+use thalweg::export;
 use thalweg::plan::hybrid_astar::GuideParams;
 use thalweg::plan::{
     Aircraft, Budget, CostWeights, Endpoint, ObjectiveKind, PlanError, Problem, registry,
@@ -532,7 +531,7 @@ fn run_timed(
                 .map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into());
             super::legs::actions(m, &aircraft, &name)?
         }
-        _ => super::legs::Actions::default(),
+        _ => thalweg::mission::deliver::Actions::default(),
     };
     let departure = args
         .departure
@@ -963,82 +962,44 @@ fn run_timed(
         }
     };
     bar.set_stage("checking the route");
-    let mut m = metrics::evaluate(&route, &terrain, &valleys, &aircraft);
-    let whole = thalweg::mission::legs::MultiLeg {
-        route: route.clone(),
-        legs: legs_out.legs.clone(),
-    };
-    if !actions.leg_aircraft.is_empty() {
-        // Each leg with its own airspeed (turn radius, load factor): the flyable verdict.
-        let stretches = thalweg::mission::legs::stretches(&whole, &aircraft, &actions.leg_aircraft);
-        m.flyability = metrics::check_flyability_stretches(&route, &terrain, &aircraft, &stretches);
-    }
-    let mut per_leg = Vec::new();
-    if legs_out.legs.len() > 1 || !actions.is_empty() {
-        per_leg = thalweg::mission::legs::leg_metrics_with(
-            &whole,
-            &terrain,
-            &valleys,
-            &aircraft,
-            &actions.leg_aircraft,
-        );
-    }
-    let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m)?;
-    geo.cruise_speed_mps = aircraft.airspeed_mps;
-    if let Some(d) = departure {
-        geo.departure_unix_s = d;
-    }
-    geo.altitude_frame = match args.mission_altitude {
-        MissionAltitude::Amsl => thalweg::export::waypoints::AltitudeFrame::Amsl,
-        MissionAltitude::Terrain => thalweg::export::waypoints::AltitudeFrame::Terrain,
-    };
     let mut reduce_params = thalweg::mission::ReduceParams::for_aircraft(&aircraft);
     if let Some(t) = args.waypoint_tolerance {
         reduce_params.tolerance_m = t;
     }
     reduce_params.max_waypoints = args.max_waypoints;
     reduce_params.climb_allowance_m = args.waypoint_climb_allowance;
+    let deliver_params = thalweg::mission::deliver::DeliverParams {
+        reduce: reduce_params,
+        departure_unix_s: departure,
+        altitude_frame: match args.mission_altitude {
+            MissionAltitude::Amsl => thalweg::export::waypoints::AltitudeFrame::Amsl,
+            MissionAltitude::Terrain => thalweg::export::waypoints::AltitudeFrame::Terrain,
+        },
+        reduce_waypoints: true,
+    };
+    // The flyable verdict (each leg at its airspeed), the legs' metrics, the mission
+    // reduction, the holds and the times: the pipeline the server shares.
     bar.set_stage("mission reduction");
-    let reduce_start = std::time::Instant::now();
-    let reduced = if actions.is_empty() {
-        thalweg::mission::reduce(&route, &terrain, &aircraft, &reduce_params)
-    } else {
-        // Holds and speed changes need a waypoint at every via-point: leg by leg, with the
-        // largest turning radius of the legs' airspeeds.
-        let widest = (0..whole.legs.len())
-            .map(|k| actions.aircraft_of(k, &aircraft))
-            .fold(actions.aircraft_of(0, &aircraft), |a, b| {
-                if b.turn_radius_m() > a.turn_radius_m() {
-                    b
-                } else {
-                    a
-                }
-            });
-        // A hold stops the vehicle: the fly-by guarantee is checked between holds.
-        let stops: Vec<f64> = (1..whole.legs.len())
-            .map(|k| {
-                actions
-                    .holds
-                    .iter()
-                    .find(|h| h.stop == k)
-                    .map_or(0.0, |h| h.radius_m + reduce_params.tolerance_m)
-            })
-            .collect();
-        thalweg::mission::legs::reduce_legs(&whole, &terrain, &widest, &reduce_params, &stops)
-    };
-    let reduce_s = reduce_start.elapsed().as_secs_f64();
-    // The workspace positions of the waypoints written.
-    let mut written: Vec<[f64; 3]> = if route.waypoints.is_empty() {
-        let (a, b) = (route.samples[0], route.samples[route.samples.len() - 1]);
-        vec![[a.x, a.y, a.z], [b.x, b.y, b.z]]
-    } else {
-        route.waypoints.clone()
-    };
-    match reduced {
-        Ok(mission) => {
-            thalweg::mission::apply_to_geo(&mut geo, &mission, &terrain)?;
-            written = mission.waypoints.clone();
-            let r = &mission.report;
+    let delivery = thalweg::mission::deliver::deliver(
+        &route,
+        &legs_out.legs,
+        &terrain,
+        &valleys,
+        &aircraft,
+        &actions,
+        &deliver_params,
+    )?;
+    let thalweg::mission::deliver::Delivery {
+        mut geo,
+        per_leg,
+        reduction,
+        reduce_s,
+        holds,
+        ..
+    } = delivery;
+    match &reduction {
+        None => {}
+        Some(Ok(r)) => {
             bar.note(&format!(
                 "mission: {} waypoints ({:.1} per 100 km) flown with fly-by turns at {:.0} m: within {:.1} m horizontally and {:.1} m vertically of the route (tolerance {} m), min clearance {:.1} m{}; reduced in {:.3} s",
                 r.waypoints,
@@ -1059,7 +1020,7 @@ fn run_timed(
                 reduce_s
             ));
         }
-        Err(e) => {
+        Some(Err(e)) => {
             let wants_mission = args.output.iter().any(|o| {
                 matches!(
                     export::Format::from_path(o),
@@ -1083,39 +1044,17 @@ fn run_timed(
             ));
         }
     }
-    if !actions.is_empty() {
-        let applied = super::legs::apply_actions(
-            &actions,
-            &route,
-            &whole.legs,
-            &written,
-            &mut geo,
-            &terrain,
-            &aircraft,
-            reduce_params.tolerance_m,
-        )?;
-        for c in &applied.holds {
-            match &c.violation {
-                Some(v) => bar.note(&format!("not flyable: {v}")),
-                None => bar.note(&format!(
-                    "hold at {}: loiter circle and exit checked, min clearance {:.1} m",
-                    c.name, c.min_clearance_m
-                )),
-            }
+    for c in &holds {
+        match &c.violation {
+            Some(v) => bar.note(&format!("not flyable: {v}")),
+            None => bar.note(&format!(
+                "hold at {}: loiter circle and exit checked, min clearance {:.1} m",
+                c.name, c.min_clearance_m
+            )),
         }
-        if applied.holds.iter().any(|c| c.violation.is_some()) {
-            m.flyability.flyable = false;
-            m.flyability
-                .worst_violation
-                .get_or_insert("a hold cannot be flown at its waypoint");
-        }
-        m.flight_time_s = applied.timeline.total_s;
-        for (l, t) in per_leg.iter_mut().zip(&applied.timeline.leg_s) {
-            l.flight_time_s = *t;
-        }
-        geo.metrics = m;
     }
-    for (k, line) in super::legs::leg_lines(&whole.legs, &per_leg)
+    let m = geo.metrics;
+    for (k, line) in super::legs::leg_lines(&legs_out.legs, &per_leg)
         .into_iter()
         .enumerate()
     {

@@ -102,6 +102,25 @@ pub fn to_value(route: &GeoRoute) -> Value {
             }),
         }
     })];
+    {
+        let props = &mut features[0]["properties"];
+        props["flight_time_s"] = finite(m.flight_time_s);
+        props["departure"] = json!(crate::mission::timing::format_utc(route.departure_unix_s));
+        // The reduced mission's guarantee (the waypoint features are its waypoints), the legs
+        // of a multi-leg mission and the holds and speed changes at its waypoints.
+        props["mission"] = route.mission.as_ref().map_or(Value::Null, |r| {
+            serde_json::to_value(r).unwrap_or(Value::Null)
+        });
+        if let Some(e) = &route.mission_error {
+            props["mission_error"] = json!(e);
+        }
+        if !route.legs.is_empty() {
+            props["legs"] = serde_json::to_value(&route.legs).unwrap_or(Value::Null);
+        }
+        if !route.actions.is_empty() {
+            props["actions"] = serde_json::to_value(&route.actions).unwrap_or(Value::Null);
+        }
+    }
     // Routes planned against threats: how many threats see each coordinate of the line.
     if route.exposure.is_some() && route.seen_by.len() == route.samples.len() {
         features[0]["properties"]["seen_by"] = json!(route.seen_by);

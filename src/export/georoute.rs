@@ -102,6 +102,9 @@ pub struct GeoRoute {
     /// The reduced mission's verification, when `waypoints` are a reduced mission
     /// ([`crate::mission::reduce()`]).
     pub mission: Option<crate::mission::MissionReport>,
+    /// Why `waypoints` are not a reduced mission, when a reduction was tried or skipped
+    /// ([`crate::mission::deliver::deliver`]); `None` otherwise.
+    pub mission_error: Option<String>,
     /// Exposure to the problem's threats, if it had any.
     pub exposure: Option<crate::visibility::RouteExposure>,
     /// Per dense sample, how many threats see it (empty without threats).
@@ -117,6 +120,34 @@ pub struct GeoRoute {
     /// Holds and airspeed changes at mission waypoints, in waypoint order (empty for a plain
     /// mission).
     pub actions: Vec<WaypointAction>,
+    /// Each leg's summary, for multi-leg missions and missions with airspeeds or holds (empty
+    /// otherwise; [`crate::mission::deliver::deliver`] fills it).
+    pub legs: Vec<LegSummary>,
+}
+
+/// One leg of a mission as the exports report it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct LegSummary {
+    /// The leg's number (1 = from the start to the first via-point).
+    pub leg: usize,
+    /// Index of the dense sample that ends the leg.
+    pub last_sample: usize,
+    /// The leg's airspeed (m/s).
+    pub airspeed_mps: f64,
+    /// The hold at the leg's end (s), if any.
+    pub hold_s: Option<f64>,
+    /// Horizontal length (m).
+    pub length_m: f64,
+    /// Flight time (s), the hold at its end included.
+    pub flight_time_s: f64,
+    /// The leg's own flyable verdict (its airspeed's limits).
+    pub flyable: bool,
+    /// The first limit the leg breaks, if any.
+    pub worst_violation: Option<&'static str>,
+    /// Smallest height above terrain on the leg (m).
+    pub min_clearance_m: f64,
+    /// Mean distance to the nearest valley point (m).
+    pub valley_deviation_m: f64,
 }
 
 /// What every altitude in the exports is, for the outputs' metadata.
@@ -272,12 +303,14 @@ impl GeoRoute {
             stats: route.stats,
             altitude_frame: Default::default(),
             mission: None,
+            mission_error: None,
             exposure: None,
             seen_by: Vec::new(),
             vertical_datum: vertical_datum_text(terrain),
             allow_unflyable: false,
             departure_unix_s: crate::mission::timing::start_of_today_utc(),
             actions: Vec::new(),
+            legs: Vec::new(),
         })
     }
 

@@ -11,10 +11,14 @@
 //!   leg by leg when the via-points must be waypoints ([`legs::reduce_legs`]);
 //! - [`timing`]: time along a route (per-leg airspeeds and holds: [`timing::timeline`]) and
 //!   ISO-8601 UTC timestamps for the exports;
+//! - [`deliver`]: the pipeline from a planned route to the mission (flyable verdict per leg,
+//!   leg metrics, reduction, holds and airspeed changes, times), shared by `thalweg plan`, the
+//!   server and the library;
 //! - [`flyby`]: the simulator that re-expands waypoints into the flown path (straight legs,
 //!   fly-by turns at the aircraft's radius, altitude linear between waypoint passages).
 
 pub mod airspace;
+pub mod deliver;
 pub mod file;
 pub mod flyby;
 pub mod legs;

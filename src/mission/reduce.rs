@@ -79,6 +79,19 @@ impl ReduceParams {
             climb_allowance_m: 0.0,
         }
     }
+
+    /// Checks the parameters for `aircraft` (tolerance 0.1–10 000 m, a cap of at least 2
+    /// waypoints, a climb allowance of 0–10 000 m, a valid aircraft), as [`reduce`] does first.
+    pub fn validate(&self, aircraft: &Aircraft) -> Result<(), ReduceError> {
+        check_params(aircraft, self.tolerance_m)?;
+        if self.max_waypoints < 2 {
+            return Err(ReduceError::BadParameter(format!(
+                "the waypoint cap must be at least 2 (start and goal), got {}",
+                self.max_waypoints
+            )));
+        }
+        check_allowance(self.climb_allowance_m)
+    }
 }
 
 /// What the re-expanded mission does, as measured by [`verify`].
@@ -1478,14 +1491,7 @@ fn reduce_in_order(
     params: &ReduceParams,
     reference: bool,
 ) -> Result<Mission, ReduceError> {
-    check_params(aircraft, params.tolerance_m)?;
-    if params.max_waypoints < 2 {
-        return Err(ReduceError::BadParameter(format!(
-            "the waypoint cap must be at least 2 (start and goal), got {}",
-            params.max_waypoints
-        )));
-    }
-    check_allowance(params.climb_allowance_m)?;
+    params.validate(aircraft)?;
     let pl = Planned::new(route, params.tolerance_m)?;
     let radius = aircraft.turn_radius_m();
     let mut last_error: Option<ReduceError> = None;

@@ -15,9 +15,12 @@ use serde_json::{Value, json};
 
 use super::AppState;
 use super::workspace::{LatLonBox, Workspace};
+use crate::export::waypoints::AltitudeFrame;
 use crate::export::{self, Format, GeoRoute};
-use crate::metrics;
-use crate::plan::{Aircraft, Budget, Endpoint, ObjectiveKind, PlanError, Problem, Route, registry};
+use crate::mission::deliver::{self, Actions, DeliverParams};
+use crate::mission::file::{Stop, StopRole, check_stop};
+use crate::mission::legs::MultiLeg;
+use crate::plan::{Aircraft, Budget, Endpoint, ObjectiveKind, PlanError, Problem, registry};
 use crate::progress::Progress;
 use crate::terrain::{Crop, Terrain};
 use crate::visibility::exposure::DEFAULT_W_EXPOSURE;
@@ -71,6 +74,16 @@ impl ApiError {
             kind: "rate_limited",
             message,
             retry_after_s: Some(retry_after_s),
+        }
+    }
+    /// A 422: the route has no autopilot mission (its waypoints could not be reduced with the
+    /// fly-by guarantee).
+    fn no_mission(message: impl Into<String>) -> Self {
+        Self {
+            status: StatusCode::UNPROCESSABLE_ENTITY,
+            kind: "no_mission",
+            message: message.into(),
+            retry_after_s: None,
         }
     }
     /// A 500 with `message`: the server's fault, never the request's.
@@ -130,6 +143,8 @@ pub(crate) struct Counters {
 pub(crate) struct StoredRoute {
     geo: GeoRoute,
     safety_margin_m: f64,
+    /// Why the route has no reduced mission (its autopilot exports are then refused).
+    mission_error: Option<String>,
 }
 
 /// The last id handed out and the kept routes, oldest first.
@@ -209,15 +224,19 @@ struct Constraints {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct PlanRequest {
-    start: Vec<f64>,
-    goal: Vec<f64>,
+    /// `[lat, lon]`, `[lat, lon, alt]` or a [`Stop`] object (`lat`, `lon`, optional `alt_m`,
+    /// `heading_deg`, `airspeed_mps`), as a mission file's start.
+    start: Value,
+    /// As `start`; a `Stop` object may give `hold_s` and `hold_radius_m` (a hold at the goal).
+    goal: Value,
     #[serde(default)]
     start_heading_deg: Option<f64>,
     #[serde(default)]
     goal_heading_deg: Option<f64>,
-    /// Intermediate points, flown in order (`[lat, lon]` or `[lat, lon, alt]`).
+    /// Intermediate points, flown in order: `[lat, lon]`, `[lat, lon, alt]` or [`Stop`]
+    /// objects (a mission file's waypoints: heading, the airspeed of the next leg, a hold).
     #[serde(default)]
-    via: Vec<Vec<f64>>,
+    via: Vec<Value>,
     /// No-fly polygons: rings of `[lat, lon]` (closed or not).
     #[serde(default)]
     no_fly: Vec<Vec<Vec<f64>>>,
@@ -250,6 +269,26 @@ pub(crate) struct PlanRequest {
     /// Never be seen by a threat (`--avoid-detection`).
     #[serde(default)]
     avoid_detection: Option<bool>,
+    /// The mission's waypoint tolerance (m), as `--waypoint-tolerance`.
+    #[serde(default)]
+    waypoint_tolerance_m: Option<f64>,
+    /// The most mission waypoints, as `--max-waypoints`.
+    #[serde(default)]
+    max_waypoints: Option<usize>,
+    /// Extra height (m) the mission may fly above the profile, as `--waypoint-climb-allowance`.
+    #[serde(default)]
+    waypoint_climb_allowance_m: Option<f64>,
+    /// Altitude frame of the autopilot missions: `amsl` (default) or `terrain`, as
+    /// `--mission-altitude`.
+    #[serde(default)]
+    mission_altitude: Option<String>,
+    /// Departure time (ISO-8601 UTC), as `--departure`.
+    #[serde(default)]
+    departure: Option<String>,
+    /// Reduce the waypoints to a mission (default `true`); `false` for live previews, whose
+    /// autopilot exports are then refused.
+    #[serde(default)]
+    reduce_waypoints: Option<bool>,
 }
 
 /// One threat of a plan request: the fields of `--threat LAT,LON[,HEIGHT_AGL_M[,RANGE_KM]]`
@@ -341,12 +380,56 @@ fn threats_of(v: Option<Value>, max: usize) -> Result<Vec<Threat>, ApiError> {
     Ok(out)
 }
 
+/// One point of a request: `[lat, lon]`, `[lat, lon, alt]` or a [`Stop`] object, checked
+/// (coordinates in range, the stop's fields by the mission-file rules of its `role`).
+fn stop_of(v: &Value, what: &str, role: StopRole) -> Result<Stop, ApiError> {
+    let stop = match v {
+        Value::Array(items) => {
+            let mut nums = Vec::with_capacity(items.len());
+            for x in items {
+                nums.push(x.as_f64().ok_or_else(|| {
+                    ApiError::bad_request(format!("{what}: coordinates must be numbers"))
+                })?);
+            }
+            let (lat, lon, alt_m) = point(&nums, what)?;
+            Stop {
+                lat,
+                lon,
+                alt_m,
+                heading_deg: None,
+                airspeed_mps: None,
+                hold_s: None,
+                hold_radius_m: None,
+            }
+        }
+        Value::Object(_) => {
+            let s: Stop = serde_json::from_value(v.clone())
+                .map_err(|e| ApiError::bad_request(format!("{what}: {e}")))?;
+            let mut nums = vec![s.lat, s.lon];
+            nums.extend(s.alt_m);
+            point(&nums, what)?;
+            s
+        }
+        _ => {
+            return Err(ApiError::bad_request(format!(
+                "{what} must be [lat, lon], [lat, lon, alt] or an object {{\"lat\", \"lon\", \"alt_m\", \"heading_deg\", \"airspeed_mps\", \"hold_s\", \"hold_radius_m\"}}"
+            )));
+        }
+    };
+    check_stop(&stop, role, what).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    Ok(stop)
+}
+
 /// A checked plan request.
 struct PlanJob {
     /// Start, via-points, goal: `(lat, lon, alt)`.
     points: Vec<(f64, f64, Option<f64>)>,
-    start_heading: Option<f64>,
-    goal_heading: Option<f64>,
+    /// True headings (degrees) at the points, `None` = free.
+    headings: Vec<Option<f64>>,
+    /// Per-leg airspeeds and holds.
+    actions: Actions,
+    /// How the route becomes a mission.
+    deliver: DeliverParams,
     no_fly: Vec<Vec<(f64, f64)>>,
     aircraft: Aircraft,
     planner: String,
@@ -360,7 +443,7 @@ struct PlanJob {
 }
 
 fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> {
-    let mut points = vec![point(&req.start, "start")?];
+    let mut stops = vec![stop_of(&req.start, "start", StopRole::Start)?];
     let threats = threats_of(req.threats, limits.max_threats)?;
     let avoid_detection = req.avoid_detection.unwrap_or(false);
     if avoid_detection && threats.is_empty() {
@@ -382,9 +465,9 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
         )));
     }
     for (i, v) in req.via.iter().enumerate() {
-        points.push(point(v, &format!("via[{i}]"))?);
+        stops.push(stop_of(v, &format!("via[{i}]"), StopRole::Waypoint)?);
     }
-    points.push(point(&req.goal, "goal")?);
+    stops.push(stop_of(&req.goal, "goal", StopRole::Goal)?);
     for h in [req.start_heading_deg, req.goal_heading_deg]
         .into_iter()
         .flatten()
@@ -395,6 +478,23 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
             ));
         }
     }
+    let n = stops.len();
+    for (k, h, what) in [
+        (0, req.start_heading_deg, "start"),
+        (n - 1, req.goal_heading_deg, "goal"),
+    ] {
+        if let Some(h) = h {
+            if stops[k].heading_deg.is_some_and(|g| g != h) {
+                return Err(ApiError::bad_request(format!(
+                    "{what}_heading_deg and {what}.heading_deg differ: give one of them"
+                )));
+            }
+            stops[k].heading_deg = Some(h);
+        }
+    }
+    let points: Vec<(f64, f64, Option<f64>)> =
+        stops.iter().map(|s| (s.lat, s.lon, s.alt_m)).collect();
+    let headings: Vec<Option<f64>> = stops.iter().map(|s| s.heading_deg).collect();
     let vertices: usize = req.no_fly.iter().map(Vec::len).sum();
     if vertices > MAX_NO_FLY_VERTICES {
         return Err(ApiError::bad_request(format!(
@@ -420,6 +520,38 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
     aircraft
         .validate()
         .map_err(|e| ApiError::bad_request(format!("aircraft: {e}")))?;
+    let actions =
+        deliver::actions(&stops, &aircraft).map_err(|e| ApiError::bad_request(e.to_string()))?;
+    let mut deliver = DeliverParams::for_aircraft(&aircraft);
+    if let Some(t) = req.waypoint_tolerance_m {
+        deliver.reduce.tolerance_m = t;
+    }
+    if let Some(n) = req.max_waypoints {
+        deliver.reduce.max_waypoints = n;
+    }
+    if let Some(c) = req.waypoint_climb_allowance_m {
+        deliver.reduce.climb_allowance_m = c;
+    }
+    deliver
+        .reduce
+        .validate(&aircraft)
+        .map_err(|e| ApiError::bad_request(e.to_string()))?;
+    deliver.altitude_frame = match req.mission_altitude.as_deref() {
+        None | Some("amsl") => AltitudeFrame::Amsl,
+        Some("terrain") => AltitudeFrame::Terrain,
+        Some(o) => {
+            return Err(ApiError::bad_request(format!(
+                "mission_altitude must be \"amsl\" or \"terrain\", got \"{o}\""
+            )));
+        }
+    };
+    deliver.reduce_waypoints = req.reduce_waypoints.unwrap_or(true);
+    if let Some(d) = &req.departure {
+        deliver.departure_unix_s = Some(
+            crate::mission::timing::parse_iso8601(d)
+                .map_err(|e| ApiError::bad_request(format!("departure: {e}")))?,
+        );
+    }
     let planner = req.planner.unwrap_or_else(|| "hybrid-astar".into());
     let mut table = match req.planner_params {
         None => toml::Table::new(),
@@ -471,8 +603,9 @@ fn check(req: PlanRequest, limits: &super::Limits) -> Result<PlanJob, ApiError> 
     };
     Ok(PlanJob {
         points,
-        start_heading: req.start_heading_deg.map(f64::to_radians),
-        goal_heading: req.goal_heading_deg.map(f64::to_radians),
+        headings,
+        actions,
+        deliver,
         no_fly,
         aircraft,
         planner,
@@ -626,15 +759,15 @@ fn with_no_fly(
     Ok(t)
 }
 
-/// Plans leg by leg through the via-points and joins the legs into one route
-/// ([`crate::mission::legs::plan_through`]).
+/// Plans leg by leg through the via-points (each leg at its own airspeed) and joins the legs
+/// into one route ([`crate::mission::legs::plan_through_with`]).
 fn plan_legs(
     job: &PlanJob,
     terrain: &Terrain,
     ws: &Workspace,
     masking: Option<&Masking>,
     progress: &mut Cancel,
-) -> Result<Route, ApiError> {
+) -> Result<MultiLeg, ApiError> {
     let planner = registry::by_name(&job.planner, Some(&job.table))
         .map_err(|e| ApiError::bad_request(e.to_string()))?;
     let mut xy = Vec::with_capacity(job.points.len());
@@ -642,11 +775,17 @@ fn plan_legs(
         let (x, y) = terrain
             .from_latlon(lat, lon)
             .map_err(|e| ApiError::bad_request(format!("point {i}: {e}")))?;
+        // True bearings (the request's) to the workspace's grid bearings.
+        let heading = job.headings[i].map(|h| {
+            terrain
+                .true_to_grid_bearing(x, y, h.to_radians())
+                .unwrap_or(h.to_radians())
+        });
         xy.push(Endpoint {
             x,
             y,
             z: alt,
-            heading: None,
+            heading,
         });
     }
     let (Some(&first), Some(&last)) = (xy.first(), xy.last()) else {
@@ -662,14 +801,8 @@ fn plan_legs(
         w_exposure: job.w_exposure,
         avoid: job.avoid_detection,
     });
-    problem.start = Endpoint {
-        heading: job.start_heading,
-        ..first
-    };
-    problem.goal = Endpoint {
-        heading: job.goal_heading,
-        ..last
-    };
+    problem.start = first;
+    problem.goal = last;
     let via = &xy[1..xy.len() - 1];
     // Hybrid A* on the workspace's own terrain reuses the per-goal preprocessing of earlier
     // plans (same routes; `crate::plan::hybrid_astar::prepared`). Not with no-fly polygons:
@@ -691,19 +824,24 @@ fn plan_legs(
             }
             _ => planner.as_ref(),
         };
-    crate::mission::legs::plan_through(planner, &problem, via, progress)
-        .map(|m| m.route)
-        .map_err(|e| {
-            let api = plan_error(e.error, &job.budget);
-            if e.legs > 1 {
-                ApiError {
-                    message: format!("leg {} of {}: {}", e.leg, e.legs, api.message),
-                    ..api
-                }
-            } else {
-                api
+    crate::mission::legs::plan_through_with(
+        planner,
+        &problem,
+        via,
+        &job.actions.leg_aircraft,
+        progress,
+    )
+    .map_err(|e| {
+        let api = plan_error(e.error, &job.budget);
+        if e.legs > 1 {
+            ApiError {
+                message: format!("leg {} of {}: {}", e.leg, e.legs, api.message),
+                ..api
             }
-        })
+        } else {
+            api
+        }
+    })
 }
 
 struct Planned {
@@ -787,17 +925,27 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
         })?;
         Some(m)
     };
-    let route = plan_legs(
+    let planned = plan_legs(
         &job,
         terrain,
         &ws,
         masking.as_ref().map(|m| &m.0),
         &mut progress,
     )?;
-    let m = metrics::evaluate(&route, terrain, &ws.valleys, &job.aircraft);
-    let mut geo = GeoRoute::new(&route, terrain, &ws.valleys, &m)
-        .map_err(|e| ApiError::internal(e.to_string()))?;
-    geo.cruise_speed_mps = job.aircraft.airspeed_mps;
+    let route = planned.route;
+    // The verdict per leg, the legs' metrics, the mission reduction, holds and times: the
+    // pipeline of `thalweg plan`.
+    let delivery = deliver::deliver(
+        &route,
+        &planned.legs,
+        terrain,
+        &ws.valleys,
+        &job.aircraft,
+        &job.actions,
+        &job.deliver,
+    )
+    .map_err(|e| ApiError::internal(e.to_string()))?;
+    let mut geo = delivery.geo;
     if let Some((mk, _)) = &masking {
         geo.exposure = Some(crate::visibility::exposure::evaluate(
             &route,
@@ -807,9 +955,12 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
         geo.seen_by = crate::visibility::exposure::seen_by_per_sample(&route, mk);
     }
     let body = export::geojson::to_value(&geo);
+    // Without a reduced mission (no fly-by guarantee) the autopilot exports are refused.
+    let mission_error = geo.mission_error.clone();
     let id = state.routes.insert(StoredRoute {
         geo,
         safety_margin_m: job.aircraft.safety_margin_m,
+        mission_error,
     });
     Ok(Planned {
         id,
@@ -823,7 +974,7 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
 /// `POST /api/plan`.
 pub(crate) async fn plan(
     State(state): State<Arc<AppState>>,
-    body: Result<Json<PlanRequest>, JsonRejection>,
+    body: Result<Json<serde_json::Map<String, Value>>, JsonRejection>,
 ) -> Result<Response, ApiError> {
     let counted = |r: Result<Response, ApiError>| {
         let c = &state.counters;
@@ -834,9 +985,13 @@ pub(crate) async fn plan(
         };
         r
     };
-    let Json(req) = match body {
-        Ok(b) => b,
-        Err(e) => return counted(Err(json_rejection(e))),
+    // An object first (a struct would also take a JSON array, field by field), then the fields.
+    let req: PlanRequest = match body.map_err(json_rejection).and_then(|Json(m)| {
+        serde_path_to_error::deserialize(Value::Object(m))
+            .map_err(|e| ApiError::bad_request(format!("invalid request body: {e}")))
+    }) {
+        Ok(r) => r,
+        Err(e) => return counted(Err(e)),
     };
     let job = match check(req, &state.limits) {
         Ok(j) => j,
@@ -910,6 +1065,12 @@ pub(crate) async fn route_output(
             "unknown route format '{what}'; supported: geojson, json, kml, gpx, csv, plan, profile"
         ))
     })?;
+    if let (Some(e), Format::QgcPlan | Format::MavWaypoints) = (&r.mission_error, format) {
+        // As `thalweg plan -o mission.plan`: no autopilot mission without the fly-by guarantee.
+        return Err(ApiError::no_mission(format!(
+            "no mission for this route: {e}"
+        )));
+    }
     let mut buf = Vec::new();
     export::write_route_to(&mut buf, format, &r.geo)
         .map_err(|e| ApiError::internal(e.to_string()))?;

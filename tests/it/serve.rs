@@ -368,7 +368,7 @@ fn page_assets_status_and_spec() {
 
 #[test]
 fn plan_returns_the_cli_geojson_and_every_export() {
-    use thalweg::export::{self, GeoRoute};
+    use thalweg::export;
     use thalweg::plan::{Problem, registry};
     use thalweg::terrain::synthetic::{self, SyntheticParams};
     use thalweg::valley::{self, ValleyParams};
@@ -397,9 +397,19 @@ fn plan_returns_the_cli_geojson_and_every_export() {
         .unwrap()
         .plan(&problem, &mut NoProgress)
         .unwrap();
-    let m = thalweg::metrics::evaluate(&route, &terrain, &valleys, &problem.aircraft);
-    let mut geo = GeoRoute::new(&route, &terrain, &valleys, &m).unwrap();
-    geo.cruise_speed_mps = problem.aircraft.airspeed_mps;
+    // The same pipeline after the search as `thalweg plan`: the verdict, the mission
+    // reduction, the times (the server must not skip any of it).
+    let geo = thalweg::mission::deliver::deliver(
+        &route,
+        &[],
+        &terrain,
+        &valleys,
+        &problem.aircraft,
+        &Default::default(),
+        &thalweg::mission::deliver::DeliverParams::for_aircraft(&problem.aircraft),
+    )
+    .unwrap()
+    .geo;
     // Through the same JSON text round trip as the response (serde_json's float parsing).
     let mut want: Value =
         serde_json::from_str(&export::geojson::to_value(&geo).to_string()).unwrap();
@@ -443,6 +453,20 @@ fn plan_returns_the_cli_geojson_and_every_export() {
         ("json", "application/geo+json", "FeatureCollection"),
     ] {
         let e = get(a, &format!("/api/routes/{id}/{fmt}"));
+        if fmt == "plan" && geo.mission_error.is_some() {
+            // The suggested pair's route has no reduced mission (see
+            // `plans_are_reduced_missions_with_legs_airspeeds_and_holds`): as `plan -o x.plan`,
+            // no autopilot mission without the fly-by guarantee.
+            expect_error(
+                &e,
+                "/api/routes/{id}/{format}",
+                "get",
+                422,
+                "no_mission",
+                "fly-by",
+            );
+            continue;
+        }
         assert_eq!(e.status, 200, "{fmt}: {}", e.text());
         assert!(
             e.header("content-type").unwrap().starts_with(ctype),
@@ -1978,5 +2002,216 @@ fn latency_with_threats() {
     );
     if let Some(srv) = srv {
         srv.shutdown().unwrap();
+    }
+}
+
+/// `/api/plan` delivers what `thalweg plan` does after the search: a reduced mission with its
+/// guarantee, per-leg airspeeds and holds from `Stop` objects (checked on the DEM), flight
+/// times, and autopilot exports that carry them; previews skip the reduction and their
+/// autopilot exports are refused.
+#[test]
+fn plans_are_reduced_missions_with_legs_airspeeds_and_holds() {
+    let a = demo();
+    let (start, goal) = suggested(a);
+    // The suggested pair's route does not reduce (a pitch reversal inside a short S-bend 1.7 km
+    // before the goal, issue 12's notes); the pair up to three quarters of its route does.
+    let full = post_json(a, "/api/plan", &json!({ "start": start, "goal": goal }));
+    assert_eq!(full.status, 200, "{}", full.text());
+    let goal = along(&full.json(), 0.75);
+    let (allow, tol) = (0.0, 25.0);
+    let plain = post_json(
+        a,
+        "/api/plan",
+        &json!({ "start": start, "goal": goal, "waypoint_climb_allowance_m": allow,
+                 "waypoint_tolerance_m": tol }),
+    );
+    assert_eq!(plain.status, 200, "{}", plain.text());
+    let fc = plain.json();
+    conforms("/api/plan", "post", 200, "application/geo+json", &fc);
+    let p = route_props(&fc);
+    let m = &p["mission"];
+    assert!(m.is_object(), "a reduced mission: {p}");
+    let n = m["waypoints"].as_u64().unwrap() as usize;
+    let wp_features = fc["features"].as_array().unwrap().len() - 1;
+    assert_eq!(n, wp_features, "the waypoint features are the mission's");
+    assert!(
+        m["max_horizontal_deviation_m"].as_f64().unwrap() <= m["tolerance_m"].as_f64().unwrap()
+    );
+    assert!(p["flight_time_s"].as_f64().unwrap() > 0.0);
+    let id = plain.header("x-route-id").unwrap().to_string();
+    let items = |id: &str| -> Vec<Value> {
+        let e = get(a, &format!("/api/routes/{id}/plan"));
+        assert_eq!(e.status, 200, "{}", e.text());
+        e.json()["mission"]["items"].as_array().unwrap().clone()
+    };
+    // The .plan holds the reduced mission, not the planner's dense waypoints.
+    let plain_items = items(&id);
+    assert!(
+        plain_items.len() <= n + 2,
+        "{} items for {n} waypoints",
+        plain_items.len()
+    );
+
+    // A via-point on the route, 150 m above it, given as a Stop: the second leg 1.3 times as
+    // fast, a 45 s hold there.
+    let via = along(&fc, 0.5);
+    let coords = fc["features"][0]["geometry"]["coordinates"]
+        .as_array()
+        .unwrap();
+    let alt = coords[(coords.len() - 1) / 2][2].as_f64().unwrap() + 150.0;
+    let v0 = p["aircraft"]["airspeed_mps"].as_f64().unwrap();
+    let stop = json!({"lat": via[0], "lon": via[1], "alt_m": alt, "airspeed_mps": 1.3 * v0, "hold_s": 45.0});
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "via": [stop], "departure": "2026-12-24T08:00:00Z",
+                "waypoint_climb_allowance_m": allow, "waypoint_tolerance_m": tol}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let fc2 = r.json();
+    conforms("/api/plan", "post", 200, "application/geo+json", &fc2);
+    let p2 = route_props(&fc2);
+    let legs = p2["legs"].as_array().unwrap();
+    assert_eq!(legs.len(), 2, "{p2}");
+    assert_eq!(legs[0]["airspeed_mps"].as_f64().unwrap(), v0);
+    assert!((legs[1]["airspeed_mps"].as_f64().unwrap() - 1.3 * v0).abs() < 1e-9);
+    assert_eq!(legs[0]["hold_s"].as_f64(), Some(45.0));
+    let total: f64 = legs
+        .iter()
+        .map(|l| l["flight_time_s"].as_f64().unwrap())
+        .sum();
+    assert!((total - p2["flight_time_s"].as_f64().unwrap()).abs() < 1e-6 * total.max(1.0));
+    assert!(legs[0]["flight_time_s"].as_f64().unwrap() > 45.0);
+    assert_eq!(p2["departure"], "2026-12-24T08:00:00.000Z");
+    let acts = p2["actions"].as_array().unwrap();
+    let at_via = acts
+        .iter()
+        .find(|x| x["hold"].is_object())
+        .expect("a hold action");
+    assert_eq!(at_via["hold"]["time_s"].as_f64(), Some(45.0));
+    assert!((at_via["airspeed_mps"].as_f64().unwrap() - 1.3 * v0).abs() < 1e-9);
+    let id2 = r.header("x-route-id").unwrap().to_string();
+    eprintln!(
+        "mission with a hold: flyable {}, {} waypoints, {}",
+        p2["flyable"], p2["mission"]["waypoints"], p2["worst_violation"]
+    );
+    if p2["flyable"] == true {
+        // NAV_LOITER_TIME (19) and DO_CHANGE_SPEED (178) in the autopilot missions.
+        let cmds: Vec<u64> = items(&id2)
+            .iter()
+            .filter_map(|i| i["command"].as_u64())
+            .collect();
+        assert!(cmds.contains(&19) && cmds.contains(&178), "{cmds:?}");
+        let w = get(a, &format!("/api/routes/{id2}/waypoints"));
+        assert_eq!(w.status, 200, "{}", w.text());
+        assert!(w.text().starts_with("QGC WPL 110"));
+    } else {
+        // The hold's disk or the joint may not be flyable on this terrain: then it says so.
+        assert!(p2["worst_violation"].is_string(), "{p2}");
+    }
+
+    // A preview: no reduction, and no autopilot mission from it.
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "quality": "fast", "reduce_waypoints": false}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let fc3 = r.json();
+    conforms("/api/plan", "post", 200, "application/geo+json", &fc3);
+    assert!(route_props(&fc3)["mission"].is_null());
+    assert!(
+        route_props(&fc3)["mission_error"]
+            .as_str()
+            .unwrap()
+            .contains("preview")
+    );
+    let id3 = r.header("x-route-id").unwrap().to_string();
+    for fmt in ["plan", "waypoints"] {
+        let e = get(a, &format!("/api/routes/{id3}/{fmt}"));
+        expect_error(
+            &e,
+            "/api/routes/{id}/{format}",
+            "get",
+            422,
+            "no_mission",
+            "reduce_waypoints",
+        );
+    }
+    assert_eq!(get(a, &format!("/api/routes/{id3}/geojson")).status, 200);
+
+    // A cap the route cannot meet: the route comes back, its mission is refused with the reason.
+    let r = post_json(
+        a,
+        "/api/plan",
+        &json!({"start": start, "goal": goal, "max_waypoints": 2, "waypoint_tolerance_m": 1.0}),
+    );
+    assert_eq!(r.status, 200, "{}", r.text());
+    let fc4 = r.json();
+    assert!(
+        route_props(&fc4)["mission_error"]
+            .as_str()
+            .unwrap()
+            .contains("cap"),
+        "{}",
+        route_props(&fc4)
+    );
+    let id4 = r.header("x-route-id").unwrap().to_string();
+    let e = get(a, &format!("/api/routes/{id4}/plan"));
+    expect_error(
+        &e,
+        "/api/routes/{id}/{format}",
+        "get",
+        422,
+        "no_mission",
+        "max-waypoints",
+    );
+
+    // Bad stops and mission options are 400s naming the field.
+    let with = |extra: Value| {
+        let mut b = json!({"start": start, "goal": goal});
+        for (k, v) in extra.as_object().unwrap() {
+            b[k] = v.clone();
+        }
+        b
+    };
+    let via_at = |o: Value| {
+        let mut s = json!({"lat": via[0], "lon": via[1]});
+        for (k, v) in o.as_object().unwrap() {
+            s[k] = v.clone();
+        }
+        json!({ "via": [s] })
+    };
+    for (body, needle) in [
+        (
+            via_at(json!({"hold_s": 30.0, "hold_radius_m": 1.0})),
+            "tighter",
+        ),
+        (via_at(json!({"hold_s": -1.0})), "via[0]"),
+        (via_at(json!({"airspeed_mps": 1e6})), "via[0]"),
+        (via_at(json!({"loiter": 3})), "via[0]"),
+        (json!({"via": [[1.0]]}), "via[0]"),
+        (json!({"via": ["x"]}), "via[0]"),
+        (
+            json!({"start": {"lat": 0.0, "lon": 0.0, "hold_s": 5.0}}),
+            "start",
+        ),
+        (
+            json!({"goal": {"lat": 0.0, "lon": 0.0, "airspeed_mps": 20.0}}),
+            "goal",
+        ),
+        (json!({"goal": {"lat": 95.0, "lon": 0.0}}), "goal"),
+        (json!({"mission_altitude": "agl"}), "mission_altitude"),
+        (json!({"max_waypoints": 1}), "cap"),
+        (json!({"waypoint_tolerance_m": 0.0}), "tolerance"),
+        (json!({"waypoint_climb_allowance_m": -3.0}), "allowance"),
+        (json!({"departure": "yesterday"}), "departure"),
+        (
+            json!({"start_heading_deg": 10.0, "start": {"lat": 0.0, "lon": 0.0, "heading_deg": 20.0}}),
+            "differ",
+        ),
+    ] {
+        let r = post_json(a, "/api/plan", &with(body.clone()));
+        expect_error(&r, "/api/plan", "post", 400, "bad_request", needle);
     }
 }

@@ -71,6 +71,7 @@ test('plan a route on the demo terrain in the browser', { timeout: 240000 }, asy
         rows: [...document.querySelectorAll('#metrics tbody tr')].map((tr) => tr.innerText),
         metricsVisible: !document.getElementById('metrics').hidden,
         downloads: !document.getElementById('downloads').hidden,
+        mission: document.getElementById('mission').hidden ? '' : document.getElementById('mission').innerText,
       };
     });
     assert.equal(shown.error, null, 'route planned');
@@ -79,6 +80,8 @@ test('plan a route on the demo terrain in the browser', { timeout: 240000 }, asy
     assert.ok(shown.samples > 10, 'profile drawn');
     assert.ok(shown.metricsVisible && shown.rows.length === 1 && /hybrid-astar/.test(shown.rows[0]) && /yes/.test(shown.rows[0]), 'metrics row: ' + shown.rows);
     assert.ok(shown.downloads, 'download links shown');
+    // The mission line: the reduced mission's waypoints, or why there is none, and the flight time.
+    assert.match(shown.mission, /^mission: (\d+ waypoints|not reduced).*flight time \d+ min/, 'mission line: ' + shown.mission);
     // The route is rendered on the map (WebGL, software-rendered here).
     await page.waitForFunction(() => window.thalwegMap.queryRenderedFeatures({ layers: ['route'] }).length > 0, null, { timeout: 30000 });
     // The profile canvas has ink.
@@ -130,6 +133,7 @@ test('plan a route on the demo terrain in the browser', { timeout: 240000 }, asy
     }, seqDrop, { timeout: 60000 });
     const dropped = await page.evaluate(() => ({ goal: window.thalweg.goal.slice(), row: document.querySelector('#metrics tbody tr').innerText }));
     assert.ok(fastBodies.length >= 1, 'fast previews requested while dragging: ' + fastBodies.length);
+    assert.ok(fastBodies.every((b) => /"reduce_waypoints":false/.test(b)), 'previews skip the mission reduction');
     assert.ok(duringDrag.preview && /preview/.test(duringDrag.row), 'the preview is shown and labelled: ' + duringDrag.row);
     assert.ok(!/preview/.test(dropped.row) && /yes/.test(dropped.row), 'the full plan replaces the preview: ' + dropped.row);
     assert.ok(Math.abs(dropped.goal[0] - goalBefore[0]) + Math.abs(dropped.goal[1] - goalBefore[1]) > 1e-6, 'the goal moved');
