@@ -21,7 +21,7 @@ use serde_json::Value;
 use thalweg::dem::{self, Dem, DemFormat, OpenOptions};
 use thalweg::export::{self, Format, GeoRoute};
 use thalweg::grid::{Crs, GeoTransform, Grid, PixelIs};
-use thalweg::metrics::{self, Metrics};
+use thalweg::metrics::Metrics;
 use thalweg::plan::{Aircraft, Budget, Endpoint, ObjectiveKind, Problem, Route, registry};
 use thalweg::progress::NoProgress;
 use thalweg::terrain::synthetic::{self, SyntheticParams};
