@@ -397,7 +397,19 @@
     showMission(sel && !sel.error ? rf.properties : null);
     if (sel && !sel.error) {
       $('downloads').hidden = false;
-      document.querySelectorAll('#downloads a').forEach((a) => { a.href = '/api/routes/' + sel.id + '/' + a.dataset.format; });
+      const props = rf.properties;
+      document.querySelectorAll('#downloads a').forEach((a) => {
+        // Autopilot missions only with a reduced mission (the server refuses them otherwise).
+        if (a.dataset.mission !== undefined && !props.mission) {
+          a.removeAttribute('href');
+          a.classList.add('disabled');
+          a.title = 'no mission: ' + (props.mission_error || 'not reduced');
+        } else {
+          a.href = '/api/routes/' + sel.id + '/' + a.dataset.format;
+          a.classList.remove('disabled');
+          a.title = '';
+        }
+      });
     }
     drawProfile();
   }
