@@ -190,8 +190,14 @@ pub fn restrict(
         return Ok(None);
     }
     let projected = airspace::Zones::project(terrain, zones)?;
+    // Inside a zone closed from the ground up: bad input. Under a zone's floor or over its
+    // ceiling a point may be flown; its altitude is checked by the planners.
     for (what, x, y) in named {
-        if let Some(z) = projected.containing(*x, *y) {
+        if let Some(z) = projected
+            .zones
+            .iter()
+            .find(|z| z.is_column() && z.contains(*x, *y))
+        {
             bail!("{what} lies inside the no-fly zone '{}'", z.name);
         }
     }

@@ -516,6 +516,184 @@ pub fn route_entry(route: &crate::plan::Route, terrain: &Terrain) -> Option<Entr
     zones.first_entry(&pts, &ground)
 }
 
+/// Forbidden altitude bands of the zones that have a floor or a ceiling (the planners' 3D
+/// constraint; zones closed from the ground with no ceiling are `NaN` cells instead, see
+/// [`close_zones`]), built by [`Bands::build`] and queried by [`Bands::at`].
+///
+/// Per cell that a banded zone touches (the same cells [`close_zones`] would close), the band
+/// `[lo, hi]` (m MSL) is the hull of the bands of every banded zone touching it: a floor MSL
+/// is its altitude, an AGL floor is added to the **lowest** ground over the cell's bilinear
+/// neighbourhood (its 3 x 3 cells on the workspace, and the source DEM's samples under that
+/// square when there is one), an AGL ceiling to the **highest**; no floor is `-∞`, no ceiling
+/// `+∞`; where the source has a nodata sample (the checker then takes AGL limits as met) an
+/// AGL limit opens to `∓∞`. A point's band is the hull over the four cells of its bilinear
+/// quad (the cells [`Terrain::elevation_at`] reads), stored per quad: every point of a zone
+/// lies in a touched cell, which is a corner of the quad of every point within a quarter cell
+/// of it, so a chord at most a quarter cell long whose altitude range misses the band at one
+/// of its ends misses the zone's exact band everywhere.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bands {
+    /// First quad column and row of the window kept, and its size in quads.
+    c0: usize,
+    r0: usize,
+    w: usize,
+    h: usize,
+    /// Workspace width in cells (quad index = row * width + column, as in the elevation grid).
+    width: usize,
+    /// `(lo, hi)` (m MSL) per quad of the window; empty (`lo > hi`) where no zone applies.
+    quad: Vec<(f64, f64)>,
+    /// The banded zones themselves (their columns are closed for the 2D planners).
+    zones: Zones,
+}
+
+impl ZoneXY {
+    /// True when the zone is closed from the ground up to any altitude (no floor, no ceiling):
+    /// the planners close its cells (`NaN`) instead of keeping a band.
+    pub fn is_column(&self) -> bool {
+        self.floor.is_none() && self.ceiling.is_none()
+    }
+}
+
+impl Bands {
+    /// The bands of the zones of `zones` that have a floor or a ceiling over `terrain` (see
+    /// the type's docs); `None` when no such zone touches the workspace.
+    pub fn build(terrain: &Terrain, zones: &Zones) -> Option<Self> {
+        let banded: Vec<ZoneXY> = zones
+            .zones
+            .iter()
+            .filter(|z| !z.is_column())
+            .cloned()
+            .collect();
+        if banded.is_empty() {
+            return None;
+        }
+        let (w, h) = (terrain.width(), terrain.height());
+        let cs = terrain.cell_size();
+        let data = terrain.elevation().data();
+        let source = terrain.source();
+        let mut mark = vec![false; w * h];
+        let mut cells: Vec<(f64, f64)> = vec![(f64::INFINITY, f64::NEG_INFINITY); w * h];
+        let (mut cmin, mut rmin, mut cmax, mut rmax) = (usize::MAX, usize::MAX, 0usize, 0usize);
+        for z in &banded {
+            mark_zone(z, cs, w, h, &mut mark);
+            // The zone's cells lie in its bounding box (clamped, one cell of slack).
+            let (x0, y0, x1, y1) = z.bbox;
+            let col = |x: f64| ((x / cs).floor().clamp(0.0, (w - 1) as f64)) as usize;
+            let row = |y: f64| ((h as f64 - y / cs).floor().clamp(0.0, (h - 1) as f64)) as usize;
+            let (ca, cb) = (col(x0).saturating_sub(1), (col(x1) + 1).min(w - 1));
+            let (ra, rb) = (row(y1).saturating_sub(1), (row(y0) + 1).min(h - 1));
+            for r in ra..=rb {
+                for c in ca..=cb {
+                    let i = r * w + c;
+                    if !std::mem::take(&mut mark[i]) {
+                        continue;
+                    }
+                    let (glo, ghi) = ground_range(terrain, data, source, c, r);
+                    let lo = z.floor.map_or(f64::NEG_INFINITY, |f| match f.reference {
+                        Reference::Msl => f.m,
+                        Reference::Agl => glo + f.m,
+                    });
+                    let hi = z.ceiling.map_or(f64::INFINITY, |f| match f.reference {
+                        Reference::Msl => f.m,
+                        Reference::Agl => ghi + f.m,
+                    });
+                    let b = &mut cells[i];
+                    *b = (b.0.min(lo), b.1.max(hi));
+                    (cmin, rmin, cmax, rmax) = (cmin.min(c), rmin.min(r), cmax.max(c), rmax.max(r));
+                }
+            }
+        }
+        if cmin == usize::MAX {
+            return None;
+        }
+        // Quads with a corner in [cmin, cmax] x [rmin, rmax] (quad (c, r) has the corners
+        // (c..=c+1, r..=r+1); quads run 0..=w-2).
+        let (qc0, qr0) = (cmin.saturating_sub(1), rmin.saturating_sub(1));
+        let (qc1, qr1) = (cmax.min(w - 2), rmax.min(h - 2));
+        let (qw, qh) = (qc1 + 1 - qc0, qr1 + 1 - qr0);
+        let mut quad = vec![(f64::INFINITY, f64::NEG_INFINITY); qw * qh];
+        for r in 0..qh {
+            for c in 0..qw {
+                let i = (qr0 + r) * w + qc0 + c;
+                let q = &mut quad[r * qw + c];
+                for j in [i, i + 1, i + w, i + w + 1] {
+                    *q = (q.0.min(cells[j].0), q.1.max(cells[j].1));
+                }
+            }
+        }
+        Some(Self {
+            c0: qc0,
+            r0: qr0,
+            w: qw,
+            h: qh,
+            width: w,
+            quad,
+            zones: Zones { zones: banded },
+        })
+    }
+
+    /// The forbidden band `(lo, hi)` (m MSL) of the bilinear quad `(c, r)` (the cell of its
+    /// north-west corner, as in [`Terrain::elevation_at`]), if any zone applies there.
+    #[inline]
+    pub fn at(&self, c: usize, r: usize) -> Option<(f64, f64)> {
+        let (dc, dr) = (c.wrapping_sub(self.c0), r.wrapping_sub(self.r0));
+        if dc >= self.w || dr >= self.h {
+            return None;
+        }
+        let b = self.quad[dr * self.w + dc];
+        (b.0 <= b.1).then_some(b)
+    }
+
+    /// The workspace width (cells) the bands were built for.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// The zones with a floor or a ceiling behind the bands.
+    pub fn zones(&self) -> &Zones {
+        &self.zones
+    }
+}
+
+/// The lowest and highest ground (m) over cell `(c, r)`'s bilinear neighbourhood: its 3 x 3
+/// cells on the workspace (valid ones), and the source DEM under the square of those cells
+/// (infinite both ways where the source has no value there).
+fn ground_range(
+    terrain: &Terrain,
+    data: &[f32],
+    source: Option<&crate::terrain::SourceDem>,
+    c: usize,
+    r: usize,
+) -> (f64, f64) {
+    let (w, h) = (terrain.width(), terrain.height());
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for rr in r.saturating_sub(1)..=(r + 1).min(h - 1) {
+        for cc in c.saturating_sub(1)..=(c + 1).min(w - 1) {
+            let v = f64::from(data[rr * w + cc]);
+            if v.is_finite() {
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+    }
+    if let Some(src) = source {
+        let cs = terrain.cell_size();
+        let (xc, yc) = terrain.cell_center(c, r);
+        match src.range_over(xc - 1.5 * cs, yc - 1.5 * cs, xc + 1.5 * cs, yc + 1.5 * cs) {
+            Some((a, b)) => {
+                lo = lo.min(a);
+                hi = hi.max(b);
+            }
+            None => return (f64::NEG_INFINITY, f64::INFINITY),
+        }
+    }
+    if lo > hi {
+        // No valid ground at all (a closed neighbourhood): the whole column.
+        return (f64::NEG_INFINITY, f64::INFINITY);
+    }
+    (lo, hi)
+}
+
 /// Marks as no-fly (`NaN`) every cell of `terrain` that a zone's polygon touches (the cell's
 /// square and the polygon intersect); returns how many cells were closed that were not already.
 /// Every point inside a polygon then lies in a closed cell, so the bilinear terrain there is
@@ -525,46 +703,7 @@ pub fn close_zones(terrain: &mut Terrain, zones: &Zones) -> usize {
     let cs = terrain.cell_size();
     let mut mark = vec![false; w * h];
     for z in &zones.zones {
-        for poly in &z.polygons {
-            // Boundary: every cell an edge passes through (supercover walk).
-            for ring in poly {
-                for i in 0..ring.len() {
-                    supercover(ring[i], ring[(i + 1) % ring.len()], cs, w, h, &mut mark);
-                }
-            }
-            // Interior: cells whose centre is inside (even-odd over the polygon's rings), by
-            // scanlines through the rows' centres.
-            let y_lo = poly[0].iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
-            let y_hi = poly[0]
-                .iter()
-                .map(|p| p.1)
-                .fold(f64::NEG_INFINITY, f64::max);
-            let mut xs = Vec::new();
-            for r in 0..h {
-                let yc = (h as f64 - r as f64 - 0.5) * cs;
-                if yc < y_lo || yc > y_hi {
-                    continue;
-                }
-                xs.clear();
-                for ring in poly {
-                    for i in 0..ring.len() {
-                        let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
-                        if (a.1 > yc) != (b.1 > yc) {
-                            xs.push(a.0 + (yc - a.1) * (b.0 - a.0) / (b.1 - a.1));
-                        }
-                    }
-                }
-                xs.sort_by(f64::total_cmp);
-                for pair in xs.chunks_exact(2) {
-                    // Centres (c + 0.5) cs within [pair[0], pair[1]].
-                    let c0 = ((pair[0] / cs - 0.5).ceil().max(0.0) as usize).min(w);
-                    let c1 = (((pair[1] / cs - 0.5).floor() + 1.0).max(0.0) as usize).min(w);
-                    for c in c0..c1.max(c0) {
-                        mark[r * w + c] = true;
-                    }
-                }
-            }
-        }
+        mark_zone(z, cs, w, h, &mut mark);
     }
     let mut closed = 0;
     for (v, &m) in terrain.elevation_mut().data_mut().iter_mut().zip(&mark) {
@@ -575,6 +714,51 @@ pub fn close_zones(terrain: &mut Terrain, zones: &Zones) -> usize {
     }
     terrain.nodata.no_fly_cells += closed;
     closed
+}
+
+/// Marks in `mark` (a `w` x `h` grid of cells `cs` m wide, row 0 north) every cell that the
+/// zone's polygons touch: the cells an edge passes through and those whose centre is inside.
+fn mark_zone(z: &ZoneXY, cs: f64, w: usize, h: usize, mark: &mut [bool]) {
+    for poly in &z.polygons {
+        // Boundary: every cell an edge passes through (supercover walk).
+        for ring in poly {
+            for i in 0..ring.len() {
+                supercover(ring[i], ring[(i + 1) % ring.len()], cs, w, h, mark);
+            }
+        }
+        // Interior: cells whose centre is inside (even-odd over the polygon's rings), by
+        // scanlines through the rows' centres.
+        let y_lo = poly[0].iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        let y_hi = poly[0]
+            .iter()
+            .map(|p| p.1)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let mut xs = Vec::new();
+        for r in 0..h {
+            let yc = (h as f64 - r as f64 - 0.5) * cs;
+            if yc < y_lo || yc > y_hi {
+                continue;
+            }
+            xs.clear();
+            for ring in poly {
+                for i in 0..ring.len() {
+                    let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
+                    if (a.1 > yc) != (b.1 > yc) {
+                        xs.push(a.0 + (yc - a.1) * (b.0 - a.0) / (b.1 - a.1));
+                    }
+                }
+            }
+            xs.sort_by(f64::total_cmp);
+            for pair in xs.chunks_exact(2) {
+                // Centres (c + 0.5) cs within [pair[0], pair[1]].
+                let c0 = ((pair[0] / cs - 0.5).ceil().max(0.0) as usize).min(w);
+                let c1 = (((pair[1] / cs - 0.5).floor() + 1.0).max(0.0) as usize).min(w);
+                for c in c0..c1.max(c0) {
+                    mark[r * w + c] = true;
+                }
+            }
+        }
+    }
 }
 
 /// Marks every cell the segment `a → b` (workspace metres) passes through; at a corner both
@@ -833,7 +1017,108 @@ mod tests {
         assert!(hill.elevation_at(200.0, 300.0).is_some());
     }
 
+    #[test]
+    fn banded_zones_stay_open_and_their_bands_cover_the_exact_limits() {
+        // A hill, so that AGL limits vary over the zone.
+        let t0 = Terrain::from_fn(60, 40, 30.0, "hill", |x, y| 100.0 + 0.2 * x + 0.1 * y).unwrap();
+        let mut z = square_zone(&t0, 400.0, 300.0, 815.0, 700.0);
+        z.floor = Some(Limit {
+            m: 200.0,
+            reference: Reference::Agl,
+        });
+        z.ceiling = Some(Limit {
+            m: 900.0,
+            reference: Reference::Msl,
+        });
+        let column = square_zone(&t0, 1200.0, 300.0, 1400.0, 500.0);
+        let zones = Zones::project(&t0, &[z, column]).unwrap();
+        let mut t = t0.clone();
+        let closed = t.set_airspace(zones.clone());
+        let mut only_column = t0.clone();
+        let want = close_zones(
+            &mut only_column,
+            &Zones {
+                zones: vec![zones.zones[1].clone()],
+            },
+        );
+        assert_eq!(
+            closed, want,
+            "only the zone without floor and ceiling is closed"
+        );
+        assert!(
+            t.elevation_at(600.0, 500.0).is_some(),
+            "the banded zone stays open"
+        );
+        assert!(t.elevation_at(1300.0, 400.0).is_none());
+        for i in 0..=50 {
+            for j in 0..=50 {
+                let (x, y) = (400.0 + 8.3 * i as f64, 300.0 + 8.0 * j as f64);
+                let g = t.elevation_at(x, y).unwrap();
+                let (lo, hi) = t.band_at(x, y).expect("a band inside the zone");
+                assert!(lo <= g + 200.0 && hi >= 900.0, "({x}, {y}): {lo}..{hi}");
+            }
+        }
+        assert!(t.band_at(100.0, 100.0).is_none(), "far away");
+        // The 2D planners' copy closes the banded zone too.
+        let c = t.with_band_columns_closed().unwrap();
+        assert!(c.elevation_at(600.0, 500.0).is_none() && c.bands().is_none());
+        // The checks: under the floor (with the margin and the allowance) and over the
+        // ceiling pass, inside fails.
+        let a = crate::plan::Aircraft {
+            safety_margin_m: 30.0,
+            ..Default::default()
+        };
+        let cl = crate::plan::collision::Clearance::of(&a);
+        let (lo, hi) = t.band_at(600.0, 500.0).unwrap();
+        let m = cl.band_margin();
+        assert!(cl.check_band(&t, 600.0, 500.0, lo - m, lo - m).is_ok());
+        assert!(
+            cl.check_band(&t, 600.0, 500.0, lo - m + 0.1, lo - m + 0.1)
+                .is_err()
+        );
+        assert!(cl.check_band(&t, 600.0, 500.0, hi + m, hi + m).is_ok());
+        // A chord from under the floor to over the ceiling fails at its far end.
+        assert!(
+            cl.check_band(&t, 600.0, 500.0, lo - m - 1.0, hi + m + 1.0)
+                .is_err()
+        );
+    }
+
     proptest! {
+        /// Every point of a random triangle with a floor and a ceiling AGL has a band at least
+        /// as wide as the exact limits over the bilinear ground there.
+        #[test]
+        fn random_banded_triangles_are_covered_conservatively(
+            ax in 0.0..1800.0f64, ay in 0.0..1200.0f64,
+            bx in 0.0..1800.0f64, by in 0.0..1200.0f64,
+            cx in 0.0..1800.0f64, cy in 0.0..1200.0f64,
+            s in 0.0..1.0f64, r in 0.0..1.0f64, f in 10.0..500.0f64, d in 1.0..500.0f64,
+        ) {
+            let area = ((bx - ax) * (cy - ay) - (by - ay) * (cx - ax)).abs();
+            prop_assume!(area > 1.0);
+            let mut t = Terrain::from_fn(60, 40, 30.0, "bumps", |x, y| {
+                300.0 + 80.0 * (x / 97.0).sin() * (y / 61.0).cos()
+            })
+            .unwrap();
+            let ll = |x: f64, y: f64| t.to_latlon(x, y).unwrap();
+            let agl = |m: f64| Some(Limit { m, reference: Reference::Agl });
+            let z = Zone {
+                name: "tri".into(),
+                polygons: vec![vec![vec![ll(ax, ay), ll(bx, by), ll(cx, cy)]]],
+                floor: agl(f),
+                ceiling: agl(f + d),
+            };
+            let zones = Zones::project(&t, &[z]).unwrap();
+            t.set_airspace(zones.clone());
+            let p = &zones.zones[0].polygons[0][0];
+            let (u, v) = if s + r > 1.0 { (1.0 - s, 1.0 - r) } else { (s, r) };
+            let x = p[0].0 + u * (p[1].0 - p[0].0) + v * (p[2].0 - p[0].0);
+            let y = p[0].1 + u * (p[1].1 - p[0].1) + v * (p[2].1 - p[0].1);
+            let g = t.elevation_at(x, y).unwrap();
+            let (lo, hi) = t.band_at(x, y).unwrap();
+            prop_assert!(lo <= g + f + 1e-9 && hi >= g + f + d - 1e-9, "{lo}..{hi} at {g}");
+        }
+
         /// Every point of a random triangle lies in a closed cell's neighbourhood (the terrain
         /// is undefined there), and is found by `containing`.
         #[test]

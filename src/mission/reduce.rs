@@ -44,9 +44,19 @@ use serde::Serialize;
 use super::flyby::{self, FlownPath};
 use super::seggrid::{SegGrid, seg_dist2};
 use crate::metrics::{ANGLE_TOLERANCE_DEG, CLEARANCE_TOLERANCE_M};
-use crate::plan::collision::CHORD_TOLERANCE_M;
+use crate::plan::collision::{CHORD_TOLERANCE_M, Clearance};
 use crate::plan::{Aircraft, Route};
 use crate::terrain::Terrain;
+
+/// The zone-band test of the flown path: the conservative bands of the zones with a floor or
+/// a ceiling ([`Terrain::band_at`]) without the safety margin (the planned route keeps the
+/// margin from them, and the flown path is within the tolerance of it).
+const ZONE_BAND: Clearance = Clearance {
+    margin_m: 0.0,
+    ceiling_agl_m: None,
+    ceiling_msl_m: None,
+    band_extra_m: 0.0,
+};
 
 /// Default tolerance as a fraction of the safety margin.
 pub const DEFAULT_TOLERANCE_FRACTION: f64 = 0.5;
@@ -915,10 +925,16 @@ impl Ctx<'_> {
             }
             Ok(())
         };
+        // Zones with a floor or a ceiling: out of their bands (see `verify_flown`).
+        let on_band = |x: f64, y: f64, z: f64| -> Result<(), &'static str> {
+            (ZONE_BAND.check_band(self.terrain, x, y, z, z))
+                .map_err(|_| "flown path enters the altitude band of a no-fly zone")
+        };
         if self.reference {
             for (x, y, sp, g) in checked() {
                 let z = z_at(sp);
                 on_terrain(g, z)?;
+                on_band(x, y, z)?;
                 on_profile(x, y, z)?;
             }
         } else {
@@ -926,8 +942,8 @@ impl Ctx<'_> {
             // profile (a nearest-point query each): the same verdict as both tests point by
             // point. A point off the terrain's limits defers the reason (the reference order
             // names the profile instead when it fails at an earlier point).
-            for (_, _, sp, g) in checked() {
-                if on_terrain(g, z_at(sp)).is_err() {
+            for (x, y, sp, g) in checked() {
+                if on_terrain(g, z_at(sp)).is_err() || on_band(x, y, z_at(sp)).is_err() {
                     return Err(DEFERRED);
                 }
             }
@@ -1733,6 +1749,17 @@ fn verify_flown(
                     p.x, p.y
                 ),
             ),
+        }
+    }
+    // Zones with a floor or a ceiling: the flown path (straight chords between its points)
+    // stays out of their conservative bands.
+    if terrain.bands().is_some() {
+        let pts: Vec<[f64; 3]> = flown.points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        if ZONE_BAND.check_band_polyline(terrain, &pts).is_err() {
+            note(
+                &mut violation,
+                "flown path enters the altitude band of a no-fly zone".to_string(),
+            );
         }
     }
     // Planned samples near the flown path.

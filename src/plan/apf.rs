@@ -237,6 +237,19 @@ impl Planner for Apf {
     }
 
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError> {
+        // A 2D planner: zones with a floor or a ceiling are routed around (their columns
+        // closed), like the zones closed from the ground.
+        super::with_band_columns_closed(problem, |problem| self.plan_2d(problem, progress))
+    }
+}
+
+impl Apf {
+    /// [`Planner::plan`] on a workspace whose no-fly zones are all closed columns.
+    fn plan_2d(
+        &self,
+        problem: &Problem<'_>,
+        progress: &mut dyn Progress,
+    ) -> Result<Route, PlanError> {
         let p = self.params;
         p.validate()?;
         let (start, goal) = endpoints(problem)?;

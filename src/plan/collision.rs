@@ -9,8 +9,16 @@
 //! A point is valid when it is inside the map, every bilinear corner is valid terrain (not a
 //! no-fly `NaN` cell), its altitude is at least terrain + `H_safe` and, when the aircraft has a
 //! ceiling above ground, at most terrain + ceiling (and at most its maximum altitude MSL).
-//! No-fly zones ([`crate::mission::airspace`]) reach the checks as `NaN` cells. Cheapest checks come first: bounds, then one
-//! terrain lookup, then the comparisons.
+//! No-fly zones ([`crate::mission::airspace`]) closed from the ground with no ceiling reach the
+//! checks as `NaN` cells; a zone with a floor or a ceiling reaches them as a forbidden altitude
+//! band ([`Terrain::band_at`], conservative over the cells of the point's bilinear quad): a
+//! point is refused when its altitude is above `floor − H_safe − a` and below
+//! `ceiling + H_safe + a` (the safety margin on both sides: under a floor by at least the
+//! margin, over a ceiling by at least the margin; `a` = [`smoothing_allowance`], room for the
+//! vertical smoothing's arcs), and a chord (consecutive check points, at most a quarter cell apart)
+//! when its altitude range meets that widened band at its far end ([`Clearance::check_band`];
+//! by [`crate::mission::airspace::Bands`]' construction one end suffices). Cheapest checks
+//! come first: bounds, then one terrain lookup, then the comparisons.
 //!
 //! Between check points the terrain along a straight horizontal chord is piecewise quadratic
 //! (bilinear cells), so [`chord_excess`] gives the exact height by which it rises above the line
@@ -34,6 +42,9 @@ pub enum Violation {
         /// Height above terrain (m).
         clearance_m: f64,
     },
+    /// Inside the altitude band (widened by the safety margin) of a no-fly zone with a floor
+    /// or a ceiling.
+    InZone,
     /// Above the optional ceiling above ground or the maximum altitude MSL.
     AboveCeiling {
         /// Height above terrain (m).
@@ -62,6 +73,25 @@ pub struct Clearance {
     pub ceiling_agl_m: Option<f64>,
     /// Maximum altitude MSL (m), if any.
     pub ceiling_msl_m: Option<f64>,
+    /// Extra room (m) kept from the band of a no-fly zone with a floor or a ceiling, on top of
+    /// the margin ([`Self::check_band`]): room for the vertical smoothing's transition arcs,
+    /// which raise a planned profile over crests and valley corners
+    /// ([`crate::plan::vertical`]); [`Self::of`] sets [`smoothing_allowance`].
+    pub band_extra_m: f64,
+}
+
+/// How far (m) the vertical smoothing typically raises a planned profile
+/// ([`crate::plan::vertical`]): a push-over cap over a crest turning by at most
+/// `Δ = tan climb + tan dive` rises `Δ²/(8·k_down)` above the corner, a pull-up bridge over a
+/// valley corner `Δ²/(8·k_up)`; the sum (8.3 m for the default aircraft). The planners keep it
+/// from zone bands on top of the margin so that the smoothed route still keeps the margin (the
+/// smoother checks that and, where it would not, leaves the planned profile for the checker).
+/// 0 for limits that do not give a finite non-negative value.
+pub fn smoothing_allowance(aircraft: &Aircraft) -> f64 {
+    let l = crate::plan::vertical::VerticalLimits::of(aircraft);
+    let d = l.tan_climb + l.tan_dive;
+    let a = d * d / (8.0 * l.k_down) + d * d / (8.0 * l.k_up);
+    if a.is_finite() && a >= 0.0 { a } else { 0.0 }
 }
 
 impl Clearance {
@@ -71,7 +101,14 @@ impl Clearance {
             margin_m: aircraft.safety_margin_m,
             ceiling_agl_m: aircraft.max_agl_m,
             ceiling_msl_m: aircraft.max_msl_m,
+            band_extra_m: smoothing_allowance(aircraft),
         }
+    }
+
+    /// How far (m) a route is kept from a zone band: the margin plus [`Self::band_extra_m`].
+    #[inline]
+    pub fn band_margin(&self) -> f64 {
+        self.margin_m + self.band_extra_m
     }
 
     /// Checks one point; returns the terrain elevation under it when valid.
@@ -82,7 +119,34 @@ impl Clearance {
         }
         let g = terrain.elevation_at(x, y).ok_or(Violation::NoFly)?;
         self.check_altitude(g, z)?;
+        self.check_band(terrain, x, y, z, z)?;
         Ok(g)
+    }
+
+    /// Checks the altitudes between `z0` and `z1` at `(x, y)` against the forbidden band of
+    /// the no-fly zones with a floor or a ceiling there ([`Terrain::band_at`]), widened on both
+    /// sides by [`Self::band_margin`] (`m`: the safety margin plus the smoothing allowance):
+    /// refused when the range `[min, max]` of the two meets `(lo − m, hi + m)` (a hair of
+    /// tolerance lets a point exactly at `hi + m` or `lo − m` pass). With `z0 == z1` a point test; with the altitudes
+    /// at the two ends of a chord at most a quarter cell long ending at `(x, y)`, a test of
+    /// the whole chord (see [`crate::mission::airspace::Bands`]).
+    #[inline]
+    pub fn check_band(
+        &self,
+        terrain: &Terrain,
+        x: f64,
+        y: f64,
+        z0: f64,
+        z1: f64,
+    ) -> Result<(), Violation> {
+        if let Some((lo, hi)) = terrain.band_at(x, y) {
+            let (a, b) = (z0.min(z1), z0.max(z1));
+            let m = self.band_margin();
+            if b - 1e-6 > lo - m && a + 1e-6 < hi + m {
+                return Err(Violation::InZone);
+            }
+        }
+        Ok(())
     }
 
     /// Checks an altitude `z` against terrain elevation `ground` (both m MSL).
@@ -102,6 +166,38 @@ impl Clearance {
         if let Some(c) = self.ceiling_msl_m {
             if z - 1e-6 > c {
                 return Err(Violation::AboveCeiling { agl_m: z - ground });
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the polyline through `points` (`(x, y, z)`, straight chords between them)
+    /// against the forbidden bands of the zones with a floor or a ceiling only
+    /// ([`Self::check_band`] on pieces of every chord at most [`check_spacing`] long, so the
+    /// whole polyline is covered, not only its points). `Ok` at once without such zones.
+    pub fn check_band_polyline(
+        &self,
+        terrain: &Terrain,
+        points: &[[f64; 3]],
+    ) -> Result<(), Violation> {
+        if terrain.bands().is_none() {
+            return Ok(());
+        }
+        let step = check_spacing(terrain);
+        if let Some(p) = points.first() {
+            self.check_band(terrain, p[0], p[1], p[2], p[2])?;
+        }
+        for w in points.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let d = (b[0] - a[0]).hypot(b[1] - a[1]);
+            let n = ((d / step).ceil() as usize).max(1);
+            let mut z_prev = a[2];
+            for k in 1..=n {
+                let t = k as f64 / n as f64;
+                let z = a[2] + t * (b[2] - a[2]);
+                let (x, y) = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]));
+                self.check_band(terrain, x, y, z_prev, z)?;
+                z_prev = z;
             }
         }
         Ok(())
@@ -128,6 +224,11 @@ impl Clearance {
                 a[2] + t * (b[2] - a[2]),
             ];
             let g = self.check_point(terrain, p[0], p[1], p[2])?;
+            if k > 0 {
+                // The chord from the previous check point (its altitude range).
+                let z_prev = a[2] + (k - 1) as f64 / n as f64 * (b[2] - a[2]);
+                self.check_band(terrain, p[0], p[1], z_prev, p[2])?;
+            }
             min_c = min_c.min(p[2] - g);
         }
         Ok(min_c)
@@ -637,6 +738,7 @@ mod tests {
             margin_m: 50.0,
             ceiling_agl_m: None,
             ceiling_msl_m: None,
+            band_extra_m: 0.0,
         };
         let s = check_spacing(&t);
         assert!(
@@ -655,6 +757,7 @@ mod tests {
             margin_m: 50.0,
             ceiling_agl_m: Some(80.0),
             ceiling_msl_m: None,
+            band_extra_m: 0.0,
         };
         assert!(matches!(
             ceiling.check_point(&t, 100.0, 100.0, 100.0),

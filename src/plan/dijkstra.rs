@@ -242,7 +242,23 @@ fn padded<T: Copy>(w: usize, h: usize, fill: T, mut row: impl FnMut(usize, &mut 
     out
 }
 
+/// Plans on the grid; zones with a floor or a ceiling are routed around (their columns
+/// closed), like the zones closed from the ground (a 2D planner).
 fn plan_grid(
+    problem: &Problem<'_>,
+    params: DijkstraParams,
+    objective: Objective,
+    name: &'static str,
+    progress: &mut dyn Progress,
+    queue: Queue,
+) -> Result<Route, PlanError> {
+    super::with_band_columns_closed(problem, |problem| {
+        plan_grid_2d(problem, params, objective, name, progress, queue)
+    })
+}
+
+/// [`plan_grid`] on a workspace whose no-fly zones are all closed columns.
+fn plan_grid_2d(
     problem: &Problem<'_>,
     params: DijkstraParams,
     objective: Objective,

@@ -256,6 +256,20 @@ pub trait Planner {
     fn plan(&self, problem: &Problem<'_>, progress: &mut dyn Progress) -> Result<Route, PlanError>;
 }
 
+/// Runs `f` on `problem`, or, when its workspace has no-fly zones with a floor or a ceiling
+/// ([`Terrain::bands`]), on the same problem over a copy of the workspace with those zones'
+/// cells closed too ([`Terrain::with_band_columns_closed`]): the 2D planners (dijkstra, apf,
+/// trrt) route around every zone rather than over or under it.
+pub fn with_band_columns_closed<R>(problem: &Problem<'_>, f: impl FnOnce(&Problem<'_>) -> R) -> R {
+    match problem.terrain.with_band_columns_closed() {
+        None => f(problem),
+        Some(t) => f(&Problem {
+            terrain: &t,
+            ..problem.clone()
+        }),
+    }
+}
+
 /// Start/goal altitude resolution shared by all planners: the given altitude, or terrain +
 /// safety margin; errors when off the map, over no-fly cells or below terrain + margin.
 pub fn resolve_endpoint(
@@ -288,12 +302,25 @@ pub fn resolve_endpoint(
             ));
         }
     }
-    match e.z {
-        None => Ok((e.x, e.y, floor)),
-        Some(z) if z + 1e-6 >= floor => Ok((e.x, e.y, z)),
-        Some(z) => Err(format!(
-            "{what} altitude {z:.1} m is below terrain {ground:.1} m + safety margin {:.1} m",
-            aircraft.safety_margin_m
-        )),
+    let p = match e.z {
+        None => (e.x, e.y, floor),
+        Some(z) if z + 1e-6 >= floor => (e.x, e.y, z),
+        Some(z) => {
+            return Err(format!(
+                "{what} altitude {z:.1} m is below terrain {ground:.1} m + safety margin {:.1} m",
+                aircraft.safety_margin_m
+            ));
+        }
+    };
+    let clearance = collision::Clearance::of(aircraft);
+    if clearance.check_band(terrain, p.0, p.1, p.2, p.2).is_err() {
+        let (lo, hi) = terrain.band_at(p.0, p.1).unwrap_or((f64::NAN, f64::NAN));
+        return Err(format!(
+            "{what} altitude {:.1} m is inside the altitude band of a no-fly zone there              ({lo:.0} m to {hi:.0} m MSL, conservatively, widened by the safety margin and the \
+             smoothing allowance, {:.1} m)",
+            p.2,
+            clearance.band_margin()
+        ));
     }
+    Ok(p)
 }

@@ -224,11 +224,13 @@ impl<'a> Ctx<'a> {
         if !(p.start_ok && p.goal_ok) {
             return None;
         }
-        // Ceiling and point checks (the profile is the lowest, so a ceiling break is forced).
-        for (&(x, y), &z) in xy.iter().zip(&p.z) {
-            self.clearance
-                .check_point(self.problem.terrain, x, y, z)
-                .ok()?;
+        // Ceiling, zone band and point checks (the profile is the lowest, so a ceiling break
+        // is forced); the band also along each chord (its altitude range, at its far end).
+        for (k, (&(x, y), &z)) in xy.iter().zip(&p.z).enumerate() {
+            let t = self.problem.terrain;
+            self.clearance.check_point(t, x, y, z).ok()?;
+            let z_prev = p.z[k.saturating_sub(1)];
+            self.clearance.check_band(t, x, y, z_prev, z).ok()?;
         }
         Some(p.z)
     }

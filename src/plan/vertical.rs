@@ -651,6 +651,29 @@ pub fn smooth_route(
         out.samples[i].pitch = pitch;
     }
     out.waypoints = waypoints_on(&out.samples, &route.waypoints, a.max_altitude_step_m);
+    if problem.terrain.bands().is_some() {
+        // The arcs may rise into the band of a zone with a floor (or the floor-only fallback
+        // sink into one with a ceiling): the zone wins, the load factor is left for the
+        // checker to report.
+        // The margin itself (the planners kept the smoothing allowance on top of it).
+        let c = super::collision::Clearance {
+            band_extra_m: 0.0,
+            ..super::collision::Clearance::of(a)
+        };
+        let pts =
+            |r: &Route| -> Vec<[f64; 3]> { r.samples.iter().map(|p| [p.x, p.y, p.z]).collect() };
+        let t = problem.terrain;
+        if c.check_band_polyline(t, &pts(&out)).is_err()
+            && c.check_band_polyline(t, &pts(route)).is_ok()
+        {
+            progress.note(&format!(
+                "{}: the transition arcs would enter the altitude band of a no-fly zone; the \
+                 profile is left as planned and the checker reports the load factor",
+                route.planner
+            ));
+            return left(route);
+        }
+    }
     if super::optimize::seen_when_forbidden(&out, problem)
         && !super::optimize::seen_when_forbidden(route, problem)
     {

@@ -84,6 +84,8 @@ pub struct Terrain {
     source: Option<std::sync::Arc<SourceDem>>,
     /// No-fly zones over the workspace ([`Terrain::airspace`]).
     airspace: Option<std::sync::Arc<crate::mission::airspace::Zones>>,
+    /// Forbidden altitude bands of the zones with a floor or a ceiling ([`Terrain::band_at`]).
+    bands: Option<std::sync::Arc<crate::mission::airspace::Bands>>,
 }
 
 /// Errors from building or querying a workspace.
@@ -165,16 +167,65 @@ impl Terrain {
             vertical_datum: None,
             source: None,
             airspace: None,
+            bands: None,
         })
     }
 
-    /// Closes the cells the no-fly `zones` touch ([`crate::mission::airspace::close_zones`])
-    /// and keeps the zones for the flyability checker's exact test ([`Terrain::airspace`]).
-    /// Returns how many cells were closed.
+    /// Sets the no-fly `zones` on this workspace: the zones closed from the ground with no
+    /// ceiling close the cells they touch ([`crate::mission::airspace::close_zones`]); the
+    /// zones with a floor or a ceiling keep their cells open and become forbidden altitude
+    /// bands ([`crate::mission::airspace::Bands`], [`Terrain::band_at`]) that the shared
+    /// clearance checks ([`crate::plan::collision`]) refuse. All zones are kept for the
+    /// flyability checker's exact test ([`Terrain::airspace`]). Returns how many cells were
+    /// closed.
     pub fn set_airspace(&mut self, zones: crate::mission::airspace::Zones) -> usize {
-        let closed = crate::mission::airspace::close_zones(self, &zones);
+        use crate::mission::airspace::{Bands, Zones, close_zones};
+        let columns = Zones {
+            zones: zones
+                .zones
+                .iter()
+                .filter(|z| z.is_column())
+                .cloned()
+                .collect(),
+        };
+        let closed = close_zones(self, &columns);
+        self.bands = Bands::build(self, &zones).map(std::sync::Arc::new);
         self.airspace = (!zones.is_empty()).then(|| std::sync::Arc::new(zones));
         closed
+    }
+
+    /// The forbidden altitude bands of the zones with a floor or a ceiling, if any
+    /// ([`Terrain::set_airspace`]).
+    pub fn bands(&self) -> Option<&crate::mission::airspace::Bands> {
+        self.bands.as_deref()
+    }
+
+    /// The forbidden altitude band `(lo, hi)` (m MSL, conservative: see
+    /// [`crate::mission::airspace::Bands`]) at `(x, y)`: the hull of the bands of the cells
+    /// of its bilinear quad, the cells [`Terrain::elevation_at`] reads. `None` where no zone
+    /// with a floor or a ceiling applies (or off the map).
+    #[inline]
+    pub fn band_at(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        let b = self.bands.as_deref()?;
+        if !self.contains(x, y) {
+            return None;
+        }
+        let (fc, fr) = self.to_cell(x, y);
+        let (w, h) = (self.width(), self.height());
+        let c0 = (fc.clamp(0.0, (w - 1) as f64) as usize).min(w - 2);
+        let r0 = (fr.clamp(0.0, (h - 1) as f64) as usize).min(h - 2);
+        b.at(c0, r0)
+    }
+
+    /// A copy of this workspace with the cells of the zones with a floor or a ceiling closed
+    /// (`NaN`) too, as if they were closed from the ground up (their bands dropped): for the
+    /// 2D planners, which route around every zone. `None` when there are no such zones.
+    pub fn with_band_columns_closed(&self) -> Option<Terrain> {
+        let b = self.bands.as_deref()?;
+        let mut t = self.clone();
+        crate::mission::airspace::close_zones(&mut t, b.zones());
+        t.bands = None;
+        Some(t)
     }
 
     /// The no-fly zones set on this workspace ([`Terrain::set_airspace`]), if any.

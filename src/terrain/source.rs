@@ -166,6 +166,42 @@ impl SourceDem {
         let z = top * (1.0 - v) + bottom * v;
         z.is_finite().then_some(z)
     }
+
+    /// The lowest and highest source sample (m) that the bilinear source surface can take over
+    /// the workspace rectangle `[x0, x1] x [y0, y1]`: the samples of every source cell the
+    /// rectangle's image can touch (the bounding box of its corners' images in pixel
+    /// coordinates, one sample wider each way). `None` when one of them is nodata or outside
+    /// the window kept (the source has no value somewhere there).
+    pub fn range_over(&self, x0: f64, y0: f64, x1: f64, y1: f64) -> Option<(f64, f64)> {
+        let (mut clo, mut rlo) = (f64::INFINITY, f64::INFINITY);
+        let (mut chi, mut rhi) = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for (x, y) in [(x0, y0), (x1, y0), (x0, y1), (x1, y1)] {
+            let (sx, sy) = self.source_xy(x, y)?;
+            let (px, py) = self.transform.invert(sx, sy)?;
+            let (lc, lr) = (px - 0.5 - self.c0 as f64, py - 0.5 - self.r0 as f64);
+            (clo, rlo, chi, rhi) = (clo.min(lc), rlo.min(lr), chi.max(lc), rhi.max(lr));
+        }
+        let (w, h) = (self.grid.width() as f64, self.grid.height() as f64);
+        let (a, b) = (clo.floor() - 1.0, chi.ceil() + 1.0);
+        let (c, d) = (rlo.floor() - 1.0, rhi.ceil() + 1.0);
+        // Beyond the window the source has no value (the checker then takes AGL limits as
+        // met); NaN coordinates fail here too.
+        if !(a >= 0.0 && b <= w - 1.0 && c >= 0.0 && d <= h - 1.0 && a <= b && c <= d) {
+            return None;
+        }
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for r in c as usize..=d as usize {
+            for col in a as usize..=b as usize {
+                let v = f64::from(*self.grid.at(col, r));
+                if !v.is_finite() {
+                    return None;
+                }
+                lo = lo.min(v);
+                hi = hi.max(v);
+            }
+        }
+        Some((lo, hi))
+    }
 }
 
 impl Terrain {

@@ -536,6 +536,13 @@ impl<'a> Ctx<'a> {
                 let Ok(g) = self.clearance.check_point(self.terrain, p.x, p.y, z) else {
                     continue 'cand;
                 };
+                if self
+                    .clearance
+                    .check_band(self.terrain, p.x, p.y, z - grad * ds, z)
+                    .is_err()
+                {
+                    continue 'cand;
+                }
                 let bound = self.chord.at(p.x, p.y);
                 if !self.chord_clear(prev.0, prev.1, prev.2, p.x, p.y, z - g, bound, None) {
                     continue 'cand;
@@ -650,6 +657,11 @@ impl<'a> Ctx<'a> {
         let mut dv = vec![0.0; n_s];
         let mut ex = vec![f64::NAN; n_s];
         let mut bs = vec![0.0; n_s];
+        // Forbidden altitude bands of zones with a floor or a ceiling at the samples (only
+        // read when the workspace has some).
+        let has_bands = self.terrain.bands().is_some();
+        let band_margin = self.clearance.band_margin();
+        let mut zb: Vec<Option<(f64, f64)>> = vec![None; n_s];
         // Per check sample of the current turn, each threat's seen-from altitude (looked up
         // once per turn, not once per pitch).
         let n_threats = self.exposure.as_ref().map_or(0, |e| e.masking.len());
@@ -773,6 +785,11 @@ impl<'a> Ctx<'a> {
                     for ((b, &x), &y) in bs.iter_mut().zip(&xs).zip(&ys) {
                         *b = self.chord.at(x, y);
                     }
+                    if has_bands {
+                        for ((b, &x), &y) in zb.iter_mut().zip(&xs).zip(&ys) {
+                            *b = self.terrain.band_at(x, y);
+                        }
+                    }
                     let mut have_dv = false;
                     let mut have_sf = false;
                     ex.fill(f64::NAN);
@@ -792,6 +809,23 @@ impl<'a> Ctx<'a> {
                                 || z - 1e-6 > ceiling_msl
                             {
                                 continue 'pitch;
+                            }
+                        }
+                        // Zones with a floor or a ceiling: every chord between check points
+                        // (at most a quarter cell) misses the band widened by the margin,
+                        // tested at its far end (`Clearance::check_band`).
+                        if has_bands {
+                            let mut z_prev = node.z;
+                            for (l, b) in turn.samples.iter().zip(&zb) {
+                                let z = node.z + l.u * p.tan;
+                                if let Some((lo, hi)) = *b {
+                                    let (za, zc) = (z_prev.min(z), z_prev.max(z));
+                                    let m = band_margin;
+                                    if zc - 1e-6 > lo - m && za + 1e-6 < hi + m {
+                                        continue 'pitch;
+                                    }
+                                }
+                                z_prev = z;
                             }
                         }
                         // The chords between check points keep the margin too.
