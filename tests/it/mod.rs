@@ -1,5 +1,6 @@
 //! Integration test modules.
 
+pub mod airspace;
 pub mod baselines;
 pub mod budget;
 pub mod common;
