@@ -572,20 +572,34 @@ impl Bands {
         let data = terrain.elevation().data();
         let source = terrain.source();
         let mut mark = vec![false; w * h];
-        let mut cells: Vec<(f64, f64)> = vec![(f64::INFINITY, f64::NEG_INFINITY); w * h];
+        // Each zone's cells lie in its bounding box (clamped, one cell of slack); the cells'
+        // bands are kept over the union of those windows only.
+        let col = |x: f64| ((x / cs).floor().clamp(0.0, (w - 1) as f64)) as usize;
+        let row = |y: f64| ((h as f64 - y / cs).floor().clamp(0.0, (h - 1) as f64)) as usize;
+        let windows: Vec<(usize, usize, usize, usize)> = banded
+            .iter()
+            .map(|z| {
+                let (x0, y0, x1, y1) = z.bbox;
+                (
+                    col(x0).saturating_sub(1),
+                    row(y1).saturating_sub(1),
+                    (col(x1) + 1).min(w - 1),
+                    (row(y0) + 1).min(h - 1),
+                )
+            })
+            .collect();
+        let uc0 = windows.iter().map(|b| b.0).min().unwrap_or(0);
+        let ur0 = windows.iter().map(|b| b.1).min().unwrap_or(0);
+        let uw = windows.iter().map(|b| b.2).max().unwrap_or(0) + 1 - uc0;
+        let uh = windows.iter().map(|b| b.3).max().unwrap_or(0) + 1 - ur0;
+        let empty = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut cells: Vec<(f64, f64)> = vec![empty; uw * uh];
         let (mut cmin, mut rmin, mut cmax, mut rmax) = (usize::MAX, usize::MAX, 0usize, 0usize);
-        for z in &banded {
+        for (z, &(ca, ra, cb, rb)) in banded.iter().zip(&windows) {
             mark_zone(z, cs, w, h, &mut mark);
-            // The zone's cells lie in its bounding box (clamped, one cell of slack).
-            let (x0, y0, x1, y1) = z.bbox;
-            let col = |x: f64| ((x / cs).floor().clamp(0.0, (w - 1) as f64)) as usize;
-            let row = |y: f64| ((h as f64 - y / cs).floor().clamp(0.0, (h - 1) as f64)) as usize;
-            let (ca, cb) = (col(x0).saturating_sub(1), (col(x1) + 1).min(w - 1));
-            let (ra, rb) = (row(y1).saturating_sub(1), (row(y0) + 1).min(h - 1));
             for r in ra..=rb {
                 for c in ca..=cb {
-                    let i = r * w + c;
-                    if !std::mem::take(&mut mark[i]) {
+                    if !std::mem::take(&mut mark[r * w + c]) {
                         continue;
                     }
                     let (glo, ghi) = ground_range(terrain, data, source, c, r);
@@ -597,12 +611,20 @@ impl Bands {
                         Reference::Msl => f.m,
                         Reference::Agl => ghi + f.m,
                     });
-                    let b = &mut cells[i];
+                    let b = &mut cells[(r - ur0) * uw + (c - uc0)];
                     *b = (b.0.min(lo), b.1.max(hi));
                     (cmin, rmin, cmax, rmax) = (cmin.min(c), rmin.min(r), cmax.max(c), rmax.max(r));
                 }
             }
         }
+        let cell = |c: usize, r: usize| -> (f64, f64) {
+            let (dc, dr) = (c.wrapping_sub(uc0), r.wrapping_sub(ur0));
+            if dc < uw && dr < uh {
+                cells[dr * uw + dc]
+            } else {
+                empty
+            }
+        };
         if cmin == usize::MAX {
             return None;
         }
@@ -614,10 +636,15 @@ impl Bands {
         let mut quad = vec![(f64::INFINITY, f64::NEG_INFINITY); qw * qh];
         for r in 0..qh {
             for c in 0..qw {
-                let i = (qr0 + r) * w + qc0 + c;
+                let (cc, rr) = (qc0 + c, qr0 + r);
                 let q = &mut quad[r * qw + c];
-                for j in [i, i + 1, i + w, i + w + 1] {
-                    *q = (q.0.min(cells[j].0), q.1.max(cells[j].1));
+                for b in [
+                    cell(cc, rr),
+                    cell(cc + 1, rr),
+                    cell(cc, rr + 1),
+                    cell(cc + 1, rr + 1),
+                ] {
+                    *q = (q.0.min(b.0), q.1.max(b.1));
                 }
             }
         }
