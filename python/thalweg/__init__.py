@@ -256,7 +256,8 @@ class Workspace:
         no-fly zones: a GeoJSON dict (FeatureCollection, Feature, Polygon, MultiPolygon; zone
         properties ``name``, ``floor_m``, ``ceiling_m``, ``reference`` ``"MSL"``/``"AGL"``), an
         object with ``__geo_interface__`` (shapely, geopandas), or a list of them; the planners
-        avoid every cell a zone touches and the checker tests the route exactly. ``threats`` are
+        avoid every cell a zone without floor and ceiling touches, Hybrid A* flies under a
+        floor or over a ceiling (2D planners go around) and the checker tests the route exactly. ``threats`` are
         radars or observers: ``(lat, lon)``, ``(lat, lon, height_agl_m)`` or ``(lat, lon,
         height_agl_m, range_km)`` tuples, dicts with ``lat``, ``lon`` and optional
         ``height_agl_m`` (default 10), ``range_km`` (30), ``name``, ``weight`` (1), a GeoJSON

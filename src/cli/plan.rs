@@ -71,7 +71,9 @@ pub struct Args {
     pub via: Vec<String>,
     /// No-fly zones: a GeoJSON file of Polygons/MultiPolygons (properties: optional name,
     /// floor_m, ceiling_m, reference MSL|AGL); repeat for several. The planners avoid every
-    /// cell a zone touches; the checker tests the route against the polygons exactly.
+    /// cell a zone closed from the ground touches; Hybrid A* flies under a zone's floor or over
+    /// its ceiling (with the safety margin), the 2D planners go around every zone; the checker
+    /// tests the route against the polygons exactly.
     #[arg(long = "no-fly", value_name = "FILE.geojson")]
     pub no_fly: Vec<PathBuf>,
     /// Departure time, ISO-8601 (e.g. 2026-06-01T08:30:00Z or 2026-06-01; default 00:00Z of

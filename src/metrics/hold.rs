@@ -22,7 +22,8 @@
 //!   ground; `z` must be under the maximum altitude MSL.
 //! - **No-fly zones**: the disk must not meet any zone polygon, exactly (the centre inside a
 //!   polygon, or an edge closer than the disk's radius), whatever the zone's floor and ceiling
-//!   (the planners close zones as whole columns too).
+//!   (conservative: the planners fly under a zone's floor or over its ceiling, the hold check
+//!   keeps the whole column clear).
 //! - **The exit** tangent from the circle to `N` must exist (`N` outside the circle) and its
 //!   band of half-width `tolerance` is checked the same way (terrain on a lattice along and
 //!   across it at the linear altitude, zones exactly as a capsule), with its climb or dive

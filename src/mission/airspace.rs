@@ -6,12 +6,16 @@
 //! `floor_reference`/`ceiling_reference` set them separately). Without a floor the zone is
 //! closed from the ground up; without a ceiling, up to any altitude.
 //!
-//! - **Planners** ([`close_zones`]): every cell of the workspace that a zone's polygon touches
-//!   (the cell's square and the polygon intersect) becomes a no-fly cell (`NaN`), which every
-//!   planner already avoids: the bilinear terrain is undefined next to such a cell, so no point
-//!   of the polygon can be flown through. This closes the whole column of a zone, whatever its
-//!   floor and ceiling: the planners route around zones, never over or under them
-//!   (conservative; docs/MISSIONS.md).
+//! - **Planners, zones closed from the ground with no ceiling** ([`close_zones`]): every cell of
+//!   the workspace that a zone's polygon touches (the cell's square and the polygon intersect)
+//!   becomes a no-fly cell (`NaN`), which every planner already avoids: the bilinear terrain is
+//!   undefined next to such a cell, so no point of the polygon can be flown through.
+//! - **Planners, zones with a floor and/or a ceiling** ([`Bands`]): their cells stay open and
+//!   carry a conservative forbidden altitude band, which the shared clearance checks
+//!   ([`crate::plan::collision::Clearance::check_band`]) refuse with the safety margin below a
+//!   floor and above a ceiling: Hybrid A* flies under and over such zones; the 2D baselines
+//!   close their columns and route around them ([`crate::plan::with_band_columns_closed`];
+//!   docs/MISSIONS.md).
 //! - **Checker** ([`Zones::first_entry`], run by [`crate::metrics::check_flyability`] through
 //!   [`crate::terrain::Terrain::airspace`]): independently of the raster, every chord between
 //!   consecutive route samples is tested against the zones' polygons exactly (its ends by
