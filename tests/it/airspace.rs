@@ -359,3 +359,53 @@ proptest! {
         }
     }
 }
+
+/// `thalweg plan --no-fly` with the canyon zone: a via-point under its floor (inside its
+/// footprint, on the canyon floor) is flown, flyable; the same zone from the ground makes it
+/// bad input naming the zone.
+#[test]
+fn a_via_point_under_a_zones_floor_is_flown_and_inside_a_closed_zone_is_refused() {
+    let Some(dem) = crate::it::common::dem(TILE) else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let [s, n, w, e] = ZONE;
+    let zone = |props: &str| {
+        format!(
+            r#"{{"type":"Feature","properties":{{"name":"TMA"{props}}},"geometry":{{"type":"Polygon","coordinates":[[[{w},{s}],[{e},{s}],[{e},{n}],[{w},{n}],[{w},{s}]]]}}}}"#
+        )
+    };
+    let run = |props: &str| {
+        let path = dir.path().join("zone.geojson");
+        std::fs::write(&path, zone(props)).unwrap();
+        crate::it::common::thalweg()
+            .arg("plan")
+            .arg(&dem)
+            .args([
+                "--from",
+                &format!("{},{}", FROM.0, FROM.1),
+                "--to",
+                &format!("{},{}", TO.0, TO.1),
+            ])
+            // A point of the canyon floor under the zone (on the route of the test above).
+            .args(["--via", "34.3096257,-118.1353938"])
+            .arg("--no-fly")
+            .arg(&path)
+            .arg("-o")
+            .arg(dir.path().join("r.csv"))
+            .output()
+            .unwrap()
+    };
+    let o = run(&format!(r#","floor_m":{FLOOR_MSL}"#));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.lines()
+            .any(|l| l.starts_with("note: hybrid-astar:") && l.ends_with("flyable: true")),
+        "{err}"
+    );
+    let o = run("");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("'TMA'"), "{err}");
+}
