@@ -416,6 +416,12 @@ struct State {
     theta: f64,
     c_prev: P2,
     d_prev: f64,
+    /// The signed turn (rad) at `c_prev` (0 for a turn-free waypoint; `None` at the start,
+    /// which has no turn) and the room (m) left on the leg behind it once the turns at both
+    /// ends of that leg are taken: what a waypoint off the current line (the goal at the end
+    /// of a straight) may change the turn at `c_prev` by.
+    turn_prev: Option<f64>,
+    slack_prev: f64,
     /// Sample index of the current tangent point.
     a: usize,
     /// Sample index from which the planned window of the current vertical segment starts.
@@ -572,6 +578,23 @@ impl Ctx<'_> {
             } else {
                 add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u))
             };
+            if goal && let Some(turn_prev) = st.turn_prev {
+                // The goal lies off the current line (by up to `lim`): the last leg heads
+                // from the previous corner to it, which changes that corner's turn (and lead)
+                // as the simulator flies it; on a leg that the turns fill exactly (an arc at R),
+                // the larger lead does not fit.
+                let Some(u_last) = unit(sub(pb, st.c_prev)) else {
+                    return Err("turns overlap on the leg");
+                };
+                let turn = turn_prev + cross(st.u, u_last).atan2(dot(st.u, u_last));
+                let lead = self.radius * (turn.abs() / 2.0).tan();
+                if turn.abs() > CONSTRUCT_MAX_TURN_DEG.to_radians()
+                    || lead > st.d_prev + st.slack_prev
+                    || lead > norm(sub(pb, st.c_prev))
+                {
+                    return Err("turns overlap on the leg");
+                }
+            }
             (c, 0.0, c, st.u, delta)
         } else {
             if delta.abs() > CONSTRUCT_MAX_TURN_DEG.to_radians() {
@@ -953,6 +976,8 @@ impl Ctx<'_> {
                 theta: if d == 0.0 { st.theta } else { pl.theta[b] },
                 c_prev: corner,
                 d_prev: d,
+                turn_prev: Some(delta),
+                slack_prev: along - st.d_prev - d,
                 // A vertical waypoint keeps the line's tangent point.
                 a: b_hi,
                 // The next segment's flown path starts at this corner's turn, which may lie
@@ -1206,6 +1231,8 @@ impl Ctx<'_> {
             theta: pl.theta[0],
             c_prev: p0,
             d_prev: 0.0,
+            turn_prev: None,
+            slack_prev: f64::INFINITY,
             a: 0,
             win_lo: 0,
             e: p0,
@@ -1657,7 +1684,10 @@ fn verify_flown(
     let m = waypoints.len();
     // Anchor of each waypoint: the planned sample nearest to where the waypoint is passed (the
     // middle of its turn, on the route when the mission follows it — not the corner itself,
-    // which a route looping back may pass closer later), at or after the previous anchor.
+    // which a route looping back may pass closer later), at or after the previous anchor, in
+    // the first stretch of the route after it that comes within the tolerance of the passage:
+    // the flown path follows the route in order, and a route passing near itself later (a
+    // loop over a loop, the goal on a circle flown before) is not where the waypoint is.
     let mut anchor = vec![0usize; m];
     let mut from = 0usize;
     for (i, wp) in waypoints.iter().enumerate() {
@@ -1680,13 +1710,23 @@ fn verify_flown(
             2.0 * (flown.passages[i] - flown.passages[i - 1]) + 4.0 * tol
         };
         let s_max = pl.s[from] + reach;
+        let mut within = false;
         for j in from..n {
             if pl.s[j] > s_max {
                 break;
             }
-            let d = (pl.p[j][0] - w[0]).hypot(pl.p[j][1] - w[1]);
+            let q = (w[0], w[1]);
+            let d = norm(sub(pl.xy(j), q));
             if d < best.0 {
                 best = (d, j);
+            }
+            // Within the tolerance of the sample or of the segment after it (samples may lie
+            // farther apart than the tolerance).
+            let near = d <= tol || (j + 1 < n && seg_dist(q, pl.xy(j), pl.xy(j + 1)).0 <= tol);
+            if near {
+                within = true;
+            } else if within {
+                break;
             }
         }
         anchor[i] = best.1;
@@ -2195,6 +2235,154 @@ mod tests {
             let mission = reduce(&route, &t, &a, &p).unwrap();
             assert!(mission.waypoints.len() <= 3, "{:?}", mission.waypoints);
             assert_eq!(mission.report.climb_allowance_m, m);
+        }
+    }
+
+    /// A route 100 m above flat terrain: `before_m` east from (2000, 2000), a left arc of
+    /// exactly the default aircraft's radius through `turn_deg`, then `after_m` straight, sampled
+    /// about every 6 m.
+    fn turn_at_r(turn_deg: f64, before_m: f64, after_m: f64) -> (Terrain, Route, Aircraft) {
+        turn_at(1.0, turn_deg, before_m, after_m)
+    }
+
+    /// [`turn_at_r`] with an arc of `r_factor` times the radius.
+    fn turn_at(
+        r_factor: f64,
+        turn_deg: f64,
+        before_m: f64,
+        after_m: f64,
+    ) -> (Terrain, Route, Aircraft) {
+        let a = Aircraft::default();
+        let r = r_factor * a.turn_radius_m();
+        let t = Terrain::from_fn(200, 200, 25.0, "flat", |_, _| 200.0).unwrap();
+        let (mut x, mut y, mut h) = (2000.0, 2000.0, 0.0f64);
+        let mut xy = vec![(x, y)];
+        let straight = |xy: &mut Vec<(f64, f64)>, x: &mut f64, y: &mut f64, h: f64, l: f64| {
+            let k = (l / 6.0).ceil() as usize;
+            for _ in 0..k {
+                *x += l / k as f64 * h.cos();
+                *y += l / k as f64 * h.sin();
+                xy.push((*x, *y));
+            }
+        };
+        straight(&mut xy, &mut x, &mut y, h, before_m);
+        let arc = turn_deg.to_radians();
+        let k = (r * arc / 6.0).ceil() as usize;
+        let (cx, cy) = (x - r * h.sin(), y + r * h.cos());
+        let phi0 = h - std::f64::consts::FRAC_PI_2;
+        for j in 1..=k {
+            let phi = phi0 + arc * j as f64 / k as f64;
+            xy.push((cx + r * phi.cos(), cy + r * phi.sin()));
+        }
+        (x, y) = *xy.last().unwrap();
+        h += arc;
+        straight(&mut xy, &mut x, &mut y, h, after_m);
+        let mut s = 0.0;
+        let samples = xy
+            .iter()
+            .enumerate()
+            .map(|(i, &(x, y))| {
+                if i > 0 {
+                    s += (x - xy[i - 1].0).hypot(y - xy[i - 1].1);
+                }
+                RouteSample {
+                    x,
+                    y,
+                    z: 300.0,
+                    heading: 0.0,
+                    pitch: 0.0,
+                    terrain: 200.0,
+                    agl: 100.0,
+                    s,
+                }
+            })
+            .collect();
+        (t, test_route(samples), a)
+    }
+
+    /// The largest horizontal distance between the re-expanded `waypoints` and the route, both
+    /// ways, each flown point measured against the route's stretch a similar distance along
+    /// (within 10 % + 200 m: the route crosses itself), by brute force.
+    fn ordered_deviation(route: &Route, waypoints: &[[f64; 3]], radius: f64) -> f64 {
+        let flown = flyby::simulate(waypoints, radius, 2.0).unwrap();
+        let q = &route.samples;
+        let mut worst = 0.0f64;
+        for p in &flown.points {
+            let d = q
+                .windows(2)
+                .filter(|w| (w[0].s - p.s).abs() <= 0.1 * p.s + 200.0)
+                .map(|w| seg_dist((p.x, p.y), (w[0].x, w[0].y), (w[1].x, w[1].y)).0)
+                .fold(f64::INFINITY, f64::min);
+            worst = worst.max(d);
+        }
+        let fp: Vec<P2> = flown.points.iter().map(|p| (p.x, p.y)).collect();
+        for s in q {
+            worst = worst.max(dist_to_polyline(&fp, (s.x, s.y)));
+        }
+        worst
+    }
+
+    /// A single turn at exactly R of 150°, 200° and 270° between straights (past 180° the
+    /// route comes back near itself, at 270° the last straight crosses the first): reduced at
+    /// the default tolerance into corners of at most 120° each, the re-expanded mission within
+    /// the tolerance of the route in order, and `verify` agrees.
+    /// Reduces `route` at the default tolerance and checks the mission: the turns add up to
+    /// `turn_deg`, none over [`CONSTRUCT_MAX_TURN_DEG`], at most `most` waypoints, the
+    /// re-expanded path within the tolerance of the route in order, and `verify` agrees.
+    fn reduces_around(t: &Terrain, route: &Route, a: &Aircraft, turn_deg: f64, most: usize) {
+        let p = ReduceParams::for_aircraft(a);
+        let m = reduce(route, t, a, &p).unwrap_or_else(|e| panic!("{turn_deg}°: {e}"));
+        let total: f64 = m.turns_deg.iter().sum();
+        assert!(
+            (total - turn_deg).abs() < 1.0,
+            "{turn_deg}°: {:?}",
+            m.turns_deg
+        );
+        assert!(
+            m.turns_deg
+                .iter()
+                .all(|d| d.abs() <= CONSTRUCT_MAX_TURN_DEG + 1e-9),
+            "{turn_deg}°: {:?}",
+            m.turns_deg
+        );
+        assert!(m.waypoints.len() <= most, "{turn_deg}°: {:?}", m.waypoints);
+        let dev = ordered_deviation(route, &m.waypoints, a.turn_radius_m());
+        assert!(dev <= p.tolerance_m + 0.05, "{turn_deg}°: {dev:.1} m off");
+        let v = verify(route, &m.waypoints, t, a, p.tolerance_m);
+        assert_eq!(v.violation, None, "{turn_deg}°: {:?}", v.report);
+    }
+
+    /// A single turn at exactly R of 150°, 200° and 270° between straights (past 180° the
+    /// route comes back near itself, at 270° the last straight crosses the first): split into
+    /// corners of at most 120°. With a short last straight (30 m) the goal lies a fraction of
+    /// a metre off the last corner's line and the last leg heading to it changes that corner's
+    /// turn: on an arc at R, whose turns fill their legs exactly, the 270° turn's mission failed
+    /// its check ("the fly-by turns at waypoints 2 and 3 need 238.8 m of the 238.8 m leg").
+    #[test]
+    fn single_large_turns_at_r_reduce() {
+        for after in [800.0, 30.0] {
+            for turn in [150.0, 200.0, 270.0] {
+                let (t, route, a) = turn_at_r(turn, 800.0, after);
+                let corners = (turn / CONSTRUCT_MAX_TURN_DEG).ceil() as usize;
+                reduces_around(&t, &route, &a, turn, corners + 4);
+            }
+        }
+    }
+
+    /// Loops past a full turn on arcs a little wider than R (1.1 R through 400°, 1.2 R through
+    /// 380°): the end of the loop passes close to where it began. `verify` anchored a waypoint
+    /// at the start of the loop to the route's nearest sample, on the loop's end, and then
+    /// measured the whole loop against its end ("flown path 284.2 m from the planned route"),
+    /// so a correct construction was refused at every tolerance.
+    #[test]
+    fn loops_past_a_full_turn_reduce() {
+        for (rf, turn, after) in [
+            (1.1, 400.0, 100.0),
+            (1.2, 380.0, 400.0),
+            (1.17, 420.0, 30.0),
+        ] {
+            let (t, route, a) = turn_at(rf, turn, 800.0, after);
+            reduces_around(&t, &route, &a, turn, 10);
         }
     }
 }

@@ -698,14 +698,14 @@ fn upper_canyon_with_threats_reduces_into_the_tight_last_turn() {
 
 /// The random-route property test above drew this route in session 10's CI (two long
 /// straights, then two arcs near R turning about 190° and 230°, tolerance 32.8 m; the same on
-/// the session's first commit): the construction accepts a mission whose re-expansion leaves
-/// the route by 295 m, `verify` refuses it, and no smaller tolerance constructs one. What must
-/// hold is the guarantee: `reduce` returns a mission that passes the independent check, or an
-/// error — never a mission off the route. (The error is the verification's, not one of the
-/// profile errors the property test allows: the known limitation of a route ending in turns of
-/// more than 120° at R, docs/MISSIONS.md "Not done".)
+/// the session's first commit). The construction's mission was within 25 m of the route, but
+/// `verify` anchored the waypoint at the start of the first loop to the route's nearest sample,
+/// the goal on the second loop, and measured the loops against the goal ("flown path 295 m from
+/// the planned route"): every tolerance of the ladder was refused and the run kept the planner's
+/// waypoints. The anchor is now taken in the first stretch of the route that comes within the
+/// tolerance of the waypoint's passage. It must reduce, and pass the independent check.
 #[test]
-fn a_route_ending_in_two_loops_at_r_is_reduced_correctly_or_refused() {
+fn a_route_ending_in_two_loops_at_r_reduces() {
     let t = Terrain::from_fn(400, 400, 25.0, "flat", |_, _| 200.0).unwrap();
     let a = Aircraft::default();
     let pieces = [
@@ -719,8 +719,9 @@ fn a_route_ending_in_two_loops_at_r_is_reduced_correctly_or_refused() {
     let route = route_from_xy(&xy, &t, |_, g| (g + 60.0).max(300.0));
     let mut p = ReduceParams::for_aircraft(&a);
     p.tolerance_m = tol;
-    match mission::reduce(&route, &t, &a, &p) {
-        Ok(m) => independent_check(&route, &m, &t, &a, tol),
-        Err(e) => assert!(e.to_string().contains("fails its check"), "{e}"),
-    }
+    let m = mission::reduce(&route, &t, &a, &p).expect("the two loops reduce");
+    independent_check(&route, &m, &t, &a, tol);
+    // Two straights and 417° of turn at about 1.15 R: corners of at most 120°, a few more.
+    assert!(m.waypoints.len() <= 9, "{} waypoints", m.waypoints.len());
+    assert!(m.report.max_horizontal_deviation_m <= tol, "{:?}", m.report);
 }
