@@ -645,6 +645,7 @@ impl Workspace {
                 &aircraft,
                 &Default::default(),
                 &thalweg::mission::deliver::DeliverParams::for_aircraft(&aircraft),
+                &mut NoProgress,
             )
             .map_err(|e| bad(format!("converting the route: {e}")))?;
             let mut geo = delivery.geo;

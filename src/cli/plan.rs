@@ -963,7 +963,7 @@ fn run_timed(
             }));
         }
     };
-    bar.set_stage("checking the route");
+    bar.set_stage("delivery");
     let mut reduce_params = thalweg::mission::ReduceParams::for_aircraft(&aircraft);
     if let Some(t) = args.waypoint_tolerance {
         reduce_params.tolerance_m = t;
@@ -981,7 +981,6 @@ fn run_timed(
     };
     // The flyable verdict (each leg at its airspeed), the legs' metrics, the mission
     // reduction, the holds and the times: the pipeline the server shares.
-    bar.set_stage("mission reduction");
     let delivery = thalweg::mission::deliver::deliver(
         &route,
         &legs_out.legs,
@@ -990,6 +989,7 @@ fn run_timed(
         &aircraft,
         &actions,
         &deliver_params,
+        bar,
     )?;
     let thalweg::mission::deliver::Delivery {
         mut geo,

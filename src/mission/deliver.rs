@@ -30,6 +30,7 @@ use crate::mission::legs::{Leg, MultiLeg};
 use crate::mission::timing::{self, TimedLeg, Timeline};
 use crate::mission::{MissionReport, ReduceError, ReduceParams};
 use crate::plan::{Aircraft, Route};
+use crate::progress::Progress;
 use crate::terrain::Terrain;
 use crate::valley::ValleyMap;
 
@@ -333,6 +334,9 @@ pub struct Delivery {
 
 /// Turns `route` (its legs `legs`; empty or one leg for a plain pair) into
 /// the delivered mission for `aircraft` with `acts`' airspeeds and holds (module docs).
+/// `progress` is told the phases: "checking the route", "mission reduction", "holds and
+/// times".
+#[allow(clippy::too_many_arguments)]
 pub fn deliver(
     route: &Route,
     legs: &[Leg],
@@ -341,6 +345,7 @@ pub fn deliver(
     aircraft: &Aircraft,
     acts: &Actions,
     params: &DeliverParams,
+    progress: &mut dyn Progress,
 ) -> Result<Delivery, DeliverError> {
     if route.samples.is_empty() {
         return Err(DeliverError("the route has no samples".into()));
@@ -359,6 +364,7 @@ pub fn deliver(
     } else {
         legs
     };
+    progress.start("checking the route", 0);
     let mut m = metrics::evaluate(route, terrain, valleys, aircraft);
     let whole = MultiLeg {
         route: route.clone(),
@@ -387,6 +393,7 @@ pub fn deliver(
     }
     geo.altitude_frame = params.altitude_frame;
     let rp = &params.reduce;
+    progress.start("mission reduction", 0);
     let t0 = Instant::now();
     let reduced = if !params.reduce_waypoints {
         None
@@ -438,6 +445,7 @@ pub fn deliver(
     };
     let mut holds = Vec::new();
     if !acts.is_empty() {
+        progress.start("holds and times", 0);
         let applied = apply_actions(
             acts,
             route,
@@ -482,6 +490,7 @@ pub fn deliver(
             valley_deviation_m: lm.valley_deviation_m,
         })
         .collect();
+    progress.finish();
     Ok(Delivery {
         geo,
         per_leg,

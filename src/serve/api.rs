@@ -943,6 +943,7 @@ fn run_plan(state: &AppState, job: PlanJob, cancel: Arc<AtomicBool>) -> Result<P
         &job.aircraft,
         &job.actions,
         &job.deliver,
+        &mut progress,
     )
     .map_err(|e| ApiError::internal(e.to_string()))?;
     let mut geo = delivery.geo;

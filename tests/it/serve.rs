@@ -407,6 +407,7 @@ fn plan_returns_the_cli_geojson_and_every_export() {
         &problem.aircraft,
         &Default::default(),
         &thalweg::mission::deliver::DeliverParams::for_aircraft(&problem.aircraft),
+        &mut NoProgress,
     )
     .unwrap()
     .geo;
