@@ -508,6 +508,11 @@ struct Ctx<'a> {
     /// flown points, each point on the terrain and the profile in turn, full searches after
     /// candidate vertical waypoints): slower, the same verdicts; for the tests that say so.
     reference: bool,
+    /// What [`Ctx::end_in_arc`] changes in its pieces (both zero otherwise): the tangent line
+    /// of each corner moved outwards by this much (m; inwards when negative, never more than
+    /// `eps` either way, at least what the turn needs to fit), and the last leg's heading
+    /// turned back by this angle (rad) from the route's at the goal (less turn into the goal).
+    ending: (f64, f64),
 }
 
 /// The buffers of [`Ctx::try_piece_kind`] (cleared by each piece, kept for the next).
@@ -582,7 +587,16 @@ impl Ctx<'_> {
             st.a.saturating_sub(1)
         };
         // The heading change along the route, not modulo a full turn (routes may loop).
-        let delta = pl.theta[b] - st.theta;
+        let mut delta = pl.theta[b] - st.theta;
+        let mut ub = ub;
+        if goal && self.ending.1 != 0.0 && delta.abs() >= STRAIGHT_DEG.to_radians() {
+            // The last leg through the goal, turned back by the ending's angle: its turn ends
+            // before the goal (on an arc at R the route's own tangent fits only to rounding).
+            let back = -delta.signum() * self.ending.1;
+            let (sn, cs) = back.sin_cos();
+            ub = (ub.0 * cs - ub.1 * sn, ub.0 * sn + ub.1 * cs);
+            delta += back;
+        }
         let (corner, d, next_p, next_u, delta) = if vertical {
             let c = add_scaled(st.p, st.u, dot(sub(pb, st.p), st.u));
             (c, 0.0, st.p, st.u, delta)
@@ -631,9 +645,15 @@ impl Ctx<'_> {
             // outwards just enough for this turn to fit behind it (the corner moves forwards by
             // shift / sin Δ), never more than a quarter of the tolerance.
             let deficit = st.d_prev + d - dot(sub(c, st.c_prev), st.u);
-            if deficit > 0.0 && !goal {
-                let shift = (deficit + 1e-6 * self.radius) * delta.abs().sin();
-                if shift > self.eps {
+            let shift = if goal {
+                0.0
+            } else if deficit > 0.0 {
+                ((deficit + 1e-6 * self.radius) * delta.abs().sin()).max(self.ending.0)
+            } else {
+                self.ending.0
+            };
+            if shift != 0.0 {
+                if shift.abs() > self.eps {
                     return Err("turns overlap on the leg");
                 }
                 q = add_scaled(pb, (-ub.1, ub.0), -delta.signum() * shift);
@@ -1250,6 +1270,89 @@ impl Ctx<'_> {
         None
     }
 
+    /// At a dead end that [`Self::finish`] does not get past: the mission ended from one of the
+    /// latest states (the current one, then the stack's, newest first, at most
+    /// [`ENDING_STATES`] of them; the current one within [`ENDING_REACH_TURNS`] of the goal)
+    /// with up to [`ENDING_CORNERS`] corners and the goal, the pieces built with one of
+    /// [`ENDING_VARIANTS`] (see [`Ctx::ending`]).
+    ///
+    /// The case it is for: a route ending in an arc of exactly R turning more than
+    /// [`CONSTRUCT_MAX_TURN_DEG`] into the goal. From the straight before it one turn is too
+    /// sharp; corners whose lines are tangent to the arc fill their legs exactly, and the last
+    /// one's turn ends exactly at the goal, so from a state on the arc the goal piece fits
+    /// only to rounding (see [`Self::finish`]). A last leg turned back by a degree or two ends
+    /// its turn ≈ 2 m per degree before the goal (the turn starting earlier only to second
+    /// order, which a corner's line moved a little inwards, or outwards past a half-turn,
+    /// gives room for), and the flown path stays within a few metres of the arc. The pieces
+    /// are the construction's usual ones, with every check, and the mission is verified as
+    /// any other. Each state is tried once per construction (`tried`).
+    fn end_in_arc(
+        &self,
+        st: &State,
+        stack: &[(State, usize)],
+        tried: &mut Vec<(usize, usize, [u64; 8])>,
+    ) -> Option<(usize, Vec<Piece>, Piece)> {
+        let goal = self.pl.len() - 1;
+        // Only at a dead end near the goal (elsewhere the backtracking's work is not spent).
+        let reach = ENDING_REACH_TURNS * std::f64::consts::TAU * self.radius;
+        if self.pl.s[goal] - self.pl.s[st.a] > reach {
+            return None;
+        }
+        let states = std::iter::once((stack.len(), st))
+            .chain(stack.iter().enumerate().rev().map(|(k, (s, _))| (k, s)))
+            .take(ENDING_STATES);
+        for (k, c) in states {
+            let key = c.key();
+            if tried.contains(&key) {
+                continue;
+            }
+            tried.push(key);
+            for ((shift, back_deg), even) in ENDING_VARIANTS
+                .into_iter()
+                .flat_map(|v| [(v, None), (v, Some(0.0)), (v, Some(1.0))])
+            {
+                let ctx = Ctx {
+                    ending: (shift * self.eps, back_deg.to_radians()),
+                    ..*self
+                };
+                let mut corners: Vec<Piece> = Vec::new();
+                loop {
+                    let cur = corners.last().map_or(c, |p| &p.next);
+                    if let Ok(g) = ctx.try_piece(cur, goal) {
+                        return Some((k, corners, g));
+                    }
+                    if corners.len() >= ENDING_CORNERS || self.work.get() == 0 {
+                        break;
+                    }
+                    // The farthest corner, or (`even`) the farthest whose turn is at most an
+                    // equal share of what is left, in as few corners as can turn it or one
+                    // more (the corners' legs then fill alike; at exactly a half-turn in two
+                    // corners moving their lines gives no room).
+                    let cap = if let Some(more) = even {
+                        let left = self.pl.theta[goal] - cur.theta;
+                        let share =
+                            (left.abs() / CONSTRUCT_MAX_TURN_DEG.to_radians()).ceil() + more;
+                        let most = left.abs() / share.max(1.0) + 1e-9;
+                        (cur.a + 1..goal)
+                            .take_while(|&b| (self.pl.theta[b] - cur.theta).abs() <= most)
+                            .last()
+                            .unwrap_or(cur.a)
+                    } else {
+                        goal - 1
+                    };
+                    match ctx.search(cur, cap, &mut Why::new("")) {
+                        Some(p) if !p.goal => corners.push(p),
+                        _ => break,
+                    }
+                }
+                if self.work.get() == 0 {
+                    return None;
+                }
+            }
+        }
+        None
+    }
+
     fn construct(&self) -> Result<(Vec<[f64; 3]>, Vec<f64>), ReduceError> {
         let pl = self.pl;
         let n = pl.len();
@@ -1284,6 +1387,8 @@ impl Ctx<'_> {
         let mut vertical_left = (VERTICAL_PER_SAMPLE * n).max(4 * VERTICAL_BUDGET);
         // The states `finish` tried.
         let mut finish_tried = Vec::new();
+        // The states `end_in_arc` tried.
+        let mut ending_tried = Vec::new();
         let push_goal = |wps: &mut Vec<[f64; 3]>, turns: &mut Vec<f64>, piece: &Piece| {
             if piece.turn != 0.0 {
                 wps.push(piece.corner);
@@ -1342,7 +1447,13 @@ impl Ctx<'_> {
                     } else {
                         None
                     };
-                    if let Some((k, chain, goal)) = finished {
+                    let finished = finished
+                        .map(|(k, chain, goal)| (k, chain, goal, false))
+                        .or_else(|| {
+                            self.end_in_arc(&st, &stack, &mut ending_tried)
+                                .map(|(k, chain, goal)| (k, chain, goal, true))
+                        });
+                    if let Some((k, chain, goal, turns_in_chain)) = finished {
                         #[cfg(test)]
                         FINISHED.with(|f| f.set(f.get() + 1));
                         // One waypoint per stack entry after the start.
@@ -1350,7 +1461,12 @@ impl Ctx<'_> {
                         turns.truncate(k + 1);
                         for piece in chain {
                             wps.push(piece.corner);
-                            turns.push(0.0);
+                            // The ending's corners turn; `finish`'s waypoints do not.
+                            turns.push(if turns_in_chain {
+                                piece.turn.to_degrees()
+                            } else {
+                                0.0
+                            });
                         }
                         push_goal(&mut wps, &mut turns, &goal);
                         return Ok((wps, turns));
@@ -1450,6 +1566,29 @@ thread_local! {
 /// How far (samples) before the goal the tangent points of the states [`Ctx::finish`] tries
 /// may lie: the farthest a search from a state looks.
 const FINISH_REACH: usize = 64;
+
+/// The latest states [`Ctx::end_in_arc`] tries at one dead end.
+const ENDING_STATES: usize = 6;
+/// How far before the goal (in turns of the circle at R, along the route) the tangent point of
+/// a dead end [`Ctx::end_in_arc`] starts from may lie (the states it tries from may lie
+/// farther back).
+const ENDING_REACH_TURNS: f64 = 1.0;
+/// The corners [`Ctx::end_in_arc`] may put before the goal (a last arc of up to 360° at R in
+/// corners of at most [`CONSTRUCT_MAX_TURN_DEG`]).
+const ENDING_CORNERS: usize = 3;
+/// The pieces [`Ctx::end_in_arc`] tries, in order: each corner's tangent line moved by this
+/// fraction of `eps` (outwards when positive), and the last leg turned back by this many
+/// degrees from the route's heading at the goal.
+const ENDING_VARIANTS: [(f64, f64); 8] = [
+    (0.0, 1.0),
+    (-0.2, 1.0),
+    (0.2, 1.0),
+    (-0.2, 2.0),
+    (0.4, 2.0),
+    (-0.4, 3.0),
+    (0.0, 3.0),
+    (0.8, 4.0),
+];
 
 /// Pieces one [`reduce`] call may try, all its constructions together, per planned sample
 /// (plus [`WORK_MIN`]): a mission that exists is found within about 15 per sample on the
@@ -1558,6 +1697,7 @@ fn reduce_in_order(
             work: &work,
             scratch: &scratch,
             reference,
+            ending: (0.0, 0.0),
         };
         // With vertical waypoints first; without them (the greedy's choices differ, and the
         // backtracking alone finds some missions the vertical waypoints lead away from).
@@ -2172,6 +2312,7 @@ mod tests {
             work: &work,
             scratch: &scratch,
             reference: false,
+            ending: (0.0, 0.0),
         };
         match ctx.construct() {
             Err(ReduceError::NotReducible { why, .. }) => assert_eq!(why, WORK_EXHAUSTED),
@@ -2416,6 +2557,38 @@ mod tests {
         ] {
             let (t, route, a) = turn_at(rf, turn, 800.0, after);
             reduces_around(&t, &route, &a, turn, 10);
+        }
+    }
+
+    /// A route ending in an arc of exactly R of 150°, 200° and 270° into the goal (no last
+    /// straight): from the straight one turn is too sharp, from a state on the arc the goal
+    /// piece fits only to rounding, so every construction gave up ("turns overlap on the leg").
+    /// [`Ctx::end_in_arc`] ends it with corners inside the arc and a last leg turned back a
+    /// little; the mission is within the tolerance in order and `verify` agrees.
+    #[test]
+    fn last_arcs_at_r_into_the_goal_reduce() {
+        for turn in [130.0, 150.0, 200.0, 270.0] {
+            let (t, route, a) = turn_at_r(turn, 800.0, 0.0);
+            let corners = (turn / CONSTRUCT_MAX_TURN_DEG).ceil() as usize;
+            let p = ReduceParams::for_aircraft(&a);
+            let m = reduce(&route, &t, &a, &p).unwrap_or_else(|e| panic!("{turn}°: {e}"));
+            assert!(
+                m.waypoints.len() <= corners + 3,
+                "{turn}°: {:?}",
+                m.turns_deg
+            );
+            assert!(
+                m.turns_deg
+                    .iter()
+                    .all(|d| d.abs() <= CONSTRUCT_MAX_TURN_DEG + 1e-9),
+                "{turn}°: {:?}",
+                m.turns_deg
+            );
+            let dev = ordered_deviation(&route, &m.waypoints, a.turn_radius_m());
+            assert!(dev <= p.tolerance_m + 0.05, "{turn}°: {dev:.1} m off");
+            let v = verify(&route, &m.waypoints, &t, &a, p.tolerance_m);
+            assert_eq!(v.violation, None, "{turn}°: {:?}", v.report);
+            eprintln!("{turn}°: {:?}, {dev:.1} m", m.turns_deg);
         }
     }
 }
