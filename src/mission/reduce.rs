@@ -1579,7 +1579,7 @@ const ENDING_CORNERS: usize = 3;
 /// The pieces [`Ctx::end_in_arc`] tries, in order: each corner's tangent line moved by this
 /// fraction of `eps` (outwards when positive), and the last leg turned back by this many
 /// degrees from the route's heading at the goal.
-const ENDING_VARIANTS: [(f64, f64); 8] = [
+const ENDING_VARIANTS: [(f64, f64); 12] = [
     (0.0, 1.0),
     (-0.2, 1.0),
     (0.2, 1.0),
@@ -1588,6 +1588,10 @@ const ENDING_VARIANTS: [(f64, f64); 8] = [
     (-0.4, 3.0),
     (0.0, 3.0),
     (0.8, 4.0),
+    (-0.8, 2.0),
+    (0.8, 2.0),
+    (-0.8, 3.0),
+    (0.8, 3.0),
 ];
 
 /// Pieces one [`reduce`] call may try, all its constructions together, per planned sample
@@ -2560,14 +2564,14 @@ mod tests {
         }
     }
 
-    /// A route ending in an arc of exactly R of 150°, 200° and 270° into the goal (no last
+    /// A route ending in an arc of exactly R of 130°, 150°, 180°, 200° and 270° into the goal (no last
     /// straight): from the straight one turn is too sharp, from a state on the arc the goal
     /// piece fits only to rounding, so every construction gave up ("turns overlap on the leg").
     /// [`Ctx::end_in_arc`] ends it with corners inside the arc and a last leg turned back a
     /// little; the mission is within the tolerance in order and `verify` agrees.
     #[test]
     fn last_arcs_at_r_into_the_goal_reduce() {
-        for turn in [130.0, 150.0, 200.0, 270.0] {
+        for turn in [130.0, 150.0, 180.0, 200.0, 270.0] {
             let (t, route, a) = turn_at_r(turn, 800.0, 0.0);
             let corners = (turn / CONSTRUCT_MAX_TURN_DEG).ceil() as usize;
             let p = ReduceParams::for_aircraft(&a);
