@@ -2014,8 +2014,8 @@ fn latency_with_threats() {
 fn plans_are_reduced_missions_with_legs_airspeeds_and_holds() {
     let a = demo();
     let (start, goal) = suggested(a);
-    // The suggested pair's route does not reduce (a pitch reversal inside a short S-bend 1.7 km
-    // before the goal, issue 12's notes); the pair up to three quarters of its route does.
+    // The suggested pair's route does not reduce (docs/MISSIONS.md, "One pipeline after the
+    // search"); the pair up to three quarters of its route does.
     let full = post_json(a, "/api/plan", &json!({ "start": start, "goal": goal }));
     assert_eq!(full.status, 200, "{}", full.text());
     let goal = along(&full.json(), 0.75);
