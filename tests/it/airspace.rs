@@ -323,7 +323,7 @@ fn a_zone_with_a_low_ceiling_is_flown_over_at_the_ceiling_plus_the_margin() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::common::proptest_cases(12), ..ProptestConfig::default() })]
 
     /// (d) Random pairs on either side of a random zone with a floor and/or a ceiling across
     /// the valley: a Hybrid A* route never enters the band (independent test and

@@ -313,7 +313,7 @@ fn geojson_route_has_the_metrics() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 6, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::common::proptest_cases(6), ..ProptestConfig::default() })]
 
     #[test]
     fn random_pairs_give_flyable_routes_costing_at_least_the_heuristic(

@@ -211,7 +211,7 @@ fn bad_parameters_and_caps_are_reported() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: super::common::proptest_cases(24), ..ProptestConfig::default() })]
 
     /// Random flyable routes (straights and arcs of radius ≥ R over rolling terrain, altitude
     /// a smooth climb/descent above the margin): the reduced mission, re-expanded, stays within

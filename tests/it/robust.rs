@@ -242,7 +242,7 @@ fn any_value() -> impl Strategy<Value = f32> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(48))]
+    #![proptest_config(ProptestConfig::with_cases(super::common::proptest_cases(48)))]
 
     /// Any DEM values: the pipeline ends with a route, no route or a clean refusal; never a
     /// panic (the test would fail).
