@@ -328,8 +328,6 @@ pub struct Delivery {
     pub reduce_s: f64,
     /// The checks of the holds, in order.
     pub holds: Vec<HoldCheck>,
-    /// The workspace positions `[x, y, z]` of the waypoints written.
-    pub waypoints: Vec<[f64; 3]>,
 }
 
 /// Turns `route` (its legs `legs`; empty or one leg for a plain pair) into
@@ -427,8 +425,9 @@ pub fn deliver(
         Some(Ok(mission)) => {
             crate::mission::apply_to_geo(&mut geo, &mission, terrain)
                 .map_err(|e| DeliverError(e.to_string()))?;
-            written = mission.waypoints.clone();
-            Some(Ok(mission.report))
+            let report = mission.report;
+            written = mission.waypoints;
+            Some(Ok(report))
         }
         Some(Err(e)) => {
             geo.mission_error = Some(e.to_string());
@@ -497,7 +496,6 @@ pub fn deliver(
         reduction,
         reduce_s,
         holds,
-        waypoints: written,
     })
 }
 
